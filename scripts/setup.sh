@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Set up unograsp in ./.venv from scratch (idempotent).
+#   bash scripts/setup.sh          core + simulation: enough for `unograsp demo`
+#   bash scripts/setup.sh --dev    everything the test suite exercises (adds torch, transformers, TRL, Ray, API clients)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+dev=0
+[ "${1:-}" = "--dev" ] && dev=1
+
+# Headless OpenGL for MuJoCo rendering on the CPU (Mesa EGL, OSMesa as fallback).
+gl_pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libosmesa6"
+missing=""
+for p in $gl_pkgs; do dpkg -s "$p" >/dev/null 2>&1 || missing="$missing $p"; done
+if [ -n "$missing" ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "installing Debian packages:$missing"
+    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $missing) >/dev/null
+  else
+    echo "warning: headless GL packages missing:$missing (install them as root: apt-get install$missing)" >&2
+  fi
+fi
+
+[ -x .venv/bin/python ] || python3 -m venv .venv
+pip=".venv/bin/python -m pip"
+$pip install -q --upgrade pip
+if [ "$dev" = 1 ]; then
+  # torch first and pinned, so that nothing pulls a multi-GB build from the index.
+  $pip install -q "torch==2.14.1" "torchvision==0.29.1"
+  $pip install -q -e ".[sim,ray,train,datasets,openai,gemini,test]"
+else
+  $pip install -q -e ".[sim]"
+fi
+echo "unograsp is set up in .venv ($(.venv/bin/python -c 'import unograsp; print(unograsp.__version__)'))"

@@ -1,0 +1,410 @@
+"""The view and object data model, and the native on-disk scene format.
+
+A :class:`View` is what one camera sees of a bin: RGB, metric depth,
+intrinsics, the visible instance-id map, and per object its amodal mask
+(the whole silhouette as if nothing were in front) and optionally its own
+depth rendered alone. Amodal masks and object depths are kept as crops over
+the object's bounding box, because most objects cover a small part of the
+image and the obstruction computations only ever need the overlap of two
+boxes.
+
+Native format (one folder per scene, written by :func:`save_scene`)::
+
+    SCENE_DIR/
+      scene.json                  metadata: objects, contacts, supports, views
+      view_{v}_rgb.png            RGB, uint8
+      view_{v}_depth.png          metric depth, uint16, DEPTH_SCALE_M metres per unit, 0 = invalid
+      view_{v}_instances.png      visible instance ids, uint16, 0 = background
+      view_{v}_objects.npz        compressed: ids, bboxes, bit-packed amodal crops,
+                                  object depth crops (uint16, same scale, 0 = outside)
+      DONE                        written last; a folder without it is unfinished
+
+Conventions: pixel points are (x, y); bounding boxes are (x0, y0, x1, y1)
+with x1, y1 exclusive; camera poses are 4x4 camera-to-world matrices in the
+OpenCV camera convention (x right, y down, z forward).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT_VERSION = "unograsp-scene/1"
+DEPTH_SCALE_M = 1e-4  # 0.1 mm per unit: a uint16 PNG then spans 0..6.55 m
+DONE_MARKER = "DONE"
+
+
+class SceneFormatError(ValueError):
+    """A scene folder or file is missing or malformed."""
+
+
+@dataclass
+class Intrinsics:
+    """Pinhole intrinsics in pixels."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    def to_dict(self) -> dict[str, float]:
+        return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
+                "width": self.width, "height": self.height}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Intrinsics":
+        w, h = int(d["width"]), int(d["height"])
+        return cls(float(d["fx"]), float(d.get("fy", d["fx"])), float(d.get("cx", w / 2.0)),
+                   float(d.get("cy", h / 2.0)), w, h)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1]], dtype=np.float64)
+
+
+@dataclass
+class ObjectInstance:
+    """One object in one view.
+
+    Attributes:
+        id: instance id, 1..N (0 is background).
+        bbox: (x0, y0, x1, y1) of the amodal crop, or None without an amodal mask.
+        amodal_crop: bool array over bbox, the object's whole silhouette.
+        depth_crop: float32 metres over bbox, the object's own depth rendered
+            alone; np.inf outside the silhouette. None when not available.
+        category, colour, shape: words used for naming in the NLP setting.
+        name: the unique name within the image (set by the benchmark builder).
+        label_point: (x, y) pixel well inside the visible mask (SoM mark, NLP point).
+        meta: anything else (asset, pose, source ids).
+    """
+
+    id: int
+    bbox: tuple[int, int, int, int] | None = None
+    amodal_crop: np.ndarray | None = None
+    depth_crop: np.ndarray | None = None
+    category: str | None = None
+    colour: str | None = None
+    shape: str | None = None
+    name: str | None = None
+    label_point: tuple[int, int] | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_full(cls, obj_id: int, mask: np.ndarray, depth: np.ndarray | None = None,
+                  **kwargs: Any) -> "ObjectInstance":
+        """Build from a full-image amodal mask (and full-image object depth)."""
+        mask = np.asarray(mask, dtype=bool)
+        ys, xs = np.nonzero(mask)
+        if len(xs) == 0:
+            return cls(obj_id, bbox=None, amodal_crop=None, depth_crop=None, **kwargs)
+        x0, x1, y0, y1 = int(xs.min()), int(xs.max()) + 1, int(ys.min()), int(ys.max()) + 1
+        crop = mask[y0:y1, x0:x1].copy()
+        dcrop = None
+        if depth is not None:
+            dcrop = np.where(crop, np.asarray(depth, dtype=np.float32)[y0:y1, x0:x1], np.inf).astype(np.float32)
+        return cls(obj_id, bbox=(x0, y0, x1, y1), amodal_crop=crop, depth_crop=dcrop, **kwargs)
+
+    @property
+    def has_amodal(self) -> bool:
+        return self.amodal_crop is not None and self.bbox is not None
+
+    @property
+    def amodal_area(self) -> int:
+        return int(self.amodal_crop.sum()) if self.amodal_crop is not None else 0
+
+    def amodal_mask(self, shape: tuple[int, int]) -> np.ndarray:
+        """The amodal mask as a full (H, W) bool image."""
+        out = np.zeros(shape, dtype=bool)
+        if self.has_amodal:
+            x0, y0, x1, y1 = self.bbox
+            out[y0:y1, x0:x1] = self.amodal_crop
+        return out
+
+    def object_depth(self, shape: tuple[int, int]) -> np.ndarray | None:
+        """The object's own depth as a full (H, W) float32 image, inf outside."""
+        if self.depth_crop is None or self.bbox is None:
+            return None
+        out = np.full(shape, np.inf, dtype=np.float32)
+        x0, y0, x1, y1 = self.bbox
+        out[y0:y1, x0:x1] = self.depth_crop
+        return out
+
+
+@dataclass
+class View:
+    """One camera view of a scene."""
+
+    scene_id: str
+    view_id: int
+    instance_map: np.ndarray
+    rgb: np.ndarray | None = None
+    depth: np.ndarray | None = None
+    intrinsics: Intrinsics | None = None
+    camera_pose: np.ndarray | None = None
+    objects: dict[int, ObjectInstance] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return tuple(self.instance_map.shape[:2])  # type: ignore[return-value]
+
+    @property
+    def object_ids(self) -> list[int]:
+        return sorted(self.objects)
+
+    @property
+    def has_object_depth(self) -> bool:
+        return bool(self.objects) and all(o.depth_crop is not None for o in self.objects.values())
+
+    def visible_mask(self, obj_id: int) -> np.ndarray:
+        return self.instance_map == obj_id
+
+    def visible_areas(self) -> dict[int, int]:
+        """Visible pixel count per object id (0 for objects not in the map)."""
+        counts = np.bincount(self.instance_map.ravel().astype(np.int64),
+                             minlength=max(self.objects, default=0) + 1)
+        return {i: int(counts[i]) if i < len(counts) else 0 for i in self.objects}
+
+    def visible_fraction(self, obj_id: int) -> float:
+        """|V| / |M|; 1.0 when the amodal mask is unknown, 0.0 for an empty amodal mask."""
+        obj = self.objects[obj_id]
+        if not obj.has_amodal:
+            return 1.0
+        area = obj.amodal_area
+        if area == 0:
+            return 0.0
+        return float(np.count_nonzero(self.instance_map == obj_id)) / area
+
+
+@dataclass
+class Scene:
+    """A scene: its views plus simulator facts shared by all views."""
+
+    scene_id: str
+    views: list[View]
+    objects: list[dict[str, Any]] = field(default_factory=list)
+    contacts: list[tuple[int, int]] = field(default_factory=list)
+    supports: list[tuple[int, int]] = field(default_factory=list)  # (upper, lower): upper rests on lower
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------- native I/O
+
+def _write_png(path: Path, array: np.ndarray) -> None:
+    import cv2
+
+    arr = array
+    if arr.ndim == 3:
+        arr = arr[:, :, ::-1]  # RGB -> BGR for OpenCV
+    if not cv2.imwrite(str(path), np.ascontiguousarray(arr), [cv2.IMWRITE_PNG_COMPRESSION, 3]):
+        raise OSError(f"could not write {path}")
+
+
+def _read_png(path: Path, color: bool) -> np.ndarray:
+    import cv2
+
+    if not path.is_file():
+        raise SceneFormatError(f"missing file {path}")
+    arr = cv2.imread(str(path), cv2.IMREAD_COLOR if color else cv2.IMREAD_UNCHANGED)
+    if arr is None:
+        raise SceneFormatError(f"unreadable image {path}")
+    return arr[:, :, ::-1].copy() if color else arr
+
+
+def depth_to_uint16(depth_m: np.ndarray) -> np.ndarray:
+    """Metres -> uint16 units of DEPTH_SCALE_M; invalid, non-finite or out-of-range -> 0."""
+    d = np.asarray(depth_m, dtype=np.float64)
+    units = np.where(np.isfinite(d) & (d > 0), np.rint(d / DEPTH_SCALE_M), 0)
+    units[units > 65535] = 0
+    return units.astype(np.uint16)
+
+
+def depth_from_uint16(units: np.ndarray) -> np.ndarray:
+    return units.astype(np.float32) * np.float32(DEPTH_SCALE_M)
+
+
+def _pack_objects(view: View) -> dict[str, np.ndarray]:
+    ids, bboxes, bits, depth_parts, has_depth = [], [], [], [], []
+    for oid in view.object_ids:
+        obj = view.objects[oid]
+        ids.append(oid)
+        if obj.has_amodal:
+            bboxes.append(obj.bbox)
+            bits.append(np.packbits(obj.amodal_crop.ravel()))
+            if obj.depth_crop is not None:
+                depth_parts.append(depth_to_uint16(obj.depth_crop).ravel())
+                has_depth.append(True)
+            else:
+                depth_parts.append(np.zeros(obj.amodal_crop.size, dtype=np.uint16))
+                has_depth.append(False)
+        else:
+            bboxes.append((0, 0, 0, 0))
+            bits.append(np.zeros(0, dtype=np.uint8))
+            depth_parts.append(np.zeros(0, dtype=np.uint16))
+            has_depth.append(False)
+    bit_off = np.cumsum([0] + [len(b) for b in bits]).astype(np.int64)
+    dep_off = np.cumsum([0] + [len(d) for d in depth_parts]).astype(np.int64)
+    return {
+        "ids": np.asarray(ids, dtype=np.int32),
+        "bboxes": np.asarray(bboxes, dtype=np.int32).reshape(-1, 4),
+        "amodal_bits": np.concatenate(bits) if bits else np.zeros(0, np.uint8),
+        "amodal_offsets": bit_off,
+        "depth": np.concatenate(depth_parts) if depth_parts else np.zeros(0, np.uint16),
+        "depth_offsets": dep_off,
+        "has_depth": np.asarray(has_depth, dtype=bool),
+    }
+
+
+def _unpack_objects(data: Any, path: Path) -> dict[int, tuple]:
+    try:
+        ids, bboxes = data["ids"], data["bboxes"]
+        bits, boff = data["amodal_bits"], data["amodal_offsets"]
+        dep, doff, has_depth = data["depth"], data["depth_offsets"], data["has_depth"]
+    except KeyError as exc:
+        raise SceneFormatError(f"{path}: missing array {exc}") from None
+    out: dict[int, tuple] = {}
+    for k, oid in enumerate(ids.tolist()):
+        x0, y0, x1, y1 = (int(v) for v in bboxes[k])
+        w, h = x1 - x0, y1 - y0
+        if w <= 0 or h <= 0:
+            out[oid] = (None, None, None)
+            continue
+        crop = np.unpackbits(bits[boff[k]:boff[k + 1]], count=w * h).astype(bool).reshape(h, w)
+        dcrop = None
+        if has_depth[k]:
+            d = dep[doff[k]:doff[k + 1]].reshape(h, w)
+            dcrop = np.where(crop & (d > 0), depth_from_uint16(d), np.inf).astype(np.float32)
+        out[oid] = ((x0, y0, x1, y1), crop, dcrop)
+    return out
+
+
+_OBJECT_WORDS = ("category", "colour", "shape", "name", "label_point")
+
+
+def save_scene(scene: Scene, directory: str | os.PathLike) -> Path:
+    """Write a scene in the native format; the DONE marker is written last."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    (d / DONE_MARKER).unlink(missing_ok=True)
+    views_meta = []
+    for view in scene.views:
+        v = view.view_id
+        files = {"instances": f"view_{v}_instances.png", "objects": f"view_{v}_objects.npz"}
+        _write_png(d / files["instances"], view.instance_map.astype(np.uint16))
+        if view.rgb is not None:
+            files["rgb"] = f"view_{v}_rgb.png"
+            _write_png(d / files["rgb"], view.rgb.astype(np.uint8))
+        if view.depth is not None:
+            files["depth"] = f"view_{v}_depth.png"
+            _write_png(d / files["depth"], depth_to_uint16(view.depth))
+        np.savez_compressed(d / files["objects"], **_pack_objects(view))
+        per_object = {
+            str(oid): {k: getattr(o, k) for k in _OBJECT_WORDS if getattr(o, k) is not None}
+            | ({"meta": o.meta} if o.meta else {})
+            for oid, o in sorted(view.objects.items())
+        }
+        views_meta.append({
+            "view_id": v,
+            "width": int(view.shape[1]),
+            "height": int(view.shape[0]),
+            "intrinsics": view.intrinsics.to_dict() if view.intrinsics else None,
+            "camera_pose": view.camera_pose.tolist() if view.camera_pose is not None else None,
+            "files": files,
+            "objects": per_object,
+            "meta": view.meta,
+        })
+    meta = {
+        "format": FORMAT_VERSION,
+        "depth_scale_m": DEPTH_SCALE_M,
+        "scene_id": scene.scene_id,
+        "objects": scene.objects,
+        "contacts": [list(c) for c in scene.contacts],
+        "supports": [list(s) for s in scene.supports],
+        "meta": scene.meta,
+        "views": views_meta,
+    }
+    (d / "scene.json").write_text(json.dumps(meta, indent=1, sort_keys=True, default=_json_default))
+    (d / DONE_MARKER).write_text("")
+    return d
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, tuple):
+        return list(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def is_complete(directory: str | os.PathLike) -> bool:
+    """True when the folder holds a fully written scene (for --resume)."""
+    return (Path(directory) / DONE_MARKER).is_file()
+
+
+def load_scene(directory: str | os.PathLike, with_rgb: bool = True) -> Scene:
+    """Read a scene written by :func:`save_scene`.
+
+    Raises:
+        SceneFormatError: a file is missing, unreadable or inconsistent.
+    """
+    d = Path(directory)
+    meta_path = d / "scene.json"
+    if not meta_path.is_file():
+        raise SceneFormatError(f"{d}: no scene.json (not a native scene folder)")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise SceneFormatError(f"{meta_path}: invalid JSON ({exc})") from None
+    if meta.get("format") != FORMAT_VERSION:
+        raise SceneFormatError(f"{meta_path}: unknown format {meta.get('format')!r}")
+    views = []
+    for vm in meta["views"]:
+        files = vm["files"]
+        inst = _read_png(d / files["instances"], color=False).astype(np.int32)
+        rgb = _read_png(d / files["rgb"], color=True) if with_rgb and "rgb" in files else None
+        depth = depth_from_uint16(_read_png(d / files["depth"], color=False)) if "depth" in files else None
+        npz_path = d / files["objects"]
+        if not npz_path.is_file():
+            raise SceneFormatError(f"missing file {npz_path}")
+        try:
+            with np.load(npz_path) as data:
+                packed = _unpack_objects(data, npz_path)
+        except (OSError, ValueError) as exc:
+            raise SceneFormatError(f"{npz_path}: unreadable ({exc})") from None
+        objects = {}
+        for key, words in vm.get("objects", {}).items():
+            oid = int(key)
+            bbox, crop, dcrop = packed.get(oid, (None, None, None))
+            lp = words.get("label_point")
+            objects[oid] = ObjectInstance(
+                oid, bbox=bbox, amodal_crop=crop, depth_crop=dcrop,
+                category=words.get("category"), colour=words.get("colour"), shape=words.get("shape"),
+                name=words.get("name"), label_point=tuple(lp) if lp is not None else None,
+                meta=words.get("meta", {}),
+            )
+        views.append(View(
+            scene_id=meta["scene_id"], view_id=int(vm["view_id"]), instance_map=inst, rgb=rgb, depth=depth,
+            intrinsics=Intrinsics.from_dict(vm["intrinsics"]) if vm.get("intrinsics") else None,
+            camera_pose=np.asarray(vm["camera_pose"], dtype=np.float64) if vm.get("camera_pose") else None,
+            objects=objects, meta=vm.get("meta", {}),
+        ))
+    return Scene(
+        scene_id=meta["scene_id"], views=views, objects=meta.get("objects", []),
+        contacts=[tuple(c) for c in meta.get("contacts", [])],
+        supports=[tuple(s) for s in meta.get("supports", [])], meta=meta.get("meta", {}),
+    )
+
+
+def iter_scene_dirs(root: str | os.PathLike) -> list[Path]:
+    """Complete native scene folders under root, sorted by name."""
+    root = Path(root)
+    return sorted(p for p in root.iterdir() if p.is_dir() and is_complete(p))

@@ -1,0 +1,119 @@
+"""The whole flow on a small generated bench, CPU only, in a few minutes.
+
+generate scenes (MuJoCo) -> build a benchmark -> run the geometric reasoner
+(and the oracle as a format check) in both settings -> evaluate with both
+protocols -> print the tables and write a small report folder. Every step is
+the same subcommand a user would run, called in-process, so the demo also
+shows the commands; rerunning the demo resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import time
+from pathlib import Path
+
+from unograsp.errors import UsageError
+
+SETTINGS = ("som", "nlp")
+REASONERS = ("geometric", "oracle")
+PROTOCOLS = ("official", "strict")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("unograsp-demo"),
+                        help="folder for scenes, bench, predictions and report (default: ./unograsp-demo)")
+    parser.add_argument("--scenes", type=int, default=30, help="number of generated scenes (default: 30)")
+    parser.add_argument("--seed", type=int, default=0, help="seed for generation and splits (default: 0)")
+    parser.add_argument("--workers", type=int, default=2, help="generator worker processes (default: 2)")
+    parser.add_argument("--objects", default="5-15", help="objects per scene, MIN-MAX (default: 5-15)")
+    parser.add_argument("--split", default="test", help="split to run the reasoners on (default: test)")
+
+
+def _step(console, argv: list[str]) -> None:
+    from unograsp import cli
+
+    console.print(f"\n[bold cyan]$ unograsp {' '.join(shlex.quote(a) for a in argv)}[/]")
+    code = cli.main(argv)
+    if code != 0:
+        raise UsageError(f"step failed with exit code {code}: unograsp {' '.join(argv)}")
+
+
+def _summary_table(results: dict[tuple[str, str, str], dict]) -> str:
+    lines = ["| reasoner | setting | protocol | No-Occ | Easy | Medium | Hard | Balanced SR-F1 | coverage |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for (reasoner, setting, protocol), res in sorted(results.items()):
+        groups = res["groups"]
+        cells = [f"{100 * groups[g]['SR-F1']:.1f} (n={groups[g]['n']})" for g in ("No-Occ", "Easy", "Medium", "Hard")]
+        cov = res["coverage"]
+        lines.append(f"| {reasoner} | {setting} | {protocol} | " + " | ".join(cells)
+                     + f" | {100 * res['balanced_sr_f1']:.1f} | {cov['scored']}/{cov['gt']} |")
+    return "\n".join(lines)
+
+
+def _plan_images(console, bench: Path, split: str, report: Path, n: int = 3) -> list[Path]:
+    """Draw the geometric reasoner's plan for a few hard test queries."""
+    gt = json.loads((bench / f"{split}_GT.json").read_text())
+    order = {"Hard": 0, "Medium": 1, "Easy": 2, "No-Occ": 3}
+    rows = sorted(gt, key=lambda r: (order.get(r["new_difficulty"], 4), r["image_id"], r["query_object"]))
+    seen, written = set(), []
+    for row in rows:
+        if row["image_id"] in seen:
+            continue
+        seen.add(row["image_id"])
+        name = f"image_{row['image_id']:06d}"
+        out = report / f"plan_{name}_obj{row['query_object']}.png"
+        _step(console, ["plan", "--rgb", str(bench / "images" / f"{name}.png"),
+                        "--depth", str(bench / "depth" / f"{name}.png"),
+                        "--masks", str(bench / "annotations" / f"{name}.npy"),
+                        "--target", str(row["query_object"]), "--image", str(out)])
+        written.append(out)
+        if len(written) == n:
+            break
+    return written
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    console = Console()
+    if args.scenes < 3:
+        raise UsageError("--scenes must be at least 3 (train, val and test need a scene each)")
+    out: Path = args.out
+    scenes, bench, preds, report = out / "scenes", out / "bench", out / "predictions", out / "report"
+    for d in (preds, report):
+        d.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+
+    _step(console, ["generate", "--out", str(scenes), "--scenes", str(args.scenes), "--seed", str(args.seed),
+                    "--workers", str(args.workers), "--objects", args.objects, "--resume"])
+    if not (bench / f"{args.split}_GT.json").is_file():
+        _step(console, ["build", "--scenes", str(scenes), "--out", str(bench), "--seed", str(args.seed)])
+
+    results: dict[tuple[str, str, str], dict] = {}
+    for setting in SETTINGS:
+        for reasoner in REASONERS:
+            pred = preds / f"{reasoner}_{args.split}_{setting}.jsonl"
+            _step(console, ["infer", "--bench", str(bench), "--split", args.split, "--setting", setting,
+                            "--reasoner", reasoner, "--out", str(pred)])
+            for protocol in PROTOCOLS:
+                res_path = report / f"eval_{reasoner}_{setting}_{protocol}.json"
+                _step(console, ["eval", "--pred", str(pred), "--gt", str(bench / f"{args.split}_GT.json"),
+                                "--setting", setting, "--masks", str(bench / "annotations"),
+                                "--protocol", protocol, "--json", str(res_path)])
+                results[(reasoner, setting, protocol)] = json.loads(res_path.read_text())
+
+    images = _plan_images(console, bench, args.split, report)
+    table = _summary_table(results)
+    (report / "summary.md").write_text(
+        f"# unograsp demo\n\n{args.scenes} generated scenes, seed {args.seed}, split `{args.split}`. "
+        "SR-F1 in percent per difficulty group.\n\n" + table + "\n\n"
+        + "".join(f"![plan]({p.name})\n" for p in images))
+    console.print("\n[bold]Summary[/] (SR-F1 %, oracle rows are a format check and read the answer)\n")
+    console.print(table)
+    console.print(f"\n[bold green]done in {time.perf_counter() - t0:.0f} s[/]\n"
+                  f"  scenes:      {scenes}\n  benchmark:   {bench}\n  predictions: {preds}\n"
+                  f"  report:      {report} (summary.md, eval_*.json, plan_*.png)")
+    return 0

@@ -1,0 +1,126 @@
+"""Evaluate predictions against ground truth (spec §5), official and/or strict protocol.
+
+Prints one table per protocol (per difficulty: n, SR-P, SR-R, SR-F1, OP, OR,
+F1_rel, MP_NED as percentages; Balanced SR-F1; coverage; parse failures) and
+what could not be used (broken lines, unknown ids, duplicates, missing masks).
+``--json OUT`` writes the DESIGN.md schema with fractions in [0, 1]; with
+``--protocol both`` the official object is written with the strict one under
+its extra key ``"strict"``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from unograsp.errors import UsageError
+from unograsp.evaluation.evaluate import GROUPS, METRICS, evaluate
+from unograsp.evaluation.readers import MaskLoader, load_gt, load_predictions, load_submission
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the options of ``unograsp eval``."""
+    parser.add_argument("--pred", required=True, metavar="PRED.jsonl",
+                        help="predictions JSONL ({index, image, image_id, query_object, human, model_output} a line), "
+                             "or with --challenge a submission (JSONL or JSON list of {test_index, output})")
+    parser.add_argument("--gt", required=True, metavar="GT.json", help="ground truth: the {split}_GT.json array of GT rows")
+    parser.add_argument("--setting", choices=("som", "nlp"), default=None,
+                        help="som (object ids) or nlp (names and points read through the instance maps); "
+                             "default: nlp when the prediction file name contains '_nlp', else som")
+    parser.add_argument("--masks", metavar="DIR", default=None,
+                        help="folder of instance maps image_{id:06d}.npy for nlp; "
+                             "default: the 'annotations' folder beside the GT file")
+    parser.add_argument("--protocol", choices=("official", "strict", "both"), default="official",
+                        help="official: the released evaluators' numbers (epsilon P/R/F1, GT queries without a "
+                             "prediction skipped, last duplicate wins); strict: no epsilon, missing or unparseable "
+                             "predictions score 0, first duplicate wins; both: report the two (default: official)")
+    parser.add_argument("--real-crop", action="store_true",
+                        help="predicted points are in the 1200x1200 centre crop of a 1944x1200 real image: "
+                             "add (372, 0) before reading the instance map")
+    parser.add_argument("--challenge", action="store_true",
+                        help="--pred is a challenge submission: test_index indexes the GT rows in order and output "
+                             "is the answer only ([3, 5] for som, [[x, y], ...] for nlp); path metrics are not available")
+    parser.add_argument("--json", metavar="OUT", default=None, help="also write the results as JSON to OUT")
+
+
+def _setting(args: argparse.Namespace) -> str:
+    if args.setting:
+        return args.setting
+    return "nlp" if "_nlp" in Path(args.pred).name.lower() else "som"
+
+
+def _masks(args: argparse.Namespace) -> MaskLoader:
+    root = Path(args.masks) if args.masks else Path(args.gt).resolve().parent / "annotations"
+    if not root.is_dir():
+        how = "--masks" if args.masks else "default --masks (the 'annotations' folder beside the GT file)"
+        raise UsageError(f"instance-map folder not found: {root} ({how}); the nlp setting needs it")
+    return MaskLoader(root)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``unograsp eval``; returns the exit code."""
+    setting = _setting(args)
+    gt_rows = load_gt(args.gt)
+    loaded = load_submission(args.pred) if args.challenge else load_predictions(args.pred)
+    out = Path(args.json) if args.json else None
+    if out is not None and not out.parent.is_dir():
+        raise UsageError(f"cannot write --json {out}: folder {out.parent} does not exist")
+    loader = _masks(args) if setting == "nlp" else None
+    names = ("official", "strict") if args.protocol == "both" else (args.protocol,)
+    results = [
+        evaluate(gt_rows, loaded.records, setting, name, instance_map_loader=loader, real_crop=args.real_crop,
+                 challenge=args.challenge, malformed_lines=loaded.malformed)
+        for name in names
+    ]
+    _print(results, loaded.examples, args)
+    if out is not None:
+        payload = dict(results[0])
+        if len(results) == 2:
+            payload["strict"] = results[1]
+        try:
+            out.write_text(json.dumps(payload, indent=2) + "\n", encoding="utf-8")
+        except OSError as exc:
+            raise UsageError(f"cannot write --json {out}: {exc.strerror or exc}") from None
+    return 0
+
+
+def _pct(value: float | None) -> str:
+    return "—" if value is None else f"{100 * value:.1f}"
+
+
+def _print(results: list[dict[str, Any]], examples: list[str], args: argparse.Namespace) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(highlight=False)
+    say = lambda text: console.print(text, soft_wrap=True, markup=False)  # noqa: E731  paths stay unbroken
+    for res in results:
+        title = f"{res['setting'].upper()} · {res['protocol']} protocol · {args.pred}"
+        table = Table(title=title, title_justify="left")
+        table.add_column("difficulty")
+        table.add_column("n", justify="right")
+        for name in METRICS:
+            table.add_column(name, justify="right")
+        for g in GROUPS:
+            row = res["groups"][g]
+            table.add_row(g, str(row["n"]), *(_pct(row[m]) for m in METRICS))
+        console.print(table)
+        cov = res["coverage"]
+        say(f"Balanced SR-F1: {_pct(res['balanced_sr_f1'])}   "
+                      f"coverage: {cov['scored']} scored / {cov['predicted']} predicted / {cov['gt']} GT queries   "
+                      f"parse failures: {res['parse_failures']}")
+        if not res["path_metrics"]:
+            say("path metrics (OP, OR, F1_rel, MP_NED): n/a, a challenge submission holds answers only")
+        problems = {k: res.get(k, 0) for k in
+                    ("malformed_lines", "invalid_records", "unknown_predictions", "duplicates",
+                     "gt_invalid_rows", "ungrouped", "mask_failures")}
+        shown = ", ".join(f"{k.replace('_', ' ')}: {v}" for k, v in problems.items() if v)
+        if shown:
+            say(f"not used or not grouped: {shown}")
+        for path in res.get("missing_masks", []):
+            say(f"instance map unavailable: {path}")
+        console.print()
+    for where in examples:
+        say(f"malformed input, {where}")

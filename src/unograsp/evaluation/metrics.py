@@ -1,0 +1,129 @@
+"""Pure metric functions of spec §5 on plain types (sets and int lists).
+
+Nothing here knows about files, protocols or difficulty groups; the official
+and strict protocols differ only in the ``eps`` passed to :func:`set_prf`.
+The small-case path of :func:`mp_ned` returns bit-for-bit what the general
+Hungarian path returns (the tests check this on random inputs); it only
+skips numpy and scipy for the common cases of up to three paths.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from itertools import permutations
+
+import numpy as np
+from rapidfuzz.distance import Levenshtein
+from scipy.optimize import linear_sum_assignment
+
+OFFICIAL_EPS = 1e-8
+
+
+def set_prf(pred: Iterable, gt: Iterable, eps: float = OFFICIAL_EPS) -> tuple[float, float, float]:
+    """Set precision, recall and F1 of ``pred`` against ``gt``.
+
+    With ``eps > 0`` this is the released evaluators' rule
+    ``P = tp/(tp+fp+eps)``, ``R = tp/(tp+fn+eps)``, ``F1 = 2PR/(P+R+eps)``.
+    With ``eps == 0`` it is the strict rule: a ratio whose denominator is 0
+    is 0 (so two empty sets score 0, as they do with the epsilon rule).
+
+    Args:
+        pred: predicted elements (duplicates are ignored).
+        gt: ground-truth elements.
+        eps: the additive epsilon of every denominator.
+
+    Returns:
+        ``(precision, recall, f1)``.
+    """
+    pred_set = pred if isinstance(pred, (set, frozenset)) else set(pred)
+    gt_set = gt if isinstance(gt, (set, frozenset)) else set(gt)
+    tp = len(pred_set & gt_set)
+    fp = len(pred_set) - tp
+    fn = len(gt_set) - tp
+    if eps:
+        p = tp / (tp + fp + eps)
+        r = tp / (tp + fn + eps)
+        return p, r, 2 * p * r / (p + r + eps)
+    p = tp / (tp + fp) if tp + fp else 0.0
+    r = tp / (tp + fn) if tp + fn else 0.0
+    return p, r, (2 * p * r / (p + r) if p + r else 0.0)
+
+
+def pairs_of_paths(paths: Iterable[Sequence[int]]) -> set[tuple[int, int]]:
+    """The set of consecutive ``(upper, lower)`` pairs over all paths.
+
+    A path of length 1 (an unobstructed target) contributes nothing.
+    """
+    if len(paths) == 1:  # the common case, without the empty set and update
+        path = paths[0]
+        return set(zip(path, path[1:]))
+    pairs: set[tuple[int, int]] = set()
+    for path in paths:
+        pairs.update(zip(path, path[1:]))
+    return pairs
+
+
+def ned(p: Sequence[int], g: Sequence[int]) -> float:
+    """Normalised edit distance ``Levenshtein(p, g) / max(|p|, |g|)`` of two id lists.
+
+    Two empty lists are at distance 0 (the released tools divide by zero there;
+    no parser of ours emits an empty path, so this only keeps the function total).
+    """
+    if p == g:
+        return 0.0
+    size = max(len(p), len(g))
+    if size == 0:
+        return 0.0
+    return Levenshtein.distance(p, g) / size
+
+
+def _mp_ned_hungarian(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]]) -> float:
+    """The general MP_NED: padded square cost matrix and the Hungarian assignment."""
+    m, n = len(pred_paths), len(gt_paths)
+    size = max(m, n)
+    # Padding rows/columns cost 1: an unmatched path is wholly wrong.
+    cost = np.ones((size, size))
+    for i, p in enumerate(pred_paths):
+        for j, g in enumerate(gt_paths):
+            cost[i, j] = ned(p, g)
+    rows, cols = linear_sum_assignment(cost)
+    return float(cost[rows, cols].sum() / size)
+
+
+# Every assignment of a small square matrix; 3! = 6 is cheaper than one scipy call.
+_PERMUTATIONS = {k: tuple(permutations(range(k))) for k in (2, 3)}
+
+
+def mp_ned(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]]) -> float:
+    """Multi-path NED: the mean NED under the best one-to-one matching of paths.
+
+    The cost matrix is square of size ``max(m, n)``; a path left without a
+    partner costs 1. Two empty path lists score 0, one empty list scores 1.
+    Up to three paths a side the best matching is found by trying all of
+    them, summing each in row order as numpy sums the Hungarian picks, so
+    the value is the same to the bit; larger cases call scipy.
+
+    Args:
+        pred_paths: predicted paths (top first).
+        gt_paths: ground-truth paths (top first).
+
+    Returns:
+        The summed matched cost divided by ``max(m, n)``, in [0, 1].
+    """
+    m, n = len(pred_paths), len(gt_paths)
+    if m == 0 or n == 0:
+        return 0.0 if m == n else 1.0
+    if m == n and all(p == g for p, g in zip(pred_paths, gt_paths)):
+        return 0.0  # the identity matching costs nothing
+    size = max(m, n)
+    if size == 1:
+        return ned(pred_paths[0], gt_paths[0])
+    if size > 3:
+        return _mp_ned_hungarian(pred_paths, gt_paths)
+    cost = [[ned(p, g) for g in gt_paths] + [1.0] * (size - n) for p in pred_paths]
+    cost += [[1.0] * size] * (size - m)
+    if size == 2:
+        best = min(cost[0][0] + cost[1][1], cost[0][1] + cost[1][0])
+    else:
+        best = min(cost[0][a] + cost[1][b] + cost[2][c] for a, b, c in _PERMUTATIONS[3])
+    return best / size

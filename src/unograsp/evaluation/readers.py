@@ -1,0 +1,212 @@
+"""Readers for the files evaluation consumes (spec §4), all forgiving by design.
+
+A broken line or a record without its join key is counted, never raised:
+one bad line in a 10,000-line prediction file must not hide the other 9,999.
+Only a file that cannot be opened at all (or a GT file that is not a JSON
+array) raises :class:`~unograsp.errors.UsageError`.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from unograsp.errors import UsageError
+
+_IMAGE_ID_RE = re.compile(r"image_(\d+)", re.IGNORECASE)
+
+
+@dataclass
+class Loaded:
+    """Records read from a file plus what could not be read.
+
+    Attributes:
+        records: the parsed JSON objects, in file order.
+        malformed: number of lines that were not a JSON object.
+        examples: up to three short descriptions of malformed lines ("line 7: ...").
+    """
+
+    records: list[dict[str, Any]] = field(default_factory=list)
+    malformed: int = 0
+    examples: list[str] = field(default_factory=list)
+
+    def bad(self, where: str) -> None:
+        self.malformed += 1
+        if len(self.examples) < 3:
+            self.examples.append(where)
+
+
+def _read_text(path: str | Path, what: str) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8", errors="replace")
+    except FileNotFoundError:
+        raise UsageError(f"{what} file not found: {path}") from None
+    except IsADirectoryError:
+        raise UsageError(f"{what} path is a directory, expected a file: {path}") from None
+    except OSError as exc:
+        raise UsageError(f"cannot read {what} file {path}: {exc.strerror or exc}") from None
+
+
+def image_id_of(record: dict[str, Any]) -> int | None:
+    """The record's image id: ``image_id``, else the number in ``image_...`` of its image path.
+
+    This is the released tools' fallback; ``image`` may be a string or a list
+    of paths (VQA records carry a one-element list).
+    """
+    value = record.get("image_id")
+    if type(value) is int:  # the common case, first
+        return value
+    if value is None:
+        image = record.get("image")
+        if isinstance(image, list) and image:
+            image = image[0]
+        m = _IMAGE_ID_RE.search(image) if isinstance(image, str) else None
+        value = m.group(1) if m else None
+    if value is None or isinstance(value, bool):
+        return None
+    try:
+        return int(value)
+    except (TypeError, ValueError):
+        return None
+
+
+def as_int(value: Any) -> int | None:
+    """``int(value)`` for ints and integer strings/floats, else ``None`` (bools are not ids)."""
+    if type(value) is int:
+        return value
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, float) and not value.is_integer():
+        return None
+    try:
+        return int(value)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
+def load_gt(path: str | Path) -> list[dict[str, Any]]:
+    """Read the released GT file: a JSON array of GT rows (spec §4).
+
+    Raises:
+        UsageError: the file is missing, unreadable, not JSON or not an array.
+    """
+    text = _read_text(path, "GT")
+    try:
+        rows = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"GT file {path} is not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    if not isinstance(rows, list):
+        raise UsageError(f"GT file {path} must hold a JSON array of GT rows, found {type(rows).__name__}")
+    return rows
+
+
+def _records_from_text(text: str) -> Loaded:
+    loaded = Loaded()
+    stripped = text.lstrip()
+    if stripped.startswith("["):
+        # A JSON list (the challenge allows it); a broken list is one bad "line".
+        try:
+            items = json.loads(stripped)
+        except json.JSONDecodeError as exc:
+            loaded.bad(f"JSON list: {exc.msg} at line {exc.lineno}")
+            return loaded
+        for i, item in enumerate(items):
+            if isinstance(item, dict):
+                loaded.records.append(item)
+            else:
+                loaded.bad(f"item {i}: not a JSON object")
+        return loaded
+    for lineno, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            item = json.loads(line)
+        except json.JSONDecodeError:
+            loaded.bad(f"line {lineno}: not valid JSON")
+            continue
+        if isinstance(item, dict):
+            loaded.records.append(item)
+        else:
+            loaded.bad(f"line {lineno}: not a JSON object")
+    return loaded
+
+
+def load_predictions(path: str | Path) -> Loaded:
+    """Read a predictions JSONL file (``{"index", "image", "image_id", "query_object", "human", "model_output"}``).
+
+    Lines that are not JSON objects are counted in ``malformed``; records are
+    returned as they are (missing fields are the evaluator's business, so
+    that it can count them per protocol).
+
+    Raises:
+        UsageError: the file is missing or unreadable.
+    """
+    return _records_from_text(_read_text(path, "prediction"))
+
+
+def load_submission(path: str | Path) -> Loaded:
+    """Read a challenge submission: JSONL or a JSON list of ``{"test_index", "output"}``.
+
+    Raises:
+        UsageError: the file is missing or unreadable.
+    """
+    return _records_from_text(_read_text(path, "submission"))
+
+
+class MaskLoader:
+    """Instance-id maps ``DIR/image_{id:06d}.npy`` loaded at most once per image id.
+
+    Maps are memory-mapped when the file allows it, so a cache of many maps
+    costs little memory and a lookup reads only the pages it touches. A file
+    that is missing or unreadable is remembered (``missing``) and reported once.
+
+    Args:
+        root: the folder of ``.npy`` maps.
+        max_cached: how many maps to keep; the evaluator visits predictions
+            grouped by image, so a small cache already loads each map once.
+    """
+
+    def __init__(self, root: str | Path, max_cached: int = 256) -> None:
+        self.root = Path(root)
+        self.max_cached = max_cached
+        self.missing: dict[int, str] = {}
+        self.loads = 0
+        self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
+
+    def path(self, image_id: int) -> Path:
+        return self.root / f"image_{image_id:06d}.npy"
+
+    def __call__(self, image_id: int) -> np.ndarray | None:
+        """The map for ``image_id``, or ``None`` when its file is missing or unreadable."""
+        cached = self._cache.get(image_id)
+        if cached is not None:
+            self._cache.move_to_end(image_id)
+            return cached
+        if image_id in self.missing:
+            return None
+        path = self.path(image_id)
+        try:
+            try:
+                arr = np.load(path, mmap_mode="r", allow_pickle=False)
+            except ValueError:  # a layout mmap cannot serve
+                arr = np.load(path, allow_pickle=False)
+        except FileNotFoundError:
+            self.missing[image_id] = f"{path} (missing)"
+            return None
+        except (OSError, ValueError, EOFError) as exc:
+            self.missing[image_id] = f"{path} (unreadable: {exc})"
+            return None
+        if arr.ndim != 2 or arr.dtype.kind not in "iub":
+            self.missing[image_id] = f"{path} (not a 2-D integer map: shape {arr.shape}, dtype {arr.dtype})"
+            return None
+        self.loads += 1
+        self._cache[image_id] = arr
+        if len(self._cache) > self.max_cached:
+            self._cache.popitem(last=False)
+        return arr

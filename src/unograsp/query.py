@@ -1,0 +1,184 @@
+"""Target-centric graph and the answer to one query (spec §2).
+
+For a target t, G_t is everything reachable from t along obstructed-by
+edges. Its ancestors are G_t without t, its top set the ancestors that
+nothing obstructs (free to grasp now), and its paths every simple path from
+t to a top, written top first and target last. Difficulty follows the
+paper's table from k_min (the shortest path's edge count) and the number of
+paths.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Mapping
+
+from unograsp.obstruction import ObstructionGraph, _find_cycle
+
+DIFFICULTIES = ("No-Occ", "Easy", "Medium", "Hard")
+DEFAULT_MAX_PATHS = 10_000
+
+
+def difficulty(k_min: int, num_paths: int) -> str:
+    """The paper's difficulty level (Sec. 3.1) of a query.
+
+    Args:
+        k_min: edges on the shortest path (0 for an unobstructed target).
+        num_paths: number of paths (1 for an unobstructed target).
+
+    Raises:
+        ValueError: k_min < 0 or num_paths < 1.
+    """
+    if k_min < 0 or num_paths < 1:
+        raise ValueError(f"need k_min >= 0 and num_paths >= 1, got {k_min}, {num_paths}")
+    if k_min == 0:
+        return "No-Occ"
+    if k_min == 1:
+        return "Easy" if num_paths == 1 else "Medium"
+    if k_min == 2:
+        return "Medium" if num_paths <= 2 else "Hard"
+    return "Hard"
+
+
+@dataclass(frozen=True)
+class TargetQuery:
+    """The answer to "what must be removed first to grasp target?".
+
+    Attributes:
+        target: the target id.
+        ancestors: every object the target transitively depends on, sorted.
+        tops: the ancestors nothing obstructs, sorted; (target,) when unobstructed.
+        paths: top first, target last, sorted; ((target,),) when unobstructed.
+            At most max_paths of them when ``capped``.
+        depends_on: the target's direct obstructors, sorted.
+        k_min, k_max: fewest and most edges on a path.
+        num_paths: the number of paths, exact even when ``paths`` is capped.
+        difficulty: one of DIFFICULTIES, from k_min and num_paths.
+        capped: True when there are more than max_paths paths.
+    """
+
+    target: int
+    ancestors: tuple[int, ...]
+    tops: tuple[int, ...]
+    paths: tuple[tuple[int, ...], ...]
+    depends_on: tuple[int, ...]
+    k_min: int
+    k_max: int
+    num_paths: int
+    difficulty: str
+    capped: bool = False
+
+    def to_gt_row(self, image_id: int, scene_id: str, view_id: int) -> dict:
+        """The spec §4 GT row."""
+        return {
+            "image_id": image_id, "scene_id": scene_id, "view_id": view_id,
+            "query_object": self.target,
+            "occlusion_paths": [list(p) for p in self.paths],
+            "top_objects": list(self.tops),
+            "depends_on": list(self.depends_on),
+            "k_min": self.k_min, "k_max": self.k_max, "num_paths": self.num_paths,
+            "new_difficulty": self.difficulty,
+        }
+
+
+def _reachable(adj: Mapping[int, tuple[int, ...]], target: int) -> list[int]:
+    seen, stack = {target}, [target]
+    while stack:
+        for nxt in adj.get(stack.pop(), ()):
+            if nxt not in seen:
+                seen.add(nxt)
+                stack.append(nxt)
+    return sorted(seen)
+
+
+def target_query(obstructed_by: Mapping[int, Iterable[int]] | ObstructionGraph, target: int,
+                 max_paths: int = DEFAULT_MAX_PATHS) -> TargetQuery:
+    """Ancestors, tops, paths and difficulty of one target.
+
+    Args:
+        obstructed_by: node -> its direct obstructors, or a graph. A node
+            missing from the mapping has no obstructors.
+        target: the queried object.
+        max_paths: keep at most this many paths (the shortest is always
+            kept); more marks the query ``capped``. Counts and k values are
+            exact regardless, by dynamic programming over the DAG.
+
+    Raises:
+        ValueError: the target's subgraph has a cycle, or max_paths < 1.
+    """
+    if max_paths < 1:
+        raise ValueError(f"max_paths must be at least 1, got {max_paths}")
+    if isinstance(obstructed_by, ObstructionGraph):
+        obstructed_by = obstructed_by.obstructed_by_map()
+    adj = {int(k): tuple(sorted(set(int(a) for a in v))) for k, v in obstructed_by.items()}
+    sub = _reachable(adj, target)
+    sub_adj = {n: adj.get(n, ()) for n in sub}
+    cycle = _find_cycle(sub_adj)
+    if cycle is not None:
+        raise ValueError(f"target {target}: obstruction cycle {cycle}")
+    if not sub_adj[target]:
+        return TargetQuery(target, (), (target,), ((target,),), (), 0, 0, 1, "No-Occ", False)
+
+    # Per node: fewest and most edges to a top, and the number of paths to tops,
+    # filled sinks first (a reverse topological order of the DAG).
+    shortest: dict[int, int] = {}
+    longest: dict[int, int] = {}
+    count: dict[int, int] = {}
+    for node in _postorder(sub_adj, target):
+        nxt = sub_adj[node]
+        if not nxt:
+            shortest[node], longest[node], count[node] = 0, 0, 1
+        else:
+            shortest[node] = 1 + min(shortest[m] for m in nxt)
+            longest[node] = 1 + max(longest[m] for m in nxt)
+            count[node] = sum(count[m] for m in nxt)
+    paths = _enumerate(sub_adj, target, shortest, max_paths)
+    ancestors = tuple(n for n in sub if n != target)
+    tops = tuple(n for n in ancestors if not sub_adj[n])
+    k_min, num = shortest[target], count[target]
+    return TargetQuery(target, ancestors, tops, tuple(sorted(paths)), sub_adj[target], k_min,
+                       longest[target], num, difficulty(k_min, num), num > max_paths)
+
+
+def _postorder(adj: Mapping[int, tuple[int, ...]], root: int) -> list[int]:
+    """Nodes reachable from root, each after everything it reaches (iterative DFS)."""
+    order, done = [], set()
+    stack = [(root, iter(adj[root]))]
+    done.add(root)
+    while stack:
+        node, it = stack[-1]
+        nxt = next(it, None)
+        if nxt is None:
+            order.append(node)
+            stack.pop()
+        elif nxt not in done:
+            done.add(nxt)
+            stack.append((nxt, iter(adj[nxt])))
+    return order
+
+
+def _enumerate(adj: Mapping[int, tuple[int, ...]], target: int, shortest: Mapping[int, int],
+               max_paths: int) -> list[tuple[int, ...]]:
+    """Up to max_paths target-to-top paths, returned top first.
+
+    Neighbours are tried nearest-top first, so the first path found is a
+    shortest one and a capped list still shows k_min. In a DAG every path
+    is simple and every maximal path ends at a top.
+    """
+    order = {n: sorted(v, key=lambda m: (shortest[m], m)) for n, v in adj.items()}
+    out: list[tuple[int, ...]] = []
+    path = [target]
+    stack = [iter(order[target])]
+    while stack and len(out) < max_paths:
+        nxt = next(stack[-1], None)
+        if nxt is None:
+            stack.pop()
+            path.pop()
+            continue
+        path.append(nxt)
+        if order[nxt]:
+            stack.append(iter(order[nxt]))
+        else:
+            out.append(tuple(reversed(path)))
+            path.pop()
+    return out

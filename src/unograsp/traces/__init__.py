@@ -1,0 +1,46 @@
+"""The ONE writer and parser of ``<think>``/``<answer>`` text (spec §3, §5).
+
+Evaluation, the benchmark builder, reasoners and training rewards all call
+these functions, so what is written and what is scored can never disagree.
+"""
+
+from unograsp.traces.parse import (
+    MAX_THINK_CHARS,
+    PROTOCOLS,
+    ParsedOutput,
+    format_ok,
+    parse_nlp,
+    parse_som,
+)
+from unograsp.traces.prompts import (
+    NLP_SYSTEM_PROMPT,
+    QUESTION_TEMPLATES,
+    SOM_SYSTEM_PROMPT,
+    STYLE_INSERTS,
+    STYLES,
+    human_turn,
+    question,
+    som_system_prompt,
+)
+from unograsp.traces.write import RelationInfo, degree_word, write_nlp, write_som
+
+__all__ = [
+    "MAX_THINK_CHARS",
+    "NLP_SYSTEM_PROMPT",
+    "PROTOCOLS",
+    "QUESTION_TEMPLATES",
+    "SOM_SYSTEM_PROMPT",
+    "STYLES",
+    "STYLE_INSERTS",
+    "ParsedOutput",
+    "RelationInfo",
+    "degree_word",
+    "format_ok",
+    "human_turn",
+    "parse_nlp",
+    "parse_som",
+    "question",
+    "som_system_prompt",
+    "write_nlp",
+    "write_som",
+]

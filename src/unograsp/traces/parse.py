@@ -1,0 +1,414 @@
+"""Parsers of model outputs: ``<think>`` paths and ``<answer>`` ids (spec §5).
+
+Two protocols share one code path and differ only by an option set:
+
+* ``"official"`` reproduces the released UnoBench evaluators, quirks included,
+  so that our numbers equal theirs. Each quirk is named where it is coded.
+* ``"strict"`` is our cleaner reading: case-insensitive, reads the degree
+  style, rejects broken chains and reports what failed.
+
+No parser raises on any input: a bad output is ``ok=False`` with ``error`` set.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+
+PROTOCOLS = ("official", "strict")
+
+# Relations of the official tool are read from at most this much think text.
+# Its NLP relation regex starts with a lazy ``(.+?)`` and so is quadratic on a
+# long line; a 512-token completion is ~2,000 characters, so the cap is never
+# reached by a real output but keeps 1 MB of junk from hanging an evaluation.
+MAX_THINK_CHARS = 20_000
+
+
+@dataclass
+class ParsedOutput:
+    """What a parser read from one model output.
+
+    Attributes:
+        answer: predicted top ids (misses and duplicates removed, order kept).
+        paths: predicted occlusion paths, each top first, target last.
+        ok: False when the output could not be read (see ``error``).
+        error: why ``ok`` is False, else None.
+        has_think: a closed ``<think>...</think>`` block was found.
+        has_answer: a closed ``<answer>...</answer>`` block was found.
+        answer_points: NLP only, the raw ``(x, y)`` of each answer point (before offset).
+    """
+
+    answer: list[int] = field(default_factory=list)
+    paths: list[list[int]] = field(default_factory=list)
+    ok: bool = True
+    error: str | None = None
+    has_think: bool = False
+    has_answer: bool = False
+    answer_points: list[tuple[float, float]] = field(default_factory=list)
+
+
+class _Options(NamedTuple):
+    """The knobs that make a protocol; one instance per protocol below."""
+
+    som_answer: re.Pattern
+    path_split: re.Pattern
+    som_relation: re.Pattern
+    som_object: re.Pattern
+    nlp_answer_open: re.Pattern
+    nlp_answer_close: re.Pattern
+    nlp_points: re.Pattern
+    nlp_relation: re.Pattern
+    nlp_mention: re.Pattern
+    no_think_is_target: bool  # missing think -> [[target]] (official) or [] (strict)
+    strict_chain: bool  # broken or cyclic chains are errors; misses dropped from paths
+
+
+_NUM = r"([\d\.]+)"
+_DEGREE = r"(?:(?:slightly|partially|mostly|heavily)\s+)?"
+
+OFFICIAL = _Options(
+    # Quirk: no DOTALL, so an answer list spanning lines is not matched -> [].
+    som_answer=re.compile(r"<answer>\s*(\[.*?\])\s*</answer>", re.IGNORECASE),
+    # Quirk: case-sensitive, so "path1:" is not a separator.
+    path_split=re.compile(r"Path\d*:"),
+    # Quirk: case-sensitive and exact wording, so the degree style
+    # ("is slightly occluded by") is not a relation.
+    som_relation=re.compile(r"Object (\d+) is occluded by object (\d+)"),
+    som_object=re.compile(r"Object (\d+)"),
+    # Quirk: the NLP answer tags are matched case-sensitively (only the think
+    # relations carry re.IGNORECASE in the released tool).
+    nlp_answer_open=re.compile(r"<answer>"),
+    nlp_answer_close=re.compile(r"</answer>"),
+    nlp_points=re.compile(rf"<points\s+{_NUM}\s+{_NUM}>(.*?)</points>"),
+    nlp_relation=re.compile(
+        rf"(.+?)\s+at\s+\({_NUM},\s*{_NUM}\)\s+is occluded by\s+(.+?)\s+at\s+\({_NUM},\s*{_NUM}\)",
+        re.IGNORECASE,
+    ),
+    nlp_mention=re.compile(rf"\s+at\s+\({_NUM},\s*{_NUM}\)", re.IGNORECASE),
+    no_think_is_target=True,
+    strict_chain=False,
+)
+
+_I = re.IGNORECASE
+_IS = re.IGNORECASE | re.DOTALL
+STRICT = _Options(
+    som_answer=re.compile(r"<answer>\s*(\[.*?\])\s*</answer>", _IS),
+    path_split=re.compile(r"path\s*\d*\s*:", _I),
+    som_relation=re.compile(rf"object\s+(\d+)\s+is\s+{_DEGREE}occluded\s+by\s+object\s+(\d+)", _I),
+    som_object=re.compile(r"object\s+(\d+)", _I),
+    nlp_answer_open=re.compile(r"<answer>", _I),
+    nlp_answer_close=re.compile(r"</answer>", _I),
+    nlp_points=re.compile(rf"<points\s+{_NUM}[\s,]+{_NUM}\s*>(.*?)</points>", _IS),
+    # Names are bounded to one line of reasonable length so that the scan stays linear.
+    nlp_relation=re.compile(
+        rf"([^\n]{{1,200}}?)\s+at\s+\({_NUM},\s*{_NUM}\)\s+is\s+{_DEGREE}occluded\s+by\s+"
+        rf"([^\n]{{1,200}}?)\s+at\s+\({_NUM},\s*{_NUM}\)",
+        _I,
+    ),
+    nlp_mention=re.compile(rf"\s+at\s+\({_NUM},\s*{_NUM}\)", _I),
+    no_think_is_target=False,
+    strict_chain=True,
+)
+
+_PROTOCOL_OPTIONS = {"official": OFFICIAL, "strict": STRICT}
+
+_THINK_OPEN = re.compile(r"<think>", re.IGNORECASE)
+_THINK_CLOSE = re.compile(r"</think>", re.IGNORECASE)
+_ANY_ANSWER_OPEN = re.compile(r"<answer>", re.IGNORECASE)
+_ANY_ANSWER_CLOSE = re.compile(r"</answer>", re.IGNORECASE)
+# Fast path for the common answer "[1, 3]": the ints literal_eval would give.
+# Leading zeros ("[01]") are a SyntaxError for literal_eval, so they take the
+# slow path, as do floats, strings and anything else.
+_INT_LIST = re.compile(r"\[[ \t]*(?:(?:0|[1-9]\d*)[ \t]*,[ \t]*)*(?:(?:0|[1-9]\d*)[ \t]*,?[ \t]*)?\]", re.ASCII)
+_DIGITS = re.compile(r"\d+")
+
+
+def _block(text: str, open_re: re.Pattern, close_re: re.Pattern) -> tuple[str | None, bool]:
+    """Content of the first ``open ... close`` block, as ``(.*?)`` with DOTALL finds it.
+
+    Done with two searches instead of one lazy regex so that it is linear: the
+    regex's first match is the first opening tag followed anywhere by a
+    closing tag, and if the first opening tag has none, no later one has.
+
+    Returns:
+        (content or None, whether an opening tag was seen).
+    """
+    m = open_re.search(text)
+    if m is None:
+        return None, False
+    c = close_re.search(text, m.end())
+    if c is None:
+        return None, True
+    return text[m.end() : c.start()], True
+
+
+def _to_text(text: Any) -> str | None:
+    if isinstance(text, str):
+        return text
+    if isinstance(text, (bytes, bytearray)):
+        return bytes(text).decode("utf-8", errors="replace")
+    return None
+
+
+def _chain(pairs: list[tuple[int, int]], strict: bool) -> tuple[list[int], str | None]:
+    """Path (top first) from a part's relations, each ``(child, parent)``.
+
+    The released tool takes the first child, then every parent in order,
+    reverses and de-duplicates in order; it never checks that the steps link
+    up. Strict demands ``child[k+1] == parent[k]`` and no repeated object.
+    """
+    if strict:
+        for k in range(1, len(pairs)):
+            if pairs[k][0] != pairs[k - 1][1]:
+                return [], f"broken chain: step {k + 1} starts at {pairs[k][0]}, not {pairs[k - 1][1]}"
+    chain = [pairs[0][0]] + [p for _, p in pairs]
+    chain.reverse()
+    if strict and len(set(chain)) != len(chain):
+        return [], "object repeated in a path (cycle)"
+    return list(dict.fromkeys(chain)), None
+
+
+def _paths(think: str, opts: _Options, relations, mention, max_chars: int | None) -> tuple[list[list[int]], str | None]:
+    """Paths from the think text: split on ``Path\\d*:``, one chain per part.
+
+    Args:
+        relations: part -> list of (child, parent) ids.
+        mention: part -> id of the first object mentioned, or None.
+        max_chars: read at most this much of the think text (None: all of it).
+    """
+    if max_chars is not None:
+        think = think[:max_chars]
+    paths = []
+    for part in opts.path_split.split(think):
+        # Empty parts (the text before "Path1:") yield nothing: no relation, no mention.
+        pairs = relations(part)
+        if pairs:
+            chain, err = _chain(pairs, opts.strict_chain)
+            if err:
+                return [], err
+            paths.append(chain)
+            continue
+        single = mention(part)
+        if single is not None:
+            paths.append([single])
+    return paths, None
+
+
+def _think_paths(
+    text: str, target: int, opts: _Options, relations, mention, out: ParsedOutput, max_chars: int | None = None
+) -> None:
+    """Fill ``out.paths``/``has_think`` from the first think block; set ``out.error`` on failure."""
+    think, opened = _block(text, _THINK_OPEN, _THINK_CLOSE)
+    out.has_think = think is not None
+    if think is None:
+        if opts.no_think_is_target:
+            # Quirk: no think block counts as the unobstructed path [[target]].
+            out.paths = [[target]]
+        elif opened:
+            out.error = "unclosed <think>"
+        # Strict without any think: answer-only output, paths [] and no error.
+        return
+    out.paths, err = _paths(think, opts, relations, mention, max_chars)
+    if err and out.error is None:
+        out.error = err
+
+
+def _som_answer(text: str, opts: _Options, out: ParsedOutput) -> None:
+    m = opts.som_answer.search(text)
+    if m is None:
+        out.error = "no <answer>[...]</answer> list"
+        return
+    s = m.group(1)
+    try:
+        if _INT_LIST.fullmatch(s):
+            values: Any = [int(d) for d in _DIGITS.findall(s)]
+        else:
+            values = ast.literal_eval(s)
+    except Exception as exc:  # SyntaxError, ValueError, MemoryError, RecursionError...
+        out.error = f"answer not a literal: {type(exc).__name__}"
+        return
+    try:
+        if opts.strict_chain:
+            if not isinstance(values, (list, tuple)) or not all(
+                isinstance(v, int) and not isinstance(v, bool) for v in values
+            ):
+                out.error = "answer is not a list of integers"
+                return
+            ids = [int(v) for v in values]
+        else:
+            # Quirk: official applies int() to each element, so "3" and 3.9 become 3.
+            ids = [int(v) for v in values]
+    except Exception as exc:
+        out.error = f"answer element not an integer: {type(exc).__name__}"
+        return
+    out.answer = list(dict.fromkeys(ids))
+
+
+def _options(protocol: str) -> _Options:
+    opts = _PROTOCOL_OPTIONS.get(protocol)
+    if opts is None:
+        raise ValueError(f"unknown protocol {protocol!r}; expected one of {', '.join(PROTOCOLS)}")
+    return opts
+
+
+def _has_answer(text: str) -> bool:
+    return _block(text, _ANY_ANSWER_OPEN, _ANY_ANSWER_CLOSE)[0] is not None
+
+
+def _finish(out: ParsedOutput) -> ParsedOutput:
+    out.ok = out.error is None
+    return out
+
+
+def parse_som(text: Any, target: int, protocol: str = "official") -> ParsedOutput:
+    """Read a SoM output: answer ids from ``<answer>``, paths from ``<think>``.
+
+    Args:
+        text: the model output (anything; non-text gives ``ok=False``).
+        target: the query object, used for the official no-think rule.
+        protocol: ``"official"`` or ``"strict"`` (unknown names raise ValueError).
+
+    Returns:
+        A ParsedOutput; on a failed answer ``answer == []`` and ``ok`` is False.
+    """
+    opts = _options(protocol)
+    s = _to_text(text)
+    if s is None:
+        return ParsedOutput(ok=False, error=f"output is not text ({type(text).__name__})")
+    out = ParsedOutput()
+    try:
+        out.has_answer = _has_answer(s)
+        _som_answer(s, opts, out)
+        rel, obj = opts.som_relation, opts.som_object
+
+        def relations(part: str) -> list[tuple[int, int]]:
+            return [(int(a), int(b)) for a, b in rel.findall(part)]
+
+        def mention(part: str) -> int | None:
+            m = obj.search(part)
+            return int(m.group(1)) if m else None
+
+        _think_paths(s, target, opts, relations, mention, out)
+    except Exception as exc:  # e.g. int() of a 5,000-digit id; never let one output stop an eval
+        out = ParsedOutput(error=f"unreadable output: {type(exc).__name__}")
+    return _finish(out)
+
+
+def _lookup(instance_map: np.ndarray, x: str | float, y: str | float, offset) -> int:
+    """Instance id at a predicted point; 0 (miss) outside the image or for a bad number.
+
+    Coordinates are rounded with Python's round (half to even: 2.5 -> 2,
+    3.5 -> 4), as the released tool does, then shifted by the offset.
+    """
+    try:
+        xi = round(float(x)) + int(offset[0])
+        yi = round(float(y)) + int(offset[1])
+    except (ValueError, OverflowError):
+        return 0
+    h, w = instance_map.shape[:2]
+    if 0 <= xi < w and 0 <= yi < h:
+        return int(instance_map[yi, xi])
+    return 0
+
+
+def _nlp_answer(text: str, opts: _Options, lookup, out: ParsedOutput) -> None:
+    content, _ = _block(text, opts.nlp_answer_open, opts.nlp_answer_close)
+    if content is None:
+        out.error = "no <answer>...</answer> block"
+        return
+    ids = []
+    for x, y, _name in opts.nlp_points.findall(content):
+        try:
+            out.answer_points.append((float(x), float(y)))
+        except ValueError:  # "1.2.3" matches [\d\.]+ but is no number: a miss
+            pass
+        ids.append(lookup(x, y))
+    # Misses (id 0) are dropped from answers in both protocols.
+    out.answer = list(dict.fromkeys(i for i in ids if i != 0))
+    if not ids and opts.strict_chain and content.strip() not in ("", "[]"):
+        out.error = "no <points x y>name</points> in the answer"
+
+
+def parse_nlp(
+    text: Any,
+    target: int,
+    instance_map: np.ndarray,
+    offset: tuple[int, int] = (0, 0),
+    protocol: str = "official",
+) -> ParsedOutput:
+    """Read an NLP output: points to ids through the instance map.
+
+    Args:
+        text: the model output.
+        target: the query object (official no-think rule).
+        instance_map: H x W instance ids, 0 background.
+        offset: added to rounded predicted points, e.g. (372, 0) for centre-cropped real images.
+        protocol: ``"official"`` or ``"strict"``.
+
+    Returns:
+        A ParsedOutput. Official keeps misses (0) inside relation paths, as the
+        released tool does; strict drops them. Answers never hold 0.
+    """
+    opts = _options(protocol)
+    s = _to_text(text)
+    if s is None:
+        return ParsedOutput(ok=False, error=f"output is not text ({type(text).__name__})")
+    out = ParsedOutput()
+    try:
+        imap = np.asarray(instance_map)
+
+        def lookup(x: str, y: str) -> int:
+            return _lookup(imap, x, y, offset)
+
+        out.has_answer = _has_answer(s)
+        _nlp_answer(s, opts, lookup, out)
+        rel, mention_re = opts.nlp_relation, opts.nlp_mention
+        # Every relation contains this phrase; skipping parts without it is exact
+        # and spares the lazy regex its slow scan of parts that cannot match.
+        phrase = re.compile(r"occluded\s+by" if opts.strict_chain else "is occluded by", re.IGNORECASE)
+
+        def relations(part: str) -> list[tuple[int, int]]:
+            if phrase.search(part) is None:
+                return []
+            return [(lookup(bx, by), lookup(ox, oy)) for _b, bx, by, _o, ox, oy in rel.findall(part)]
+
+        def mention(part: str) -> int | None:
+            # Our reading of "a part with no relation": its first "at (x, y)" names one object.
+            m = mention_re.search(part)
+            return lookup(m.group(1), m.group(2)) if m else None
+
+        # Only the official NLP regex needs the cap (see MAX_THINK_CHARS).
+        cap = None if opts.strict_chain else MAX_THINK_CHARS
+        _think_paths(s, target, opts, relations, mention, out, cap)
+        if opts.strict_chain:
+            out.paths = [p for p in ([i for i in path if i != 0] for path in out.paths) if p]
+    except Exception as exc:
+        out = ParsedOutput(error=f"unreadable output: {type(exc).__name__}")
+    return _finish(out)
+
+
+def format_ok(text: Any) -> bool:
+    """GRPO format reward test: think and answer both present and closed.
+
+    Precisely: after stripping surrounding whitespace the text is
+    ``<think>X</think>`` then only whitespace then ``<answer>Y</answer>``,
+    and each of the four tags occurs exactly once (tags case-insensitive,
+    X and Y anything, newlines allowed). Content is not judged here: the
+    task reward does that. Non-text is not well formatted.
+    """
+    s = _to_text(text)
+    if s is None:
+        return False
+    # Counting first keeps the lazy regex below linear: with one tag of each
+    # kind there is nothing for it to backtrack over.
+    if any(len(tag.findall(s)) != 1 for tag in _FORMAT_TAGS):
+        return False
+    return _FORMAT.fullmatch(s) is not None
+
+
+_FORMAT_TAGS = (_THINK_OPEN, _THINK_CLOSE, _ANY_ANSWER_OPEN, _ANY_ANSWER_CLOSE)
+_FORMAT = re.compile(r"\s*<think>.*?</think>\s*<answer>.*?</answer>\s*", re.IGNORECASE | re.DOTALL)

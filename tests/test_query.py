@@ -1,0 +1,123 @@
+"""Target queries: ancestors, tops, paths, k values and difficulty (spec §2)."""
+
+import pytest
+
+from unograsp.obstruction import compute_graph
+from unograsp.query import DIFFICULTIES, difficulty, target_query
+from unograsp.testing.drawn import Shape, view_from_shapes
+
+
+@pytest.mark.parametrize("k_min, num_paths, level", [
+    (0, 1, "No-Occ"),   # unobstructed
+    (1, 1, "Easy"),     # one direct obstructor
+    (1, 2, "Medium"),   # k_min 1 with several paths
+    (1, 7, "Medium"),
+    (2, 1, "Medium"),   # k_min 2, |P| <= 2
+    (2, 2, "Medium"),
+    (2, 3, "Hard"),     # k_min 2, |P| > 2
+    (3, 1, "Hard"),     # k_min >= 3
+    (6, 4, "Hard"),
+])
+def test_difficulty_table(k_min, num_paths, level):
+    assert difficulty(k_min, num_paths) == level
+    assert level in DIFFICULTIES
+
+
+@pytest.mark.parametrize("k_min, num_paths", [(-1, 1), (1, 0)])
+def test_difficulty_rejects_impossible_values(k_min, num_paths):
+    with pytest.raises(ValueError):
+        difficulty(k_min, num_paths)
+
+
+@pytest.mark.parametrize("graph, target, ancestors, tops, paths, k_min, k_max, level", [
+    # light bulb o1, unobstructed (spec §2)
+    ({1: [], 2: [1]}, 1, (), (1,), ((1,),), 0, 0, "No-Occ"),
+    # stapler o2 under propeller o4 under toy gun o5 (spec §2)
+    ({2: [4], 4: [5], 5: []}, 2, (4, 5), (5,), ((5, 4, 2),), 2, 2, "Medium"),
+    # brown box o3 under soap pouch o6 and blue can o7, both free (spec §2)
+    ({3: [7, 6], 6: [], 7: []}, 3, (6, 7), (6, 7), ((6, 3), (7, 3)), 1, 1, "Medium"),
+    # one direct obstructor
+    ({1: [2]}, 1, (2,), (2,), ((2, 1),), 1, 1, "Easy"),
+    # a diamond: two paths of two edges to one top
+    ({1: [2, 3], 2: [4], 3: [4]}, 1, (2, 3, 4), (4,), ((4, 2, 1), (4, 3, 1)), 2, 2, "Medium"),
+    # a free obstructor and a chain: tops {2, 4}, mixed lengths
+    ({1: [3, 2], 3: [4]}, 1, (2, 3, 4), (2, 4), ((2, 1), (4, 3, 1)), 1, 2, "Medium"),
+    # a shortcut: 1 -> 2 -> 3 and 1 -> 3 directly; three levels, k_min 1
+    ({1: [2, 3], 2: [3]}, 1, (2, 3), (3,), ((3, 1), (3, 2, 1)), 1, 2, "Medium"),
+    # k_min 2 with three paths: Hard
+    ({1: [2, 3, 4], 2: [5], 3: [5], 4: [5]}, 1, (2, 3, 4, 5), (5,),
+     ((5, 2, 1), (5, 3, 1), (5, 4, 1)), 2, 2, "Hard"),
+    # a chain of four edges
+    ({1: [2], 2: [3], 3: [4], 4: [5]}, 1, (2, 3, 4, 5), (5,), ((5, 4, 3, 2, 1),), 4, 4, "Hard"),
+    # a target missing from the mapping is unobstructed
+    ({2: [3]}, 9, (), (9,), ((9,),), 0, 0, "No-Occ"),
+    # a cycle elsewhere in the view does not matter
+    ({1: [2], 5: [6], 6: [5]}, 1, (2,), (2,), ((2, 1),), 1, 1, "Easy"),
+])
+def test_target_query_cases(graph, target, ancestors, tops, paths, k_min, k_max, level):
+    q = target_query(graph, target)
+    assert (q.target, q.ancestors, q.tops, q.paths) == (target, ancestors, tops, paths)
+    assert (q.k_min, q.k_max, q.num_paths, q.difficulty, q.capped) == (k_min, k_max, len(paths), level, False)
+    assert q.depends_on == tuple(sorted(graph.get(target, ())))
+
+
+def test_scene4616_from_drawn_masks():
+    # scene4616 view 3: target 4 (1000 px) hidden 4% by object 1 and 7% by object 3 (spec §2)
+    view = view_from_shapes((60, 80), [
+        Shape(4, (10, 10, 60, 30), depth=0.9),   # 50 x 20 = 1000 px
+        Shape(1, (6, 10, 12, 30), depth=0.8),    # x 10..11 x 20 rows = 40 px = 4%
+        Shape(3, (53, 10, 70, 20), depth=0.8),   # x 53..59 x 10 rows = 70 px = 7%
+    ])
+    g = compute_graph(view)
+    q = target_query(g, 4)
+    assert q.paths == ((1, 4), (3, 4)) and q.tops == (1, 3) and q.k_min == 1
+    assert q.num_paths == 2 and q.difficulty == "Medium"
+    assert g.edges[(4, 1)].ratio == pytest.approx(0.04) and g.edges[(4, 3)].ratio == pytest.approx(0.07)
+    row = q.to_gt_row(123, "scene4616", 3)
+    assert row == {"image_id": 123, "scene_id": "scene4616", "view_id": 3, "query_object": 4,
+                   "occlusion_paths": [[1, 4], [3, 4]], "top_objects": [1, 3], "depends_on": [1, 3],
+                   "k_min": 1, "k_max": 1, "num_paths": 2, "new_difficulty": "Medium"}
+
+
+def test_cycle_in_target_subgraph_raises():
+    with pytest.raises(ValueError, match="cycle"):
+        target_query({1: [2], 2: [3], 3: [2]}, 1)
+    with pytest.raises(ValueError, match="cycle"):
+        target_query({1: [1]}, 1)
+
+
+def ladder(n):
+    """Target 0, n rungs of two nodes (2**n paths of n+1 edges to top 100), plus a 3-edge path via 200."""
+    g = {0: [1, 2]}
+    for k in range(n):
+        a, b = 2 * k + 1, 2 * k + 2
+        nxt = [2 * k + 3, 2 * k + 4] if k < n - 1 else [100]
+        g[a], g[b] = list(nxt), list(nxt)
+    g[0].append(200)  # the shortest route goes through the largest ids, last in id order
+    g[200] = [201]
+    g[201] = [100]
+    return g
+
+
+def test_capped_enumeration():
+    g = ladder(12)  # 4096 ladder paths + 1 via 200
+    q = target_query(g, 0, max_paths=50)
+    assert q.capped and len(q.paths) == 50
+    assert q.num_paths == 4097 and q.k_min == 3 and q.k_max == 13 and q.difficulty == "Hard"
+    # the shortest path is kept although it is found last in id order
+    assert (100, 201, 200, 0) in q.paths
+    assert list(q.paths) == sorted(q.paths) and len(set(q.paths)) == 50
+    full = target_query(g, 0)
+    assert not full.capped and len(full.paths) == 4097 and set(q.paths) <= set(full.paths)
+
+
+def test_input_forms_agree():
+    view = view_from_shapes((30, 40), [Shape(1, (0, 0, 20, 20), depth=0.9),
+                                       Shape(2, (10, 0, 30, 20), depth=0.8),
+                                       Shape(3, (15, 5, 35, 15), depth=0.7)])
+    g = compute_graph(view)
+    assert target_query(g, 1) == target_query(g.obstructed_by_map(), 1)
+    # unsorted, repeated obstructor lists give the same answer
+    assert target_query({1: [3, 2, 3], 2: [3]}, 1) == target_query({1: [2, 3], 2: [3]}, 1)
+    with pytest.raises(ValueError):
+        target_query(g, 1, max_paths=0)

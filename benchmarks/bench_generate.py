@@ -1,0 +1,79 @@
+"""Scene generation speed and memory: scenes/hour, per-stage seconds, peak RSS per worker.
+
+Usage (from the repository root):
+
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_generate.py --scenes 40 --workers 2
+    .venv/bin/python benchmarks/bench_generate.py --scenes 20 --workers 2 --size 1280x720
+    .venv/bin/python benchmarks/bench_generate.py --scenes 40 --workers 2 --assets primitives
+
+Writing the scenes (PNG + npz) is included; output goes to a temporary folder
+unless --out is given. Prints one summary line and a per-stage table
+(seconds per scene, averaged over the scenes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from collections import defaultdict
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+from unograsp.sources.synthetic.assets import parse_sources  # noqa: E402
+from unograsp.sources.synthetic.cli import parse_range, parse_size, parse_views  # noqa: E402
+from unograsp.sources.synthetic.executor import run_local, run_ray  # noqa: E402
+from unograsp.sources.synthetic.gl import check_gl  # noqa: E402
+from unograsp.sources.synthetic.household import household_models  # noqa: E402
+from unograsp.sources.synthetic.plan import GenConfig  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--scenes", type=int, default=20)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--executor", choices=("local", "ray"), default="local")
+    p.add_argument("--size", default="640x480")
+    p.add_argument("--objects", default="5-25")
+    p.add_argument("--views", default="top,tilt")
+    p.add_argument("--assets", default=None)
+    p.add_argument("--no-shadows", action="store_true")
+    p.add_argument("--seed", type=int, default=1000)
+    p.add_argument("--out", default=None)
+    a = p.parse_args(argv)
+    w, h = parse_size(a.size)
+    cfg = GenConfig(seed=a.seed, objects=parse_range(a.objects), views=parse_views(a.views), width=w, height=h,
+                    sources=tuple(parse_sources(a.assets)), shadows=not a.no_shadows)
+    check_gl()
+    if "household" in cfg.sources:
+        household_models()  # the one-time preparation is not part of the steady state
+    out = a.out or tempfile.mkdtemp(prefix="bench-generate-")
+    rows = []
+    t0 = time.perf_counter()
+    if a.executor == "ray":
+        run_ray(cfg, range(a.scenes), out, a.workers, None, rows.append)
+    else:
+        run_local(cfg, range(a.scenes), out, a.workers, rows.append)
+    wall = time.perf_counter() - t0
+    ok = [r for r in rows if r["ok"]]
+    stages = defaultdict(float)
+    for r in ok:
+        for k, v in r.get("timings", {}).items():
+            stages[k] += v / max(1, len(ok))
+    rss = max((r.get("peak_rss_mb", 0.0) for r in rows), default=0.0)
+    objs = sum(r["objects"] for r in ok) / max(1, len(ok))
+    load = os.getloadavg()
+    print(f"config: {a.size}, views {','.join(cfg.views)}, objects {a.objects} (mean {objs:.1f}), "
+          f"assets {','.join(cfg.sources)}, shadows {cfg.shadows}, workers {a.workers} ({a.executor})")
+    print(f"scenes {len(ok)}/{a.scenes}, retries {sum(r['attempts'] - 1 for r in ok)}, wall {wall:.1f} s "
+          f"(incl. worker start-up), {3600 * len(ok) / wall:.0f} scenes/hour, "
+          f"per-scene busy {sum(r.get('seconds', 0) + r.get('timings', {}).get('save', 0) for r in ok) / max(1, len(ok)):.2f} s, "
+          f"peak RSS per worker {rss:.0f} MB, load average {load[0]:.1f}")
+    print("stage seconds/scene: " + ", ".join(f"{k} {v:.3f}" for k, v in sorted(stages.items(), key=lambda kv: -kv[1])))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,150 @@
+"""Run many scenes: in this process, on a local process pool, or as Ray tasks.
+
+Every executor calls the same :func:`run_one` per scene index, and a scene's
+content depends only on (config, index), so the outputs are identical
+whatever runs them. Workers keep their generator (GL context, asset caches)
+between scenes. A scene whose every attempt fails is counted and skipped; a
+crashed worker process costs only the scenes it had not finished.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from unograsp.scene import DONE_MARKER, save_scene
+
+from .generate import SceneGenerationError, SceneGenerator, scene_id
+from .plan import GenConfig
+
+_WORKER: dict = {}  # per process: the generator for the current config
+
+
+def _generator(cfg: GenConfig) -> SceneGenerator:
+    gen = _WORKER.get("gen")
+    if gen is None or gen.cfg != cfg:
+        if gen is not None:
+            gen.close()
+        gen = _WORKER["gen"] = SceneGenerator(cfg)
+    return gen
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux reports KiB
+
+
+def run_one(cfg: GenConfig, index: int, out: str | os.PathLike) -> dict:
+    """Generate scene ``index`` and save it under ``out``; return its summary row."""
+    gen = _generator(cfg)
+    try:
+        res = gen.generate(index)
+    except SceneGenerationError as exc:
+        return {"index": index, "ok": False, "attempts": cfg.max_attempts, "failures": exc.failures,
+                "error": str(exc), "pid": os.getpid(), "peak_rss_mb": _peak_rss_mb()}
+    t = time.perf_counter()
+    save_scene(res.scene, Path(out) / scene_id(index))
+    timings = dict(res.timings, save=time.perf_counter() - t)
+    return {"timings": timings, "index": index, "ok": True, "attempts": res.attempts, "failures": res.failures,
+            "views": len(res.scene.views), "objects": len(res.scene.objects), "seconds": res.seconds,
+            "pid": os.getpid(), "peak_rss_mb": _peak_rss_mb()}
+
+
+def _init_worker(threads_per_worker: int) -> None:
+    # Mesa's llvmpipe starts a thread per core in every process; with one
+    # process per core that oversubscribes the machine.
+    os.environ.setdefault("LP_NUM_THREADS", str(threads_per_worker))
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def _pool_task(cfg_dict: dict, index: int, out: str) -> dict:
+    return run_one(GenConfig.from_dict(cfg_dict), index, out)
+
+
+def run_local(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, workers: int,
+              on_result: Callable[[dict], None]) -> None:
+    """Run the scenes on ``workers`` processes (in this process when 1); ``on_result`` gets each row."""
+    indices = list(indices)
+    if workers <= 1:
+        try:
+            for i in indices:
+                on_result(run_one(cfg, i, out))
+        finally:
+            gen = _WORKER.pop("gen", None)
+            if gen is not None:
+                gen.close()
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    pending = set(indices)
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    for _restart in range(3):
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                 initializer=_init_worker, initargs=(threads,)) as pool:
+            futures = {pool.submit(_pool_task, cfg.to_dict(), i, str(out)): i for i in pending}
+            try:
+                for fut in as_completed(futures):
+                    on_result(fut.result())
+                    pending.remove(futures[fut])
+            except BrokenProcessPool:
+                continue  # a worker died (e.g. a segfault in a driver): restart with what is left
+        if not pending:
+            return
+    for i in sorted(pending):
+        on_result({"index": i, "ok": False, "attempts": 0, "failures": ["worker process crashed"],
+                   "error": f"{scene_id(i)}: worker process crashed"})
+
+
+def _ray_task(cfg_dict: dict, index: int) -> dict:
+    """Generate one scene on a Ray worker and send its files back (no shared file system needed)."""
+    tmp = Path(tempfile.mkdtemp(prefix="unograsp-ray-"))
+    try:
+        row = run_one(GenConfig.from_dict(cfg_dict), index, tmp)
+        d = tmp / scene_id(index)
+        if row["ok"]:
+            row["files"] = {p.name: p.read_bytes() for p in sorted(d.iterdir()) if p.name != DONE_MARKER}
+        return row
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _write_files(out: Path, index: int, files: dict[str, bytes]) -> None:
+    d = out / scene_id(index)
+    d.mkdir(parents=True, exist_ok=True)
+    (d / DONE_MARKER).unlink(missing_ok=True)
+    for name, data in files.items():
+        (d / name).write_bytes(data)
+    (d / DONE_MARKER).write_text("")  # last, as save_scene does
+
+
+def run_ray(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, workers: int,
+            address: str | None, on_result: Callable[[dict], None]) -> None:
+    """Run the scenes as Ray tasks (``ray.init()`` locally with ``workers`` CPUs, or on ``address``)."""
+    from unograsp.errors import require
+
+    ray = require("ray", "ray")
+    if not ray.is_initialized():
+        kwargs = {"address": address} if address else {"num_cpus": workers}
+        ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+    task = ray.remote(num_cpus=1, max_retries=2)(_ray_task)
+    refs = {task.remote(cfg.to_dict(), i): i for i in indices}
+    out = Path(out)
+    remaining = list(refs)
+    while remaining:
+        done, remaining = ray.wait(remaining, num_returns=1)
+        index = refs[done[0]]
+        try:
+            row = ray.get(done[0])
+        except Exception as exc:  # noqa: BLE001 - a lost worker costs this scene only
+            row = {"index": index, "ok": False, "attempts": 0, "failures": [f"ray task failed: {type(exc).__name__}"],
+                   "error": f"{scene_id(index)}: ray task failed ({type(exc).__name__})"}
+        files = row.pop("files", None)
+        if row["ok"] and files is not None:
+            _write_files(out, index, files)
+        on_result(row)

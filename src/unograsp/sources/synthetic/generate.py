@@ -1,0 +1,164 @@
+"""One scene from a seed: plan, build, drop and settle, render every view, fill the data model."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from unograsp.scene import Intrinsics, ObjectInstance, Scene, View
+
+from . import builder
+from .layout import VIEW_NAMES
+from .physics import SceneFailure, contacts_and_supports, drop_and_settle
+from .plan import GenConfig, plan_scene, scene_rng
+from .randobj import AssetLoadError
+from .render import Renderer
+
+GENERATOR_VERSION = "unograsp-synthetic/1"
+RETRYABLE = (SceneFailure, AssetLoadError, ValueError)  # MuJoCo reports a mesh it cannot compile as ValueError
+
+
+class SceneGenerationError(RuntimeError):
+    """Every attempt of a scene failed; ``failures`` says why, attempt by attempt."""
+
+    def __init__(self, message: str, failures: list[str]):
+        super().__init__(message)
+        self.failures = failures
+
+
+@dataclass
+class SceneResult:
+    """What one scene's generation did (the run summary adds these up)."""
+
+    index: int
+    scene: Scene | None
+    attempts: int
+    failures: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    timings: dict[str, float] = field(default_factory=dict)  # seconds per stage, last attempt
+
+
+def scene_id(index: int) -> str:
+    return f"scene_{index:06d}"
+
+
+def label_point(mask: np.ndarray) -> tuple[int, int] | None:
+    """The visible pixel farthest from the mask's border (x, y), or None for an empty mask."""
+    import cv2
+
+    if not mask.any():
+        return None
+    padded = np.pad(mask.astype(np.uint8), 1)
+    dist = cv2.distanceTransform(padded, cv2.DIST_L2, 5)[1:-1, 1:-1]
+    y, x = np.unravel_index(int(np.argmax(dist)), dist.shape)
+    return int(x), int(y)
+
+
+def _round(v, nd: int = 6) -> list[float]:
+    return [round(float(x), nd) for x in v]
+
+
+class SceneGenerator:
+    """Makes scenes for one configuration; keeps a renderer for the process's lifetime."""
+
+    def __init__(self, cfg: GenConfig):
+        self.cfg = cfg
+        self._renderer: Renderer | None = None
+        self.timings: dict[str, float] = {}
+
+    def _lap(self, stage: str, t: float) -> float:
+        now = time.perf_counter()
+        self.timings[stage] = self.timings.get(stage, 0.0) + now - t
+        return now
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    @property
+    def renderer(self) -> Renderer:
+        if self._renderer is None:
+            self._renderer = Renderer(self.cfg.width, self.cfg.height, shadows=self.cfg.shadows)
+        return self._renderer
+
+    def generate(self, index: int) -> SceneResult:
+        """Scene ``index``, retrying failed attempts with fresh sub-seeds.
+
+        Raises:
+            SceneGenerationError: all ``max_attempts`` attempts failed.
+        """
+        t0 = time.perf_counter()
+        failures = []
+        for attempt in range(self.cfg.max_attempts):
+            self.timings = {}
+            try:
+                scene = self.attempt(index, attempt)
+            except RETRYABLE as exc:
+                failures.append(f"attempt {attempt}: {type(exc).__name__}: {exc}")
+                continue
+            return SceneResult(index, scene, attempt + 1, failures, time.perf_counter() - t0, dict(self.timings))
+        raise SceneGenerationError(
+            f"{scene_id(index)}: all {self.cfg.max_attempts} attempts failed; last: {failures[-1]}", failures)
+
+    def attempt(self, index: int, attempt: int) -> Scene:
+        cfg = self.cfg
+        mujoco = builder.mujoco_module()
+        t = time.perf_counter()
+        rng = scene_rng(cfg.seed, index, attempt)
+        plans, cams, bin_spec = plan_scene(cfg, rng)
+        model = builder.build_model(plans, bin_spec, cams, cfg.width, cfg.height, shadows=cfg.shadows)
+        data = mujoco.MjData(model)
+        geoms, geom_inst = builder.object_geoms(model, plans)
+        t = self._lap("build", t)
+        settle = drop_and_settle(model, data, plans, geoms, bin_spec, rng)
+        contacts, supports, on_bin = contacts_and_supports(model, data, geom_inst)
+        t = self._lap("physics", t)
+        renderer = self.renderer
+        renderer.set_model(model)
+        t = self._lap("render_context", t)
+        sid = scene_id(index)
+        views = []
+        for cam in cams:
+            cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, cam.name)
+            rv = renderer.render(data, cam_id, cam, geom_inst, geoms)
+            t = self._lap("render", t)
+            if not np.all(np.isfinite(rv.depth)):
+                raise SceneFailure("non-finite depth")
+            fx, fy, cx, cy = cam.intrinsics(cfg.width, cfg.height)
+            objects = {}
+            for p in plans:
+                if p.id not in rv.amodal:
+                    continue
+                bbox, mask, dcrop = rv.amodal[p.id]
+                x0, y0, x1, y1 = bbox
+                lp = label_point(rv.instance_map[y0:y1, x0:x1] == p.id)
+                objects[p.id] = ObjectInstance(
+                    p.id, bbox=bbox, amodal_crop=mask, depth_crop=dcrop, category=p.asset.category,
+                    colour=p.colour, shape=p.asset.shape,
+                    label_point=(lp[0] + x0, lp[1] + y0) if lp is not None else None)
+            t = self._lap("assemble", t)
+            views.append(View(
+                scene_id=sid, view_id=VIEW_NAMES.index(cam.name), instance_map=rv.instance_map, rgb=rv.rgb,
+                depth=rv.depth, intrinsics=Intrinsics(fx, fy, cx, cy, cfg.width, cfg.height),
+                camera_pose=cam.pose_opencv(), objects=objects,
+                meta={"camera": cam.name, "fovy_deg": round(cam.fovy, 6),
+                      "out_of_frame": sorted(p.id for p in plans if p.id not in objects)}))
+        obj_rows = []
+        for p in plans:
+            b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"obj{p.id}")
+            obj_rows.append({
+                "id": p.id, "asset": p.asset.key, "source": p.asset.source, "category": p.asset.category,
+                "colour": p.colour, "shape": p.asset.shape, "mass": round(p.mass, 6),
+                "size": _round(p.size) if p.size else None,
+                "position": _round(data.xpos[b]), "quaternion": _round(data.xquat[b]),
+                "rests_on_bin": p.id in on_bin,
+            })
+        meta = {"generator": GENERATOR_VERSION, "seed": cfg.seed, "index": index, "attempt": attempt,
+                "config": cfg.to_dict(), "sim_time_s": settle.sim_time, "waves": settle.waves,
+                "at_rest": settle.at_rest, "final_speed": {"linear": round(settle.max_lin, 6),
+                                                           "angular": round(settle.max_ang, 6)},
+                "bin": {"inner_half_size": [bin_spec.half_x, bin_spec.half_y], "wall_height": bin_spec.wall_height}}
+        return Scene(scene_id=sid, views=views, objects=obj_rows, contacts=contacts, supports=supports, meta=meta)

@@ -1,0 +1,108 @@
+"""What a scene holds, decided from its seed alone: objects, sizes, colours, masses, waves.
+
+Scene ``k`` of a run with seed ``S`` draws everything from
+``SeedSequence([S, k, attempt])``, so any subset, order, worker count or
+executor produces the same scene; a failed attempt is retried with the next
+attempt number (a fresh, still deterministic, sub-seed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .assets import Asset, primitive_assets, pybullet_assets
+from .builder import ObjectPlan
+from .colours import COLOUR_WORDS
+from .household import household_models
+from .layout import VIEW_NAMES, BinSpec, CameraSpec, cameras
+
+# How often each source is drawn when several are chosen (renormalised).
+SOURCE_WEIGHTS = {"household": 0.5, "primitives": 0.3, "pybullet": 0.2}
+MASS_RANGE = {"primitives": (0.05, 0.4), "household": (0.08, 0.5), "pybullet": (0.03, 0.2)}
+
+
+@dataclass(frozen=True)
+class GenConfig:
+    """Everything that decides the content of a run's scenes.
+
+    Attributes:
+        seed: the run seed. objects: inclusive (min, max) objects per scene.
+        views: camera names from :data:`VIEW_NAMES`. width, height: image size.
+        sources: asset sources to draw from. shadows: shaded RGB with shadows.
+        wave_size: objects released together. max_attempts: tries per scene.
+    """
+
+    seed: int = 0
+    objects: tuple[int, int] = (5, 25)
+    views: tuple[str, ...] = VIEW_NAMES
+    width: int = 640
+    height: int = 480
+    sources: tuple[str, ...] = ("primitives",)
+    shadows: bool = True
+    wave_size: int = 5
+    max_attempts: int = 5
+
+    def to_dict(self) -> dict:
+        return {"seed": self.seed, "objects": list(self.objects), "views": list(self.views), "width": self.width,
+                "height": self.height, "sources": list(self.sources), "shadows": self.shadows,
+                "wave_size": self.wave_size, "max_attempts": self.max_attempts}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "GenConfig":
+        return cls(int(d["seed"]), tuple(d["objects"]), tuple(d["views"]), int(d["width"]), int(d["height"]),
+                   tuple(d["sources"]), bool(d["shadows"]), int(d["wave_size"]), int(d["max_attempts"]))
+
+
+def scene_rng(seed: int, index: int, attempt: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([seed, index, attempt]))
+
+
+def _catalogue(source: str) -> list[tuple[Asset, str | None]]:
+    """(asset, fixed colour or None) pairs of one source."""
+    if source == "primitives":
+        return [(a, None) for a in primitive_assets()]
+    if source == "household":
+        return [(m.asset, m.colour) for m in household_models()]
+    return [(a, None) for a in pybullet_assets()]
+
+
+def _primitive_size(shape: str, rng: np.random.Generator) -> tuple[float, ...]:
+    if shape == "box":
+        return tuple(float(x) for x in rng.uniform(0.015, 0.05, 3))
+    if shape == "cylinder":
+        return float(rng.uniform(0.015, 0.04)), float(rng.uniform(0.02, 0.06))
+    if shape == "capsule":
+        return float(rng.uniform(0.012, 0.03)), float(rng.uniform(0.015, 0.05))
+    if shape == "ellipsoid":
+        return tuple(float(x) for x in rng.uniform(0.015, 0.045, 3))
+    return (float(rng.uniform(0.015, 0.04)),)
+
+
+def plan_scene(cfg: GenConfig, rng: np.random.Generator) -> tuple[list[ObjectPlan], list[CameraSpec], BinSpec]:
+    """Draw a scene's objects and cameras; the same rng state always gives the same plan."""
+    bin_spec = BinSpec()
+    cams = cameras(list(cfg.views), rng, bin_spec, cfg.width / cfg.height)
+    n = int(rng.integers(cfg.objects[0], cfg.objects[1] + 1))
+    sources = [s for s in cfg.sources if _catalogue(s)]
+    if not sources:
+        raise ValueError(f"no loadable assets in {','.join(cfg.sources)}")
+    weights = np.array([SOURCE_WEIGHTS[s] for s in sources])
+    weights /= weights.sum()
+    catalogues = {s: _catalogue(s) for s in sources}
+    plans = []
+    # Drop order is shuffled so that ids say nothing about who lies on top.
+    order = rng.permutation(n)
+    for k in range(n):
+        src = sources[int(rng.choice(len(sources), p=weights))]
+        asset, colour = catalogues[src][int(rng.integers(len(catalogues[src])))]
+        if colour is None:
+            colour = COLOUR_WORDS[int(rng.integers(len(COLOUR_WORDS)))]
+        size = _primitive_size(asset.shape, rng) if src == "primitives" else ()
+        quat = rng.normal(size=4)
+        quat /= np.linalg.norm(quat)
+        plans.append(ObjectPlan(id=k + 1, asset=asset, colour=colour, size=size,
+                                mass=float(rng.uniform(*MASS_RANGE[src])), quat=tuple(float(q) for q in quat),
+                                wave=int(order[k]) // cfg.wave_size))
+    return plans, cams, bin_spec

@@ -1,0 +1,404 @@
+"""Scenes -> the released UnoBench layout (spec §1-4).
+
+Per view (in a worker): the obstruction graph from the masks, the filters of
+spec §1 (light edges dropped, cyclic views dropped, too-hidden targets
+skipped), label points, names, target queries and the encoded image files.
+Then (in the main process): scene-level splits, image ids, VQA records of
+every setting and style, GT, metadata, statistics and the build config.
+Every filter is counted in the build summary.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import platform
+import time
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from unograsp.bench import naming, records, splits, stats
+from unograsp.bench.som import draw_marks
+from unograsp.errors import UsageError
+from unograsp.obstruction import compute_graph
+from unograsp.query import DIFFICULTIES, target_query
+from unograsp.scene import SceneFormatError, View
+from unograsp.traces import STYLES
+
+BUILD_FORMAT = "unograsp-bench/1"
+
+
+@dataclass
+class BuildConfig:
+    """Everything that decides a build's output (written to build_config.json)."""
+
+    scenes: str
+    out: str
+    source: str = "native"
+    style: str = "ratio_only"
+    seed: int = 0
+    split: tuple[float, float, float] = (7.0, 1.0, 2.0)
+    no_occ_test: int | None = None
+    min_edge_ratio: float = 0.01
+    min_visible: float = 0.05
+    keep_cycles: bool = False
+    max_paths: int = 10_000
+    images: bool = True
+    executor: str = "local"
+    workers: int = 1
+    hf_export: bool = False
+
+
+@dataclass
+class ViewResult:
+    """What one view contributes; plain values so it pickles cheaply between processes."""
+
+    scene_id: str
+    view_id: int
+    kept: bool
+    graph: Any = None
+    names: dict[int, tuple[str, tuple[int, int]]] = field(default_factory=dict)
+    queries: list = field(default_factory=list)
+    counts: Counter = field(default_factory=Counter)
+    files: dict[str, bytes] = field(default_factory=dict)
+    camera: dict | None = None
+    n_objects: int = 0
+
+
+def _png(arr: np.ndarray) -> bytes:
+    if arr.ndim == 3:
+        arr = arr[:, :, ::-1]
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(arr), [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    if not ok:
+        raise OSError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def depth_mm(depth_m: np.ndarray) -> np.ndarray:
+    """Metres -> uint16 millimetres, 0 for invalid or out of range."""
+    d = np.asarray(depth_m, dtype=np.float64)
+    mm = np.where(np.isfinite(d) & (d > 0), np.rint(d * 1000.0), 0)
+    mm[mm > 65535] = 0
+    return mm.astype(np.uint16)
+
+
+def encode_files(view: View, points: dict[int, tuple[int, int]]) -> dict[str, bytes]:
+    """The four per-image files of spec §4 (those the view has data for)."""
+    files: dict[str, bytes] = {}
+    if view.rgb is not None:
+        files["images"] = _png(view.rgb)
+        files["images_som"] = _png(draw_marks(view.rgb, points))
+    buf = io.BytesIO()
+    np.save(buf, view.instance_map.astype(np.int32, copy=False))
+    files["annotations"] = buf.getvalue()
+    if view.depth is not None:
+        files["depth"] = _png(depth_mm(view.depth))
+    return files
+
+
+def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str | None = None,
+                 view_id: int | None = None) -> ViewResult:
+    """Graph, filters, names and queries of one view.
+
+    Args:
+        view: the pixels and masks; None for a view known only by its graph
+            (MetaGraspNet order files), which then has no names or files.
+        cfg: the build configuration.
+        graph: a given graph (order files) instead of one computed from the masks.
+    """
+    sid = view.scene_id if view is not None else scene_id
+    vid = view.view_id if view is not None else view_id
+    res = ViewResult(sid, vid, kept=False)
+    if graph is None:
+        full = compute_graph(view, min_edge_ratio=0.0)
+        graph = full.filtered(cfg.min_edge_ratio)
+        res.counts["edges_dropped"] = len(full.edges) - len(graph.edges)
+    res.counts["edges_kept"] = len(graph.edges)
+    if not cfg.keep_cycles and graph.has_cycle:
+        res.counts["views_dropped_cycle"] = 1
+        return res
+    res.kept, res.graph = True, graph
+    points: dict[int, tuple[int, int]] = {}
+    if view is not None:
+        points = naming.label_points(view.instance_map, view.object_ids)
+        words = {i: (o.category, o.colour, o.shape) for i, o in view.objects.items()}
+        names = naming.assign_names(words, points)
+        res.names = {i: (names[i], points[i]) for i in sorted(names)}
+        res.n_objects = len(points)
+        if view.intrinsics is not None:
+            res.camera = view.intrinsics.to_dict()
+    obstructed_by = graph.obstructed_by_map()
+    for t in graph.nodes:
+        if view is not None and t not in points:
+            res.counts["targets_skipped_invisible"] += 1
+            continue
+        if graph.visible_fraction.get(t, 1.0) < cfg.min_visible:
+            res.counts["targets_skipped_too_hidden"] += 1
+            continue
+        try:
+            q = target_query(obstructed_by, t, max_paths=cfg.max_paths)
+        except ValueError:  # a kept cycle reaches this target
+            res.counts["targets_skipped_cycle"] += 1
+            continue
+        if view is not None and any(a not in points for a in q.ancestors):
+            # An obstructor with no visible pixel can be neither marked nor named.
+            res.counts["targets_skipped_hidden_obstructor"] += 1
+            continue
+        res.counts["queries_capped"] += int(q.capped)
+        res.queries.append(q)
+    if view is not None and cfg.images:
+        res.files = encode_files(view, points)
+    return res
+
+
+def _load_units(cfg: BuildConfig) -> list[tuple[str, Any]]:
+    """The work units: one per native scene folder, one per MetaGraspNet view."""
+    root = Path(cfg.scenes)
+    if not root.is_dir():
+        raise UsageError(f"--scenes {root}: not a folder")
+    if cfg.source == "native":
+        from unograsp.scene import iter_scene_dirs
+
+        dirs = iter_scene_dirs(root)
+        if not dirs:
+            raise UsageError(f"--scenes {root}: no complete native scene folders (scene.json + DONE)")
+        return [("native", str(d)) for d in dirs]
+    if cfg.source == "metagraspnet":
+        from unograsp.sources import metagraspnet
+
+        try:
+            units = [("metagraspnet", (str(sd), v)) for sd in metagraspnet.scene_dirs(root)
+                     for v in metagraspnet.view_ids(sd)]
+        except SceneFormatError as exc:
+            raise UsageError(str(exc)) from None
+        if not units:
+            raise UsageError(f"--scenes {root}: no MetaGraspNet scene folders (sceneN/ with N_order.csv or N.npz)")
+        return units
+    raise UsageError(f"--source {cfg.source!r}: expected native or metagraspnet")
+
+
+def run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
+    """Process one work unit (a native scene, or one MetaGraspNet view)."""
+    kind, arg = unit
+    if kind == "native":
+        from unograsp.scene import load_scene
+
+        scene = load_scene(arg, with_rgb=cfg.images)
+        return [process_view(v, cfg) for v in scene.views]
+    from unograsp.sources import metagraspnet
+
+    mv = metagraspnet.load_view(arg[0], arg[1])
+    graph = None
+    if mv.needs_order_graph:
+        full = mv.order_graph()
+        graph = full  # order files give no ratios, so no light edge can be dropped
+    return [process_view(mv.view, cfg, graph=graph, scene_id=mv.scene_id, view_id=mv.view_id)]
+
+
+def _run_all(units, cfg: BuildConfig, progress) -> list[ViewResult]:
+    out: list[ViewResult] = []
+    if cfg.executor == "ray":
+        from unograsp.errors import require
+
+        ray = require("ray", "ray")
+        if not ray.is_initialized():
+            ray.init(num_cpus=cfg.workers, include_dashboard=False, log_to_driver=False)
+        remote = ray.remote(run_unit)
+        pending = [remote.remote(u, cfg) for u in units]
+        for ref in pending:
+            out.extend(ray.get(ref))
+            progress()
+        return out
+    if cfg.workers <= 1:
+        for u in units:
+            out.extend(run_unit(u, cfg))
+            progress()
+        return out
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
+        for res in pool.map(run_unit, units, [cfg] * len(units), chunksize=1):
+            out.extend(res)
+            progress()
+    return out
+
+
+def edge_rows(graph, scene_id: str, view_id: int) -> list[dict]:
+    """Spec §4 edge rows; order-file edges have mask_ratio and point null."""
+    rows = []
+    for (b, a), e in sorted(graph.edges.items()):
+        rows.append({"scene_id": scene_id, "view_id": view_id, "obj1": a, "obj2": b,
+                     "mask_ratio": None if e.ratio is None else float(e.ratio),
+                     "point": None if e.point is None else {"x": int(e.point[0]), "y": int(e.point[1])}})
+    return rows
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    path.write_text(json.dumps(obj, ensure_ascii=False) + "\n")
+
+
+def _write_jsonl(path: Path, rows: list[dict]) -> None:
+    with path.open("w", encoding="utf-8") as fh:
+        for r in rows:
+            fh.write(json.dumps(r, ensure_ascii=False) + "\n")
+
+
+def versions() -> dict[str, str]:
+    """Versions that can change a build's bytes."""
+    import unograsp
+
+    out = {"unograsp": unograsp.__version__, "python": platform.python_version(), "numpy": np.__version__,
+           "opencv": cv2.__version__}
+    return out
+
+
+def record_files(split: str, style: str) -> list[str]:
+    """The VQA files of one split."""
+    return ([f"{split}_som.jsonl"] + [f"{split}_som_{s}.jsonl" for s in STYLES]
+            + [f"{split}_som_answer_only.jsonl", f"{split}_nlp.jsonl", f"{split}_nlp_answer_only.jsonl"])
+
+
+def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str, Any]:
+    """Write everything but the per-view results' image files; return the summary."""
+    summary: Counter = Counter()
+    for r in results:
+        summary.update(r.counts)
+        summary["views_in"] += 1
+    kept = [r for r in results if r.kept]
+    summary["views_out"] = len(kept)
+    by_scene: dict[str, list[ViewResult]] = {}
+    for r in sorted(kept, key=lambda r: (r.scene_id, r.view_id)):
+        by_scene.setdefault(r.scene_id, []).append(r)
+    split_of = splits.split_scenes(list(by_scene), cfg.split, cfg.seed)
+    meta = out / "meta_data"
+    for sub in ("images", "images_som", "annotations", "depth", "meta_data"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    mapping, cameras, names_all, obs_rows = [], {}, {}, []
+    image_id = 0
+    per_split: dict[str, list[tuple[int, ViewResult]]] = {s: [] for s in splits.SPLITS}
+    for split in splits.SPLITS:
+        for sid in split_of[split]:
+            for r in by_scene[sid]:
+                per_split[split].append((image_id, r))
+                mapping.append({"image_id": image_id, "scene_id": r.scene_id, "view_id": r.view_id, "split": split})
+                if r.camera is not None:
+                    cameras[str(image_id)] = r.camera
+                if r.names:
+                    names_all[f"{r.scene_id}/{r.view_id}_rgb.png"] = {
+                        str(o): {"name": n, "som_x": int(p[0]), "som_y": int(p[1])} for o, (n, p) in r.names.items()}
+                obs_rows.extend(edge_rows(r.graph, r.scene_id, r.view_id))
+                for folder, data in r.files.items():
+                    ext = "npy" if folder == "annotations" else "png"
+                    (out / folder / f"image_{image_id:06d}.{ext}").write_bytes(data)
+                image_id += 1
+    all_stats: dict[str, dict[str, dict[str, int]]] = {}
+    queries_per_level: Counter = Counter()
+    for split in splits.SPLITS:
+        gt, files = [], {name: [] for name in record_files(split, cfg.style)}
+        answer = split != "test"
+        items = [(iid, r, q) for iid, r in per_split[split] for q in r.queries]
+        if split == "test" and cfg.no_occ_test is not None:
+            no_occ = [(iid, q.target) for iid, _, q in items if q.difficulty == "No-Occ"]
+            keep = splits.sample_no_occ(no_occ, cfg.no_occ_test, cfg.seed)
+            summary["no_occ_test_dropped"] += len(no_occ) - len(keep)
+            items = [it for it in items if it[2].difficulty != "No-Occ" or (it[0], it[2].target) in keep]
+        for iid, r, q in items:
+            gt.append(q.to_gt_row(iid, r.scene_id, r.view_id))
+            queries_per_level[q.difficulty] += 1
+            t = records.template_index(cfg.seed, r.scene_id, r.view_id, q.target)
+            rel = r.graph.edges
+            files[f"{split}_som.jsonl"].append(records.som_record(iid, q, t, rel, cfg.style, answer))
+            for s in STYLES:
+                files[f"{split}_som_{s}.jsonl"].append(records.som_record(iid, q, t, rel, s, answer))
+            files[f"{split}_som_answer_only.jsonl"].append(records.som_record(iid, q, t, rel, cfg.style, answer,
+                                                                              think=False))
+            if r.names:
+                files[f"{split}_nlp.jsonl"].append(records.nlp_record(iid, q, t, rel, r.names, answer))
+                files[f"{split}_nlp_answer_only.jsonl"].append(records.nlp_record(iid, q, t, rel, r.names, answer,
+                                                                                  think=False))
+            else:
+                summary["nlp_skipped_no_masks"] += 1
+        _write_json(out / f"{split}_GT.json", gt)
+        for name, rows in files.items():
+            _write_jsonl(out / name, rows)
+        all_stats[split] = {"som": stats.count(files[f"{split}_som.jsonl"], gt),
+                            "nlp": stats.count(files[f"{split}_nlp.jsonl"], gt)}
+        summary[f"queries_{split}"] = len(gt)
+    _write_json(meta / "obs_information.json", obs_rows)
+    _write_json(meta / "name_for_all.json", names_all)
+    _write_json(meta / "image_id_scene_view_id_mapping.json", {"mapping": mapping})
+    _write_json(meta / "cameras.json", cameras)
+    stats.write(all_stats, out)
+    result = {k: int(v) for k, v in sorted(summary.items())}
+    result["queries_per_difficulty"] = {d: int(queries_per_level[d]) for d in DIFFICULTIES}
+    result["scenes_per_split"] = {s: len(split_of[s]) for s in splits.SPLITS}
+    return {"summary": result, "stats": all_stats}
+
+
+def command_for(cfg: BuildConfig) -> list[str]:
+    """The `unograsp build` command line that reproduces this configuration."""
+    cmd = ["unograsp", "build", "--scenes", cfg.scenes, "--out", cfg.out, "--source", cfg.source,
+           "--style", cfg.style, "--seed", str(cfg.seed), "--split", ":".join(f"{v:g}" for v in cfg.split),
+           "--min-edge-ratio", repr(cfg.min_edge_ratio), "--min-visible", repr(cfg.min_visible),
+           "--max-paths", str(cfg.max_paths), "--executor", cfg.executor, "--workers", str(cfg.workers)]
+    if cfg.no_occ_test is not None:
+        cmd += ["--no-occ-test", str(cfg.no_occ_test)]
+    cmd += [flag for flag, on in (("--keep-cycles", cfg.keep_cycles), ("--no-images", not cfg.images),
+                                  ("--hf-export", cfg.hf_export)) if on]
+    return cmd
+
+
+def _clear_previous(out: Path) -> None:
+    """Remove the files an earlier build wrote (and nothing else), so no stale image survives."""
+    import shutil
+
+    for sub in ("images", "images_som", "annotations", "depth", "meta_data", "hf"):
+        if (out / sub).is_dir():
+            shutil.rmtree(out / sub)
+    for pattern in ("*_som*.jsonl", "*_nlp*.jsonl", "*_GT.json", "stats.json", "stats.md", "build_config.json"):
+        for p in out.glob(pattern):
+            p.unlink()
+
+
+def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
+    """Build a benchmark; returns {'summary', 'stats', 'seconds'}.
+
+    Raises:
+        UsageError: bad scenes folder, style or output folder.
+    """
+    if cfg.style not in STYLES:
+        raise UsageError(f"--style {cfg.style!r}: expected one of {', '.join(STYLES)}")
+    out = Path(cfg.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / "build_config.json").is_file():
+        raise UsageError(f"--out {out}: folder is not empty and holds no earlier build; choose another")
+    units = _load_units(cfg)
+    if (out / "build_config.json").is_file():
+        _clear_previous(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    from rich.progress import Progress
+
+    with Progress(console=console, transient=True, disable=console is None) as bar:
+        task = bar.add_task("building", total=len(units))
+        try:
+            results = _run_all(units, cfg, lambda: bar.advance(task))
+        except SceneFormatError as exc:
+            raise UsageError(str(exc)) from None
+    done = assemble(results, cfg, out)
+    done["seconds"] = round(time.perf_counter() - t0, 3)
+    config = {"format": BUILD_FORMAT, "config": asdict(cfg), "versions": versions(),
+              "command": command_for(cfg),
+              "summary": done["summary"]}
+    _write_json(out / "build_config.json", config)
+    if cfg.hf_export:
+        from unograsp.bench import export
+
+        export.export(out)
+    return done

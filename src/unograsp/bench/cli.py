@@ -1,0 +1,77 @@
+"""Build a UNOBench-layout benchmark (images, SoM marks, VQA records, GT) from scenes.
+
+Example: unograsp build --scenes scenes/ --out bench/ --seed 0 --style ratio_only
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from unograsp.errors import UsageError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from unograsp.traces import STYLES
+
+    p.add_argument("--scenes", required=True, help="folder of scenes (native scene folders, or MetaGraspNet sceneN/)")
+    p.add_argument("--out", required=True, help="benchmark folder to write (new, empty, or an earlier build)")
+    p.add_argument("--source", default="native", choices=("native", "metagraspnet"), help="scene format")
+    p.add_argument("--style", default="ratio_only", choices=STYLES,
+                   help="reasoning style of {split}_som.jsonl (every style also gets {split}_som_{style}.jsonl)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the splits, question templates and sampling")
+    p.add_argument("--split", default="7:1:2", help="train:val:test ratio of scenes (default 7:1:2)")
+    p.add_argument("--no-occ-test", type=int, default=None, metavar="N",
+                   help="keep N sampled No-Occ test queries (the paper keeps 2000); default all")
+    p.add_argument("--min-edge-ratio", type=float, default=0.01, help="drop edges lighter than this (default 0.01)")
+    p.add_argument("--min-visible", type=float, default=0.05,
+                   help="skip targets whose visible fraction is below this (default 0.05)")
+    p.add_argument("--keep-cycles", action="store_true", help="keep cyclic views (their cyclic targets are skipped)")
+    p.add_argument("--max-paths", type=int, default=10_000, help="cap on enumerated paths per query")
+    p.add_argument("--no-images", action="store_true", help="write text files only (graphs, records, GT)")
+    p.add_argument("--executor", default="local", choices=("local", "ray"), help="where workers run")
+    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
+    p.add_argument("--hf-export", action="store_true", help="also export a Hugging Face datasets copy (Parquet)")
+
+
+def config_from_args(args: argparse.Namespace):
+    """Validate the flags into a BuildConfig; bad values raise UsageError."""
+    from unograsp.bench.build import BuildConfig
+    from unograsp.bench.splits import parse_ratio
+
+    try:
+        ratio = parse_ratio(args.split)
+    except ValueError as exc:
+        raise UsageError(f"--split: {exc}") from None
+    for flag, value in (("--min-edge-ratio", args.min_edge_ratio), ("--min-visible", args.min_visible)):
+        if not 0.0 <= value <= 1.0:
+            raise UsageError(f"{flag} {value}: must be between 0 and 1")
+    if args.no_occ_test is not None and args.no_occ_test < 0:
+        raise UsageError(f"--no-occ-test {args.no_occ_test}: must be 0 or more")
+    if args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be 1 or more")
+    if args.max_paths < 1:
+        raise UsageError(f"--max-paths {args.max_paths}: must be 1 or more")
+    return BuildConfig(scenes=args.scenes, out=args.out, source=args.source, style=args.style, seed=args.seed,
+                       split=ratio, no_occ_test=args.no_occ_test, min_edge_ratio=args.min_edge_ratio,
+                       min_visible=args.min_visible, keep_cycles=args.keep_cycles, max_paths=args.max_paths,
+                       images=not args.no_images, executor=args.executor, workers=args.workers,
+                       hf_export=args.hf_export)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from unograsp.bench import build, stats
+
+    cfg = config_from_args(args)
+    console = Console(stderr=True)
+    done = build.build(cfg, console=console)
+    s = done["summary"]
+    console.print(
+        f"views in {s.get('views_in', 0)}, out {s.get('views_out', 0)}; cycles dropped "
+        f"{s.get('views_dropped_cycle', 0)}; edges dropped {s.get('edges_dropped', 0)}; targets skipped "
+        f"{sum(v for k, v in s.items() if k.startswith('targets_skipped'))}; queries {s['queries_per_difficulty']}"
+        f" in {done['seconds']} s")
+    stats.print_table(done["stats"], console)
+    console.print(f"wrote {cfg.out}")
+    return 0

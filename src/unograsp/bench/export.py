@@ -1,0 +1,124 @@
+"""The benchmark as a Hugging Face `datasets` dataset (Parquet, images embedded), and its loader.
+
+Layout under ``BENCH/hf/``: one config per setting (``som``, ``nlp``: the VQA
+records of ``{split}_{setting}.jsonl`` with the image bytes) and a ``gt``
+config (the GT rows, kept apart so a reasoner reading records never reads the
+answer), one Parquet file per split, and a README whose YAML header lets
+``datasets.load_dataset(BENCH/hf, "som")`` find them.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from unograsp.errors import UsageError, require
+
+CONFIGS = ("som", "nlp", "gt")
+_GT_INT = ("image_id", "view_id", "query_object", "k_min", "k_max", "num_paths")
+
+
+def _features(datasets, config: str):
+    f, seq = datasets.Features, datasets.Sequence
+    i64, s = datasets.Value("int64"), datasets.Value("string")
+    if config == "gt":
+        return f({"image_id": i64, "scene_id": s, "view_id": i64, "query_object": i64,
+                  "occlusion_paths": seq(seq(i64)), "top_objects": seq(i64), "depends_on": seq(i64),
+                  "k_min": i64, "k_max": i64, "num_paths": i64, "new_difficulty": s})
+    return f({"image": datasets.Image(), "image_path": s, "image_id": i64, "query_object": i64,
+              "conversations": [{"from": s, "value": s}]})
+
+
+def _columns(bench: Path, config: str, split: str) -> dict[str, list] | None:
+    if config == "gt":
+        p = bench / f"{split}_GT.json"
+        if not p.is_file():
+            return None
+        rows = json.loads(p.read_text())
+        keys = _features_keys("gt")
+        return {k: [r[k] for r in rows] for k in keys}
+    p = bench / f"{split}_{config}.jsonl"
+    if not p.is_file():
+        return None
+    recs = [json.loads(line) for line in p.read_text(encoding="utf-8").splitlines() if line.strip()]
+    cache: dict[str, bytes] = {}
+    images = []
+    for r in recs:
+        rel = r["image"][0]
+        if rel not in cache:
+            f = bench / rel
+            if not f.is_file():
+                raise UsageError(f"HF export: missing image {f} (built with --no-images?)")
+            cache[rel] = f.read_bytes()
+        images.append({"bytes": cache[rel], "path": rel})
+    return {"image": images, "image_path": [r["image"][0] for r in recs],
+            "image_id": [r["image_id"] for r in recs], "query_object": [r["query_object"] for r in recs],
+            "conversations": [r["conversations"] for r in recs]}
+
+
+def _features_keys(config: str) -> list[str]:
+    return (["image_id", "scene_id", "view_id", "query_object", "occlusion_paths", "top_objects", "depends_on",
+             "k_min", "k_max", "num_paths", "new_difficulty"] if config == "gt"
+            else ["image", "image_path", "image_id", "query_object", "conversations"])
+
+
+def export(bench: str | Path, out: str | Path | None = None) -> Path:
+    """Write the Parquet copy of a built benchmark; returns its folder.
+
+    Raises:
+        MissingExtraError: `datasets` is not installed.
+        UsageError: the benchmark lacks an image its records name.
+    """
+    datasets = require("datasets", "datasets")
+    from unograsp.bench.splits import SPLITS
+
+    datasets.disable_progress_bars()  # the build shows its own progress
+
+    bench = Path(bench)
+    out = Path(out) if out is not None else bench / "hf"
+    card = ["---", "configs:"]
+    for config in CONFIGS:
+        parts = []
+        for split in SPLITS:
+            cols = _columns(bench, config, split)
+            if cols is None:
+                continue
+            (out / config).mkdir(parents=True, exist_ok=True)
+            ds = datasets.Dataset.from_dict(cols, features=_features(datasets, config))
+            ds.to_parquet(str(out / config / f"{split}.parquet"))
+            parts.append(f"  - split: {split}\n    path: {config}/{split}.parquet")
+        if parts:
+            card += [f"- config_name: {config}", "  data_files:", *parts]
+    card += ["---", "", "UNOBench built by unograsp (`unograsp build --hf-export`).", ""]
+    (out / "README.md").write_text("\n".join(card))
+    return out
+
+
+def load(path: str | Path, config: str = "som", cache_dir: str | None = None):
+    """The exported dataset as a `datasets.DatasetDict` keyed by split.
+
+    Args:
+        path: the ``hf/`` folder written by :func:`export` (or the benchmark holding it).
+        config: 'som', 'nlp' or 'gt'.
+    """
+    datasets = require("datasets", "datasets")
+    path = Path(path)
+    if (path / "hf" / "README.md").is_file():
+        path = path / "hf"
+    if config not in CONFIGS:
+        raise UsageError(f"config {config!r}: expected one of {', '.join(CONFIGS)}")
+    files = {p.stem: str(p) for p in sorted((path / config).glob("*.parquet"))}
+    if not files:
+        raise UsageError(f"{path}: no exported {config} Parquet files")
+    return datasets.load_dataset("parquet", data_files=files, features=_features(datasets, config),
+                                 cache_dir=cache_dir)
+
+
+def to_records(rows) -> list[dict[str, Any]]:
+    """Rows of a loaded som/nlp split -> the VQA records exactly as in the jsonl files."""
+    out = []
+    for r in rows.select_columns(["image_path", "image_id", "query_object", "conversations"]):
+        out.append({"image": [r["image_path"]], "image_id": r["image_id"], "query_object": r["query_object"],
+                    "conversations": [{"from": c["from"], "value": c["value"]} for c in r["conversations"]]})
+    return out

@@ -1,0 +1,216 @@
+"""Reader of a released UnoBench folder (spec §4), also what `unograsp build` writes.
+
+Everything is read lazily and cached per file, so opening a benchmark is
+instant and a reasoner touching one image reads one image. Optional folders
+(depth/, meta_data/cameras.json, annotations_meta/) may be missing; a file
+that is there but corrupt raises :class:`UnoBenchError` naming the file.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from unograsp.errors import UsageError
+from unograsp.scene import Intrinsics
+
+_SPLIT_FILE = re.compile(r"^(\w+?)_(?:GT\.json|som\.jsonl|nlp\.jsonl)$")
+_ORDER = {"train": 0, "val": 1, "test": 2}
+
+
+class UnoBenchError(UsageError):
+    """A benchmark file is missing or corrupt."""
+
+
+def _json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UnoBenchError(f"missing file {path}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise UnoBenchError(f"{path}: corrupt JSON ({exc})") from None
+
+
+class UnoBench:
+    """A UnoBench folder.
+
+    Args:
+        root: the folder holding images/, annotations/, meta_data/ and the split files.
+
+    Raises:
+        UnoBenchError: root is not a folder or holds no split file.
+    """
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise UnoBenchError(f"{self.root}: not a benchmark folder")
+        if not self.splits:
+            raise UnoBenchError(f"{self.root}: no split files ({{split}}_GT.json / {{split}}_som.jsonl)")
+        self._cache: dict[str, Any] = {}
+
+    @cached_property
+    def splits(self) -> list[str]:
+        """Splits with a GT or record file, train/val/test first."""
+        found = {m.group(1) for p in self.root.iterdir() if (m := _SPLIT_FILE.match(p.name))}
+        return sorted(found, key=lambda s: (_ORDER.get(s, 3), s))
+
+    def _check_split(self, split: str) -> None:
+        if split not in self.splits:
+            raise UnoBenchError(f"{self.root}: no split {split!r} (have {', '.join(self.splits)})")
+
+    def gt(self, split: str) -> list[dict[str, Any]]:
+        """The GT rows of a split (spec §4), in file order."""
+        self._check_split(split)
+        key = f"gt:{split}"
+        if key not in self._cache:
+            rows = _json(self.root / f"{split}_GT.json")
+            if not isinstance(rows, list):
+                raise UnoBenchError(f"{self.root / f'{split}_GT.json'}: expected a JSON array")
+            self._cache[key] = rows
+        return self._cache[key]
+
+    def records(self, split: str, setting: str, style: str | None = None) -> list[dict[str, Any]]:
+        """VQA records of ``{split}_{setting}.jsonl`` or, with a style, ``{split}_{setting}_{style}.jsonl``.
+
+        Args:
+            setting: 'som' or 'nlp'.
+            style: a reasoning style ('ratio_point', ...) or 'answer_only'.
+        """
+        self._check_split(split)
+        if setting not in ("som", "nlp"):
+            raise UnoBenchError(f"setting {setting!r}: expected som or nlp")
+        path = self.root / (f"{split}_{setting}.jsonl" if style is None else f"{split}_{setting}_{style}.jsonl")
+        key = f"rec:{path.name}"
+        if key not in self._cache:
+            if not path.is_file():
+                raise UnoBenchError(f"missing file {path}")
+            rows = []
+            with path.open(encoding="utf-8") as fh:
+                for n, line in enumerate(fh, 1):
+                    if not line.strip():
+                        continue
+                    try:
+                        rec = json.loads(line)
+                    except json.JSONDecodeError as exc:
+                        raise UnoBenchError(f"{path}, line {n}: corrupt JSON ({exc.msg})") from None
+                    if not isinstance(rec, dict) or "conversations" not in rec:
+                        raise UnoBenchError(f"{path}, line {n}: not a VQA record (no conversations)")
+                    rows.append(rec)
+            self._cache[key] = rows
+        return self._cache[key]
+
+    # ------------------------------------------------------------ per image
+
+    @cached_property
+    def mapping(self) -> dict[int, tuple[str, int]]:
+        """image_id -> (scene_id, view_id)."""
+        data = _json(self.root / "meta_data" / "image_id_scene_view_id_mapping.json")
+        rows = data.get("mapping") if isinstance(data, dict) else None
+        if not isinstance(rows, list):
+            raise UnoBenchError(f"{self.root / 'meta_data/image_id_scene_view_id_mapping.json'}: no mapping list")
+        return {int(r["image_id"]): (str(r["scene_id"]), int(r["view_id"])) for r in rows}
+
+    @property
+    def image_ids(self) -> list[int]:
+        return sorted(self.mapping)
+
+    def _file(self, folder: str, image_id: int, ext: str) -> Path:
+        return self.root / folder / f"image_{int(image_id):06d}.{ext}"
+
+    def image(self, image_id: int, som: bool = False) -> np.ndarray:
+        """RGB uint8 H x W x 3 (the SoM-marked image with som=True)."""
+        import cv2
+
+        path = self._file("images_som" if som else "images", image_id, "png")
+        if not path.is_file():
+            raise UnoBenchError(f"missing file {path}")
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise UnoBenchError(f"{path}: corrupt image")
+        return bgr[:, :, ::-1].copy()
+
+    def _npz(self, image_id: int) -> Path | None:
+        if image_id not in self.mapping:
+            return None
+        scene, view = self.mapping[image_id]
+        scene = scene if scene.startswith("scene") else f"scene{scene}"
+        p = self.root / "annotations_meta" / "ALL_NPZ" / f"{scene}_view{view}.npz"
+        return p if p.is_file() else None
+
+    def instance_map(self, image_id: int) -> np.ndarray:
+        """H x W int instance ids, 0 = background (annotations/, else annotations_meta/ALL_NPZ)."""
+        path = self._file("annotations", image_id, "npy")
+        try:
+            if path.is_file():
+                arr = np.load(path, allow_pickle=False)
+            elif (npz := self._npz(image_id)) is not None:
+                with np.load(npz) as data:
+                    arr = data["instances_objects"]
+            else:
+                raise UnoBenchError(f"missing file {path}")
+        except (OSError, ValueError, KeyError) as exc:
+            raise UnoBenchError(f"{path}: corrupt instance map ({exc})") from None
+        if arr.ndim != 2 or not np.issubdtype(arr.dtype, np.integer):
+            raise UnoBenchError(f"{path}: expected a 2-D integer array, got {arr.dtype} {arr.shape}")
+        return arr
+
+    def depth(self, image_id: int) -> np.ndarray | None:
+        """Metric depth in metres (float32, 0 = invalid), or None without a depth/ folder."""
+        import cv2
+
+        path = self._file("depth", image_id, "png")
+        if not path.is_file():
+            if not (self.root / "depth").is_dir():
+                return None
+            raise UnoBenchError(f"missing file {path}")
+        mm = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if mm is None or mm.dtype != np.uint16 or mm.ndim != 2:
+            raise UnoBenchError(f"{path}: corrupt depth image (expected uint16 millimetres)")
+        return mm.astype(np.float32) / np.float32(1000.0)
+
+    @cached_property
+    def _cameras(self) -> dict[str, Any]:
+        p = self.root / "meta_data" / "cameras.json"
+        return _json(p) if p.is_file() else {}
+
+    def camera(self, image_id: int) -> Intrinsics | None:
+        """The image's intrinsics, or None when cameras.json (or its entry) is missing."""
+        c = self._cameras.get(str(int(image_id)))
+        try:
+            return Intrinsics.from_dict(c) if c else None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise UnoBenchError(f"{self.root / 'meta_data/cameras.json'}: bad entry {image_id} ({exc})") from None
+
+    @cached_property
+    def _names(self) -> dict[str, Any]:
+        p = self.root / "meta_data" / "name_for_all.json"
+        return _json(p) if p.is_file() else {}
+
+    def names(self, image_id: int) -> dict[int, tuple[str, tuple[int, int]]]:
+        """{obj_id: (name, (x, y))} of one image; empty when the image has no names."""
+        if int(image_id) not in self.mapping:
+            raise UnoBenchError(f"{self.root}: unknown image id {image_id}")
+        scene, view = self.mapping[int(image_id)]
+        table = self._names.get(f"{scene}/{view}_rgb.png", {})
+        try:
+            return {int(k): (v["name"], (int(v["som_x"]), int(v["som_y"]))) for k, v in table.items()}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise UnoBenchError(f"{self.root / 'meta_data/name_for_all.json'}: bad entry for {scene}/{view} ({exc})") from None
+
+    @cached_property
+    def _edges(self) -> dict[tuple[str, int], list[dict]]:
+        p = self.root / "meta_data" / "obs_information.json"
+        out: dict[tuple[str, int], list[dict]] = {}
+        for r in (_json(p) if p.is_file() else []):
+            out.setdefault((str(r["scene_id"]), int(r["view_id"])), []).append(r)
+        return out
+
+    def edges(self, image_id: int) -> list[dict]:
+        """The edge rows of one image (spec §4); ground truth, never for a reasoner."""
+        return list(self._edges.get(self.mapping[int(image_id)], []))

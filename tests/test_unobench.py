@@ -1,0 +1,111 @@
+"""UnoBench folder reader: optional folders, the released npz fallback, and clear errors on corrupt files."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from unograsp.bench.build import BuildConfig, build
+from unograsp.scene import save_scene
+from unograsp.sources.unobench import UnoBench, UnoBenchError
+
+
+@pytest.fixture(scope="module")
+def small_bench(tmp_path_factory):
+    from unograsp.testing.drawn import random_scene
+
+    root = tmp_path_factory.mktemp("ub")
+    for s in range(3):
+        save_scene(random_scene(s, n_objects=(3, 6), shape_hw=(96, 128)), root / "scenes" / f"d{s}")
+    build(BuildConfig(scenes=str(root / "scenes"), out=str(root / "bench"), split=(1, 1, 1)))
+    return root / "bench"
+
+
+@pytest.fixture()
+def bench(small_bench, tmp_path):
+    """A private copy to damage."""
+    return shutil.copytree(small_bench, tmp_path / "b")
+
+
+def test_reads_every_part(bench):
+    ub = UnoBench(bench)
+    assert ub.splits == ["train", "val", "test"]
+    iid = ub.image_ids[0]
+    assert ub.image(iid).dtype == np.uint8 and ub.image(iid).shape == (96, 128, 3)
+    assert ub.instance_map(iid).shape == (96, 128)
+    assert 0.5 < float(ub.depth(iid).max()) <= 1.0  # drawn floor at 1 m, in metres
+    assert ub.camera(iid).width == 128
+    names = ub.names(iid)
+    assert names and all(isinstance(n, str) and len(p) == 2 for n, p in names.values())
+    assert ub.records("train", "som", "answer_only")[0]["conversations"][-1]["value"].startswith("<answer>")
+
+
+def test_optional_folders_may_be_missing(bench):
+    shutil.rmtree(bench / "depth")
+    (bench / "meta_data" / "cameras.json").unlink()
+    ub = UnoBench(bench)
+    iid = ub.image_ids[0]
+    assert ub.depth(iid) is None and ub.camera(iid) is None
+
+
+def test_released_npz_fallback_for_instance_maps(bench):
+    ub = UnoBench(bench)
+    iid = ub.image_ids[0]
+    expected = ub.instance_map(iid)
+    scene, view = ub.mapping[iid]
+    shutil.rmtree(bench / "annotations")
+    (bench / "annotations_meta" / "ALL_NPZ").mkdir(parents=True)
+    np.savez(bench / "annotations_meta" / "ALL_NPZ" / f"scene{scene}_view{view}.npz", instances_objects=expected)
+    assert np.array_equal(UnoBench(bench).instance_map(iid), expected)
+
+
+def _corrupt(bench, rel: str, data: bytes):
+    (bench / rel).write_bytes(data)
+
+
+@pytest.mark.parametrize("rel,data,call,needle", [
+    # a GT file cut short
+    ("train_GT.json", b"[{\"image_id\": 1", lambda ub: ub.gt("train"), "train_GT.json: corrupt JSON"),
+    # a GT file that is an object, not an array
+    ("val_GT.json", b"{}", lambda ub: ub.gt("val"), "expected a JSON array"),
+    # one broken line in a record file names its line
+    ("test_som.jsonl", b"{\"conversations\": []}\n{oops\n", lambda ub: ub.records("test", "som"), "line 2"),
+    # a record that is not a VQA record
+    ("test_nlp.jsonl", b"[1, 2]\n", lambda ub: ub.records("test", "nlp"), "not a VQA record"),
+    # an instance map that is not a .npy file
+    ("annotations/image_000000.npy", b"garbage", lambda ub: ub.instance_map(0), "corrupt instance map"),
+    # an image that is not a PNG
+    ("images/image_000000.png", b"garbage", lambda ub: ub.image(0), "corrupt image"),
+    # an RGB picture where uint16 millimetres belong
+    ("depth/image_000000.png", None, lambda ub: ub.depth(0), "corrupt depth"),
+    # the id mapping cut short
+    ("meta_data/image_id_scene_view_id_mapping.json", b"{\"mapping\": [", lambda ub: ub.names(0), "corrupt JSON"),
+])
+def test_corrupt_files_give_clear_errors(bench, rel, data, call, needle):
+    if data is None:
+        data = (bench / "images" / "image_000000.png").read_bytes()
+    _corrupt(bench, rel, data)
+    with pytest.raises(UnoBenchError, match=needle):
+        call(UnoBench(bench))
+
+
+@pytest.mark.parametrize("setup,needle", [
+    (lambda p: None, "not a benchmark folder"),        # nothing there
+    (lambda p: p.mkdir(), "no split files"),             # an empty folder
+])
+def test_not_a_benchmark(tmp_path, setup, needle):
+    setup(tmp_path / "x")
+    with pytest.raises(UnoBenchError, match=needle):
+        UnoBench(tmp_path / "x")
+
+
+def test_unknown_split_and_setting(bench):
+    ub = UnoBench(bench)
+    with pytest.raises(UnoBenchError, match="no split 'dev'"):
+        ub.gt("dev")
+    with pytest.raises(UnoBenchError, match="expected som or nlp"):
+        ub.records("train", "vqa")
+    json.loads((bench / "meta_data" / "name_for_all.json").read_text())  # untouched

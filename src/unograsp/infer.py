@@ -1,0 +1,338 @@
+"""Run a reasoner over a benchmark split and write predictions, resumably.
+
+Each finished query is appended to PRED.jsonl as one released-form record
+(``index, image, image_id, query_object, human, model_output``), flushed and
+fsynced, so a restart of the same command (even after ``kill -9``) skips
+what is done, drops a torn last line, and never duplicates a record. A
+request its reasoner cannot answer becomes a record with an empty output and
+an ``error`` field, counted in the summary. The resolved configuration and
+package versions go to PRED.config.json beside the predictions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import json
+import os
+import platform
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Iterable
+
+from unograsp.errors import UsageError
+from unograsp.reasoners.base import Request
+from unograsp.reasoners.failures import FailedOutput
+
+# Settings that must match for a resumed run to continue the same predictions.
+_IDENTITY_KEYS = ("bench", "split", "setting", "reasoner", "model", "style", "icl", "temperature", "limit")
+_VERSIONED = ("unograsp", "numpy", "opencv-python-headless", "torch", "transformers", "qwen-vl-utils",
+              "vllm", "openai", "google-genai")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--bench", required=True, help="benchmark folder (spec §4 layout)")
+    p.add_argument("--split", default="test", help="split name: reads {split}_{setting}.jsonl (default test)")
+    p.add_argument("--setting", choices=("som", "nlp"), required=True, help="SoM (ids) or NLP (names)")
+    p.add_argument("--reasoner", default="geometric",
+                   help="geometric, oracle (reads the GT), qwen, vllm, openai, gemini (default geometric)")
+    p.add_argument("--out", required=True, help="predictions JSONL; PRED.config.json is written beside it")
+    p.add_argument("--model", help="model folder or id (qwen, vllm, openai, gemini)")
+    p.add_argument("--style", help="SoM reasoning style of the answers (geometric, oracle; default: from the prompt)")
+    p.add_argument("--batch-size", type=int, default=8, help="requests per reasoner call (default 8)")
+    p.add_argument("--limit", type=int, help="only the first N queries of the split")
+    p.add_argument("--icl", action="store_true", help="prepend three train examples (no, one, several paths)")
+    p.add_argument("--icl-split", default="train", help="split the ICL examples come from (default train)")
+    p.add_argument("--base-url", help="server URL (openai: e.g. http://localhost:8000/v1; gemini: endpoint)")
+    p.add_argument("--api-key-env", help="environment variable holding the API key")
+    p.add_argument("--temperature", type=float, help="sampling temperature (models; default 0, gemini 0.1)")
+    p.add_argument("--max-new-tokens", type=int, help="generation budget (default 2048)")
+    p.add_argument("--min-pixels", type=int, help="Qwen processor min_pixels")
+    p.add_argument("--max-pixels", type=int, help="Qwen processor max_pixels")
+    p.add_argument("--rpm", type=float, help="API requests per minute (default 60)")
+    p.add_argument("--retries", type=int, help="API retries with exponential backoff (default 5)")
+    p.add_argument("--cache", help="API response cache (sqlite; default PRED.cache.sqlite)")
+    p.add_argument("--no-cache", action="store_true", help="do not read or write the API cache")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="extra reasoner setting (JSON value or string), repeatable")
+    p.add_argument("--restart", action="store_true", help="discard existing predictions instead of resuming")
+    p.add_argument("--retry-failed", action="store_true", help="on resume, redo records that failed")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+# ----------------------------------------------------------- prediction file
+
+def read_done(path: Path) -> tuple[dict[int, dict], int]:
+    """Finished records by index, and the byte length of the file's intact part.
+
+    A last line without its newline (a write cut short) or that is not JSON is
+    not counted; the caller truncates the file to the returned length.
+    """
+    done: dict[int, dict] = {}
+    if not path.is_file():
+        return done, 0
+    data = path.read_bytes()
+    good = 0
+    pos = 0
+    while pos < len(data):
+        nl = data.find(b"\n", pos)
+        if nl < 0:
+            break  # torn last line
+        line = data[pos:nl].strip()
+        pos = nl + 1
+        if line:
+            try:
+                rec = json.loads(line)
+                done.setdefault(int(rec["index"]), rec)
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+                break  # treat as torn: nothing after it was acknowledged
+        good = pos
+    return done, good
+
+
+def _append(fh, record: dict) -> None:
+    fh.write(json.dumps(record, ensure_ascii=False) + "\n")
+    fh.flush()
+    os.fsync(fh.fileno())
+
+
+def _rewrite(path: Path, records: Iterable[dict]) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with tmp.open("w") as fh:
+        for r in records:
+            fh.write(json.dumps(r, ensure_ascii=False) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def config_path(out: Path) -> Path:
+    return out.with_name(out.name[:-len(".jsonl")] + ".config.json" if out.name.endswith(".jsonl")
+                         else out.name + ".config.json")
+
+
+def versions() -> dict[str, str | None]:
+    out: dict[str, str | None] = {"python": platform.python_version()}
+    for pkg in _VERSIONED:
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+# ----------------------------------------------------------------- requests
+
+def _turn(record: dict, who: str) -> str:
+    for c in record.get("conversations", []):
+        if c.get("from") == who:
+            return str(c.get("value", ""))
+    return ""
+
+
+def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str]) -> Request:
+    """A request for one VQA record, loading only what the reasoner asks for."""
+    from unograsp.reasoners.prompts import target_from_question
+
+    image_id = int(record["image_id"])
+    human = _turn(record, "human")
+    question = human[len("<image>"):].lstrip("\n") if human.startswith("<image>") else human
+    target = target_from_question(question)
+    names = bench.names(image_id) if ("names" in inputs or (target is None and setting == "nlp")) else None
+    qo = record.get("query_object")
+    if target is None:  # a question outside the templates: fall back to how the record names it
+        target = f"object {qo}" if setting == "som" else (names or {}).get(int(qo), ("", None))[0]
+    images = record.get("image") or []
+    rel = images[0] if isinstance(images, list) and images else str(images)
+    req = Request(image_id=image_id, image_path=str(Path(bench.root) / rel), question=question,
+                  target_text=target, setting=setting, system_prompt=_turn(record, "system"),
+                  query_object=int(qo) if qo is not None else None)
+    if "rgb" in inputs:
+        req.rgb = bench.image(image_id, som=setting == "som")
+    if "depth" in inputs:
+        req.depth = bench.depth(image_id)
+    if "instance_map" in inputs:
+        req.instance_map = bench.instance_map(image_id)
+    if "intrinsics" in inputs:
+        req.intrinsics = bench.camera(image_id)
+    if "names" in inputs:
+        req.names = names
+    return req
+
+
+def _parse_set(items: list[str]) -> dict[str, Any]:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise UsageError(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            out[key.replace("-", "_")] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.replace("-", "_")] = value
+    return out
+
+
+def make_reasoner(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:
+    """Build the reasoner from the flags; flags it does not take are a usage error."""
+    from unograsp import reasoners
+
+    reasoners.available()
+    if args.reasoner not in reasoners.REGISTRY:
+        raise UsageError(f"unknown reasoner {args.reasoner!r}; choose one of {', '.join(reasoners.available())}")
+    factory = reasoners.REGISTRY[args.reasoner]
+    params = inspect.signature(factory).parameters
+    open_kwargs = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    given = {k: getattr(args, k) for k in ("model", "style", "base_url", "api_key_env", "temperature",
+                                           "max_new_tokens", "min_pixels", "max_pixels", "rpm", "retries")
+             if getattr(args, k, None) is not None}
+    given.update(_parse_set(args.set))
+    for key in given:
+        if key not in params and not open_kwargs:
+            raise UsageError(f"--{key.replace('_', '-')} does not apply to the {args.reasoner} reasoner")
+    context: dict[str, Any] = {"bench": args.bench, "split": args.split, "setting": args.setting}
+    if not args.no_cache:
+        context["cache_path"] = args.cache or str(out.with_name(out.stem + ".cache.sqlite"))
+    else:
+        context["cache_path"] = None
+    if args.icl:
+        if "examples" not in params:
+            raise UsageError(f"--icl does not apply to the {args.reasoner} reasoner")
+        from unograsp.reasoners.icl import select_examples
+
+        context["examples"] = select_examples(args.bench, args.setting, split=args.icl_split)
+    kwargs = dict(given)
+    kwargs.update({k: v for k, v in context.items() if k in params})
+    try:
+        reasoner = factory(**kwargs)
+    except TypeError as exc:
+        raise UsageError(f"{args.reasoner}: {exc}") from None
+    return reasoner, given
+
+
+# --------------------------------------------------------------------- run
+
+def _answer_batch(reasoner: Any, batch: list[Request]) -> list[tuple[str, str | None]]:
+    """Outputs and errors for a batch; a batch that raises is retried one request at a time."""
+    try:
+        outs = list(reasoner.reason(batch))
+        if len(outs) != len(batch):
+            raise RuntimeError(f"reasoner returned {len(outs)} outputs for {len(batch)} requests")
+    except Exception as exc:  # noqa: BLE001 - one bad request must not lose the others
+        if len(batch) == 1:
+            return [("", f"{type(exc).__name__}: {exc}")]
+        return [r for req in batch for r in _answer_batch(reasoner, [req])]
+    return [("", o.error) if isinstance(o, FailedOutput) else (str(o), None) for o in outs]
+
+
+def run(args: argparse.Namespace) -> int:
+    from unograsp.sources.unobench import UnoBench
+
+    out = Path(args.out)
+    if args.batch_size < 1:
+        raise UsageError(f"--batch-size must be >= 1, got {args.batch_size}")
+    if not Path(args.bench).is_dir():
+        raise UsageError(f"--bench {args.bench}: no such folder")
+    bench = UnoBench(args.bench)
+    try:
+        records = list(bench.records(args.split, args.setting))
+    except FileNotFoundError as exc:
+        raise UsageError(f"--bench {args.bench}: {exc}") from None
+    if args.limit is not None:
+        records = records[: max(args.limit, 0)]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cfg_file = config_path(out)
+
+    reasoner, given = make_reasoner(args, out)
+    identity = {"bench": str(Path(args.bench).resolve()), "split": args.split, "setting": args.setting,
+                "reasoner": args.reasoner, "model": args.model, "style": args.style, "icl": args.icl,
+                "temperature": args.temperature, "limit": args.limit}
+    if args.restart:
+        out.unlink(missing_ok=True)
+    elif out.exists() and cfg_file.is_file():
+        try:
+            old = json.loads(cfg_file.read_text()).get("identity", {})
+        except json.JSONDecodeError:
+            old = {}
+        diff = [k for k in _IDENTITY_KEYS if k in old and old[k] != identity[k]]
+        if diff:
+            raise UsageError(f"{out} holds predictions of another run ({', '.join(diff)} differ); "
+                             "use another --out or --restart")
+
+    done, good = read_done(out)
+    if out.exists() and good < out.stat().st_size:
+        with out.open("r+b") as fh:  # drop the torn tail
+            fh.truncate(good)
+    if args.retry_failed and any("error" in r for r in done.values()):
+        done = {i: r for i, r in done.items() if "error" not in r}
+        _rewrite(out, [done[i] for i in sorted(done)])
+
+    config = {
+        "identity": identity,
+        "argv": list(sys.argv),
+        "args": {k: v for k, v in vars(args).items() if not k.startswith("_")},
+        "reasoner_settings": reasoner.settings() if hasattr(reasoner, "settings") else given,
+        "reads_answer": bool(getattr(reasoner, "reads_answer", False)),
+        "queries": len(records),
+        "versions": versions(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    tmp = cfg_file.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(config, indent=1, default=str))
+    os.replace(tmp, cfg_file)
+
+    pending = [(i, r) for i, r in enumerate(records) if i not in done]
+    inputs = frozenset(getattr(reasoner, "inputs", frozenset()))
+    failures = sum(1 for r in done.values() if "error" in r)
+    written = 0
+    try:
+        with out.open("a", encoding="utf-8") as fh, _progress(args, len(records), len(done)) as advance:
+            for start in range(0, len(pending), args.batch_size):
+                chunk = pending[start:start + args.batch_size]
+                batch = []
+                for i, rec in chunk:
+                    batch.append(build_request(bench, rec, args.setting, inputs))
+                for (i, rec), req, (text, error) in zip(chunk, batch, _answer_batch(reasoner, batch)):
+                    record = {"index": i, "image": rec.get("image"), "image_id": int(rec["image_id"]),
+                              "query_object": rec.get("query_object"), "human": req.human,
+                              "model_output": text}
+                    if error is not None:
+                        record["error"] = error
+                        failures += 1
+                    _append(fh, record)
+                    written += 1
+                advance(len(chunk))
+    finally:
+        if hasattr(reasoner, "close"):
+            reasoner.close()
+    total = len(done) + written
+    sys.stderr.write(f"unograsp infer: {total}/{len(records)} queries in {out} "
+                     f"({written} new, {failures} failed){' [oracle: reads the answer]' if config['reads_answer'] else ''}\n")
+    return 0
+
+
+class _progress:
+    """A rich progress bar (or nothing); ``advance(n)`` moves it."""
+
+    def __init__(self, args: argparse.Namespace, total: int, completed: int) -> None:
+        self.enabled = not args.no_progress and total > 0
+        self.total, self.completed = total, completed
+
+    def __enter__(self):
+        if not self.enabled:
+            return lambda n: None
+        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                                   TimeElapsedColumn, TimeRemainingColumn)
+
+        self._p = Progress(TextColumn("infer"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                           TimeRemainingColumn(), transient=False)
+        self._p.__enter__()
+        task = self._p.add_task("infer", total=self.total, completed=self.completed)
+        return lambda n: self._p.update(task, advance=n)
+
+    def __exit__(self, *exc):
+        if self.enabled:
+            self._p.__exit__(*exc)
+        return False

@@ -1,0 +1,201 @@
+"""Plan which objects to remove, in order, to grasp a target in one RGB-D image.
+
+Reads one RGB image, its depth and its visible instance map, asks a reasoner
+(default the embedded geometric one) for the target's obstruction paths, and
+prints the plan as JSON: the target, the objects to remove next (with a
+pixel point each), the paths and the trace. ``--image OUT`` draws it: the
+next objects outlined in green, the target in red, arrows from each object
+to the one lying on it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from unograsp.errors import UsageError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rgb", required=True, help="RGB image (PNG/JPEG)")
+    p.add_argument("--depth", required=True, help="depth: PNG uint16 (times --depth-scale metres) or .npy metres")
+    p.add_argument("--masks", required=True, help="visible instance-id map: .npy or PNG (0 = background)")
+    target = p.add_mutually_exclusive_group(required=True)
+    target.add_argument("--query", help='what to grasp, e.g. "grasp the red can" or "object 4"')
+    target.add_argument("--target", type=int, help="the target's instance id")
+    p.add_argument("--names", help='JSON file {"id": "name"} naming the objects (matched against --query)')
+    p.add_argument("--reasoner", default="geometric", help="reasoner name (default geometric)")
+    p.add_argument("--model", help="model for a model reasoner")
+    p.add_argument("--depth-scale", type=float, default=0.001, help="metres per PNG depth unit (default 0.001: mm)")
+    p.add_argument("--image", help="write the plan drawn over the RGB image here (PNG)")
+
+
+# ------------------------------------------------------------------ inputs
+
+def _read_array(path: str, what: str, color: bool = False) -> np.ndarray:
+    import cv2
+
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"--{what} {path}: no such file")
+    if p.suffix.lower() == ".npy":
+        try:
+            return np.load(p, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"--{what} {path}: not a readable .npy ({exc})") from None
+    arr = cv2.imread(str(p), cv2.IMREAD_COLOR if color else cv2.IMREAD_UNCHANGED)
+    if arr is None:
+        raise UsageError(f"--{what} {path}: not a readable image")
+    return arr[:, :, ::-1].copy() if color else arr
+
+
+def load_inputs(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rgb uint8 HxWx3, depth float32 metres, instance map int32), checked for shape and type."""
+    rgb = _read_array(args.rgb, "rgb", color=True)
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise UsageError(f"--rgb {args.rgb}: expected a colour image, got shape {rgb.shape}")
+    depth = _read_array(args.depth, "depth")
+    if depth.ndim != 2:
+        raise UsageError(f"--depth {args.depth}: expected a 2-D depth map, got shape {depth.shape}")
+    if Path(args.depth).suffix.lower() != ".npy":
+        if not np.issubdtype(depth.dtype, np.integer):
+            raise UsageError(f"--depth {args.depth}: expected an integer PNG, got {depth.dtype}")
+        depth = depth.astype(np.float32) * np.float32(args.depth_scale)
+    depth = np.where(np.isfinite(depth), depth, 0).astype(np.float32)
+    masks = _read_array(args.masks, "masks")
+    if masks.ndim == 3:  # a colour PNG of ids: only the first channel carries them
+        masks = masks[:, :, 0]
+    if masks.ndim != 2 or not np.issubdtype(masks.dtype, np.integer):
+        raise UsageError(f"--masks {args.masks}: expected a 2-D integer id map, got {masks.dtype} {masks.shape}")
+    if not (rgb.shape[:2] == depth.shape == masks.shape):
+        raise UsageError(f"shapes differ: rgb {rgb.shape[:2]}, depth {depth.shape}, masks {masks.shape}")
+    return rgb, depth, masks.astype(np.int32)
+
+
+def load_names(path: str | None, ids: list[int]) -> dict[int, str]:
+    """{id: name} from --names, or empty."""
+    if not path:
+        return {}
+    p = Path(path)
+    try:
+        raw = json.loads(p.read_text())
+        names = {int(k): str(v["name"] if isinstance(v, dict) else v) for k, v in raw.items()}
+    except FileNotFoundError:
+        raise UsageError(f"--names {path}: no such file") from None
+    except (json.JSONDecodeError, AttributeError, ValueError, TypeError, KeyError) as exc:
+        raise UsageError(f"--names {path}: expected a JSON object {{id: name}} ({exc})") from None
+    return {k: v for k, v in names.items() if k in ids}
+
+
+def resolve_target(query: str | None, target: int | None, names: dict[int, str], ids: list[int]) -> int:
+    """The target id: --target, ``object N`` in the query, or the longest name the query contains."""
+    if target is None:
+        text = (query or "").lower()
+        hits = [(len(n), i) for i, n in names.items() if n.lower() in text]
+        if hits:
+            target = max(hits)[1]
+        elif (m := re.search(r"\bobject\s+(\d+)\b", text)) or (m := re.fullmatch(r"\s*(\d+)\s*", text)):
+            target = int(m.group(1))
+        elif names:
+            from rapidfuzz import fuzz, process
+
+            best = process.extractOne(text, {i: n.lower() for i, n in names.items()}, scorer=fuzz.partial_ratio)
+            if best is None or best[1] < 70:
+                raise UsageError(f"--query {query!r}: matches none of the names {sorted(names.values())}")
+            target = int(best[2])
+        else:
+            raise UsageError(f"--query {query!r}: no 'object N' in it and no --names to match")
+    if target not in ids:
+        raise UsageError(f"target {target} is not in --masks (ids {ids})")
+    return target
+
+
+# -------------------------------------------------------------------- plan
+
+def make_plan(rgb: np.ndarray, depth: np.ndarray, masks: np.ndarray, target: int, names: dict[int, str],
+              reasoner: str = "geometric", model: str | None = None, rgb_path: str | None = None) -> dict[str, Any]:
+    """The plan as a JSON-ready dict."""
+    from unograsp.reasoners import make
+    from unograsp.reasoners.base import Request
+    from unograsp.reasoners.geometric import label_points
+    from unograsp.traces import NLP_SYSTEM_PROMPT, parse_nlp, parse_som, question, som_system_prompt
+
+    ids = [int(i) for i in np.unique(masks) if i > 0]
+    points = label_points(masks, ids)
+    table = {i: (names.get(i, f"object {i}"), points[i]) for i in ids}
+    setting = "nlp" if names else "som"
+    target_text = table[target][0] if names else f"object {target}"
+    settings = {"model": model} if model else {}
+    r = make(reasoner, **settings)
+    req = Request(image_id=0, image_path=str(rgb_path or ""), question=question(target_text, 0),
+                  target_text=target_text, setting=setting,
+                  system_prompt=NLP_SYSTEM_PROMPT if names else som_system_prompt("ratio_point"),
+                  rgb=rgb, depth=depth, instance_map=masks, names=table, query_object=target)
+    trace = r.reason([req])[0]
+    error = getattr(trace, "error", None)
+    parsed = parse_nlp(trace, target, masks) if setting == "nlp" else parse_som(trace, target)
+    paths = [[int(n) for n in p] for p in parsed.paths] or [[target]]
+    tops = sorted(int(t) for t in parsed.answer if t in table)
+    nxt = [t for t in tops if t != target]
+    return {
+        "target": {"id": target, "name": table[target][0], "point": list(table[target][1])},
+        "unobstructed": not nxt,
+        "remove_next": [{"id": t, "name": table[t][0], "point": list(table[t][1])} for t in nxt],
+        "grasp_now": nxt or [target],
+        "paths": paths,
+        "trace": str(trace),
+        "reasoner": reasoner,
+        **({"error": error} if error else {}),
+        "parse_ok": bool(parsed.ok),
+    }
+
+
+def draw_plan(rgb: np.ndarray, masks: np.ndarray, plan: dict[str, Any], out: str) -> None:
+    """Draw the plan over the image: green next objects, red target, arrows obstructed -> obstructor."""
+    import cv2
+
+    img = np.ascontiguousarray(rgb[:, :, ::-1]).copy()
+    from unograsp.reasoners.geometric import label_points
+
+    ids = [int(i) for i in np.unique(masks) if i > 0]
+    pts = label_points(masks, ids)
+
+    def outline(oid: int, colour: tuple[int, int, int], thick: int) -> None:
+        cs, _ = cv2.findContours((masks == oid).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        cv2.drawContours(img, cs, -1, colour, thick)
+
+    scale = max(1, round(max(masks.shape) / 400))
+    for p in plan["paths"]:
+        for upper, lower in zip(p[:-1], p[1:]):  # paths run top first: arrow from lower up to upper
+            if upper in pts and lower in pts:
+                cv2.arrowedLine(img, pts[lower], pts[upper], (255, 200, 0), 2 * scale, tipLength=0.15)
+    outline(plan["target"]["id"], (0, 0, 255), 2 * scale)
+    for obj in plan["remove_next"]:
+        outline(obj["id"], (0, 220, 0), 3 * scale)
+    for oid, (x, y) in pts.items():
+        cv2.putText(img, str(oid), (x - 6 * scale, y + 5 * scale), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.5 * scale, (255, 255, 255), scale + 1, cv2.LINE_AA)
+    if not cv2.imwrite(out, img):
+        raise UsageError(f"--image {out}: could not write")
+
+
+def run(args: argparse.Namespace) -> int:
+    rgb, depth, masks = load_inputs(args)
+    ids = [int(i) for i in np.unique(masks) if i > 0]
+    if not ids:
+        raise UsageError(f"--masks {args.masks}: no objects (all background)")
+    names = load_names(args.names, ids)
+    target = resolve_target(args.query, args.target, names, ids)
+    plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb)
+    if args.image:
+        Path(args.image).parent.mkdir(parents=True, exist_ok=True)
+        draw_plan(rgb, masks, plan, args.image)
+        plan["image"] = args.image
+    sys.stdout.write(json.dumps(plan, indent=1) + "\n")
+    return 0

@@ -1,0 +1,95 @@
+"""What every reasoner receives and returns.
+
+A reasoner answers a batch of :class:`Request` with one text per request, in
+the trace format of the spec (§3). It sees the question, the image and, for
+perception reasoners, the depth and the *visible* instance map: never the
+ground truth, the edge table or amodal masks (the oracle alone reads those,
+from the benchmark it was built with, and says so in its name).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+SETTINGS = ("som", "nlp")
+
+# What a reasoner may ask the runner to load per request (beyond the image path).
+INPUT_KINDS = frozenset({"rgb", "depth", "instance_map", "intrinsics", "names"})
+
+
+@dataclass
+class Request:
+    """One question about one image.
+
+    Attributes:
+        image_id: the benchmark image id.
+        image_path: the image file the model looks at (the SoM-marked image in SoM).
+        question: the question text without the ``<image>`` prefix.
+        target_text: how the question names the target (``object 4`` or a name).
+        setting: ``som`` or ``nlp``.
+        system_prompt: the system turn of the record.
+        rgb: HxWx3 uint8, loaded when the reasoner asks for it.
+        depth: HxW float32 metres (0 = invalid), when asked for.
+        instance_map: HxW int visible instance ids (0 = background), when asked for.
+        intrinsics: camera dict (fx, fy, cx, cy, width, height), when asked for.
+        names: {obj_id: (name, (x, y))} of the image, when asked for (NLP names
+            are part of what the user says, so perception may resolve them).
+        query_object: the target id as recorded; only the oracle and the
+            runner's bookkeeping use it.
+    """
+
+    image_id: int
+    image_path: str
+    question: str
+    target_text: str
+    setting: str
+    system_prompt: str
+    rgb: np.ndarray | None = None
+    depth: np.ndarray | None = None
+    instance_map: np.ndarray | None = None
+    intrinsics: dict[str, Any] | None = None
+    names: dict[int, tuple[str, tuple[int, int]]] | None = None
+    query_object: int | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def human(self) -> str:
+        """The human turn as recorded: ``<image>\\n`` + question."""
+        return "<image>\n" + self.question
+
+
+@runtime_checkable
+class Reasoner(Protocol):
+    """The one interface: a batch of requests in, one text per request out."""
+
+    name: str
+
+    def reason(self, requests: list[Request]) -> list[str]:
+        ...
+
+
+class BaseReasoner:
+    """Optional base with the bookkeeping the runner reads.
+
+    Class attributes:
+        name: registry name.
+        inputs: which arrays the runner must load into each request.
+        reads_answer: True only for the oracle (marks results as not a model's).
+    """
+
+    name: ClassVar[str] = "base"
+    inputs: ClassVar[frozenset[str]] = frozenset()
+    reads_answer: ClassVar[bool] = False
+
+    def reason(self, requests: list[Request]) -> list[str]:
+        raise NotImplementedError
+
+    def settings(self) -> dict[str, Any]:
+        """The resolved settings, recorded beside the predictions."""
+        return {}
+
+    def close(self) -> None:
+        """Release clients, caches or engines."""

@@ -1,0 +1,115 @@
+"""In-context learning as in the paper: three solved train examples before the query.
+
+One example per kind of answer (no obstruction, one path, several paths),
+in the query's setting, drawn from the train split with a fixed seed. The
+gold traces are written in original-image pixels; each backend maps their
+points into its own frame (:mod:`unograsp.reasoners.prompts`) before they go
+into the conversation, and maps the answer's points back.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable
+
+from unograsp.errors import UsageError
+from unograsp.reasoners.base import Request
+
+Point = tuple[float, float]
+FrameFn = Callable[[str], Callable[[float, float], Point]]  # image path -> original -> model frame
+
+KINDS = ("no obstruction", "one path", "several paths")
+
+
+@dataclass(frozen=True)
+class Example:
+    """One solved example: its image, question and gold trace (original pixels)."""
+
+    image_path: str
+    question: str
+    answer: str
+    kind: str
+
+
+def _kind(gt: dict) -> str:
+    if int(gt.get("k_min", 0)) == 0:
+        return KINDS[0]
+    return KINDS[1] if int(gt.get("num_paths", 1)) == 1 else KINDS[2]
+
+
+def select_examples(bench: str | Path, setting: str, split: str = "train", seed: int = 0) -> list[Example]:
+    """Three examples (no obstruction, one path, several paths) from ``split``.
+
+    Raises:
+        UsageError: the split has no records with answers, or lacks a kind.
+    """
+    root = Path(bench)
+    rec_path, gt_path = root / f"{split}_{setting}.jsonl", root / f"{split}_GT.json"
+    if not rec_path.is_file() or not gt_path.is_file():
+        raise UsageError(f"--icl needs {rec_path.name} and {gt_path.name} in {root}")
+    gt = {(int(r["image_id"]), int(r["query_object"])): r for r in json.loads(gt_path.read_text())}
+    by_kind: dict[str, list[Example]] = {k: [] for k in KINDS}
+    for line in rec_path.read_text().splitlines():
+        if not line.strip():
+            continue
+        rec = json.loads(line)
+        conv = {c["from"]: c["value"] for c in rec.get("conversations", [])}
+        row = gt.get((int(rec["image_id"]), int(rec["query_object"])))
+        if "gpt" not in conv or row is None:
+            continue
+        human = conv.get("human", "")
+        question = human.split("\n", 1)[1] if human.startswith("<image>") else human
+        images = rec["image"] if isinstance(rec["image"], list) else [rec["image"]]
+        by_kind[_kind(row)].append(Example(str(root / images[0]), question, conv["gpt"], _kind(row)))
+    missing = [k for k, v in by_kind.items() if not v]
+    if missing:
+        raise UsageError(f"--icl: split {split!r} of {root} has no example with {', '.join(missing)}")
+    rng = random.Random(seed)
+    return [rng.choice(by_kind[k]) for k in KINDS]
+
+
+@lru_cache(maxsize=4096)
+def image_size(path: str) -> tuple[int, int]:
+    """(height, width) of an image file, without decoding the pixels."""
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return im.height, im.width
+
+
+def conversation(request: Request, examples: list[Example] | None, frame: FrameFn | None = None,
+                 system_suffix: str = "") -> tuple[str, list[dict]]:
+    """The system text and the user/assistant turns, in a backend-neutral form.
+
+    Turns are ``{"role": "user"|"assistant", "content": [{"type": "image", "path": P} |
+    {"type": "text", "text": T}]}``; ICL examples come first, the query last.
+    Example answers have their points mapped with ``frame(image_path)``.
+    """
+    from unograsp.reasoners.prompts import map_points
+
+    turns: list[dict] = []
+    for ex in examples or []:
+        answer = map_points(ex.answer, frame(ex.image_path)) if frame else ex.answer
+        turns.append({"role": "user", "content": [{"type": "image", "path": ex.image_path},
+                                                   {"type": "text", "text": ex.question}]})
+        turns.append({"role": "assistant", "content": [{"type": "text", "text": answer}]})
+    turns.append({"role": "user", "content": [{"type": "image", "path": request.image_path},
+                                              {"type": "text", "text": request.question}]})
+    system = request.system_prompt + (("\n" + system_suffix) if system_suffix else "")
+    return system, turns
+
+
+def image_paths(turns: list[dict]) -> list[str]:
+    """Every image of the turns, in order."""
+    return [p["path"] for t in turns for p in t["content"] if p["type"] == "image"]
+
+
+def cache_prompt(system: str, turns: list[dict], **extra) -> tuple[dict, list[str]]:
+    """A cache-key form of a conversation: images become placeholders (their hashes key them)."""
+    neutral = [{"role": t["role"], "content": [{"type": "image"} if p["type"] == "image" else p
+                                               for p in t["content"]]} for t in turns]
+    return {"system": system, "turns": neutral, **extra}, image_paths(turns)

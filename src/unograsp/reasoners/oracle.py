@@ -1,0 +1,67 @@
+"""The oracle: the ground-truth answer rendered as a trace.
+
+It READS THE ANSWER (the benchmark's GT rows and edge table), so its scores
+are an upper bound and a check that the writer, parser and evaluator agree,
+never a result of a method. Every output is what the benchmark's own data
+would say for the query.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from unograsp.reasoners import register
+from unograsp.reasoners.base import BaseReasoner, Request
+from unograsp.reasoners.failures import FailedOutput
+from unograsp.reasoners.prompts import style_from_prompt
+
+
+@register("oracle")
+class OracleReasoner(BaseReasoner):
+    """Ground truth as a trace (reads the answer: an upper bound, not a method).
+
+    Args:
+        bench: the benchmark folder whose GT is used.
+        split: the split whose ``{split}_GT.json`` holds the queries.
+        style: SoM style; ``auto`` reads it off the request's system prompt.
+    """
+
+    name = "oracle"
+    inputs = frozenset({"names"})
+    reads_answer = True
+
+    def __init__(self, bench: str | Path, split: str = "test", style: str = "auto") -> None:
+        from unograsp.sources.unobench import UnoBench
+
+        self.bench, self.split, self.style = str(bench), split, style
+        self._data = UnoBench(bench)
+        self._gt = {(int(r["image_id"]), int(r["query_object"])): r for r in self._data.gt(split)}
+
+    def _relations(self, image_id: int) -> dict[tuple[int, int], tuple[float, tuple[int, int]]]:
+        out = {}
+        for e in self._data.edges(image_id):
+            pt = e.get("point") or {}
+            out[(int(e["obj2"]), int(e["obj1"]))] = (float(e["mask_ratio"]), (int(pt.get("x", 0)), int(pt.get("y", 0))))
+        return out
+
+    def settings(self) -> dict[str, Any]:
+        return {"bench": self.bench, "split": self.split, "style": self.style, "reads_answer": True}
+
+    def _one(self, req: Request) -> str:
+        from unograsp.traces import write_nlp, write_som
+
+        row = self._gt.get((int(req.image_id), int(req.query_object or -1)))
+        if row is None:
+            return FailedOutput(f"no GT row for image {req.image_id} object {req.query_object}")
+        paths = [list(p) for p in row["occlusion_paths"]]
+        relations = self._relations(int(req.image_id))
+        if req.setting == "som":
+            style = style_from_prompt(req.system_prompt) if self.style == "auto" else self.style
+            return write_som(paths, relations, style=style, answer=sorted(row["top_objects"]))
+        if not req.names:
+            return FailedOutput(f"no names for image {req.image_id}")
+        return write_nlp(paths, relations, req.names, answer=sorted(row["top_objects"]))
+
+    def reason(self, requests: list[Request]) -> list[str]:
+        return [self._one(r) for r in requests]

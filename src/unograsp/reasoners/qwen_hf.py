@@ -1,0 +1,153 @@
+"""Qwen2.5-VL (e.g. a released UNOGrasp checkpoint) through transformers.
+
+Batched ``generate`` with left padding. The processor resizes each image to
+sides that are multiples of 28 within min/max pixels, and the model speaks
+in absolute pixels of that resized image: the resized size of every query
+image is read back from ``image_grid_thw`` and its points are mapped to the
+original with ``x * W / w_resized``. ICL example answers go the other way.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from unograsp.errors import UsageError, require
+from unograsp.reasoners import register
+from unograsp.reasoners.base import BaseReasoner, Request
+from unograsp.reasoners.icl import Example, conversation, image_paths, image_size
+from unograsp.reasoners.prompts import from_resized, map_points, qwen_resized_size, to_resized
+
+
+def chat_messages(system: str, turns: list[dict]) -> list[dict]:
+    """Backend-neutral turns -> the message list of Qwen's chat template."""
+    msgs = [{"role": "system", "content": [{"type": "text", "text": system}]}]
+    for t in turns:
+        msgs.append({"role": t["role"], "content": [{"type": "image"} if p["type"] == "image"
+                                                    else {"type": "text", "text": p["text"]} for p in t["content"]]})
+    return msgs
+
+
+class QwenPrompter:
+    """Prompts and coordinate frames of Qwen2.5-VL, shared by the transformers and vLLM reasoners.
+
+    Args:
+        min_pixels, max_pixels: the processor's resize bounds.
+        factor: side multiple (patch size x merge size, 28 for Qwen2.5-VL).
+        examples: ICL examples.
+    """
+
+    def __init__(self, min_pixels: int, max_pixels: int, factor: int = 28,
+                 examples: list[Example] | None = None) -> None:
+        self.min_pixels, self.max_pixels, self.factor = int(min_pixels), int(max_pixels), int(factor)
+        self.examples = list(examples or [])
+
+    def resized(self, path: str) -> tuple[int, int]:
+        h, w = image_size(path)
+        return qwen_resized_size(h, w, self.min_pixels, self.max_pixels, self.factor)
+
+    def to_model(self, path: str):
+        return to_resized(image_size(path), self.resized(path))
+
+    def conversation(self, request: Request) -> tuple[list[dict], list[str]]:
+        """Chat-template messages and the image files, in order."""
+        system, turns = conversation(request, self.examples, self.to_model)
+        return chat_messages(system, turns), image_paths(turns)
+
+    def back(self, text: str, path: str, resized: tuple[int, int] | None = None) -> str:
+        """Model-frame points of an answer about ``path`` -> original pixels."""
+        return map_points(text, from_resized(image_size(path), resized or self.resized(path)))
+
+
+def _load_images(paths: list[str]):
+    from PIL import Image
+
+    out = []
+    for p in paths:
+        with Image.open(p) as im:
+            out.append(im.convert("RGB"))
+    return out
+
+
+@register("qwen")
+class QwenHFReasoner(BaseReasoner):
+    """Qwen2.5-VL from a local folder, via transformers.
+
+    Args:
+        model: the model folder (or anything ``from_pretrained`` loads offline).
+        temperature: 0 (default) decodes greedily; > 0 samples with ``top_p``.
+        max_new_tokens: generation budget (default 2048, enough for long Hard traces).
+        min_pixels, max_pixels: processor resize bounds (default: the processor's own).
+        device: ``cuda``, ``cpu`` or None (cuda when available).
+        dtype: ``auto``, ``bfloat16``, ``float16`` or ``float32``.
+        attn_implementation: e.g. ``sdpa`` or ``flash_attention_2``.
+        examples: ICL examples.
+        seed: sampling seed.
+    """
+
+    name = "qwen"
+
+    def __init__(self, model: str | None = None, temperature: float = 0.0, top_p: float = 1.0,
+                 max_new_tokens: int = 2048, min_pixels: int | None = None, max_pixels: int | None = None,
+                 device: str | None = None, dtype: str = "auto", attn_implementation: str | None = None,
+                 examples: list[Example] | None = None, seed: int = 0) -> None:
+        if not model:
+            raise UsageError("the qwen reasoner needs --model (a local Qwen2.5-VL folder)")
+        torch = require("torch", "hf")
+        transformers = require("transformers", "hf")
+        self.model_path, self.temperature, self.top_p = str(model), float(temperature), float(top_p)
+        self.max_new_tokens, self.seed = int(max_new_tokens), int(seed)
+        self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
+        self.dtype = dtype
+        try:
+            self.processor = transformers.AutoProcessor.from_pretrained(self.model_path)
+            kwargs: dict[str, Any] = {"dtype": dtype if dtype == "auto" else getattr(torch, dtype)}
+            if attn_implementation:
+                kwargs["attn_implementation"] = attn_implementation
+            self.model = transformers.Qwen2_5_VLForConditionalGeneration.from_pretrained(self.model_path, **kwargs)
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"--model {self.model_path}: cannot load a Qwen2.5-VL model ({exc})") from None
+        self.model.to(self.device).eval()
+        self.processor.tokenizer.padding_side = "left"  # batched generation continues from the right edge
+        ip = self.processor.image_processor
+        self.min_pixels = int(min_pixels or ip.size.shortest_edge)
+        self.max_pixels = int(max_pixels or ip.size.longest_edge)
+        self.patch = int(ip.patch_size)
+        self.prompter = QwenPrompter(self.min_pixels, self.max_pixels, self.patch * int(ip.merge_size), examples)
+
+    def settings(self) -> dict[str, Any]:
+        return {"model": self.model_path, "temperature": self.temperature, "top_p": self.top_p,
+                "do_sample": self.temperature > 0, "max_new_tokens": self.max_new_tokens,
+                "min_pixels": self.min_pixels, "max_pixels": self.max_pixels, "device": self.device,
+                "dtype": self.dtype, "seed": self.seed, "padding_side": "left",
+                "icl": [e.image_path for e in self.prompter.examples]}
+
+    def prepare(self, requests: list[Request]):
+        """Processor inputs of a batch, and per request the query image's resized (h, w)."""
+        texts, images, last_image = [], [], []
+        for req in requests:
+            msgs, paths = self.prompter.conversation(req)
+            texts.append(self.processor.apply_chat_template(msgs, tokenize=False, add_generation_prompt=True))
+            images.extend(_load_images(paths))
+            last_image.append(len(images) - 1)
+        inputs = self.processor(text=texts, images=images, padding=True, return_tensors="pt",
+                                size={"shortest_edge": self.min_pixels, "longest_edge": self.max_pixels})
+        grid = inputs["image_grid_thw"].tolist()
+        resized = [(int(grid[k][1]) * self.patch, int(grid[k][2]) * self.patch) for k in last_image]
+        return inputs, resized
+
+    def reason(self, requests: list[Request]) -> list[str]:
+        import torch
+
+        inputs, resized = self.prepare(requests)
+        inputs = inputs.to(self.device)
+        gen: dict[str, Any] = {"max_new_tokens": self.max_new_tokens, "do_sample": self.temperature > 0}
+        if self.temperature > 0:
+            torch.manual_seed(self.seed)
+            gen.update(temperature=self.temperature, top_p=self.top_p)
+        else:
+            gen.update(temperature=None, top_p=None, top_k=None)
+        with torch.inference_mode():
+            out = self.model.generate(**inputs, **gen)
+        new = out[:, inputs["input_ids"].shape[1]:]
+        texts = self.processor.batch_decode(new, skip_special_tokens=True)
+        return [self.prompter.back(t, r.image_path, rs) for t, r, rs in zip(texts, requests, resized)]

@@ -1,0 +1,79 @@
+"""Qwen2.5-VL through vLLM's offline engine: the fast batched path on a GPU.
+
+Prompts are the same chat-template text as the transformers reasoner
+(:class:`~unograsp.reasoners.qwen_hf.QwenPrompter`); vLLM gets the images of
+each prompt (several with ICL: ``limit_mm_per_prompt``) and the same
+min/max pixels (``mm_processor_kwargs``), so the model's resized frame,
+and the mapping of its points back, are the transformers one.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from unograsp.errors import UsageError, require
+from unograsp.reasoners import register
+from unograsp.reasoners.base import BaseReasoner, Request
+from unograsp.reasoners.icl import Example
+from unograsp.reasoners.prompts import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
+from unograsp.reasoners.qwen_hf import QwenPrompter, _load_images
+
+
+def vllm_inputs(processor: Any, prompter: QwenPrompter, requests: list[Request]) -> list[dict]:
+    """The ``llm.generate`` prompt dicts of a batch: chat-template text plus its images."""
+    out = []
+    for req in requests:
+        msgs, paths = prompter.conversation(req)
+        text = processor.apply_chat_template(msgs, tokenize=False, add_generation_prompt=True)
+        out.append({"prompt": text, "multi_modal_data": {"image": _load_images(paths)}})
+    return out
+
+
+@register("vllm")
+class VLLMReasoner(BaseReasoner):
+    """Qwen2.5-VL with vLLM's offline ``LLM`` engine.
+
+    Args:
+        model: model folder or id vLLM can load offline.
+        temperature, top_p, max_new_tokens, seed: sampling (greedy at 0; 2048 tokens).
+        min_pixels, max_pixels: image resize bounds, passed to vLLM's processor.
+        tensor_parallel_size, gpu_memory_utilization, max_model_len, dtype: engine settings.
+        examples: ICL examples (each prompt then carries 4 images).
+    """
+
+    name = "vllm"
+
+    def __init__(self, model: str | None = None, temperature: float = 0.0, top_p: float = 1.0,
+                 max_new_tokens: int = 2048, min_pixels: int = QWEN_MIN_PIXELS, max_pixels: int = QWEN_MAX_PIXELS,
+                 tensor_parallel_size: int = 1, gpu_memory_utilization: float = 0.9,
+                 max_model_len: int = 16384, dtype: str = "auto", seed: int = 0,
+                 examples: list[Example] | None = None) -> None:
+        if not model:
+            raise UsageError("the vllm reasoner needs --model")
+        vllm = require("vllm", "vllm")
+        transformers = require("transformers", "hf")
+        self.model_path, self.temperature, self.top_p = str(model), float(temperature), float(top_p)
+        self.max_new_tokens, self.seed = int(max_new_tokens), int(seed)
+        self.prompter = QwenPrompter(min_pixels, max_pixels, examples=examples)
+        self.images_per_prompt = 1 + len(self.prompter.examples)
+        self.engine = {"tensor_parallel_size": int(tensor_parallel_size),
+                       "gpu_memory_utilization": float(gpu_memory_utilization),
+                       "max_model_len": int(max_model_len), "dtype": dtype}
+        self.processor = transformers.AutoProcessor.from_pretrained(self.model_path)
+        self.llm = vllm.LLM(model=self.model_path, limit_mm_per_prompt={"image": self.images_per_prompt},
+                            mm_processor_kwargs={"min_pixels": int(min_pixels), "max_pixels": int(max_pixels)},
+                            seed=self.seed, **self.engine)
+        self.sampling = vllm.SamplingParams(temperature=self.temperature, top_p=self.top_p,
+                                            max_tokens=self.max_new_tokens, seed=self.seed)
+
+    def settings(self) -> dict[str, Any]:
+        return {"model": self.model_path, "temperature": self.temperature, "top_p": self.top_p,
+                "max_new_tokens": self.max_new_tokens, "min_pixels": self.prompter.min_pixels,
+                "max_pixels": self.prompter.max_pixels, "seed": self.seed,
+                "limit_mm_per_prompt": {"image": self.images_per_prompt}, **self.engine,
+                "icl": [e.image_path for e in self.prompter.examples]}
+
+    def reason(self, requests: list[Request]) -> list[str]:
+        outs = self.llm.generate(vllm_inputs(self.processor, self.prompter, requests), self.sampling,
+                                 use_tqdm=False)
+        return [self.prompter.back(o.outputs[0].text, r.image_path) for o, r in zip(outs, requests)]

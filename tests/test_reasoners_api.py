@@ -1,0 +1,185 @@
+"""The openai and gemini reasoners against fake HTTP servers on 127.0.0.1.
+
+The servers check the request shapes (base64 image parts, model,
+temperature, thinking budget), can answer 429/500 before succeeding, and
+return canned traces; the runner's cache, retries and point mapping are
+exercised through `unograsp infer`.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+
+import pytest
+
+from unograsp import cli
+from unograsp.scene import save_scene
+from unograsp.testing.drawn import random_scene
+
+
+class FakeServer:
+    """A JSON-over-HTTP server: records every request, answers from ``reply(path, body)``.
+
+    ``fail_first`` holds status codes to answer before any success (e.g. [429, 500]).
+    """
+
+    def __init__(self, reply, fail_first=()):
+        self.requests: list[tuple[str, dict]] = []
+        self.fail_first = list(fail_first)
+        self.reply = reply
+        server = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, *a):  # keep test output clean
+                pass
+
+            def do_POST(self):
+                body = json.loads(self.rfile.read(int(self.headers["Content-Length"])) or b"{}")
+                server.requests.append((self.path, body))
+                if server.fail_first:
+                    code = server.fail_first.pop(0)
+                    self._send(code, {"error": {"code": code, "message": "try again", "status": "UNAVAILABLE"}})
+                    return
+                self._send(200, server.reply(self.path, body))
+
+            def _send(self, code, payload):
+                data = json.dumps(payload).encode()
+                self.send_response(code)
+                self.send_header("Content-Type", "application/json")
+                self.send_header("Content-Length", str(len(data)))
+                self.end_headers()
+                self.wfile.write(data)
+
+        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}"
+        self.thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.httpd.shutdown()
+        self.httpd.server_close()
+
+
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory):
+    root = tmp_path_factory.mktemp("apibench")
+    for seed in range(6):
+        save_scene(random_scene(seed, n_objects=(3, 6), shape_hw=(120, 160)), root / "scenes" / f"s{seed}")
+    assert cli.main(["build", "--scenes", str(root / "scenes"), "--out", str(root / "bench")]) == 0
+    return root / "bench"
+
+
+SOM_ANSWER = "<think>Object 1 is not occluded.</think>\n<answer>[1]</answer>"
+
+
+def _openai_reply(text):
+    def reply(path, body):
+        return {"id": "c1", "object": "chat.completion", "created": 0, "model": body["model"],
+                "choices": [{"index": 0, "finish_reason": "stop",
+                             "message": {"role": "assistant", "content": text}}],
+                "usage": {"prompt_tokens": 1, "completion_tokens": 1, "total_tokens": 2}}
+    return reply
+
+
+def _gemini_reply(text):
+    def reply(path, body):
+        return {"candidates": [{"content": {"role": "model", "parts": [{"text": text}]}, "finishReason": "STOP"}]}
+    return reply
+
+
+def _field(d, camel):
+    """A field of the genai JSON, which spells nested keys in camelCase or snake_case by SDK version."""
+    snake = "".join("_" + c.lower() if c.isupper() else c for c in camel)
+    return d[camel] if camel in d else d[snake]
+
+
+def _infer(bench, out, *extra):
+    return cli.main(["infer", "--bench", str(bench), "--split", "test", "--limit", "3", "--no-progress",
+                     "--out", str(out), "--set", "base_delay=0.01", *extra])
+
+
+def _records(path):
+    return [json.loads(line) for line in Path(path).read_text().splitlines()]
+
+
+def test_openai_request_shape_cache_and_retries(bench, tmp_path):
+    with FakeServer(_openai_reply(SOM_ANSWER), fail_first=[429, 500]) as srv:
+        args = ["--setting", "som", "--reasoner", "openai", "--model", "fake-vlm", "--base-url", srv.url + "/v1",
+                "--temperature", "0"]
+        assert _infer(bench, tmp_path / "p.jsonl", *args) == 0
+        # the first query needed two retries (429, then 500), every other query one call
+        assert len(srv.requests) == 3 + 2
+        path, body = srv.requests[-1]
+        assert path == "/v1/chat/completions" and body["model"] == "fake-vlm" and body["temperature"] == 0
+        assert body["max_tokens"] == 2048
+        roles = [m["role"] for m in body["messages"]]
+        assert roles == ["system", "user"]
+        image_part, text_part = body["messages"][1]["content"]
+        assert image_part["type"] == "image_url"
+        head, b64 = image_part["image_url"]["url"].split(",", 1)
+        assert head == "data:image/png;base64" and base64.b64decode(b64)[:4] == b"\x89PNG"
+        assert text_part["type"] == "text" and "?" in text_part["text"]
+        recs = _records(tmp_path / "p.jsonl")
+        assert [r["model_output"] for r in recs] == [SOM_ANSWER] * 3 and all("error" not in r for r in recs)
+        # the same calls again, into a new file with the same cache: no request reaches the server
+        n = len(srv.requests)
+        assert _infer(bench, tmp_path / "q.jsonl", *args, "--cache", str(tmp_path / "p.cache.sqlite")) == 0
+        assert len(srv.requests) == n
+        # sampling (temperature > 0) bypasses the cache
+        assert _infer(bench, tmp_path / "r.jsonl", "--setting", "som", "--reasoner", "openai", "--model",
+                      "fake-vlm", "--base-url", srv.url + "/v1", "--temperature", "0.7",
+                      "--cache", str(tmp_path / "p.cache.sqlite")) == 0
+        assert len(srv.requests) == n + 3
+        assert srv.requests[-1][1]["temperature"] == 0.7
+
+
+def test_openai_gives_up_after_retries_and_records_a_failure(bench, tmp_path):
+    # a server that keeps failing: each query becomes a counted failure, nothing crashes
+    with FakeServer(_openai_reply(SOM_ANSWER), fail_first=[500] * 100) as srv:
+        assert _infer(bench, tmp_path / "p.jsonl", "--setting", "som", "--reasoner", "openai", "--model", "m",
+                      "--base-url", srv.url + "/v1", "--retries", "1", "--limit", "2") == 0
+    recs = _records(tmp_path / "p.jsonl")
+    assert len(recs) == 2 and all(r["model_output"] == "" and "500" in r["error"] for r in recs)
+
+
+def test_gemini_request_shape_and_point_mapping(bench, tmp_path):
+    # Gemini answers in normalised [y, x]; the record holds original pixels (160 x 120 images)
+    answer = "<think>a at (500, 250) is not occluded.</think>\n<answer>[<points 500 250>a</points>]</answer>"
+    with FakeServer(_gemini_reply(answer), fail_first=[429]) as srv:
+        assert _infer(bench, tmp_path / "g.jsonl", "--setting", "nlp", "--reasoner", "gemini",
+                      "--model", "gemini-er-test", "--base-url", srv.url, "--rpm", "6000") == 0
+        path, body = srv.requests[-1]
+    assert path.endswith("/models/gemini-er-test:generateContent")
+    gen = body["generationConfig"]
+    assert gen["temperature"] == pytest.approx(0.1)
+    assert _field(_field(gen, "thinkingConfig"), "thinkingBudget") == 2000
+    inline = _field(body["contents"][-1]["parts"][0], "inlineData")
+    assert _field(inline, "mimeType") == "image/png"
+    assert base64.b64decode(inline["data"])[:4] == b"\x89PNG"
+    assert "(y, x)" in body["systemInstruction"]["parts"][0]["text"]
+    recs = _records(tmp_path / "g.jsonl")
+    assert len(recs) == 3
+    # x = 250 * 160 / 1000 = 40, y = 500 * 120 / 1000 = 60
+    assert recs[0]["model_output"] == ("<think>a at (40, 60) is not occluded.</think>\n"
+                                       "<answer>[<points 40 60>a</points>]</answer>")
+
+
+def test_gemini_icl_sends_three_examples_in_its_frame(bench, tmp_path):
+    with FakeServer(_gemini_reply(SOM_ANSWER)) as srv:
+        assert _infer(bench, tmp_path / "g.jsonl", "--setting", "nlp", "--reasoner", "gemini", "--icl",
+                      "--base-url", srv.url, "--rpm", "6000", "--limit", "1") == 0
+        _, body = srv.requests[-1]
+    roles = [c["role"] for c in body["contents"]]
+    assert roles == ["user", "model"] * 3 + ["user"]
+    # example answers were rewritten into (y, x) per mille: every coordinate is within 0..1000
+    import re
+    for c in body["contents"][1:6:2]:
+        for a, b in re.findall(r"\((\d+), (\d+)\)", c["parts"][0]["text"]):
+            assert 0 <= int(a) <= 1000 and 0 <= int(b) <= 1000

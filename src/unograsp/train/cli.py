@@ -1,0 +1,78 @@
+"""Train Qwen2.5-VL with SFT or GRPO from a recipe: ``unograsp train sft|grpo --config YAML [--key value ...]``.
+
+Any recipe key or TRL ``SFTConfig``/``GRPOConfig`` field can be overridden as
+``--key value`` (typed like the recipe's value); an unknown key exits with
+code 2. ``--resume`` continues from the latest checkpoint in ``output_dir``
+(``--resume PATH`` from a given one). Shipped recipes: sft_qwen25vl_3b.yaml,
+grpo_qwen25vl_3b.yaml (and *_tiny.yaml for CPU smoke runs); see docs/TRAINING.md.
+Multi-GPU: ``accelerate launch -m unograsp.cli train ...`` with a DeepSpeed config.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from unograsp.errors import UsageError
+from unograsp.train import config as cfgmod
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("mode", choices=cfgmod.MODES, help="sft or grpo")
+    parser.add_argument("--config", help="recipe YAML (a path, or the name of a shipped recipe)")
+    parser.add_argument("--resume", nargs="?", const="latest", default=None,
+                        help="resume from the latest checkpoint in output_dir, or from PATH")
+    parser.add_argument("overrides", nargs=argparse.REMAINDER, metavar="--key value",
+                        help="override any recipe key or trainer option")
+
+
+def _pull(argv: list[str], flag: str, optional_value: bool = False) -> tuple[str | None, list[str]]:
+    """Take ``flag`` out of the remainder (argparse leaves flags after the first override there)."""
+    rest, value, i = [], None, 0
+    while i < len(argv):
+        a = argv[i]
+        if a == flag:
+            if i + 1 < len(argv) and not argv[i + 1].startswith("--"):
+                value, i = argv[i + 1], i + 2
+                continue
+            if not optional_value:
+                raise UsageError(f"{flag} needs a value")
+            value, i = "latest", i + 1
+            continue
+        if a.startswith(flag + "="):
+            value = a.split("=", 1)[1]
+        else:
+            rest.append(a)
+        i += 1
+    return value, rest
+
+
+def resolved_config(args: argparse.Namespace) -> dict:
+    """The resolved configuration of parsed arguments (recipe + overrides)."""
+    config, rest = _pull(list(args.overrides or []), "--config")
+    resume, rest = _pull(rest, "--resume", optional_value=True)
+    config = config or args.config
+    if not config:
+        raise UsageError("--config YAML is required (e.g. --config sft_qwen25vl_3b.yaml)")
+    overrides = cfgmod.parse_overrides(rest)
+    resume = resume or args.resume
+    if resume is not None:
+        overrides["resume_from_checkpoint"] = resume
+    return cfgmod.resolve(args.mode, cfgmod.load_recipe(config), overrides)
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = resolved_config(args)
+    if args.mode == "sft":
+        from unograsp.train.sft import run as train
+    else:
+        from unograsp.train.grpo import run as train
+    argv = ["train", args.mode, *(["--config", args.config] if args.config else []), *(args.overrides or [])]
+    result = train(cfg, argv=argv)
+    summary = {"output_dir": cfg["output_dir"], "train": result["train"]}
+    if result.get("eval"):
+        ev = result["eval"]
+        summary["eval"] = {"predictions": ev["predictions"],
+                           **{p: ev[p].get("balanced_sr_f1") for p in ("official", "strict")}}
+    print(json.dumps(summary, default=str))
+    return 0

@@ -1,0 +1,168 @@
+"""Training recipes: one flat YAML mapping, our keys plus TRL trainer options.
+
+A recipe key is either one of :data:`OWN_KEYS` (data, model, LoRA and
+end-of-run evaluation settings, documented below and in docs/TRAINING.md) or a
+field of TRL's ``SFTConfig`` / ``GRPOConfig`` (passed through untouched).
+Anything else is a :class:`~unograsp.errors.UsageError` naming the key, both
+in the file and in ``--key value`` overrides. An override is typed by the
+recipe's value for that key (bool, int, float, str, list); a key the recipe
+does not set is read as YAML (``--max_steps 2`` -> 2, ``--eval_limit null``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+from unograsp.errors import UsageError, require
+
+MODES = ("sft", "grpo")
+RECIPES_DIR = Path(__file__).parent / "recipes"
+
+# key -> (default, meaning). Defaults apply when a recipe leaves the key out.
+OWN_KEYS: dict[str, tuple[Any, str]] = {
+    "model_name_or_path": (None, "base model folder or hub id (SFT output for GRPO)"),
+    "bench": (None, "built benchmark folder (spec §4 layout)"),
+    "setting": ("som", "som or nlp"),
+    "train_split": ("train", "split trained on"),
+    "style": ("none", "SoM reasoning style: reads {split}_som_{style}.jsonl unless none"),
+    "answer_only": (False, "SFT on {split}_som_answer_only.jsonl (no think)"),
+    "train_limit": (None, "keep the first N training records (smoke runs)"),
+    "min_pixels": (4 * 28 * 28, "processor min pixels (same as inference)"),
+    "max_pixels": (1280 * 28 * 28, "processor max pixels (same as inference)"),
+    "point_frame": ("resized", "NLP coordinates the model speaks: resized (Qwen's frame) or original"),
+    "model_dtype": (None, "weights dtype: bfloat16, float32, or null = bfloat16 when bf16 else float32"),
+    "attn_implementation": (None, "sdpa, flash_attention_2 or null (transformers' default)"),
+    "freeze_vision": (True, "freeze the vision tower (model.model.visual)"),
+    "use_lora": (False, "train LoRA adapters (peft) instead of all language-model weights"),
+    "lora_r": (16, "LoRA rank"),
+    "lora_alpha": (32, "LoRA alpha"),
+    "lora_dropout": (0.05, "LoRA dropout"),
+    "lora_target_modules": (["q_proj", "k_proj", "v_proj", "o_proj", "gate_proj", "up_proj", "down_proj"],
+                            "LoRA targets (language-model names; the vision tower uses qkv/proj)"),
+    "reward_protocol": ("official", "GRPO: parser protocol of the rewards (official or strict)"),
+    "eval_at_end": (True, "generate on eval_split after training and score it with unograsp eval's evaluator"),
+    "eval_split": ("val", "split evaluated at the end"),
+    "eval_limit": (None, "evaluate the first N records only"),
+    "eval_max_new_tokens": (1024, "generation budget of the end-of-run evaluation"),
+    "eval_batch_size": (4, "generation batch size of the end-of-run evaluation"),
+}
+
+# Paper recipe keys TRL spells differently (warmup ratio is warmup_steps < 1 in transformers 5).
+ALIASES = {"warmup_ratio": "warmup_steps", "resume": "resume_from_checkpoint"}
+
+
+def trainer_config_class(mode: str):
+    """TRL's config dataclass of a mode."""
+    if mode not in MODES:
+        raise UsageError(f"mode must be sft or grpo, got {mode!r}")
+    trl = require("trl", "train")
+    return trl.SFTConfig if mode == "sft" else trl.GRPOConfig
+
+
+def trainer_fields(mode: str) -> set[str]:
+    """Names of the trainer config's fields (the keys passed through to TRL)."""
+    return {f.name for f in dataclasses.fields(trainer_config_class(mode)) if f.init}
+
+
+def load_recipe(path: str | Path) -> dict[str, Any]:
+    """A recipe file as a flat dict (aliases resolved)."""
+    yaml = require("yaml", "train")
+    p = Path(path)
+    if not p.is_file() and (RECIPES_DIR / p.name).is_file() and not p.parent.name:
+        p = RECIPES_DIR / p.name  # bare names refer to the shipped recipes
+    try:
+        data = yaml.safe_load(p.read_text(encoding="utf-8")) or {}
+    except OSError:
+        raise UsageError(f"cannot read recipe {path}") from None
+    except yaml.YAMLError as exc:
+        raise UsageError(f"{path}: not YAML ({str(exc).splitlines()[0]})") from None
+    if not isinstance(data, dict):
+        raise UsageError(f"{path}: a recipe is a mapping of key: value")
+    return {ALIASES.get(k, k): v for k, v in data.items()}
+
+
+def _typed(key: str, text: str, like: Any) -> Any:
+    """``text`` as the type of ``like`` (the recipe's value), else as YAML."""
+    import yaml
+
+    try:
+        if isinstance(like, bool):
+            low = text.strip().lower()
+            if low in ("true", "1", "yes", "on"):
+                return True
+            if low in ("false", "0", "no", "off"):
+                return False
+            raise ValueError(text)
+        if isinstance(like, int):
+            return int(text)
+        if isinstance(like, float):
+            return float(text)
+        if isinstance(like, str):
+            return text
+        value = yaml.safe_load(text)
+    except (ValueError, yaml.YAMLError):
+        raise UsageError(f"--{key}: {text!r} is not a {type(like).__name__}") from None
+    if isinstance(like, (list, dict)) and value is not None and not isinstance(value, type(like)):
+        raise UsageError(f"--{key}: expected a YAML {type(like).__name__}, got {text!r}")
+    return value
+
+
+def parse_overrides(argv: list[str]) -> dict[str, str]:
+    """``["--key", "value", "--flag=v"]`` -> ``{"key": "value", "flag": "v"}`` (raw strings)."""
+    out: dict[str, str] = {}
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        if not arg.startswith("--") or len(arg) == 2:
+            raise UsageError(f"expected --key value, got {arg!r}")
+        key, eq, value = arg[2:].partition("=")
+        if not eq:
+            if i + 1 >= len(argv) or argv[i + 1].startswith("--"):
+                raise UsageError(f"--{key} needs a value")
+            value = argv[i + 1]
+            i += 1
+        out[key.replace("-", "_")] = value
+        i += 1
+    return out
+
+
+def resolve(mode: str, recipe: dict[str, Any], overrides: dict[str, str] | None = None) -> dict[str, Any]:
+    """Defaults + recipe + typed overrides, every key checked.
+
+    Args:
+        mode: "sft" or "grpo".
+        recipe: The recipe's mapping.
+        overrides: Raw ``--key value`` strings.
+
+    Returns:
+        The flat resolved configuration.
+    """
+    allowed = trainer_fields(mode) | set(OWN_KEYS)
+    cfg = {k: d for k, (d, _) in OWN_KEYS.items()}
+    for key, value in recipe.items():
+        if key not in allowed:
+            raise UsageError(f"unknown recipe key {key!r} (not an {mode} option; see docs/TRAINING.md)")
+        cfg[key] = value
+    for raw_key, text in (overrides or {}).items():
+        key = ALIASES.get(raw_key, raw_key)
+        if key not in allowed:
+            raise UsageError(f"unknown option --{raw_key} (not a recipe key or {mode} option)")
+        cfg[key] = _typed(raw_key, text, cfg.get(key))
+    for key in ("model_name_or_path", "bench", "output_dir"):
+        if not cfg.get(key):
+            raise UsageError(f"recipe sets no {key} (add it to the YAML or pass --{key})")
+    return cfg
+
+
+def split(mode: str, cfg: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(our settings, trainer-config keyword arguments) of a resolved config."""
+    fields = trainer_fields(mode)
+    own = {k: v for k, v in cfg.items() if k in OWN_KEYS}
+    trainer = {k: v for k, v in cfg.items() if k in fields and k not in OWN_KEYS}
+    return own, trainer
+
+
+__all__ = ["MODES", "OWN_KEYS", "ALIASES", "RECIPES_DIR", "load_recipe", "parse_overrides", "resolve", "split",
+           "trainer_fields", "trainer_config_class"]

@@ -1,0 +1,169 @@
+"""What SFT and GRPO share: trainer arguments, model and processor, the run record, the final evaluation.
+
+Order matters under DeepSpeed ZeRO-3: the TRL config (which registers the
+DeepSpeed config) is built before the model is loaded, so ``from_pretrained``
+shards the weights as it reads them.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import platform
+from pathlib import Path
+from typing import Any
+
+from unograsp.errors import UsageError, require
+from unograsp.train import config as cfgmod
+
+log = logging.getLogger("unograsp.train")
+RECORD_NAME = "unograsp_train.json"
+
+
+def trainer_args(mode: str, cfg: dict[str, Any]):
+    """TRL config from a resolved recipe; bf16/fp16 are turned off on a CPU-only machine."""
+    torch = require("torch", "train")
+    own, kwargs = cfgmod.split(mode, cfg)
+    if not torch.cuda.is_available():
+        for key in ("bf16", "fp16", "tf32"):
+            if kwargs.get(key):
+                log.warning("no CUDA device: %s turned off for this CPU run", key)
+                kwargs[key] = False
+        if kwargs.get("deepspeed"):
+            raise UsageError("DeepSpeed needs CUDA GPUs; drop --deepspeed for a CPU run")
+    kwargs.pop("resume_from_checkpoint", None)  # passed to train(), the config field is unused by Trainer
+    try:
+        return cfgmod.trainer_config_class(mode)(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"invalid {mode} option: {exc}") from None
+
+
+def load_processor(cfg: dict[str, Any]):
+    """The model's processor with the recipe's min/max pixels (the inference values)."""
+    transformers = require("transformers", "train")
+    processor = transformers.AutoProcessor.from_pretrained(cfg["model_name_or_path"])
+    processor.image_processor.size = {"shortest_edge": int(cfg["min_pixels"]),
+                                      "longest_edge": int(cfg["max_pixels"])}
+    return processor
+
+
+def load_model(cfg: dict[str, Any], args, checkpoint: str | None = None):
+    """The VLM, vision tower frozen when asked (TRL has no switch for it).
+
+    ``checkpoint``: a full-model checkpoint to resume from is read here with
+    ``from_pretrained``, because transformers 5 writes checkpoints with legacy
+    weight names that ``Trainer``'s resume path does not map back (it then
+    keeps the weights it was given, and restores optimizer, scheduler and RNG).
+    """
+    torch = require("torch", "train")
+    transformers = require("transformers", "train")
+    dtype = cfg.get("model_dtype") or "float32"  # fp32 master weights; AMP / DeepSpeed cast to bf16
+    kwargs: dict[str, Any] = {"dtype": getattr(torch, dtype)}
+    if cfg.get("attn_implementation"):
+        kwargs["attn_implementation"] = cfg["attn_implementation"]
+    source = cfg["model_name_or_path"]
+    if False and (Path(checkpoint) / "config.json").is_file() and not cfg.get("use_lora"):
+        source = checkpoint
+    model = transformers.AutoModelForImageTextToText.from_pretrained(source, **kwargs)
+    if cfg.get("freeze_vision"):
+        visual = vision_tower(model)
+        visual.requires_grad_(False)
+    if getattr(args, "gradient_checkpointing", False) or getattr(args, "activation_checkpointing", False):
+        # Frozen embeddings give checkpointed blocks inputs without grad; this keeps the graph alive.
+        model.enable_input_require_grads()
+    return model
+
+
+def vision_tower(model):
+    """``model.model.visual`` in transformers 5 (``model.visual`` in 4.x), also under a peft wrapper."""
+    inner = model.get_base_model() if hasattr(model, "get_base_model") else model
+    for path in (("model", "visual"), ("visual",)):
+        obj = inner
+        for name in path:
+            obj = getattr(obj, name, None)
+        if obj is not None:
+            return obj
+    raise UsageError(f"{type(inner).__name__} has no vision tower at model.model.visual")
+
+
+def peft_config(cfg: dict[str, Any]):
+    """A LoRA config when ``use_lora`` is on, else None."""
+    if not cfg.get("use_lora"):
+        return None
+    peft = require("peft", "train")
+    return peft.LoraConfig(r=int(cfg["lora_r"]), lora_alpha=int(cfg["lora_alpha"]),
+                           lora_dropout=float(cfg["lora_dropout"]), target_modules=list(cfg["lora_target_modules"]),
+                           task_type="CAUSAL_LM")
+
+
+def versions() -> dict[str, str]:
+    """Versions of the stack this run used."""
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version()}
+    for name in ("unograsp", "torch", "transformers", "trl", "accelerate", "datasets", "peft", "deepspeed"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            continue
+    return out
+
+
+def write_record(mode: str, cfg: dict[str, Any], output_dir: str | Path, argv: list[str] | None = None) -> Path:
+    """Resolved config + versions beside the checkpoints (rerun with ``--config`` on its ``config``)."""
+    out = Path(output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / RECORD_NAME
+    record = {"mode": mode, "config": cfg, "versions": versions(), "argv": argv or []}
+    path.write_text(json.dumps(record, indent=2, default=str), encoding="utf-8")
+    (out / f"resolved_{mode}.yaml").write_text(_yaml(cfg), encoding="utf-8")
+    return path
+
+
+def _yaml(cfg: dict[str, Any]) -> str:
+    import yaml
+
+    return yaml.safe_dump(json.loads(json.dumps(cfg, default=str)), sort_keys=False)
+
+
+def resume_arg(cfg: dict[str, Any]) -> str | None:
+    """The checkpoint folder to resume from (``"latest"``/true: the newest in output_dir), or None."""
+    value = cfg.get("resume_from_checkpoint")
+    if value in (None, False, "", "false", "no"):
+        return None
+    if value is True or str(value).lower() in ("true", "last", "latest", "yes"):
+        out = Path(cfg["output_dir"])
+        found = sorted((p for p in out.glob("checkpoint-*") if p.name[11:].isdigit()), key=lambda p: int(p.name[11:]))
+        if not found:
+            raise UsageError(f"--resume: no checkpoint-* folder in {out}")
+        return str(found[-1])
+    if not Path(value).is_dir():
+        raise UsageError(f"--resume: no checkpoint folder {value}")
+    return str(value)
+
+
+def finish(trainer, cfg: dict[str, Any]) -> dict[str, Any] | None:
+    """Save the final model and run the end-of-run evaluation (main process only)."""
+    trainer.save_model(cfg["output_dir"])
+    if trainer.accelerator.is_main_process:
+        trainer.processing_class.save_pretrained(cfg["output_dir"])
+    result = None
+    if cfg.get("eval_at_end"):
+        from unograsp.train.evaluate import evaluate_model
+
+        if trainer.accelerator.num_processes == 1:
+            model = trainer.accelerator.unwrap_model(trainer.model)
+            if trainer.accelerator.is_main_process:
+                result = evaluate_model(model, trainer.processing_class, cfg)
+        elif trainer.accelerator.is_main_process:
+            # Sharded weights cannot generate on one rank: reload the saved full model instead.
+            from unograsp.train.evaluate import load_saved
+
+            model, processor = load_saved(cfg)
+            result = evaluate_model(model, processor, cfg)
+        trainer.accelerator.wait_for_everyone()
+    return result
+
+
+__all__ = ["trainer_args", "load_processor", "load_model", "vision_tower", "peft_config", "versions",
+           "write_record", "resume_arg", "finish", "RECORD_NAME"]

@@ -1,0 +1,165 @@
+"""Recipes, overrides and DeepSpeed configs: every key is a real option, values are the paper's."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from unograsp.errors import UsageError
+
+_HAVE_TRL = importlib.util.find_spec("trl") is not None
+needs_trl = pytest.mark.skipif(not _HAVE_TRL, reason="needs trl (pip install 'unograsp[train]')")
+TRAIN_DIR = Path(__file__).resolve().parents[1] / "src" / "unograsp" / "train"
+REQUIRED = {"model_name_or_path": "m", "bench": "b", "output_dir": "o"}
+
+
+def _recipes():
+    return sorted((TRAIN_DIR / "recipes").glob("*.yaml"))
+
+
+@needs_trl
+@pytest.mark.parametrize("path", _recipes(), ids=lambda p: p.name)
+def test_every_recipe_key_is_an_option(path):
+    from unograsp.train import config
+
+    mode = path.name.split("_")[0]
+    recipe = config.load_recipe(path)
+    allowed = config.trainer_fields(mode) | set(config.OWN_KEYS)
+    assert set(recipe) <= allowed, set(recipe) - allowed
+    cfg = config.resolve(mode, recipe, REQUIRED)
+    own, trainer = config.split(mode, cfg)
+    assert set(own) | set(trainer) == set(cfg)
+
+
+# (recipe, key, paper value) from spec §6 and the brief.
+PAPER = [
+    ("sft_qwen25vl_3b.yaml", "num_train_epochs", 2),
+    ("sft_qwen25vl_3b.yaml", "learning_rate", 1e-5),
+    ("sft_qwen25vl_3b.yaml", "per_device_train_batch_size", 4),
+    ("sft_qwen25vl_3b.yaml", "lr_scheduler_type", "cosine"),
+    ("sft_qwen25vl_3b.yaml", "warmup_steps", 0.03),  # ratio: transformers 5 has no warmup_ratio
+    ("sft_qwen25vl_3b.yaml", "max_grad_norm", 1.0),
+    ("sft_qwen25vl_3b.yaml", "bf16", True),
+    ("sft_qwen25vl_3b.yaml", "freeze_vision", True),
+    ("sft_qwen25vl_3b.yaml", "max_length", 8192),
+    ("sft_qwen25vl_3b.yaml", "completion_only_loss", True),
+    ("grpo_qwen25vl_3b.yaml", "num_train_epochs", 1),
+    ("grpo_qwen25vl_3b.yaml", "per_device_train_batch_size", 8),
+    ("grpo_qwen25vl_3b.yaml", "gradient_accumulation_steps", 2),
+    ("grpo_qwen25vl_3b.yaml", "num_generations", 4),
+    ("grpo_qwen25vl_3b.yaml", "max_completion_length", 512),
+    ("grpo_qwen25vl_3b.yaml", "beta", 0.04),
+    ("grpo_qwen25vl_3b.yaml", "loss_type", "grpo"),
+    ("grpo_qwen25vl_3b.yaml", "temperature", 1.0),
+    ("grpo_qwen25vl_3b.yaml", "top_p", 0.9),
+    ("grpo_qwen25vl_3b.yaml", "seed", 42),
+    ("grpo_qwen25vl_3b.yaml", "reward_weights", [1.0, 1.0]),
+]
+
+
+@pytest.mark.parametrize("name,key,value", PAPER)
+def test_paper_hyperparameters(name, key, value):
+    from unograsp.train import config
+
+    assert config.load_recipe(name)[key] == value
+
+
+# (override key, raw text, expected typed value) against sft_qwen25vl_3b.yaml.
+OVERRIDES = [
+    ("max_steps", "2", 2),  # not in the recipe: read as YAML
+    ("per_device_train_batch_size", "2", 2),  # int like the recipe's value
+    ("learning_rate", "2e-5", 2e-5),  # float even without a dot
+    ("bf16", "false", False),  # bool words
+    ("freeze_vision", "0", False),  # bool digits
+    ("setting", "nlp", "nlp"),  # str stays str
+    ("lora_target_modules", "[q_proj, v_proj]", ["q_proj", "v_proj"]),  # list as YAML
+    ("eval_limit", "null", None),  # None default: YAML null
+    ("warmup_ratio", "0.1", 0.1),  # alias of warmup_steps (checked below)
+]
+
+
+@needs_trl
+@pytest.mark.parametrize("key,text,expected", OVERRIDES)
+def test_override_typing(key, text, expected):
+    from unograsp.train import config
+
+    cfg = config.resolve("sft", config.load_recipe("sft_qwen25vl_3b.yaml"), {**REQUIRED, key: text})
+    assert cfg[config.ALIASES.get(key, key)] == expected
+
+
+# (mode, recipe text, overrides, words the one-line error must contain)
+ERRORS = [
+    ("sft", "learning_rate: 1.0e-5\nnot_a_key: 3\n", {}, "not_a_key"),  # unknown key in the file
+    ("sft", "learning_rate: 1.0e-5\n", {"lerning_rate": "1"}, "lerning_rate"),  # misspelt override
+    ("sft", "learning_rate: 1.0e-5\n", {"learning_rate": "fast"}, "learning_rate"),  # wrong type
+    ("sft", "bf16: true\n", {"bf16": "maybe"}, "bf16"),  # not a bool
+    ("grpo", "max_length: 8192\n", {}, "max_length"),  # an SFT-only key in a GRPO recipe
+    ("sft", "num_generations: 4\n", {}, "num_generations"),  # a GRPO-only key in an SFT recipe
+    ("sft", "- a list\n", {}, "mapping"),  # not a mapping
+]
+
+
+@needs_trl
+@pytest.mark.parametrize("mode,text,overrides,needle", ERRORS)
+def test_bad_recipes(tmp_path, mode, text, overrides, needle):
+    from unograsp.train import config
+
+    path = tmp_path / "r.yaml"
+    path.write_text(text)
+    with pytest.raises(UsageError, match=needle):
+        config.resolve(mode, config.load_recipe(path), {**REQUIRED, **overrides})
+
+
+@pytest.mark.parametrize(
+    "argv,expected",
+    [
+        (["--max_steps", "2"], {"max_steps": "2"}),  # space separated
+        (["--max-steps=2", "--bf16", "false"], {"max_steps": "2", "bf16": "false"}),  # dashes and =
+        ([], {}),  # nothing to override
+    ],
+)
+def test_parse_overrides(argv, expected):
+    from unograsp.train.config import parse_overrides
+
+    assert parse_overrides(argv) == expected
+
+
+@pytest.mark.parametrize("argv", [["max_steps", "2"], ["--max_steps"], ["--a", "--b", "1"]])
+def test_parse_overrides_rejects(argv):
+    from unograsp.train.config import parse_overrides
+
+    with pytest.raises(UsageError):
+        parse_overrides(argv)
+
+
+@needs_trl
+def test_cpu_turns_bf16_off(tmp_path):
+    import torch
+
+    from unograsp.train import config, runner
+
+    cfg = config.resolve("sft", config.load_recipe("sft_qwen25vl_3b.yaml"), {**REQUIRED, "output_dir": str(tmp_path)})
+    args = runner.trainer_args("sft", cfg)
+    assert args.bf16 is (torch.cuda.is_available())
+    assert args.warmup_steps == 0.03 and args.max_length == 8192
+
+
+@pytest.mark.parametrize("name,stage", [("zero3.json", 3), ("zero2.json", 2)])
+def test_deepspeed_configs(name, stage):
+    ds = json.loads((TRAIN_DIR / "deepspeed" / name).read_text())
+    assert ds["zero_optimization"]["stage"] == stage
+    # "auto" lets the trainer fill batch sizes, clipping and precision from the recipe.
+    assert ds["train_micro_batch_size_per_gpu"] == "auto" and ds["bf16"]["enabled"] == "auto"
+
+
+def test_train_modules_import_without_torch():
+    code = ("import sys; import unograsp.train.cli, unograsp.train.config, unograsp.train.rewards, "
+            "unograsp.train.data, unograsp.train.sft, unograsp.train.grpo, unograsp.testing.tiny_qwen; "
+            "print(sorted(m for m in ('torch', 'transformers', 'trl') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -109,6 +109,11 @@ def main() -> None:
                     return evaluate(gt, loaded.records, setting, protocol, instance_map_loader=loader)
                 wall, cpu, res = _time(run)
                 n = res["coverage"]["scored"]
+                if setting == "nlp":
+                    # The target is per map loaded once: check that the evaluator honours it.
+                    loader = MaskLoader(root / "annotations")
+                    evaluate(gt, loaded.records, setting, protocol, instance_map_loader=loader)
+                    print(f"[nlp] {protocol:8s} instance maps loaded {loader.loads} times for {args.images} images")
                 print(f"[{setting}] {protocol:8s} evaluate: CPU {cpu * 1e3:5.0f} ms = {n / cpu:7,.0f} queries/s, "
                       f"wall {wall * 1e3:5.0f} ms = {n / wall:7,.0f} queries/s; balanced SR-F1 "
                       f"{100 * res['balanced_sr_f1']:.1f}, parse failures {res['parse_failures']}")

@@ -2,19 +2,22 @@
 
 Usage (from the repository root):
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_generate.py --scenes 40 --workers 2
-    .venv/bin/python benchmarks/bench_generate.py --scenes 20 --workers 2 --size 1280x720
-    .venv/bin/python benchmarks/bench_generate.py --scenes 40 --workers 2 --assets primitives
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_generate.py --scenes 200 --workers 2              # the target: 640x480, 2 views, 5-25 objects, every installed source
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_generate.py --scenes 100 --workers 2 --size 1280x720
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_generate.py --scenes 200 --workers 2 --assets primitives,pybullet   # untextured
 
 Writing the scenes (PNG + npz) is included; output goes to a temporary folder
-unless --out is given. Prints one summary line and a per-stage table
-(seconds per scene, averaged over the scenes).
+(deleted afterwards) unless --out is given. Prints the configuration, the
+throughput (wall clock including worker start-up, and the steady state from
+the workers' busy time), failures and retries, the peak resident memory of
+any worker, and the seconds per scene of each stage.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -52,12 +55,18 @@ def main(argv: list[str] | None = None) -> int:
     out = a.out or tempfile.mkdtemp(prefix="bench-generate-")
     rows = []
     t0 = time.perf_counter()
-    if a.executor == "ray":
-        run_ray(cfg, range(a.scenes), out, a.workers, None, rows.append)
-    else:
-        run_local(cfg, range(a.scenes), out, a.workers, rows.append)
+    try:
+        if a.executor == "ray":
+            run_ray(cfg, range(a.scenes), out, a.workers, None, rows.append)
+        else:
+            run_local(cfg, range(a.scenes), out, a.workers, rows.append)
+    finally:
+        if a.out is None:
+            shutil.rmtree(out, ignore_errors=True)
     wall = time.perf_counter() - t0
     ok = [r for r in rows if r["ok"]]
+    busy = [r.get("seconds", 0.0) + r.get("timings", {}).get("save", 0.0) for r in ok]
+    steady = 3600 * a.workers / (sum(busy) / len(busy)) if busy and sum(busy) > 0 else 0.0
     stages = defaultdict(float)
     for r in ok:
         for k, v in r.get("timings", {}).items():
@@ -67,10 +76,11 @@ def main(argv: list[str] | None = None) -> int:
     load = os.getloadavg()
     print(f"config: {a.size}, views {','.join(cfg.views)}, objects {a.objects} (mean {objs:.1f}), "
           f"assets {','.join(cfg.sources)}, shadows {cfg.shadows}, workers {a.workers} ({a.executor})")
-    print(f"scenes {len(ok)}/{a.scenes}, retries {sum(r['attempts'] - 1 for r in ok)}, wall {wall:.1f} s "
-          f"(incl. worker start-up), {3600 * len(ok) / wall:.0f} scenes/hour, "
-          f"per-scene busy {sum(r.get('seconds', 0) + r.get('timings', {}).get('save', 0) for r in ok) / max(1, len(ok)):.2f} s, "
-          f"peak RSS per worker {rss:.0f} MB, load average {load[0]:.1f}")
+    print(f"scenes {len(ok)}/{a.scenes}, failures {len(rows) - len(ok)}, "
+          f"retries {sum(max(0, r['attempts'] - 1) for r in rows)}, wall {wall:.1f} s (incl. worker start-up), "
+          f"{3600 * len(ok) / wall:.0f} scenes/hour, steady state {steady:.0f} scenes/hour "
+          f"(busy {sum(busy) / max(1, len(busy)):.2f} s/scene/worker), "
+          f"peak RSS per worker {rss:.0f} MB, load average {load[0]:.1f} on {os.cpu_count()} CPUs")
     print("stage seconds/scene: " + ", ".join(f"{k} {v:.3f}" for k, v in sorted(stages.items(), key=lambda kv: -kv[1])))
     return 0
 

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from collections import Counter
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -77,10 +79,11 @@ def test_every_target_text_parses_back_to_its_gt(built):
                         out = parse_som(_gpt(rec), row["query_object"], protocol=protocol)
                     assert sorted(out.answer) == row["top_objects"], (name, protocol)
                     # The released parser cannot read degree words ("is mostly occluded by"), by spec §5.
-                    # It also reads at most MAX_THINK_CHARS of think text (a guard of our parser).
-                    official_blind = protocol == "official" and ("degree_only" in name
-                                                                 or len(_gpt(rec)) > MAX_THINK_CHARS)
-                    if "answer_only" not in name and not official_blind:
+                    official_blind = protocol == "official" and "degree_only" in name
+                    # Our parser reads at most MAX_THINK_CHARS of think text (official: a prefix, strict: an
+                    # error), a guard against junk; a few many-path targets are longer than that.
+                    think = _gpt(rec).partition("<think>")[2].partition("</think>")[0]
+                    if "answer_only" not in name and not official_blind and len(think) <= MAX_THINK_CHARS:
                         assert sorted(out.paths) == sorted(row["occlusion_paths"]), (name, protocol)
 
 
@@ -112,9 +115,11 @@ def test_splits_by_scene_and_unique_image_ids(built):
     mapping = json.loads((bench / "meta_data/image_id_scene_view_id_mapping.json").read_text())["mapping"]
     ids = [m["image_id"] for m in mapping]
     assert len(ids) == len(set(ids))
-    scene_split = {}
-    for m in mapping:
-        assert scene_split.setdefault(m["scene_id"], m["split"]) == m["split"]  # one split per scene
+    assert all(set(m) == {"image_id", "scene_id", "view_id"} for m in mapping)  # the released keys only
+    per_split = json.loads((bench / "meta_data/splits.json").read_text())
+    scene_split = {sid: split for split, sids in per_split.items() for sid in sids}
+    assert sum(len(v) for v in per_split.values()) == len(scene_split)  # no scene in two splits
+    assert set(scene_split) == {m["scene_id"] for m in mapping}
     assert Counter(scene_split.values()) == {"train": 7, "val": 1, "test": 2}  # 7:1:2 of 10 scenes
     for split in SPLITS:
         rows = json.loads((bench / f"{split}_GT.json").read_text())
@@ -170,6 +175,10 @@ def test_benchmark_reads_back_unchanged(built):
         assert ub.gt(split) == json.loads((bench / f"{split}_GT.json").read_text())
         assert ub.records(split, "nlp") == _jsonl(bench / f"{split}_nlp.jsonl")
         assert ub.records(split, "som", "degree_only") == _jsonl(bench / f"{split}_som_degree_only.jsonl")
+    mapping = json.loads((bench / "meta_data/image_id_scene_view_id_mapping.json").read_text())["mapping"]
+    assert ub.mapping == {m["image_id"]: (m["scene_id"], m["view_id"]) for m in mapping}
+    edges = json.loads((bench / "meta_data/obs_information.json").read_text())
+    assert [e for iid in ub.image_ids for e in ub.edges(iid)] == edges  # written in image-id order
     table = json.loads((bench / "meta_data/name_for_all.json").read_text())
     for iid, view in list(views.items())[:6]:
         assert np.array_equal(ub.image(iid), view.rgb)
@@ -199,10 +208,147 @@ def test_hf_export_round_trips(built, tmp_path):
     assert np.array_equal(np.asarray(first["image"].convert("RGB")), png)
 
 
-def test_same_seed_same_bytes(built, tmp_path):
+@pytest.mark.parametrize("executor", [
+    "local",  # two worker processes instead of the fixture's one
+    pytest.param("ray", marks=pytest.mark.skipif(importlib.util.find_spec("ray") is None,
+                                                 reason="ray is not installed")),  # the cluster executor
+])
+def test_same_seed_same_bytes(built, tmp_path, executor):
     bench, _, _ = built
     scenes = Path(json.loads((bench / "build_config.json").read_text())["config"]["scenes"])
-    build(BuildConfig(scenes=str(scenes), out=str(tmp_path / "again"), seed=3, workers=2))
+    build(BuildConfig(scenes=str(scenes), out=str(tmp_path / "again"), seed=3, workers=2, executor=executor))
     for name in ("train_som.jsonl", "test_nlp.jsonl", "val_GT.json", "meta_data/obs_information.json",
                  "meta_data/name_for_all.json", "stats.json", "images_som/image_000000.png"):
         assert (bench / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
+
+
+# Spec §3, byte-exact: the SoM base prompt and the sentence each style inserts into it.
+SOM_BASE = (
+    "You are an assistant for robotic grasp planning. When asked which object must be removed first to grasp a "
+    "specific object:\n\n- If the target object is not occluded, return the target object's ID itself.\n- If the "
+    "object has one occlusion path, reason step-by-step along that path and end with the top-most object that must "
+    "be removed first.\n- If the object has multiple occlusion paths, reason step-by-step for each path separately. "
+    "In the <answer>...</answer> tag, output ALL distinct top-most objects as a JSON list.\n\nUse <think>...</think> "
+    "tags for your reasoning, and put ONLY the final object IDs in <answer>...</answer>.")
+RATIO_POINT = ("include the occlusion ratio and contact point using (x,y) coordinates for each occlusion relation "
+               "when available")
+INSERTS = {
+    "none": None,
+    "ratio_only": "include the occlusion ratio for each occlusion relation when available",
+    "degree_only": ("describe each occlusion using natural-language severity terms such as slightly, partially, "
+                    "mostly, or heavily"),
+    "point_only": "include the contact point using (x,y) coordinates for each occlusion relation when available",
+    "ratio_point": RATIO_POINT,
+    "ratio_point_short": RATIO_POINT,
+}
+NLP_PROMPT = (
+    "You are an assistant specialized in robotic grasp planning based on occlusion reasoning. When asked which "
+    "object must be removed first to grasp a specific target object in a single image:\n\n- If the target object is "
+    "not occluded, return the target object's name/description and its coordinates.\n- If the target object has one "
+    "occlusion path, reason step-by-step along that path, include the occlusion ratio for each occlusion relation "
+    "when available, and end with the top-most object that must be removed first. Each reasoning step must "
+    "reference objects with explicit (x,y) coordinates.\n- If the target object has multiple occlusion paths, reason "
+    "step by step for each path separately, and include all distinct top-most occluding objects in the final "
+    "answer.\n- All reasoning must be enclosed within a single pair of <think>...</think> tags.\n- The final answer "
+    "must be enclosed in <answer>...</answer> tags and formatted strictly as:\n  <answer>[<points x y>object "
+    "name</points>, ...]</answer>\n")
+QUESTIONS = (
+    "Which object must be removed first to grasp {target}?", "I want to grasp {target}. What should I remove first?",
+    "To pick up {target}, which object is blocking it?", "What is the first object I need to grasp to reach {target}?",
+    "To grasp {target}, which object is on top of it?", "What is the top object that occludes {target}?",
+    "What object should be removed before grasping {target}?",
+    "Tell me the top-most object that blocks access to {target}.", "Before I grasp {target}, what must be removed?",
+    "Identify the object occluding {target}.")
+
+
+def _som_prompt(style: str) -> str:
+    if INSERTS[style] is None:
+        return SOM_BASE
+    old = "reason step-by-step along that path and end with the "
+    return SOM_BASE.replace(old, f"reason step-by-step along that path, {INSERTS[style]}, and end with the ")
+
+
+def _record_files(split: str) -> dict[str, tuple[str, str]]:
+    """file -> (image folder, expected system prompt); the fixture builds with the default style."""
+    out = {f"{split}_som.jsonl": ("images_som", _som_prompt("ratio_only")),
+           f"{split}_som_answer_only.jsonl": ("images_som", _som_prompt("ratio_only")),
+           f"{split}_nlp.jsonl": ("images", NLP_PROMPT), f"{split}_nlp_answer_only.jsonl": ("images", NLP_PROMPT)}
+    out.update({f"{split}_som_{s}.jsonl": ("images_som", _som_prompt(s)) for s in STYLES})
+    return out
+
+
+GT_KEYS = ["image_id", "scene_id", "view_id", "query_object", "occlusion_paths", "top_objects", "depends_on",
+           "k_min", "k_max", "num_paths", "new_difficulty"]
+
+
+def test_layout_matches_spec_field_for_field(built):
+    bench, scenes, _ = built
+    views = _views(bench, scenes)
+    expected = {"images", "images_som", "annotations", "depth", "meta_data", "build_config.json", "stats.json",
+                "stats.md"} | {f"{s}_GT.json" for s in SPLITS} | {n for s in SPLITS for n in _record_files(s)}
+    assert {p.name for p in bench.iterdir()} == expected
+    assert {p.name for p in (bench / "meta_data").iterdir()} == {
+        "cameras.json", "obs_information.json", "name_for_all.json", "image_id_scene_view_id_mapping.json",
+        "splits.json"}
+    for iid, view in views.items():
+        # the four per-image files: RGB, RGB with marks (same size), int ids, uint16 millimetres
+        rgb = cv2.imread(str(bench / "images" / f"image_{iid:06d}.png"), cv2.IMREAD_UNCHANGED)
+        som = cv2.imread(str(bench / "images_som" / f"image_{iid:06d}.png"), cv2.IMREAD_UNCHANGED)
+        assert rgb.dtype == som.dtype == np.uint8 and rgb.shape == som.shape == view.rgb.shape
+        ann = np.load(bench / "annotations" / f"image_{iid:06d}.npy", allow_pickle=False)
+        assert np.issubdtype(ann.dtype, np.integer) and np.array_equal(ann, view.instance_map)
+        mm = cv2.imread(str(bench / "depth" / f"image_{iid:06d}.png"), cv2.IMREAD_UNCHANGED)
+        assert mm.dtype == np.uint16 and np.array_equal(mm, np.rint(view.depth.astype(np.float64) * 1000))
+    cams = json.loads((bench / "meta_data/cameras.json").read_text())
+    assert set(cams) == {str(i) for i in views}
+    for iid, c in cams.items():
+        assert list(c) == ["fx", "fy", "cx", "cy", "width", "height"]
+        assert (c["width"], c["height"]) == (views[int(iid)].rgb.shape[1], views[int(iid)].rgb.shape[0])
+    graphs = {(v.scene_id, v.view_id): compute_graph(v, min_edge_ratio=0.01) for v in views.values()}
+    edges = json.loads((bench / "meta_data/obs_information.json").read_text())
+    assert len(edges) == sum(len(g.edges) for g in graphs.values())
+    for e in edges:
+        assert list(e) == ["scene_id", "view_id", "obj1", "obj2", "mask_ratio", "point"]
+        assert list(e["point"]) == ["x", "y"]
+        core = graphs[(e["scene_id"], e["view_id"])].edges[(e["obj2"], e["obj1"])]  # obj1 obstructs obj2
+        assert e["mask_ratio"] == core.ratio and (e["point"]["x"], e["point"]["y"]) == core.point
+    names = json.loads((bench / "meta_data/name_for_all.json").read_text())
+    for entry in names.values():
+        assert all(list(v) == ["name", "som_x", "som_y"] and isinstance(v["som_x"], int) for v in entry.values())
+    for split in SPLITS:
+        rows = json.loads((bench / f"{split}_GT.json").read_text())
+        assert rows and all(list(r) == GT_KEYS for r in rows)
+        queries = [(r["image_id"], r["query_object"]) for r in rows]
+        for name, (folder, system) in _record_files(split).items():
+            recs = _jsonl(bench / name)
+            assert [(r["image_id"], r["query_object"]) for r in recs] == queries, name  # one record per GT row
+            for rec in recs:
+                assert list(rec) == ["image", "image_id", "query_object", "conversations"]
+                assert rec["image"] == [f"{folder}/image_{rec['image_id']:06d}.png"]
+                turns = rec["conversations"]
+                assert [c["from"] for c in turns] == ["system", "human"] + ([] if split == "test" else ["gpt"])
+                assert turns[0]["value"] == system, name
+                target = (f"object {rec['query_object']}" if folder == "images_som"
+                          else names[f"{views[rec['image_id']].scene_id}/{views[rec['image_id']].view_id}_rgb.png"]
+                          [str(rec["query_object"])]["name"])
+                assert turns[1]["value"] in {"<image>\n" + q.format(target=target) for q in QUESTIONS}
+                if split != "test":
+                    has_think = "answer_only" not in name
+                    assert turns[2]["value"].startswith("<think>" if has_think else "<answer>"), name
+
+
+@pytest.mark.parametrize("metres,mm", [
+    (1.2344, 1234),        # rounds to the nearest millimetre
+    (0.0015, 2),           # a half millimetre rounds to even
+    (0.0, 0),              # already invalid
+    (-0.5, 0),             # negative depth is invalid
+    (float("nan"), 0),     # a NaN hole (MetaGraspNet) is invalid
+    (float("inf"), 0),     # no surface hit
+    (65.535, 65535),       # the largest depth uint16 holds
+    (70.0, 0),             # beyond uint16 millimetres: invalid rather than wrapped
+])
+def test_depth_millimetres(metres, mm):
+    from unograsp.bench.build import depth_mm
+
+    out = depth_mm(np.array([[metres]], np.float32))
+    assert out.dtype == np.uint16 and int(out[0, 0]) == mm

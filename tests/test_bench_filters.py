@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,16 @@ from unograsp.bench.build import BuildConfig, build
 from unograsp.cli import main
 from unograsp.scene import ObjectInstance, Scene, View, save_scene
 
-DATA = Path("/work/shared/data/metagraspnet_text")
+
+def _shared_data() -> Path:
+    """The MetaGraspNet annotation files: $UNOGRASP_SHARED_DATA, else shared/ beside the checkout."""
+    override = os.environ.get("UNOGRASP_SHARED_DATA")
+    if override:
+        return Path(override)
+    return Path(__file__).resolve().parents[2] / "shared" / "data" / "metagraspnet_text"
+
+
+DATA = _shared_data()
 
 
 def _cyclic_scene(scene_id: str) -> Scene:
@@ -58,6 +68,10 @@ def test_cycles_dropped_or_kept(cyclic_scenes, keep_cycles, views_out, skipped_c
     assert s.get("views_dropped_cycle", 0) == 3 - views_out
     assert s.get("targets_skipped_cycle", 0) == skipped_cycle
     assert sum(s["queries_per_difficulty"].values()) == queries
+    # every cyclic view is flagged by name with its cycle, dropped or not
+    assert s["views_cyclic"] == 3
+    assert [(c["scene_id"], c["view_id"], sorted(c["cycle"])) for c in s["cyclic_views"]] == \
+        [(f"cyc{k}", 0, [1, 2]) for k in range(3)]
 
 
 @pytest.mark.parametrize("min_edge_ratio,min_visible", [
@@ -101,7 +115,8 @@ def test_no_occ_test_sampling(tmp_path, limit):
     assert cut["stats"]["train"] == full["stats"]["train"]  # only the test split is sampled
 
 
-@pytest.mark.skipif(not DATA.is_dir(), reason="MetaGraspNet annotation files not present")
+@pytest.mark.skipif(not DATA.is_dir(),
+                    reason=f"no MetaGraspNet annotation files at {DATA} (set UNOGRASP_SHARED_DATA)")
 def test_metagraspnet_annotation_build(tmp_path):
     from unograsp.sources.unobench import UnoBench
 
@@ -159,3 +174,93 @@ def test_cli_builds_and_prints_the_table(cyclic_scenes, capsys):
     assert code == 0 and "UNOBench statistics" in err and "cycles dropped 0" in err
     rows = json.loads((cyclic_scenes / "o" / "train_GT.json").read_text())
     assert {r["query_object"] for r in rows} == {3, 4}
+
+
+def _mgn_npz_tree(root: Path) -> None:
+    """A MetaGraspNet-shaped tree: a sim view with amodal masks, a real 1944x1200 view with only order files."""
+    import cv2
+
+    (root / "models").mkdir(parents=True)
+    (root / "models" / "ifl_categories.json").write_text(json.dumps({"1": "sugar_box", "47": "mustard_bottle"}))
+    sim = root / "dataset_sim" / "scene5"
+    sim.mkdir(parents=True)
+    h, w = 60, 80
+    amodal = np.zeros((2, h, w), bool)
+    amodal[0, 10:30, 10:50] = True  # id 1, 800 px, a quarter of it under 2
+    amodal[1, 20:40, 30:70] = True  # id 2 on top
+    inst = np.zeros((h, w), np.int32)
+    inst[amodal[0]] = 1
+    inst[amodal[1]] = 2
+    np.savez_compressed(sim / "0.npz", depth=np.full((h, w), 80.0), instances_objects=inst,
+                        instances_semantic=inst.astype(np.int64), seg_masks_single=amodal)
+    cv2.imwrite(str(sim / "0_rgb.png"), np.full((h, w, 3), 128, np.uint8))
+    # Only view 1's camera file, as in the sample scene83: view 0 shares it.
+    (sim / "1_camera_params.json").write_text(json.dumps({"fx": 100.0, "fy": 100.0,
+                                                          "resolution": {"height": h, "width": w}}))
+    real = root / "dataset_real" / "scene7"
+    real.mkdir(parents=True)
+    h, w = 1200, 1944
+    inst = np.zeros((h, w), np.int32)
+    inst[100:400, 400:800] = 1
+    inst[300:600, 700:1000] = 2
+    np.savez(real / "3.npz", depth=np.full((h, w), 60.0, np.float32), instances_objects=inst)
+    cv2.imwrite(str(real / "3_rgb.png"), np.full((h, w, 3), 200, np.uint8))
+    (real / "3_order.csv").write_text("00,-1\n01,00\n")  # 1 occluded by 2
+    (real / "scene_gt.json").write_text(json.dumps({"3": [{"obj_id": 47}, {"obj_id": 47}]}))
+
+
+def test_metagraspnet_npz_build(tmp_path):
+    from unograsp.sources.unobench import UnoBench
+
+    _mgn_npz_tree(tmp_path / "mgn")
+    build(BuildConfig(scenes=str(tmp_path / "mgn"), out=str(tmp_path / "b"), source="metagraspnet",
+                      split=(0, 0, 1)))
+    ub = UnoBench(tmp_path / "b")
+    iid = {v: k for k, v in ub.mapping.items()}
+    sim, real = iid[("scene5", 0)], iid[("scene7", 3)]
+    # sim: the graph comes from the amodal masks, so the edge has its ratio (200 of 800 px) and a point
+    (edge,) = ub.edges(sim)
+    assert (edge["obj1"], edge["obj2"]) == (2, 1) and edge["mask_ratio"] == pytest.approx(0.25)
+    assert edge["point"] is not None and ub.instance_map(sim)[edge["point"]["y"], edge["point"]["x"]] == 2
+    assert ub.camera(sim).cx == pytest.approx(40.0)  # the scene's one camera file, image centre
+    # real: centre-cropped to 1200x1200; without amodal masks the order file gives the edge, ratio unknown
+    assert ub.image(real).shape == (1200, 1200, 3) and ub.instance_map(real).shape == (1200, 1200)
+    (edge,) = ub.edges(real)
+    assert (edge["obj1"], edge["obj2"], edge["mask_ratio"]) == (2, 1, None)
+    # names come from the category table; both real objects are mustard bottles, told apart by position
+    assert {n for n, _ in ub.names(real).values()} == {"left mustard bottle", "right mustard bottle"}
+    gt = {(r["image_id"], r["query_object"]): r for r in ub.gt("test")}
+    assert gt[(real, 1)]["occlusion_paths"] == [[2, 1]] and gt[(sim, 1)]["top_objects"] == [2]
+    nlp = {(r["image_id"], r["query_object"]) for r in ub.records("test", "nlp")}
+    assert nlp == set(gt)  # both views have masks, so both get NLP records
+
+
+@pytest.mark.parametrize("broken,code", [
+    (["cyc1"], 0),                  # one unreadable scene: skipped, counted, the others built
+    (["cyc0", "cyc1", "cyc2"], 2),  # nothing readable: one line, exit 2
+])
+def test_unreadable_scenes_are_counted_not_fatal(cyclic_scenes, capsys, broken, code):
+    for name in broken:
+        (cyclic_scenes / "scenes" / name / "view_0_objects.npz").write_bytes(b"truncated")
+    out = cyclic_scenes / "o"
+    assert _exit_code(["build", "--scenes", str(cyclic_scenes / "scenes"), "--out", str(out), "--keep-cycles"]) == code
+    err = capsys.readouterr().err
+    if code == 2:
+        assert len(err.strip().splitlines()) == 1 and "no readable scene" in err
+        assert not out.exists()  # nothing half-written
+        return
+    summary = json.loads((out / "build_config.json").read_text())["summary"]
+    assert summary["units_unreadable"] == 1 and summary["views_in"] == 2
+    assert len(summary["unreadable"]) == 1 and "cyc1" in summary["unreadable"][0] and "unreadable" in err
+    mapping = json.loads((out / "meta_data/image_id_scene_view_id_mapping.json").read_text())["mapping"]
+    assert sorted(m["scene_id"] for m in mapping) == ["cyc0", "cyc2"]
+
+
+def test_failed_rebuild_keeps_the_earlier_build(cyclic_scenes):
+    out = cyclic_scenes / "o"
+    assert _exit_code(["build", "--scenes", str(cyclic_scenes / "scenes"), "--out", str(out), "--keep-cycles"]) == 0
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    for k in range(3):  # every scene breaks before the rebuild
+        (cyclic_scenes / "scenes" / f"cyc{k}" / "view_0_objects.npz").write_bytes(b"truncated")
+    assert _exit_code(["build", "--scenes", str(cyclic_scenes / "scenes"), "--out", str(out)]) == 2
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before

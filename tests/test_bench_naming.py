@@ -65,6 +65,9 @@ RED_CAN = ("can", "red", "cylindrical")
      {i: f"{w} red can from the left" for i, w in zip(range(1, 6), naming.ORDINALS)}),
     # no category word: colour and shape
     ({1: (None, "green", "round")}, {1: (0, 0)}, {1: "green round"}),
+    # a generic category takes the shape word, which the longer description then does not repeat
+    ({1: ("object", "black", "irregular"), 2: ("object", "black", None)}, {1: (0, 0), 2: (40, 0)},
+     {1: "black irregular object", 2: "black object"}),
     # numbered category variants are one kind of thing to a person
     ({1: ("box_1", None, None), 2: ("box_3", None, None)}, {1: (5, 5), 2: (80, 5)},
      {1: "left box", 2: "right box"}),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +12,18 @@ import pytest
 from unograsp.scene import SceneFormatError
 from unograsp.sources import metagraspnet as mgn
 
-DATA = Path("/work/shared/data/metagraspnet_text")
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="MetaGraspNet annotation files not present")
+
+def _shared_data() -> Path:
+    """The MetaGraspNet annotation files: $UNOGRASP_SHARED_DATA, else shared/ beside the checkout."""
+    override = os.environ.get("UNOGRASP_SHARED_DATA")
+    if override:
+        return Path(override)
+    return Path(__file__).resolve().parents[2] / "shared" / "data" / "metagraspnet_text"
+
+
+DATA = _shared_data()
+needs_data = pytest.mark.skipif(not DATA.is_dir(),
+                                reason=f"no MetaGraspNet annotation files at {DATA} (set UNOGRASP_SHARED_DATA)")
 
 # (scene folder, view, target, direct occluders, paths top first, k_min, difficulty), read off the CSVs by hand.
 HAND_CHECKED = [

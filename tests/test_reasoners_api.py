@@ -118,7 +118,7 @@ def test_openai_request_shape_cache_and_retries(bench, tmp_path):
         assert len(srv.requests) == 3 + 2
         path, body = srv.requests[-1]
         assert path == "/v1/chat/completions" and body["model"] == "fake-vlm" and body["temperature"] == 0
-        assert body["max_tokens"] == 2048
+        assert body["max_tokens"] == 8192  # long Hard traces are not cut
         roles = [m["role"] for m in body["messages"]]
         assert roles == ["system", "user"]
         image_part, text_part = body["messages"][1]["content"]
@@ -166,6 +166,10 @@ def test_gemini_request_shape_and_point_mapping(bench, tmp_path):
     assert "(y, x)" in body["systemInstruction"]["parts"][0]["text"]
     recs = _records(tmp_path / "g.jsonl")
     assert len(recs) == 3
+    # the paper's decoding settings are recorded beside the predictions
+    cfg = json.loads((tmp_path / "g.config.json").read_text())["reasoner_settings"]
+    assert (cfg["temperature"], cfg["thinking_budget"], cfg["max_new_tokens"]) == (0.1, 2000, 8192)
+    assert gen["maxOutputTokens"] == 8192 + 2000  # thinking does not eat the answer's budget
     # x = 250 * 160 / 1000 = 40, y = 500 * 120 / 1000 = 60
     assert recs[0]["model_output"] == ("<think>a at (40, 60) is not occluded.</think>\n"
                                        "<answer>[<points 40 60>a</points>]</answer>")

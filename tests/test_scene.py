@@ -96,12 +96,45 @@ def test_same_scene_same_bytes(tmp_path):
         assert f.read_bytes() == (tmp_path / "b" / f.name).read_bytes(), f.name
 
 
+def _edit_json(d, change):
+    meta = json.loads((d / "scene.json").read_text())
+    change(meta)
+    (d / "scene.json").write_text(json.dumps(meta))
+
+
+def _truncate(path):
+    path.write_bytes(path.read_bytes()[:100])
+
+
+def _edit_npz(path, **arrays):
+    with np.load(path) as data:
+        content = {k: data[k] for k in data.files}
+    content.update(arrays)
+    np.savez_compressed(path, **content)
+
+
+def test_npz_entries_carry_a_fixed_date(tmp_path):
+    import zipfile
+
+    save_scene(Scene("scene_000001", [_two_object_view()]), tmp_path / "s")
+    with zipfile.ZipFile(tmp_path / "s" / "view_0_objects.npz") as zf:
+        # the date of writing would make two same-seed runs differ
+        assert {i.date_time for i in zf.infolist()} == {(1980, 1, 1, 0, 0, 0)}
+
+
 @pytest.mark.parametrize("damage, message", [
     (lambda d: (d / "scene.json").unlink(), "no scene.json"),                     # not a scene folder
     (lambda d: (d / "scene.json").write_text("{oops"), "invalid JSON"),           # corrupt metadata
     (lambda d: (d / "view_0_objects.npz").unlink(), "missing file"),              # a missing mask file
     (lambda d: (d / "view_0_objects.npz").write_bytes(b"junk"), "unreadable"),    # a corrupt mask file
     (lambda d: (d / "view_0_instances.png").write_bytes(b"junk"), "unreadable"),  # a corrupt image
+    (lambda d: _edit_json(d, lambda m: m.pop("views")), "malformed metadata"),     # a key missing
+    (lambda d: _edit_json(d, lambda m: m["views"][0].update(width=61)), "scene.json says"),  # sizes disagree
+    (lambda d: _truncate(d / "view_0_objects.npz"), "unreadable"),                # a half-written npz
+    (lambda d: _edit_npz(d / "view_0_objects.npz", bboxes=np.array([[5, 5, 30, 25], [40, 15, 70, 35]])),
+     "outside the image"),                                                        # a box past the border
+    (lambda d: _edit_npz(d / "view_0_objects.npz", amodal_bits=np.zeros(3, np.uint8)),
+     "bits"),                                                                     # a truncated mask
 ])
 def test_damaged_scene_gives_one_clear_error(tmp_path, damage, message):
     save_scene(Scene("scene_000001", [_two_object_view()]), tmp_path / "s")

@@ -10,76 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from unograsp.train.smoke import H, W, write_tiny_bench  # numpy and PIL only: collects without torch
+
 _HAVE = all(importlib.util.find_spec(m) for m in ("torch", "transformers", "trl", "datasets"))
 pytestmark = [pytest.mark.hf, pytest.mark.skipif(not _HAVE, reason="needs the train extra (torch, trl, datasets)")]
-
-H, W = 84, 112  # small images: a handful of vision tokens after the 28-pixel resize
-# (image_id, split, {object: (x0, y0, x1, y1) visible rectangle}, queries as (target, paths top first))
-SCENES = [
-    (1, "train", {1: (10, 10, 50, 40), 2: (40, 30, 90, 70), 3: (90, 5, 110, 25)},
-     [(2, [[1, 2]]), (3, [[3]])]),
-    (2, "train", {1: (5, 5, 40, 40), 2: (60, 5, 100, 40), 3: (20, 35, 80, 80)},
-     [(3, [[1, 3], [2, 3]]), (1, [[1]])]),
-    (3, "val", {1: (10, 10, 50, 40), 2: (40, 30, 90, 70), 3: (90, 5, 110, 25)},
-     [(2, [[1, 2]]), (3, [[3]])]),
-]
-NAMES = {1: "red box", 2: "blue can", 3: "green bowl"}
-
-
-def _centre(box):
-    x0, y0, x1, y1 = box
-    return ((x0 + x1) // 2, (y0 + y1) // 2)
-
-
-def _difficulty(paths):
-    k_min = min(len(p) - 1 for p in paths)
-    return "No-Occ" if k_min == 0 else ("Easy" if len(paths) == 1 else "Medium")
-
-
-def write_tiny_bench(root: Path) -> Path:
-    """Images, SoM images, instance maps, GT and VQA JSONL of SCENES (spec §4)."""
-    from PIL import Image
-
-    from unograsp import traces
-
-    for sub in ("images", "images_som", "annotations"):
-        (root / sub).mkdir(parents=True, exist_ok=True)
-    records: dict[str, dict[str, list]] = {}
-    gts: dict[str, list] = {}
-    rng = np.random.default_rng(0)
-    for image_id, split, boxes, queries in SCENES:
-        imap = np.zeros((H, W), np.int32)
-        for oid, (x0, y0, x1, y1) in boxes.items():
-            imap[y0:y1, x0:x1] = oid
-        rgb = (rng.integers(0, 255, (H, W, 3))).astype(np.uint8)
-        name = f"image_{image_id:06d}.png"
-        Image.fromarray(rgb).save(root / "images" / name)
-        Image.fromarray(rgb).save(root / "images_som" / name)
-        np.save(root / "annotations" / f"image_{image_id:06d}.npy", imap)
-        names = {oid: (NAMES[oid], _centre(box)) for oid, box in boxes.items()}
-        for k, (target, paths) in enumerate(queries):
-            tops = sorted({p[0] for p in paths})
-            gts.setdefault(split, []).append({
-                "image_id": image_id, "scene_id": f"scene{image_id}", "view_id": 0, "query_object": target,
-                "occlusion_paths": paths, "top_objects": tops, "depends_on": sorted({p[-2] for p in paths if len(p) > 1}),
-                "k_min": min(len(p) - 1 for p in paths), "k_max": max(len(p) - 1 for p in paths),
-                "num_paths": len(paths), "new_difficulty": _difficulty(paths)})
-            for setting, system, target_text, gpt, image in (
-                ("som", traces.som_system_prompt("none"), f"object {target}", traces.write_som(paths),
-                 f"images_som/{name}"),
-                ("nlp", traces.NLP_SYSTEM_PROMPT, NAMES[target], traces.write_nlp(paths, None, names),
-                 f"images/{name}"),
-            ):
-                conv = [{"from": "system", "value": system},
-                        {"from": "human", "value": traces.human_turn(target_text, k)},
-                        {"from": "gpt", "value": gpt}]
-                rec = {"image": [image], "image_id": image_id, "query_object": target, "conversations": conv}
-                records.setdefault(split, {}).setdefault(setting, []).append(rec)
-    for split, by_setting in records.items():
-        for setting, recs in by_setting.items():
-            (root / f"{split}_{setting}.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
-        (root / f"{split}_GT.json").write_text(json.dumps(gts[split]))
-    return root
 
 
 @pytest.fixture(scope="session")
@@ -155,6 +89,31 @@ def test_sft_labels_cover_only_the_completion(tiny_qwen_dir, tiny_bench, tmp_pat
     assert not bool(((batch["input_ids"] == image_id) & (batch["labels"] != -100)).any())
 
 
+@pytest.mark.parametrize("setting", ["som", "nlp"])
+def test_sft_prompt_is_the_inference_prompt(tiny_qwen_dir, tiny_bench, tmp_path, setting):
+    # The tokens the SFT loss conditions on are the qwen reasoner's prompt for the same record.
+    import re
+
+    from unograsp.reasoners.base import Request
+    from unograsp.reasoners.qwen_hf import QwenPrompter
+    from unograsp.train import sft
+
+    cfg = _cfg("sft", tiny_qwen_dir, tiny_bench, tmp_path / "out", setting=setting)
+    trainer = sft.build_trainer(cfg)
+    row = trainer.train_dataset[0]
+    system, question = row["prompt"][0]["content"], row["prompt"][1]["content"]
+    batch = trainer.data_collator([row])
+    processor = trainer.processing_class
+    kept = batch["input_ids"][0][batch["labels"][0] == -100]
+    prompt = re.sub(r"(<\|image_pad\|>)+", "<|image_pad|>", processor.tokenizer.decode(kept))
+    prompter = QwenPrompter(cfg["min_pixels"], cfg["max_pixels"])
+    req = Request(image_id=row["image_id"], image_path=str(tiny_bench / "images" / "image_000001.png"),
+                  question=question, target_text="", setting=setting, system_prompt=system)
+    messages, _ = prompter.conversation(req)
+    assert prompt == processor.apply_chat_template(messages, tokenize=False, add_generation_prompt=True)
+    assert question in prompt and "<|vision_start|><|image_pad|><|vision_end|>" in prompt
+
+
 def test_sft_two_steps_train_language_model_not_vision(tiny_qwen_dir, tiny_bench, tmp_path):
     import torch
 
@@ -201,16 +160,108 @@ def test_cli_sft_end_to_end_and_resume(tiny_qwen_dir, tiny_bench, tmp_path):
     record = json.loads((out / "unograsp_train.json").read_text())
     assert record["config"]["max_steps"] == 2 and "torch" in record["versions"]
     assert (out / "checkpoint-2").is_dir() and (out / "model.safetensors").is_file()
+    # The saved processor keeps the training pixels, so `unograsp infer --model OUT` resizes images the same way.
+    size = json.loads((out / "processor_config.json").read_text())["image_processor"]["size"]
+    assert size == {"shortest_edge": 3136, "longest_edge": 12544}  # sft_tiny.yaml's min/max pixels
     preds = (out / "predictions_val_som.jsonl").read_text().splitlines()
     assert len(preds) == 2 and "model_output" in json.loads(preds[0])
     scores = json.loads((out / "eval_val_som_strict.json").read_text())
     assert scores["coverage"]["gt"] == 2
+    # The end-of-run scores are exactly what `unograsp eval` reports on the written predictions.
+    cli_json = tmp_path / "cli_eval.json"
+    assert main(["eval", "--pred", str(out / "predictions_val_som.jsonl"), "--gt", str(tiny_bench / "val_GT.json"),
+                 "--protocol", "both", "--json", str(cli_json)]) == 0
+    cli = json.loads(cli_json.read_text())
+    strict = cli.pop("strict")
+    assert cli == json.loads((out / "eval_val_som_official.json").read_text()) and strict == scores
     # Resuming at the step already reached restores checkpoint-2's weights (nothing left to train) ...
     assert main(base + ["--max_steps", "2", "--resume"]) == 0
     assert _same_weights(out / "model.safetensors", out / "checkpoint-2" / "model.safetensors")
     # ... and a longer run continues from it to step 3.
     assert main(base + ["--max_steps", "3", "--resume", str(out / "checkpoint-2")]) == 0
     assert json.loads((out / "checkpoint-3" / "trainer_state.json").read_text())["global_step"] == 3
+
+
+@pytest.mark.parametrize(
+    "lora,weights",
+    [
+        (False, "model.safetensors"),  # full model: checkpoint in the hub's legacy names, renamed back on resume
+        (True, "adapter_model.safetensors"),  # LoRA: peft's adapter files
+    ],
+)
+def test_sft_resume_reproduces_the_uninterrupted_run(tiny_qwen_dir, tiny_bench, tmp_path, lora, weights):
+    import shutil
+
+    from unograsp.train import sft
+
+    extra = dict(eval_at_end="false", max_steps=3, save_steps=1, use_lora=str(lora).lower())
+    full = _cfg("sft", tiny_qwen_dir, tiny_bench, tmp_path / "full", **extra)
+    sft.run(full)
+    # Step 3 moved the weights, so equal end states below need checkpoint-2's weights, optimizer and schedule.
+    assert not _same_weights(tmp_path / "full" / weights, tmp_path / "full" / "checkpoint-2" / weights)
+    part = _cfg("sft", tiny_qwen_dir, tiny_bench, tmp_path / "part", **extra)
+    shutil.copytree(tmp_path / "full" / "checkpoint-2", tmp_path / "part" / "checkpoint-2")
+    part["resume_from_checkpoint"] = "latest"
+    sft.run(part)
+    assert _same_weights(tmp_path / "full" / weights, tmp_path / "part" / weights)
+
+
+def test_lora_sft_adapts_the_language_model_only_and_merges(tiny_qwen_dir, tiny_bench, tmp_path):
+    import torch
+    import transformers
+    from peft import PeftModel
+    from safetensors.torch import load_file
+
+    from unograsp.train import runner, sft
+
+    cfg = _cfg("sft", tiny_qwen_dir, tiny_bench, tmp_path / "out", eval_at_end="false", use_lora="true")
+    sft.run(cfg)
+    adapter = load_file(tmp_path / "out" / "adapter_model.safetensors")
+    # The vision MLPs share gate/up/down_proj names with the language model: no adapter may land there.
+    assert adapter and not [k for k in adapter if "visual" in k]
+    assert any(float(t.abs().max()) > 0 for k, t in adapter.items() if "lora_B" in k)  # B starts at 0: it trained
+    merged = transformers.AutoModelForImageTextToText.from_pretrained(tmp_path / "out" / runner.MERGED_DIR)
+    base = transformers.AutoModelForImageTextToText.from_pretrained(tiny_qwen_dir)
+    with_adapter = PeftModel.from_pretrained(base, tmp_path / "out")
+    ids = torch.tensor([[5, 6, 7, 8, 9]])
+    with torch.no_grad():
+        assert torch.allclose(merged(input_ids=ids).logits, with_adapter(input_ids=ids).logits, atol=1e-5)
+
+
+def test_resume_refuses_a_checkpoint_that_does_not_fit(tiny_qwen_dir, tmp_path):
+    import transformers
+    from safetensors.torch import load_file, save_file
+
+    from unograsp.errors import UsageError
+    from unograsp.train.checkpoints import load_full_checkpoint, to_model_names
+
+    model = transformers.AutoModelForImageTextToText.from_pretrained(tiny_qwen_dir)
+    state = load_file(Path(tiny_qwen_dir) / "model.safetensors")
+    mapped = to_model_names(model, state)
+    # Every saved name lands on a parameter of the live model (legacy visual.* / model.layers.* included).
+    assert set(mapped) <= set(model.state_dict()) and any(k.startswith("visual.") for k in state)
+    dropped = next(k for k in state if k.startswith("visual."))
+    del state[dropped]
+    save_file(state, tmp_path / "model.safetensors")
+    with pytest.raises(UsageError, match="1 weights missing"):
+        load_full_checkpoint(model, tmp_path)
+    assert load_full_checkpoint(model, tmp_path / "nothing_here") is False  # no safetensors: Trainer's own path
+
+
+def test_smoke_commands_run_end_to_end(tiny_qwen_dir, tiny_bench, tmp_path, capsys):
+    # The commands `python -m unograsp.train.smoke` prints (docs/TRAINING.md) run as printed.
+    import shlex
+
+    from unograsp.cli import main
+    from unograsp.train.smoke import commands
+
+    for line in commands(tiny_qwen_dir, tiny_bench, tmp_path / "runs"):
+        argv = shlex.split(line)
+        assert argv[0] == "unograsp" and main(argv[1:] + ["--eval_limit", "1"]) == 0
+        summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert (Path(summary["output_dir"]) / "model.safetensors").is_file()
+    grpo = json.loads((tmp_path / "runs" / "grpo" / "unograsp_train.json").read_text())
+    assert grpo["mode"] == "grpo" and grpo["config"]["num_generations"] == 2
 
 
 def _same_weights(a: Path, b: Path) -> bool:

@@ -159,7 +159,77 @@ def test_deepspeed_configs(name, stage):
 
 def test_train_modules_import_without_torch():
     code = ("import sys; import unograsp.train.cli, unograsp.train.config, unograsp.train.rewards, "
-            "unograsp.train.data, unograsp.train.sft, unograsp.train.grpo, unograsp.testing.tiny_qwen; "
+            "unograsp.train.data, unograsp.train.sft, unograsp.train.grpo, unograsp.train.checkpoints, "
+            "unograsp.train.smoke, unograsp.train.runner, unograsp.train.evaluate, unograsp.testing.tiny_qwen; "
             "print(sorted(m for m in ('torch', 'transformers', 'trl') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+@needs_trl
+@pytest.mark.parametrize("path", _recipes(), ids=lambda p: p.name)
+def test_recipes_build_the_real_trainer_config(tmp_path, path):
+    # TRL validates values too (e.g. GRPO's generation batch must split into groups of num_generations).
+    from unograsp.train import config, runner
+
+    mode = path.name.split("_")[0]
+    cfg = config.resolve(mode, config.load_recipe(path), {**REQUIRED, "output_dir": str(tmp_path)})
+    args = runner.trainer_args(mode, cfg)
+    assert isinstance(args, config.trainer_config_class(mode)) and args.seed == 42
+
+
+# Keys whose "auto" transformers' DeepSpeed integration fills from the trainer config and the model
+# (HfTrainerDeepSpeedConfig.trainer_config_process / _finalize); any other "auto" would reach DeepSpeed raw.
+FILLED_BY_TRAINER = {
+    "train_micro_batch_size_per_gpu", "train_batch_size", "gradient_accumulation_steps", "gradient_clipping",
+    "fp16.enabled", "bf16.enabled", "zero_optimization.reduce_bucket_size",
+    "zero_optimization.stage3_prefetch_bucket_size", "zero_optimization.stage3_param_persistence_threshold",
+}
+
+
+def _autos(tree, prefix=""):
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            yield from _autos(value, name + ".")
+        elif value == "auto":
+            yield name
+
+
+@pytest.mark.parametrize(
+    "name,stage,extra",
+    [
+        ("zero3.json", 3, {"stage3_gather_16bit_weights_on_model_save": True}),  # save_model writes full weights
+        ("zero2.json", 2, {"contiguous_gradients": True}),  # GRPO: optimizer and gradients sharded
+    ],
+)
+def test_deepspeed_auto_values_are_filled_by_the_trainer(name, stage, extra):
+    ds = json.loads((TRAIN_DIR / "deepspeed" / name).read_text())
+    autos = set(_autos(ds))
+    assert autos <= FILLED_BY_TRAINER, autos - FILLED_BY_TRAINER
+    # Batch sizes, clipping and precision always come from the recipe, never from the JSON.
+    assert {"train_micro_batch_size_per_gpu", "gradient_accumulation_steps", "gradient_clipping",
+            "bf16.enabled"} <= autos
+    assert ds["zero_optimization"]["stage"] == stage
+    assert all(ds["zero_optimization"][k] == v for k, v in extra.items())
+
+
+@needs_trl
+@pytest.mark.parametrize(
+    "value,expected",
+    [
+        ("zero3.json", TRAIN_DIR / "deepspeed" / "zero3.json"),  # bare shipped name: the package's file
+        (str(TRAIN_DIR / "deepspeed" / "zero2.json"), TRAIN_DIR / "deepspeed" / "zero2.json"),  # a path stays
+        ("zero9.json", None),  # unknown: one-line error listing the shipped files
+        ("conf/zero3.json", None),  # a missing path is not replaced by the shipped name
+    ],
+)
+def test_deepspeed_option(value, expected):
+    from unograsp.train import config
+
+    recipe = config.load_recipe("sft_qwen25vl_3b.yaml")
+    if expected is None:
+        with pytest.raises(UsageError, match="zero2.json, zero3.json"):
+            config.resolve("sft", recipe, {**REQUIRED, "deepspeed": value})
+    else:
+        assert config.resolve("sft", recipe, {**REQUIRED, "deepspeed": value})["deepspeed"] == str(expected)

@@ -109,3 +109,18 @@ def test_unknown_split_and_setting(bench):
     with pytest.raises(UnoBenchError, match="expected som or nlp"):
         ub.records("train", "vqa")
     json.loads((bench / "meta_data" / "name_for_all.json").read_text())  # untouched
+
+
+def test_released_npz_fallback_for_depth(bench):
+    ub = UnoBench(bench)
+    iid = ub.image_ids[0]
+    scene, view = ub.mapping[iid]
+    shutil.rmtree(bench / "depth")
+    cm = np.full(ub.instance_map(iid).shape, 55.5, np.float32)
+    cm[0, 0], cm[0, 1] = np.nan, -3.0  # the released files mark invalid depth with NaN
+    (bench / "annotations_meta" / "ALL_NPZ").mkdir(parents=True)
+    np.savez(bench / "annotations_meta" / "ALL_NPZ" / f"scene{scene}_view{view}.npz", depth=cm)
+    d = UnoBench(bench).depth(iid)
+    assert d.dtype == np.float32 and d[0, 0] == 0.0 and d[0, 1] == 0.0  # invalid -> 0
+    assert d[5, 5] == pytest.approx(0.555)  # centimetres -> metres
+    assert UnoBench(bench).depth(ub.image_ids[1]) is None  # no file for that view: no depth

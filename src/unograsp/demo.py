@@ -30,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=2, help="generator worker processes (default: 2)")
     parser.add_argument("--objects", default="5-15", help="objects per scene, MIN-MAX (default: 5-15)")
     parser.add_argument("--split", default="test", help="split to run the reasoners on (default: test)")
+    parser.add_argument("--assets", default=None,
+                        help="generator asset sources, e.g. primitives (default: every installed source)")
 
 
 def _step(console, argv: list[str]) -> None:
@@ -46,7 +48,9 @@ def _summary_table(results: dict[tuple[str, str, str], dict]) -> str:
              "|---|---|---|---|---|---|---|---|---|"]
     for (reasoner, setting, protocol), res in sorted(results.items()):
         groups = res["groups"]
-        cells = [f"{100 * groups[g]['SR-F1']:.1f} (n={groups[g]['n']})" for g in ("No-Occ", "Easy", "Medium", "Hard")]
+        # An empty group has no SR-F1 (None): small demo splits often lack Hard queries.
+        cells = [("—" if groups[g]["SR-F1"] is None else f"{100 * groups[g]['SR-F1']:.1f}") + f" (n={groups[g]['n']})"
+                 for g in ("No-Occ", "Easy", "Medium", "Hard")]
         cov = res["coverage"]
         lines.append(f"| {reasoner} | {setting} | {protocol} | " + " | ".join(cells)
                      + f" | {100 * res['balanced_sr_f1']:.1f} | {cov['scored']}/{cov['gt']} |")
@@ -88,14 +92,17 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
 
     _step(console, ["generate", "--out", str(scenes), "--scenes", str(args.scenes), "--seed", str(args.seed),
-                    "--workers", str(args.workers), "--objects", args.objects, "--resume"])
+                    "--workers", str(args.workers), "--objects", args.objects, "--resume",
+                    *(["--assets", args.assets] if args.assets else [])])
     if not (bench / f"{args.split}_GT.json").is_file():
         _step(console, ["build", "--scenes", str(scenes), "--out", str(bench), "--seed", str(args.seed)])
 
     results: dict[tuple[str, str, str], dict] = {}
+    pred_files: list[Path] = []
     for setting in SETTINGS:
         for reasoner in REASONERS:
             pred = preds / f"{reasoner}_{args.split}_{setting}.jsonl"
+            pred_files.append(pred)
             _step(console, ["infer", "--bench", str(bench), "--split", args.split, "--setting", setting,
                             "--reasoner", reasoner, "--out", str(pred)])
             for protocol in PROTOCOLS:
@@ -105,15 +112,19 @@ def run(args: argparse.Namespace) -> int:
                                 "--protocol", protocol, "--json", str(res_path)])
                 results[(reasoner, setting, protocol)] = json.loads(res_path.read_text())
 
+    _step(console, ["report", "--bench", str(bench), "--out", str(report / "html"),
+                    *[a for p in pred_files for a in ("--pred", str(p))]])
     images = _plan_images(console, bench, args.split, report)
     table = _summary_table(results)
     (report / "summary.md").write_text(
         f"# unograsp demo\n\n{args.scenes} generated scenes, seed {args.seed}, split `{args.split}`. "
         "SR-F1 in percent per difficulty group.\n\n" + table + "\n\n"
-        + "".join(f"![plan]({p.name})\n" for p in images))
+        + "".join(f"![plan]({p.name})\n" for p in images)
+        + "\nFull report (both protocols, GT vs predicted plans, worst failures): [html/index.html](html/index.html)\n")
     console.print("\n[bold]Summary[/] (SR-F1 %, oracle rows are a format check and read the answer)\n")
     console.print(table)
     console.print(f"\n[bold green]done in {time.perf_counter() - t0:.0f} s[/]\n"
                   f"  scenes:      {scenes}\n  benchmark:   {bench}\n  predictions: {preds}\n"
-                  f"  report:      {report} (summary.md, eval_*.json, plan_*.png)")
+                  f"  report:      {report} (summary.md, eval_*.json, plan_*.png; "
+                  f"html/index.html with tables, GT-vs-predicted images and the worst failures)")
     return 0

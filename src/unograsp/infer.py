@@ -48,7 +48,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--base-url", help="server URL (openai: e.g. http://localhost:8000/v1; gemini: endpoint)")
     p.add_argument("--api-key-env", help="environment variable holding the API key")
     p.add_argument("--temperature", type=float, help="sampling temperature (models; default 0, gemini 0.1)")
-    p.add_argument("--max-new-tokens", type=int, help="generation budget (default 2048)")
+    p.add_argument("--max-new-tokens", type=int, help="generation budget in new tokens (default 8192: long Hard traces fit)")
     p.add_argument("--min-pixels", type=int, help="Qwen processor min_pixels")
     p.add_argument("--max-pixels", type=int, help="Qwen processor max_pixels")
     p.add_argument("--rpm", type=float, help="API requests per minute (default 60)")

@@ -129,13 +129,15 @@ def make_plan(rgb: np.ndarray, depth: np.ndarray, masks: np.ndarray, target: int
     ids = [int(i) for i in np.unique(masks) if i > 0]
     points = label_points(masks, ids)
     table = {i: (names.get(i, f"object {i}"), points[i]) for i in ids}
-    setting = "nlp" if names else "som"
-    target_text = table[target][0] if names else f"object {target}"
+    # A name the target shares with another object cannot say which one is meant: ask by id then.
+    shared = [i for i in ids if i != target and table[i][0].lower() == table[target][0].lower()]
+    setting = "nlp" if names and not shared else "som"
+    target_text = table[target][0] if setting == "nlp" else f"object {target}"
     settings = {"model": model} if model else {}
     r = make(reasoner, **settings)
     req = Request(image_id=0, image_path=str(rgb_path or ""), question=question(target_text, 0),
                   target_text=target_text, setting=setting,
-                  system_prompt=NLP_SYSTEM_PROMPT if names else som_system_prompt("ratio_point"),
+                  system_prompt=NLP_SYSTEM_PROMPT if setting == "nlp" else som_system_prompt("ratio_point"),
                   rgb=rgb, depth=depth, instance_map=masks, names=table, query_object=target)
     trace = r.reason([req])[0]
     error = getattr(trace, "error", None)
@@ -151,18 +153,25 @@ def make_plan(rgb: np.ndarray, depth: np.ndarray, masks: np.ndarray, target: int
         "paths": paths,
         "trace": str(trace),
         "reasoner": reasoner,
+        "setting": setting,
         **({"error": error} if error else {}),
         "parse_ok": bool(parsed.ok),
     }
 
 
-def draw_plan(rgb: np.ndarray, masks: np.ndarray, plan: dict[str, Any], out: str) -> None:
-    """Draw the plan over the image: green next objects, red target, arrows obstructed -> obstructor."""
+def render_plan(rgb: np.ndarray, masks: np.ndarray, target: int, remove_next: list[int],
+                paths: list[list[int]], title: str | None = None) -> np.ndarray:
+    """The plan drawn over the image, as a BGR array (what ``cv2.imwrite`` takes).
+
+    The target is outlined in red, the objects to remove next in green, and an
+    arrow runs from each object to the one lying on it along every path;
+    every object carries its id at its label point.
+    """
     import cv2
 
-    img = np.ascontiguousarray(rgb[:, :, ::-1]).copy()
     from unograsp.reasoners.geometric import label_points
 
+    img = np.ascontiguousarray(rgb[:, :, ::-1]).copy()
     ids = [int(i) for i in np.unique(masks) if i > 0]
     pts = label_points(masks, ids)
 
@@ -171,18 +180,34 @@ def draw_plan(rgb: np.ndarray, masks: np.ndarray, plan: dict[str, Any], out: str
         cv2.drawContours(img, cs, -1, colour, thick)
 
     scale = max(1, round(max(masks.shape) / 400))
-    for p in plan["paths"]:
+    for p in paths:
         for upper, lower in zip(p[:-1], p[1:]):  # paths run top first: arrow from lower up to upper
             if upper in pts and lower in pts:
                 cv2.arrowedLine(img, pts[lower], pts[upper], (255, 200, 0), 2 * scale, tipLength=0.15)
-    outline(plan["target"]["id"], (0, 0, 255), 2 * scale)
-    for obj in plan["remove_next"]:
-        outline(obj["id"], (0, 220, 0), 3 * scale)
+    outline(target, (0, 0, 255), 2 * scale)
+    for oid in remove_next:
+        outline(oid, (0, 220, 0), 3 * scale)
     for oid, (x, y) in pts.items():
         cv2.putText(img, str(oid), (x - 6 * scale, y + 5 * scale), cv2.FONT_HERSHEY_SIMPLEX,
                     0.5 * scale, (255, 255, 255), scale + 1, cv2.LINE_AA)
-    if not cv2.imwrite(out, img):
-        raise UsageError(f"--image {out}: could not write")
+    if title:
+        cv2.rectangle(img, (0, 0), (img.shape[1], 18 * scale), (0, 0, 0), -1)
+        cv2.putText(img, title, (4, 13 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale, (255, 255, 255),
+                    scale, cv2.LINE_AA)
+    return img
+
+
+def draw_plan(rgb: np.ndarray, masks: np.ndarray, plan: dict[str, Any], out: str) -> None:
+    """Write the plan drawn over the image (see :func:`render_plan`) to ``out``."""
+    import cv2
+
+    img = render_plan(rgb, masks, plan["target"]["id"], [o["id"] for o in plan["remove_next"]], plan["paths"])
+    try:
+        ok = cv2.imwrite(out, img)
+    except cv2.error:
+        ok = False
+    if not ok:
+        raise UsageError(f"--image {out}: could not write (use a .png or .jpg name in a writable folder)")
 
 
 def run(args: argparse.Namespace) -> int:

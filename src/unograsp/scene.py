@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -262,6 +263,23 @@ def _pack_objects(view: View) -> dict[str, np.ndarray]:
     }
 
 
+def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """A compressed .npz that ``np.load`` reads, with fixed zip timestamps.
+
+    ``np.savez_compressed`` leaves the entries' dates to the zipfile module,
+    which may stamp the current time; fixing them keeps same-seed runs
+    byte-identical on every Python version.
+    """
+    import zipfile
+
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, arr in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(arr), allow_pickle=False)
+
+
 def _unpack_objects(data: Any, path: Path) -> dict[int, tuple]:
     try:
         ids, bboxes = data["ids"], data["bboxes"]
@@ -276,7 +294,10 @@ def _unpack_objects(data: Any, path: Path) -> dict[int, tuple]:
         if w <= 0 or h <= 0:
             out[oid] = (None, None, None)
             continue
-        crop = np.unpackbits(bits[boff[k]:boff[k + 1]], count=w * h).astype(bool).reshape(h, w)
+        packed_bits = bits[boff[k]:boff[k + 1]]
+        if 8 * len(packed_bits) < w * h:
+            raise SceneFormatError(f"{path}: object {oid} mask has {8 * len(packed_bits)} bits for a {w}x{h} box")
+        crop = np.unpackbits(packed_bits, count=w * h).astype(bool).reshape(h, w)
         dcrop = None
         if has_depth[k]:
             d = dep[doff[k]:doff[k + 1]].reshape(h, w)
@@ -304,7 +325,7 @@ def save_scene(scene: Scene, directory: str | os.PathLike) -> Path:
         if view.depth is not None:
             files["depth"] = f"view_{v}_depth.png"
             _write_png(d / files["depth"], depth_to_uint16(view.depth))
-        np.savez_compressed(d / files["objects"], **_pack_objects(view))
+        _write_npz(d / files["objects"], _pack_objects(view))
         per_object = {
             str(oid): {k: getattr(o, k) for k in _OBJECT_WORDS if getattr(o, k) is not None}
             | ({"meta": o.meta} if o.meta else {})
@@ -364,8 +385,16 @@ def load_scene(directory: str | os.PathLike, with_rgb: bool = True) -> Scene:
         meta = json.loads(meta_path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise SceneFormatError(f"{meta_path}: invalid JSON ({exc})") from None
-    if meta.get("format") != FORMAT_VERSION:
-        raise SceneFormatError(f"{meta_path}: unknown format {meta.get('format')!r}")
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT_VERSION:
+        found = meta.get("format") if isinstance(meta, dict) else None
+        raise SceneFormatError(f"{meta_path}: unknown format {found!r}")
+    try:
+        return _load_views(d, meta, with_rgb)
+    except (KeyError, TypeError, IndexError) as exc:
+        raise SceneFormatError(f"{meta_path}: malformed metadata ({type(exc).__name__}: {exc})") from None
+
+
+def _load_views(d: Path, meta: dict, with_rgb: bool) -> Scene:
     views = []
     for vm in meta["views"]:
         files = vm["files"]
@@ -376,10 +405,18 @@ def load_scene(directory: str | os.PathLike, with_rgb: bool = True) -> Scene:
         if not npz_path.is_file():
             raise SceneFormatError(f"missing file {npz_path}")
         try:
-            with np.load(npz_path) as data:
+            with np.load(npz_path, allow_pickle=False) as data:
                 packed = _unpack_objects(data, npz_path)
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, IndexError, EOFError, zipfile.BadZipFile) as exc:
             raise SceneFormatError(f"{npz_path}: unreadable ({exc})") from None
+        shape = (int(vm["height"]), int(vm["width"]))
+        for name, arr in (("instances", inst), ("rgb", rgb), ("depth", depth)):
+            if arr is not None and arr.shape[:2] != shape:
+                raise SceneFormatError(f"{d / files[name]}: size {arr.shape[1]}x{arr.shape[0]}, "
+                                       f"scene.json says {shape[1]}x{shape[0]}")
+        for oid, (bbox, _, _) in packed.items():
+            if bbox is not None and not (0 <= bbox[0] < bbox[2] <= shape[1] and 0 <= bbox[1] < bbox[3] <= shape[0]):
+                raise SceneFormatError(f"{npz_path}: object {oid} box {bbox} outside the image")
         objects = {}
         for key, words in vm.get("objects", {}).items():
             oid = int(key)

@@ -68,6 +68,8 @@ class ViewResult:
     files: dict[str, bytes] = field(default_factory=dict)
     camera: dict | None = None
     n_objects: int = 0
+    error: str | None = None  # set on the one result of a unit that could not be read
+    cycle: list[int] | None = None  # one cycle of the view's graph, when it has one
 
 
 def _png(arr: np.ndarray) -> bytes:
@@ -119,9 +121,12 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
         graph = full.filtered(cfg.min_edge_ratio)
         res.counts["edges_dropped"] = len(full.edges) - len(graph.edges)
     res.counts["edges_kept"] = len(graph.edges)
-    if not cfg.keep_cycles and graph.has_cycle:
-        res.counts["views_dropped_cycle"] = 1
-        return res
+    res.cycle = graph.find_cycle()
+    if res.cycle is not None:
+        res.counts["views_cyclic"] = 1
+        if not cfg.keep_cycles:
+            res.counts["views_dropped_cycle"] = 1
+            return res
     res.kept, res.graph = True, graph
     points: dict[int, tuple[int, int]] = {}
     if view is not None:
@@ -183,7 +188,22 @@ def _load_units(cfg: BuildConfig) -> list[tuple[str, Any]]:
 
 
 def run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
-    """Process one work unit (a native scene, or one MetaGraspNet view)."""
+    """Process one work unit (a native scene, or one MetaGraspNet view).
+
+    An unreadable unit gives one result with `error` set, so a broken file costs
+    its own views only and is counted and reported, not a whole build.
+    """
+    try:
+        return _run_unit(unit, cfg)
+    except SceneFormatError as exc:
+        kind, arg = unit
+        where = arg if kind == "native" else f"{arg[0]} view {arg[1]}"
+        name = Path(arg if kind == "native" else arg[0]).name
+        msg = str(exc) if str(where) in str(exc) else f"{where}: {exc}"
+        return [ViewResult(name, -1, kept=False, error=msg)]
+
+
+def _run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
     kind, arg = unit
     if kind == "native":
         from unograsp.scene import load_scene
@@ -206,13 +226,19 @@ def _run_all(units, cfg: BuildConfig, progress) -> list[ViewResult]:
         from unograsp.errors import require
 
         ray = require("ray", "ray")
-        if not ray.is_initialized():
+        # Join a cluster someone else started; one we start is ours to stop, so no global state outlives the build.
+        started = not ray.is_initialized()
+        if started:
             ray.init(num_cpus=cfg.workers, include_dashboard=False, log_to_driver=False)
-        remote = ray.remote(run_unit)
-        pending = [remote.remote(u, cfg) for u in units]
-        for ref in pending:
-            out.extend(ray.get(ref))
-            progress()
+        try:
+            remote = ray.remote(run_unit)
+            pending = [remote.remote(u, cfg) for u in units]
+            for ref in pending:
+                out.extend(ray.get(ref))
+                progress()
+        finally:
+            if started:
+                ray.shutdown()
         return out
     if cfg.workers <= 1:
         for u in units:
@@ -266,6 +292,9 @@ def record_files(split: str, style: str) -> list[str]:
 def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str, Any]:
     """Write everything but the per-view results' image files; return the summary."""
     summary: Counter = Counter()
+    unreadable = [r.error for r in results if r.error is not None]
+    results = [r for r in results if r.error is None]
+    summary["units_unreadable"] = len(unreadable)
     for r in results:
         summary.update(r.counts)
         summary["views_in"] += 1
@@ -285,7 +314,8 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
         for sid in split_of[split]:
             for r in by_scene[sid]:
                 per_split[split].append((image_id, r))
-                mapping.append({"image_id": image_id, "scene_id": r.scene_id, "view_id": r.view_id, "split": split})
+                # Exactly the released keys; the split of each scene goes to meta_data/splits.json.
+                mapping.append({"image_id": image_id, "scene_id": r.scene_id, "view_id": r.view_id})
                 if r.camera is not None:
                     cameras[str(image_id)] = r.camera
                 if r.names:
@@ -312,9 +342,10 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
             queries_per_level[q.difficulty] += 1
             t = records.template_index(cfg.seed, r.scene_id, r.view_id, q.target)
             rel = r.graph.edges
-            files[f"{split}_som.jsonl"].append(records.som_record(iid, q, t, rel, cfg.style, answer))
             for s in STYLES:
                 files[f"{split}_som_{s}.jsonl"].append(records.som_record(iid, q, t, rel, s, answer))
+            # The main SoM file is the chosen style's file; the record is shared, not written twice.
+            files[f"{split}_som.jsonl"].append(files[f"{split}_som_{cfg.style}.jsonl"][-1])
             files[f"{split}_som_answer_only.jsonl"].append(records.som_record(iid, q, t, rel, cfg.style, answer,
                                                                               think=False))
             if r.names:
@@ -333,10 +364,15 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
     _write_json(meta / "name_for_all.json", names_all)
     _write_json(meta / "image_id_scene_view_id_mapping.json", {"mapping": mapping})
     _write_json(meta / "cameras.json", cameras)
+    _write_json(meta / "splits.json", {s: split_of[s] for s in splits.SPLITS})
     stats.write(all_stats, out)
     result = {k: int(v) for k, v in sorted(summary.items())}
     result["queries_per_difficulty"] = {d: int(queries_per_level[d]) for d in DIFFICULTIES}
     result["scenes_per_split"] = {s: len(split_of[s]) for s in splits.SPLITS}
+    result["unreadable"] = unreadable
+    # Flagged by name, so a dropped view can be looked at (kept ones too, with --keep-cycles).
+    result["cyclic_views"] = [{"scene_id": r.scene_id, "view_id": r.view_id, "cycle": [int(n) for n in r.cycle]}
+                              for r in sorted(results, key=lambda r: (r.scene_id, r.view_id)) if r.cycle is not None]
     return {"summary": result, "stats": all_stats}
 
 
@@ -379,18 +415,18 @@ def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
     if out.is_dir() and any(out.iterdir()) and not (out / "build_config.json").is_file():
         raise UsageError(f"--out {out}: folder is not empty and holds no earlier build; choose another")
     units = _load_units(cfg)
-    if (out / "build_config.json").is_file():
-        _clear_previous(out)
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     from rich.progress import Progress
 
     with Progress(console=console, transient=True, disable=console is None) as bar:
         task = bar.add_task("building", total=len(units))
-        try:
-            results = _run_all(units, cfg, lambda: bar.advance(task))
-        except SceneFormatError as exc:
-            raise UsageError(str(exc)) from None
+        results = _run_all(units, cfg, lambda: bar.advance(task))
+    if results and all(r.error is not None for r in results):
+        raise UsageError(f"--scenes {cfg.scenes}: no readable scene ({results[0].error})")
+    # An earlier build is replaced only now, so a build that fails above leaves it whole.
+    if (out / "build_config.json").is_file():
+        _clear_previous(out)
+    out.mkdir(parents=True, exist_ok=True)
     done = assemble(results, cfg, out)
     done["seconds"] = round(time.perf_counter() - t0, 3)
     config = {"format": BUILD_FORMAT, "config": asdict(cfg), "versions": versions(),

@@ -72,6 +72,9 @@ def run(args: argparse.Namespace) -> int:
         f"{s.get('views_dropped_cycle', 0)}; edges dropped {s.get('edges_dropped', 0)}; targets skipped "
         f"{sum(v for k, v in s.items() if k.startswith('targets_skipped'))}; queries {s['queries_per_difficulty']}"
         f" in {done['seconds']} s")
+    if s["unreadable"]:
+        console.print(f"[bold red]skipped {len(s['unreadable'])} unreadable unit(s)[/], listed in build_config.json; "
+                      f"first: {s['unreadable'][0]}")
     stats.print_table(done["stats"], console)
     console.print(f"wrote {cfg.out}")
     return 0

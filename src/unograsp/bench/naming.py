@@ -32,6 +32,7 @@ _AXIS_WORDS = {
     ("y", 2): ("top", "bottom"), ("y", 3): ("top", "middle", "bottom"),
 }
 _SPATIAL = {"left", "right", "top", "bottom", "middle"}
+_GENERIC = {"object", "item", "thing"}
 
 
 def label_points(instance_map: np.ndarray, ids: list[int] | None = None) -> dict[int, Point]:
@@ -52,7 +53,7 @@ def label_points(instance_map: np.ndarray, ids: list[int] | None = None) -> dict
         {id: (x, y)}; the point always lies on a pixel of the object's mask.
     """
     inst = np.asarray(instance_map)
-    if inst.size == 0:
+    if inst.size == 0 or int(inst.max()) <= 0:
         return {}
     inside = inst > 0
     inside[0, :] = inside[-1, :] = False
@@ -62,35 +63,34 @@ def label_points(instance_map: np.ndarray, ids: list[int] | None = None) -> dict
     inside[:, 1:] &= inst[:, 1:] == inst[:, :-1]
     inside[:, :-1] &= inst[:, :-1] == inst[:, 1:]
     dist = cv2.distanceTransform(inside.astype(np.uint8), cv2.DIST_L2, 5)
-    labels = inst.ravel().astype(np.int64, copy=False)
-    top = np.zeros(int(labels.max()) + 1, np.float32)
-    np.maximum.at(top, labels, dist.ravel()) if labels.size < 4096 else None
-    if labels.size >= 4096:  # np.maximum.at is slow on big images; ndimage's labelled maximum is one pass
-        present = np.flatnonzero(np.bincount(labels))
-        top[present] = ndimage.maximum(dist, inst, present)
-    flat = np.flatnonzero((labels > 0) & (dist.ravel() >= top[labels] - 1e-3))
-    lab = labels[flat]
-    ys, xs = np.divmod(flat, inst.shape[1])
-    n = np.bincount(lab).astype(np.float64)
-    cx = np.bincount(lab, xs)[lab] / n[lab]
-    cy = np.bincount(lab, ys)[lab] / n[lab]
-    order = np.lexsort(((xs - cx) ** 2 + (ys - cy) ** 2, lab))
-    first_lab, first = np.unique(lab[order], return_index=True)
     wanted = None if ids is None else set(int(i) for i in ids)
     out: dict[int, Point] = {}
-    for oid, k in zip(first_lab.tolist(), order[first].tolist()):
-        if wanted is None or oid in wanted:
-            out[oid] = (int(xs[k]), int(ys[k]))
+    # Each object is searched only inside its bounding box: a whole-image labelled
+    # maximum sorts every pixel and was most of the builder's time per view.
+    lab = inst if inst.dtype in (np.int32, np.int64) and int(inst.min()) >= 0 else np.maximum(inst, 0).astype(np.int64)
+    for oid, box in enumerate(ndimage.find_objects(lab), 1):
+        if box is None or (wanted is not None and oid not in wanted):
+            continue
+        d = np.where(inst[box] == oid, dist[box], np.float32(-1.0))
+        ys, xs = np.nonzero(d >= d.max() - 1e-3)  # the ridge; background (-1) never reaches it
+        cx, cy = xs.sum() / xs.size, ys.sum() / ys.size
+        k = int(np.argmin((xs - cx) ** 2 + (ys - cy) ** 2))  # first in reading order on a tie
+        out[oid] = (int(xs[k]) + box[1].start, int(ys[k]) + box[0].start)
     return out
 
 
 def base_name(category: str | None, colour: str | None, shape: str | None, long: bool = False) -> str:
-    """'red can' from the object's words; `long` adds the shape word too ('red cylinder can')."""
+    """'red can' from the object's words; `long` adds the shape word too ('red cylinder can').
+
+    A generic category always takes the shape word: 'black irregular object'.
+    """
     # 'box_1' and 'box_3' are both boxes to a person: numbered variants drop the number.
     cat = re.sub(r"[_ ]\d+$", "", category).replace("_", " ").strip() if category else None
     parts = [colour] if colour else []
     if cat:
-        parts += ([shape] if long and shape and shape not in cat else []) + [cat]
+        # A generic category ('object') says nothing, so the shape word always joins it.
+        with_shape = (long or cat in _GENERIC) and shape and shape not in cat
+        parts += ([shape] if with_shape else []) + [cat]
     elif shape:
         parts.append(shape)
     return " ".join(p.strip() for p in parts if p) or "object"

@@ -34,19 +34,23 @@ def count(records: Iterable[Mapping[str, Any]], gt_rows: Iterable[Mapping[str, A
     return out
 
 
-def table_markdown(stats: Mapping[str, Mapping[str, Mapping[str, int]]]) -> str:
-    """stats[split][setting] -> a Markdown table, one row per split and setting plus totals."""
-    head = "| split | setting | " + " | ".join(COLUMNS) + " |"
-    lines = [head, "|" + "---|" * (len(COLUMNS) + 2)]
-    totals: dict[str, dict[str, int]] = {}
+def rows(stats: Mapping[str, Mapping[str, Mapping[str, int]]]) -> list[tuple[str, str, dict[str, int]]]:
+    """(split, setting, counts) per split and setting, then one 'all' row per setting (the sums)."""
+    out, totals = [], {}
     for split, per_setting in stats.items():
         for setting, row in per_setting.items():
-            lines.append(f"| {split} | {setting} | " + " | ".join(str(row[c]) for c in COLUMNS) + " |")
+            out.append((split, setting, {c: int(row[c]) for c in COLUMNS}))
             t = totals.setdefault(setting, dict.fromkeys(COLUMNS, 0))
             for c in COLUMNS:
-                t[c] += row[c]
-    for setting, row in totals.items():
-        lines.append(f"| all | {setting} | " + " | ".join(str(row[c]) for c in COLUMNS) + " |")
+                t[c] += int(row[c])
+    return out + [("all", setting, row) for setting, row in totals.items()]
+
+
+def table_markdown(stats: Mapping[str, Mapping[str, Mapping[str, int]]]) -> str:
+    """stats[split][setting] -> a Markdown table, one row per split and setting plus totals."""
+    lines = ["| split | setting | " + " | ".join(COLUMNS) + " |", "|" + "---|" * (len(COLUMNS) + 2)]
+    for split, setting, row in rows(stats):
+        lines.append(f"| {split} | {setting} | " + " | ".join(str(row[c]) for c in COLUMNS) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -64,7 +68,8 @@ def print_table(stats: Mapping, console=None) -> None:
     table = Table(title="UNOBench statistics")
     for c in ("split", "setting", *COLUMNS):
         table.add_column(c, justify="left" if c in ("split", "setting") else "right")
-    for split, per_setting in stats.items():
-        for setting, row in per_setting.items():
-            table.add_row(split, setting, *(str(row[c]) for c in COLUMNS))
+    body = rows(stats)
+    for k, (split, setting, row) in enumerate(body):
+        last_before_totals = split != "all" and k + 1 < len(body) and body[k + 1][0] == "all"
+        table.add_row(split, setting, *(str(row[c]) for c in COLUMNS), end_section=last_before_totals)
     (console or Console(stderr=True)).print(table)

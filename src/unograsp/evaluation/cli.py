@@ -42,7 +42,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--challenge", action="store_true",
                         help="--pred is a challenge submission: test_index indexes the GT rows in order and output "
                              "is the answer only ([3, 5] for som, [[x, y], ...] for nlp); path metrics are not available")
-    parser.add_argument("--json", metavar="OUT", default=None, help="also write the results as JSON to OUT")
+    parser.add_argument("--json", metavar="OUT", default=None,
+                        help="also write the results as JSON to OUT: {protocol, setting, groups: {No-Occ|Easy|Medium|"
+                             "Hard: {n, SR-P, SR-R, SR-F1, OP, OR, F1_rel, MP_NED}}, balanced_sr_f1, coverage: {gt, "
+                             "predicted, scored}, parse_failures} with fractions in [0, 1], plus the counts of unusable "
+                             "input; with --protocol both the strict results sit under the key 'strict'")
 
 
 def _setting(args: argparse.Namespace) -> str:

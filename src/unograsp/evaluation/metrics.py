@@ -123,7 +123,18 @@ def mp_ned(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]
     cost = [[ned(p, g) for g in gt_paths] + [1.0] * (size - n) for p in pred_paths]
     cost += [[1.0] * size] * (size - m)
     if size == 2:
-        best = min(cost[0][0] + cost[1][1], cost[0][1] + cost[1][0])
+        sums = (cost[0][0] + cost[1][1], cost[0][1] + cost[1][0])
     else:
-        best = min(cost[0][a] + cost[1][b] + cost[2][c] for a, b, c in _PERMUTATIONS[3])
+        sums = tuple(cost[0][a] + cost[1][b] + cost[2][c] for a, b, c in _PERMUTATIONS[3])
+    best = min(sums)
+    # Two assignments equal in exact arithmetic may differ in the last bit
+    # once summed in floats; which one scipy picks is its business, so a
+    # near-tie is left to scipy itself.
+    if any(s != best and s - best < _TIE for s in sums):
+        return _mp_ned_hungarian(pred_paths, gt_paths)
     return best / size
+
+
+# Far below any real gap between assignments (NEDs are ratios of small
+# integers), far above float rounding of a sum of three.
+_TIE = 1e-9

@@ -16,6 +16,11 @@ import numpy as np
 
 SETTINGS = ("som", "nlp")
 
+# Generation budget of the model reasoners. Traces of many-path Hard queries are long: on a
+# generated 200-scene bench the 99.9th percentile NLP trace is ~17k characters and the longest
+# ~32k (about 10k Qwen tokens, digits are one token each); 2048 tokens cut ~1 % of the traces.
+DEFAULT_MAX_NEW_TOKENS = 8192
+
 # What a reasoner may ask the runner to load per request (beyond the image path).
 INPUT_KINDS = frozenset({"rgb", "depth", "instance_map", "intrinsics", "names"})
 

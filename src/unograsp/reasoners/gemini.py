@@ -17,7 +17,7 @@ from typing import Any
 from unograsp.errors import require
 from unograsp.reasoners import register
 from unograsp.reasoners.api import APIReasonerMixin, RateLimiter, ResponseCache
-from unograsp.reasoners.base import BaseReasoner, Request
+from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.frames import check_frame, frame_maps
 from unograsp.reasoners.icl import Example, cache_prompt, conversation, image_size
 from unograsp.reasoners.prompts import GEMINI_NOTE, map_points
@@ -33,7 +33,7 @@ class GeminiReasoner(APIReasonerMixin, BaseReasoner):
         model: model id (default the paper's, retired upstream).
         base_url: API endpoint override (tests point it at a local server).
         api_key_env: environment variable with the key (default GEMINI_API_KEY, then GOOGLE_API_KEY).
-        temperature, thinking_budget, max_new_tokens: decoding (0.1, 2000, 2048 as in the paper).
+        temperature, thinking_budget, max_new_tokens: decoding (0.1 and 2000 as in the paper; 8192 new tokens).
         point_frame: ``yx1000`` (Gemini's own) or ``pixels``.
         rpm, retries, concurrency, timeout, cache_path, examples: as for the openai reasoner.
     """
@@ -41,7 +41,7 @@ class GeminiReasoner(APIReasonerMixin, BaseReasoner):
     name = "gemini"
 
     def __init__(self, model: str = DEFAULT_MODEL, base_url: str | None = None, api_key_env: str = "GEMINI_API_KEY",
-                 temperature: float = 0.1, thinking_budget: int = 2000, max_new_tokens: int = 2048,
+                 temperature: float = 0.1, thinking_budget: int = 2000, max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS,
                  point_frame: str = "yx1000", rpm: float = 10.0, retries: int = 5, concurrency: int = 2,
                  timeout: float = 600.0, base_delay: float = 2.0, cache_path: str | None = None,
                  examples: list[Example] | None = None) -> None:

@@ -1,20 +1,30 @@
 """The embedded perception reasoner: who lies on whom, from depth at mask boundaries.
 
 It sees what a robot sees: depth and the *visible* instance map (plus the
-names the user speaks, in NLP). Where two visible masks touch, the object
-nearer the camera along their shared boundary is in front: its silhouette
-edge is that boundary, so the other one continues behind it. Per touching
-pair we count boundary crossings (pixel pairs a few pixels apart, one in
-each mask) that say "A is nearer by at least ``min_gap``", and keep
-``B -> A`` (B obstructed by A) when enough crossings agree. The hidden part
-of B is estimated from B's convex hull overlapping A, with a floor from the
-boundary length, and gives the ratio the traces print. Weak relations are
+names the user speaks, in NLP); never amodal masks or the ground truth.
+Where two visible masks touch, the object nearer the camera along their
+shared boundary is in front: its silhouette edge is that boundary, so the
+other one continues behind it. Per touching pair we count boundary
+crossings (pixel pairs a few pixels apart, one in each mask) that say "A is
+nearer by at least ``min_gap``", and keep ``B -> A`` (B obstructed by A)
+when enough crossings agree and A also shows inside B's convex hull (an
+object lying on B cuts into B's outline; a taller neighbour beside B does
+not). Pairs whose shared boundary a third object covers get a second
+chance: A visible inside B's hull and clearly nearer than B. The hidden
+part of B is estimated from B's convex hull overlapping A, with a floor
+from the boundary length, and gives the ratio the traces print (a lower
+bound: the hull sees only part of what is hidden). Weak relations are
 dropped, cycles are broken at their weakest edge, and the target's graph is
 written with :mod:`unograsp.traces`, the writer the data uses.
+
+Thresholds were tuned on the train split of a generated bench with
+``benchmarks/bench_geometric.py --tune``; quality and latency figures are in
+``benchmarks/results_reason.md``.
 """
 
 from __future__ import annotations
 
+import zlib
 from collections import OrderedDict
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -39,18 +49,34 @@ class GeometricParams:
         step: pixels between the two compared pixels of a crossing.
         min_gap: metres A must be nearer than B at a crossing to vote "A in front".
         min_votes: voting crossings needed for an edge (about boundary pixels x 4).
-        min_consistency: share of all A|B crossings that must vote "A in front".
+        min_consistency: share of the decided crossings (|gap| >= min_gap) of A|B
+            that must vote "A in front" rather than "B in front".
+        min_share: share of all A|B crossings that must vote "A in front" (the
+            rest are too close in depth to say).
         min_ratio: estimated hidden ratio under which an edge is dropped.
         boundary_band: pixels of hidden depth assumed per boundary pixel (the
             floor of the hidden-area estimate when the hull sees nothing).
+        min_hull_pixels: pixels of A inside B's convex hull an edge needs: a
+            B that A lies on is cut by A, a B beside a taller A is not.
+        hull_min_frac: for pairs without a telling shared boundary (a third
+            object covers it), A visible inside B's convex hull over at least
+            this share of B's visible area (0 turns the rule off) ...
+        hull_min_pixels: ... and at least this many pixels ...
+        hull_min_gap: ... with A's median depth there nearer than B's median
+            visible depth by this many metres makes ``B -> A``.
     """
 
     step: int = 2
     min_gap: float = 0.004
-    min_votes: int = 8
-    min_consistency: float = 0.6
-    min_ratio: float = 0.01
+    min_votes: int = 4
+    min_consistency: float = 0.5
+    min_share: float = 0.3
+    min_ratio: float = 0.007
     boundary_band: float = 2.0
+    min_hull_pixels: int = 5
+    hull_min_frac: float = 0.05
+    hull_min_pixels: int = 30
+    hull_min_gap: float = 0.01
 
 
 @dataclass
@@ -88,36 +114,55 @@ def _crossings(inst: np.ndarray, depth: np.ndarray, step: int):
     """
     h, w = inst.shape
     parts = []
-    flat = np.arange(h * w, dtype=np.int64).reshape(h, w)
     for dy, dx in _DIRECTIONS:
         oy, ox = dy * step, dx * step
-        ys1, ys2 = slice(0, h - oy), slice(oy, h)
-        xs1, xs2 = (slice(0, w - ox), slice(ox, w)) if ox >= 0 else (slice(-ox, w), slice(0, w + ox))
-        a, b = inst[ys1, xs1], inst[ys2, xs2]
-        m = (a != b) & (a > 0) & (b > 0)
-        if not m.any():
+        # Window of first pixels whose partner (y + oy, x + ox) is inside the image.
+        fy0, fy1 = 0, h - oy
+        fx0, fx1 = (0, w - ox) if ox >= 0 else (-ox, w)
+        a = inst[fy0:fy1, fx0:fx1]
+        b = inst[fy0 + oy:fy1 + oy, fx0 + ox:fx1 + ox]
+        ys, xs = np.nonzero((a != b) & (a > 0) & (b > 0))
+        if len(ys) == 0:
             continue
-        da, db = depth[ys1, xs1][m], depth[ys2, xs2][m]
+        y1, x1 = ys + fy0, xs + fx0
+        y2, x2 = y1 + oy, x1 + ox
+        da, db = depth[y1, x1], depth[y2, x2]
         ok = (da > 0) & (db > 0)
-        parts.append((a[m][ok], b[m][ok], (db - da)[ok], flat[ys1, xs1][m][ok], flat[ys2, xs2][m][ok]))
+        y1, x1, y2, x2 = y1[ok], x1[ok], y2[ok], x2[ok]
+        parts.append((inst[y1, x1].astype(np.int64), inst[y2, x2].astype(np.int64), (db - da)[ok],
+                      y1 * w + x1, y2 * w + x2))
     if not parts:
         e = np.zeros(0, dtype=np.int64)
         return e, e, np.zeros(0, dtype=np.float32), e, e
     return tuple(np.concatenate(p) for p in zip(*parts))
 
 
-def _hull_overlap(inst: np.ndarray, b: int, a: int, box: tuple[int, int, int, int]) -> np.ndarray:
-    """Pixels of A inside the convex hull of B's visible mask, as (ys, xs) in full-image coords."""
+def object_boxes(inst: np.ndarray) -> dict[int, tuple[int, int, int, int]]:
+    """Per visible id its bounding box ``(x0, y0, x1, y1)`` (exclusive ends), in one pass over the map."""
+    from scipy import ndimage
+
+    out = {}
+    for k, sl in enumerate(ndimage.find_objects(inst), 1):
+        if sl is not None:
+            out[k] = (sl[1].start, sl[0].start, sl[1].stop, sl[0].stop)
+    return out
+
+
+def _hull_mask(inst: np.ndarray, b: int, box: tuple[int, int, int, int]) -> np.ndarray:
+    """The convex hull of B's visible mask, as a bool crop over ``box``."""
     x0, y0, x1, y1 = box
-    crop = inst[y0:y1, x0:x1]
-    mb = (crop == b).astype(np.uint8)
+    mb = (inst[y0:y1, x0:x1] == b).astype(np.uint8)
     contours, _ = cv2.findContours(mb, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    if not contours:
-        return np.zeros((2, 0), dtype=np.int64)
-    hull = cv2.convexHull(np.concatenate(contours))
     hmask = np.zeros_like(mb)
-    cv2.fillConvexPoly(hmask, hull, 1)
-    ys, xs = np.nonzero(hmask.astype(bool) & (crop == a))
+    if contours:
+        cv2.fillConvexPoly(hmask, cv2.convexHull(np.concatenate(contours)), 1)
+    return hmask.astype(bool)
+
+
+def _hull_overlap(inst: np.ndarray, hull: np.ndarray, a: int, box: tuple[int, int, int, int]) -> np.ndarray:
+    """Pixels of A inside B's hull crop, as (ys, xs) in full-image coords."""
+    x0, y0, x1, y1 = box
+    ys, xs = np.nonzero(hull & (inst[y0:y1, x0:x1] == a))
     return np.stack([ys + y0, xs + x0])
 
 
@@ -127,14 +172,16 @@ def _nearest_to_centroid(ys: np.ndarray, xs: np.ndarray) -> tuple[int, int]:
     return int(xs[k]), int(ys[k])
 
 
-def label_points(inst: np.ndarray, ids: list[int]) -> dict[int, tuple[int, int]]:
+def label_points(inst: np.ndarray, ids: list[int],
+                 boxes: dict[int, tuple[int, int, int, int]] | None = None) -> dict[int, tuple[int, int]]:
     """Per object the visible pixel farthest from its mask border (the SoM mark rule)."""
+    if boxes is None:
+        boxes = object_boxes(np.asarray(inst))
     out = {}
     for oid in ids:
-        ys, xs = np.nonzero(inst == oid)
-        if len(xs) == 0:
+        if oid not in boxes:
             continue
-        x0, y0, x1, y1 = xs.min(), ys.min(), xs.max() + 1, ys.max() + 1
+        x0, y0, x1, y1 = boxes[oid]
         crop = np.pad((inst[y0:y1, x0:x1] == oid).astype(np.uint8), 1)
         dist = cv2.distanceTransform(crop, cv2.DIST_L2, 5)[1:-1, 1:-1]
         y, x = np.unravel_index(int(np.argmax(dist)), dist.shape)
@@ -184,16 +231,21 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
         params: thresholds.
         with_points: also compute label points (needed for NLP answers and plans).
     """
-    inst = np.ascontiguousarray(inst).astype(np.int64, copy=False)
-    depth = np.where(np.isfinite(depth), depth, 0).astype(np.float32, copy=False)
+    inst = np.ascontiguousarray(inst, dtype=np.int32)  # find_objects and bincount want native ints
+    if inst.size and inst.min() < 0:
+        raise ValueError("instance ids must be >= 0 (0 = background)")
+    depth = np.asarray(depth, dtype=np.float32)
+    if not np.isfinite(depth).all():
+        depth = np.where(np.isfinite(depth), depth, 0).astype(np.float32)
     counts = np.bincount(inst.ravel())
     nodes = [int(i) for i in np.nonzero(counts)[0] if i > 0]
     result = ImageAnalysis(nodes=nodes)
+    boxes = object_boxes(inst)
     if with_points:
-        result.label_points = label_points(inst, nodes)
+        result.label_points = label_points(inst, nodes, boxes)
     if len(nodes) < 2:
         return result
-    n = int(inst.max()) + 1
+    n = len(counts)
     la, lb, diff, ia, ib = _crossings(inst, depth, params.step)
     lo, hi = np.minimum(la, lb), np.maximum(la, lb)
     total = np.bincount(lo * n + hi, minlength=n * n)
@@ -204,24 +256,29 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
     code = near * n + far
     votes = np.bincount(code, minlength=n * n)
     cand = np.nonzero(votes >= params.min_votes)[0]
-    boxes = {}
     h, w = inst.shape
     edges: dict[tuple[int, int], Relation] = {}
     order = np.argsort(code, kind="stable")
     sorted_code = code[order]
+    hulls: dict[int, np.ndarray] = {}
+
+    def hull(b: int) -> np.ndarray:
+        if b not in hulls:
+            hulls[b] = _hull_mask(inst, b, boxes[b])
+        return hulls[b]
+
     for c in cand.tolist():
         a, b = divmod(c, n)  # a nearer: b is obstructed by a
         v_ab, v_ba = votes[c], votes[b * n + a]
         if v_ab <= v_ba:
             continue
         t = total[min(a, b) * n + max(a, b)]
-        consistency = v_ab / max(t, 1)
-        if consistency < params.min_consistency:
+        consistency = v_ab / (v_ab + v_ba)
+        if consistency < params.min_consistency or v_ab / max(t, 1) < params.min_share:
             continue
-        if b not in boxes:
-            ys, xs = np.nonzero(inst == b)
-            boxes[b] = (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)
-        hidden = _hull_overlap(inst, b, a, boxes[b])
+        hidden = _hull_overlap(inst, hull(b), a, boxes[b])
+        if hidden.shape[1] < params.min_hull_pixels:
+            continue
         boundary_len = v_ab / len(_DIRECTIONS)
         hidden_area = max(hidden.shape[1], params.boundary_band * boundary_len)
         lo_i, hi_i = np.searchsorted(sorted_code, [c, c + 1])
@@ -233,6 +290,8 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
             else:
                 pt = _nearest_to_centroid(idx // w, idx % w)
             edges[(b, a)].point = pt
+    if params.hull_min_frac > 0:
+        _hull_relations(inst, depth, counts, boxes, hull, edges, params, with_points)
     # Ratio = hidden by A / estimated amodal area (visible + everything estimated hidden).
     hidden_total: dict[int, float] = {}
     for (b, _), r in edges.items():
@@ -255,6 +314,41 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
         result.dropped_for_cycles.append(weakest)
     result.relations = edges
     return result
+
+
+def _hull_relations(inst, depth, counts, boxes, hull, edges, params: GeometricParams, with_points: bool) -> None:
+    """Add ``B -> A`` where A shows inside B's convex hull and lies clearly nearer than B.
+
+    A pixel of A inside B's hull is either a part of B hidden by A or a gap in
+    a non-convex B; the depth test tells them apart (a gap shows something
+    at B's depth or deeper). This finds relations whose shared boundary a
+    third object covers, which the boundary vote cannot see.
+    """
+    n = len(counts)
+    for b in [int(i) for i in np.nonzero(counts)[0] if i > 0]:
+        if counts[b] < params.hull_min_pixels:
+            continue
+        x0, y0, x1, y1 = boxes[b]
+        crop, dcrop, hmask = inst[y0:y1, x0:x1], depth[y0:y1, x0:x1], hull(b)
+        inside = np.bincount(crop[hmask], minlength=n)
+        need = max(params.hull_min_pixels, params.hull_min_frac * counts[b])
+        cands = [int(a) for a in np.nonzero(inside >= need)[0] if a > 0 and a != b
+                 and (b, int(a)) not in edges and (int(a), b) not in edges]
+        if not cands:
+            continue
+        own = dcrop[(crop == b) & (dcrop > 0)]
+        if own.size == 0:
+            continue
+        d_b = float(np.median(own))
+        for a in cands:
+            sel = hmask & (crop == a) & (dcrop > 0)
+            if sel.sum() < params.hull_min_pixels or float(np.median(dcrop[sel])) > d_b - params.hull_min_gap:
+                continue
+            ys, xs = np.nonzero(sel)
+            rel = Relation(b, a, float(len(ys)), (0, 0), 0.05 * float(len(ys)) ** 0.5)
+            if with_points:
+                rel.point = _nearest_to_centroid(ys + y0, xs + x0)
+            edges[(b, a)] = rel
 
 
 def _resolve_name(target_text: str, names: dict[int, tuple[str, tuple[int, int]]]) -> int | None:
@@ -293,6 +387,17 @@ def answer(analysis: ImageAnalysis, target: int, setting: str, style: str = "non
     return write_nlp(q.paths, rel, table)
 
 
+def _fingerprint(arr: np.ndarray) -> tuple:
+    """A cheap content key of an array: CRC32 of every third row and column.
+
+    Two camera frames differ almost everywhere (depth noise), and two maps that
+    differ in an object differ over more than a 3-pixel grid cell; hashing a
+    ninth of the pixels keeps the key well under a millisecond at 640x480.
+    """
+    arr = np.asarray(arr)
+    return arr.shape, arr.dtype.str, zlib.crc32(np.ascontiguousarray(arr[::3, ::3]).view(np.uint8))
+
+
 @register("geometric")
 class GeometricReasoner(BaseReasoner):
     """Perception-only reasoner on RGB-D and visible masks; CPU, milliseconds per image.
@@ -323,13 +428,14 @@ class GeometricReasoner(BaseReasoner):
         return {"style": self.style, "cache_size": self.cache_size, **asdict(self.params)}
 
     def analysis(self, req: Request) -> ImageAnalysis:
-        key = (req.image_id, req.image_path)
+        if req.depth is None or req.instance_map is None:
+            raise ValueError("geometric needs depth and the instance map in the request")
+        # Keyed by content too: a robot loop may send every new frame under the same id and path.
+        key = (req.image_id, req.image_path, _fingerprint(req.depth), _fingerprint(req.instance_map))
         hit = self._cache.get(key)
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
-        if req.depth is None or req.instance_map is None:
-            raise ValueError("geometric needs depth and the instance map in the request")
         result = analyze(req.depth, req.instance_map, self.params)
         self._cache[key] = result
         while len(self._cache) > self.cache_size:

@@ -17,7 +17,7 @@ from typing import Any
 from unograsp.errors import UsageError, require
 from unograsp.reasoners import register
 from unograsp.reasoners.api import APIReasonerMixin, RateLimiter, ResponseCache
-from unograsp.reasoners.base import BaseReasoner, Request
+from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.frames import check_frame, frame_maps
 from unograsp.reasoners.icl import Example, cache_prompt, conversation, image_size
 from unograsp.reasoners.prompts import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS, map_points
@@ -40,7 +40,7 @@ class OpenAIReasoner(APIReasonerMixin, BaseReasoner):
         base_url: server URL; default ``$OPENAI_BASE_URL`` or http://localhost:8000/v1.
         api_key_env: environment variable with the key (default OPENAI_API_KEY; a
             local server without auth gets "EMPTY").
-        temperature, max_new_tokens: decoding (defaults 0.0 and 2048).
+        temperature, max_new_tokens: decoding (defaults 0.0 and 8192).
         point_frame: ``pixels``, ``qwen`` or ``yx1000`` (see frames.py).
         rpm, retries, concurrency, timeout: request pacing and robustness.
         cache_path: sqlite response cache, or None.
@@ -50,7 +50,7 @@ class OpenAIReasoner(APIReasonerMixin, BaseReasoner):
     name = "openai"
 
     def __init__(self, model: str | None = None, base_url: str | None = None, api_key_env: str = "OPENAI_API_KEY",
-                 temperature: float = 0.0, max_new_tokens: int = 2048, point_frame: str = "pixels",
+                 temperature: float = 0.0, max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS, point_frame: str = "pixels",
                  min_pixels: int = QWEN_MIN_PIXELS, max_pixels: int = QWEN_MAX_PIXELS, rpm: float = 60.0,
                  retries: int = 5, concurrency: int = 4, timeout: float = 600.0, base_delay: float = 1.0,
                  cache_path: str | None = None, examples: list[Example] | None = None) -> None:

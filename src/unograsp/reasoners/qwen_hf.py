@@ -13,7 +13,7 @@ from typing import Any
 
 from unograsp.errors import UsageError, require
 from unograsp.reasoners import register
-from unograsp.reasoners.base import BaseReasoner, Request
+from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.icl import Example, conversation, image_paths, image_size
 from unograsp.reasoners.prompts import from_resized, map_points, qwen_resized_size, to_resized
 
@@ -75,7 +75,7 @@ class QwenHFReasoner(BaseReasoner):
     Args:
         model: the model folder (or anything ``from_pretrained`` loads offline).
         temperature: 0 (default) decodes greedily; > 0 samples with ``top_p``.
-        max_new_tokens: generation budget (default 2048, enough for long Hard traces).
+        max_new_tokens: generation budget (default 8192, enough for long Hard traces).
         min_pixels, max_pixels: processor resize bounds (default: the processor's own).
         device: ``cuda``, ``cpu`` or None (cuda when available).
         dtype: ``auto``, ``bfloat16``, ``float16`` or ``float32``.
@@ -87,7 +87,8 @@ class QwenHFReasoner(BaseReasoner):
     name = "qwen"
 
     def __init__(self, model: str | None = None, temperature: float = 0.0, top_p: float = 1.0,
-                 max_new_tokens: int = 2048, min_pixels: int | None = None, max_pixels: int | None = None,
+                 max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS, min_pixels: int | None = None,
+                 max_pixels: int | None = None,
                  device: str | None = None, dtype: str = "auto", attn_implementation: str | None = None,
                  examples: list[Example] | None = None, seed: int = 0) -> None:
         if not model:

@@ -13,7 +13,7 @@ from typing import Any
 
 from unograsp.errors import UsageError, require
 from unograsp.reasoners import register
-from unograsp.reasoners.base import BaseReasoner, Request
+from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.icl import Example
 from unograsp.reasoners.prompts import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
 from unograsp.reasoners.qwen_hf import QwenPrompter, _load_images
@@ -35,7 +35,7 @@ class VLLMReasoner(BaseReasoner):
 
     Args:
         model: model folder or id vLLM can load offline.
-        temperature, top_p, max_new_tokens, seed: sampling (greedy at 0; 2048 tokens).
+        temperature, top_p, max_new_tokens, seed: sampling (greedy at 0; 8192 tokens).
         min_pixels, max_pixels: image resize bounds, passed to vLLM's processor.
         tensor_parallel_size, gpu_memory_utilization, max_model_len, dtype: engine settings.
         examples: ICL examples (each prompt then carries 4 images).
@@ -44,7 +44,8 @@ class VLLMReasoner(BaseReasoner):
     name = "vllm"
 
     def __init__(self, model: str | None = None, temperature: float = 0.0, top_p: float = 1.0,
-                 max_new_tokens: int = 2048, min_pixels: int = QWEN_MIN_PIXELS, max_pixels: int = QWEN_MAX_PIXELS,
+                 max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS, min_pixels: int = QWEN_MIN_PIXELS,
+                 max_pixels: int = QWEN_MAX_PIXELS,
                  tensor_parallel_size: int = 1, gpu_memory_utilization: float = 0.9,
                  max_model_len: int = 16384, dtype: str = "auto", seed: int = 0,
                  examples: list[Example] | None = None) -> None:

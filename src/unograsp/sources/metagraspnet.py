@@ -161,7 +161,12 @@ def _category_ids(scene_dir: Path, view_id: int, sem: np.ndarray | None, inst: n
 def _intrinsics(scene_dir: Path, view_id: int, width: int, height: int, x_offset: int) -> Intrinsics | None:
     p = scene_dir / f"{view_id}_camera_params.json"
     if not p.is_file():
-        return None
+        # The samples keep one camera file per scene (sim scene83 has only 1_camera_params.json
+        # for views 4 and 7); the intrinsics do not change between a scene's views.
+        others = sorted(scene_dir.glob("*_camera_params.json"), key=lambda q: _scene_key(q.name.split("_")[0]))
+        if not others:
+            return None
+        p = others[0]
     c = _read_json(p)
     res = c.get("resolution", {})
     w0, h0 = int(c.get("width", res.get("width", width + x_offset * 2))), int(c.get("height", res.get("height", height)))

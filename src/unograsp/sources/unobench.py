@@ -161,14 +161,29 @@ class UnoBench:
         return arr
 
     def depth(self, image_id: int) -> np.ndarray | None:
-        """Metric depth in metres (float32, 0 = invalid), or None without a depth/ folder."""
+        """Metric depth in metres (float32, 0 = invalid), or None when the benchmark has none.
+
+        Read from depth/ (uint16 millimetres); without that folder from the released
+        annotations_meta/ALL_NPZ file (centimetres, NaN = invalid), when it is there.
+        """
         import cv2
 
         path = self._file("depth", image_id, "png")
         if not path.is_file():
-            if not (self.root / "depth").is_dir():
+            if (self.root / "depth").is_dir():
+                raise UnoBenchError(f"missing file {path}")
+            npz = self._npz(int(image_id))
+            if npz is None:
                 return None
-            raise UnoBenchError(f"missing file {path}")
+            try:
+                with np.load(npz) as data:
+                    if "depth" not in data.files:
+                        return None
+                    cm = data["depth"].astype(np.float32)
+            except (OSError, ValueError) as exc:
+                raise UnoBenchError(f"{npz}: corrupt depth ({exc})") from None
+            m = cm / np.float32(100.0)
+            return np.where(np.isfinite(m) & (m > 0), m, np.float32(0.0)).astype(np.float32)
         mm = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if mm is None or mm.dtype != np.uint16 or mm.ndim != 2:
             raise UnoBenchError(f"{path}: corrupt depth image (expected uint16 millimetres)")

@@ -19,12 +19,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from unograsp.traces.relations import RelationFinder
+
 PROTOCOLS = ("official", "strict")
 
-# Relations of the official tool are read from at most this much think text.
-# Its NLP relation regex starts with a lazy ``(.+?)`` and so is quadratic on a
-# long line; a 512-token completion is ~2,000 characters, so the cap is never
-# reached by a real output but keeps 1 MB of junk from hanging an evaluation.
+# Formerly the length at which NLP think text was cut, because the relation
+# regex is quadratic on a long line. Relations are now found in linear time
+# (unograsp.traces.relations), so every parser reads all of its input and
+# nothing is cut; the name stays importable for callers that still refer to it.
 MAX_THINK_CHARS = 20_000
 
 
@@ -60,8 +62,11 @@ class _Options(NamedTuple):
     som_object: re.Pattern
     nlp_answer_open: re.Pattern
     nlp_answer_close: re.Pattern
-    nlp_points: re.Pattern
-    nlp_relation: re.Pattern
+    nlp_points: re.Pattern  # the reference form; _points finds the same matches linearly
+    nlp_points_head: re.Pattern  # nlp_points up to its ``>``
+    nlp_points_close: re.Pattern
+    nlp_relation: re.Pattern  # the reference form; nlp_relations finds the same matches linearly
+    nlp_relations: RelationFinder
     nlp_mention: re.Pattern
     no_think_is_target: bool  # missing think -> [[target]] (official) or [] (strict)
     strict_chain: bool  # broken or cyclic chains are errors; misses dropped from paths
@@ -84,10 +89,13 @@ OFFICIAL = _Options(
     nlp_answer_open=re.compile(r"<answer>"),
     nlp_answer_close=re.compile(r"</answer>"),
     nlp_points=re.compile(rf"<points\s+{_NUM}\s+{_NUM}>(.*?)</points>"),
+    nlp_points_head=re.compile(rf"<points\s+{_NUM}\s+{_NUM}>"),
+    nlp_points_close=re.compile(r"</points>"),
     nlp_relation=re.compile(
         rf"(.+?)\s+at\s+\({_NUM},\s*{_NUM}\)\s+is occluded by\s+(.+?)\s+at\s+\({_NUM},\s*{_NUM}\)",
         re.IGNORECASE,
     ),
+    nlp_relations=RelationFinder(r"\s+is occluded by", re.IGNORECASE),
     nlp_mention=re.compile(rf"\s+at\s+\({_NUM},\s*{_NUM}\)", re.IGNORECASE),
     no_think_is_target=True,
     strict_chain=False,
@@ -103,12 +111,15 @@ STRICT = _Options(
     nlp_answer_open=re.compile(r"<answer>", _I),
     nlp_answer_close=re.compile(r"</answer>", _I),
     nlp_points=re.compile(rf"<points\s+{_NUM}[\s,]+{_NUM}\s*>(.*?)</points>", _IS),
+    nlp_points_head=re.compile(rf"<points\s+{_NUM}[\s,]+{_NUM}\s*>", _I),
+    nlp_points_close=re.compile(r"</points>", _I),
     # Names are bounded to one line of reasonable length so that the scan stays linear.
     nlp_relation=re.compile(
         rf"([^\n]{{1,200}}?)\s+at\s+\({_NUM},\s*{_NUM}\)\s+is\s+{_DEGREE}occluded\s+by\s+"
         rf"([^\n]{{1,200}}?)\s+at\s+\({_NUM},\s*{_NUM}\)",
         _I,
     ),
+    nlp_relations=RelationFinder(rf"\s+is\s+{_DEGREE}occluded\s+by", _I, name_max=200),
     nlp_mention=re.compile(rf"\s+at\s+\({_NUM},\s*{_NUM}\)", _I),
     no_think_is_target=False,
     strict_chain=True,
@@ -172,16 +183,13 @@ def _chain(pairs: list[tuple[int, int]], strict: bool) -> tuple[list[int], str |
     return list(dict.fromkeys(chain)), None
 
 
-def _paths(think: str, opts: _Options, relations, mention, max_chars: int | None) -> tuple[list[list[int]], str | None]:
+def _paths(think: str, opts: _Options, relations, mention) -> tuple[list[list[int]], str | None]:
     """Paths from the think text: split on ``Path\\d*:``, one chain per part.
 
     Args:
         relations: part -> list of (child, parent) ids.
         mention: part -> id of the first object mentioned, or None.
-        max_chars: read at most this much of the think text (None: all of it).
     """
-    if max_chars is not None:
-        think = think[:max_chars]
     paths = []
     for part in opts.path_split.split(think):
         # Empty parts (the text before "Path1:") yield nothing: no relation, no mention.
@@ -199,7 +207,7 @@ def _paths(think: str, opts: _Options, relations, mention, max_chars: int | None
 
 
 def _think_paths(
-    text: str, target: int, opts: _Options, relations, mention, out: ParsedOutput, max_chars: int | None = None
+    text: str, target: int, opts: _Options, relations, mention, out: ParsedOutput
 ) -> None:
     """Fill ``out.paths``/``has_think`` from the first think block; set ``out.error`` on failure."""
     think, opened = _block(text, _THINK_OPEN, _THINK_CLOSE)
@@ -212,17 +220,53 @@ def _think_paths(
             out.error = "unclosed <think>"
         # Strict without any think: answer-only output, paths [] and no error.
         return
-    out.paths, err = _paths(think, opts, relations, mention, max_chars)
+    out.paths, err = _paths(think, opts, relations, mention)
     if err and out.error is None:
         out.error = err
 
 
+_ANSWER_TAIL = re.compile(r"\]\s*</answer>", re.IGNORECASE)
+_WS = re.compile(r"\s*")
+
+
+def _answer_list(text: str, opts: _Options) -> str | None:
+    r"""Group 1 of ``opts.som_answer.search(text)``, found in linear time.
+
+    The regex itself rescans to the end of the line from every ``<answer>``
+    (quadratic: minutes on 1 MB of ``<answer>[<answer>[...``). The same first
+    match is found here with each scan done once: after an opening tag and
+    optional whitespace comes ``[``; the list then ends at the first
+    ``]\s*</answer>`` after it, and in the official (single-line) form no
+    newline may lie between ``[`` and that ``]``. Both the next tail and the
+    next newline only move forward, so each is searched for at most anew
+    when a later opening tag has passed it.
+    """
+    one_line = not (opts.som_answer.flags & re.DOTALL)
+    tail = None  # the first "]\s*</answer>" at or after the current list start
+    newline = None  # the first newline at or after the current list start
+    for m in _ANY_ANSWER_OPEN.finditer(text):
+        j = _WS.match(text, m.end()).end()
+        if j >= len(text) or text[j] != "[":
+            continue
+        if tail is None or tail.start() <= j:
+            tail = _ANSWER_TAIL.search(text, j + 1)
+            if tail is None:
+                return None  # no later opening tag can be closed either
+        k = tail.start()
+        if one_line:
+            if newline is None or (newline != -1 and newline < j):
+                newline = text.find("\n", j)
+            if newline != -1 and newline < k:
+                continue
+        return text[j : k + 1]
+    return None
+
+
 def _som_answer(text: str, opts: _Options, out: ParsedOutput) -> None:
-    m = opts.som_answer.search(text)
-    if m is None:
+    s = _answer_list(text, opts)
+    if s is None:
         out.error = "no <answer>[...]</answer> list"
         return
-    s = m.group(1)
     try:
         if _INT_LIST.fullmatch(s):
             values: Any = [int(d) for d in _DIGITS.findall(s)]
@@ -315,13 +359,45 @@ def _lookup(instance_map: np.ndarray, x: str | float, y: str | float, offset) ->
     return 0
 
 
+def _points(content: str, opts: _Options) -> list[tuple[str, str, str]]:
+    r"""``opts.nlp_points.findall(content)``, found in linear time.
+
+    As for ``_answer_list``: the regex rescans from every unclosed
+    ``<points x y>`` to the end of the line. A head matches in one way only
+    (no character can both end a number and start a separator), and its
+    name ends at the first closing tag after it; without DOTALL a newline
+    before that tag makes this head fail and the scan go on after it.
+    """
+    one_line = not (opts.nlp_points.flags & re.DOTALL)
+    found = []
+    close = newline = None
+    pos = 0
+    while True:
+        head = opts.nlp_points_head.search(content, pos)
+        if head is None:
+            return found
+        j = head.end()
+        if close is None or close.start() < j:
+            close = opts.nlp_points_close.search(content, j)
+            if close is None:
+                return found  # no later head can be closed either
+        if one_line:
+            if newline is None or (newline != -1 and newline < j):
+                newline = content.find("\n", j)
+            if newline != -1 and newline < close.start():
+                pos = j  # a head holds no newline, so the next one starts after this
+                continue
+        found.append((head.group(1), head.group(2), content[j : close.start()]))
+        pos = close.end()
+
+
 def _nlp_answer(text: str, opts: _Options, lookup, out: ParsedOutput) -> None:
     content, _ = _block(text, opts.nlp_answer_open, opts.nlp_answer_close)
     if content is None:
         out.error = "no <answer>...</answer> block"
         return
     ids = []
-    for x, y, _name in opts.nlp_points.findall(content):
+    for x, y, _name in _points(content, opts):
         try:
             out.answer_points.append((float(x), float(y)))
         except ValueError:  # "1.2.3" matches [\d\.]+ but is no number: a miss
@@ -366,24 +442,17 @@ def parse_nlp(
 
         out.has_answer = _has_answer(s)
         _nlp_answer(s, opts, lookup, out)
-        rel, mention_re = opts.nlp_relation, opts.nlp_mention
-        # Every relation contains this phrase; skipping parts without it is exact
-        # and spares the lazy regex its slow scan of parts that cannot match.
-        phrase = re.compile(r"occluded\s+by" if opts.strict_chain else "is occluded by", re.IGNORECASE)
+        finder, mention_re = opts.nlp_relations, opts.nlp_mention
 
         def relations(part: str) -> list[tuple[int, int]]:
-            if phrase.search(part) is None:
-                return []
-            return [(lookup(bx, by), lookup(ox, oy)) for _b, bx, by, _o, ox, oy in rel.findall(part)]
+            return [(lookup(bx, by), lookup(ox, oy)) for bx, by, ox, oy in finder.findall(part)]
 
         def mention(part: str) -> int | None:
             # Our reading of "a part with no relation": its first "at (x, y)" names one object.
             m = mention_re.search(part)
             return lookup(m.group(1), m.group(2)) if m else None
 
-        # Only the official NLP regex needs the cap (see MAX_THINK_CHARS).
-        cap = None if opts.strict_chain else MAX_THINK_CHARS
-        _think_paths(s, target, opts, relations, mention, out, cap)
+        _think_paths(s, target, opts, relations, mention, out)
         if opts.strict_chain:
             out.paths = [p for p in ([i for i in path if i != 0] for path in out.paths) if p]
     except Exception as exc:

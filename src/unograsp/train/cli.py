@@ -5,13 +5,15 @@ Any recipe key or TRL ``SFTConfig``/``GRPOConfig`` field can be overridden as
 code 2. ``--resume`` continues from the latest checkpoint in ``output_dir``
 (``--resume PATH`` from a given one). Shipped recipes: sft_qwen25vl_3b.yaml,
 grpo_qwen25vl_3b.yaml (and *_tiny.yaml for CPU smoke runs); see docs/TRAINING.md.
-Multi-GPU: ``accelerate launch -m unograsp.cli train ...`` with a DeepSpeed config.
+Multi-GPU: ``accelerate launch --multi_gpu --num_processes 4 -m unograsp.cli train sft ...
+--deepspeed zero3.json`` (``zero2.json`` for GRPO; bare names are the shipped configs).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 
 from unograsp.errors import UsageError
 from unograsp.train import config as cfgmod
@@ -74,5 +76,6 @@ def run(args: argparse.Namespace) -> int:
         ev = result["eval"]
         summary["eval"] = {"predictions": ev["predictions"],
                            **{p: ev[p].get("balanced_sr_f1") for p in ("official", "strict")}}
-    print(json.dumps(summary, default=str))
+    if os.environ.get("RANK", "0") == "0":  # one summary per run, not one per launched process
+        print(json.dumps(summary, default=str))
     return 0

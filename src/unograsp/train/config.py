@@ -19,6 +19,7 @@ from unograsp.errors import UsageError, require
 
 MODES = ("sft", "grpo")
 RECIPES_DIR = Path(__file__).parent / "recipes"
+DEEPSPEED_DIR = Path(__file__).parent / "deepspeed"
 
 # key -> (default, meaning). Defaults apply when a recipe leaves the key out.
 OWN_KEYS: dict[str, tuple[Any, str]] = {
@@ -27,12 +28,12 @@ OWN_KEYS: dict[str, tuple[Any, str]] = {
     "setting": ("som", "som or nlp"),
     "train_split": ("train", "split trained on"),
     "style": ("none", "SoM reasoning style: reads {split}_som_{style}.jsonl unless none"),
-    "answer_only": (False, "SFT on {split}_som_answer_only.jsonl (no think)"),
+    "answer_only": (False, "SFT on {split}_{setting}_answer_only.jsonl (the answer-only baseline, no think)"),
     "train_limit": (None, "keep the first N training records (smoke runs)"),
     "min_pixels": (4 * 28 * 28, "processor min pixels (same as inference)"),
     "max_pixels": (1280 * 28 * 28, "processor max pixels (same as inference)"),
     "point_frame": ("resized", "NLP coordinates the model speaks: resized (Qwen's frame) or original"),
-    "model_dtype": (None, "weights dtype: bfloat16, float32, or null = bfloat16 when bf16 else float32"),
+    "model_dtype": (None, "weights dtype: bfloat16 or float32; null = float32 master weights (bf16 runs autocast)"),
     "attn_implementation": (None, "sdpa, flash_attention_2 or null (transformers' default)"),
     "freeze_vision": (True, "freeze the vision tower (model.model.visual)"),
     "use_lora": (False, "train LoRA adapters (peft) instead of all language-model weights"),
@@ -40,7 +41,8 @@ OWN_KEYS: dict[str, tuple[Any, str]] = {
     "lora_alpha": (32, "LoRA alpha"),
     "lora_dropout": (0.05, "LoRA dropout"),
     "lora_target_modules": (["q_proj", "k_proj", "v_proj", "o_proj", "gate_proj", "up_proj", "down_proj"],
-                            "LoRA targets (language-model names; the vision tower uses qkv/proj)"),
+                            "LoRA target module names (none inside the vision tower while freeze_vision is on)"),
+    "merge_lora": (True, "LoRA runs: also write base + adapter merged into output_dir/merged (GRPO's start)"),
     "reward_protocol": ("official", "GRPO: parser protocol of the rewards (official or strict)"),
     "eval_at_end": (True, "generate on eval_split after training and score it with unograsp eval's evaluator"),
     "eval_split": ("val", "split evaluated at the end"),
@@ -153,7 +155,25 @@ def resolve(mode: str, recipe: dict[str, Any], overrides: dict[str, str] | None 
     for key in ("model_name_or_path", "bench", "output_dir"):
         if not cfg.get(key):
             raise UsageError(f"recipe sets no {key} (add it to the YAML or pass --{key})")
+    if cfg.get("deepspeed"):
+        cfg["deepspeed"] = deepspeed_path(cfg["deepspeed"])
     return cfg
+
+
+def deepspeed_path(value: Any) -> Any:
+    """A DeepSpeed config path; a bare shipped name (``zero3.json``) means the one in this package.
+
+    A dict (an inline DeepSpeed config) is passed through unchanged.
+    """
+    if isinstance(value, dict):
+        return value
+    p = Path(str(value))
+    if p.is_file():
+        return str(p)
+    if not p.parent.name and (DEEPSPEED_DIR / p.name).is_file():
+        return str(DEEPSPEED_DIR / p.name)
+    shipped = ", ".join(sorted(q.name for q in DEEPSPEED_DIR.glob("*.json")))
+    raise UsageError(f"--deepspeed: no such file {value} (shipped: {shipped})")
 
 
 def split(mode: str, cfg: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -164,5 +184,5 @@ def split(mode: str, cfg: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any
     return own, trainer
 
 
-__all__ = ["MODES", "OWN_KEYS", "ALIASES", "RECIPES_DIR", "load_recipe", "parse_overrides", "resolve", "split",
-           "trainer_fields", "trainer_config_class"]
+__all__ = ["MODES", "OWN_KEYS", "ALIASES", "RECIPES_DIR", "DEEPSPEED_DIR", "deepspeed_path", "load_recipe",
+           "parse_overrides", "resolve", "split", "trainer_fields", "trainer_config_class"]

@@ -14,6 +14,7 @@ from typing import Any
 from unograsp.errors import require
 from unograsp.train import data as datamod
 from unograsp.train import rewards, runner
+from unograsp.train.checkpoints import with_resume
 
 
 def train_dataset(cfg: dict[str, Any]):
@@ -29,21 +30,21 @@ def reward_funcs(cfg: dict[str, Any]) -> list:
     return [rewards.format_reward, rewards.make_task_reward(cfg.get("reward_protocol", "official"))]
 
 
-def build_trainer(cfg: dict[str, Any], checkpoint: str | None = None):
-    """A GRPOTrainer ready to ``train()``."""
+def build_trainer(cfg: dict[str, Any]):
+    """A GRPOTrainer ready to ``train()``; resuming restores the checkpoint's weights too."""
     trl = require("trl", "train")
     args = runner.trainer_args("grpo", cfg)
     processor = runner.load_processor(cfg)
-    model = runner.load_model(cfg, args, checkpoint)
-    return trl.GRPOTrainer(model=model, reward_funcs=reward_funcs(cfg), args=args,
-                           train_dataset=train_dataset(cfg), processing_class=processor,
-                           peft_config=runner.peft_config(cfg))
+    model = runner.load_model(cfg, args)
+    trainer_class = with_resume(trl.GRPOTrainer)
+    return trainer_class(model=model, reward_funcs=reward_funcs(cfg), args=args, train_dataset=train_dataset(cfg),
+                         processing_class=processor, peft_config=runner.peft_config(cfg))
 
 
 def run(cfg: dict[str, Any], argv: list[str] | None = None) -> dict[str, Any]:
     """Train, save, evaluate; returns the train metrics and the evaluation."""
     resume = runner.resume_arg(cfg)  # checked before the model loads
-    trainer = build_trainer(cfg, resume)
+    trainer = build_trainer(cfg)
     if trainer.accelerator.is_main_process:
         runner.write_record("grpo", cfg, cfg["output_dir"], argv)
     result = trainer.train(resume_from_checkpoint=resume)

@@ -47,13 +47,11 @@ def load_processor(cfg: dict[str, Any]):
     return processor
 
 
-def load_model(cfg: dict[str, Any], args, checkpoint: str | None = None):
+def load_model(cfg: dict[str, Any], args):
     """The VLM, vision tower frozen when asked (TRL has no switch for it).
 
-    ``checkpoint``: a full-model checkpoint to resume from is read here with
-    ``from_pretrained``, because transformers 5 writes checkpoints with legacy
-    weight names that ``Trainer``'s resume path does not map back (it then
-    keeps the weights it was given, and restores optimizer, scheduler and RNG).
+    Resuming is the trainer's job: it loads the checkpoint's weights into this
+    model (see :mod:`unograsp.train.checkpoints` for why that needs help).
     """
     torch = require("torch", "train")
     transformers = require("transformers", "train")
@@ -62,8 +60,6 @@ def load_model(cfg: dict[str, Any], args, checkpoint: str | None = None):
     if cfg.get("attn_implementation"):
         kwargs["attn_implementation"] = cfg["attn_implementation"]
     source = cfg["model_name_or_path"]
-    if False and (Path(checkpoint) / "config.json").is_file() and not cfg.get("use_lora"):
-        source = checkpoint
     model = transformers.AutoModelForImageTextToText.from_pretrained(source, **kwargs)
     if cfg.get("freeze_vision"):
         visual = vision_tower(model)
@@ -86,13 +82,19 @@ def vision_tower(model):
     raise UsageError(f"{type(inner).__name__} has no vision tower at model.model.visual")
 
 
+# Module names under the vision tower (transformers 5: model.visual.*); its MLPs reuse the
+# language model's gate/up/down_proj names, so target names alone would put adapters there.
+VISION_MODULES = r"(.*\.)?visual(\..*)?"
+
+
 def peft_config(cfg: dict[str, Any]):
-    """A LoRA config when ``use_lora`` is on, else None."""
+    """A LoRA config when ``use_lora`` is on, else None; no adapters in a frozen vision tower."""
     if not cfg.get("use_lora"):
         return None
     peft = require("peft", "train")
     return peft.LoraConfig(r=int(cfg["lora_r"]), lora_alpha=int(cfg["lora_alpha"]),
                            lora_dropout=float(cfg["lora_dropout"]), target_modules=list(cfg["lora_target_modules"]),
+                           exclude_modules=VISION_MODULES if cfg.get("freeze_vision") else None,
                            task_type="CAUSAL_LM")
 
 
@@ -143,27 +145,51 @@ def resume_arg(cfg: dict[str, Any]) -> str | None:
 
 
 def finish(trainer, cfg: dict[str, Any]) -> dict[str, Any] | None:
-    """Save the final model and run the end-of-run evaluation (main process only)."""
-    trainer.save_model(cfg["output_dir"])
-    if trainer.accelerator.is_main_process:
-        trainer.processing_class.save_pretrained(cfg["output_dir"])
+    """Save the final model, evaluate ``eval_split`` and merge a LoRA adapter (main process only).
+
+    With several processes the main one reloads the saved full model (sharded
+    ZeRO-3 weights cannot generate on one rank) and the others return at once:
+    no barrier is held while it generates, since a barrier waiting through a
+    long evaluation would trip the collective timeout (``ddp_timeout``).
+    """
+    trainer.save_model(cfg["output_dir"])  # collective under DeepSpeed: every rank takes part
+    accelerator = trainer.accelerator
+    if not accelerator.is_main_process:
+        return None
+    trainer.processing_class.save_pretrained(cfg["output_dir"])
     result = None
     if cfg.get("eval_at_end"):
-        from unograsp.train.evaluate import evaluate_model
+        from unograsp.train.evaluate import evaluate_model, load_saved
 
-        if trainer.accelerator.num_processes == 1:
-            model = trainer.accelerator.unwrap_model(trainer.model)
-            if trainer.accelerator.is_main_process:
-                result = evaluate_model(model, trainer.processing_class, cfg)
-        elif trainer.accelerator.is_main_process:
-            # Sharded weights cannot generate on one rank: reload the saved full model instead.
-            from unograsp.train.evaluate import load_saved
-
+        if accelerator.num_processes == 1:
+            result = evaluate_model(accelerator.unwrap_model(trainer.model), trainer.processing_class, cfg)
+        else:
             model, processor = load_saved(cfg)
             result = evaluate_model(model, processor, cfg)
-        trainer.accelerator.wait_for_everyone()
+    if cfg.get("use_lora") and cfg.get("merge_lora"):
+        merge_adapter(cfg)
     return result
 
 
+MERGED_DIR = "merged"
+
+
+def merge_adapter(cfg: dict[str, Any]) -> Path:
+    """Base model + the saved LoRA adapter as one plain model in ``output_dir/merged``.
+
+    Read back from disk (not the live, possibly sharded trainer model), so it is
+    exactly what was saved; the result loads without peft, e.g. as the
+    ``model_name_or_path`` of a GRPO run or of ``unograsp infer``.
+    """
+    from unograsp.train.evaluate import load_saved
+
+    model, processor = load_saved(cfg)
+    merged = model.merge_and_unload()
+    out = Path(cfg["output_dir"]) / MERGED_DIR
+    merged.save_pretrained(out)
+    processor.save_pretrained(out)
+    return out
+
+
 __all__ = ["trainer_args", "load_processor", "load_model", "vision_tower", "peft_config", "versions",
-           "write_record", "resume_arg", "finish", "RECORD_NAME"]
+           "write_record", "resume_arg", "finish", "merge_adapter", "MERGED_DIR", "RECORD_NAME"]

@@ -14,6 +14,7 @@ from typing import Any
 from unograsp.errors import require
 from unograsp.train import data as datamod
 from unograsp.train import runner
+from unograsp.train.checkpoints import with_resume
 
 
 def train_dataset(cfg: dict[str, Any]):
@@ -25,20 +26,25 @@ def train_dataset(cfg: dict[str, Any]):
         limit=cfg.get("train_limit"))
 
 
-def build_trainer(cfg: dict[str, Any], checkpoint: str | None = None):
-    """An SFTTrainer ready to ``train()`` (config first, then model: ZeRO-3 shards while loading)."""
+def build_trainer(cfg: dict[str, Any]):
+    """An SFTTrainer ready to ``train()`` (config first, then model: ZeRO-3 shards while loading).
+
+    Its ``train(resume_from_checkpoint=...)`` restores the checkpoint's weights
+    too (:mod:`unograsp.train.checkpoints`), not only optimizer and step.
+    """
     trl = require("trl", "train")
     args = runner.trainer_args("sft", cfg)
     processor = runner.load_processor(cfg)
-    model = runner.load_model(cfg, args, checkpoint)
-    return trl.SFTTrainer(model=model, args=args, train_dataset=train_dataset(cfg), processing_class=processor,
-                          peft_config=runner.peft_config(cfg))
+    model = runner.load_model(cfg, args)
+    trainer_class = with_resume(trl.SFTTrainer)
+    return trainer_class(model=model, args=args, train_dataset=train_dataset(cfg), processing_class=processor,
+                         peft_config=runner.peft_config(cfg))
 
 
 def run(cfg: dict[str, Any], argv: list[str] | None = None) -> dict[str, Any]:
     """Train, save, evaluate; returns the train metrics and the evaluation."""
     resume = runner.resume_arg(cfg)  # checked before the model loads
-    trainer = build_trainer(cfg, resume)
+    trainer = build_trainer(cfg)
     if trainer.accelerator.is_main_process:
         runner.write_record("sft", cfg, cfg["output_dir"], argv)
     result = trainer.train(resume_from_checkpoint=resume)

@@ -85,6 +85,13 @@ def household_category(name: str) -> str:
     return base.replace("_", " ")
 
 
+def household_colour_hint(name: str) -> str | None:
+    """The first colour word of a household folder name (``akita_black_bowl`` -> ``black``), or None."""
+    from .colours import COLOUR_WORDS
+
+    return next((t for t in name.lower().split("_") if t in COLOUR_WORDS), None)
+
+
 def household_shape(category: str) -> str:
     """The shape word of a household category (``object`` when unknown)."""
     return _SHAPE.get(category, next((v for k, v in _SHAPE.items() if category.endswith(k)), "object"))

@@ -35,6 +35,8 @@ class ObjectPlan:
         size: MuJoCo geom size for primitives (unused otherwise).
         mass: kilograms, set directly.
         quat: initial orientation (w, x, y, z). wave: release wave index.
+        extra: optional settings; ``mesh_file`` gives a mesh-object's file
+            directly instead of the cached export of its asset.
     """
 
     id: int
@@ -68,7 +70,8 @@ def _add_primitive(body, mujoco, plan: ObjectPlan) -> None:
 
 def _add_pybullet(spec, body, mujoco, plan: ObjectPlan) -> None:
     name = f"mesh{plan.id}"
-    spec.add_mesh(name=name, file=exported_mesh(plan.asset), inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX)
+    file = plan.extra.get("mesh_file") or exported_mesh(plan.asset)
+    spec.add_mesh(name=name, file=file, inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX)
     body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, rgba=[*PALETTE[plan.colour], 1.0],
                   mass=plan.mass, group=0, condim=4, friction=[0.9, 0.01, 0.001])
 

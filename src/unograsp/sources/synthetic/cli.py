@@ -5,6 +5,11 @@ metric depth, the instance-id map, and per object an amodal mask and its own
 depth. Scenes go to DIR/scene_{index:06d}/ in the native format, with
 run_config.json and run_summary.json beside them. Scene k depends only on
 (--seed, k): any worker count, executor or --resume gives the same bytes.
+
+The folder layout is docs/SCENE_FORMAT.md. A failed scene is retried with
+the next sub-seed; one that fails every attempt is counted, named in
+run_summary.json and makes the exit code 1 (bad input gives 2), while every
+other scene is kept. ``unograsp visualize`` shows a few views as PNG.
 """
 
 from __future__ import annotations
@@ -71,6 +76,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-shadows", action="store_true", help="render RGB without shadows (faster)")
     p.add_argument("--resume", action="store_true", help="keep complete scene folders and make only the missing ones")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--inject-fault", action="append", default=[], metavar="INDEX:ATTEMPT:KIND",
+                   help="testing aid: make attempt ATTEMPT (or * for all) of scene INDEX fail with KIND "
+                        "(escape, mesh, error, crash); repeatable")
+
+
+def parse_faults(texts: list[str]) -> tuple[tuple[int, int, str], ...]:
+    """``["3:0:escape", "5:*:crash"]`` -> ((3, 0, "escape"), (5, -1, "crash"))."""
+    from .plan import FAULT_KINDS
+
+    out = []
+    for text in texts:
+        parts = text.split(":")
+        try:
+            index, attempt, kind = parts
+            item = (int(index), -1 if attempt == "*" else int(attempt), kind)
+        except ValueError:
+            raise UsageError(f"--inject-fault {text!r}: expected INDEX:ATTEMPT:KIND, e.g. 3:0:escape") from None
+        if kind not in FAULT_KINDS:
+            raise UsageError(f"--inject-fault {text!r}: KIND must be one of {','.join(FAULT_KINDS)}")
+        out.append(item)
+    return tuple(out)
 
 
 def _versions() -> dict[str, str | None]:
@@ -98,12 +124,31 @@ def _validate(args) -> tuple:
         raise UsageError("--ray-address needs --executor ray")
     objects, (w, h), views = parse_range(args.objects), parse_size(args.size), parse_views(args.views)
     sources = parse_sources(args.assets)
+    faults = parse_faults(args.inject_fault)
+    if any(k == "crash" for _, _, k in faults) and args.executor == "local" and args.workers < 2:
+        raise UsageError("--inject-fault ...:crash needs --workers 2 or more (it would end this very process)")
     cfg = GenConfig(seed=args.seed, objects=objects, views=views, width=w, height=h, sources=tuple(sources),
-                    shadows=not args.no_shadows)
+                    shadows=not args.no_shadows, faults=faults)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")
     return cfg, out
+
+
+def _check_same_config(scene_dir: Path, cfg) -> None:
+    """--resume must not mix scenes of two configurations in one folder."""
+    try:
+        old = json.loads((scene_dir / "scene.json").read_text())["meta"]["config"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return  # unreadable: the scene will fail to load later with its own clear error
+    new = cfg.to_dict()
+    old.pop("faults", None)
+    new.pop("faults", None)
+    if old != new:
+        diff = ", ".join(f"{k} {old.get(k)!r} -> {new.get(k)!r}" for k in sorted(set(old) | set(new))
+                         if old.get(k) != new.get(k))
+        raise UsageError(f"--resume: {scene_dir.parent} was made with another configuration ({diff}); "
+                         "use the same options or another --out")
 
 
 def run(args) -> int:
@@ -115,12 +160,15 @@ def run(args) -> int:
     from .household import household_models, skipped_household
 
     cfg, out = _validate(args)
-    backend = check_gl()
     indices = list(range(args.start, args.start + args.scenes))
     done = [i for i in indices if is_complete(out / scene_id(i))]
     if done and not args.resume:
         raise UsageError(f"--out {out}: already holds {len(done)} of these scenes; "
                          "pass --resume to keep them, or choose another folder")
+    if done:
+        _check_same_config(out / scene_id(done[0]), cfg)
+    # On a remote Ray cluster the workers render, not this machine; they report GL errors per scene.
+    backend = check_gl() if not (args.executor == "ray" and args.ray_address) else "remote"
     todo = [i for i in indices if i not in set(done)]
     if args.assets is None:
         print(f"assets: {','.join(cfg.sources)} (every installed source; choose with --assets)", file=sys.stderr)
@@ -131,38 +179,54 @@ def run(args) -> int:
     run_config = {"command": "generate", "config": cfg.to_dict(), "start": args.start, "scenes": args.scenes,
                   "workers": args.workers, "executor": args.executor, "ray_address": args.ray_address,
                   "resume": args.resume, "gl_backend": backend, "household_assets": hh, "versions": _versions(),
-                  "argv": sys.argv[1:]}
+                  "args": {k: v for k, v in sorted(vars(args).items()) if not k.startswith("_")}}
     (out / "run_config.json").write_text(json.dumps(run_config, indent=1, sort_keys=True))
 
     stats = {"scenes": 0, "views": 0, "objects": 0, "retries": 0, "failures": 0, "failed_scenes": [],
-             "peak_rss_mb": 0.0}
+             "retried_scenes": [], "peak_rss_mb": 0.0}
     from .progress import progress_bar
 
     t0 = time.perf_counter()
     with progress_bar(len(todo), disable=args.quiet) as advance:
         def on_result(row: dict) -> None:
-            stats["retries"] += max(0, row["attempts"] - 1) if row["ok"] else row["attempts"]
+            # A retry is an attempt after the first, with the next sub-seed.
+            stats["retries"] += max(0, row["attempts"] - 1)
             stats["peak_rss_mb"] = max(stats["peak_rss_mb"], row.get("peak_rss_mb", 0.0))
             if row["ok"]:
                 stats["scenes"] += 1
                 stats["views"] += row["views"]
                 stats["objects"] += row["objects"]
+                if row["failures"]:
+                    stats["retried_scenes"].append({"index": row["index"], "failures": row["failures"]})
             else:
                 stats["failures"] += 1
-                stats["failed_scenes"].append({"index": row["index"], "error": row["error"]})
+                stats["failed_scenes"].append({"index": row["index"], "error": row["error"],
+                                               "failures": row.get("failures", [])})
             advance()
 
-        if args.executor == "ray":
-            run_ray(cfg, todo, out, args.workers, args.ray_address, on_result)
-        else:
-            run_local(cfg, todo, out, args.workers, on_result)
+        try:
+            if args.executor == "ray":
+                run_ray(cfg, todo, out, args.workers, args.ray_address, on_result)
+            else:
+                run_local(cfg, todo, out, args.workers, on_result)
+        except BaseException:
+            # Interrupted (Ctrl-C) or broken: still say what was done; --resume continues.
+            stats["interrupted"] = True
+            _write_summary(out, stats, len(done), time.perf_counter() - t0)
+            raise
     seconds = time.perf_counter() - t0
-    stats.update(skipped_complete=len(done), seconds=round(seconds, 3),
-                 scenes_per_hour=round(3600 * stats["scenes"] / seconds, 1) if seconds > 0 else None)
-    (out / "run_summary.json").write_text(json.dumps(stats, indent=1, sort_keys=True))
+    _write_summary(out, stats, len(done), seconds)
     print(f"scenes {stats['scenes']} (kept {len(done)} complete), views {stats['views']}, objects {stats['objects']}, "
           f"retries {stats['retries']}, failures {stats['failures']}, {seconds:.1f} s, "
           f"{stats['scenes_per_hour'] or 0:.0f} scenes/hour, peak worker RSS {stats['peak_rss_mb']:.0f} MB")
     for f in stats["failed_scenes"][:5]:
-        print(f"failed: {f['error']}", file=sys.stderr)
+        print(f"failed: {f['error'].splitlines()[0]}", file=sys.stderr)
     return 0 if stats["failures"] == 0 else 1
+
+
+def _write_summary(out: Path, stats: dict, kept: int, seconds: float) -> None:
+    stats["failed_scenes"].sort(key=lambda f: f["index"])  # workers finish in any order
+    stats["retried_scenes"].sort(key=lambda f: f["index"])
+    stats.update(skipped_complete=kept, seconds=round(seconds, 3),
+                 scenes_per_hour=round(3600 * stats["scenes"] / seconds, 1) if seconds > 0 else None)
+    (out / "run_summary.json").write_text(json.dumps(stats, indent=1, sort_keys=True))

@@ -3,8 +3,10 @@
 Every executor calls the same :func:`run_one` per scene index, and a scene's
 content depends only on (config, index), so the outputs are identical
 whatever runs them. Workers keep their generator (GL context, asset caches)
-between scenes. A scene whose every attempt fails is counted and skipped; a
-crashed worker process costs only the scenes it had not finished.
+between scenes. A scene whose every attempt fails, or that hits an
+unexpected error, is counted and skipped; when a worker process dies, the
+scene that killed it is found by rerunning the suspects alone, and every
+other scene is still made.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import resource
 import shutil
 import tempfile
 import time
+from collections import deque
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -38,16 +41,35 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux reports KiB
 
 
+def _failure_row(index: int, attempts: int, failures: list[str], error: str) -> dict:
+    return {"index": index, "ok": False, "attempts": attempts, "failures": failures, "error": error,
+            "pid": os.getpid(), "peak_rss_mb": _peak_rss_mb()}
+
+
 def run_one(cfg: GenConfig, index: int, out: str | os.PathLike) -> dict:
-    """Generate scene ``index`` and save it under ``out``; return its summary row."""
+    """Generate scene ``index`` and save it under ``out``; return its summary row.
+
+    Never raises for a bad scene: every attempt failing, an unexpected error
+    (a bug, a full disk) or a failed write all become a row with ``ok`` false,
+    so one scene cannot end the run.
+    """
     gen = _generator(cfg)
     try:
         res = gen.generate(index)
     except SceneGenerationError as exc:
-        return {"index": index, "ok": False, "attempts": cfg.max_attempts, "failures": exc.failures,
-                "error": str(exc), "pid": os.getpid(), "peak_rss_mb": _peak_rss_mb()}
+        return _failure_row(index, cfg.max_attempts, exc.failures, str(exc))
+    except Exception as exc:  # noqa: BLE001 - reported and counted, never lost
+        # The generator's GL state may be half-way through a render: start afresh.
+        _WORKER.pop("gen", None)
+        gen.close()
+        msg = f"{type(exc).__name__}: {exc}"
+        return _failure_row(index, 1, [msg], f"{scene_id(index)}: unexpected error: {msg}")
     t = time.perf_counter()
-    save_scene(res.scene, Path(out) / scene_id(index))
+    try:
+        save_scene(res.scene, Path(out) / scene_id(index))
+    except OSError as exc:
+        return _failure_row(index, res.attempts, res.failures + [f"write: {exc}"],
+                            f"{scene_id(index)}: could not write ({exc})")
     timings = dict(res.timings, save=time.perf_counter() - t)
     return {"timings": timings, "index": index, "ok": True, "attempts": res.attempts, "failures": res.failures,
             "views": len(res.scene.views), "objects": len(res.scene.objects), "seconds": res.seconds,
@@ -65,9 +87,58 @@ def _pool_task(cfg_dict: dict, index: int, out: str) -> dict:
     return run_one(GenConfig.from_dict(cfg_dict), index, out)
 
 
+def _crash_row(index: int) -> dict:
+    return {"index": index, "ok": False, "attempts": 0, "failures": ["worker process crashed"],
+            "error": f"{scene_id(index)}: the worker process crashed on it (also when run alone)"}
+
+
+def _run_pool(cfg: GenConfig, queue: deque, out: str, workers: int, threads: int,
+              on_result: Callable[[dict], None]) -> list[int]:
+    """Run queued scenes on a fresh pool until the queue is empty or a worker dies.
+
+    At most ``workers`` scenes are in flight, so when a worker dies only those
+    few are suspects. Returns the suspects (scenes lost to the dead pool);
+    every other scene has gone to ``on_result``.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ALL_COMPLETED, FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    lost: list[int] = []
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                             initializer=_init_worker, initargs=(threads,)) as pool:
+        running: dict = {}
+        cfg_dict = cfg.to_dict()
+        while queue or running:
+            while queue and len(running) < workers and not lost:
+                i = queue.popleft()
+                running[pool.submit(_pool_task, cfg_dict, i, out)] = i
+            if not running:
+                break
+            done, _ = wait(running, return_when=ALL_COMPLETED if lost else FIRST_COMPLETED)
+            for fut in done:
+                i = running.pop(fut)
+                try:
+                    on_result(fut.result())
+                except BrokenProcessPool:
+                    lost.append(i)
+                except Exception as exc:  # noqa: BLE001 - e.g. a result that cannot be unpickled
+                    on_result({"index": i, "ok": False, "attempts": 0, "failures": [repr(exc)],
+                               "error": f"{scene_id(i)}: worker error ({type(exc).__name__}: {exc})"})
+            if lost and not running:
+                break
+    return sorted(lost)
+
+
 def run_local(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, workers: int,
               on_result: Callable[[dict], None]) -> None:
-    """Run the scenes on ``workers`` processes (in this process when 1); ``on_result`` gets each row."""
+    """Run the scenes on ``workers`` processes (in this process when 1); ``on_result`` gets each row.
+
+    When a worker process dies (a driver segfault, the OOM killer), the scenes
+    it and its siblings had in flight are each run again alone: an innocent
+    one then succeeds, the culprit is reported as crashed, and the rest of the
+    run continues on a fresh pool. No other scene is lost.
+    """
     indices = list(indices)
     if workers <= 1:
         try:
@@ -78,27 +149,12 @@ def run_local(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, wo
             if gen is not None:
                 gen.close()
         return
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
-
-    pending = set(indices)
+    queue = deque(indices)
     threads = max(1, (os.cpu_count() or 1) // workers)
-    for _restart in range(3):
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                 initializer=_init_worker, initargs=(threads,)) as pool:
-            futures = {pool.submit(_pool_task, cfg.to_dict(), i, str(out)): i for i in pending}
-            try:
-                for fut in as_completed(futures):
-                    on_result(fut.result())
-                    pending.remove(futures[fut])
-            except BrokenProcessPool:
-                continue  # a worker died (e.g. a segfault in a driver): restart with what is left
-        if not pending:
-            return
-    for i in sorted(pending):
-        on_result({"index": i, "ok": False, "attempts": 0, "failures": ["worker process crashed"],
-                   "error": f"{scene_id(i)}: worker process crashed"})
+    while queue:
+        for i in _run_pool(cfg, queue, str(out), workers, threads, on_result):
+            if _run_pool(cfg, deque([i]), str(out), 1, threads, on_result):
+                on_result(_crash_row(i))
 
 
 def _ray_task(cfg_dict: dict, index: int) -> dict:
@@ -146,5 +202,8 @@ def run_ray(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, work
                    "error": f"{scene_id(index)}: ray task failed ({type(exc).__name__})"}
         files = row.pop("files", None)
         if row["ok"] and files is not None:
-            _write_files(out, index, files)
+            try:
+                _write_files(out, index, files)
+            except OSError as exc:
+                row.update(ok=False, error=f"{scene_id(index)}: could not write ({exc})")
         on_result(row)

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from unograsp.scene import Intrinsics, ObjectInstance, Scene, View
 
 from . import builder
+from .assets import Asset
+from .cache import atomic_write_bytes, cache_dir
 from .layout import VIEW_NAMES
 from .physics import SceneFailure, contacts_and_supports, drop_and_settle
 from .plan import GenConfig, plan_scene, scene_rng
@@ -54,6 +57,33 @@ def label_point(mask: np.ndarray) -> tuple[int, int] | None:
     dist = cv2.distanceTransform(padded, cv2.DIST_L2, 5)[1:-1, 1:-1]
     y, x = np.unravel_index(int(np.argmax(dist)), dist.shape)
     return int(x), int(y)
+
+
+def _broken_mesh_file() -> str:
+    """A mesh file MuJoCo cannot read (for the ``mesh`` fault)."""
+    path = cache_dir() / "faults" / "broken_mesh.stl"
+    if not path.is_file():
+        atomic_write_bytes(path, b"solid broken\nthis is not a mesh\nendsolid broken\n")
+    return str(path)
+
+
+def _inject(fault: str | None, index: int, attempt: int, plans: list, bin_spec) -> object | None:
+    """Apply an injected fault to a planned scene; return an after-settle hook for an escape."""
+    if fault == "crash":
+        os._exit(70)  # what a segfault in a GL driver looks like to the executor
+    if fault == "error":
+        raise RuntimeError(f"injected error in scene {index}, attempt {attempt}")
+    if fault == "mesh":
+        asset = Asset("fault:broken_mesh", "pybullet", "object", "irregular")
+        plans[0] = replace(plans[0], asset=asset, extra={"mesh_file": _broken_mesh_file()})
+    if fault == "escape":
+        victim = plans[0].id
+
+        def push_out(model, data, qadr: dict[int, int]) -> None:
+            q = qadr[victim]
+            data.qpos[q:q + 3] = (bin_spec.half_x + 0.3, 0.0, 0.05)
+        return push_out
+    return None
 
 
 def _round(v, nd: int = 6) -> list[float]:
@@ -109,11 +139,12 @@ class SceneGenerator:
         t = time.perf_counter()
         rng = scene_rng(cfg.seed, index, attempt)
         plans, cams, bin_spec = plan_scene(cfg, rng)
+        after_settle = _inject(cfg.fault(index, attempt), index, attempt, plans, bin_spec) if cfg.faults else None
         model = builder.build_model(plans, bin_spec, cams, cfg.width, cfg.height, shadows=cfg.shadows)
         data = mujoco.MjData(model)
         geoms, geom_inst = builder.object_geoms(model, plans)
         t = self._lap("build", t)
-        settle = drop_and_settle(model, data, plans, geoms, bin_spec, rng)
+        settle = drop_and_settle(model, data, plans, geoms, bin_spec, rng, after_settle=after_settle)
         contacts, supports, on_bin = contacts_and_supports(model, data, geom_inst)
         t = self._lap("physics", t)
         renderer = self.renderer
@@ -144,7 +175,7 @@ class SceneGenerator:
                 scene_id=sid, view_id=VIEW_NAMES.index(cam.name), instance_map=rv.instance_map, rgb=rv.rgb,
                 depth=rv.depth, intrinsics=Intrinsics(fx, fy, cx, cy, cfg.width, cfg.height),
                 camera_pose=cam.pose_opencv(), objects=objects,
-                meta={"camera": cam.name, "fovy_deg": round(cam.fovy, 6),
+                meta={"camera": cam.name, "fovy_deg": round(cam.fovy, 6), "amodal_fixed_pixels": rv.fixed_pixels,
                       "out_of_frame": sorted(p.id for p in plans if p.id not in objects)}))
         obj_rows = []
         for p in plans:

@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 from types import ModuleType
+
+import numpy as np
 
 from unograsp.errors import UsageError, require
 
@@ -33,34 +36,60 @@ def mujoco_module() -> ModuleType:
 
 
 def _try_context(mujoco: ModuleType) -> None:
+    """Create a context and a MuJoCo render context on it, then free both.
+
+    A bare ``GLContext`` can "succeed" on a backend that cannot draw (GLX
+    without a display), so the probe also makes an ``MjrContext`` for a
+    one-geom model and reads one pixel back, which is what rendering does.
+    """
+    model = mujoco.MjModel.from_xml_string(
+        '<mujoco><visual><global offwidth="16" offheight="16"/></visual>'
+        '<worldbody><geom size="0.1"/></worldbody></mujoco>')
     ctx = mujoco.GLContext(16, 16)
     try:
         ctx.make_current()
+        rctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
+        try:
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, rctx)
+            pixel = np.zeros((1, 1, 3), np.uint8)
+            mujoco.mjr_readPixels(pixel, None, mujoco.MjrRect(0, 0, 1, 1), rctx)
+        finally:
+            rctx.free()
     finally:
         ctx.free()
 
 
-def check_gl() -> str:
-    """Make sure a GL context can be created; return the backend name.
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
-    EGL is tried first. When it fails and MuJoCo has not been imported yet,
-    nothing can switch the backend in this process any more, so the error
-    tells the user how to fall back (``MUJOCO_GL=osmesa``).
+
+def check_gl() -> str:
+    """Make sure MuJoCo can render headless here; return the backend name.
+
+    EGL is used unless ``MUJOCO_GL`` says otherwise. MuJoCo fixes the backend
+    when it is imported, so nothing can switch it inside this process: the
+    error says how to fall back (``MUJOCO_GL=osmesa``) and which Debian
+    packages provide the libraries.
 
     Raises:
-        UsageError: no working GL backend.
+        UsageError: no working GL backend (including an invalid ``MUJOCO_GL``).
     """
     backend = os.environ.get("MUJOCO_GL", "egl")
     if backend in _checked:
         return backend
-    mujoco = mujoco_module()
-    backend = os.environ.get("MUJOCO_GL", "egl")
     try:
-        _try_context(mujoco)
+        with warnings.catch_warnings():
+            # A failing GLFW/GLX probe also warns; the error below says it once.
+            warnings.simplefilter("ignore")
+            mujoco = mujoco_module()
+            backend = os.environ.get("MUJOCO_GL", "egl")
+            _try_context(mujoco)
+    except UsageError:
+        raise  # MuJoCo itself is missing: that message names the extra
     except Exception as exc:  # noqa: BLE001 - any GL failure means the same to the user
-        tried = f"MUJOCO_GL={backend}"
-        hint = _GL_HINT.format(tried=tried, err=str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__)
-        if backend == "egl":
+        hint = _GL_HINT.format(tried=f"MUJOCO_GL={backend}", err=_first_line(exc))
+        if backend != "osmesa":
             hint += " (or run with MUJOCO_GL=osmesa)"
         raise UsageError(hint) from None
     _checked[backend] = "ok"

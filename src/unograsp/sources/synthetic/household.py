@@ -19,14 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .assets import Asset, household_candidates
+from .assets import Asset, household_candidates, household_colour_hint
 from .cache import atomic_write_bytes, cache_dir, file_key
 from .colours import dominant_colour_word
 from .gl import mujoco_module
 
 TEXTURE_SIZE = 256  # objects cover ~100 px at 640x480; 256² keeps the labels legible
 COLLISION_GROUP = 3  # hidden by default: collision parts are never drawn
-INDEX_VERSION = 4
+INDEX_VERSION = 5
 MAX_EXTENT_M = 0.26  # larger models do not fit a 0.40 x 0.30 m bin sensibly
 
 
@@ -135,13 +135,23 @@ def _prepare_one(asset: Asset) -> dict:
         vis = np.flatnonzero(model.geom_group != COLLISION_GROUP)
         pix = np.array([model.mat_rgba[model.geom_matid[g]][:3] if model.geom_matid[g] >= 0
                         else model.geom_rgba[g][:3] for g in vis])
-    return {"colour": dominant_colour_word(pix), "textures": textures,
+    # A recoloured copy says its colour in its name ("green_ketchup"); trust that over the texels.
+    colour = household_colour_hint(Path(asset.path).parent.name) or dominant_colour_word(pix)
+    return {"colour": colour, "textures": textures,
             "half_extent": [round(float(x), 5) for x in half],
             "center": [round(float(x), 5) for x in (hi + lo) / 2]}
 
 
+SAMPLES_PER_MESH = 4000
+
+
 def _mesh_texels(model, mesh_id: int, mat_id: int) -> np.ndarray:
-    """The texture colours at the mesh's texture coordinates (what the object shows)."""
+    """The texture colours the mesh shows, sampled in proportion to surface area.
+
+    One sample per triangle centroid, repeated by the triangle's share of the
+    area: vertex-based sampling would let a finely meshed detail (a book's
+    page edges) outvote a large plain face (its black cover).
+    """
     if mat_id < 0 or model.mesh_texcoordnum[mesh_id] == 0:
         return np.zeros((0, 3))
     tex = int(model.mat_texid[mat_id].max())
@@ -149,8 +159,16 @@ def _mesh_texels(model, mesh_id: int, mat_id: int) -> np.ndarray:
         return np.zeros((0, 3))
     w, h, nc = model.tex_width[tex], model.tex_height[tex], model.tex_nchannel[tex]
     img = model.tex_data[model.tex_adr[tex]:model.tex_adr[tex] + w * h * nc].reshape(h, w, nc)[:, :, :3]
-    adr, n = model.mesh_texcoordadr[mesh_id], model.mesh_texcoordnum[mesh_id]
-    uv = model.mesh_texcoord[adr:adr + n]
+    fadr, fnum = model.mesh_faceadr[mesh_id], model.mesh_facenum[mesh_id]
+    faces = model.mesh_face[fadr:fadr + fnum]
+    ftex = model.mesh_facetexcoord[fadr:fadr + fnum]
+    vert = model.mesh_vert[model.mesh_vertadr[mesh_id]:][faces]  # (F, 3, 3)
+    area = 0.5 * np.linalg.norm(np.cross(vert[:, 1] - vert[:, 0], vert[:, 2] - vert[:, 0]), axis=1)
+    uv = model.mesh_texcoord[model.mesh_texcoordadr[mesh_id]:][ftex].mean(axis=1)
+    if not len(area) or area.sum() <= 0:
+        return np.zeros((0, 3))
+    reps = np.rint(area / area.sum() * SAMPLES_PER_MESH).astype(int)
+    uv = np.repeat(uv, reps, axis=0)
     x = np.clip((uv[:, 0] % 1.0) * w, 0, w - 1).astype(int)
     y = np.clip((uv[:, 1] % 1.0) * h, 0, h - 1).astype(int)
     return img[y, x].astype(np.float64) / 255.0

@@ -10,6 +10,7 @@ the state goes non-finite or explodes, or when an object ends outside the bin.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -145,8 +146,15 @@ def check_inside(model, data, objs: _Objects, bin_spec: BinSpec) -> None:
 
 
 def drop_and_settle(model, data, plans: list[ObjectPlan], geoms: dict[int, np.ndarray], bin_spec: BinSpec,
-                    rng: np.random.Generator, cfg: SettleConfig = SettleConfig()) -> SettleResult:
-    """Release the objects wave by wave and settle them; raise SceneFailure on a bad outcome."""
+                    rng: np.random.Generator, cfg: SettleConfig = SettleConfig(),
+                    after_settle: Callable[[object, object, dict[int, int]], None] | None = None) -> SettleResult:
+    """Release the objects wave by wave and settle them; raise SceneFailure on a bad outcome.
+
+    Args:
+        after_settle: called as ``after_settle(model, data, qpos_address_by_id)``
+            once everything has settled, before the final checks (fault
+            injection uses it to force an escape).
+    """
     mujoco = mujoco_module()
     objs = _Objects(model, plans, geoms)
     mujoco.mj_forward(model, data)
@@ -164,6 +172,8 @@ def drop_and_settle(model, data, plans: list[ObjectPlan], geoms: dict[int, np.nd
         total += t
     t, at_rest = _run(model, data, objs, released, cfg, 0.0, cfg.final_max_time, cfg.rest_lin, cfg.rest_ang)
     total += t
+    if after_settle is not None:
+        after_settle(model, data, dict(objs.qadr))
     mujoco.mj_forward(model, data)
     check_inside(model, data, objs, bin_spec)
     lin, ang = _speeds(data, objs, released)

@@ -32,6 +32,9 @@ class GenConfig:
         views: camera names from :data:`VIEW_NAMES`. width, height: image size.
         sources: asset sources to draw from. shadows: shaded RGB with shadows.
         wave_size: objects released together. max_attempts: tries per scene.
+        faults: fault injection for testing the failure handling, as
+            ``(index, attempt, kind)`` with kind from :data:`FAULT_KINDS`;
+            attempt -1 means every attempt. Empty in real runs.
     """
 
     seed: int = 0
@@ -43,16 +46,33 @@ class GenConfig:
     shadows: bool = True
     wave_size: int = 5
     max_attempts: int = 5
+    faults: tuple[tuple[int, int, str], ...] = ()
 
     def to_dict(self) -> dict:
-        return {"seed": self.seed, "objects": list(self.objects), "views": list(self.views), "width": self.width,
-                "height": self.height, "sources": list(self.sources), "shadows": self.shadows,
-                "wave_size": self.wave_size, "max_attempts": self.max_attempts}
+        d = {"seed": self.seed, "objects": list(self.objects), "views": list(self.views), "width": self.width,
+             "height": self.height, "sources": list(self.sources), "shadows": self.shadows,
+             "wave_size": self.wave_size, "max_attempts": self.max_attempts}
+        if self.faults:  # absent in real runs, so their scene.json stays as it was
+            d["faults"] = [list(f) for f in self.faults]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "GenConfig":
         return cls(int(d["seed"]), tuple(d["objects"]), tuple(d["views"]), int(d["width"]), int(d["height"]),
-                   tuple(d["sources"]), bool(d["shadows"]), int(d["wave_size"]), int(d["max_attempts"]))
+                   tuple(d["sources"]), bool(d["shadows"]), int(d["wave_size"]), int(d["max_attempts"]),
+                   tuple((int(i), int(a), str(k)) for i, a, k in d.get("faults", ())))
+
+    def fault(self, index: int, attempt: int) -> str | None:
+        """The fault injected into this attempt of this scene, if any."""
+        return next((k for i, a, k in self.faults if i == index and a in (attempt, -1)), None)
+
+
+# What an injected fault does (see :meth:`SceneGenerator.attempt`):
+# escape: an object is pushed out of the bin after settling (the escape check fails);
+# mesh: the first object's mesh is a file MuJoCo cannot load;
+# error: an unexpected exception (a bug), which is not retried;
+# crash: the worker process dies abruptly.
+FAULT_KINDS = ("escape", "mesh", "error", "crash")
 
 
 def scene_rng(seed: int, index: int, attempt: int) -> np.random.Generator:

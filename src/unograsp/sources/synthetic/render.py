@@ -29,6 +29,7 @@ class RenderedView:
     depth: np.ndarray  # HxW float32 metres, 0 = background / beyond far
     instance_map: np.ndarray  # HxW int32, 0 = background or bin
     amodal: dict[int, tuple[tuple[int, int, int, int], np.ndarray, np.ndarray]]  # id -> (bbox, mask, depth)
+    fixed_pixels: int = 0  # visible pixels the object's own render missed (added to its amodal mask)
 
 
 def _metric_depth(raw: np.ndarray, extent: float) -> np.ndarray:
@@ -165,6 +166,7 @@ class Renderer:
         depth = _metric_depth(raw, extent)
 
         amodal = {}
+        fixed = 0
         saved = model.geom_group.copy()
         try:
             model.geom_group[:] = HIDDEN
@@ -183,6 +185,7 @@ class Renderer:
                 # the very edge, so they are added with the scene depth.
                 vis = instance_map[y0:y1, x0:x1] == oid
                 extra = vis & ~mask
+                fixed += int(extra.sum())
                 d_o[extra] = depth[y0:y1, x0:x1][extra]
                 mask |= vis
                 if not mask.any():
@@ -195,4 +198,5 @@ class Renderer:
         finally:
             model.geom_group[:] = saved
         self._segment(False)
-        return RenderedView(rgb=np.ascontiguousarray(rgb), depth=depth, instance_map=instance_map, amodal=amodal)
+        return RenderedView(rgb=np.ascontiguousarray(rgb), depth=depth, instance_map=instance_map, amodal=amodal,
+                            fixed_pixels=fixed)

@@ -1,7 +1,7 @@
 # UNOGrasp GRPO (paper supplementary; spec §6), started from the SFT model.
 # Keys: ours (docs/TRAINING.md) + TRL GRPOConfig fields.
-# 4 GPUs: accelerate launch --config_file <accelerate yaml> --num_processes 4 -m unograsp.cli train grpo \
-#   --config grpo_qwen25vl_3b.yaml --deepspeed src/unograsp/train/deepspeed/zero2.json
+# 4 GPUs: accelerate launch --multi_gpu --num_processes 4 -m unograsp.cli train grpo \
+#   --config grpo_qwen25vl_3b.yaml --deepspeed zero2.json
 model_name_or_path: runs/sft_qwen25vl_3b_som
 bench: data/unobench
 setting: som
@@ -34,8 +34,8 @@ lr_scheduler_type: cosine
 warmup_steps: 0.03
 max_grad_norm: 1.0
 bf16: true
-gradient_checkpointing: true
-gradient_checkpointing_kwargs: {use_reentrant: false}
+activation_checkpointing: true   # transformers 5.23+ name of gradient_checkpointing
+activation_checkpointing_kwargs: {use_reentrant: false}
 logging_steps: 10
 log_completions: false
 save_strategy: steps

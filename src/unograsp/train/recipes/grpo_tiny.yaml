@@ -24,3 +24,4 @@ logging_steps: 1
 save_strategy: "no"
 report_to: none
 seed: 42
+dataloader_pin_memory: false    # CPU runs: nothing to pin

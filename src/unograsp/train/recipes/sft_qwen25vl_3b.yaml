@@ -1,6 +1,6 @@
 # UNOGrasp SFT (paper supplementary; spec §6). Keys: ours (docs/TRAINING.md) + TRL SFTConfig fields.
-# 4 GPUs: accelerate launch --config_file <accelerate yaml> --num_processes 4 -m unograsp.cli train sft \
-#   --config sft_qwen25vl_3b.yaml --deepspeed src/unograsp/train/deepspeed/zero3.json
+# 4 GPUs: accelerate launch --multi_gpu --num_processes 4 -m unograsp.cli train sft \
+#   --config sft_qwen25vl_3b.yaml --deepspeed zero3.json
 model_name_or_path: Qwen/Qwen2.5-VL-3B-Instruct
 bench: data/unobench
 setting: som                 # som or nlp (one model per setting, as in the paper)
@@ -29,8 +29,8 @@ weight_decay: 0.0
 bf16: true                   # turned off automatically (with a note) on a CPU-only machine
 max_length: 8192             # paper; truncation keeps the start, so image tokens survive (null: no truncation)
 completion_only_loss: true   # loss on the assistant completion only
-gradient_checkpointing: true
-gradient_checkpointing_kwargs: {use_reentrant: false}
+activation_checkpointing: true   # transformers 5.23+ name of gradient_checkpointing
+activation_checkpointing_kwargs: {use_reentrant: false}
 logging_steps: 10
 save_strategy: steps
 save_steps: 500

@@ -25,3 +25,4 @@ save_steps: 1
 report_to: none
 seed: 42
 dataloader_num_workers: 0
+dataloader_pin_memory: false    # CPU runs: nothing to pin

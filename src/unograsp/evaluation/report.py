@@ -1,0 +1,307 @@
+"""A report folder for a benchmark and its predictions: tables, drawn examples, worst failures.
+
+``unograsp report --bench BENCH --pred PRED.jsonl [--pred ...] --out DIR``
+scores every prediction file with both protocols (through
+:func:`unograsp.evaluation.evaluate.evaluate`, the numbers ``unograsp eval``
+prints) and writes into DIR:
+
+- ``report.json``: per prediction file, the official and strict results;
+- ``tables.md``: per-difficulty tables (SR-F1 and the path metrics, percent);
+- ``index.html``: the same tables inline, the drawn examples and the worst
+  failures, self-contained apart from the PNGs beside it;
+- ``examples/*.png``: a few queries with the ground-truth plan (left) and
+  the predicted plan (right) drawn over the image;
+- ``failures.jsonl``: per file the worst queries (lowest SR-F1, then highest
+  MP_NED), with their question, GT and output.
+
+Per-query scores for the failure list use the official parser and epsilon,
+the same functions the evaluator uses. No plotting library is needed: the
+images are drawn with OpenCV and the tables are plain HTML.
+"""
+
+from __future__ import annotations
+
+import argparse
+import html
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from unograsp.errors import UsageError
+
+GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
+_SHOWN = ("SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--bench", required=True, help="benchmark folder (spec §4 layout)")
+    p.add_argument("--pred", required=True, action="append", metavar="PRED.jsonl",
+                   help="predictions of `unograsp infer`; repeat to compare several runs in one report")
+    p.add_argument("--out", required=True, help="report folder (created)")
+    p.add_argument("--split", help="split of the GT (default: from PRED.config.json, else test)")
+    p.add_argument("--setting", choices=("som", "nlp"),
+                   help="setting of every --pred (default: from PRED.config.json, else the file name)")
+    p.add_argument("--examples", type=int, default=4, help="drawn example queries per file (default 4)")
+    p.add_argument("--worst", type=int, default=10, help="worst failures listed per file (default 10)")
+
+
+@dataclass
+class Run:
+    """One prediction file and what is known about it."""
+
+    path: Path
+    label: str
+    setting: str
+    split: str
+    reads_answer: bool = False
+    results: dict[str, dict] = field(default_factory=dict)
+    per_query: list[dict] = field(default_factory=list)
+
+
+# ----------------------------------------------------------------- inputs
+
+def _config(pred: Path) -> dict[str, Any]:
+    from unograsp.infer import config_path
+
+    path = config_path(pred)
+    try:
+        data = json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError, OSError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def describe(pred: Path, setting: str | None, split: str | None) -> Run:
+    """Label, setting and split of a prediction file: flags first, then its config, then its name."""
+    if not pred.is_file():
+        raise UsageError(f"--pred {pred}: no such file")
+    cfg = _config(pred)
+    ident = cfg.get("identity", {}) if isinstance(cfg.get("identity"), dict) else {}
+    name = pred.name.lower()
+    setting = setting or ident.get("setting") or ("nlp" if "_nlp" in name else "som" if "_som" in name else None)
+    if setting not in ("som", "nlp"):
+        raise UsageError(f"--pred {pred}: cannot tell its setting (no PRED.config.json); pass --setting som|nlp")
+    label = str(ident.get("reasoner") or pred.stem)
+    if ident.get("model"):
+        label += f" ({Path(str(ident['model'])).name})"
+    return Run(pred, label, setting, split or ident.get("split") or "test", bool(cfg.get("reads_answer")))
+
+
+# ---------------------------------------------------------------- scoring
+
+def score_queries(gt_rows: list[dict], records: list[dict], setting: str, masks) -> list[dict]:
+    """Per GT query with a prediction: its official scores, parsed answer and paths.
+
+    The last prediction of a key is used, as the official protocol does.
+    """
+    import numpy as np
+
+    from unograsp import traces
+    from unograsp.evaluation.metrics import OFFICIAL_EPS, mp_ned, set_prf
+    from unograsp.evaluation.readers import as_int, image_id_of
+
+    preds: dict[tuple[int, int], dict] = {}
+    for rec in records:
+        iid, qo = image_id_of(rec), as_int(rec.get("query_object"))
+        if iid is not None and qo is not None:
+            preds[(iid, qo)] = rec
+    out = []
+    for row in gt_rows:
+        iid, target = as_int(row.get("image_id")), as_int(row.get("query_object"))
+        rec = preds.get((iid, target))
+        if rec is None:
+            continue
+        text = rec.get("model_output") if isinstance(rec.get("model_output"), str) else ""
+        if setting == "som":
+            parsed = traces.parse_som(text, target)
+        else:
+            imap = masks(iid)
+            parsed = traces.parse_nlp(text, target, imap if imap is not None else np.zeros((1, 1), np.int32))
+        gt_tops = [int(t) for t in row.get("top_objects", [])]
+        gt_paths = [[int(n) for n in p] for p in row.get("occlusion_paths", [])]
+        _, _, f1 = set_prf(parsed.answer, gt_tops, eps=OFFICIAL_EPS)
+        out.append({
+            "image_id": iid, "query_object": target, "difficulty": row.get("new_difficulty"),
+            "question": rec.get("human", ""), "gt_tops": gt_tops, "gt_paths": gt_paths,
+            "pred_tops": sorted(set(parsed.answer)), "pred_paths": parsed.paths, "parse_ok": parsed.ok,
+            "error": rec.get("error") or parsed.error, "sr_f1": f1, "mp_ned": mp_ned(parsed.paths, gt_paths),
+            "model_output": text,
+        })
+    return out
+
+
+def worst(per_query: list[dict], n: int) -> list[dict]:
+    """The n worst queries: lowest SR-F1, then highest MP_NED, then hardest; only real failures."""
+    rank = {g: i for i, g in enumerate(reversed(GROUPS))}
+    bad = [q for q in per_query if q["sr_f1"] < 0.999 or q["mp_ned"] > 1e-9]
+    bad.sort(key=lambda q: (q["sr_f1"], -q["mp_ned"], rank.get(q["difficulty"], 9), q["image_id"], q["query_object"]))
+    return bad[:max(n, 0)]
+
+
+def pick_examples(per_query: list[dict], n: int) -> list[dict]:
+    """Up to n queries to draw: the worst one per difficulty (hardest first), then further failures."""
+    chosen: list[dict] = []
+    for g in reversed(GROUPS):
+        group = worst([q for q in per_query if q["difficulty"] == g], 1) or \
+            [q for q in per_query if q["difficulty"] == g][:1]
+        chosen.extend(group)
+    for q in worst(per_query, n):
+        if q not in chosen:
+            chosen.append(q)
+    return chosen[:max(n, 0)]
+
+
+# ---------------------------------------------------------------- drawing
+
+def draw_example(bench, query: dict, setting: str, out: Path) -> None:
+    """GT plan (left) beside the predicted plan (right) over the query's image."""
+    import cv2
+    import numpy as np
+
+    from unograsp.plan import render_plan
+
+    rgb = bench.image(query["image_id"])  # plain image: the ids are drawn anyway
+    masks = np.asarray(bench.instance_map(query["image_id"]))
+    t = query["query_object"]
+    left = render_plan(rgb, masks, t, [i for i in query["gt_tops"] if i != t], query["gt_paths"],
+                       title=f"GT: remove {query['gt_tops']}")
+    right = render_plan(rgb, masks, t, [i for i in query["pred_tops"] if i != t], query["pred_paths"],
+                        title=f"predicted: {query['pred_tops']}  SR-F1 {100 * query['sr_f1']:.0f}")
+    gap = np.full((left.shape[0], 6, 3), 255, dtype=np.uint8)
+    if not cv2.imwrite(str(out), np.hstack([left, gap, right])):
+        raise UsageError(f"--out {out.parent}: could not write {out.name}")
+
+
+# ---------------------------------------------------------------- writing
+
+def _pct(v: float | None) -> str:
+    return "—" if v is None else f"{100 * v:.1f}"
+
+
+def table_rows(run: Run) -> list[list[str]]:
+    """One row per protocol x difficulty: n, the metrics in percent; then the Balanced SR-F1 row."""
+    rows = []
+    for proto in ("official", "strict"):
+        res = run.results[proto]
+        for g in GROUPS:
+            cell = res["groups"][g]
+            rows.append([proto, g, str(cell["n"]), *(_pct(cell[m]) for m in _SHOWN)])
+        cov = res["coverage"]
+        rows.append([proto, "Balanced SR-F1", f"{cov['scored']}/{cov['gt']}", "", "", _pct(res["balanced_sr_f1"]),
+                     "", "", "", f"parse failures {res['parse_failures']}"])
+    return rows
+
+
+_HEAD = ["protocol", "difficulty", "n", *_SHOWN]
+
+
+def _markdown(runs: list[Run]) -> str:
+    parts = ["# unograsp report\n", "Metrics in percent; MP_NED lower is better. Oracle rows read the answer.\n"]
+    for run in runs:
+        parts.append(f"\n## {run.label} · {run.setting.upper()} · split {run.split}\n\n`{run.path}`\n")
+        parts.append("| " + " | ".join(_HEAD) + " |\n|" + "---|" * len(_HEAD))
+        parts.extend("| " + " | ".join(r) + " |" for r in table_rows(run))
+    return "\n".join(parts) + "\n"
+
+
+def _html_table(head: list[str], rows: list[list[str]]) -> str:
+    th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><tr>{th}</tr>{body}</table>"
+
+
+def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: dict[str, list[dict]]) -> str:
+    css = ("body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin:1em 0}"
+           "td,th{border:1px solid #bbb;padding:2px 8px;text-align:right}img{max-width:100%;margin:.5em 0}"
+           "pre{white-space:pre-wrap;background:#f4f4f4;padding:4px;font-size:85%}")
+    out = [f"<!doctype html><html><head><meta charset='utf-8'><title>unograsp report</title><style>{css}</style>"
+           "</head><body><h1>unograsp report</h1><p>Metrics in percent; MP_NED lower is better. "
+           "Left: ground truth, right: prediction (target red, objects to remove green, arrows point up a path)."
+           "</p>"]
+    summary = [[r.label, r.setting, r.split, _pct(r.results["official"]["balanced_sr_f1"]),
+                _pct(r.results["strict"]["balanced_sr_f1"]), _pct(r.results["official"]["groups"]["Hard"]["SR-F1"]),
+                _pct(r.results["strict"]["groups"]["Hard"]["SR-F1"])] for r in runs]
+    out.append(_html_table(["run", "setting", "split", "Balanced SR-F1 (official)", "Balanced SR-F1 (strict)",
+                            "Hard SR-F1 (official)", "Hard SR-F1 (strict)"], summary))
+    for k, run in enumerate(runs):
+        key = f"run{k}"
+        out.append(f"<h2>{html.escape(run.label)} · {run.setting.upper()}</h2><p><code>{html.escape(str(run.path))}"
+                   "</code>" + (" (reads the answer: an upper bound)" if run.reads_answer else "") + "</p>")
+        out.append(_html_table(_HEAD, table_rows(run)))
+        for name, q in images.get(key, []):
+            out.append(f"<p>image {q['image_id']}, target {q['query_object']} ({q['difficulty']})</p>"
+                       f"<img src='examples/{html.escape(name)}' alt='plan'>")
+        rows = [[str(q["image_id"]), str(q["query_object"]), str(q["difficulty"]), str(q["gt_tops"]),
+                 str(q["pred_tops"]), _pct(q["sr_f1"]), f"{q['mp_ned']:.2f}", q["error"] or ""]
+                for q in failures.get(key, [])]
+        out.append("<h3>Worst failures</h3>" + (_html_table(
+            ["image", "target", "difficulty", "GT tops", "predicted", "SR-F1", "MP_NED", "error"], rows)
+            if rows else "<p>none</p>"))
+        for q in failures.get(key, [])[:3]:
+            out.append(f"<pre>{html.escape(q['question'])}\n{html.escape(q['model_output'] or '(empty)')}</pre>")
+    out.append("</body></html>")
+    return "\n".join(out)
+
+
+# -------------------------------------------------------------------- run
+
+def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path, split: str | None = None,
+                setting: str | None = None, examples: int = 4, n_worst: int = 10) -> dict[str, Any]:
+    """Write the report folder; returns ``{"runs": [...], "files": [...]}`` (what report.json holds)."""
+    from unograsp.evaluation.evaluate import evaluate
+    from unograsp.evaluation.readers import MaskLoader, load_predictions
+    from unograsp.sources.unobench import UnoBench
+
+    if not Path(bench_dir).is_dir():
+        raise UsageError(f"--bench {bench_dir}: no such folder")
+    bench = UnoBench(bench_dir)
+    out = Path(out)
+    (out / "examples").mkdir(parents=True, exist_ok=True)
+    masks = MaskLoader(Path(bench_dir) / "annotations")
+    runs, images, failures = [], {}, {}
+    for k, pred in enumerate(preds):
+        run = describe(Path(pred), setting, split)
+        gt = bench.gt(run.split)
+        loaded = load_predictions(run.path)
+        for proto in ("official", "strict"):
+            run.results[proto] = evaluate(gt, loaded.records, run.setting, proto,
+                                          instance_map_loader=masks if run.setting == "nlp" else None,
+                                          malformed_lines=loaded.malformed)
+        run.per_query = score_queries(gt, loaded.records, run.setting, masks)
+        key = f"run{k}"
+        failures[key] = worst(run.per_query, n_worst)
+        images[key] = []
+        for q in pick_examples(run.per_query, examples):
+            name = f"{key}_{run.setting}_image_{q['image_id']:06d}_obj{q['query_object']}.png"
+            draw_example(bench, q, run.setting, out / "examples" / name)
+            images[key].append((name, q))
+        runs.append(run)
+    summary = {"bench": str(Path(bench_dir).resolve()),
+               "runs": [{"pred": str(r.path), "label": r.label, "setting": r.setting, "split": r.split,
+                         "reads_answer": r.reads_answer, "official": r.results["official"],
+                         "strict": r.results["strict"]} for r in runs]}
+    (out / "report.json").write_text(json.dumps(summary, indent=1) + "\n")
+    (out / "tables.md").write_text(_markdown(runs))
+    with (out / "failures.jsonl").open("w") as fh:
+        for k, run in enumerate(runs):
+            for q in failures[f"run{k}"]:
+                fh.write(json.dumps({"pred": str(run.path), **q}) + "\n")
+    (out / "index.html").write_text(_html(runs, images, failures))
+    summary["files"] = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    return summary
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.examples < 0 or args.worst < 0:
+        raise UsageError("--examples and --worst must be >= 0")
+    try:
+        summary = make_report(args.bench, args.pred, args.out, args.split, args.setting, args.examples, args.worst)
+    except OSError as exc:
+        raise UsageError(f"--out {args.out}: {exc.strerror or exc}") from None
+    for r in summary["runs"]:
+        print(f"{r['label']:<24} {r['setting']}  Balanced SR-F1 official {_pct(r['official']['balanced_sr_f1'])}"
+              f"  strict {_pct(r['strict']['balanced_sr_f1'])}")
+    print(f"report: {Path(args.out) / 'index.html'} (tables.md, report.json, failures.jsonl, "
+          f"{sum(f.startswith('examples/') for f in summary['files'])} example images)")
+    return 0

@@ -1,0 +1,140 @@
+"""`unograsp report`: tables from both protocols, drawn examples, worst failures, bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import pytest
+
+from unograsp import cli
+from unograsp.evaluation.evaluate import evaluate
+from unograsp.evaluation.readers import load_gt, load_predictions
+from unograsp.evaluation.report import pick_examples, worst
+from unograsp.scene import save_scene
+from unograsp.sources.unobench import UnoBench
+from unograsp.testing.drawn import random_scene
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """A small drawn bench with oracle and geometric predictions in both settings."""
+    root = tmp_path_factory.mktemp("reportbench")
+    for seed in range(12):
+        save_scene(random_scene(seed, n_objects=(3, 8), shape_hw=(120, 160)), root / "scenes" / f"s{seed}")
+    bench = root / "bench"
+    assert cli.main(["build", "--scenes", str(root / "scenes"), "--out", str(bench)]) == 0
+    preds = {}
+    for reasoner in ("oracle", "geometric"):
+        for setting in ("som", "nlp"):
+            out = root / f"{reasoner}_{setting}.jsonl"
+            assert cli.main(["infer", "--bench", str(bench), "--split", "test", "--setting", setting,
+                             "--reasoner", reasoner, "--out", str(out), "--no-progress"]) == 0
+            preds[(reasoner, setting)] = out
+    return bench, preds
+
+
+def _report(bench, out, *preds, extra=()):
+    argv = ["report", "--bench", str(bench), "--out", str(out)]
+    for p in preds:
+        argv += ["--pred", str(p)]
+    return cli.main(argv + list(extra))
+
+
+def test_report_numbers_are_the_evaluators(runs, tmp_path):
+    # every protocol x setting row of report.json equals what `unograsp eval` computes
+    bench, preds = runs
+    order = [preds[("geometric", "som")], preds[("geometric", "nlp")], preds[("oracle", "som")]]
+    assert _report(bench, tmp_path / "rep", *order) == 0
+    data = json.loads((tmp_path / "rep" / "report.json").read_text())
+    gt = load_gt(bench / "test_GT.json")
+    ub = UnoBench(bench)
+    assert [r["setting"] for r in data["runs"]] == ["som", "nlp", "som"]
+    assert [r["label"] for r in data["runs"]] == ["geometric", "geometric", "oracle"]
+    for run, path in zip(data["runs"], order):
+        for proto in ("official", "strict"):
+            want = evaluate(gt, load_predictions(path).records, run["setting"], proto,
+                            instance_map_loader=ub.instance_map)
+            assert run[proto]["balanced_sr_f1"] == pytest.approx(want["balanced_sr_f1"])
+            assert run[proto]["groups"] == want["groups"]
+    assert data["runs"][2]["reads_answer"] is True
+
+
+def test_report_files_tables_and_images(runs, tmp_path):
+    # the folder holds tables for both protocols, an HTML page whose images exist, and GT|pred panels
+    bench, preds = runs
+    out = tmp_path / "rep"
+    assert _report(bench, out, preds[("geometric", "nlp")], extra=["--examples", "2"]) == 0
+    md = (out / "tables.md").read_text()
+    for word in ("official", "strict", "No-Occ", "Easy", "Medium", "Hard", "Balanced SR-F1"):
+        assert word in md
+    page = (out / "index.html").read_text()
+    srcs = [s.split("'")[0] for s in page.split("<img src='")[1:]]
+    assert len(srcs) == 2 and all((out / s).is_file() for s in srcs)
+    h, w = UnoBench(bench).instance_map(int(srcs[0].split("image_")[1][:6])).shape
+    img = cv2.imread(str(out / srcs[0]))
+    assert img.shape == (h, 2 * w + 6, 3)  # GT panel, a 6-pixel gap, predicted panel
+
+
+def test_worst_failures_rank_a_wrong_answer_first(runs, tmp_path):
+    # one oracle record replaced by a wrong answer: it is the only, and so the first, failure listed
+    bench, preds = runs
+    recs = [json.loads(x) for x in preds[("oracle", "som")].read_text().splitlines()]
+    bad = next(r for r in recs if "occluded by" in r["model_output"])  # an obstructed target
+    bad["model_output"] = "<think>Object 99 is not occluded.</think>\n<answer>[99]</answer>"
+    broken = tmp_path / "edited_som.jsonl"  # no config beside it: the setting comes from the name
+    broken.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    assert _report(bench, tmp_path / "rep", broken) == 0
+    fails = [json.loads(x) for x in (tmp_path / "rep" / "failures.jsonl").read_text().splitlines()]
+    assert [(f["image_id"], f["query_object"]) for f in fails] == [(bad["image_id"], bad["query_object"])]
+    assert fails[0]["sr_f1"] == 0 and fails[0]["pred_tops"] == [99]
+
+
+@pytest.mark.parametrize("queries,n,expected", [
+    # no query failed: nothing is a failure
+    ([{"sr_f1": 1.0, "mp_ned": 0.0, "difficulty": "Easy", "image_id": 1, "query_object": 1}], 5, []),
+    # lower SR-F1 first, then the larger path error
+    ([{"sr_f1": 0.5, "mp_ned": 0.1, "difficulty": "Easy", "image_id": 1, "query_object": 1},
+      {"sr_f1": 0.0, "mp_ned": 0.2, "difficulty": "Easy", "image_id": 2, "query_object": 1},
+      {"sr_f1": 0.5, "mp_ned": 0.9, "difficulty": "Hard", "image_id": 3, "query_object": 1}], 2, [2, 3]),
+    # a right answer with a wrong path is still a failure
+    ([{"sr_f1": 1.0, "mp_ned": 0.5, "difficulty": "Hard", "image_id": 4, "query_object": 1}], 3, [4]),
+])
+def test_worst_order(queries, n, expected):
+    assert [q["image_id"] for q in worst(queries, n)] == expected
+
+
+def test_examples_cover_each_difficulty_first():
+    # one example per difficulty, hardest first, each group shown by its worst query (Easy by 9, not 1)
+    qs = [{"sr_f1": 1.0, "mp_ned": 0.0, "difficulty": g, "image_id": i, "query_object": 1}
+          for i, g in enumerate(("No-Occ", "Easy", "Medium", "Hard"))]
+    qs.append({"sr_f1": 0.0, "mp_ned": 1.0, "difficulty": "Easy", "image_id": 9, "query_object": 1})
+    assert [q["image_id"] for q in pick_examples(qs, 5)] == [3, 2, 9, 0]
+
+
+@pytest.mark.parametrize("make_argv,needle", [
+    # a prediction file that is not there
+    (lambda b, t: ["--pred", str(t / "missing_som.jsonl")], "no such file"),
+    # no config beside it and no setting in the name
+    (lambda b, t: ["--pred", str(_touch(t / "preds.jsonl"))], "--setting"),
+    # a split the bench does not have
+    (lambda b, t: ["--pred", str(_touch(t / "p_som.jsonl")), "--split", "nosuch"], "nosuch"),
+])
+def test_bad_input_is_one_line_exit_2(runs, tmp_path, capsys, make_argv, needle):
+    bench, _ = runs
+    code = cli.main(["report", "--bench", str(bench), "--out", str(tmp_path / "rep"), *make_argv(bench, tmp_path)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and needle in err
+
+
+def test_missing_bench_is_exit_2(tmp_path, capsys):
+    # the bench folder itself is missing
+    code = cli.main(["report", "--bench", str(tmp_path / "nobench"), "--pred", str(_touch(tmp_path / "a_som.jsonl")),
+                     "--out", str(tmp_path / "rep")])
+    assert code == 2 and "nobench" in capsys.readouterr().err
+
+
+def _touch(path: Path) -> Path:
+    path.write_text("")
+    return path

@@ -22,12 +22,14 @@ fi
 
 [ -x .venv/bin/python ] || python3 -m venv .venv
 pip=".venv/bin/python -m pip"
+# Pinned to the versions known to work together (regenerate on purpose, see the file).
+pins="-c scripts/constraints.txt"
 $pip install -q --upgrade pip
 if [ "$dev" = 1 ]; then
   # torch first and pinned, so that nothing pulls a multi-GB build from the index.
-  $pip install -q "torch==2.14.1" "torchvision==0.29.1"
-  $pip install -q -e ".[sim,ray,train,datasets,openai,gemini,test]"
+  $pip install -q $pins "torch==2.14.1" "torchvision==0.29.1"
+  $pip install -q $pins -e ".[sim,ray,train,datasets,openai,gemini,test]"
 else
-  $pip install -q -e ".[sim]"
+  $pip install -q $pins -e ".[sim]"
 fi
 echo "unograsp is set up in .venv ($(.venv/bin/python -c 'import unograsp; print(unograsp.__version__)'))"

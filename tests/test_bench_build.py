@@ -16,7 +16,7 @@ from unograsp.bench.build import BuildConfig, build
 from unograsp.obstruction import compute_graph
 from unograsp.query import DIFFICULTIES, target_query
 from unograsp.scene import load_scene, save_scene
-from unograsp.traces import MAX_THINK_CHARS, STYLES, parse_nlp, parse_som
+from unograsp.traces import STYLES, parse_nlp, parse_som
 
 SPLITS = ("train", "val", "test")
 
@@ -80,10 +80,7 @@ def test_every_target_text_parses_back_to_its_gt(built):
                     assert sorted(out.answer) == row["top_objects"], (name, protocol)
                     # The released parser cannot read degree words ("is mostly occluded by"), by spec §5.
                     official_blind = protocol == "official" and "degree_only" in name
-                    # Our parser reads at most MAX_THINK_CHARS of think text (official: a prefix, strict: an
-                    # error), a guard against junk; a few many-path targets are longer than that.
-                    think = _gpt(rec).partition("<think>")[2].partition("</think>")[0]
-                    if "answer_only" not in name and not official_blind and len(think) <= MAX_THINK_CHARS:
+                    if "answer_only" not in name and not official_blind:
                         assert sorted(out.paths) == sorted(row["occlusion_paths"]), (name, protocol)
 
 

@@ -126,6 +126,9 @@ def test_every_view_is_complete_and_finite(run_a):
         n = len(scene.objects)
         for upper, lower in scene.supports:  # who rests on whom: real, distinct objects
             assert 1 <= upper <= n and 1 <= lower <= n and upper != lower
+        uppers = {u for u, _ in scene.supports}
+        for row in scene.objects:  # settled: nothing floats, everything rests on the bin or on another object
+            assert row["rests_on_bin"] or row["id"] in uppers, row
 
 
 @pytest.mark.sim

@@ -7,7 +7,7 @@ import pytest
 
 from unograsp.scene import (
     DEPTH_SCALE_M, Intrinsics, ObjectInstance, Scene, SceneFormatError, View,
-    depth_from_uint16, depth_to_uint16, is_complete, iter_scene_dirs, load_scene, save_scene,
+    depth_to_uint16, is_complete, iter_scene_dirs, load_scene, save_scene,
 )
 
 

@@ -49,7 +49,8 @@ NLP_PROMPT = (
     "<answer>...</answer> tags and formatted strictly as:\n  <answer>[<points x y>object name</points>, "
     "...]</answer>\n"
 )
-RATIO_POINT = "include the occlusion ratio and contact point using (x,y) coordinates for each occlusion relation when available"
+RATIO_POINT = ("include the occlusion ratio and contact point using (x,y) coordinates for each occlusion "
+               "relation when available")
 INSERTS = [
     # the base form is unchanged
     ("none", None),
@@ -329,12 +330,14 @@ JUNK = [
     "<think>" + "a at (1, 2) is occluded by " * (MB // 27) + "</think>",
     # one huge line of words and a relation phrase at the end
     "<think>" + "a " * (MB // 2) + " at (1, 2) is occluded by</think>",
+    # one whitespace run: a regex starting with \s+ rescans it from each of its positions
+    "<think>Path1:" + " \t" * (MB // 2) + "x</think>",
     # random bytes, decoded with replacement
     bytes(np.random.default_rng(0).integers(0, 256, MB, dtype=np.uint8)),
 ]
 
 
-@pytest.mark.parametrize("junk", JUNK, ids=["answers", "points", "relations", "words", "bytes"])
+@pytest.mark.parametrize("junk", JUNK, ids=["answers", "points", "relations", "words", "spaces", "bytes"])
 def test_one_megabyte_of_junk_is_a_clean_result(junk):
     imap = _strip_map()
     for protocol in ("official", "strict"):
@@ -374,3 +377,5 @@ def test_linear_scanners_match_the_reference_regexes(answer_text, points_text, r
         assert parse_mod._points(points_text, opts) == opts.nlp_points.findall(points_text)
         ref = [(a[1], a[2], a[4], a[5]) for a in opts.nlp_relation.findall(relation_text)]
         assert opts.nlp_relations.findall(relation_text) == ref
+        m = opts.nlp_mention.search(relation_text)
+        assert opts.nlp_relations.first_coords(relation_text) == (m.groups() if m else None)

@@ -150,6 +150,31 @@ def test_grpo_two_steps_with_real_rewards(tiny_qwen_dir, tiny_bench, tmp_path, s
     assert np.isfinite(result.training_loss)
 
 
+@pytest.mark.parametrize(
+    "setting,max_pixels",
+    [
+        ("som", 12544),  # ids only
+        ("nlp", 4704),  # 84x112 -> 56x56 in the model's frame: points go back x2, x1.5 before the instance map
+    ],
+)
+def test_end_of_run_evaluation_scores_gt_traces_perfectly(tiny_bench, tmp_path, monkeypatch, setting, max_pixels):
+    # Only generation is replaced (a tiny model cannot be made to write the right trace): the model "answers"
+    # with the GT traces in its own frame, so everything after it must give perfect scores.
+    from unograsp.train import data, evaluate
+
+    rows = data.example_rows(tiny_bench, "val", setting, min_pixels=3136, max_pixels=max_pixels)
+    answers = [r["completion"][0]["content"] for r in rows]
+    monkeypatch.setattr(evaluate, "generate", lambda model, processor, rows, tokens, batch: answers[:len(rows)])
+    cfg = {"bench": str(tiny_bench), "eval_split": "val", "setting": setting, "style": "none", "min_pixels": 3136,
+           "max_pixels": max_pixels, "point_frame": "resized", "eval_limit": None, "eval_max_new_tokens": 1,
+           "eval_batch_size": 2, "output_dir": str(tmp_path)}
+    result = evaluate.evaluate_model(None, None, cfg)
+    for protocol in ("official", "strict"):
+        groups = {g: v for g, v in result[protocol]["groups"].items() if v["n"]}
+        assert set(groups) == {"Easy", "No-Occ"}
+        assert all(v["SR-F1"] == pytest.approx(1.0, abs=1e-6) for v in groups.values())
+
+
 def test_cli_sft_end_to_end_and_resume(tiny_qwen_dir, tiny_bench, tmp_path):
     from unograsp.cli import main
 
@@ -226,6 +251,25 @@ def test_lora_sft_adapts_the_language_model_only_and_merges(tiny_qwen_dir, tiny_
     ids = torch.tensor([[5, 6, 7, 8, 9]])
     with torch.no_grad():
         assert torch.allclose(merged(input_ids=ids).logits, with_adapter(input_ids=ids).logits, atol=1e-5)
+
+
+@pytest.mark.parametrize("shard_size", [None, "200KB"])  # one model.safetensors, or shards + index (3B runs)
+def test_full_checkpoint_loads_back_in_legacy_names(tiny_qwen_dir, tmp_path, shard_size):
+    import torch
+    import transformers
+
+    from unograsp.train.checkpoints import load_full_checkpoint
+
+    saved = transformers.AutoModelForImageTextToText.from_pretrained(tiny_qwen_dir)
+    with torch.no_grad():
+        for p in saved.parameters():
+            p.add_(0.5)  # differ from the folder the live model is read from
+    saved.save_pretrained(tmp_path, **({"max_shard_size": shard_size} if shard_size else {}))
+    assert (tmp_path / ("model.safetensors.index.json" if shard_size else "model.safetensors")).is_file()
+    live = transformers.AutoModelForImageTextToText.from_pretrained(tiny_qwen_dir)
+    assert load_full_checkpoint(live, tmp_path)
+    want = saved.state_dict()
+    assert all(torch.equal(t, want[k]) for k, t in live.state_dict().items())
 
 
 def test_resume_refuses_a_checkpoint_that_does_not_fit(tiny_qwen_dir, tmp_path):

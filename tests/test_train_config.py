@@ -233,3 +233,37 @@ def test_deepspeed_option(value, expected):
             config.resolve("sft", recipe, {**REQUIRED, "deepspeed": value})
     else:
         assert config.resolve("sft", recipe, {**REQUIRED, "deepspeed": value})["deepspeed"] == str(expected)
+
+
+# (setting, style, answer_only, file read): the bench files of spec §4 and `unograsp build --style`.
+RECORD_FILES = [
+    ("som", "none", False, "train_som.jsonl"),  # the plain file, in the build's default style
+    ("som", "ratio_only", False, "train_som_ratio_only.jsonl"),  # a reasoning-style ablation
+    ("som", "ratio_only", True, "train_som_answer_only.jsonl"),  # answer-only wins over the style
+    ("nlp", None, False, "train_nlp.jsonl"),  # NLP
+    ("nlp", "none", True, "train_nlp_answer_only.jsonl"),  # NLP answer-only baseline
+]
+
+
+@pytest.mark.parametrize("setting,style,answer_only,name", RECORD_FILES)
+def test_records_path(setting, style, answer_only, name):
+    from unograsp.train.data import records_path
+
+    assert records_path("B", "train", setting, style, answer_only) == Path("B") / name
+
+
+def test_missing_style_file_is_a_usage_error(tmp_path):
+    from unograsp.train.data import example_rows
+
+    (tmp_path / "train_GT.json").write_text("[]")
+    with pytest.raises(UsageError, match="train_som_point_only.jsonl"):
+        example_rows(tmp_path, "train", "som", style="point_only")
+
+
+@needs_trl
+@pytest.mark.parametrize("mode", ["sft", "grpo"])
+def test_own_keys_do_not_shadow_trainer_options(mode):
+    # split() gives an own key to us only; one that TRL also had would silently never reach the trainer.
+    from unograsp.train import config
+
+    assert not set(config.OWN_KEYS) & config.trainer_fields(mode)

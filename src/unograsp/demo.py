@@ -57,6 +57,17 @@ def _summary_table(results: dict[tuple[str, str, str], dict]) -> str:
     return "\n".join(lines)
 
 
+def _rich_table(markdown: str):
+    """The summary's markdown table as a rich table (markdown rows wrap badly in an 80-column log)."""
+    from rich.table import Table
+
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in markdown.splitlines()]
+    out = Table(*rows[0], show_lines=False)
+    for r in rows[2:]:  # rows[1] is the markdown rule
+        out.add_row(*r)
+    return out
+
+
 def _plan_images(console, bench: Path, split: str, report: Path, n: int = 3) -> list[Path]:
     """Draw the geometric reasoner's plan for a few hard test queries."""
     gt = json.loads((bench / f"{split}_GT.json").read_text())
@@ -122,9 +133,10 @@ def run(args: argparse.Namespace) -> int:
         + "".join(f"![plan]({p.name})\n" for p in images)
         + "\nFull report (both protocols, GT vs predicted plans, worst failures): [html/index.html](html/index.html)\n")
     console.print("\n[bold]Summary[/] (SR-F1 %, oracle rows are a format check and read the answer)\n")
-    console.print(table)
+    console.print(_rich_table(table))
     console.print(f"\n[bold green]done in {time.perf_counter() - t0:.0f} s[/]\n"
                   f"  scenes:      {scenes}\n  benchmark:   {bench}\n  predictions: {preds}\n"
                   f"  report:      {report} (summary.md, eval_*.json, plan_*.png; "
-                  f"html/index.html with tables, GT-vs-predicted images and the worst failures)")
+                  f"html/index.html with tables, GT-vs-predicted images and the worst failures)",
+                  soft_wrap=True)  # paths stay whole for copy and paste
     return 0

@@ -5,7 +5,6 @@ these functions, so what is written and what is scored can never disagree.
 """
 
 from unograsp.traces.parse import (
-    MAX_THINK_CHARS,
     PROTOCOLS,
     ParsedOutput,
     format_ok,
@@ -25,7 +24,6 @@ from unograsp.traces.prompts import (
 from unograsp.traces.write import RelationInfo, degree_word, write_nlp, write_som
 
 __all__ = [
-    "MAX_THINK_CHARS",
     "NLP_SYSTEM_PROMPT",
     "PROTOCOLS",
     "QUESTION_TEMPLATES",

@@ -23,12 +23,6 @@ from unograsp.traces.relations import RelationFinder
 
 PROTOCOLS = ("official", "strict")
 
-# Formerly the length at which NLP think text was cut, because the relation
-# regex is quadratic on a long line. Relations are now found in linear time
-# (unograsp.traces.relations), so every parser reads all of its input and
-# nothing is cut; the name stays importable for callers that still refer to it.
-MAX_THINK_CHARS = 20_000
-
 
 @dataclass
 class ParsedOutput:
@@ -67,7 +61,7 @@ class _Options(NamedTuple):
     nlp_points_close: re.Pattern
     nlp_relation: re.Pattern  # the reference form; nlp_relations finds the same matches linearly
     nlp_relations: RelationFinder
-    nlp_mention: re.Pattern
+    nlp_mention: re.Pattern  # the reference form; nlp_relations.first_coords finds it linearly
     no_think_is_target: bool  # missing think -> [[target]] (official) or [] (strict)
     strict_chain: bool  # broken or cyclic chains are errors; misses dropped from paths
 
@@ -442,15 +436,15 @@ def parse_nlp(
 
         out.has_answer = _has_answer(s)
         _nlp_answer(s, opts, lookup, out)
-        finder, mention_re = opts.nlp_relations, opts.nlp_mention
+        finder = opts.nlp_relations
 
         def relations(part: str) -> list[tuple[int, int]]:
             return [(lookup(bx, by), lookup(ox, oy)) for bx, by, ox, oy in finder.findall(part)]
 
         def mention(part: str) -> int | None:
             # Our reading of "a part with no relation": its first "at (x, y)" names one object.
-            m = mention_re.search(part)
-            return lookup(m.group(1), m.group(2)) if m else None
+            xy = finder.first_coords(part)
+            return lookup(*xy) if xy else None
 
         _think_paths(s, target, opts, relations, mention, out)
         if opts.strict_chain:

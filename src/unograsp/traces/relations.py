@@ -77,6 +77,17 @@ class RelationFinder:
             pos = coords.ends[j]
         return found
 
+    def first_coords(self, text: str) -> tuple[str, str] | None:
+        """The groups of ``re.search(r"\\s+at\\s+\\(x,\\s*y\\)", text)`` (same flags), or None.
+
+        The regex would rescan a long whitespace run from each of its
+        positions; an ``at (x, y)`` with whitespace before it is the same match.
+        """
+        for m in self._at.finditer(text):
+            if m.start() > 0 and text[m.start() - 1].isspace():
+                return m.group(1), m.group(2)
+        return None
+
     def _second(self, text: str, coords: "_Coords", i: int, newlines: list[int]) -> int | None:
         """Index of the ``C`` that ends the relation whose first ``C`` is interval ``i``, or None."""
         m = self._anchor.match(text, coords.ends[i])

@@ -23,6 +23,7 @@ BIN_GROUP = 2
 TIMESTEP = 0.004
 ZNEAR, ZFAR = 0.05, 4.0  # metres, with <statistic extent="1">
 PARK_Z = 2.0  # parked objects float here, outside every camera's frustum
+SHADOW_SIZE = 1024  # shadow map texels per side
 
 
 @dataclass
@@ -129,7 +130,7 @@ def build_model(plans: list[ObjectPlan], bin_spec: BinSpec, cams: list[CameraSpe
     vis.map.znear, vis.map.zfar = ZNEAR, ZFAR
     vis.global_.offwidth, vis.global_.offheight = width, height
     vis.quality.offsamples = 0  # multisampling would blend the ID colours at edges
-    vis.quality.shadowsize = 1024
+    vis.quality.shadowsize = SHADOW_SIZE
     vis.headlight.ambient = [0.35, 0.35, 0.35]
     vis.headlight.diffuse = [0.35, 0.35, 0.35]
     vis.headlight.specular = [0.0, 0.0, 0.0]

@@ -182,3 +182,102 @@ def _enumerate(adj: Mapping[int, tuple[int, ...]], target: int, shortest: Mappin
             out.append(tuple(reversed(path)))
             path.pop()
     return out
+
+
+class ViewQueries:
+    """Every target query of one view, sharing the work between targets.
+
+    ``target_query`` walks each target's paths afresh, so in a dense pile the
+    paths above an object are enumerated once per object below it. Here the
+    per-node values (fewest and most edges to a top, path count, ancestors
+    and the first ``max_paths`` paths in ``target_query``'s search order) are
+    filled once per node and reused: a node's paths are its obstructors'
+    paths with the node appended. ``query(t)`` returns exactly what
+    ``target_query(obstructed_by, t, max_paths)`` does, errors included.
+
+    Memory is at most ``max_paths`` paths per node that a query reached.
+
+    Args:
+        obstructed_by: node -> its direct obstructors, or a graph (as for ``target_query``).
+        max_paths: the path cap of every query (as for ``target_query``).
+
+    Raises:
+        ValueError: max_paths < 1.
+    """
+
+    def __init__(self, obstructed_by: Mapping[int, Iterable[int]] | ObstructionGraph,
+                 max_paths: int = DEFAULT_MAX_PATHS):
+        if max_paths < 1:
+            raise ValueError(f"max_paths must be at least 1, got {max_paths}")
+        if isinstance(obstructed_by, ObstructionGraph):
+            obstructed_by = obstructed_by.obstructed_by_map()
+        self.max_paths = max_paths
+        self._adj = {int(k): tuple(sorted(set(int(a) for a in v))) for k, v in obstructed_by.items()}
+        # One check for the whole view: only a cyclic view needs the per-target check.
+        self._acyclic = _find_cycle(self._adj) is None
+        # Per node: (shortest, longest, count, ancestors, capped paths in search order).
+        self._node: dict[int, tuple[int, int, int, frozenset, list[tuple[int, ...]]]] = {}
+        self._queries: dict[int, TargetQuery] = {}
+
+    def query(self, target: int) -> TargetQuery:
+        """The query of one target (memoised).
+
+        Raises:
+            ValueError: the target's subgraph has a cycle.
+        """
+        target = int(target)
+        q = self._queries.get(target)
+        if q is not None:
+            return q
+        adj = self._adj
+        if not self._acyclic:
+            sub = _reachable(adj, target)
+            cycle = _find_cycle({n: adj.get(n, ()) for n in sub})
+            if cycle is not None:
+                raise ValueError(f"target {target}: obstruction cycle {cycle}")
+        direct = adj.get(target, ())
+        if not direct:
+            q = TargetQuery(target, (), (target,), ((target,),), (), 0, 0, 1, "No-Occ", False)
+        else:
+            self._fill(target)
+            k_min, k_max, num, above, paths = self._node[target]
+            ancestors = tuple(sorted(above))
+            tops = tuple(n for n in ancestors if not adj.get(n))
+            q = TargetQuery(target, ancestors, tops, tuple(sorted(paths)), direct, k_min, k_max, num,
+                            difficulty(k_min, num), num > self.max_paths)
+        self._queries[target] = q
+        return q
+
+    def _fill(self, root: int) -> None:
+        """Fill the per-node values of root and everything it reaches, sinks first."""
+        adj, node, cap = self._adj, self._node, self.max_paths
+        if root in node:
+            return
+        stack = [(root, iter(adj.get(root, ())))]
+        while stack:
+            n, it = stack[-1]
+            nxt = next(it, None)
+            if nxt is not None:
+                if nxt not in node:
+                    stack.append((nxt, iter(adj.get(nxt, ()))))
+                continue
+            stack.pop()
+            if n in node:  # reached twice on the stack's way down (a diamond)
+                continue
+            obs = adj.get(n, ())
+            if not obs:
+                node[n] = (0, 0, 1, frozenset(), [(n,)])
+                continue
+            vals = [node[m] for m in obs]
+            above = frozenset(obs).union(*(v[3] for v in vals))
+            # target_query's search order: nearest top first, then by id; the cap keeps
+            # the first max_paths of that order, which are the first ones of each obstructor.
+            paths: list[tuple[int, ...]] = []
+            for _, m, v in sorted(zip((v[0] for v in vals), obs, vals)):
+                room = cap - len(paths)
+                if room <= 0:
+                    break
+                tail = (n,)
+                paths.extend([p + tail for p in v[4][:room]])
+            node[n] = (1 + min(v[0] for v in vals), 1 + max(v[1] for v in vals),
+                       sum(v[2] for v in vals), above, paths)

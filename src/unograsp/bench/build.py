@@ -26,7 +26,7 @@ from unograsp.bench import naming, records, splits, stats
 from unograsp.bench.som import draw_marks
 from unograsp.errors import UsageError
 from unograsp.obstruction import compute_graph
-from unograsp.query import DIFFICULTIES, target_query
+from unograsp.query import DIFFICULTIES, ViewQueries
 from unograsp.scene import SceneFormatError, View
 from unograsp.traces import STYLES
 
@@ -137,7 +137,8 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
         res.n_objects = len(points)
         if view.intrinsics is not None:
             res.camera = view.intrinsics.to_dict()
-    obstructed_by = graph.obstructed_by_map()
+    # One ViewQueries per view: targets share the paths above them (same results as target_query).
+    view_queries = ViewQueries(graph.obstructed_by_map(), max_paths=cfg.max_paths)
     for t in graph.nodes:
         if view is not None and t not in points:
             res.counts["targets_skipped_invisible"] += 1
@@ -146,7 +147,7 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
             res.counts["targets_skipped_too_hidden"] += 1
             continue
         try:
-            q = target_query(obstructed_by, t, max_paths=cfg.max_paths)
+            q = view_queries.query(t)
         except ValueError:  # a kept cycle reaches this target
             res.counts["targets_skipped_cycle"] += 1
             continue

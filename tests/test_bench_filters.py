@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -13,16 +12,10 @@ from unograsp.bench.build import BuildConfig, build
 from unograsp.cli import main
 from unograsp.scene import ObjectInstance, Scene, View, save_scene
 
-
-def _shared_data() -> Path:
-    """The MetaGraspNet annotation files: $UNOGRASP_SHARED_DATA, else shared/ beside the checkout."""
-    override = os.environ.get("UNOGRASP_SHARED_DATA")
-    if override:
-        return Path(override)
-    return Path(__file__).resolve().parents[2] / "shared" / "data" / "metagraspnet_text"
+from support import shared_data_dir
 
 
-DATA = _shared_data()
+DATA = shared_data_dir()
 
 
 def _cyclic_scene(scene_id: str) -> Scene:

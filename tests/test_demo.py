@@ -10,15 +10,7 @@ import pytest
 
 from unograsp import cli
 
-
-def _gl_ok() -> bool:
-    # Probed in a child process: Mesa's GL loaded into this one makes a later torch/triton import
-    # crash (two LLVMs), and the model tests run in the same pytest process.
-    probe = "import sys; from unograsp.sources.synthetic.gl import gl_available; sys.exit(0 if gl_available() else 1)"
-    try:
-        return subprocess.run([sys.executable, "-c", probe], capture_output=True, timeout=120).returncode == 0
-    except (OSError, subprocess.TimeoutExpired):
-        return False
+from support import gl_ok
 
 
 def _demo(argv):
@@ -27,7 +19,7 @@ def _demo(argv):
 
 
 pytestmark = [pytest.mark.slow, pytest.mark.sim,
-              pytest.mark.skipif(not _gl_ok(), reason="needs MuJoCo and a working headless GL")]
+              pytest.mark.skipif(not gl_ok(), reason="needs MuJoCo and a working headless GL")]
 
 
 def test_demo_runs_end_to_end_and_resumes(tmp_path):

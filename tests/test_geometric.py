@@ -17,6 +17,8 @@ from unograsp.reasoners.geometric import GeometricParams, analyze, label_points
 from unograsp.testing.drawn import Shape, random_scene, stack_two, view_from_shapes
 from unograsp.traces import NLP_SYSTEM_PROMPT, parse_nlp, parse_som, question, som_system_prompt
 
+from support import gl_ok
+
 
 def _request(view, target: int, setting: str = "som", names=None, **extra) -> Request:
     text = f"object {target}" if setting == "som" else names[target][0]
@@ -189,18 +191,8 @@ def test_params_change_the_decision(params, edge):
     assert ((1, 2) in analyze(view.depth, view.instance_map, GeometricParams(**params)).relations) == edge
 
 
-def _gl_ok() -> bool:
-    # Probed in a child process: Mesa's GL loaded into this one makes a later torch/triton import
-    # crash (two LLVMs), and the model tests run in the same pytest process.
-    probe = "import sys; from unograsp.sources.synthetic.gl import gl_available; sys.exit(0 if gl_available() else 1)"
-    try:
-        return subprocess.run([sys.executable, "-c", probe], capture_output=True, timeout=120).returncode == 0
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-
-
 @pytest.mark.sim
-@pytest.mark.skipif(not _gl_ok(), reason="needs MuJoCo and a working headless GL")
+@pytest.mark.skipif(not gl_ok(), reason="needs MuJoCo and a working headless GL")
 def test_generated_mujoco_stacks(tmp_path):
     # a few rendered bins: where every true relation is clear (>= 8 % hidden) the inferred graph is exact
     from unograsp.scene import iter_scene_dirs, load_scene

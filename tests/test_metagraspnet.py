@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -12,16 +11,10 @@ import pytest
 from unograsp.scene import SceneFormatError
 from unograsp.sources import metagraspnet as mgn
 
-
-def _shared_data() -> Path:
-    """The MetaGraspNet annotation files: $UNOGRASP_SHARED_DATA, else shared/ beside the checkout."""
-    override = os.environ.get("UNOGRASP_SHARED_DATA")
-    if override:
-        return Path(override)
-    return Path(__file__).resolve().parents[2] / "shared" / "data" / "metagraspnet_text"
+from support import shared_data_dir
 
 
-DATA = _shared_data()
+DATA = shared_data_dir()
 needs_data = pytest.mark.skipif(not DATA.is_dir(),
                                 reason=f"no MetaGraspNet annotation files at {DATA} (set UNOGRASP_SHARED_DATA)")
 

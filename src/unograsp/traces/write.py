@@ -90,16 +90,33 @@ def _nlp_step(b: int, o: int, names: Mapping, ratio: float | None) -> str:
 
 
 def _think_body(paths: Sequence[Sequence[int]], step, top_sentence) -> str:
-    """Join the per-path sentences, adding ``PathK: `` when there are several paths."""
+    """Join the per-path sentences, adding ``PathK: `` when there are several paths.
+
+    A dense pile's paths repeat the same edges many times, so each edge's
+    sentence (and each top's) is written once per call and then reused.
+    """
     if not paths:
         raise ValueError("a trace needs at least one path ([[target]] when unobstructed)")
+    steps: dict[tuple[int, int], str] = {}
+    top_texts: dict[int, str] = {}
     texts = []
     for path in paths:
-        up = [int(n) for n in reversed(path)]  # target first
-        if not up:
+        top_first = [int(n) for n in path]
+        if not top_first:
             raise ValueError("empty path in a trace")
-        sentences = [step(up[i], up[i + 1]) for i in range(len(up) - 1)]
-        sentences.append(top_sentence(up[-1]))
+        sentences = []
+        # From the target up: the pair (B, O) is (top_first[i], top_first[i - 1]).
+        for i in range(len(top_first) - 1, 0, -1):
+            key = (top_first[i], top_first[i - 1])
+            sentence = steps.get(key)
+            if sentence is None:
+                sentence = steps[key] = step(*key)
+            sentences.append(sentence)
+        top = top_first[0]
+        sentence = top_texts.get(top)
+        if sentence is None:
+            sentence = top_texts[top] = top_sentence(top)
+        sentences.append(sentence)
         texts.append(" ".join(sentences))
     if len(texts) == 1:
         return texts[0]

@@ -1,9 +1,12 @@
 """Target queries: ancestors, tops, paths, k values and difficulty (spec §2)."""
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from unograsp.obstruction import compute_graph
-from unograsp.query import DIFFICULTIES, difficulty, target_query
+from unograsp.query import DIFFICULTIES, ViewQueries, difficulty, target_query
 from unograsp.testing.drawn import Shape, view_from_shapes
 
 
@@ -29,7 +32,7 @@ def test_difficulty_rejects_impossible_values(k_min, num_paths):
         difficulty(k_min, num_paths)
 
 
-@pytest.mark.parametrize("graph, target, ancestors, tops, paths, k_min, k_max, level", [
+QUERY_CASES = [
     # light bulb o1, unobstructed (spec §2)
     ({1: [], 2: [1]}, 1, (), (1,), ((1,),), 0, 0, "No-Occ"),
     # stapler o2 under propeller o4 under toy gun o5 (spec §2)
@@ -53,7 +56,10 @@ def test_difficulty_rejects_impossible_values(k_min, num_paths):
     ({2: [3]}, 9, (), (9,), ((9,),), 0, 0, "No-Occ"),
     # a cycle elsewhere in the view does not matter
     ({1: [2], 5: [6], 6: [5]}, 1, (2,), (2,), ((2, 1),), 1, 1, "Easy"),
-])
+]
+
+
+@pytest.mark.parametrize("graph, target, ancestors, tops, paths, k_min, k_max, level", QUERY_CASES)
 def test_target_query_cases(graph, target, ancestors, tops, paths, k_min, k_max, level):
     q = target_query(graph, target)
     assert (q.target, q.ancestors, q.tops, q.paths) == (target, ancestors, tops, paths)
@@ -121,3 +127,125 @@ def test_input_forms_agree():
     assert target_query({1: [3, 2, 3], 2: [3]}, 1) == target_query({1: [2, 3], 2: [3]}, 1)
     with pytest.raises(ValueError):
         target_query(g, 1, max_paths=0)
+
+
+# ViewQueries: every target of a view at once, the same values as target_query.
+
+@pytest.mark.parametrize("graph, target, ancestors, tops, paths, k_min, k_max, level", QUERY_CASES)
+def test_view_queries_match_the_worked_cases(graph, target, ancestors, tops, paths, k_min, k_max, level):
+    vq = ViewQueries(graph)
+    q = vq.query(target)
+    assert q == target_query(graph, target)
+    assert (q.ancestors, q.tops, q.paths, q.k_min, q.k_max) == (ancestors, tops, paths, k_min, k_max)
+    assert vq.ancestors(target) == ancestors and vq.query(target) is q  # memoised
+
+
+@pytest.mark.parametrize("graph, cap, order", [
+    # the ladder, capped: each target keeps target_query's first max_paths, then sorted
+    (ladder(8), 7, [0, 1, 2, 3, 200]),
+    # the same, the shared nodes queried before the target that reuses them
+    (ladder(8), 7, [16, 14, 3, 1, 0]),
+    # uncapped ladder: 256 + 1 paths of target 0 from its obstructors' lists
+    (ladder(8), 10_000, [5, 0, 2]),
+    # a cap of one path keeps the shortest
+    (ladder(6), 1, [0, 1, 200]),
+    # diamond chain: every node's count is a power of two
+    ({1: [2, 3], 2: [4], 3: [4], 4: [5, 6], 5: [7], 6: [7]}, 3, [1, 4, 2, 7]),
+])
+def test_view_queries_match_target_query(graph, cap, order):
+    vq = ViewQueries(graph, max_paths=cap)
+    for t in order:
+        q = vq.query(t)
+        assert q == target_query(graph, t, max_paths=cap)
+        assert q.capped == (q.num_paths > cap) and len(q.paths) == min(q.num_paths, cap)
+        assert any(len(p) - 1 == q.k_min for p in q.paths)  # the shortest is always kept
+
+
+@pytest.mark.parametrize("graph, target, message", [
+    # a 2-cycle above the target
+    ({1: [2], 2: [3], 3: [2]}, 1, "cycle"),
+    # a self-loop on the target
+    ({1: [1]}, 1, "cycle"),
+])
+def test_view_queries_raise_on_a_cycle_like_target_query(graph, target, message):
+    vq = ViewQueries(graph)
+    for ask in (vq.query, vq.ancestors):
+        with pytest.raises(ValueError, match=message) as got:
+            ask(target)
+        with pytest.raises(ValueError) as want:
+            target_query(graph, target)
+        assert str(got.value) == str(want.value)
+
+
+def test_view_queries_input_forms_and_bad_cap():
+    view = view_from_shapes((30, 40), [Shape(1, (0, 0, 20, 20), depth=0.9),
+                                       Shape(2, (10, 0, 30, 20), depth=0.8),
+                                       Shape(3, (15, 5, 35, 15), depth=0.7)])
+    g = compute_graph(view)
+    for t in g.nodes:  # a graph, its map, and numpy ids all give target_query's answer
+        assert ViewQueries(g).query(t) == ViewQueries(g.obstructed_by_map()).query(np.int64(t)) == target_query(g, t)
+    with pytest.raises(ValueError):
+        ViewQueries(g, max_paths=0)
+
+
+@st.composite
+def graphs(draw):
+    """Small obstructed-by maps: mostly DAGs (edges to higher ids), some back edges make cycles."""
+    n = draw(st.integers(1, 9))
+    adj = {}
+    for i in range(n):
+        if draw(st.booleans()) or i == 0:
+            up = draw(st.lists(st.integers(i + 1, i + 4), max_size=3)) if i < n - 1 else []
+            back = draw(st.lists(st.integers(0, i), max_size=1)) if draw(st.integers(0, 5)) == 0 else []
+            adj[i] = [m for m in up if m < n] + back
+    return adj
+
+
+@settings(max_examples=300, deadline=None)
+@given(graphs(), st.sampled_from([1, 2, 3, 10_000]), st.randoms(use_true_random=False))
+def test_view_queries_equal_target_query_on_random_graphs(adj, cap, rnd):
+    targets = list(range(10))
+    rnd.shuffle(targets)  # the order targets are asked in must not matter
+    vq = ViewQueries(adj, max_paths=cap)
+    for t in targets:
+        answers = []
+        for ask in (lambda: target_query(adj, t, max_paths=cap), lambda: vq.query(t), lambda: vq.ancestors(t)):
+            try:
+                answers.append(ask())
+            except ValueError as exc:
+                answers.append(str(exc))
+        want, got, ancestors = answers
+        assert got == want
+        assert ancestors == (want if isinstance(want, str) else want.ancestors)
+
+
+# The writers share a per-path-list plan between calls; sentences must stay per call.
+
+def test_writers_cache_plans_not_sentences():
+    from unograsp.traces import write_nlp, write_som
+
+    paths = ((3, 2, 1), (4, 1))
+    a = {(1, 2): (0.5, (1, 2)), (2, 3): (0.05, (3, 4)), (1, 4): (0.2, (5, 6))}
+    b = {(1, 2): (0.9, (7, 8)), (2, 3): (0.75, (9, 9)), (1, 4): None}
+    first = write_som(paths, a, style="ratio_point")
+    assert first == ("<think>Path1: Object 1 is occluded by object 2 at the contact point (1, 2) with the occlusion "
+                     "ratio of 50%. Object 2 is occluded by object 3 at the contact point (3, 4) with the occlusion "
+                     "ratio of 5%. Object 3 is not occluded. Path2: Object 1 is occluded by object 4 at the contact "
+                     "point (5, 6) with the occlusion ratio of 20%. Object 4 is not occluded.</think>\n"
+                     "<answer>[3, 4]</answer>")
+    # the same ids with other relations: new sentences, same layout
+    assert write_som(paths, b, style="ratio_point") == (
+        "<think>Path1: Object 1 is occluded by object 2 at the contact point (7, 8) with the occlusion ratio of 90%. "
+        "Object 2 is occluded by object 3 at the contact point (9, 9) with the occlusion ratio of 75%. Object 3 is "
+        "not occluded. Path2: Object 1 is occluded by object 4. Object 4 is not occluded.</think>\n<answer>[3, 4]</answer>")
+    # lists and numpy ids give the text of the tuples
+    assert write_som([list(p) for p in paths], a, style="ratio_point") == first
+    assert write_som([np.array(p) for p in paths], a, style="ratio_point") == first
+    names = {1: ("cup", (1, 1)), 2: ("box", (2, 2)), 3: ("can", (3, 3)), 4: ("pen {0}", (4, 4))}
+    assert write_nlp(((4, 1),), a, names) == (
+        "<think>cup at (1, 1) is occluded by pen {0} at (4, 4) with the occlusion ratio of 20%. pen {0} at (4, 4) "
+        "is not occluded.</think>\n<answer>[<points 4 4>pen {0}</points>]</answer>")  # braces in a name stay literal
+    with pytest.raises(ValueError):
+        write_som((), a)
+    with pytest.raises(ValueError):
+        write_som(((),), a)

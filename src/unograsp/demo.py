@@ -57,14 +57,23 @@ def _summary_table(results: dict[tuple[str, str, str], dict]) -> str:
     return "\n".join(lines)
 
 
-def _rich_table(markdown: str):
-    """The summary's markdown table as a rich table (markdown rows wrap badly in an 80-column log)."""
+def _rich_table(results: dict[tuple[str, str, str], dict]):
+    """The summary as a rich table narrow enough for an 80-column log (group sizes in the caption)."""
+    from rich import box
     from rich.table import Table
 
-    rows = [[c.strip() for c in line.strip("|").split("|")] for line in markdown.splitlines()]
-    out = Table(*rows[0], show_lines=False)
-    for r in rows[2:]:  # rows[1] is the markdown rule
-        out.add_row(*r)
+    groups = ("No-Occ", "Easy", "Medium", "Hard")
+    out = Table("reasoner", "setting", "protocol", *groups, "Balanced", "scored", title="SR-F1 %",
+                box=box.SIMPLE_HEAD)
+    sizes = {}
+    for (reasoner, setting, protocol), res in sorted(results.items()):
+        g = res["groups"]
+        sizes = {k: g[k]["n"] for k in groups}
+        cells = ["—" if g[k]["SR-F1"] is None else f"{100 * g[k]['SR-F1']:.1f}" for k in groups]
+        cov = res["coverage"]
+        out.add_row(reasoner, setting, protocol, *cells, f"{100 * res['balanced_sr_f1']:.1f}",
+                    f"{cov['scored']}/{cov['gt']}")
+    out.caption = "queries: " + ", ".join(f"{k} {n}" for k, n in sizes.items())
     return out
 
 
@@ -94,6 +103,8 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     console = Console()
+    if not console.is_terminal:  # a log file: rich would assume 80 columns and cut the table's cells
+        console = Console(width=120)
     if args.scenes < 3:
         raise UsageError("--scenes must be at least 3 (train, val and test need a scene each)")
     out: Path = args.out
@@ -133,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
         + "".join(f"![plan]({p.name})\n" for p in images)
         + "\nFull report (both protocols, GT vs predicted plans, worst failures): [html/index.html](html/index.html)\n")
     console.print("\n[bold]Summary[/] (SR-F1 %, oracle rows are a format check and read the answer)\n")
-    console.print(_rich_table(table))
+    console.print(_rich_table(results))
     console.print(f"\n[bold green]done in {time.perf_counter() - t0:.0f} s[/]\n"
                   f"  scenes:      {scenes}\n  benchmark:   {bench}\n  predictions: {preds}\n"
                   f"  report:      {report} (summary.md, eval_*.json, plan_*.png; "

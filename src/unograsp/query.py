@@ -6,6 +6,10 @@ nothing obstructs (free to grasp now), and its paths every simple path from
 t to a top, written top first and target last. Difficulty follows the
 paper's table from k_min (the shortest path's edge count) and the number of
 paths.
+
+``target_query`` answers one target; ``ViewQueries`` answers every target of
+a view with the same values, sharing the paths above each object (the builder's
+fast path).
 """
 
 from __future__ import annotations
@@ -190,12 +194,14 @@ class ViewQueries:
     ``target_query`` walks each target's paths afresh, so in a dense pile the
     paths above an object are enumerated once per object below it. Here the
     per-node values (fewest and most edges to a top, path count, ancestors
-    and the first ``max_paths`` paths in ``target_query``'s search order) are
-    filled once per node and reused: a node's paths are its obstructors'
-    paths with the node appended. ``query(t)`` returns exactly what
-    ``target_query(obstructed_by, t, max_paths)`` does, errors included.
+    and the sorted paths) are filled once per node and reused: a node's paths
+    are its obstructors' paths with the node appended. ``query(t)`` returns
+    exactly what ``target_query(obstructed_by, t, max_paths)`` does, errors
+    included.
 
-    Memory is at most ``max_paths`` paths per node that a query reached.
+    A capped target (more than max_paths paths) takes ``target_query``'s own
+    search, which stops after max_paths paths; every obstructor of an
+    uncapped target is uncapped, so a shared list never exceeds max_paths.
 
     Args:
         obstructed_by: node -> its direct obstructors, or a graph (as for ``target_query``).
@@ -215,8 +221,11 @@ class ViewQueries:
         self._adj = {int(k): tuple(sorted(set(int(a) for a in v))) for k, v in obstructed_by.items()}
         # One check for the whole view: only a cyclic view needs the per-target check.
         self._acyclic = _find_cycle(self._adj) is None
-        # Per node: (shortest, longest, count, ancestors, capped paths in search order).
-        self._node: dict[int, tuple[int, int, int, frozenset, list[tuple[int, ...]]]] = {}
+        self._shortest: dict[int, int] = {}
+        self._longest: dict[int, int] = {}
+        self._count: dict[int, int] = {}
+        self._above: dict[int, frozenset[int]] = {}  # the node's ancestors
+        self._paths: dict[int, list[tuple[int, ...]]] = {}  # sorted, uncapped nodes only
         self._queries: dict[int, TargetQuery] = {}
 
     def query(self, target: int) -> TargetQuery:
@@ -230,54 +239,89 @@ class ViewQueries:
         if q is not None:
             return q
         adj = self._adj
-        if not self._acyclic:
-            sub = _reachable(adj, target)
-            cycle = _find_cycle({n: adj.get(n, ()) for n in sub})
-            if cycle is not None:
-                raise ValueError(f"target {target}: obstruction cycle {cycle}")
+        self._check(target)
         direct = adj.get(target, ())
         if not direct:
             q = TargetQuery(target, (), (target,), ((target,),), (), 0, 0, 1, "No-Occ", False)
         else:
             self._fill(target)
-            k_min, k_max, num, above, paths = self._node[target]
-            ancestors = tuple(sorted(above))
+            k_min, num = self._shortest[target], self._count[target]
+            if num > self.max_paths:
+                # Rare (a huge pile): target_query's own search, which stops after max_paths.
+                sub_adj = {n: adj.get(n, ()) for n in _reachable(adj, target)}
+                paths = tuple(sorted(_enumerate(sub_adj, target, self._shortest, self.max_paths)))
+            else:
+                paths = tuple(self._sorted_paths(target))
+            ancestors = tuple(sorted(self._above[target]))
             tops = tuple(n for n in ancestors if not adj.get(n))
-            q = TargetQuery(target, ancestors, tops, tuple(sorted(paths)), direct, k_min, k_max, num,
+            q = TargetQuery(target, ancestors, tops, paths, direct, k_min, self._longest[target], num,
                             difficulty(k_min, num), num > self.max_paths)
         self._queries[target] = q
         return q
 
-    def _fill(self, root: int) -> None:
-        """Fill the per-node values of root and everything it reaches, sinks first."""
-        adj, node, cap = self._adj, self._node, self.max_paths
-        if root in node:
+    def ancestors(self, target: int) -> tuple[int, ...]:
+        """The query's ``ancestors`` without enumerating its paths (cheap, for filters).
+
+        Raises:
+            ValueError: the target's subgraph has a cycle (as ``query``).
+        """
+        target = int(target)
+        self._check(target)
+        self._fill(target)
+        return tuple(sorted(self._above[target]))
+
+    def _check(self, target: int) -> None:
+        """Raise target_query's ValueError when the target reaches a cycle."""
+        if self._acyclic or target in self._count:  # a filled node reaches no cycle
             return
+        sub = _reachable(self._adj, target)
+        cycle = _find_cycle({n: self._adj.get(n, ()) for n in sub})
+        if cycle is not None:
+            raise ValueError(f"target {target}: obstruction cycle {cycle}")
+
+    def _postorder_new(self, root: int, done: Mapping) -> list[int]:
+        """Nodes reachable from root and not in done, each after everything it reaches."""
+        adj, order, seen = self._adj, [], set()
         stack = [(root, iter(adj.get(root, ())))]
+        seen.add(root)
         while stack:
-            n, it = stack[-1]
+            node, it = stack[-1]
             nxt = next(it, None)
-            if nxt is not None:
-                if nxt not in node:
-                    stack.append((nxt, iter(adj.get(nxt, ()))))
-                continue
-            stack.pop()
-            if n in node:  # reached twice on the stack's way down (a diamond)
-                continue
-            obs = adj.get(n, ())
+            if nxt is None:
+                order.append(node)
+                stack.pop()
+            elif nxt not in seen and nxt not in done:
+                seen.add(nxt)
+                stack.append((nxt, iter(adj.get(nxt, ()))))
+        return order
+
+    def _fill(self, root: int) -> None:
+        """Edges to a top (fewest, most), path count and ancestors of root and all it reaches."""
+        if root in self._count:
+            return
+        shortest, longest, count, above = self._shortest, self._longest, self._count, self._above
+        for n in self._postorder_new(root, count):
+            obs = self._adj.get(n, ())
             if not obs:
-                node[n] = (0, 0, 1, frozenset(), [(n,)])
+                shortest[n], longest[n], count[n], above[n] = 0, 0, 1, frozenset()
                 continue
-            vals = [node[m] for m in obs]
-            above = frozenset(obs).union(*(v[3] for v in vals))
-            # target_query's search order: nearest top first, then by id; the cap keeps
-            # the first max_paths of that order, which are the first ones of each obstructor.
-            paths: list[tuple[int, ...]] = []
-            for _, m, v in sorted(zip((v[0] for v in vals), obs, vals)):
-                room = cap - len(paths)
-                if room <= 0:
-                    break
-                tail = (n,)
-                paths.extend([p + tail for p in v[4][:room]])
-            node[n] = (1 + min(v[0] for v in vals), 1 + max(v[1] for v in vals),
-                       sum(v[2] for v in vals), above, paths)
+            shortest[n] = 1 + min(shortest[m] for m in obs)
+            longest[n] = 1 + max(longest[m] for m in obs)
+            count[n] = sum(count[m] for m in obs)
+            above[n] = frozenset(obs).union(*(above[m] for m in obs))
+
+    def _sorted_paths(self, root: int) -> list[tuple[int, ...]]:
+        """Every path of an uncapped root, sorted (the obstructors' sorted paths, extended)."""
+        paths = self._paths
+        if root in paths:  # filled as another target's ancestor
+            return paths[root]
+        for n in self._postorder_new(root, paths):
+            obs = self._adj.get(n, ())
+            if not obs:
+                paths[n] = [(n,)]
+                continue
+            tail = (n,)
+            # Each obstructor's list is sorted and stays sorted when extended, so this
+            # sort only merges those runs.
+            paths[n] = sorted([p + tail for m in obs for p in paths[m]])
+        return paths[root]

@@ -147,14 +147,16 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
             res.counts["targets_skipped_too_hidden"] += 1
             continue
         try:
-            q = view_queries.query(t)
+            ancestors = view_queries.ancestors(t)
         except ValueError:  # a kept cycle reaches this target
             res.counts["targets_skipped_cycle"] += 1
             continue
-        if view is not None and any(a not in points for a in q.ancestors):
+        if view is not None and any(a not in points for a in ancestors):
             # An obstructor with no visible pixel can be neither marked nor named.
+            # Checked before the query, so a skipped target's paths are never enumerated.
             res.counts["targets_skipped_hidden_obstructor"] += 1
             continue
+        q = view_queries.query(t)
         res.counts["queries_capped"] += int(q.capped)
         res.queries.append(q)
     if view is not None and cfg.images:
@@ -265,14 +267,18 @@ def edge_rows(graph, scene_id: str, view_id: int) -> list[dict]:
     return rows
 
 
+# json.dumps(obj, ensure_ascii=False) builds a new encoder per call; one shared
+# encoder with the same settings writes the same bytes without that cost.
+_JSON = json.JSONEncoder(ensure_ascii=False)
+
+
 def _write_json(path: Path, obj: Any) -> None:
-    path.write_text(json.dumps(obj, ensure_ascii=False) + "\n")
+    path.write_text(_JSON.encode(obj) + "\n")
 
 
 def _write_jsonl(path: Path, rows: list[dict]) -> None:
     with path.open("w", encoding="utf-8") as fh:
-        for r in rows:
-            fh.write(json.dumps(r, ensure_ascii=False) + "\n")
+        fh.writelines([_JSON.encode(r) + "\n" for r in rows])
 
 
 def versions() -> dict[str, str]:

@@ -7,6 +7,7 @@ and is written from the target up: one step sentence per consecutive pair
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -89,38 +90,47 @@ def _nlp_step(b: int, o: int, names: Mapping, ratio: float | None) -> str:
     return f"{name_b} at {_xy(point_b)} is occluded by {name_o} at {_xy(point_o)}{with_}."
 
 
+# Plans of the most recent path lists: a build writes one query's paths in every
+# style in a row (7 think texts), and a plan depends on the ids alone. A few
+# entries suffice, which also bounds the memory (a plan is ~50 bytes a path).
+_PLAN_CACHE_SIZE = 16
+
+
+def _plan(paths: tuple[tuple, ...]) -> tuple[str, tuple]:
+    """The think body of ``paths`` as a format string and the sentence of each field.
+
+    Field k is either an edge ``(B, O)`` (a step sentence, B obstructed by O) or a
+    top id (its "not occluded" sentence), numbered by first appearance; each
+    appears once however many paths share it.
+    """
+    if not paths:
+        raise ValueError("a trace needs at least one path ([[target]] when unobstructed)")
+    fields: dict = {}
+    texts = []
+    for path in paths:
+        up = [int(n) for n in reversed(path)]  # target first
+        if not up:
+            raise ValueError("empty path in a trace")
+        parts = ["{%d}" % fields.setdefault(key, len(fields)) for key in zip(up, up[1:])]
+        parts.append("{%d}" % fields.setdefault(up[-1], len(fields)))
+        texts.append(" ".join(parts))
+    # The literal text is only "PathK: " and spaces, so no brace needs escaping.
+    fmt = texts[0] if len(texts) == 1 else " ".join(f"Path{k}: {t}" for k, t in enumerate(texts, 1))
+    return fmt, tuple(fields)
+
+
+_cached_plan = functools.lru_cache(maxsize=_PLAN_CACHE_SIZE)(_plan)
+
+
 def _think_body(paths: Sequence[Sequence[int]], step, top_sentence) -> str:
     """Join the per-path sentences, adding ``PathK: `` when there are several paths.
 
     A dense pile's paths repeat the same edges many times, so each edge's
-    sentence (and each top's) is written once per call and then reused.
+    sentence (and each top's) is written once per call and placed by the plan.
     """
-    if not paths:
-        raise ValueError("a trace needs at least one path ([[target]] when unobstructed)")
-    steps: dict[tuple[int, int], str] = {}
-    top_texts: dict[int, str] = {}
-    texts = []
-    for path in paths:
-        top_first = [int(n) for n in path]
-        if not top_first:
-            raise ValueError("empty path in a trace")
-        sentences = []
-        # From the target up: the pair (B, O) is (top_first[i], top_first[i - 1]).
-        for i in range(len(top_first) - 1, 0, -1):
-            key = (top_first[i], top_first[i - 1])
-            sentence = steps.get(key)
-            if sentence is None:
-                sentence = steps[key] = step(*key)
-            sentences.append(sentence)
-        top = top_first[0]
-        sentence = top_texts.get(top)
-        if sentence is None:
-            sentence = top_texts[top] = top_sentence(top)
-        sentences.append(sentence)
-        texts.append(" ".join(sentences))
-    if len(texts) == 1:
-        return texts[0]
-    return " ".join(f"Path{k}: {t}" for k, t in enumerate(texts, 1))
+    key = tuple(map(tuple, paths))  # hashable, and equal for equal ids
+    fmt, fields = _cached_plan(key)
+    return fmt.format(*[step(*f) if isinstance(f, tuple) else top_sentence(f) for f in fields])
 
 
 def _tops(paths: Sequence[Sequence[int]], answer: Sequence[int] | None) -> list[int]:

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from unograsp.obstruction import compute_graph
-from unograsp.query import DIFFICULTIES, ViewQueries, difficulty, target_query
+from unograsp.query import DIFFICULTIES, ViewQueries, all_target_queries, difficulty, target_query
 from unograsp.testing.drawn import Shape, view_from_shapes
 
 
@@ -219,6 +219,22 @@ def test_view_queries_equal_target_query_on_random_graphs(adj, cap, rnd):
         assert ancestors == (want if isinstance(want, str) else want.ancestors)
 
 
+@pytest.mark.parametrize("graph, cap, nodes", [
+    # spec §2 stapler chain: every node, the free one included
+    ({2: [4], 4: [5], 5: []}, 10_000, [2, 4, 5]),
+    # an obstructor missing from the keys is still a node
+    ({1: [3, 2]}, 10_000, [1, 2, 3]),
+    # a 2-cycle: the nodes on and below it are left out, the rest answered
+    ({1: [2], 2: [3], 3: [2], 4: [5]}, 10_000, [4, 5]),
+    # capped queries stay marked
+    (ladder(5), 4, sorted(set(ladder(5)) | {100})),
+])
+def test_all_target_queries(graph, cap, nodes):
+    got = all_target_queries(graph, max_paths=cap)
+    assert list(got) == nodes
+    assert all(got[t] == target_query(graph, t, max_paths=cap) for t in nodes)
+
+
 # The writers share a per-path-list plan between calls; sentences must stay per call.
 
 def test_writers_cache_plans_not_sentences():
@@ -237,7 +253,8 @@ def test_writers_cache_plans_not_sentences():
     assert write_som(paths, b, style="ratio_point") == (
         "<think>Path1: Object 1 is occluded by object 2 at the contact point (7, 8) with the occlusion ratio of 90%. "
         "Object 2 is occluded by object 3 at the contact point (9, 9) with the occlusion ratio of 75%. Object 3 is "
-        "not occluded. Path2: Object 1 is occluded by object 4. Object 4 is not occluded.</think>\n<answer>[3, 4]</answer>")
+        "not occluded. Path2: Object 1 is occluded by object 4. Object 4 is not occluded.</think>\n"
+        "<answer>[3, 4]</answer>")
     # lists and numpy ids give the text of the tuples
     assert write_som([list(p) for p in paths], a, style="ratio_point") == first
     assert write_som([np.array(p) for p in paths], a, style="ratio_point") == first

@@ -325,3 +325,32 @@ class ViewQueries:
             # sort only merges those runs.
             paths[n] = sorted([p + tail for m in obs for p in paths[m]])
         return paths[root]
+
+
+def all_target_queries(obstructed_by: Mapping[int, Iterable[int]] | ObstructionGraph,
+                       max_paths: int = DEFAULT_MAX_PATHS) -> dict[int, TargetQuery]:
+    """``target_query`` of every node of a view, by one shared ``ViewQueries``.
+
+    Args:
+        obstructed_by: node -> its direct obstructors, or a graph; the nodes are
+            the graph's nodes, or the mapping's keys and every obstructor id.
+        max_paths: the path cap of every query.
+
+    Returns:
+        node -> its query, in id order; a node whose subgraph has a cycle (for
+        which ``target_query`` raises) is left out.
+
+    Raises:
+        ValueError: max_paths < 1.
+    """
+    if isinstance(obstructed_by, ObstructionGraph):
+        obstructed_by = obstructed_by.obstructed_by_map()
+    view = ViewQueries(obstructed_by, max_paths)
+    nodes = {int(k) for k in obstructed_by} | {int(a) for v in obstructed_by.values() for a in v}
+    out: dict[int, TargetQuery] = {}
+    for t in sorted(nodes):
+        try:
+            out[t] = view.query(t)
+        except ValueError:  # reaches a cycle
+            continue
+    return out

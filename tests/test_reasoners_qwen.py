@@ -119,3 +119,16 @@ def test_vllm_engine_answers_a_batch(tiny_qwen, bench):
 
     r = make("vllm", model=str(tiny_qwen), max_new_tokens=4, max_model_len=4096, gpu_memory_utilization=0.3)
     assert len(r.reason([_request(bench), _request(bench, "som")])) == 2
+
+
+@pytest.mark.parametrize("model, words", [
+    ("/nonexistent/model", "no such model folder"),       # an absolute path that is not there
+    ("./runs/missing", "no such model folder"),           # a relative path
+    ("runs/sft/checkpoint-9", "no such model folder"),    # more than org/name: a path, not a hub id
+])
+def test_a_missing_model_folder_is_one_clear_error(model, words):
+    from unograsp.errors import UsageError
+    from unograsp.reasoners import make
+
+    with pytest.raises(UsageError, match=words):
+        make("qwen", model=model, device="cpu")

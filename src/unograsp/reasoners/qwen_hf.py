@@ -9,6 +9,7 @@ original with ``x * W / w_resized``. ICL example answers go the other way.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError, require
@@ -99,6 +100,10 @@ class QwenHFReasoner(BaseReasoner):
         self.max_new_tokens, self.seed = int(max_new_tokens), int(seed)
         self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
         self.dtype = dtype
+        # A hub id is "org/name"; anything else path-like must be an existing folder.
+        looks_local = self.model_path.startswith((".", "/", "~")) or self.model_path.count("/") > 1
+        if looks_local and not Path(self.model_path).expanduser().is_dir():
+            raise UsageError(f"--model {self.model_path}: no such model folder")
         try:
             self.processor = transformers.AutoProcessor.from_pretrained(self.model_path)
             kwargs: dict[str, Any] = {"dtype": dtype if dtype == "auto" else getattr(torch, dtype)}

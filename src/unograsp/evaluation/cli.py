@@ -38,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "predictions score 0, first duplicate wins; both: report the two (default: official)")
     parser.add_argument("--real-crop", action="store_true",
                         help="predicted points are in the 1200x1200 centre crop of a 1944x1200 real image: "
-                             "add (372, 0) before reading the instance map")
+                             "add (372, 0) before reading the instance map (the released real split, whose maps are "
+                             "uncropped; not for benches built by unograsp, whose real maps are cropped already)")
     parser.add_argument("--challenge", action="store_true",
                         help="--pred is a challenge submission: test_index indexes the GT rows in order and output "
                              "is the answer only ([3, 5] for som, [[x, y], ...] for nlp); path metrics are not available")

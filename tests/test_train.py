@@ -137,6 +137,8 @@ def test_sft_two_steps_train_language_model_not_vision(tiny_qwen_dir, tiny_bench
 
 @pytest.mark.parametrize("setting", ["som", "nlp"])  # nlp reads instance maps through the rewards
 def test_grpo_two_steps_with_real_rewards(tiny_qwen_dir, tiny_bench, tmp_path, setting):
+    # The untrained tiny model never writes a well-formed trace, so rewards are all 0 here and this only shows
+    # the loop runs; test_grpo_steps_learn_from_differing_real_rewards shows GRPO learning.
     from unograsp.train import grpo
 
     cfg = _cfg("grpo", tiny_qwen_dir, tiny_bench, tmp_path / "out", setting=setting)
@@ -148,6 +150,61 @@ def test_grpo_two_steps_with_real_rewards(tiny_qwen_dir, tiny_bench, tmp_path, s
     logged = [h for h in trainer.state.log_history if "rewards/format_reward/mean" in h]
     assert logged and all(0.0 <= h["rewards/task_reward/mean"] <= 1.0 for h in logged)
     assert np.isfinite(result.training_loss)
+
+
+# SFT warm start for the GRPO learning test: a constant learning rate high enough that a few dozen steps on the
+# four train traces make sampled completions (temperature 1.0) sometimes well formed and right, sometimes not.
+_WARM_SFT = dict(learning_rate=5e-3, lr_scheduler_type="constant", per_device_train_batch_size=4,
+                 save_strategy="no", eval_at_end="false")
+# One prompt and its group of completions per step. Plain SGD, not the recipe's AdamW: Adam divides by the
+# gradient's own scale, so with all advantages 0 it still turns ~1e-10 round-off gradients into lr-sized steps,
+# while an SGD step is lr * gradient, so a weight change measures the reward signal itself.
+_LEARN_GRPO = dict(optim="sgd", learning_rate=0.05)
+
+
+@pytest.mark.parametrize(
+    "setting,sft_steps,group,max_tokens",
+    [
+        # SoM: short id traces; 30-50 SFT steps all leave the group's rewards mixed.
+        ("som", 40, 4, 64),
+        # NLP: longer point traces, scored through the instance map; mixed from 50 to 60 steps, all
+        # perfect by 65, so the middle of that window and a larger group.
+        ("nlp", 55, 8, 128),
+    ],
+)
+def test_grpo_steps_learn_from_differing_real_rewards(tiny_qwen_dir, tiny_bench, tmp_path, setting, sft_steps,
+                                                      group, max_tokens):
+    import torch
+
+    from unograsp.train import grpo, rewards, runner, sft
+
+    sft.run(_cfg("sft", tiny_qwen_dir, tiny_bench, tmp_path / "sft", setting=setting, max_steps=sft_steps,
+                 **_WARM_SFT))
+    cfg = _cfg("grpo", tiny_qwen_dir, tiny_bench, tmp_path / "grpo", setting=setting, num_generations=group,
+               per_device_train_batch_size=group, max_completion_length=max_tokens, **_LEARN_GRPO)
+    cfg["model_name_or_path"] = str(tmp_path / "sft")  # GRPO starts from the SFT output, as in the paper
+    trainer = grpo.build_trainer(cfg)
+    # The rewards are the real ones of train.rewards, not stand-ins.
+    assert trainer.reward_funcs[0] is rewards.format_reward and trainer.reward_funcs[1].__name__ == "task_reward"
+    before = {n: p.detach().clone() for n, p in trainer.model.named_parameters()}
+    trainer.train()
+    steps = [h for h in trainer.state.log_history if "reward_std" in h]
+    assert len(steps) == 2
+    print(f"GRPO learning ({setting}): reward mean/std/grad norm per step",
+          [(round(h["reward"], 3), round(h["reward_std"], 3), round(h["grad_norm"], 3)) for h in steps])
+    # (a) Rewards differ within a group at some step: its advantages are not all 0.
+    assert any(h["frac_reward_zero_std"] < 1.0 and h["reward_std"] > 0 for h in steps)
+    # ... so the policy gradient is real (it is ~1e-9, round-off, when a constant reward makes every advantage 0).
+    assert max(h["grad_norm"] for h in steps) > 0.1
+    # (b) Trainable weights moved by a reward-sized SGD step (a constant reward moves them by ~1e-12) ...
+    after = dict(trainer.model.named_parameters())
+    moved = sum(float((after[n].detach() - before[n]).pow(2).sum()) for n in after if after[n].requires_grad)
+    assert moved ** 0.5 > 0.1 * float(cfg["learning_rate"])
+    changed = {n for n, p in after.items() if not torch.equal(before[n], p.detach())}
+    assert changed <= {n for n, p in after.items() if p.requires_grad}
+    # (c) ... and the frozen vision tower did not move at all.
+    visual = {id(p) for p in runner.vision_tower(trainer.model).parameters()}
+    assert visual and not any(id(after[n]) in visual for n in changed)
 
 
 @pytest.mark.parametrize(

@@ -144,20 +144,19 @@ def target_query(obstructed_by: Mapping[int, Iterable[int]] | ObstructionGraph, 
                        longest[target], num, difficulty(k_min, num), num > max_paths)
 
 
-def _postorder(adj: Mapping[int, tuple[int, ...]], root: int) -> list[int]:
-    """Nodes reachable from root, each after everything it reaches (iterative DFS)."""
-    order, done = [], set()
-    stack = [(root, iter(adj[root]))]
-    done.add(root)
+def _postorder(adj: Mapping[int, tuple[int, ...]], root: int, skip: Mapping | set = frozenset()) -> list[int]:
+    """Nodes reachable from root and not in skip, each after everything it reaches (iterative DFS)."""
+    order, seen = [], {root}
+    stack = [(root, iter(adj.get(root, ())))]
     while stack:
         node, it = stack[-1]
         nxt = next(it, None)
         if nxt is None:
             order.append(node)
             stack.pop()
-        elif nxt not in done:
-            done.add(nxt)
-            stack.append((nxt, iter(adj[nxt])))
+        elif nxt not in seen and nxt not in skip:
+            seen.add(nxt)
+            stack.append((nxt, iter(adj.get(nxt, ()))))
     return order
 
 
@@ -279,28 +278,12 @@ class ViewQueries:
         if cycle is not None:
             raise ValueError(f"target {target}: obstruction cycle {cycle}")
 
-    def _postorder_new(self, root: int, done: Mapping) -> list[int]:
-        """Nodes reachable from root and not in done, each after everything it reaches."""
-        adj, order, seen = self._adj, [], set()
-        stack = [(root, iter(adj.get(root, ())))]
-        seen.add(root)
-        while stack:
-            node, it = stack[-1]
-            nxt = next(it, None)
-            if nxt is None:
-                order.append(node)
-                stack.pop()
-            elif nxt not in seen and nxt not in done:
-                seen.add(nxt)
-                stack.append((nxt, iter(adj.get(nxt, ()))))
-        return order
-
     def _fill(self, root: int) -> None:
         """Edges to a top (fewest, most), path count and ancestors of root and all it reaches."""
         if root in self._count:
             return
         shortest, longest, count, above = self._shortest, self._longest, self._count, self._above
-        for n in self._postorder_new(root, count):
+        for n in _postorder(self._adj, root, count):
             obs = self._adj.get(n, ())
             if not obs:
                 shortest[n], longest[n], count[n], above[n] = 0, 0, 1, frozenset()
@@ -315,7 +298,7 @@ class ViewQueries:
         paths = self._paths
         if root in paths:  # filled as another target's ancestor
             return paths[root]
-        for n in self._postorder_new(root, paths):
+        for n in _postorder(self._adj, root, paths):
             obs = self._adj.get(n, ())
             if not obs:
                 paths[n] = [(n,)]

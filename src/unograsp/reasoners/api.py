@@ -112,6 +112,16 @@ class APIReasonerMixin:
     _cache: ResponseCache | None
     calls: int = 0  # requests actually sent (tests and logs read it)
 
+    def _init_api(self, rpm: float | None, retries: int, concurrency: int, timeout: float, base_delay: float,
+                  examples, cache_path: str | Path | None) -> None:
+        """The settings every API reasoner shares: rate limit, retries, threads, ICL examples, cache."""
+        self.rpm, self.retries, self.concurrency = rpm, int(retries), int(concurrency)
+        self.timeout, self.base_delay = float(timeout), float(base_delay)
+        self.examples = list(examples or [])
+        self._limiter = RateLimiter(rpm)
+        self._cache = ResponseCache(cache_path) if cache_path else None
+        self.cache_path = cache_path
+
     def _call(self, request: Any) -> str:
         raise NotImplementedError
 

@@ -16,7 +16,7 @@ from typing import Any
 
 from unograsp.errors import require
 from unograsp.reasoners import register
-from unograsp.reasoners.api import APIReasonerMixin, RateLimiter, ResponseCache
+from unograsp.reasoners.api import APIReasonerMixin
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.frames import check_frame, frame_maps
 from unograsp.reasoners.icl import Example, cache_prompt, conversation, image_size
@@ -51,12 +51,7 @@ class GeminiReasoner(APIReasonerMixin, BaseReasoner):
         self.temperature, self.thinking_budget = float(temperature), int(thinking_budget)
         self.max_new_tokens = int(max_new_tokens)
         self.point_frame = check_frame(point_frame)
-        self.rpm, self.retries, self.concurrency = rpm, int(retries), int(concurrency)
-        self.timeout, self.base_delay = float(timeout), float(base_delay)
-        self.examples = list(examples or [])
-        self._limiter = RateLimiter(rpm)
-        self._cache = ResponseCache(cache_path) if cache_path else None
-        self.cache_path = cache_path
+        self._init_api(rpm, retries, concurrency, timeout, base_delay, examples, cache_path)
         key = os.environ.get(api_key_env) or os.environ.get("GOOGLE_API_KEY") or "missing-key"
         t = self._types
         # One attempt per call: backoff and rate limits are ours, shared with the other APIs.

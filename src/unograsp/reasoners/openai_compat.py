@@ -16,7 +16,7 @@ from typing import Any
 
 from unograsp.errors import UsageError, require
 from unograsp.reasoners import register
-from unograsp.reasoners.api import APIReasonerMixin, RateLimiter, ResponseCache
+from unograsp.reasoners.api import APIReasonerMixin
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.frames import check_frame, frame_maps
 from unograsp.reasoners.icl import Example, cache_prompt, conversation, image_size
@@ -62,12 +62,7 @@ class OpenAIReasoner(APIReasonerMixin, BaseReasoner):
         self.api_key_env = api_key_env
         self.point_frame = check_frame(point_frame)
         self.min_pixels, self.max_pixels = int(min_pixels), int(max_pixels)
-        self.rpm, self.retries, self.concurrency = rpm, int(retries), int(concurrency)
-        self.timeout, self.base_delay = float(timeout), float(base_delay)
-        self.examples = list(examples or [])
-        self._limiter = RateLimiter(rpm)
-        self._cache = ResponseCache(cache_path) if cache_path else None
-        self.cache_path = cache_path
+        self._init_api(rpm, retries, concurrency, timeout, base_delay, examples, cache_path)
         # Our own retries and backoff: the client's would hide 429s from the rate logic.
         self._client = openai.OpenAI(base_url=self.base_url, api_key=os.environ.get(api_key_env) or "EMPTY",
                                      max_retries=0, timeout=self.timeout)

@@ -43,13 +43,7 @@ def build_trainer(cfg: dict[str, Any]):
 
 def run(cfg: dict[str, Any], argv: list[str] | None = None) -> dict[str, Any]:
     """Train, save, evaluate; returns the train metrics and the evaluation."""
-    resume = runner.resume_arg(cfg)  # checked before the model loads
-    trainer = build_trainer(cfg)
-    if trainer.accelerator.is_main_process:
-        runner.write_record("grpo", cfg, cfg["output_dir"], argv)
-    result = trainer.train(resume_from_checkpoint=resume)
-    evaluation = runner.finish(trainer, cfg)
-    return {"train": result.metrics, "eval": evaluation}
+    return runner.train_and_evaluate("grpo", build_trainer, cfg, argv)
 
 
 __all__ = ["build_trainer", "reward_funcs", "run", "train_dataset"]

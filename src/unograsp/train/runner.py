@@ -191,5 +191,16 @@ def merge_adapter(cfg: dict[str, Any]) -> Path:
     return out
 
 
+def train_and_evaluate(kind: str, build_trainer, cfg: dict[str, Any], argv: list[str] | None) -> dict[str, Any]:
+    """The run shared by SFT and GRPO: record the config, train (or resume), save, evaluate val."""
+    resume = resume_arg(cfg)  # checked before the model loads
+    trainer = build_trainer(cfg)
+    if trainer.accelerator.is_main_process:
+        write_record(kind, cfg, cfg["output_dir"], argv)
+    result = trainer.train(resume_from_checkpoint=resume)
+    evaluation = finish(trainer, cfg)
+    return {"train": result.metrics, "eval": evaluation}
+
+
 __all__ = ["trainer_args", "load_processor", "load_model", "vision_tower", "peft_config", "versions",
-           "write_record", "resume_arg", "finish", "merge_adapter", "MERGED_DIR", "RECORD_NAME"]
+           "write_record", "resume_arg", "finish", "train_and_evaluate", "merge_adapter", "MERGED_DIR", "RECORD_NAME"]

@@ -313,13 +313,7 @@ def parse_som(text: Any, target: int, protocol: str = "official") -> ParsedOutpu
     Returns:
         A ParsedOutput; on a failed answer ``answer == []`` and ``ok`` is False.
     """
-    opts = _options(protocol)
-    s = _to_text(text)
-    if s is None:
-        return ParsedOutput(ok=False, error=f"output is not text ({type(text).__name__})")
-    out = ParsedOutput()
-    try:
-        out.has_answer = _has_answer(s)
+    def read(s: str, opts: _Options, out: ParsedOutput) -> None:
         _som_answer(s, opts, out)
         rel, obj = opts.som_relation, opts.som_object
 
@@ -331,6 +325,23 @@ def parse_som(text: Any, target: int, protocol: str = "official") -> ParsedOutpu
             return int(m.group(1)) if m else None
 
         _think_paths(s, target, opts, relations, mention, out)
+
+    return _parse(text, protocol, read)
+
+
+def _parse(text: Any, protocol: str, read) -> ParsedOutput:
+    """What both parsers share: options, the text check, has_answer, and no exception escaping.
+
+    ``read(s, opts, out)`` fills ``out`` from the text ``s``.
+    """
+    opts = _options(protocol)
+    s = _to_text(text)
+    if s is None:
+        return ParsedOutput(ok=False, error=f"output is not text ({type(text).__name__})")
+    out = ParsedOutput()
+    try:
+        out.has_answer = _has_answer(s)
+        read(s, opts, out)
     except Exception as exc:  # e.g. int() of a 5,000-digit id; never let one output stop an eval
         out = ParsedOutput(error=f"unreadable output: {type(exc).__name__}")
     return _finish(out)
@@ -423,18 +434,12 @@ def parse_nlp(
         A ParsedOutput. Official keeps misses (0) inside relation paths, as the
         released tool does; strict drops them. Answers never hold 0.
     """
-    opts = _options(protocol)
-    s = _to_text(text)
-    if s is None:
-        return ParsedOutput(ok=False, error=f"output is not text ({type(text).__name__})")
-    out = ParsedOutput()
-    try:
+    def read(s: str, opts: _Options, out: ParsedOutput) -> None:
         imap = np.asarray(instance_map)
 
         def lookup(x: str, y: str) -> int:
             return _lookup(imap, x, y, offset)
 
-        out.has_answer = _has_answer(s)
         _nlp_answer(s, opts, lookup, out)
         finder = opts.nlp_relations
 
@@ -449,9 +454,8 @@ def parse_nlp(
         _think_paths(s, target, opts, relations, mention, out)
         if opts.strict_chain:
             out.paths = [p for p in ([i for i in path if i != 0] for path in out.paths) if p]
-    except Exception as exc:
-        out = ParsedOutput(error=f"unreadable output: {type(exc).__name__}")
-    return _finish(out)
+
+    return _parse(text, protocol, read)
 
 
 def format_ok(text: Any) -> bool:

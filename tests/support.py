@@ -18,14 +18,32 @@ def shared_data_dir() -> Path:
 
 
 @functools.lru_cache(maxsize=1)
-def gl_ok() -> bool:
-    """Whether MuJoCo can render headless here.
+def gl_problem() -> str | None:
+    """Why MuJoCo cannot render headless here (its one-line error), or None when it can.
 
     Probed in a child process: Mesa's GL loaded into the pytest process makes a
     later torch/triton import crash (two LLVMs), and the model tests share it.
     """
-    probe = "import sys; from unograsp.sources.synthetic.gl import gl_available; sys.exit(0 if gl_available() else 1)"
+    probe = "from unograsp.sources.synthetic.gl import check_gl; check_gl()"
     try:
-        return subprocess.run([sys.executable, "-c", probe], capture_output=True, timeout=120).returncode == 0
-    except (OSError, subprocess.TimeoutExpired):
-        return False
+        proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"GL probe failed: {exc}"
+    return None if proc.returncode == 0 else (proc.stderr.strip().splitlines() or ["unknown"])[-1]
+
+
+def gl_ok() -> bool:
+    """Whether MuJoCo can render headless here."""
+    return gl_problem() is None
+
+
+def drawn_bench(root: Path, n_scenes: int, n_objects: tuple[int, int], shape_hw: tuple[int, int]) -> Path:
+    """Save ``n_scenes`` drawn scenes (seeds 0..n-1) under root/scenes and build root/bench with the CLI."""
+    from unograsp import cli
+    from unograsp.scene import save_scene
+    from unograsp.testing.drawn import random_scene
+
+    for seed in range(n_scenes):
+        save_scene(random_scene(seed, n_objects=n_objects, shape_hw=shape_hw), root / "scenes" / f"s{seed}")
+    assert cli.main(["build", "--scenes", str(root / "scenes"), "--out", str(root / "bench")]) == 0
+    return root / "bench"

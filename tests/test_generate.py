@@ -7,7 +7,6 @@ torch/triton import in the same process then segfaults. Tests that render
 skip when MuJoCo or a headless GL is missing; the flag checks run everywhere.
 """
 
-import functools
 import importlib.util
 import json
 import os
@@ -23,6 +22,8 @@ from unograsp import cli
 from unograsp.obstruction import pairwise_ratios
 from unograsp.scene import DEPTH_SCALE_M, iter_scene_dirs, load_scene
 
+from support import gl_problem
+
 _USER_CACHE = os.environ.get("UNOGRASP_CACHE")  # before this module's own cache replaces it
 
 
@@ -32,17 +33,10 @@ def _cli(*argv: str, env: dict | None = None) -> subprocess.CompletedProcess:
                           timeout=300, env=env)
 
 
-@functools.lru_cache(maxsize=1)
-def _gl_problem() -> str | None:
-    probe = "from unograsp.sources.synthetic.gl import check_gl; check_gl()"
-    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
-    return None if proc.returncode == 0 else (proc.stderr.strip().splitlines() or ["unknown"])[-1]
-
-
 @pytest.fixture(scope="session")
 def gl():
-    if _gl_problem() is not None:
-        pytest.skip(f"needs MuJoCo and a working headless GL ({_gl_problem()})")
+    if gl_problem() is not None:
+        pytest.skip(f"needs MuJoCo and a working headless GL ({gl_problem()})")
 
 
 def _sources() -> str:

@@ -17,20 +17,16 @@ from unograsp.evaluation.evaluate import evaluate
 from unograsp.evaluation.readers import load_gt, load_predictions
 from unograsp.reasoners import register
 from unograsp.reasoners.base import BaseReasoner
-from unograsp.scene import save_scene
 from unograsp.sources.unobench import UnoBench
-from unograsp.testing.drawn import random_scene
+
+from support import drawn_bench
 
 REC_KEYS = {"index", "image", "image_id", "query_object", "human", "model_output"}
 
 
 @pytest.fixture(scope="module")
 def bench(tmp_path_factory):
-    root = tmp_path_factory.mktemp("inferbench")
-    for seed in range(16):
-        save_scene(random_scene(seed, n_objects=(3, 8), shape_hw=(120, 160)), root / "scenes" / f"s{seed}")
-    assert cli.main(["build", "--scenes", str(root / "scenes"), "--out", str(root / "bench")]) == 0
-    return root / "bench"
+    return drawn_bench(tmp_path_factory.mktemp("inferbench"), 16, (3, 8), (120, 160))
 
 
 def _infer(bench, out, *extra):

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from unograsp import cli
-from unograsp.scene import save_scene
-from unograsp.testing.drawn import random_scene
+
+from support import drawn_bench
 
 
 class FakeServer:
@@ -69,11 +69,7 @@ class FakeServer:
 
 @pytest.fixture(scope="module")
 def bench(tmp_path_factory):
-    root = tmp_path_factory.mktemp("apibench")
-    for seed in range(6):
-        save_scene(random_scene(seed, n_objects=(3, 6), shape_hw=(120, 160)), root / "scenes" / f"s{seed}")
-    assert cli.main(["build", "--scenes", str(root / "scenes"), "--out", str(root / "bench")]) == 0
-    return root / "bench"
+    return drawn_bench(tmp_path_factory.mktemp("apibench"), 6, (3, 6), (120, 160))
 
 
 SOM_ANSWER = "<think>Object 1 is not occluded.</think>\n<answer>[1]</answer>"

@@ -16,8 +16,8 @@ import pytest
 from unograsp import cli
 from unograsp.reasoners.base import Request
 from unograsp.reasoners.prompts import qwen_resized_size
-from unograsp.scene import save_scene
-from unograsp.testing.drawn import random_scene
+
+from support import drawn_bench
 
 HAS_HF = all(importlib.util.find_spec(m) for m in ("torch", "transformers", "torchvision"))
 pytestmark = [pytest.mark.hf, pytest.mark.skipif(not HAS_HF, reason="needs torch, torchvision and transformers")]
@@ -32,11 +32,7 @@ def tiny_qwen(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def bench(tmp_path_factory):
-    root = tmp_path_factory.mktemp("qwenbench")
-    for seed in range(8):
-        save_scene(random_scene(seed, n_objects=(3, 6), shape_hw=(150, 200)), root / "scenes" / f"s{seed}")
-    assert cli.main(["build", "--scenes", str(root / "scenes"), "--out", str(root / "bench")]) == 0
-    return root / "bench"
+    return drawn_bench(tmp_path_factory.mktemp("qwenbench"), 8, (3, 6), (150, 200))
 
 
 @pytest.fixture(scope="module")

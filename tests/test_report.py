@@ -12,19 +12,16 @@ from unograsp import cli
 from unograsp.evaluation.evaluate import evaluate
 from unograsp.evaluation.readers import load_gt, load_predictions
 from unograsp.evaluation.report import pick_examples, worst
-from unograsp.scene import save_scene
 from unograsp.sources.unobench import UnoBench
-from unograsp.testing.drawn import random_scene
+
+from support import drawn_bench
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """A small drawn bench with oracle and geometric predictions in both settings."""
     root = tmp_path_factory.mktemp("reportbench")
-    for seed in range(12):
-        save_scene(random_scene(seed, n_objects=(3, 8), shape_hw=(120, 160)), root / "scenes" / f"s{seed}")
-    bench = root / "bench"
-    assert cli.main(["build", "--scenes", str(root / "scenes"), "--out", str(bench)]) == 0
+    bench = drawn_bench(root, 12, (3, 8), (120, 160))
     preds = {}
     for reasoner in ("oracle", "geometric"):
         for setting in ("som", "nlp"):

@@ -118,13 +118,14 @@ def test_unknown_and_invalid_records_are_counted():
         {"image_id": 1, "model_output": "<answer>[2]</answer>"},  # no query_object
         {"query_object": 2, "model_output": "x"},            # no image id and no image path
         {"image_id": 2, "query_object": 3},                  # no model_output
+        {"image_id": float("inf"), "query_object": 3, "model_output": "x"},  # JSON Infinity as an id
         {"image": ["images_som/image_000002.png"], "query_object": "4",
          "model_output": write_som([[6, 4]])},               # id from the image path, string target: usable
     ]
     for protocol in (OFFICIAL, STRICT):
         res = evaluate(GT, preds, "som", protocol)
         assert res["unknown_predictions"] == 2
-        assert res["invalid_records"] == 3
+        assert res["invalid_records"] == 4
         assert res["coverage"]["predicted"] == 2
 
 

@@ -22,22 +22,12 @@ import cv2
 import numpy as np
 
 from unograsp.scene import View
+from unograsp.traces.write import degree_word  # the one definition; re-exported here
 
 DEFAULT_MIN_EDGE_RATIO = 0.01
 
 #: (obstructed, obstructor) -> (ratio, contact point (x, y)), as pairwise_ratios returns.
 Ratios = dict[tuple[int, int], tuple[float, tuple[int, int]]]
-
-_DEGREES = ((0.10, "slightly"), (0.40, "partially"), (0.70, "mostly"))
-
-
-def degree_word(ratio: float) -> str:
-    """Severity word: slightly < 0.10 <= partially < 0.40 <= mostly < 0.70 <= heavily."""
-    for bound, word in _DEGREES:
-        if ratio < bound:
-            return word
-    return "heavily"
-
 
 @dataclass(frozen=True)
 class Edge:

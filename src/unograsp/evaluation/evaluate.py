@@ -137,18 +137,12 @@ def _score(gt: GTQuery, answer: Iterable[int], paths: list[list[int]] | None, ep
 
 
 def point_ids(points: Iterable[Sequence[float]], instance_map: np.ndarray, offset: tuple[float, float]) -> list[int]:
-    """Object ids under pixel points ``(x, y)`` (Python rounding, out of bounds = 0), misses dropped.
+    """Object ids under pixel points ``(x, y)`` (read as :func:`traces.point_id` reads them), misses dropped.
 
     Used for the challenge format, whose NL outputs are bare points with no text to parse.
     """
-    h, w = instance_map.shape
-    ids = []
-    for x, y in points:
-        xi, yi = int(round(x + offset[0])), int(round(y + offset[1]))
-        oid = int(instance_map[yi, xi]) if 0 <= xi < w and 0 <= yi < h else 0
-        if oid > 0:
-            ids.append(oid)
-    return ids
+    ids = (traces.point_id(instance_map, x, y, offset) for x, y in points)
+    return [i for i in ids if i > 0]
 
 
 def _challenge_output(output: Any, setting: str) -> list | None:

@@ -72,7 +72,7 @@ def image_id_of(record: dict[str, Any]) -> int | None:
         return None
     try:
         return int(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an id of Infinity
         return None
 
 

@@ -29,9 +29,9 @@ from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError
-
-GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
-_SHOWN = ("SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED")
+from unograsp.evaluation.cli import _pct
+from unograsp.evaluation.evaluate import GROUPS
+from unograsp.evaluation.evaluate import METRICS as _SHOWN
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -93,39 +93,39 @@ def describe(pred: Path, setting: str | None, split: str | None) -> Run:
 def score_queries(gt_rows: list[dict], records: list[dict], setting: str, masks) -> list[dict]:
     """Per GT query with a prediction: its official scores, parsed answer and paths.
 
-    The last prediction of a key is used, as the official protocol does.
+    GT rows are read and predictions joined as :func:`evaluate` does (the last
+    prediction of a key wins, as in the official protocol), and scored with its
+    own scoring function, so a query here and in the tables can never disagree.
     """
     import numpy as np
 
     from unograsp import traces
-    from unograsp.evaluation.metrics import OFFICIAL_EPS, mp_ned, set_prf
+    from unograsp.evaluation.evaluate import OFFICIAL, _score, prepare_gt
     from unograsp.evaluation.readers import as_int, image_id_of
 
+    queries, _, _, _ = prepare_gt(gt_rows, setting, OFFICIAL)
     preds: dict[tuple[int, int], dict] = {}
     for rec in records:
         iid, qo = image_id_of(rec), as_int(rec.get("query_object"))
         if iid is not None and qo is not None:
             preds[(iid, qo)] = rec
     out = []
-    for row in gt_rows:
-        iid, target = as_int(row.get("image_id")), as_int(row.get("query_object"))
-        rec = preds.get((iid, target))
+    for gt in queries:
+        rec = preds.get((gt.image_id, gt.target))
         if rec is None:
             continue
         text = rec.get("model_output") if isinstance(rec.get("model_output"), str) else ""
         if setting == "som":
-            parsed = traces.parse_som(text, target)
+            parsed = traces.parse_som(text, gt.target)
         else:
-            imap = masks(iid)
-            parsed = traces.parse_nlp(text, target, imap if imap is not None else np.zeros((1, 1), np.int32))
-        gt_tops = [int(t) for t in row.get("top_objects", [])]
-        gt_paths = [[int(n) for n in p] for p in row.get("occlusion_paths", [])]
-        _, _, f1 = set_prf(parsed.answer, gt_tops, eps=OFFICIAL_EPS)
+            imap = masks(gt.image_id)
+            parsed = traces.parse_nlp(text, gt.target, imap if imap is not None else np.zeros((1, 1), np.int32))
+        score = _score(gt, parsed.answer, parsed.paths, OFFICIAL.eps)
         out.append({
-            "image_id": iid, "query_object": target, "difficulty": row.get("new_difficulty"),
-            "question": rec.get("human", ""), "gt_tops": gt_tops, "gt_paths": gt_paths,
+            "image_id": gt.image_id, "query_object": gt.target, "difficulty": gt.difficulty,
+            "question": rec.get("human", ""), "gt_tops": sorted(gt.tops), "gt_paths": gt.paths,
             "pred_tops": sorted(set(parsed.answer)), "pred_paths": parsed.paths, "parse_ok": parsed.ok,
-            "error": rec.get("error") or parsed.error, "sr_f1": f1, "mp_ned": mp_ned(parsed.paths, gt_paths),
+            "error": rec.get("error") or parsed.error, "sr_f1": score[2], "mp_ned": score[6],
             "model_output": text,
         })
     return out
@@ -154,7 +154,7 @@ def pick_examples(per_query: list[dict], n: int) -> list[dict]:
 
 # ---------------------------------------------------------------- drawing
 
-def draw_example(bench, query: dict, setting: str, out: Path) -> None:
+def draw_example(bench, query: dict, out: Path) -> None:
     """GT plan (left) beside the predicted plan (right) over the query's image."""
     import cv2
     import numpy as np
@@ -174,10 +174,6 @@ def draw_example(bench, query: dict, setting: str, out: Path) -> None:
 
 
 # ---------------------------------------------------------------- writing
-
-def _pct(v: float | None) -> str:
-    return "—" if v is None else f"{100 * v:.1f}"
-
 
 def table_rows(run: Run) -> list[list[str]]:
     """One row per protocol x difficulty: n, the metrics in percent; then the Balanced SR-F1 row."""
@@ -274,7 +270,7 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
         images[key] = []
         for q in pick_examples(run.per_query, examples):
             name = f"{key}_{run.setting}_image_{q['image_id']:06d}_obj{q['query_object']}.png"
-            draw_example(bench, q, run.setting, out / "examples" / name)
+            draw_example(bench, q, out / "examples" / name)
             images[key].append((name, q))
         runs.append(run)
     summary = {"bench": str(Path(bench_dir).resolve()),

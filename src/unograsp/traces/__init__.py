@@ -10,6 +10,7 @@ from unograsp.traces.parse import (
     format_ok,
     parse_nlp,
     parse_som,
+    point_id,
 )
 from unograsp.traces.prompts import (
     NLP_SYSTEM_PROMPT,
@@ -37,6 +38,7 @@ __all__ = [
     "human_turn",
     "parse_nlp",
     "parse_som",
+    "point_id",
     "question",
     "som_system_prompt",
     "write_nlp",

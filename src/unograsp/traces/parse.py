@@ -270,16 +270,13 @@ def _som_answer(text: str, opts: _Options, out: ParsedOutput) -> None:
         out.error = f"answer not a literal: {type(exc).__name__}"
         return
     try:
-        if opts.strict_chain:
-            if not isinstance(values, (list, tuple)) or not all(
-                isinstance(v, int) and not isinstance(v, bool) for v in values
-            ):
-                out.error = "answer is not a list of integers"
-                return
-            ids = [int(v) for v in values]
-        else:
-            # Quirk: official applies int() to each element, so "3" and 3.9 become 3.
-            ids = [int(v) for v in values]
+        if opts.strict_chain and (not isinstance(values, (list, tuple)) or not all(
+            isinstance(v, int) and not isinstance(v, bool) for v in values
+        )):
+            out.error = "answer is not a list of integers"
+            return
+        # Quirk: official applies int() to each element, so "3" and 3.9 become 3.
+        ids = [int(v) for v in values]
     except Exception as exc:
         out.error = f"answer element not an integer: {type(exc).__name__}"
         return
@@ -347,7 +344,7 @@ def _parse(text: Any, protocol: str, read) -> ParsedOutput:
     return _finish(out)
 
 
-def _lookup(instance_map: np.ndarray, x: str | float, y: str | float, offset) -> int:
+def point_id(instance_map: np.ndarray, x: str | float, y: str | float, offset=(0, 0)) -> int:
     """Instance id at a predicted point; 0 (miss) outside the image or for a bad number.
 
     Coordinates are rounded with Python's round (half to even: 2.5 -> 2,
@@ -438,7 +435,7 @@ def parse_nlp(
         imap = np.asarray(instance_map)
 
         def lookup(x: str, y: str) -> int:
-            return _lookup(imap, x, y, offset)
+            return point_id(imap, x, y, offset)
 
         _nlp_answer(s, opts, lookup, out)
         finder = opts.nlp_relations

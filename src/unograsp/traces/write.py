@@ -20,10 +20,10 @@ Relation = Any  # an obstruction ``Edge`` (``.ratio``, ``.point``) or a Relation
 
 
 def degree_word(ratio: float) -> str:
-    """Severity word of a ratio (spec §1 thresholds).
+    """Severity word of a ratio (spec §1): slightly < 0.10 <= partially < 0.40 <= mostly < 0.70 <= heavily.
 
-    Kept local instead of importing ``unograsp.obstruction`` so that the
-    traces module stays importable on its own (no import cycle, numpy only).
+    The one definition: ``unograsp.obstruction`` re-exports it (traces imports
+    nothing of the graph modules, so there is no cycle).
     """
     if ratio < 0.10:
         return "slightly"

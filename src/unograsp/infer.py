@@ -26,8 +26,6 @@ from unograsp.errors import UsageError
 from unograsp.reasoners.base import Request
 from unograsp.reasoners.failures import FailedOutput
 
-# Settings that must match for a resumed run to continue the same predictions.
-_IDENTITY_KEYS = ("bench", "split", "setting", "reasoner", "model", "style", "icl", "temperature", "limit")
 _VERSIONED = ("unograsp", "numpy", "opencv-python-headless", "torch", "transformers", "qwen-vl-utils",
               "vllm", "openai", "google-genai")
 
@@ -132,8 +130,28 @@ def _turn(record: dict, who: str) -> str:
     return ""
 
 
-def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str]) -> Request:
-    """A request for one VQA record, loading only what the reasoner asks for."""
+class _LastImage:
+    """The arrays of the image last read: records come grouped by image, so its files are decoded once per group."""
+
+    def __init__(self) -> None:
+        self.image_id: int | None = None
+        self.arrays: dict[str, Any] = {}
+
+    def get(self, image_id: int, kind: str, load) -> Any:
+        if image_id != self.image_id:
+            self.image_id, self.arrays = image_id, {}
+        if kind not in self.arrays:
+            self.arrays[kind] = load()
+        return self.arrays[kind]
+
+
+def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str],
+                  last: _LastImage | None = None) -> Request:
+    """A request for one VQA record, loading only what the reasoner asks for.
+
+    ``last`` shares the arrays of consecutive records on one image (reasoners only read them).
+    """
+    last = last or _LastImage()
     from unograsp.reasoners.prompts import target_from_question
 
     image_id = int(record["image_id"])
@@ -150,11 +168,11 @@ def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str]
                   target_text=target, setting=setting, system_prompt=_turn(record, "system"),
                   query_object=int(qo) if qo is not None else None)
     if "rgb" in inputs:
-        req.rgb = bench.image(image_id, som=setting == "som")
+        req.rgb = last.get(image_id, "rgb", lambda: bench.image(image_id, som=setting == "som"))
     if "depth" in inputs:
-        req.depth = bench.depth(image_id)
+        req.depth = last.get(image_id, "depth", lambda: bench.depth(image_id))
     if "instance_map" in inputs:
-        req.instance_map = bench.instance_map(image_id)
+        req.instance_map = last.get(image_id, "instance_map", lambda: bench.instance_map(image_id))
     if "intrinsics" in inputs:
         req.intrinsics = bench.camera(image_id)
     if "names" in inputs:
@@ -256,7 +274,8 @@ def run(args: argparse.Namespace) -> int:
             old = json.loads(cfg_file.read_text()).get("identity", {})
         except json.JSONDecodeError:
             old = {}
-        diff = [k for k in _IDENTITY_KEYS if k in old and old[k] != identity[k]]
+        # Every identity setting must match for a resumed run to continue the same predictions.
+        diff = [k for k in identity if k in old and old[k] != identity[k]]
         if diff:
             raise UsageError(f"{out} holds predictions of another run ({', '.join(diff)} differ); "
                              "use another --out or --restart")
@@ -287,13 +306,14 @@ def run(args: argparse.Namespace) -> int:
     inputs = frozenset(getattr(reasoner, "inputs", frozenset()))
     failures = sum(1 for r in done.values() if "error" in r)
     written = 0
+    last = _LastImage()
     try:
         with out.open("a", encoding="utf-8") as fh, _progress(args, len(records), len(done)) as advance:
             for start in range(0, len(pending), args.batch_size):
                 chunk = pending[start:start + args.batch_size]
                 batch = []
                 for i, rec in chunk:
-                    batch.append(build_request(bench, rec, args.setting, inputs))
+                    batch.append(build_request(bench, rec, args.setting, inputs, last))
                 for (i, rec), req, (text, error) in zip(chunk, batch, _answer_batch(reasoner, batch)):
                     record = {"index": i, "image": rec.get("image"), "image_id": int(rec["image_id"]),
                               "query_object": rec.get("query_object"), "human": req.human,

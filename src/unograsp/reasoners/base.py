@@ -9,7 +9,7 @@ from the benchmark it was built with, and says so in its name).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
@@ -20,10 +20,6 @@ SETTINGS = ("som", "nlp")
 # generated 200-scene bench the 99.9th percentile NLP trace is ~17k characters and the longest
 # ~32k (about 10k Qwen tokens, digits are one token each); 2048 tokens cut ~1 % of the traces.
 DEFAULT_MAX_NEW_TOKENS = 8192
-
-# What a reasoner may ask the runner to load per request (beyond the image path).
-INPUT_KINDS = frozenset({"rgb", "depth", "instance_map", "intrinsics", "names"})
-
 
 @dataclass
 class Request:
@@ -58,7 +54,6 @@ class Request:
     intrinsics: dict[str, Any] | None = None
     names: dict[int, tuple[str, tuple[int, int]]] | None = None
     query_object: int | None = None
-    meta: dict[str, Any] = field(default_factory=dict)
 
     @property
     def human(self) -> str:
@@ -81,7 +76,8 @@ class BaseReasoner:
 
     Class attributes:
         name: registry name.
-        inputs: which arrays the runner must load into each request.
+        inputs: what the runner must load into each request beyond the image path, from
+            "rgb", "depth", "instance_map", "intrinsics" and "names".
         reads_answer: True only for the oracle (marks results as not a model's).
     """
 

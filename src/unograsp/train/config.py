@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError, require
+from unograsp.reasoners.prompts import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
 
 MODES = ("sft", "grpo")
 RECIPES_DIR = Path(__file__).parent / "recipes"
@@ -30,8 +31,8 @@ OWN_KEYS: dict[str, tuple[Any, str]] = {
     "style": ("none", "SoM reasoning style: reads {split}_som_{style}.jsonl unless none"),
     "answer_only": (False, "SFT on {split}_{setting}_answer_only.jsonl (the answer-only baseline, no think)"),
     "train_limit": (None, "keep the first N training records (smoke runs)"),
-    "min_pixels": (4 * 28 * 28, "processor min pixels (same as inference)"),
-    "max_pixels": (1280 * 28 * 28, "processor max pixels (same as inference)"),
+    "min_pixels": (QWEN_MIN_PIXELS, "processor min pixels (same as inference)"),
+    "max_pixels": (QWEN_MAX_PIXELS, "processor max pixels (same as inference)"),
     "point_frame": ("resized", "NLP coordinates the model speaks: resized (Qwen's frame) or original"),
     "model_dtype": (None, "weights dtype: bfloat16 or float32; null = float32 master weights (bf16 runs autocast)"),
     "attn_implementation": (None, "sdpa, flash_attention_2 or null (transformers' default)"),

@@ -28,11 +28,13 @@ from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError, require
+from unograsp.reasoners.prompts import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
 
 SETTINGS = ("som", "nlp")
 POINT_FRAMES = ("resized", "original")
-DEFAULT_MIN_PIXELS = 4 * 28 * 28
-DEFAULT_MAX_PIXELS = 1280 * 28 * 28
+# The same image sizes as inference (spec: one min/max pixels for training, inference and evaluation).
+DEFAULT_MIN_PIXELS = QWEN_MIN_PIXELS
+DEFAULT_MAX_PIXELS = QWEN_MAX_PIXELS
 
 
 def records_path(bench: str | Path, split: str, setting: str, style: str | None = None,

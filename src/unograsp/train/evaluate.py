@@ -16,10 +16,11 @@ from unograsp.train import data as datamod
 
 
 def _chat(processor, prompt: list[dict[str, str]]) -> str:
-    messages = [
-        {"role": "system", "content": [{"type": "text", "text": prompt[0]["content"]}]},
-        {"role": "user", "content": [{"type": "image"}, {"type": "text", "text": prompt[1]["content"]}]},
-    ]
+    """The inference prompt (``qwen`` reasoner's message layout) of one training record."""
+    from unograsp.reasoners.qwen_hf import chat_messages
+
+    user = {"role": "user", "content": [{"type": "image"}, {"type": "text", "text": prompt[1]["content"]}]}
+    messages = chat_messages(prompt[0]["content"], [user])
     return processor.apply_chat_template(messages, add_generation_prompt=True, tokenize=False)
 
 

@@ -19,6 +19,7 @@ import random
 from pathlib import Path
 
 from unograsp.errors import require
+from unograsp.traces import QUESTION_TEMPLATES
 
 # Qwen2.5's special tokens, in Qwen's order; ids are assigned by our tokenizer.
 SPECIAL_TOKENS = (
@@ -74,18 +75,6 @@ _FORMAT_VERSION = 1
 _COLOURS = ("red", "green", "blue", "yellow", "white", "black", "brown", "orange", "purple", "grey")
 _THINGS = ("can", "box", "bowl", "plate", "cup", "bottle", "ketchup", "milk", "butter", "soup", "stapler", "toy gun")
 _WHERE = ("left", "right", "top", "bottom", "middle")
-_QUESTIONS = (
-    "Which object must be removed first to grasp {t}?",
-    "I want to grasp {t}. What should I remove first?",
-    "To pick up {t}, which object is blocking it?",
-    "What is the first object I need to grasp to reach {t}?",
-    "To grasp {t}, which object is on top of it?",
-    "What is the top object that occludes {t}?",
-    "What object should be removed before grasping {t}?",
-    "Tell me the top-most object that blocks access to {t}.",
-    "Before I grasp {t}, what must be removed?",
-    "Identify the object occluding {t}.",
-)
 _PROMPT_TEXT = (
     "You are an assistant for robotic grasp planning. When asked which object must be removed first to grasp "
     "a specific object: If the target object is not occluded, return the target object's ID itself. If the "
@@ -108,7 +97,7 @@ def _corpus(seed: int, lines: int = 600) -> list[str]:
         a, b, c = rng.sample(range(1, 26), 3)
         name = f"{rng.choice(_WHERE)} {rng.choice(_COLOURS)} {rng.choice(_THINGS)}"
         x, y, r = rng.randrange(640), rng.randrange(480), rng.randrange(1, 100)
-        out.append(rng.choice(_QUESTIONS).format(t=rng.choice((f"object {a}", f"the {name}"))))
+        out.append(rng.choice(QUESTION_TEMPLATES).format(target=rng.choice((f"object {a}", f"the {name}"))))
         out.append(
             f"<think>Path1: Object {a} is occluded by object {b} at the contact point ({x}, {y}) with the "
             f"occlusion ratio of {r}%. Object {b} is partially occluded by object {c}. Object {c} is not "

@@ -198,14 +198,25 @@ class Scene:
 
 # ---------------------------------------------------------------- native I/O
 
-def _write_png(path: Path, array: np.ndarray) -> None:
+def encode_png(array: np.ndarray) -> bytes:
+    """PNG bytes of an image (an RGB image is stored as OpenCV's BGR), compression 3."""
     import cv2
 
     arr = array
     if arr.ndim == 3:
         arr = arr[:, :, ::-1]  # RGB -> BGR for OpenCV
-    if not cv2.imwrite(str(path), np.ascontiguousarray(arr), [cv2.IMWRITE_PNG_COMPRESSION, 3]):
-        raise OSError(f"could not write {path}")
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(arr), [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    if not ok:
+        raise OSError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def _write_png(path: Path, array: np.ndarray) -> None:
+    data = encode_png(array)
+    try:
+        path.write_bytes(data)
+    except OSError:
+        raise OSError(f"could not write {path}") from None
 
 
 def _read_png(path: Path, color: bool) -> np.ndarray:
@@ -270,8 +281,6 @@ def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     which may stamp the current time; fixing them keeps same-seed runs
     byte-identical on every Python version.
     """
-    import zipfile
-
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for name, arr in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))

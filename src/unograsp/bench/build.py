@@ -27,7 +27,7 @@ from unograsp.bench.som import draw_marks
 from unograsp.errors import UsageError
 from unograsp.obstruction import compute_graph
 from unograsp.query import DIFFICULTIES, ViewQueries
-from unograsp.scene import SceneFormatError, View
+from unograsp.scene import SceneFormatError, View, encode_png
 from unograsp.traces import STYLES
 
 BUILD_FORMAT = "unograsp-bench/1"
@@ -67,18 +67,8 @@ class ViewResult:
     counts: Counter = field(default_factory=Counter)
     files: dict[str, bytes] = field(default_factory=dict)
     camera: dict | None = None
-    n_objects: int = 0
     error: str | None = None  # set on the one result of a unit that could not be read
     cycle: list[int] | None = None  # one cycle of the view's graph, when it has one
-
-
-def _png(arr: np.ndarray) -> bytes:
-    if arr.ndim == 3:
-        arr = arr[:, :, ::-1]
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(arr), [cv2.IMWRITE_PNG_COMPRESSION, 3])
-    if not ok:
-        raise OSError("PNG encoding failed")
-    return buf.tobytes()
 
 
 def depth_mm(depth_m: np.ndarray) -> np.ndarray:
@@ -93,13 +83,13 @@ def encode_files(view: View, points: dict[int, tuple[int, int]]) -> dict[str, by
     """The four per-image files of spec §4 (those the view has data for)."""
     files: dict[str, bytes] = {}
     if view.rgb is not None:
-        files["images"] = _png(view.rgb)
-        files["images_som"] = _png(draw_marks(view.rgb, points))
+        files["images"] = encode_png(view.rgb)
+        files["images_som"] = encode_png(draw_marks(view.rgb, points))
     buf = io.BytesIO()
     np.save(buf, view.instance_map.astype(np.int32, copy=False))
     files["annotations"] = buf.getvalue()
     if view.depth is not None:
-        files["depth"] = _png(depth_mm(view.depth))
+        files["depth"] = encode_png(depth_mm(view.depth))
     return files
 
 
@@ -134,7 +124,6 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
         words = {i: (o.category, o.colour, o.shape) for i, o in view.objects.items()}
         names = naming.assign_names(words, points)
         res.names = {i: (names[i], points[i]) for i in sorted(names)}
-        res.n_objects = len(points)
         if view.intrinsics is not None:
             res.camera = view.intrinsics.to_dict()
     # One ViewQueries per view: targets share the paths above them (same results as target_query).
@@ -290,7 +279,7 @@ def versions() -> dict[str, str]:
     return out
 
 
-def record_files(split: str, style: str) -> list[str]:
+def record_files(split: str) -> list[str]:
     """The VQA files of one split."""
     return ([f"{split}_som.jsonl"] + [f"{split}_som_{s}.jsonl" for s in STYLES]
             + [f"{split}_som_answer_only.jsonl", f"{split}_nlp.jsonl", f"{split}_nlp_answer_only.jsonl"])
@@ -336,7 +325,7 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
     all_stats: dict[str, dict[str, dict[str, int]]] = {}
     queries_per_level: Counter = Counter()
     for split in splits.SPLITS:
-        gt, files = [], {name: [] for name in record_files(split, cfg.style)}
+        gt, files = [], {name: [] for name in record_files(split)}
         answer = split != "test"
         items = [(iid, r, q) for iid, r in per_split[split] for q in r.queries]
         if split == "test" and cfg.no_occ_test is not None:

@@ -16,7 +16,6 @@ from typing import Any
 from unograsp.errors import UsageError, require
 
 CONFIGS = ("som", "nlp", "gt")
-_GT_INT = ("image_id", "view_id", "query_object", "k_min", "k_max", "num_paths")
 
 
 def _features(datasets, config: str):
@@ -30,13 +29,12 @@ def _features(datasets, config: str):
               "conversations": [{"from": s, "value": s}]})
 
 
-def _columns(bench: Path, config: str, split: str) -> dict[str, list] | None:
+def _columns(bench: Path, config: str, split: str, keys: list[str]) -> dict[str, list] | None:
     if config == "gt":
         p = bench / f"{split}_GT.json"
         if not p.is_file():
             return None
         rows = json.loads(p.read_text())
-        keys = _features_keys("gt")
         return {k: [r[k] for r in rows] for k in keys}
     p = bench / f"{split}_{config}.jsonl"
     if not p.is_file():
@@ -57,12 +55,6 @@ def _columns(bench: Path, config: str, split: str) -> dict[str, list] | None:
             "conversations": [r["conversations"] for r in recs]}
 
 
-def _features_keys(config: str) -> list[str]:
-    return (["image_id", "scene_id", "view_id", "query_object", "occlusion_paths", "top_objects", "depends_on",
-             "k_min", "k_max", "num_paths", "new_difficulty"] if config == "gt"
-            else ["image", "image_path", "image_id", "query_object", "conversations"])
-
-
 def export(bench: str | Path, out: str | Path | None = None) -> Path:
     """Write the Parquet copy of a built benchmark; returns its folder.
 
@@ -80,8 +72,9 @@ def export(bench: str | Path, out: str | Path | None = None) -> Path:
     card = ["---", "configs:"]
     for config in CONFIGS:
         parts = []
+        keys = list(_features(datasets, config))
         for split in SPLITS:
-            cols = _columns(bench, config, split)
+            cols = _columns(bench, config, split, keys)
             if cols is None:
                 continue
             (out / config).mkdir(parents=True, exist_ok=True)

@@ -103,6 +103,12 @@ def is_real(scene_dir: Path) -> bool:
     return False
 
 
+def depth_cm_to_m(depth_cm: np.ndarray) -> np.ndarray:
+    """MetaGraspNet depth (centimetres, NaN = invalid) as float32 metres, 0 where invalid or <= 0."""
+    m = depth_cm.astype(np.float32) / np.float32(100.0)
+    return np.where(np.isfinite(m) & (m > 0), m, np.float32(0.0)).astype(np.float32)
+
+
 def _read_json(path: Path):
     try:
         return json.loads(path.read_text())
@@ -208,8 +214,7 @@ def load_view(scene_dir: str | Path, view_id: int, crop: bool = True) -> MGNView
                 amodal = both[:, 0].astype(bool) | both[:, 1].astype(bool)
     depth = None
     if "depth" in arrays:
-        d = arrays["depth"].astype(np.float32) / 100.0  # cm -> m
-        depth = np.where(np.isfinite(d) & (d > 0), d, 0).astype(np.float32)
+        depth = depth_cm_to_m(arrays["depth"])
     rgb_path = scene_dir / f"{view_id}_rgb.png"
     rgb = None
     if rgb_path.is_file():
@@ -243,10 +248,3 @@ def load_view(scene_dir: str | Path, view_id: int, crop: bool = True) -> MGNView
                 intrinsics=_intrinsics(scene_dir, view_id, w2, h2, x0), objects=objects,
                 meta={"source": "metagraspnet", "kind": kind, "x_offset": x0})
     return MGNView(scene_dir.name, view_id, kind, view, order, x0)
-
-
-def iter_views(root: str | Path, crop: bool = True):
-    """Every view of every scene folder under root, in scene then view order."""
-    for sd in scene_dirs(root):
-        for v in view_ids(sd):
-            yield load_view(sd, v, crop=crop)

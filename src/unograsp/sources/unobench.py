@@ -18,6 +18,7 @@ import numpy as np
 
 from unograsp.errors import UsageError
 from unograsp.scene import Intrinsics
+from unograsp.sources.metagraspnet import depth_cm_to_m
 
 _SPLIT_FILE = re.compile(r"^(\w+?)_(?:GT\.json|som\.jsonl|nlp\.jsonl)$")
 _ORDER = {"train": 0, "val": 1, "test": 2}
@@ -182,8 +183,7 @@ class UnoBench:
                     cm = data["depth"].astype(np.float32)
             except (OSError, ValueError) as exc:
                 raise UnoBenchError(f"{npz}: corrupt depth ({exc})") from None
-            m = cm / np.float32(100.0)
-            return np.where(np.isfinite(m) & (m > 0), m, np.float32(0.0)).astype(np.float32)
+            return depth_cm_to_m(cm)
         mm = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if mm is None or mm.dtype != np.uint16 or mm.ndim != 2:
             raise UnoBenchError(f"{path}: corrupt depth image (expected uint16 millimetres)")

@@ -169,7 +169,8 @@ def run(args) -> int:
         _check_same_config(out / scene_id(done[0]), cfg)
     # On a remote Ray cluster the workers render, not this machine; they report GL errors per scene.
     backend = check_gl() if not (args.executor == "ray" and args.ray_address) else "remote"
-    todo = [i for i in indices if i not in set(done)]
+    done_set = set(done)
+    todo = [i for i in indices if i not in done_set]
     if args.assets is None:
         print(f"assets: {','.join(cfg.sources)} (every installed source; choose with --assets)", file=sys.stderr)
     hh = {}

@@ -94,12 +94,3 @@ def check_gl() -> str:
         raise UsageError(hint) from None
     _checked[backend] = "ok"
     return backend
-
-
-def gl_available() -> bool:
-    """True when MuJoCo imports and a headless GL context works (for test skips)."""
-    try:
-        check_gl()
-    except UsageError:
-        return False
-    return True

@@ -112,12 +112,14 @@ def _place_wave(model, data, objs: _Objects, wave: list[ObjectPlan], bin_spec: B
         model.body_gravcomp[objs.body[p.id]] = 0.0
 
 
-def _check_state(data, objs: _Objects, ids: list[int], cfg: SettleConfig) -> None:
+def _check_state(data, objs: _Objects, ids: list[int], cfg: SettleConfig) -> tuple[float, float]:
+    """Raise SceneFailure on a NaN state or an explosion; else return the speeds (linear, angular)."""
     if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
         raise SceneFailure("non-finite state (NaN)")
     lin, ang = _speeds(data, objs, ids)
     if lin > cfg.explode_speed or ang > 20 * cfg.explode_speed:
         raise SceneFailure(f"explosion (speed {lin:.1f} m/s)")
+    return lin, ang
 
 
 def _run(model, data, objs, ids, cfg, min_t, max_t, lin_thr, ang_thr) -> tuple[float, bool]:
@@ -127,9 +129,8 @@ def _run(model, data, objs, ids, cfg, min_t, max_t, lin_thr, ang_thr) -> tuple[f
     while t < max_t - 1e-9:
         mujoco.mj_step(model, data, nstep=cfg.chunk_steps)
         t += dt
-        _check_state(data, objs, ids, cfg)
+        lin, ang = _check_state(data, objs, ids, cfg)
         if t >= min_t:
-            lin, ang = _speeds(data, objs, ids)
             if lin < lin_thr and ang < ang_thr:
                 return t, True
     return t, False

@@ -105,12 +105,13 @@ def plan_scene(cfg: GenConfig, rng: np.random.Generator) -> tuple[list[ObjectPla
     bin_spec = BinSpec()
     cams = cameras(list(cfg.views), rng, bin_spec, cfg.width / cfg.height)
     n = int(rng.integers(cfg.objects[0], cfg.objects[1] + 1))
-    sources = [s for s in cfg.sources if _catalogue(s)]
+    drawn = [(s, c) for s in cfg.sources if (c := _catalogue(s))]
+    sources = [s for s, _ in drawn]  # a source named twice keeps its double weight
+    catalogues = dict(drawn)
     if not sources:
         raise ValueError(f"no loadable assets in {','.join(cfg.sources)}")
     weights = np.array([SOURCE_WEIGHTS[s] for s in sources])
     weights /= weights.sum()
-    catalogues = {s: _catalogue(s) for s in sources}
     plans = []
     # Drop order is shuffled so that ids say nothing about who lies on top.
     order = rng.permutation(n)

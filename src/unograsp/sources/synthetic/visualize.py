@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from unograsp.errors import UsageError
-from unograsp.scene import SceneFormatError, View, is_complete, load_scene
+from unograsp.scene import SceneFormatError, View, is_complete, iter_scene_dirs, load_scene
 
 VISIBLE_RGB = (40, 220, 60)
 HIDDEN_RGB = (230, 40, 220)
@@ -127,7 +127,7 @@ def run(args) -> int:
         raise UsageError(f"--scenes {root}: not a folder")
     if args.n < 1:
         raise UsageError(f"--n {args.n}: must be at least 1")
-    dirs = [p for p in sorted(root.iterdir()) if p.is_dir() and is_complete(p)]
+    dirs = iter_scene_dirs(root)
     if not dirs and is_complete(root):
         dirs = [root]  # one scene folder given directly
     if not dirs:

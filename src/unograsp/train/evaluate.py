@@ -56,7 +56,7 @@ def evaluate_model(model, processor, cfg: dict[str, Any]) -> dict[str, Any]:
     """
     from unograsp.evaluation.evaluate import evaluate
     from unograsp.evaluation.readers import MaskLoader, load_gt
-    from unograsp.reasoners.prompts import map_points
+    from unograsp.train.rewards import to_original
 
     bench, split, setting = Path(cfg["bench"]), cfg["eval_split"], cfg["setting"]
     rows = datamod.example_rows(bench, split, setting, style=cfg.get("style"), need_completion=False,
@@ -68,9 +68,7 @@ def evaluate_model(model, processor, cfg: dict[str, Any]) -> dict[str, Any]:
     preds = []
     with pred_path.open("w", encoding="utf-8") as f:
         for i, (row, text) in enumerate(zip(rows, texts)):
-            sx, sy = row["point_scale"]
-            if (sx, sy) != (1.0, 1.0):  # back to original pixels, as every reasoner reports them
-                text = map_points(text, lambda x, y: (x * sx, y * sy))
+            text = to_original(text, row["point_scale"])  # original pixels, as every reasoner reports them
             rec = {"index": i, "image": str(Path(row["image"]).relative_to(bench)), "image_id": row["image_id"],
                    "query_object": row["query_object"], "human": row["prompt"][1]["content"], "model_output": text}
             preds.append(rec)

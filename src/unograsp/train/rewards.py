@@ -76,12 +76,18 @@ def parse(text: str, setting: str, query_object: int, annotation: str | None = N
         return traces.parse_som(text, int(query_object), protocol=protocol)
     if setting != "nlp":
         raise ValueError(f"unknown setting {setting!r}")
-    sx, sy = (point_scale or (1.0, 1.0))[:2]
-    if (sx, sy) != (1.0, 1.0):
-        from unograsp.reasoners.prompts import map_points
+    return traces.parse_nlp(to_original(text, point_scale), int(query_object), _instance_map(annotation),
+                            protocol=protocol)
 
-        text = map_points(text, lambda x, y: (x * sx, y * sy))
-    return traces.parse_nlp(text, int(query_object), _instance_map(annotation), protocol=protocol)
+
+def to_original(text: str, point_scale: Sequence[float] | None) -> str:
+    """The completion with its points scaled by ``point_scale`` (sx, sy) back to original pixels."""
+    sx, sy = (point_scale or (1.0, 1.0))[:2]
+    if (sx, sy) == (1.0, 1.0):
+        return text
+    from unograsp.reasoners.prompts import map_points
+
+    return map_points(text, lambda x, y: (x * sx, y * sy))
 
 
 def set_iou(pred: Sequence[int], gt: Sequence[int]) -> float:
@@ -146,4 +152,4 @@ def make_task_reward(protocol: str):
 
 
 __all__ = ["format_reward", "task_reward", "path_reward", "combined_reward", "make_task_reward",
-           "completion_text", "parse", "set_iou", "DEFAULT_WEIGHTS"]
+           "completion_text", "parse", "set_iou", "to_original", "DEFAULT_WEIGHTS"]

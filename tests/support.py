@@ -24,7 +24,7 @@ def gl_problem() -> str | None:
     Probed in a child process: Mesa's GL loaded into the pytest process makes a
     later torch/triton import crash (two LLVMs), and the model tests share it.
     """
-    probe = "from unograsp.sources.synthetic.gl import check_gl; check_gl()"
+    probe = "from unograsp.sim.gl import check_gl; check_gl()"
     try:
         proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     except (OSError, subprocess.TimeoutExpired) as exc:

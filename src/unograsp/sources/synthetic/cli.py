@@ -24,7 +24,7 @@ from pathlib import Path
 
 from unograsp.errors import UsageError
 
-from .layout import VIEW_NAMES
+from unograsp.sim.layout import VIEW_NAMES
 
 MAX_OBJECTS = 60
 
@@ -111,7 +111,7 @@ def _versions() -> dict[str, str | None]:
 
 
 def _validate(args) -> tuple:
-    from .assets import parse_sources
+    from unograsp.sim.assets import parse_sources
     from .plan import GenConfig
 
     if args.scenes < 1:
@@ -156,8 +156,8 @@ def run(args) -> int:
 
     from .executor import run_local, run_ray
     from .generate import scene_id
-    from .gl import check_gl
-    from .household import household_models, skipped_household
+    from unograsp.sim.gl import check_gl
+    from unograsp.sim.household import household_models, skipped_household
 
     cfg, out = _validate(args)
     indices = list(range(args.start, args.start + args.scenes))

@@ -10,14 +10,14 @@ import numpy as np
 
 from unograsp.scene import Intrinsics, ObjectInstance, Scene, View
 
-from . import builder
-from .assets import Asset
-from .cache import atomic_write_bytes, cache_dir
-from .layout import VIEW_NAMES
-from .physics import SceneFailure, contacts_and_supports, drop_and_settle
+from unograsp.sim import builder
+from unograsp.sim.assets import Asset
+from unograsp.sim.cache import atomic_write_bytes, cache_dir
+from unograsp.sim.layout import VIEW_NAMES
+from unograsp.sim.physics import SceneFailure, contacts_and_supports, drop_and_settle
 from .plan import GenConfig, plan_scene, scene_rng
-from .randobj import AssetLoadError
-from .render import Renderer
+from unograsp.sim.randobj import AssetLoadError
+from unograsp.sim.render import Renderer
 
 GENERATOR_VERSION = "unograsp-synthetic/1"
 RETRYABLE = (SceneFailure, AssetLoadError, ValueError)  # MuJoCo reports a mesh it cannot compile as ValueError

@@ -12,11 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .assets import Asset, primitive_assets, pybullet_assets
-from .builder import ObjectPlan
-from .colours import COLOUR_WORDS
-from .household import household_models
-from .layout import VIEW_NAMES, BinSpec, CameraSpec, cameras
+from unograsp.sim.assets import Asset, primitive_assets, pybullet_assets
+from unograsp.sim.builder import ObjectPlan
+from unograsp.sim.colours import COLOUR_WORDS
+from unograsp.sim.household import household_models
+from unograsp.sim.layout import VIEW_NAMES, BinSpec, CameraSpec, cameras
 
 # How often each source is drawn when several are chosen (renormalised).
 SOURCE_WEIGHTS = {"household": 0.5, "primitives": 0.3, "pybullet": 0.2}

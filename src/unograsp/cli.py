@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "report": ("unograsp.evaluation.report", "write a report folder for a benchmark and predictions"),
     "demo": ("unograsp.demo", "the whole flow on a small generated bench, CPU only"),
     "visualize": ("unograsp.sources.synthetic.visualize", "save example views of generated scenes as PNG"),
+    "robot": ("unograsp.robot.cli", "the robot experiment in simulation: scenarios and step-wise runs"),
 }
 
 

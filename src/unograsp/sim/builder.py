@@ -118,6 +118,12 @@ def _add_bin(spec, mujoco, b: BinSpec) -> None:
 def build_model(plans: list[ObjectPlan], bin_spec: BinSpec, cams: list[CameraSpec], width: int, height: int,
                 shadows: bool = True):
     """Compile the scene model. Raises AssetLoadError (or ValueError from MuJoCo) for a bad asset."""
+    return build_spec(plans, bin_spec, cams, width, height, shadows).compile()
+
+
+def build_spec(plans: list[ObjectPlan], bin_spec: BinSpec, cams: list[CameraSpec], width: int, height: int,
+               shadows: bool = True):
+    """The scene's ``MjSpec`` before compiling, so that a caller (the robot) can add bodies to it."""
     mujoco = mujoco_module()
     spec = mujoco.MjSpec()
     spec.modelname = "bin"
@@ -152,8 +158,7 @@ def build_model(plans: list[ObjectPlan], bin_spec: BinSpec, cams: list[CameraSpe
             _add_pybullet(spec, body, mujoco, plan)
         else:
             _add_household(body, plan, index)
-    model = spec.compile()
-    return model
+    return spec
 
 
 def object_geoms(model, plans: list[ObjectPlan]) -> tuple[dict[int, np.ndarray], np.ndarray]:

@@ -1,0 +1,177 @@
+"""The robot experiment in simulation (``unograsp robot scenarios|run``), spec §7.
+
+``scenarios`` picks a suite (scene, target, prompt) by the target's
+difficulty; ``run`` plays the step-wise protocol on MuJoCo with real physics
+for one or more reasoners, in ``paper`` mode (reset after every try) or
+``closed`` mode (no reset), with the ``lift`` or ``grasp`` executor, and
+writes OUT/results.json, OUT/results.md, OUT/steps/*.jsonl (resumable) and
+per-step images under OUT/images/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from unograsp.errors import UsageError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="robot_command", metavar="scenarios|run", parser_class=type(p))
+    s = sub.add_parser("scenarios", help="pick a suite of (scene, target, prompt) by difficulty")
+    s.add_argument("--scenes", required=True, help="folder of generated scenes (generate --robot-ready)")
+    s.add_argument("--out", required=True, help="suite JSON to write")
+    s.add_argument("--n", type=int, default=30, help="scenarios, split evenly over Easy/Medium/Hard (default 30)")
+    s.add_argument("--seed", type=int, default=0)
+    r = sub.add_parser("run", help="run the step-wise protocol for one or more reasoners")
+    r.add_argument("--suite", required=True, help="suite JSON from `unograsp robot scenarios`")
+    r.add_argument("--reasoner", action="append", required=True, help="an `infer` reasoner; repeatable")
+    r.add_argument("--mode", choices=("paper", "closed"), default="paper")
+    r.add_argument("--executor", choices=("lift", "grasp"), default="lift")
+    r.add_argument("--arm", choices=("none",), default="none", help="floating gripper only (ur5e not built yet)")
+    r.add_argument("--out", required=True, help="output folder")
+    r.add_argument("--setting", choices=("som", "nlp"), default="som", help="SoM ids or NLP names (default som)")
+    r.add_argument("--seed", type=int, default=0, help="seeds the grasp sampler and question templates")
+    r.add_argument("--limit", type=int, help="only the first N scenarios")
+    r.add_argument("--workers", type=int, default=1, help="worker processes (or Ray CPUs)")
+    r.add_argument("--backend", choices=("local", "ray"), default="local", help="where scenarios run")
+    r.add_argument("--no-images", action="store_true", help="no per-step images")
+    r.add_argument("--animate", action="store_true", help="a GIF per scenario (needs imageio)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    for flag in ("--model", "--style", "--base-url", "--api-key-env"):
+        r.add_argument(flag, help="as for `unograsp infer`")
+    r.add_argument("--temperature", type=float)
+    r.add_argument("--max-new-tokens", type=int)
+    r.add_argument("--min-pixels", type=int)
+    r.add_argument("--max-pixels", type=int)
+    r.add_argument("--rpm", type=float)
+    r.add_argument("--retries", type=int)
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra reasoner setting")
+    r.add_argument("--icl", action="store_true", help="ICL examples (from --icl-bench)")
+    r.add_argument("--icl-bench", help="benchmark folder the ICL examples come from")
+    r.add_argument("--icl-split", default="train")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.robot_command == "scenarios":
+        return _scenarios(args)
+    if args.robot_command == "run":
+        return _run(args)
+    raise UsageError("choose a robot command: scenarios or run")
+
+
+def _scenarios(args) -> int:
+    from unograsp.robot.scenarios import make_suite
+
+    if args.n < 1:
+        raise UsageError(f"--n {args.n}: must be at least 1")
+    suite = make_suite(Path(args.scenes), args.n, args.seed)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(suite, indent=1) + "\n")
+    c = suite["counts"]
+    print(f"{len(suite['scenarios'])} scenarios (Easy {c['Easy']}, Medium {c['Medium']}, Hard {c['Hard']}; "
+          f"{suite['distinct_models']} object models) -> {out}")
+    if len(suite["scenarios"]) < args.n:
+        print(f"fewer than the {args.n} asked for: the scenes hold too few targets of some level; "
+              "generate more scenes", file=sys.stderr)
+    return 0
+
+
+def _check_run(args, suite: dict) -> None:
+    from unograsp import reasoners
+
+    known = reasoners.available()
+    for name in args.reasoner:
+        if name not in known:
+            raise UsageError(f"unknown reasoner {name!r}; choose one of {', '.join(known)}")
+    if len(set(args.reasoner)) != len(args.reasoner):
+        raise UsageError("--reasoner: each reasoner once")
+    if args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be at least 1")
+    if args.icl and not args.icl_bench:
+        raise UsageError("--icl needs --icl-bench (a benchmark whose train split gives the examples)")
+    if not suite["scenarios"]:
+        raise UsageError(f"--suite {args.suite}: holds no scenarios")
+    out = Path(args.out)
+    cfg = out / "run_config.json"
+    if cfg.is_file():
+        old = json.loads(cfg.read_text()).get("identity", {})
+        new = _identity(args)
+        diff = [k for k in new if old.get(k) != new[k]]
+        if diff:
+            raise UsageError(f"--out {out} holds a run with other settings ({', '.join(diff)}); use another --out")
+
+
+def _identity(args) -> dict:
+    return {"suite": str(Path(args.suite).resolve()), "reasoners": list(args.reasoner), "mode": args.mode,
+            "executor": args.executor, "setting": args.setting, "seed": args.seed, "limit": args.limit,
+            "model": args.model, "style": args.style, "icl": args.icl}
+
+
+def _run(args) -> int:
+    from unograsp.robot.results import aggregate, markdown_table, print_table
+    from unograsp.robot.runner import REASONER_FLAGS, run_all
+    from unograsp.robot.scenarios import load_suite
+
+    suite = load_suite(Path(args.suite))
+    if args.limit is not None:
+        suite["scenarios"] = suite["scenarios"][: max(0, args.limit)]
+    _check_run(args, suite)
+    from unograsp.sim.gl import check_gl
+
+    check_gl()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "run_config.json").write_text(json.dumps({
+        "command": "robot run", "identity": _identity(args), "argv": sys.argv,
+        "args": {k: v for k, v in sorted(vars(args).items()) if not k.startswith("_")}}, indent=1, default=str))
+    opts = {"reasoners": list(args.reasoner), "mode": args.mode, "executor": args.executor, "out": str(out),
+            "setting": args.setting, "seed": args.seed, "images": not args.no_images, "animate": args.animate,
+            "workers": args.workers, "backend": args.backend, "set": args.set, "icl": args.icl,
+            "icl_bench": args.icl_bench, "icl_split": args.icl_split,
+            **{k: getattr(args, k) for k in REASONER_FLAGS}}
+    rows: list[dict] = []
+    t0 = time.perf_counter()
+    with _progress(len(suite["scenarios"]), args.quiet) as advance:
+        def on_rows(r: list[dict]) -> None:
+            rows.extend(r)
+            ok = sum(x["result"]["success"] for x in r)
+            advance(f"{r[0]['scenario'] if r else ''}: {ok}/{len(r)} succeeded")
+
+        run_all(suite, opts, on_rows)
+    order = {s["id"]: k for k, s in enumerate(suite["scenarios"])}
+    rows.sort(key=lambda r: (order[r["scenario"]], r["reasoner"]))
+    results = aggregate(rows, args.mode, args.executor, args.seed, len(suite["scenarios"]))
+    (out / "results.json").write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
+    (out / "episodes.jsonl").write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+    (out / "results.md").write_text(markdown_table(results))
+    print_table(results)
+    print(f"{len(suite['scenarios'])} scenarios, {len(args.reasoner)} reasoner(s), "
+          f"{time.perf_counter() - t0:.1f} s -> {out / 'results.json'}", file=sys.stderr)
+    return 0
+
+
+class _progress:
+    def __init__(self, total: int, quiet: bool):
+        self.total, self.quiet = total, quiet
+
+    def __enter__(self):
+        if self.quiet:
+            return lambda text="": None
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
+            TimeRemainingColumn
+
+        self._p = Progress(TextColumn("robot"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                           TimeRemainingColumn(), TextColumn("{task.description}"), transient=False)
+        self._p.__enter__()
+        task = self._p.add_task("", total=self.total)
+        return lambda text="": self._p.update(task, advance=1, description=text)
+
+    def __exit__(self, *exc):
+        if not self.quiet:
+            self._p.__exit__(*exc)
+        return False

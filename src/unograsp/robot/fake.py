@@ -1,0 +1,58 @@
+"""A robot made of drawn shapes: the loop's logic tested without a simulator (and a template for a real arm).
+
+Objects are flat shapes seen from above (:mod:`unograsp.testing.drawn`);
+executing a removal takes the shape away, always successfully unless the
+object is listed in ``fail``; the operator's reset brings it back.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+from unograsp.robot.interface import Observation, Outcome
+
+
+class FakeRobot:
+    """Drawn shapes as a bin.
+
+    Args:
+        shapes: :class:`unograsp.testing.drawn.Shape` objects or dicts of their fields.
+        shape_hw: image (height, width).
+        fail: ids whose grasp always fails (to test the failure rules).
+    """
+
+    def __init__(self, shapes: Iterable[Mapping[str, Any]], shape_hw: tuple[int, int] = (80, 100),
+                 fail: Iterable[int] = ()):
+        self.shapes = [dict(s) for s in shapes]
+        self.hw = shape_hw
+        self.fail = set(fail)
+        self._present = {int(s["id"]) for s in self.shapes}
+        self.executed: list[int] = []
+
+    def observe(self) -> Observation:
+        from unograsp.testing.drawn import view_from_shapes
+
+        view = view_from_shapes(self.hw, [s for s in self.shapes if s["id"] in self._present], scene_id="fake")
+        return Observation(rgb=view.rgb, depth=view.depth, instance_map=view.instance_map,
+                           intrinsics=view.intrinsics.to_dict(),
+                           words={i: (o.category, o.colour, o.shape) for i, o in view.objects.items()}, view=view)
+
+    def execute(self, object_id: int, observation: Observation) -> Outcome:
+        self.executed.append(object_id)
+        if object_id in self.fail:
+            return Outcome(False, object_id, reason="slipped (fake)")
+        self._present.discard(object_id)
+        return Outcome(True, object_id, removed=[object_id])
+
+    def save(self) -> frozenset[int]:
+        return frozenset(self._present)
+
+    def restore(self, state: frozenset[int]) -> None:
+        self._present = set(state)
+
+    def remove(self, object_id: int) -> None:
+        self._present.discard(object_id)
+
+    def present(self) -> list[int]:
+        return sorted(self._present)

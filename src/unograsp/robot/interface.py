@@ -1,0 +1,102 @@
+"""What a robot offers the step-wise loop: observe the bin, execute a removal.
+
+A real set-up implements :class:`Robot` with a camera, a segmenter (the
+instance map) and a grasp planner (docs/ROBOT.md); the simulated bin
+(:mod:`unograsp.robot.sim`) and the test fake (:mod:`unograsp.robot.fake`)
+are the two implementations here. The loop also needs an *operator*: someone
+who knows the true obstruction graph, puts the bin back after a reasoner's
+try (paper mode) and removes the correct obstructor. In simulation that is
+:class:`Operator`, implemented by the same objects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+
+@dataclass
+class Observation:
+    """One RGB-D frame of the bin with its visible instance map.
+
+    Attributes:
+        rgb: HxWx3 uint8. depth: HxW float32 metres (0 = invalid).
+        instance_map: HxW int32 visible ids (0 = background or bin), the segmenter's output.
+        intrinsics: fx, fy, cx, cy, width, height. camera_pose: 4x4 camera-to-world (OpenCV).
+        words: {id: (category, colour, shape)} of the segmented objects, for naming.
+        view: a full :class:`unograsp.scene.View` with amodal masks when the
+            operator knows them (simulation); the loop computes the truth from it.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    instance_map: np.ndarray
+    intrinsics: dict[str, float]
+    camera_pose: np.ndarray | None = None
+    words: dict[int, tuple[str | None, str | None, str | None]] = field(default_factory=dict)
+    view: Any = None
+
+
+@dataclass
+class Outcome:
+    """What one execution did.
+
+    Attributes:
+        success: the object ended lifted (lift: welded up; grasp: >= 10 cm up, held between the jaws).
+        object_id: what was taken. removed: ids that left the bin (the object, and anything dragged out).
+        disturbance_max_mm: the largest displacement of any other object during the motion.
+        disturbance_settled_mm: the largest displacement of any other object after settling.
+        attempts: grasp attempts made (1 for lift). reason: why it failed, when it did.
+        seconds: wall time of the execution.
+    """
+
+    success: bool
+    object_id: int
+    removed: list[int] = field(default_factory=list)
+    disturbance_max_mm: float = 0.0
+    disturbance_settled_mm: float = 0.0
+    attempts: int = 1
+    reason: str | None = None
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"success": self.success, "object_id": self.object_id, "removed": list(self.removed),
+                "disturbance_max_mm": round(self.disturbance_max_mm, 3),
+                "disturbance_settled_mm": round(self.disturbance_settled_mm, 3),
+                "attempts": self.attempts, "reason": self.reason}
+
+
+@runtime_checkable
+class Robot(Protocol):
+    """The narrow interface a real arm implements."""
+
+    def observe(self) -> Observation:
+        """One frame of the bin as it is now (arm out of view)."""
+        ...
+
+    def execute(self, object_id: int, observation: Observation) -> Outcome:
+        """Take the object out of the bin (grasp or lift), using the observation it was chosen on."""
+        ...
+
+
+@runtime_checkable
+class Operator(Protocol):
+    """The person (or simulator) who resets the bin and removes the right object."""
+
+    def save(self) -> Any:
+        """A handle for the bin as it is now."""
+        ...
+
+    def restore(self, state: Any) -> None:
+        """Put everything back as it was at ``state``."""
+        ...
+
+    def remove(self, object_id: int) -> None:
+        """Take one object out of the bin by hand and let the rest settle."""
+        ...
+
+    def present(self) -> list[int]:
+        """The ids still in the bin."""
+        ...

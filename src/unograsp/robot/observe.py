@@ -1,0 +1,134 @@
+"""From an observation to what a reasoner sees, and from its answer back to object ids.
+
+The request is made by the benchmark builder itself: the observed view goes
+through :func:`unograsp.bench.build.process_view` and
+:func:`~unograsp.bench.build.assemble` into a one-image UnoBench folder (SoM
+marks at the builder's label points, the builder's names, its question
+template for the scenario), and :func:`unograsp.infer.build_request` reads
+the record from it. So every ``infer`` reasoner, the oracle (which reads that
+folder's GT) and ICL plug in unchanged.
+
+The truth is the current obstruction graph under the builder's rules
+(:func:`unograsp.obstruction.compute_graph`, edges of at least 1 %), and the
+target's top set from :mod:`unograsp.query`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from unograsp.obstruction import compute_graph
+from unograsp.query import ViewQueries
+from unograsp.scene import ObjectInstance, View
+
+MIN_EDGE_RATIO = 0.01
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The target's situation in the current state.
+
+    Attributes:
+        tops: the objects that may be removed now (the target itself when it is free).
+        ancestors: everything the target transitively depends on.
+        k_min, k_max: shortest and longest removal chains. difficulty: spec §2 level.
+        cyclic: the graph reaching the target has a cycle (tops are then the ancestors nobody obstructs,
+            or every ancestor when none is free).
+    """
+
+    tops: tuple[int, ...]
+    ancestors: tuple[int, ...]
+    k_min: int
+    k_max: int
+    difficulty: str
+    cyclic: bool = False
+
+    @property
+    def free(self) -> bool:
+        return not self.ancestors
+
+
+def view_of(obs, scene_id: str = "robot", view_id: int = 0) -> View:
+    """The observation as a :class:`View` (its own full view when the operator has one)."""
+    if obs.view is not None:
+        return obs.view
+    from unograsp.scene import Intrinsics
+
+    objects = {i: ObjectInstance(i, category=c, colour=col, shape=s) for i, (c, col, s) in obs.words.items()}
+    return View(scene_id=scene_id, view_id=view_id, instance_map=obs.instance_map, rgb=obs.rgb, depth=obs.depth,
+                intrinsics=Intrinsics.from_dict(obs.intrinsics), objects=objects)
+
+
+def truth(view: View, target: int) -> Truth:
+    """The target's top set and chain lengths in this view (builder's rules)."""
+    graph = compute_graph(view, min_edge_ratio=MIN_EDGE_RATIO)
+    adj = graph.obstructed_by_map()
+    try:
+        q = ViewQueries(adj).query(target)
+        return Truth(tuple(q.tops), tuple(q.ancestors), q.k_min, q.k_max, q.difficulty)
+    except ValueError:  # a cycle reaches the target
+        seen, stack = set(), [target]
+        while stack:
+            for o in adj.get(stack.pop(), ()):
+                if o not in seen and o != target:
+                    seen.add(o)
+                    stack.append(o)
+        free = tuple(sorted(o for o in seen if not adj.get(o)))
+        return Truth(free or tuple(sorted(seen)), tuple(sorted(seen)), 1, len(seen), "Hard", cyclic=True)
+
+
+def write_bench(view: View, folder: Path, scenario_id: str, seed: int, style: str = "ratio_only") -> dict:
+    """A one-image UnoBench folder of this view, made by the builder; returns the target names.
+
+    Every target the builder would skip (too hidden, hidden obstructor, cycle)
+    is still given a query here, so the robot's target always has a record.
+    """
+    from unograsp.bench.build import BuildConfig, assemble, process_view
+
+    cfg = BuildConfig(scenes="", out=str(folder), style=style, seed=seed, split=(0.0, 0.0, 1.0),
+                      keep_cycles=True, min_visible=0.0)
+    view = View(scene_id=scenario_id, view_id=0, instance_map=view.instance_map, rgb=view.rgb, depth=view.depth,
+                intrinsics=view.intrinsics, camera_pose=view.camera_pose, objects=view.objects, meta=view.meta)
+    res = process_view(view, cfg)
+    if not res.kept:  # unreachable with keep_cycles, kept as a guard
+        raise RuntimeError(f"{scenario_id}: the builder dropped the view")
+    have = {q.target for q in res.queries}
+    vq = ViewQueries(res.graph.obstructed_by_map(), max_paths=cfg.max_paths)
+    for t in sorted(i for i in res.names if i not in have):
+        try:
+            res.queries.append(vq.query(t))
+        except ValueError:
+            continue
+    res.queries.sort(key=lambda q: q.target)
+    folder.mkdir(parents=True, exist_ok=True)
+    assemble([res], cfg, folder)
+    return {i: n for i, (n, _) in res.names.items()}
+
+
+def request_for(folder: Path, target: int, setting: str, inputs: frozenset[str]):
+    """The builder's record for ``target`` in a one-image folder, as an ``infer`` request (None if absent)."""
+    from unograsp.infer import build_request
+    from unograsp.sources.unobench import UnoBench
+
+    bench = UnoBench(folder)
+    for rec in bench.records("test", setting):
+        if int(rec["query_object"]) == int(target):
+            return build_request(bench, rec, setting, inputs)
+    return None
+
+
+def predicted_ids(text: str, setting: str, target: int, instance_map: np.ndarray) -> list[int]:
+    """The object ids an answer names (NLP points read on the instance map; 0 = bin or a miss)."""
+    from unograsp.traces import parse_nlp, parse_som
+
+    from unograsp.traces import point_id
+
+    out = parse_som(text, target) if setting == "som" else parse_nlp(text, target, instance_map)
+    if not out.ok:
+        return []
+    if setting == "nlp" and any(point_id(instance_map, x, y) == 0 for x, y in out.answer_points):
+        return [0] + list(out.answer)  # a point on the bin: the parser drops it, the operator must not
+    return list(dict.fromkeys(int(i) for i in out.answer))

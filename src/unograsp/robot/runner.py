@@ -1,0 +1,164 @@
+"""Run a suite: scenarios on local worker processes (or Ray), each logging its steps, then the results.
+
+A scenario is the unit of work. Its worker rebuilds the bin from the scene
+folder, runs the episode(s) and appends every step to
+``OUT/steps/{scenario}.jsonl``; a finished episode adds an ``episode_done``
+line. A rerun skips finished episodes and replays logged steps, so results
+after ``kill -9`` and a rerun are the same bytes as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import os
+from pathlib import Path
+from typing import Any
+
+from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
+
+_WORKER: dict = {}
+
+REASONER_FLAGS = ("model", "style", "base_url", "api_key_env", "temperature", "max_new_tokens", "min_pixels",
+                  "max_pixels", "rpm", "retries")
+
+
+def contestants(opts: dict) -> list[Contestant]:
+    """The run's reasoners, built with ``infer``'s own construction (flags and ICL included)."""
+    from unograsp import reasoners
+    from unograsp.infer import make_reasoner
+
+    out = []
+    for name in opts["reasoners"]:
+        factory = reasoners.REGISTRY[name]
+        per_step = "bench" in inspect.signature(factory).parameters and not opts.get("icl_bench")
+
+        def make(bench_dir: str, name=name) -> Any:
+            ns = argparse.Namespace(reasoner=name, bench=opts.get("icl_bench") or bench_dir, split="test",
+                                    setting=opts["setting"], set=list(opts.get("set", [])), icl=opts.get("icl", False),
+                                    icl_split=opts.get("icl_split", "train"), no_cache=True, cache=None,
+                                    **{k: opts.get(k) for k in REASONER_FLAGS})
+            reasoner, _ = make_reasoner(ns, Path(bench_dir) / "robot.jsonl")
+            return reasoner
+
+        out.append(Contestant(name, make, per_step=per_step))
+    return out
+
+
+def _contestants_cached(opts: dict) -> list[Contestant]:
+    key = repr(sorted((k, repr(v)) for k, v in opts.items()))
+    if _WORKER.get("key") != key:
+        _WORKER["key"], _WORKER["contestants"] = key, contestants(opts)
+    return _WORKER["contestants"]
+
+
+def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
+    """Every episode of one scenario; returns rows {scenario, difficulty, reasoner, result}."""
+    from unograsp.robot.sim import SimRobot
+
+    sc = Scenario.from_dict(sc_dict)
+    out_dir = Path(opts["out"])
+    log = StepLog(out_dir / "steps" / f"{sc.id}.jsonl")
+    images = out_dir / "images" if opts.get("images", True) else None
+    scene_dir = Path(scenes_root) / sc.scene
+    rows = []
+    try:
+        cs = _contestants_cached(opts)
+        todo = [c for c in cs if _episode_key(opts["mode"], c.name) not in log.done]
+
+        def robot():
+            return SimRobot(scene_dir, executor=opts["executor"], camera=sc_dict.get("camera", "top"),
+                            seed=opts["seed"])
+
+        if opts["mode"] == "paper" and todo:
+            # Paper mode shares one state among all reasoners: a partly done episode reruns them all (logged
+            # steps are replayed, not asked again).
+            res = Episode(robot(), sc, cs, log, setting=opts["setting"], seed=opts["seed"],
+                          images=images).run_paper()
+            for c in cs:
+                if _episode_key("paper", c.name) not in log.done:
+                    log.append({"episode_done": _episode_key("paper", c.name), "result": res[c.name].to_dict()})
+        elif opts["mode"] == "closed":
+            for c in todo:
+                res = Episode(robot(), sc, [c], log, setting=opts["setting"], seed=opts["seed"],
+                              images=images).run_closed(c)
+                log.append({"episode_done": _episode_key("closed", c.name), "result": res.to_dict()})
+        for c in cs:
+            row = log.done[_episode_key(opts["mode"], c.name)]
+            rows.append({"scenario": sc.id, "difficulty": sc.difficulty, "reasoner": c.name, "result": row["result"]})
+    finally:
+        log.close()
+    if opts.get("animate"):
+        _animate(images, sc.id)
+    return rows
+
+
+def _episode_key(mode: str, name: str) -> str:
+    return f"{mode}:{name}"
+
+
+def _animate(images: Path | None, sid: str) -> None:
+    from unograsp.robot.draw import save_animation
+
+    if images is None or not (images / sid).is_dir():
+        return
+    frames = sorted((images / sid).glob("*.png"))
+    save_animation(frames, images / f"{sid}.gif")
+
+
+def _init_worker() -> None:
+    os.environ.setdefault("LP_NUM_THREADS", "1")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def _close_worker() -> None:
+    from unograsp.robot.sim import close_renderers
+
+    close_renderers()
+
+
+def run_all(suite: dict, opts: dict, on_rows) -> None:
+    """Run every scenario (``opts['workers']`` processes, or Ray); ``on_rows`` gets each scenario's rows."""
+    scs, root, workers = suite["scenarios"], suite["scenes"], int(opts.get("workers", 1))
+    if opts.get("backend") == "ray":
+        from unograsp.errors import require
+
+        ray = require("ray", "ray")
+        started = not ray.is_initialized()
+        if started:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        try:
+            task = ray.remote(num_cpus=1)(run_scenario)
+            refs = [task.remote(s, root, opts) for s in scs]
+            pending = list(refs)
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                on_rows(ray.get(done[0]))
+        finally:
+            if started:
+                ray.shutdown()
+        return
+    if workers <= 1:
+        try:
+            for s in scs:
+                on_rows(run_scenario(s, root, opts))
+        finally:
+            _close_worker()
+        return
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker)
+    try:
+        futs = {pool.submit(run_scenario, s, root, opts) for s in scs}
+        while futs:
+            done, futs = wait(futs, return_when=FIRST_COMPLETED)
+            for f in done:
+                on_rows(f.result())
+    except BaseException:
+        # Ctrl-C or a broken worker: stop the others now, keep what is logged (a rerun resumes).
+        for p in list(getattr(pool, "_processes", {}).values()):
+            p.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)

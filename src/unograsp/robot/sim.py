@@ -1,0 +1,122 @@
+"""The simulated robot: a stored scene rebuilt in MuJoCo, observed from its top camera, with real physics.
+
+It is both the :class:`~unograsp.robot.interface.Robot` (observe, execute)
+and the :class:`~unograsp.robot.interface.Operator` (save, restore, remove):
+in simulation the operator's hands are exact. Executors live in
+:mod:`unograsp.robot.lift` and :mod:`unograsp.robot.grasp`.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from unograsp.robot.interface import Observation, Outcome
+from unograsp.scene import Intrinsics, ObjectInstance, View
+
+SETTLE_AT_START_S = 2.0
+_RENDERERS: dict[tuple, object] = {}  # one GL context per process and image size
+
+
+def renderer_for(width: int, height: int, shadows: bool):
+    from unograsp.sim.render import Renderer
+
+    key = (width, height, shadows)
+    if key not in _RENDERERS:
+        for r in _RENDERERS.values():
+            r.close()
+        _RENDERERS.clear()
+        _RENDERERS[key] = Renderer(width, height, shadows=shadows)
+    return _RENDERERS[key]
+
+
+def close_renderers() -> None:
+    for r in _RENDERERS.values():
+        r.close()
+    _RENDERERS.clear()
+
+
+class SimRobot:
+    """A scene folder as a live bin.
+
+    Args:
+        scene_dir: a native scene folder (scene.json with assets and poses).
+        executor: ``lift`` (mocap weld) or ``grasp`` (the parallel jaw).
+        camera: the view observed (``top``).
+        seed: seeds the grasp sampler.
+    """
+
+    def __init__(self, scene_dir: str | Path, executor: str = "lift", camera: str = "top", seed: int = 0):
+        from unograsp.robot import grasp, lift
+        from unograsp.sim.world import World
+
+        self.executor, self.camera, self.seed = executor, camera, seed
+        adders = [lift.add_lift_rig] + ([grasp.add_jaw] if executor == "grasp" else [])
+
+        def extras(spec, mujoco):
+            for add in adders:
+                add(spec, mujoco, [p.id for p in plans])
+
+        from unograsp.sim.world import plans_from_rows
+        import json
+
+        meta = json.loads((Path(scene_dir) / "scene.json").read_text())
+        plans = plans_from_rows(meta["objects"])
+        self.world = World.from_scene_dir(scene_dir, extras=extras)
+        self.words = {int(r["id"]): (r.get("category"), r.get("colour"), r.get("shape")) for r in meta["objects"]}
+        self.rows = {int(r["id"]): r for r in meta["objects"]}
+        self.steps = 0
+        # Stored poses are rounded to a micrometre: settle once, so that what moves later was moved by the robot.
+        self.world.settle(max_time=SETTLE_AT_START_S)
+        if executor == "grasp":
+            grasp.park_jaw(self.world)
+
+    # ------------------------------------------------------------ robot
+    def observe(self) -> Observation:
+        w = self.world
+        rv = w.render(renderer_for(w.width, w.height, w.shadows), self.camera)
+        cam = w.cams[self.camera]
+        fx, fy, cx, cy = cam.intrinsics(w.width, w.height)
+        intr = Intrinsics(fx, fy, cx, cy, w.width, w.height)
+        objects = {}
+        for oid, (bbox, mask, dcrop) in rv.amodal.items():
+            c, col, s = self.words[oid]
+            objects[oid] = ObjectInstance(oid, bbox=bbox, amodal_crop=mask, depth_crop=dcrop, category=c,
+                                          colour=col, shape=s)
+        view = View(scene_id="robot", view_id=0, instance_map=rv.instance_map, rgb=rv.rgb, depth=rv.depth,
+                    intrinsics=intr, camera_pose=cam.pose_opencv(), objects=objects)
+        visible = set(np.unique(rv.instance_map).tolist()) - {0}
+        return Observation(rgb=rv.rgb, depth=rv.depth, instance_map=rv.instance_map, intrinsics=intr.to_dict(),
+                           camera_pose=cam.pose_opencv(), words={i: self.words[i] for i in sorted(visible)},
+                           view=view)
+
+    def execute(self, object_id: int, observation: Observation) -> Outcome:
+        from unograsp.robot import grasp, lift
+
+        t = time.perf_counter()
+        if object_id not in self.world.present:
+            return Outcome(False, object_id, reason="not in the bin", attempts=0)
+        if self.executor == "lift":
+            out = lift.lift(self.world, object_id)
+        else:
+            rng = np.random.default_rng(np.random.SeedSequence([self.seed, self.steps, object_id]))
+            out = grasp.grasp(self.world, object_id, observation, rng)
+        self.steps += 1
+        out.seconds = time.perf_counter() - t
+        return out
+
+    # ------------------------------------------------------------ operator
+    def save(self):
+        return self.world.state()
+
+    def restore(self, state) -> None:
+        self.world.restore(state)
+
+    def remove(self, object_id: int) -> None:
+        self.world.remove(object_id)
+        self.world.settle(max_time=1.5)
+
+    def present(self) -> list[int]:
+        return sorted(self.world.present)

@@ -1,0 +1,204 @@
+"""A live MuJoCo world rebuilt from a stored scene folder (the assets and poses of scene.json).
+
+The generator writes each object's asset key, colour, size, mass and final
+pose; :meth:`World.from_scene_dir` builds the same model with
+:func:`~unograsp.sim.builder.build_spec` (objects in the same order, so the
+same geoms), puts every object at its stored pose and renders the stored
+cameras again. Removing an object parks it far outside every camera, floating
+(gravity compensated), so ids stay stable for the whole episode.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from .assets import Asset, primitive_assets, pybullet_assets
+from .builder import ObjectPlan, build_spec, object_geoms, park_position
+from .gl import mujoco_module
+from .layout import BinSpec, CameraSpec
+from .physics import SceneFailure, SettleConfig, _Objects, _run, contacts_and_supports
+from .render import Renderer, RenderedView
+
+
+@lru_cache(maxsize=4)
+def asset_index(sources: tuple[str, ...]) -> dict[str, Asset]:
+    """Asset key -> asset, for the given sources (household models are prepared once, cached)."""
+    out: dict[str, Asset] = {}
+    if "primitives" in sources:
+        out.update({a.key: a for a in primitive_assets()})
+    if "pybullet" in sources:
+        out.update({a.key: a for a in pybullet_assets()})
+    if "household" in sources:
+        from .household import household_models
+
+        out.update({m.asset.key: m.asset for m in household_models()})
+    return out
+
+
+def plans_from_rows(rows: Iterable[dict]) -> list[ObjectPlan]:
+    """Object plans from scene.json's object rows (ordered by id, as the generator built them).
+
+    Raises:
+        KeyError: an asset that is not installed here.
+    """
+    rows = sorted(rows, key=lambda r: int(r["id"]))
+    index = asset_index(tuple(sorted({r["source"] for r in rows})))
+    plans = []
+    for r in rows:
+        if r["asset"] not in index:
+            raise KeyError(f"asset {r['asset']!r} of object {r['id']} is not installed here")
+        plans.append(ObjectPlan(id=int(r["id"]), asset=index[r["asset"]], colour=r["colour"],
+                                size=tuple(r["size"] or ()), mass=float(r["mass"]),
+                                quat=tuple(float(q) for q in r["quaternion"])))
+    return plans
+
+
+def camera_from_view(view: dict) -> CameraSpec:
+    """The camera of a stored view (scene.json's view row): position, look direction, field of view."""
+    pose = np.asarray(view["camera_pose"], dtype=np.float64)
+    pos = pose[:3, 3]
+    target = pos + pose[:3, 2]  # OpenCV z looks forward
+    fovy = float(np.degrees(2 * np.arctan(0.5 * view["intrinsics"]["height"] / view["intrinsics"]["fy"])))
+    return CameraSpec(view["meta"].get("camera", f"view{view['view_id']}"), tuple(pos), tuple(target), fovy)
+
+
+@dataclass
+class WorldState:
+    """Everything a reset restores: joint state, mocap poses, who is parked, weld switches."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    mocap_pos: np.ndarray
+    mocap_quat: np.ndarray
+    ctrl: np.ndarray
+    eq_active: np.ndarray
+    present: frozenset[int]
+    time: float
+
+
+class World:
+    """The bin, its objects and cameras as a live model; optional extra bodies (a gripper) from ``extras``.
+
+    Args:
+        plans: the objects. bin_spec, cams: the fixed geometry. width, height: image size.
+        extras: called as ``extras(spec, mujoco)`` before compiling, to add bodies.
+    """
+
+    def __init__(self, plans: list[ObjectPlan], bin_spec: BinSpec, cams: list[CameraSpec], width: int,
+                 height: int, shadows: bool = True, extras: Callable | None = None):
+        mujoco = self.mujoco = mujoco_module()
+        self.plans, self.bin_spec, self.cams = plans, bin_spec, {c.name: c for c in cams}
+        self.width, self.height, self.shadows = width, height, shadows
+        spec = build_spec(plans, bin_spec, cams, width, height, shadows)
+        if extras is not None:
+            extras(spec, mujoco)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.geoms, self.geom_inst = object_geoms(self.model, plans)
+        self.objs = _Objects(self.model, plans, self.geoms)
+        self.ids = [p.id for p in plans]
+        self.present = set(self.ids)
+        self._park = {p.id: park_position(k) for k, p in enumerate(plans)}
+        for i in self.ids:
+            self.model.body_gravcomp[self.objs.body[i]] = 0.0
+
+    # ------------------------------------------------------------ building
+    @classmethod
+    def from_scene_dir(cls, directory: str | Path, extras: Callable | None = None,
+                       shadows: bool | None = None) -> "World":
+        """The world of a stored scene, every object at its stored pose."""
+        meta = json.loads((Path(directory) / "scene.json").read_text())
+        cfg = meta["meta"].get("config", {})
+        b = meta["meta"].get("bin", {})
+        half = b.get("inner_half_size", [BinSpec.half_x, BinSpec.half_y])
+        bin_spec = BinSpec(half_x=half[0], half_y=half[1], wall_height=b.get("wall_height", BinSpec.wall_height))
+        cams = [camera_from_view(v) for v in meta["views"]]
+        width, height = int(meta["views"][0]["intrinsics"]["width"]), int(meta["views"][0]["intrinsics"]["height"])
+        world = cls(plans_from_rows(meta["objects"]), bin_spec, cams, width, height,
+                    shadows=cfg.get("shadows", True) if shadows is None else shadows, extras=extras)
+        world.set_poses({int(r["id"]): (r["position"], r["quaternion"]) for r in meta["objects"]})
+        world.scene_meta = meta
+        return world
+
+    # ------------------------------------------------------------ state
+    def qpos_slice(self, oid: int) -> slice:
+        q = self.objs.qadr[oid]
+        return slice(q, q + 7)
+
+    def set_poses(self, poses: dict[int, tuple]) -> None:
+        """Put objects at (position, quaternion) with zero velocity."""
+        for oid, (pos, quat) in poses.items():
+            q, v = self.objs.qadr[oid], self.objs.vadr[oid]
+            self.data.qpos[q:q + 3] = pos
+            self.data.qpos[q + 3:q + 7] = quat
+            self.data.qvel[v:v + 6] = 0.0
+        self.mujoco.mj_forward(self.model, self.data)
+
+    def positions(self, ids: Iterable[int] | None = None) -> dict[int, np.ndarray]:
+        """World positions of the objects' bodies (copies)."""
+        ids = sorted(self.present) if ids is None else ids
+        return {i: self.data.xpos[self.objs.body[i]].copy() for i in ids}
+
+    def remove(self, oid: int) -> None:
+        """Take an object out of the bin: parked far away, floating, out of every view."""
+        q, v = self.objs.qadr[oid], self.objs.vadr[oid]
+        self.data.qpos[q:q + 3] = self._park[oid]
+        self.data.qvel[v:v + 6] = 0.0
+        self.model.body_gravcomp[self.objs.body[oid]] = 1.0
+        self.present.discard(oid)
+        self.mujoco.mj_forward(self.model, self.data)
+
+    def state(self) -> WorldState:
+        d = self.data
+        return WorldState(d.qpos.copy(), d.qvel.copy(), d.mocap_pos.copy(), d.mocap_quat.copy(), d.ctrl.copy(),
+                          d.eq_active.copy(), frozenset(self.present), float(d.time))
+
+    def restore(self, s: WorldState) -> None:
+        """Back to a saved state exactly (the paper's operator putting everything back)."""
+        d = self.data
+        self.mujoco.mj_resetData(self.model, d)
+        d.qpos[:], d.qvel[:], d.mocap_pos[:], d.mocap_quat[:] = s.qpos, s.qvel, s.mocap_pos, s.mocap_quat
+        d.ctrl[:], d.eq_active[:], d.time = s.ctrl, s.eq_active, s.time
+        self.present = set(s.present)
+        for i in self.ids:
+            self.model.body_gravcomp[self.objs.body[i]] = 0.0 if i in self.present else 1.0
+        self.mujoco.mj_forward(self.model, d)
+
+    def step(self, seconds: float) -> None:
+        self.mujoco.mj_step(self.model, self.data, nstep=max(1, int(round(seconds / self.model.opt.timestep))))
+
+    def settle(self, max_time: float = 2.0, cfg: SettleConfig = SettleConfig()) -> tuple[float, bool]:
+        """Run physics until the objects in the bin rest (or ``max_time``); (sim seconds, at rest).
+
+        Raises:
+            SceneFailure: the state exploded or went non-finite.
+        """
+        return _run(self.model, self.data, self.objs, sorted(self.present), cfg, 0.1, max_time,
+                    cfg.rest_lin, cfg.rest_ang)
+
+    def contacts_and_supports(self):
+        return contacts_and_supports(self.model, self.data, self.geom_inst)
+
+    def in_bin(self, oid: int) -> bool:
+        """Whether an object's body centre is inside the bin's walls and above its floor."""
+        x, y, z = self.data.xpos[self.objs.body[oid]]
+        b = self.bin_spec
+        return abs(x) <= b.half_x + 0.01 and abs(y) <= b.half_y + 0.01 and -0.01 <= z <= b.wall_height + 0.25
+
+    # ------------------------------------------------------------ rendering
+    def render(self, renderer: Renderer, camera: str = "top") -> RenderedView:
+        """RGB, depth, visible instance map and amodal masks of the objects still in the bin."""
+        mujoco = self.mujoco
+        if getattr(renderer, "_model", None) is not self.model:
+            renderer.set_model(self.model)
+        cam_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if cam_id < 0:
+            raise SceneFailure(f"no camera {camera!r} in this world")
+        geoms = {i: g for i, g in self.geoms.items() if i in self.present}
+        return renderer.render(self.data, cam_id, self.cams[camera], self.geom_inst, geoms)

@@ -28,6 +28,7 @@ def contestants(opts: dict) -> list[Contestant]:
     from unograsp import reasoners
     from unograsp.infer import make_reasoner
 
+    reasoners.available()  # fills the registry (a fresh worker process starts empty)
     out = []
     for name in opts["reasoners"]:
         factory = reasoners.REGISTRY[name]

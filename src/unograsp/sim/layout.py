@@ -65,20 +65,21 @@ class CameraSpec:
 VIEW_NAMES = ("top", "tilt")
 
 
-def cameras(names: list[str], rng: np.random.Generator, bin_spec: BinSpec, aspect: float) -> list[CameraSpec]:
+def cameras(names: list[str], rng: np.random.Generator, bin_spec: BinSpec, aspect: float,
+            top_height: float | None = None) -> list[CameraSpec]:
     """The requested cameras, each jittered a little (a few cm, a few degrees) per scene.
 
     The field of view is chosen so that the whole bin stays in frame for the
     image's aspect ratio. Jitter is drawn for both views whatever is
     requested, so that ``--views top`` and ``--views top,tilt`` see the same
-    top camera.
+    top camera. ``top_height`` moves the top camera up (robot scenes: about 0.8 m).
     """
     j = rng.uniform(-1.0, 1.0, size=(2, 4))
     half_w = max(bin_spec.half_y, bin_spec.half_x / aspect) + bin_spec.wall + 0.02
     out = []
     for name in names:
         if name == "top":
-            h = 0.62 + 0.04 * j[0, 0]
+            h = (0.62 if top_height is None else top_height) + 0.04 * j[0, 0]
             fovy = 2 * np.degrees(np.arctan(half_w / (h - bin_spec.wall_height)))
             out.append(CameraSpec("top", (0.02 * j[0, 1], 0.02 * j[0, 2], h), (0.02 * j[0, 1], 0.02 * j[0, 2] + 1e-3 * j[0, 3], 0.0), float(fovy)))
         elif name == "tilt":

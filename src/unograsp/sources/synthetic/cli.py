@@ -74,6 +74,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--assets", default=None,
                    help="object sources from primitives,household,pybullet (default: every installed one)")
     p.add_argument("--no-shadows", action="store_true", help="render RGB without shadows (faster)")
+    p.add_argument("--robot-ready", action="store_true",
+                   help="scenes for `unograsp robot`: top camera about 0.8 m up, graspable objects only "
+                        "(<= 80 mm across somewhere, <= 1 kg)")
     p.add_argument("--resume", action="store_true", help="keep complete scene folders and make only the missing ones")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--inject-fault", action="append", default=[], metavar="INDEX:ATTEMPT:KIND",
@@ -128,7 +131,7 @@ def _validate(args) -> tuple:
     if any(k == "crash" for _, _, k in faults) and args.executor == "local" and args.workers < 2:
         raise UsageError("--inject-fault ...:crash needs --workers 2 or more (it would end this very process)")
     cfg = GenConfig(seed=args.seed, objects=objects, views=views, width=w, height=h, sources=tuple(sources),
-                    shadows=not args.no_shadows, faults=faults)
+                    shadows=not args.no_shadows, faults=faults, robot_ready=args.robot_ready)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")

@@ -47,6 +47,7 @@ class GenConfig:
     wave_size: int = 5
     max_attempts: int = 5
     faults: tuple[tuple[int, int, str], ...] = ()
+    robot_ready: bool = False
 
     def to_dict(self) -> dict:
         d = {"seed": self.seed, "objects": list(self.objects), "views": list(self.views), "width": self.width,
@@ -54,13 +55,16 @@ class GenConfig:
              "wave_size": self.wave_size, "max_attempts": self.max_attempts}
         if self.faults:  # absent in real runs, so their scene.json stays as it was
             d["faults"] = [list(f) for f in self.faults]
+        if self.robot_ready:  # absent otherwise, so ordinary scene.json bytes stay as they were
+            d["robot_ready"] = True
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "GenConfig":
         return cls(int(d["seed"]), tuple(d["objects"]), tuple(d["views"]), int(d["width"]), int(d["height"]),
                    tuple(d["sources"]), bool(d["shadows"]), int(d["wave_size"]), int(d["max_attempts"]),
-                   tuple((int(i), int(a), str(k)) for i, a, k in d.get("faults", ())))
+                   tuple((int(i), int(a), str(k)) for i, a, k in d.get("faults", ())),
+                   bool(d.get("robot_ready", False)))
 
     def fault(self, index: int, attempt: int) -> str | None:
         """The fault injected into this attempt of this scene, if any."""
@@ -79,13 +83,41 @@ def scene_rng(seed: int, index: int, attempt: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, index, attempt]))
 
 
-def _catalogue(source: str) -> list[tuple[Asset, str | None]]:
-    """(asset, fixed colour or None) pairs of one source."""
+# --robot-ready: what an 85 mm parallel gripper can take, seen from a top camera about 0.8 m up.
+ROBOT_TOP_HEIGHT_M = 0.80
+GRASP_HALF_WIDTH_M = 0.04
+ROBOT_HOUSEHOLD_MODELS = 20  # 80 mm across somewhere horizontal, whatever face the object lands on
+# Masses are drawn at 0.5 kg or less (MASS_RANGE), within the 1 kg a robot scene allows.
+
+
+def _graspable_household(model) -> bool:
+    """At most one half-extent above 40 mm: every resting pose then shows a horizontal width <= 80 mm."""
+    return sum(h > GRASP_HALF_WIDTH_M for h in model.half_extent) <= 1
+
+
+def _catalogue(source: str, robot_ready: bool = False) -> list[tuple[Asset, str | None]]:
+    """(asset, fixed colour or None) pairs of one source (graspable ones only when robot_ready)."""
     if source == "primitives":
         return [(a, None) for a in primitive_assets()]
     if source == "household":
+        if robot_ready:  # the paper's 25 objects: the 5 primitive shapes and 20 graspable household models
+            keep = sorted((m for m in household_models() if _graspable_household(m)), key=lambda m: m.asset.key)
+            return [(m.asset, m.colour) for m in keep[:ROBOT_HOUSEHOLD_MODELS]]
         return [(m.asset, m.colour) for m in household_models()]
+    if robot_ready:  # pybullet's random meshes have no size until exported: left out of robot scenes
+        return []
     return [(a, None) for a in pybullet_assets()]
+
+
+def _graspable_size(size: tuple[float, ...], shape: str) -> tuple[float, ...]:
+    """Primitive sizes cut down so that at most one half-dimension exceeds 40 mm (radii always fit)."""
+    if shape in ("box", "ellipsoid"):
+        order = sorted(range(3), key=lambda k: size[k])
+        out = list(size)
+        for k in order[:2]:
+            out[k] = min(out[k], GRASP_HALF_WIDTH_M * 0.95)
+        return tuple(out)
+    return (min(size[0], GRASP_HALF_WIDTH_M * 0.95), *size[1:])
 
 
 def _primitive_size(shape: str, rng: np.random.Generator) -> tuple[float, ...]:
@@ -103,9 +135,10 @@ def _primitive_size(shape: str, rng: np.random.Generator) -> tuple[float, ...]:
 def plan_scene(cfg: GenConfig, rng: np.random.Generator) -> tuple[list[ObjectPlan], list[CameraSpec], BinSpec]:
     """Draw a scene's objects and cameras; the same rng state always gives the same plan."""
     bin_spec = BinSpec()
-    cams = cameras(list(cfg.views), rng, bin_spec, cfg.width / cfg.height)
+    cams = cameras(list(cfg.views), rng, bin_spec, cfg.width / cfg.height,
+                   top_height=ROBOT_TOP_HEIGHT_M if cfg.robot_ready else None)
     n = int(rng.integers(cfg.objects[0], cfg.objects[1] + 1))
-    drawn = [(s, c) for s in cfg.sources if (c := _catalogue(s))]
+    drawn = [(s, c) for s in cfg.sources if (c := _catalogue(s, cfg.robot_ready))]
     sources = [s for s, _ in drawn]  # a source named twice keeps its double weight
     catalogues = dict(drawn)
     if not sources:
@@ -121,6 +154,8 @@ def plan_scene(cfg: GenConfig, rng: np.random.Generator) -> tuple[list[ObjectPla
         if colour is None:
             colour = COLOUR_WORDS[int(rng.integers(len(COLOUR_WORDS)))]
         size = _primitive_size(asset.shape, rng) if src == "primitives" else ()
+        if cfg.robot_ready and size:
+            size = _graspable_size(size, asset.shape)
         quat = rng.normal(size=4)
         quat /= np.linalg.norm(quat)
         plans.append(ObjectPlan(id=k + 1, asset=asset, colour=colour, size=size,

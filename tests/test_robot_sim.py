@@ -1,0 +1,159 @@
+"""The simulated robot: re-rendering a stored scene, lift physics, and the `unograsp robot` command.
+
+Everything that renders runs in a child process (tests/conftest.py explains
+why: Mesa's LLVM and torch's triton must not meet in one process). Scenes
+are small generated primitive bins (--robot-ready, 320x240, top view).
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from support import gl_problem
+
+pytestmark = pytest.mark.skipif(gl_problem() is not None, reason=f"needs MuJoCo and a headless GL ({gl_problem()})")
+
+
+def _py(code: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code), *args], capture_output=True, text=True,
+                          timeout=300)
+
+
+def _cli(*argv: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory):
+    root = tmp_path_factory.mktemp("robot")
+    proc = _cli("generate", "--out", str(root / "scenes"), "--scenes", "6", "--seed", "2", "--robot-ready",
+                "--assets", "primitives", "--size", "320x240", "--objects", "8-12", "--views", "top", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    return root / "scenes"
+
+
+@pytest.fixture(scope="module")
+def suite(scenes):
+    out = scenes.parent / "suite.json"
+    proc = _cli("robot", "scenarios", "--scenes", str(scenes), "--out", str(out), "--n", "3", "--seed", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(out.read_text())["scenarios"], "the fixture scenes gave no scenario"
+    return out
+
+
+def test_rerendered_view_equals_the_stored_one(scenes):
+    proc = _py("""
+        import sys, numpy as np
+        from unograsp.scene import iter_scene_dirs, load_scene
+        from unograsp.sim.render import Renderer
+        from unograsp.sim.world import World
+        for d in iter_scene_dirs(sys.argv[1])[:3]:
+            scene, world = load_scene(d), World.from_scene_dir(d)
+            with Renderer(world.width, world.height, shadows=world.shadows) as r:
+                for v in scene.views:
+                    rv = world.render(r, v.meta["camera"])
+                    both = (rv.depth > 0) & (v.depth > 0)
+                    print(int((rv.instance_map != v.instance_map).sum()), float(np.abs(rv.depth - v.depth)[both].max()))
+        """, str(scenes))
+    assert proc.returncode == 0, proc.stderr
+    rows = [line.split() for line in proc.stdout.splitlines()]
+    assert rows
+    for differing, depth_err in rows:
+        assert int(differing) == 0  # the same visible instance map, pixel for pixel
+        assert float(depth_err) < 1e-3  # depth within 1 mm (the PNG stores 0.1 mm steps)
+
+
+def test_lifting_a_supporter_moves_what_it_holds_and_a_free_lift_does_not():
+    # Hand-built: box 2 (4 x 4 x 2 cm) lies on box 1 (6 x 6 x 3 cm); box 3 stands apart.
+    proc = _py("""
+        from unograsp.robot.lift import add_lift_rig, lift
+        from unograsp.sim.assets import primitive_assets
+        from unograsp.sim.builder import ObjectPlan
+        from unograsp.sim.layout import BinSpec, CameraSpec
+        from unograsp.sim.world import World
+        box = next(a for a in primitive_assets() if a.key == "primitive:box")
+        plans = [ObjectPlan(1, box, "red", (0.03, 0.03, 0.015), 0.2), ObjectPlan(2, box, "blue", (0.02, 0.02, 0.01), 0.1),
+                 ObjectPlan(3, box, "green", (0.02, 0.02, 0.02), 0.1)]
+        cams = [CameraSpec("top", (0, 0, 0.8), (0, 0.001, 0), 30.0)]
+        poses = {1: ((0, 0, 0.015), (1, 0, 0, 0)), 2: ((0, 0, 0.0405), (1, 0, 0, 0)), 3: ((0.12, 0.08, 0.02), (1, 0, 0, 0))}
+        for oid in (1, 3):
+            w = World(plans, BinSpec(), cams, 64, 48, extras=lambda s, m: add_lift_rig(s, m, [1, 2, 3]))
+            w.set_poses(poses)
+            w.settle(1.0)
+            out = lift(w, oid)
+            print(oid, out.success, out.disturbance_max_mm, out.disturbance_settled_mm)
+        """)
+    assert proc.returncode == 0, proc.stderr
+    rows = {int(r.split()[0]): r.split()[1:] for r in proc.stdout.splitlines()}
+    assert rows[1][0] == "True" and float(rows[1][1]) > 30.0  # box 2 rides up with its support
+    assert rows[3][0] == "True" and float(rows[3][1]) < 10.0  # nothing rests on box 3
+
+
+def _results(out: Path) -> dict:
+    r = json.loads((out / "results.json").read_text())
+    for e in r["reasoners"].values():
+        e.pop("seconds_per_step")  # the one timing key
+    return r
+
+
+@pytest.mark.parametrize("mode", ["paper", "closed"])
+def test_same_seed_same_results_and_oracle_succeeds(tmp_path, suite, mode):
+    runs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        proc = _cli("robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--reasoner", "geometric",
+                    "--mode", mode, "--out", str(out), "--quiet", "--no-images")
+        assert proc.returncode == 0, proc.stderr
+        runs.append(_results(out))
+    assert runs[0] == runs[1]
+    assert runs[0]["reasoners"]["oracle"]["Average"]["success"] == 1.0  # lift never fails the oracle
+    assert runs[0]["reasoners"]["oracle"]["step_validity"] == 1.0
+
+
+def test_kill_and_resume_give_the_same_results(tmp_path, suite):
+    argv = ["robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--reasoner", "geometric",
+            "--mode", "closed", "--quiet", "--no-images"]
+    whole = tmp_path / "whole"
+    assert _cli(*argv, "--out", str(whole)).returncode == 0
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, "-m", "unograsp.cli", *argv, "--out", str(cut)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and not any((cut / "steps").glob("*.jsonl")):
+        time.sleep(0.05)
+    while time.time() < deadline and not any(p.stat().st_size for p in (cut / "steps").glob("*.jsonl")):
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (cut / "results.json").exists(), "the run finished before it could be killed"
+    assert _cli(*argv, "--out", str(cut)).returncode == 0
+    assert _results(cut) == _results(whole)
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--suite", "/nonexistent/suite.json"], "no such file"),          # a missing suite
+    (["--reasoner-swap"], "unknown reasoner 'nobody'"),                 # an unknown reasoner
+    (["--scene-gone"], "is missing"),                                   # a suite whose scene folder is gone
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, suite, argv, says):
+    suite_path = str(suite)
+    reasoner = "oracle"
+    if argv == ["--reasoner-swap"]:
+        reasoner = "nobody"
+    if argv == ["--scene-gone"]:
+        data = json.loads(suite.read_text())
+        data["scenes"] = str(tmp_path / "moved")
+        suite_path = str(tmp_path / "suite.json")
+        Path(suite_path).write_text(json.dumps(data))
+    if argv[0] == "--suite":
+        suite_path = argv[1]
+    proc = _cli("robot", "run", "--suite", suite_path, "--reasoner", reasoner, "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and says in proc.stderr

@@ -1,15 +1,294 @@
-"""The ``grasp`` executor (placeholder until the jaw lands)."""
+"""The ``grasp`` executor: a physical parallel jaw (the 2F-85's 85 mm stroke) on a floating mocap base.
+
+The jaw: a palm and two fingers on slide joints, coupled by an equality
+constraint, driven by one position servo with a limited force. Grasps are
+top-down. Candidates come from the observation only, the depth image and the
+predicted object's *visible* mask: along each candidate finger line the
+object's extent must fit the stroke, and the bands the fingers sweep while
+closing must be lower than the fingertips (free space); the best of K is
+tried, with up to 2 retries re-planned on a fresh observation. Success: the
+object ends at least 10 cm above its start, touching both fingers.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 
-def add_jaw(spec, mujoco, ids):
-    raise NotImplementedError("the grasp executor is not built yet")
+import numpy as np
+
+from unograsp.robot.interface import Outcome
+
+STROKE_M = 0.085
+MAX_WIDTH_M = 0.075  # the object across the finger line, leaving 5 mm each side
+PRESHAPE_M = 0.015  # opening beyond the object on each side
+FINGER_T = 0.012  # finger thickness along the closing line
+FINGER_W = 0.02  # finger width across it
+FINGER_L = 0.05  # finger length below the palm
+GRIP_DEPTH = 0.02  # fingertips this far below the object's top
+FORCE_N = 40.0
+PAD_STIFFNESS, PAD_DAMPING = 30000.0, 300.0  # N/m, N s/m
+KP = 4000.0  # N/m: the force limit, not the gain, sets the grip
+BASE = "jaw_base"
+TARGET = "jaw_target"
+PARK = (-3.0, 3.0, 1.5)
+K = 8
+RETRIES = 2
+SUCCESS_RISE_M = 0.10
 
 
-def park_jaw(world):
-    raise NotImplementedError
+def add_jaw(spec, mujoco, ids) -> None:
+    """The jaw, parked far from the bin: base (mocap), palm, two coupled slide fingers, one servo."""
+    box = mujoco.mjtGeom.mjGEOM_BOX
+    # A mocap body's motion is kinematic (it has no velocity), so friction would never drag an object along:
+    # the jaw is a free body welded to the mocap target, and that weld moves it.
+    spec.worldbody.add_body(name=TARGET, pos=list(PARK), mocap=True)
+    base = spec.worldbody.add_body(name=BASE, pos=list(PARK), gravcomp=1.0)
+    base.add_freejoint(name=f"{BASE}_free")
+    weld = spec.add_equality(name="jaw_weld", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                             name1=TARGET, name2=BASE)
+    weld.data[:11] = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1]
+    base.add_geom(name="jaw_palm", type=box, size=[STROKE_M / 2 + FINGER_T, FINGER_W / 2, 0.008], pos=[0, 0, 0.008],
+                  rgba=[0.2, 0.2, 0.22, 1], group=1, contype=0, conaffinity=0, mass=0.5)
+    half = STROKE_M / 2
+    for side, sign in (("left", -1.0), ("right", 1.0)):
+        f = base.add_body(name=f"jaw_{side}", pos=[sign * (half + FINGER_T / 2), 0, -FINGER_L / 2])
+        f.add_joint(name=f"jaw_{side}_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[-sign, 0, 0],
+                    range=[0, half], armature=0.01, damping=[20.0, 0, 0])
+        f.add_geom(name=f"jaw_{side}_pad", type=box, size=[FINGER_T / 2, FINGER_W / 2, FINGER_L / 2], mass=0.05,
+                   rgba=[0.3, 0.3, 0.33, 1], group=1, friction=[1.5, 0.02, 0.002], condim=4,
+                   # Direct stiffness: the light pads would otherwise sink centimetres into what they squeeze.
+                   solref=[-PAD_STIFFNESS, -PAD_DAMPING])
+    eq = spec.add_equality(name="jaw_couple", type=mujoco.mjtEq.mjEQ_JOINT, name1="jaw_right_slide",
+                           name2="jaw_left_slide")
+    eq.data[:5] = [0, 1, 0, 0, 0]
+    eq.solref = [0.008, 1.0]  # a stiff coupling (2 timesteps): the two fingers move as one
+    act = spec.add_actuator(name="jaw_servo", target="jaw_left_slide", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    act.set_to_position(kp=KP)
+    act.ctrlrange = [0, half]
+    act.forcerange = [-FORCE_N, FORCE_N]
+    act.forcelimited = 1
 
 
-def grasp(world, oid, observation, rng):
-    raise NotImplementedError
+class _Jaw:
+    def __init__(self, world):
+        m, mj = world.model, world.mujoco
+        self.world = world
+        self.mid = int(m.body_mocapid[mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, TARGET)])
+        j = m.body_jntadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, BASE)]
+        self.base_q, self.base_v = m.jnt_qposadr[j], m.jnt_dofadr[j]
+        self.act = mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, "jaw_servo")
+        self.q = [m.jnt_qposadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, f"jaw_{s}_slide")] for s in ("left", "right")]
+        self.v = [m.jnt_dofadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, f"jaw_{s}_slide")] for s in ("left", "right")]
+        self.pads = {mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, f"jaw_{s}_pad") for s in ("left", "right")}
+
+    def place(self, pos, yaw: float, opening: float) -> None:
+        d = self.world.data
+        quat = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        d.mocap_pos[self.mid], d.mocap_quat[self.mid] = pos, quat
+        d.qpos[self.base_q:self.base_q + 3], d.qpos[self.base_q + 3:self.base_q + 7] = pos, quat
+        d.qvel[self.base_v:self.base_v + 6] = 0.0
+        travel = max(0.0, (STROKE_M - opening) / 2)
+        for q, v in zip(self.q, self.v):
+            d.qpos[q], d.qvel[v] = travel, 0.0
+        d.ctrl[self.act] = travel
+        self.world.mujoco.mj_forward(self.world.model, d)
+
+    def move(self, delta_z: float, seconds: float, ctrl: float | None = None, on_chunk=None) -> None:
+        w, d = self.world, self.world.data
+        n = max(1, int(round(seconds / w.model.opt.timestep)))
+        start = d.mocap_pos[self.mid].copy()
+        c0 = float(d.ctrl[self.act])
+        for k in range(0, n, 5):
+            a = min(1.0, (k + 5) / n)
+            d.mocap_pos[self.mid] = start + (0.0, 0.0, delta_z * a)
+            if ctrl is not None:
+                d.ctrl[self.act] = c0 + (ctrl - c0) * a
+            w.mujoco.mj_step(w.model, d, nstep=5)
+            if on_chunk is not None:
+                on_chunk()
+
+    def touching(self, oid: int) -> set[int]:
+        """Which pads touch the object now."""
+        d, gi = self.world.data, self.world.geom_inst
+        out = set()
+        for k in range(d.ncon):
+            g1, g2 = int(d.contact.geom[k, 0]), int(d.contact.geom[k, 1])
+            for pad, other in ((g1, g2), (g2, g1)):
+                if pad in self.pads and gi[other] == oid:
+                    out.add(pad)
+        return out
+
+
+def park_jaw(world) -> None:
+    _Jaw(world).place(PARK, 0.0, STROKE_M)
+
+
+# ------------------------------------------------------------------ planning
+@dataclass(frozen=True)
+class Candidate:
+    """A top-down grasp: centre (world x, y), closing direction (yaw), fingertip height, object width."""
+
+    x: float
+    y: float
+    yaw: float
+    z_tip: float
+    width: float
+    score: float
+
+
+def _world_maps(obs) -> tuple[np.ndarray, np.ndarray]:
+    """World (x, y, z) of every pixel (NaN where depth is invalid), and metres per pixel at each depth."""
+    intr = obs.intrinsics
+    h, w = obs.depth.shape
+    u, v = np.meshgrid(np.arange(w), np.arange(h))
+    d = obs.depth.astype(np.float64)
+    cam = np.stack([(u - intr["cx"]) / intr["fx"] * d, (v - intr["cy"]) / intr["fy"] * d, d], -1)
+    T = np.asarray(obs.camera_pose)
+    xyz = cam @ T[:3, :3].T + T[:3, 3]
+    xyz[d <= 0] = np.nan
+    return xyz, d / intr["fx"]
+
+
+def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Generator, k: int = K) -> list[Candidate]:
+    """The best ``k`` top-down grasps of ``oid`` from depth and its visible mask, best first (may be empty)."""
+    import cv2
+
+    inst = obs.instance_map
+    mask = inst == oid
+    if mask.sum() < 4:
+        return []
+    xyz, mpp = _world_maps(obs)
+    z = xyz[..., 2]
+    obj_z = z[mask]
+    z_top = float(np.nanpercentile(obj_z, 95))
+    z_tip = max(0.006, z_top - GRIP_DEPTH)
+    dist = cv2.distanceTransform(np.pad(mask.astype(np.uint8), 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    cy, cx = np.unravel_index(int(np.argmax(dist)), dist.shape)
+    ys, xs = np.nonzero(mask)
+    centres = [(int(cx), int(cy)), (int(round(xs.mean())), int(round(ys.mean())))]
+    px_m = float(np.nanmedian(mpp[mask]))  # metres per pixel on the object's top
+    h, w = inst.shape
+    reach = int(np.ceil((STROKE_M / 2 + FINGER_T + 0.01) / px_m))
+    out = []
+    angles = (np.arange(16) + rng.uniform(0, 1)) * np.pi / 16
+    for (u0, v0) in dict.fromkeys(centres):
+        for th in angles:
+            du, dv = np.cos(th), np.sin(th)
+            ts = np.arange(-reach, reach + 1)
+            uu = np.clip(np.rint(u0 + ts * du).astype(int), 0, w - 1)
+            vv = np.clip(np.rint(v0 + ts * dv).astype(int), 0, h - 1)
+            on = inst[vv, uu] == oid
+            mid = reach
+            if not on[mid]:
+                continue
+            lo = mid
+            while lo > 0 and (on[lo - 1] or (lo > 1 and on[lo - 2])):
+                lo -= 1
+            hi = mid
+            while hi < len(ts) - 1 and (on[hi + 1] or (hi < len(ts) - 2 and on[hi + 2])):
+                hi += 1
+            if lo == 0 or hi == len(ts) - 1:
+                continue  # the object runs past the jaw's reach
+            a, b = xyz[vv[lo], uu[lo]], xyz[vv[hi], uu[hi]]
+            if np.isnan(a).any() or np.isnan(b).any():
+                continue
+            width = float(np.linalg.norm((b - a)[:2])) + px_m
+            if width > MAX_WIDTH_M:
+                continue
+            # The bands the fingers sweep (pre-shape to contact), a finger width across, must be below the tips.
+            band = int(np.ceil((PRESHAPE_M + FINGER_T) / px_m))
+            across = int(np.ceil(FINGER_W / 2 / px_m))
+            free = True
+            for side, edge in ((-1, lo), (1, hi)):
+                for s in range(1, band + 1):
+                    for c in range(-across, across + 1, max(1, across // 3)):
+                        t = edge + side * s
+                        pu = int(round(u0 + (t - mid) * du - c * dv))
+                        pv = int(round(v0 + (t - mid) * dv + c * du))
+                        if not (0 <= pu < w and 0 <= pv < h):
+                            free = False
+                            break
+                        if inst[pv, pu] != oid and not (z[pv, pu] < z_tip - 0.003):
+                            free = False
+                            break
+                    if not free:
+                        break
+                if not free:
+                    break
+            if not free:
+                continue
+            centre = (a + b) / 2
+            yaw = float(np.arctan2(b[1] - a[1], b[0] - a[0]))
+            reach_x = abs(centre[0]) + (width / 2 + PRESHAPE_M + FINGER_T)
+            reach_y = abs(centre[1]) + (width / 2 + PRESHAPE_M + FINGER_T)
+            if reach_x > bin_half[0] + 0.02 and reach_y > bin_half[1] + 0.02:
+                continue  # fingers would land in a bin wall
+            off = float(np.hypot(u0 - cx, v0 - cy)) * px_m
+            out.append(Candidate(float(centre[0]), float(centre[1]), yaw, z_tip, width,
+                                 width + 0.5 * off + 1e-4 * float(rng.uniform())))
+    out.sort(key=lambda c: c.score)
+    return out[:k]
+
+
+# ------------------------------------------------------------------ execution
+def _attempt(world, jaw: _Jaw, oid: int, c: Candidate, on_chunk) -> tuple[bool, str | None]:
+    body = world.objs.body[oid]
+    z0 = float(world.data.xpos[body][2])
+    opening = min(STROKE_M, c.width + 2 * PRESHAPE_M)
+    base_z = c.z_tip + FINGER_L
+    jaw.place((c.x, c.y, base_z + 0.10), c.yaw, opening)
+    jaw.move(-0.10, 0.4, on_chunk=on_chunk)
+    jaw.move(0.0, 0.5, ctrl=STROKE_M / 2, on_chunk=on_chunk)
+    jaw.move(0.20, 0.8, on_chunk=on_chunk)
+    jaw.move(0.0, 0.3, on_chunk=on_chunk)
+    risen = float(world.data.xpos[body][2]) - z0
+    held = len(jaw.touching(oid)) == 2
+    if risen >= SUCCESS_RISE_M and held:
+        return True, None
+    return False, f"rose {risen * 1000:.0f} mm, {'held' if held else 'not held'} between the jaws"
+
+
+def grasp(world, oid: int, observation, rng: np.random.Generator, observe=None) -> Outcome:
+    """Plan on the observation, grasp and lift; retry (re-planned on ``observe()``) up to 2 times."""
+    from unograsp.robot.lift import drop_escaped, positions_array
+
+    others = [i for i in sorted(world.present) if i != oid]
+    base = world.mujoco.MjData(world.model)  # the do-nothing baseline runs beside the grasp
+    world.mujoco.mj_copyData(base, world.model, world.data)
+    jaw = _Jaw(world)
+    worst = [0.0]
+
+    def on_chunk() -> None:
+        world.mujoco.mj_step(world.model, base, nstep=5)
+        gap = np.linalg.norm(positions_array(world, others) - base.xpos[[world.objs.body[i] for i in others]], axis=1)
+        worst[0] = max(worst[0], float(gap.max()) * 1000.0 if len(gap) else 0.0)
+
+    obs, attempts, reason = observation, 0, "no grasp candidate (too wide, or no free space for the fingers)"
+    ok = False
+    for attempt in range(1 + RETRIES):
+        cands = candidates(obs, oid, (world.bin_spec.half_x, world.bin_spec.half_y), rng)
+        if not cands:
+            break
+        attempts += 1
+        ok, reason = _attempt(world, jaw, oid, cands[0], on_chunk)
+        if ok:
+            break
+        jaw.move(0.0, 0.3, ctrl=0.0, on_chunk=on_chunk)  # open, let it drop
+        park_jaw(world)
+        world.settle(max_time=1.0)
+        if observe is None:
+            break
+        obs = observe()
+    if ok:
+        jaw.move(0.0, 0.2, ctrl=0.0, on_chunk=on_chunk)
+        world.remove(oid)
+    park_jaw(world)
+    for _ in range(int(1.0 / (5 * world.model.opt.timestep))):
+        world.mujoco.mj_step(world.model, world.data, nstep=5)
+        on_chunk()
+    dragged = drop_escaped(world, keep=set() if ok else {oid})
+    gap = np.linalg.norm(positions_array(world, [i for i in others if i in world.present])
+                         - base.xpos[[world.objs.body[i] for i in others if i in world.present]], axis=1)
+    settled = float(gap.max()) * 1000.0 if len(gap) else 0.0
+    return Outcome(ok, oid, removed=([oid] if ok else []) + dragged, disturbance_max_mm=max(worst[0], settled),
+                   disturbance_settled_mm=settled, attempts=attempts, reason=None if ok else reason)

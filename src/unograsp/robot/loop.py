@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from unograsp.robot.observe import predicted_ids, request_for, truth, view_of, write_bench
+from unograsp.robot.observe import current_graph, predicted_ids, request_for, truth, view_of, write_bench
 
 FAILS_IN_A_ROW = 2  # VGN/GIGA's clutter-removal rule
 EXTRA_STEPS = 3  # closed mode's budget beyond k_max
@@ -173,9 +173,10 @@ class Episode:
     def _look(self, tmp: Path, step: int):
         obs = self.robot.observe()
         view = view_of(obs)
-        tr = truth(view, self.sc.target)
+        graph, cut = current_graph(view)
+        tr = truth(graph, self.sc.target, cut)
         folder = tmp / f"step{step:02d}"
-        write_bench(view, folder, self.sc.id, self.seed, self.style)
+        write_bench(view, graph, folder, self.sc.id, self.seed, self.style)
         return obs, view, tr, folder
 
     def _ask(self, c: Contestant, episode: str, step: int, folder: Path, obs) -> tuple[str, float, dict | None]:

@@ -35,8 +35,7 @@ class Truth:
         tops: the objects that may be removed now (the target itself when it is free).
         ancestors: everything the target transitively depends on.
         k_min, k_max: shortest and longest removal chains. difficulty: spec §2 level.
-        cyclic: the graph reaching the target has a cycle (tops are then the ancestors nobody obstructs,
-            or every ancestor when none is free).
+        cyclic: the view's graph had a cycle, broken at its lightest edge (:func:`current_graph`).
     """
 
     tops: tuple[int, ...]
@@ -62,29 +61,34 @@ def view_of(obs, scene_id: str = "robot", view_id: int = 0) -> View:
                 intrinsics=Intrinsics.from_dict(obs.intrinsics), objects=objects)
 
 
-def truth(view: View, target: int) -> Truth:
-    """The target's top set and chain lengths in this view (builder's rules)."""
+def current_graph(view: View):
+    """The obstruction graph under the builder's rules, made acyclic; (graph, edges cut).
+
+    The builder drops a view with a cycle; a robot cannot drop the bin in front
+    of it. A cycle (two objects each hiding a little of the other) is broken
+    at its lightest edge, again until none is left, so that the truth, the
+    oracle's GT and the validation always agree on one answer.
+    """
     graph = compute_graph(view, min_edge_ratio=MIN_EDGE_RATIO)
-    adj = graph.obstructed_by_map()
-    try:
-        q = ViewQueries(adj).query(target)
-        return Truth(tuple(q.tops), tuple(q.ancestors), q.k_min, q.k_max, q.difficulty)
-    except ValueError:  # a cycle reaches the target
-        seen, stack = set(), [target]
-        while stack:
-            for o in adj.get(stack.pop(), ()):
-                if o not in seen and o != target:
-                    seen.add(o)
-                    stack.append(o)
-        free = tuple(sorted(o for o in seen if not adj.get(o)))
-        return Truth(free or tuple(sorted(seen)), tuple(sorted(seen)), 1, len(seen), "Hard", cyclic=True)
+    cut = 0
+    while (cycle := graph.find_cycle()) is not None:
+        keys = [(cycle[k], cycle[(k + 1) % len(cycle)]) for k in range(len(cycle))]
+        del graph.edges[min(keys, key=lambda k: (graph.edges[k].ratio, k))]
+        cut += 1
+    return graph, cut
 
 
-def write_bench(view: View, folder: Path, scenario_id: str, seed: int, style: str = "ratio_only") -> dict:
-    """A one-image UnoBench folder of this view, made by the builder; returns the target names.
+def truth(graph, target: int, cut: int = 0) -> Truth:
+    """The target's top set and chain lengths in an acyclic graph (from :func:`current_graph`)."""
+    q = ViewQueries(graph.obstructed_by_map()).query(target)
+    return Truth(tuple(q.tops), tuple(q.ancestors), q.k_min, q.k_max, q.difficulty, cyclic=cut > 0)
 
-    Every target the builder would skip (too hidden, hidden obstructor, cycle)
-    is still given a query here, so the robot's target always has a record.
+
+def write_bench(view: View, graph, folder: Path, scenario_id: str, seed: int, style: str = "ratio_only") -> dict:
+    """A one-image UnoBench folder of this view and graph, made by the builder; returns the target names.
+
+    Every target the builder would skip (too hidden, hidden obstructor) is
+    still given a query here, so the robot's target always has a record.
     """
     from unograsp.bench.build import BuildConfig, assemble, process_view
 
@@ -92,7 +96,7 @@ def write_bench(view: View, folder: Path, scenario_id: str, seed: int, style: st
                       keep_cycles=True, min_visible=0.0)
     view = View(scene_id=scenario_id, view_id=0, instance_map=view.instance_map, rgb=view.rgb, depth=view.depth,
                 intrinsics=view.intrinsics, camera_pose=view.camera_pose, objects=view.objects, meta=view.meta)
-    res = process_view(view, cfg)
+    res = process_view(view, cfg, graph=graph)
     if not res.kept:  # unreachable with keep_cycles, kept as a guard
         raise RuntimeError(f"{scenario_id}: the builder dropped the view")
     have = {q.target for q in res.queries}

@@ -82,4 +82,4 @@ def print_table(results: dict) -> None:
         t.add_column(h, justify="left" if h == "reasoner" else "right")
     for r in rows:
         t.add_row(*r)
-    Console(stderr=True).print(t)
+    Console(stderr=True, width=150).print(t)

@@ -16,7 +16,6 @@ import numpy as np
 from unograsp.robot.interface import Observation, Outcome
 from unograsp.scene import Intrinsics, ObjectInstance, View
 
-SETTLE_AT_START_S = 2.0
 _RENDERERS: dict[tuple, object] = {}  # one GL context per process and image size
 
 
@@ -68,8 +67,8 @@ class SimRobot:
         self.words = {int(r["id"]): (r.get("category"), r.get("colour"), r.get("shape")) for r in meta["objects"]}
         self.rows = {int(r["id"]): r for r in meta["objects"]}
         self.steps = 0
-        # Stored poses are rounded to a micrometre: settle once, so that what moves later was moved by the robot.
-        self.world.settle(max_time=SETTLE_AT_START_S)
+        # No settling here: the first observation is the stored view itself, so the scenario's difficulty holds.
+        # Piles still creep a little; the executors measure disturbance against a do-nothing baseline.
         if executor == "grasp":
             grasp.park_jaw(self.world)
 
@@ -102,7 +101,7 @@ class SimRobot:
             out = lift.lift(self.world, object_id)
         else:
             rng = np.random.default_rng(np.random.SeedSequence([self.seed, self.steps, object_id]))
-            out = grasp.grasp(self.world, object_id, observation, rng)
+            out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe)
         self.steps += 1
         out.seconds = time.perf_counter() - t
         return out

@@ -157,3 +157,40 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, suite, argv, says):
     proc = _cli("robot", "run", "--suite", suite_path, "--reasoner", reasoner, "--out", str(tmp_path / "o"))
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and says in proc.stderr
+
+
+def test_sampler_refuses_a_wide_object_and_the_jaw_lifts_a_5cm_box():
+    # Hand-built: a 5 cm cube, a 12 x 12 cm slab (wider than the 85 mm stroke every way), a can.
+    proc = _py("""
+        import numpy as np
+        from unograsp.robot.grasp import add_jaw, candidates, grasp, park_jaw
+        from unograsp.robot.interface import Observation
+        from unograsp.robot.lift import add_lift_rig
+        from unograsp.sim.assets import primitive_assets
+        from unograsp.sim.builder import ObjectPlan
+        from unograsp.sim.layout import BinSpec, CameraSpec
+        from unograsp.sim.render import Renderer
+        from unograsp.sim.world import World
+        box = next(a for a in primitive_assets() if a.key == "primitive:box")
+        plans = [ObjectPlan(1, box, "red", (0.025, 0.025, 0.025), 0.2), ObjectPlan(2, box, "blue", (0.06, 0.06, 0.02), 0.3)]
+        cams = [CameraSpec("top", (0, 0, 0.8), (0, 0.001, 0), 30.0)]
+        w = World(plans, BinSpec(), cams, 320, 240,
+                  extras=lambda s, m: (add_lift_rig(s, m, [1, 2]), add_jaw(s, m, [1, 2])))
+        w.set_poses({1: ((-0.1, 0.0, 0.025), (1, 0, 0, 0)), 2: ((0.08, 0.0, 0.02), (1, 0, 0, 0))})
+        park_jaw(w)
+        w.settle(1.0)
+        with Renderer(320, 240) as r:
+            rv = w.render(r, "top")
+        fx, fy, cx, cy = cams[0].intrinsics(320, 240)
+        obs = Observation(rv.rgb, rv.depth, rv.instance_map, dict(fx=fx, fy=fy, cx=cx, cy=cy, width=320, height=240),
+                          cams[0].pose_opencv())
+        rng = np.random.default_rng(0)
+        print("candidates", len(candidates(obs, 1, (0.2, 0.15), rng)), len(candidates(obs, 2, (0.2, 0.15), rng)))
+        out = grasp(w, 1, obs, rng)
+        print("grasp", out.success, out.attempts, out.removed)
+        """)
+    assert proc.returncode == 0, proc.stderr
+    lines = dict(line.split(" ", 1) for line in proc.stdout.splitlines())
+    n_cube, n_slab = map(int, lines["candidates"].split())
+    assert n_cube > 0 and n_slab == 0
+    assert lines["grasp"] == "True 1 [1]"  # first attempt, the cube left the bin in the jaw

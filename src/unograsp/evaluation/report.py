@@ -44,6 +44,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="setting of every --pred (default: from PRED.config.json, else the file name)")
     p.add_argument("--examples", type=int, default=4, help="drawn example queries per file (default 4)")
     p.add_argument("--worst", type=int, default=10, help="worst failures listed per file (default 10)")
+    p.add_argument("--robot", action="append", default=[], metavar="RUN_DIR",
+                   help="add a robot section from `unograsp robot run --out RUN_DIR` (repeatable)")
 
 
 @dataclass
@@ -293,6 +295,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--examples and --worst must be >= 0")
     try:
         summary = make_report(args.bench, args.pred, args.out, args.split, args.setting, args.examples, args.worst)
+        if args.robot:
+            from unograsp.robot.report import add_section
+
+            add_section(Path(args.out), args.robot)
     except OSError as exc:
         raise UsageError(f"--out {args.out}: {exc.strerror or exc}") from None
     for r in summary["runs"]:

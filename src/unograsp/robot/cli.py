@@ -31,7 +31,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--reasoner", action="append", required=True, help="an `infer` reasoner; repeatable")
     r.add_argument("--mode", choices=("paper", "closed"), default="paper")
     r.add_argument("--executor", choices=("lift", "grasp"), default="lift")
-    r.add_argument("--arm", choices=("none",), default="none", help="floating gripper only (ur5e not built yet)")
     r.add_argument("--out", required=True, help="output folder")
     r.add_argument("--setting", choices=("som", "nlp"), default="som", help="SoM ids or NLP names (default som)")
     r.add_argument("--seed", type=int, default=0, help="seeds the grasp sampler and question templates")

@@ -19,7 +19,8 @@ import numpy as np
 from unograsp.robot.interface import Outcome
 
 STROKE_M = 0.085
-MAX_WIDTH_M = 0.075  # the object across the finger line, leaving 5 mm each side
+MAX_WIDTH_M = 0.079  # the object across the finger line, leaving 3 mm each side
+MIN_OVERLAP_M = 0.008  # pad length on the object, at least
 PRESHAPE_M = 0.015  # opening beyond the object on each side
 FINGER_T = 0.012  # finger thickness along the closing line
 FINGER_W = 0.02  # finger width across it
@@ -149,8 +150,31 @@ def _world_maps(obs) -> tuple[np.ndarray, np.ndarray]:
     return xyz, d / intr["fx"]
 
 
+def _band_top(inst, z, oid, u0, v0, du, dv, t0: float, t1: float, across: int) -> float:
+    """The highest non-object surface in the band a finger sweeps (pixels t0..t1 along the line), -inf if none."""
+    h, w = inst.shape
+    ts = np.arange(t0, t1 + 1)
+    cs = np.arange(-across, across + 1)
+    T, C = np.meshgrid(ts, cs)
+    pu = np.rint(u0 + T * du - C * dv).astype(int)
+    pv = np.rint(v0 + T * dv + C * du).astype(int)
+    if pu.min() < 0 or pv.min() < 0 or pu.max() >= w or pv.max() >= h:
+        return np.inf  # the finger would leave the picture: no way to know it is free
+    other = inst[pv, pu] != oid
+    zz = z[pv, pu][other]
+    zz = zz[np.isfinite(zz)]
+    return float(zz.max()) if zz.size else -np.inf
+
+
 def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Generator, k: int = K) -> list[Candidate]:
-    """The best ``k`` top-down grasps of ``oid`` from depth and its visible mask, best first (may be empty)."""
+    """The best ``k`` top-down grasps of ``oid`` from depth and its visible mask, best first (may be empty).
+
+    The fingertips go 20 mm below the object's top, or just below its lowest
+    visible point when that is higher up (round things are held at their
+    bulge), but never lower than the tallest neighbour in the bands the
+    fingers sweep: a grasp in tight clutter is shallower, and one with less
+    than 8 mm of pad on the object is no candidate.
+    """
     import cv2
 
     inst = obs.instance_map
@@ -161,7 +185,8 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
     z = xyz[..., 2]
     obj_z = z[mask]
     z_top = float(np.nanpercentile(obj_z, 95))
-    z_tip = max(0.006, z_top - GRIP_DEPTH)
+    z_low = float(np.nanpercentile(obj_z, 5))
+    want_tip = max(0.005, min(z_top - GRIP_DEPTH, z_low - 0.005))
     dist = cv2.distanceTransform(np.pad(mask.astype(np.uint8), 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
     cy, cx = np.unravel_index(int(np.argmax(dist)), dist.shape)
     ys, xs = np.nonzero(mask)
@@ -169,6 +194,7 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
     px_m = float(np.nanmedian(mpp[mask]))  # metres per pixel on the object's top
     h, w = inst.shape
     reach = int(np.ceil((STROKE_M / 2 + FINGER_T + 0.01) / px_m))
+    across = max(1, int(np.ceil(FINGER_W / 2 / px_m)))
     out = []
     angles = (np.arange(16) + rng.uniform(0, 1)) * np.pi / 16
     for (u0, v0) in dict.fromkeys(centres):
@@ -195,37 +221,22 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
             width = float(np.linalg.norm((b - a)[:2])) + px_m
             if width > MAX_WIDTH_M:
                 continue
-            # The bands the fingers sweep (pre-shape to contact), a finger width across, must be below the tips.
-            band = int(np.ceil((PRESHAPE_M + FINGER_T) / px_m))
-            across = int(np.ceil(FINGER_W / 2 / px_m))
-            free = True
-            for side, edge in ((-1, lo), (1, hi)):
-                for s in range(1, band + 1):
-                    for c in range(-across, across + 1, max(1, across // 3)):
-                        t = edge + side * s
-                        pu = int(round(u0 + (t - mid) * du - c * dv))
-                        pv = int(round(v0 + (t - mid) * dv + c * du))
-                        if not (0 <= pu < w and 0 <= pv < h):
-                            free = False
-                            break
-                        if inst[pv, pu] != oid and not (z[pv, pu] < z_tip - 0.003):
-                            free = False
-                            break
-                    if not free:
-                        break
-                if not free:
-                    break
-            if not free:
-                continue
+            opening = min(STROKE_M, width + 2 * PRESHAPE_M)
+            band = int(np.ceil(((opening - width) / 2 + FINGER_T) / px_m))
+            tops = [_band_top(inst, z, oid, u0, v0, du, dv, lo - mid - band, lo - mid - 1, across),
+                    _band_top(inst, z, oid, u0, v0, du, dv, hi - mid + 1, hi - mid + band, across)]
+            z_tip = max(want_tip, max(tops) + 0.003)
+            if z_tip > z_top - MIN_OVERLAP_M:
+                continue  # no room for the fingers beside the object
             centre = (a + b) / 2
             yaw = float(np.arctan2(b[1] - a[1], b[0] - a[0]))
-            reach_x = abs(centre[0]) + (width / 2 + PRESHAPE_M + FINGER_T)
-            reach_y = abs(centre[1]) + (width / 2 + PRESHAPE_M + FINGER_T)
-            if reach_x > bin_half[0] + 0.02 and reach_y > bin_half[1] + 0.02:
-                continue  # fingers would land in a bin wall
+            outer = width / 2 + (opening - width) / 2 + FINGER_T
+            ux, uy = abs(np.cos(yaw)) * outer, abs(np.sin(yaw)) * outer
+            if abs(centre[0]) + ux > bin_half[0] or abs(centre[1]) + uy > bin_half[1]:
+                continue  # a finger would land on a bin wall
             off = float(np.hypot(u0 - cx, v0 - cy)) * px_m
             out.append(Candidate(float(centre[0]), float(centre[1]), yaw, z_tip, width,
-                                 width + 0.5 * off + 1e-4 * float(rng.uniform())))
+                                 width + 0.5 * off - 0.5 * (z_top - z_tip) + 1e-4 * float(rng.uniform())))
     out.sort(key=lambda c: c.score)
     return out[:k]
 

@@ -108,6 +108,10 @@ def _animate(images: Path | None, sid: str) -> None:
 
 
 def _init_worker() -> None:
+    import signal
+
+    # Ctrl-C is the parent's to handle: it stops the workers itself, so they print no tracebacks of their own.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.setdefault("LP_NUM_THREADS", "1")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 

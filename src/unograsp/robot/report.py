@@ -1,0 +1,80 @@
+"""The robot section of ``unograsp report --robot DIR``: the paper's table per run and episode strips.
+
+A strip is one episode's per-step images side by side (observation, truth in
+green, the target in yellow, the prediction in red), for the first few
+scenarios and each reasoner's first failure.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+
+import numpy as np
+
+from unograsp.errors import UsageError
+
+
+def _strip(frames: list[Path], height: int = 160) -> np.ndarray | None:
+    import cv2
+
+    imgs = []
+    for f in frames:
+        im = cv2.imread(str(f))
+        if im is None:
+            continue
+        imgs.append(cv2.resize(im, (int(im.shape[1] * height / im.shape[0]), height)))
+    return np.concatenate(imgs, axis=1) if imgs else None
+
+
+def _episodes_to_show(run_dir: Path, n_first: int) -> list[tuple[str, str]]:
+    rows = [json.loads(x) for x in (run_dir / "episodes.jsonl").read_text().splitlines() if x.strip()]
+    picks = [(r["scenario"], r["reasoner"]) for r in rows[: n_first]]
+    for name in sorted({r["reasoner"] for r in rows}):
+        bad = next((r for r in rows if r["reasoner"] == name and not r["result"]["success"]), None)
+        if bad is not None:
+            picks.append((bad["scenario"], name))
+    return list(dict.fromkeys(picks))
+
+
+def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
+    """Write out/robot/ (strips, robot.md) and append the section to out/index.html and out/tables.md.
+
+    Raises:
+        UsageError: a folder without results.json.
+    """
+    import cv2
+
+    from unograsp.robot.results import markdown_table, table_rows
+
+    parts, md, written = ["<h1>Robot (simulation)</h1>"], [], []
+    (out / "robot").mkdir(parents=True, exist_ok=True)
+    for k, d in enumerate(Path(x) for x in run_dirs):
+        if not (d / "results.json").is_file():
+            raise UsageError(f"--robot {d}: no results.json (run `unograsp robot run` first)")
+        results = json.loads((d / "results.json").read_text())
+        md.append(markdown_table(results))
+        head, rows = table_rows(results)
+        th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
+        body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows)
+        parts.append(f"<h2>{html.escape(results['mode'])} mode, {html.escape(results['executor'])} "
+                     f"<code>{html.escape(str(d))}</code></h2><table><tr>{th}</tr>{body}</table>")
+        for sid, name in _episodes_to_show(d, n_first):
+            frames = sorted((d / "images" / sid).glob(f"*_{name}.png"))
+            if results["mode"] == "closed":
+                frames = [f for f in frames if f.name.startswith(f"closed:{name}")]
+            strip = _strip(frames)
+            if strip is None:
+                continue
+            fname = f"run{k}_{sid}_{name}.png".replace(":", "_")
+            cv2.imwrite(str(out / "robot" / fname), strip)
+            written.append(f"robot/{fname}")
+            parts.append(f"<p>{html.escape(sid)} · {html.escape(name)}</p><img src='robot/{html.escape(fname)}'>")
+    (out / "robot" / "robot.md").write_text("\n".join(md))
+    index = out / "index.html"
+    text = index.read_text() if index.is_file() else "<!doctype html><html><body></body></html>"
+    index.write_text(text.replace("</body></html>", "\n".join(parts) + "\n</body></html>"))
+    with (out / "tables.md").open("a") as fh:
+        fh.write("\n" + "\n".join(md))
+    return written

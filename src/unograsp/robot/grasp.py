@@ -21,7 +21,7 @@ from unograsp.robot.interface import Outcome
 STROKE_M = 0.085
 MAX_WIDTH_M = 0.079  # the object across the finger line, leaving 3 mm each side
 MIN_OVERLAP_M = 0.008  # pad length on the object, at least
-PRESHAPE_M = 0.015  # opening beyond the object on each side
+PRESHAPE_M = 0.010  # opening beyond the object on each side
 FINGER_T = 0.012  # finger thickness along the closing line
 FINGER_W = 0.02  # finger width across it
 FINGER_L = 0.05  # finger length below the palm
@@ -48,6 +48,7 @@ def add_jaw(spec, mujoco, ids) -> None:
     weld = spec.add_equality(name="jaw_weld", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
                              name1=TARGET, name2=BASE)
     weld.data[:11] = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1]
+    weld.solref = [0.008, 1.0]  # stiff (2 timesteps): the jaw should be where the target is
     base.add_geom(name="jaw_palm", type=box, size=[STROKE_M / 2 + FINGER_T, FINGER_W / 2, 0.008], pos=[0, 0, 0.008],
                   rgba=[0.2, 0.2, 0.22, 1], group=1, contype=0, conaffinity=0, mass=0.5)
     half = STROKE_M / 2
@@ -63,6 +64,10 @@ def add_jaw(spec, mujoco, ids) -> None:
                            name2="jaw_left_slide")
     eq.data[:5] = [0, 1, 0, 0, 0]
     eq.solref = [0.008, 1.0]  # a stiff coupling (2 timesteps): the two fingers move as one
+    # Soft friction lets a squeezed object creep down between the pads; elliptic cones with a high
+    # impedance ratio make friction stiff (MuJoCo's advice for grasping). Only the grasp world has them.
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10.0
     act = spec.add_actuator(name="jaw_servo", target="jaw_left_slide", trntype=mujoco.mjtTrn.mjTRN_JOINT)
     act.set_to_position(kp=KP)
     act.ctrlrange = [0, half]
@@ -170,10 +175,11 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
     """The best ``k`` top-down grasps of ``oid`` from depth and its visible mask, best first (may be empty).
 
     The fingertips go 20 mm below the object's top, or just below its lowest
-    visible point when that is higher up (round things are held at their
-    bulge), but never lower than the tallest neighbour in the bands the
-    fingers sweep: a grasp in tight clutter is shallower, and one with less
-    than 8 mm of pad on the object is no candidate.
+    visible point or the silhouette's edge on the finger line when those are
+    higher up (round things are held below their bulge), but never lower than
+    the tallest neighbour in the bands the fingers sweep: a grasp in tight
+    clutter is shallower, and one that cannot reach below the bulge with at
+    least 8 mm of pad on the object is no candidate.
     """
     import cv2
 
@@ -190,13 +196,18 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
     dist = cv2.distanceTransform(np.pad(mask.astype(np.uint8), 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
     cy, cx = np.unravel_index(int(np.argmax(dist)), dist.shape)
     ys, xs = np.nonzero(mask)
+    # The deepest inside point, the centroid, and points of the mask's ridge towards its ends.
+    ridge = np.argwhere(dist >= 0.6 * dist.max())
     centres = [(int(cx), int(cy)), (int(round(xs.mean())), int(round(ys.mean())))]
+    if len(ridge) > 2:
+        far = ridge[np.argsort(np.hypot(ridge[:, 0] - cy, ridge[:, 1] - cx))[[-1, len(ridge) // 2]]]
+        centres += [(int(x), int(y)) for y, x in far]
     px_m = float(np.nanmedian(mpp[mask]))  # metres per pixel on the object's top
     h, w = inst.shape
     reach = int(np.ceil((STROKE_M / 2 + FINGER_T + 0.01) / px_m))
     across = max(1, int(np.ceil(FINGER_W / 2 / px_m)))
     out = []
-    angles = (np.arange(16) + rng.uniform(0, 1)) * np.pi / 16
+    angles = (np.arange(24) + rng.uniform(0, 1)) * np.pi / 24
     for (u0, v0) in dict.fromkeys(centres):
         for th in angles:
             du, dv = np.cos(th), np.sin(th)
@@ -225,9 +236,12 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
             band = int(np.ceil(((opening - width) / 2 + FINGER_T) / px_m))
             tops = [_band_top(inst, z, oid, u0, v0, du, dv, lo - mid - band, lo - mid - 1, across),
                     _band_top(inst, z, oid, u0, v0, du, dv, hi - mid + 1, hi - mid + band, across)]
-            z_tip = max(want_tip, max(tops) + 0.003)
-            if z_tip > z_top - MIN_OVERLAP_M:
-                continue  # no room for the fingers beside the object
+            # The silhouette's edge along the line is the object's bulge there: the pads must reach below it,
+            # or squeezing pushes a round object down and out.
+            bulge = float(min(a[2], b[2]))
+            z_tip = max(min(want_tip, bulge - 0.005), max(tops) + 0.003)
+            if z_tip > min(z_top - MIN_OVERLAP_M, bulge - 0.002):
+                continue  # no room for the fingers beside the object, below its widest part
             centre = (a + b) / 2
             yaw = float(np.arctan2(b[1] - a[1], b[0] - a[0]))
             outer = width / 2 + (opening - width) / 2 + FINGER_T
@@ -249,6 +263,7 @@ def _attempt(world, jaw: _Jaw, oid: int, c: Candidate, on_chunk) -> tuple[bool, 
     base_z = c.z_tip + FINGER_L
     jaw.place((c.x, c.y, base_z + 0.10), c.yaw, opening)
     jaw.move(-0.10, 0.4, on_chunk=on_chunk)
+    jaw.move(0.0, 0.1, on_chunk=on_chunk)  # the welded base catches up with its target
     jaw.move(0.0, 0.5, ctrl=STROKE_M / 2, on_chunk=on_chunk)
     jaw.move(0.20, 0.8, on_chunk=on_chunk)
     jaw.move(0.0, 0.3, on_chunk=on_chunk)

@@ -86,12 +86,19 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
                 log.append({"episode_done": _episode_key("closed", c.name), "result": res.to_dict()})
         for c in cs:
             row = log.done[_episode_key(opts["mode"], c.name)]
-            rows.append({"scenario": sc.id, "difficulty": sc.difficulty, "reasoner": c.name, "result": row["result"]})
+            rows.append({"scenario": sc.id, "difficulty": sc.difficulty, "reasoner": c.name, "result": row["result"],
+                         "worker_peak_rss_mb": _peak_rss_mb()})
     finally:
         log.close()
     if opts.get("animate"):
         _animate(images, sc.id)
     return rows
+
+
+def _peak_rss_mb() -> float:
+    import resource
+
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)  # Linux reports KiB
 
 
 def _episode_key(mode: str, name: str) -> str:

@@ -96,6 +96,16 @@ def test_junk_is_an_invalid_step_not_a_crash(tmp_path, contestant):
     assert not r.success and r.valid_steps == 0 and r.status.startswith("invalid at step 0")
 
 
+@pytest.mark.parametrize("fail, success", [
+    ([3], True),   # an obstructor slips: physical, counted, and the operator removes it anyway
+    ([1], False),  # the target itself slips: the episode fails (physically)
+])
+def test_paper_mode_grasp_failures_are_physical(tmp_path, fail, success):
+    res = Episode(FakeRobot(STACK, fail=fail), SCENARIO, [oracle()], StepLog(tmp_path / "log.jsonl")).run_paper()
+    r = res["oracle"]
+    assert r.success is success and r.valid_steps == 3 and r.grasps == 3 and r.grasp_successes == 2
+
+
 def test_closed_mode_stops_after_two_failed_grasps_in_a_row(tmp_path):
     robot = FakeRobot(STACK, fail=[3])
     r = Episode(robot, SCENARIO, [oracle()], StepLog(tmp_path / "log.jsonl")).run_closed(oracle())

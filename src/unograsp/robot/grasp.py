@@ -196,12 +196,12 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
     dist = cv2.distanceTransform(np.pad(mask.astype(np.uint8), 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
     cy, cx = np.unravel_index(int(np.argmax(dist)), dist.shape)
     ys, xs = np.nonzero(mask)
-    # The deepest inside point, the centroid, and points of the mask's ridge towards its ends.
-    ridge = np.argwhere(dist >= 0.6 * dist.max())
+    # The deepest inside point, the centroid, and a point half-way along the mask's ridge (long objects).
+    ridge = np.argwhere(dist >= 0.8 * dist.max())
     centres = [(int(cx), int(cy)), (int(round(xs.mean())), int(round(ys.mean())))]
     if len(ridge) > 2:
-        far = ridge[np.argsort(np.hypot(ridge[:, 0] - cy, ridge[:, 1] - cx))[[-1, len(ridge) // 2]]]
-        centres += [(int(x), int(y)) for y, x in far]
+        y, x = ridge[np.argsort(np.hypot(ridge[:, 0] - cy, ridge[:, 1] - cx))[len(ridge) // 2]]
+        centres.append((int(x), int(y)))
     px_m = float(np.nanmedian(mpp[mask]))  # metres per pixel on the object's top
     h, w = inst.shape
     reach = int(np.ceil((STROKE_M / 2 + FINGER_T + 0.01) / px_m))
@@ -250,7 +250,8 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
                 continue  # a finger would land on a bin wall
             off = float(np.hypot(u0 - cx, v0 - cy)) * px_m
             out.append(Candidate(float(centre[0]), float(centre[1]), yaw, z_tip, width,
-                                 width + 0.5 * off - 0.5 * (z_top - z_tip) + 1e-4 * float(rng.uniform())))
+                                 # Off-centre lines look narrow because they cut corners: centred ones first.
+                                 width + 2.0 * off - 0.5 * (z_top - z_tip) + 1e-4 * float(rng.uniform())))
     out.sort(key=lambda c: c.score)
     return out[:k]
 

@@ -242,11 +242,12 @@ class Episode:
                     r.grasps += 1
                     r.grasp_successes += int(outcome.success)
                     r.disturbance_mm.append(outcome.disturbance_settled_mm)
+                    # A failed grasp of an obstructor is physical, not reasoning: it is counted (grasp success)
+                    # and the operator's removal goes on; only the target's grasp decides the episode.
                     if ids[0] == self.sc.target:
                         r.success = outcome.success
-                        r.status = "target grasped" if outcome.success else f"target grasp failed: {outcome.reason}"
-                    elif not outcome.success:
-                        r.status = f"grasp of {ids[0]} failed at step {step}: {outcome.reason}"
+                        r.status = ("target grasped" if outcome.success
+                                    else f"target grasp failed (physical): {outcome.reason}")
                 active = [c for c in active if res[c.name].status == "running"]
                 if not active or tr.free:
                     break

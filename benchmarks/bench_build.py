@@ -40,7 +40,8 @@ class _Clock:
 
 def core_rate(views, cfg) -> tuple[dict[str, tuple[float, float]], dict[str, float]]:
     """Views per second (by CPU, by wall) of each core stage, and the per-view counts."""
-    from unograsp.bench import naming, records
+    from unograsp.bench import naming
+    from unograsp.unobench import records
     from unograsp.bench.build import process_view
     from unograsp.obstruction import compute_graph
     from unograsp.traces import STYLES

@@ -148,7 +148,7 @@ def tune(bench, split: str, limit: int | None) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from unograsp.sources.unobench import UnoBench
+    from unograsp.unobench import UnoBench
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--bench", required=True)

@@ -62,7 +62,7 @@ def main() -> None:
     if args.steps < 2:
         parser.error("--steps must be at least 2 (the first step is warm-up)")
     logging.getLogger("unograsp.train").setLevel(logging.ERROR)
-    from unograsp.testing.tiny_qwen import build_tiny_qwen
+    from unograsp.train.tiny_qwen import build_tiny_qwen
     from unograsp.train.smoke import write_tiny_bench
 
     with tempfile.TemporaryDirectory(prefix="bench_train_") as tmp:

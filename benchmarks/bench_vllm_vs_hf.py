@@ -28,7 +28,7 @@ import time
 
 def _requests(bench_dir: str, split: str, setting: str, n: int):
     from unograsp.infer import build_request
-    from unograsp.sources.unobench import UnoBench
+    from unograsp.unobench import UnoBench
 
     bench = UnoBench(bench_dir)
     records = bench.records(split, setting)[:n]

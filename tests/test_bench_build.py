@@ -162,7 +162,7 @@ def test_summary_counts_every_filter(built):
 
 
 def test_benchmark_reads_back_unchanged(built):
-    from unograsp.sources.unobench import UnoBench
+    from unograsp.unobench import UnoBench
 
     bench, scenes, _ = built
     ub = UnoBench(bench)
@@ -345,7 +345,7 @@ def test_layout_matches_spec_field_for_field(built):
     (70.0, 0),             # beyond uint16 millimetres: invalid rather than wrapped
 ])
 def test_depth_millimetres(metres, mm):
-    from unograsp.bench.build import depth_mm
+    from unograsp.unobench.writer import depth_mm
 
     out = depth_mm(np.array([[metres]], np.float32))
     assert out.dtype == np.uint16 and int(out[0, 0]) == mm

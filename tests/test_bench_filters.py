@@ -111,7 +111,7 @@ def test_no_occ_test_sampling(tmp_path, limit):
 @pytest.mark.skipif(not DATA.is_dir(),
                     reason=f"no MetaGraspNet annotation files at {DATA} (set UNOGRASP_SHARED_DATA)")
 def test_metagraspnet_annotation_build(tmp_path):
-    from unograsp.sources.unobench import UnoBench
+    from unograsp.unobench import UnoBench
 
     done = build(BuildConfig(scenes=str(DATA), out=str(tmp_path / "b"), source="metagraspnet", split=(0, 0, 1)))
     ub = UnoBench(tmp_path / "b")
@@ -203,7 +203,7 @@ def _mgn_npz_tree(root: Path) -> None:
 
 
 def test_metagraspnet_npz_build(tmp_path):
-    from unograsp.sources.unobench import UnoBench
+    from unograsp.unobench import UnoBench
 
     _mgn_npz_tree(tmp_path / "mgn")
     build(BuildConfig(scenes=str(tmp_path / "mgn"), out=str(tmp_path / "b"), source="metagraspnet",

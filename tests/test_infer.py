@@ -17,7 +17,7 @@ from unograsp.evaluation.evaluate import evaluate
 from unograsp.evaluation.readers import load_gt, load_predictions
 from unograsp.reasoners import register
 from unograsp.reasoners.base import BaseReasoner
-from unograsp.sources.unobench import UnoBench
+from unograsp.unobench import UnoBench
 
 from support import drawn_bench
 

@@ -25,7 +25,7 @@ pytestmark = [pytest.mark.hf, pytest.mark.skipif(not HAS_HF, reason="needs torch
 
 @pytest.fixture(scope="session")
 def tiny_qwen(tmp_path_factory):
-    from unograsp.testing.tiny_qwen import build_tiny_qwen
+    from unograsp.train.tiny_qwen import build_tiny_qwen
 
     return build_tiny_qwen(tmp_path_factory.mktemp("tiny_qwen"))
 

@@ -12,7 +12,7 @@ from unograsp import cli
 from unograsp.evaluation.evaluate import evaluate
 from unograsp.evaluation.readers import load_gt, load_predictions
 from unograsp.evaluation.report import pick_examples, worst
-from unograsp.sources.unobench import UnoBench
+from unograsp.unobench import UnoBench
 
 from support import drawn_bench
 

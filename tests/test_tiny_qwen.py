@@ -19,7 +19,7 @@ pytestmark = [
 
 @pytest.fixture(scope="session")
 def tiny_qwen_dir(tmp_path_factory):
-    from unograsp.testing.tiny_qwen import build_tiny_qwen
+    from unograsp.train.tiny_qwen import build_tiny_qwen
 
     # One shared folder per session: build_tiny_qwen skips a completed folder.
     return build_tiny_qwen(tmp_path_factory.getbasetemp() / "tiny_qwen")
@@ -82,7 +82,7 @@ def test_generates_quickly(tiny_qwen_dir):
 def test_save_reload_same_logits_and_idempotent(tiny_qwen_dir, tmp_path):
     import torch
 
-    from unograsp.testing.tiny_qwen import build_tiny_qwen
+    from unograsp.train.tiny_qwen import build_tiny_qwen
 
     # A completed folder is returned without rewriting its weights.
     before = (tiny_qwen_dir / "model.safetensors").stat().st_mtime_ns

@@ -18,7 +18,7 @@ pytestmark = [pytest.mark.hf, pytest.mark.skipif(not _HAVE, reason="needs the tr
 
 @pytest.fixture(scope="session")
 def tiny_qwen_dir(tmp_path_factory):
-    from unograsp.testing.tiny_qwen import build_tiny_qwen
+    from unograsp.train.tiny_qwen import build_tiny_qwen
 
     return build_tiny_qwen(tmp_path_factory.getbasetemp() / "tiny_qwen")
 

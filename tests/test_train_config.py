@@ -160,7 +160,7 @@ def test_deepspeed_configs(name, stage):
 def test_train_modules_import_without_torch():
     code = ("import sys; import unograsp.train.cli, unograsp.train.config, unograsp.train.rewards, "
             "unograsp.train.data, unograsp.train.sft, unograsp.train.grpo, unograsp.train.checkpoints, "
-            "unograsp.train.smoke, unograsp.train.runner, unograsp.train.evaluate, unograsp.testing.tiny_qwen; "
+            "unograsp.train.smoke, unograsp.train.runner, unograsp.train.evaluate, unograsp.train.tiny_qwen; "
             "print(sorted(m for m in ('torch', 'transformers', 'trl') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

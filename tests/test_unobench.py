@@ -10,7 +10,7 @@ import pytest
 
 from unograsp.bench.build import BuildConfig, build
 from unograsp.scene import save_scene
-from unograsp.sources.unobench import UnoBench, UnoBenchError
+from unograsp.unobench import UnoBench, UnoBenchError
 
 
 @pytest.fixture(scope="module")

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from unograsp.errors import UsageError
+from unograsp.unobench.layout import ANNOTATIONS, gt_name
 
 SETTINGS = ("som", "nlp")
 REASONERS = ("geometric", "oracle")
@@ -79,19 +80,21 @@ def _rich_table(results: dict[tuple[str, str, str], dict]):
 
 def _plan_images(console, bench: Path, split: str, report: Path, n: int = 3) -> list[Path]:
     """Draw the geometric reasoner's plan for a few hard test queries."""
-    gt = json.loads((bench / f"{split}_GT.json").read_text())
+    from unograsp.unobench import UnoBench, layout
+
+    data = UnoBench(bench)
     order = {"Hard": 0, "Medium": 1, "Easy": 2, "No-Occ": 3}
-    rows = sorted(gt, key=lambda r: (order.get(r["new_difficulty"], 4), r["image_id"], r["query_object"]))
+    rows = sorted(data.gt(split), key=lambda r: (order.get(r["new_difficulty"], 4), r["image_id"], r["query_object"]))
     seen, written = set(), []
     for row in rows:
-        if row["image_id"] in seen:
+        iid = row["image_id"]
+        if iid in seen:
             continue
-        seen.add(row["image_id"])
-        name = f"image_{row['image_id']:06d}"
-        out = report / f"plan_{name}_obj{row['query_object']}.png"
-        _step(console, ["plan", "--rgb", str(bench / "images" / f"{name}.png"),
-                        "--depth", str(bench / "depth" / f"{name}.png"),
-                        "--masks", str(bench / "annotations" / f"{name}.npy"),
+        seen.add(iid)
+        out = report / f"plan_{layout.image_stem(iid)}_obj{row['query_object']}.png"
+        _step(console, ["plan", "--rgb", str(data.path(layout.IMAGES, iid)),
+                        "--depth", str(data.path(layout.DEPTH, iid)),
+                        "--masks", str(data.path(layout.ANNOTATIONS, iid)),
                         "--target", str(row["query_object"]), "--image", str(out)])
         written.append(out)
         if len(written) == n:
@@ -116,7 +119,8 @@ def run(args: argparse.Namespace) -> int:
     _step(console, ["generate", "--out", str(scenes), "--scenes", str(args.scenes), "--seed", str(args.seed),
                     "--workers", str(args.workers), "--objects", args.objects, "--resume",
                     *(["--assets", args.assets] if args.assets else [])])
-    if not (bench / f"{args.split}_GT.json").is_file():
+    gt_file = bench / gt_name(args.split)
+    if not gt_file.is_file():
         _step(console, ["build", "--scenes", str(scenes), "--out", str(bench), "--seed", str(args.seed)])
 
     results: dict[tuple[str, str, str], dict] = {}
@@ -129,8 +133,8 @@ def run(args: argparse.Namespace) -> int:
                             "--reasoner", reasoner, "--out", str(pred)])
             for protocol in PROTOCOLS:
                 res_path = report / f"eval_{reasoner}_{setting}_{protocol}.json"
-                _step(console, ["eval", "--pred", str(pred), "--gt", str(bench / f"{args.split}_GT.json"),
-                                "--setting", setting, "--masks", str(bench / "annotations"),
+                _step(console, ["eval", "--pred", str(pred), "--gt", str(gt_file),
+                                "--setting", setting, "--masks", str(bench / ANNOTATIONS),
                                 "--protocol", protocol, "--json", str(res_path)])
                 results[(reasoner, setting, protocol)] = json.loads(res_path.read_text())
 

@@ -153,10 +153,11 @@ def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str]
     """
     last = last or _LastImage()
     from unograsp.reasoners.prompts import target_from_question
+    from unograsp.traces import strip_image_token
 
     image_id = int(record["image_id"])
     human = _turn(record, "human")
-    question = human[len("<image>"):].lstrip("\n") if human.startswith("<image>") else human
+    question = strip_image_token(human)
     target = target_from_question(question)
     names = bench.names(image_id) if ("names" in inputs or (target is None and setting == "nlp")) else None
     qo = record.get("query_object")
@@ -246,7 +247,7 @@ def _answer_batch(reasoner: Any, batch: list[Request]) -> list[tuple[str, str | 
 
 
 def run(args: argparse.Namespace) -> int:
-    from unograsp.sources.unobench import UnoBench
+    from unograsp.unobench import UnoBench
 
     out = Path(args.out)
     if args.batch_size < 1:

@@ -89,10 +89,14 @@ class ObstructionGraph:
                                 dict(self.visible_fraction))
 
     def to_rows(self, scene_id: str, view_id: int) -> list[dict]:
-        """Spec §4 edge rows, sorted by (obstructed, obstructor)."""
-        return [{"scene_id": scene_id, "view_id": view_id, "obj1": e.obstructor, "obj2": e.obstructed,
-                 "mask_ratio": float(e.ratio), "point": {"x": int(e.point[0]), "y": int(e.point[1])}}
-                for _, e in sorted(self.edges.items())]
+        """Spec §4 edge rows (the one writer), sorted by (obstructed, obstructor).
+
+        Edges from MetaGraspNet order files carry no ratio or point: those are null.
+        """
+        return [{"scene_id": scene_id, "view_id": view_id, "obj1": a, "obj2": b,
+                 "mask_ratio": None if e.ratio is None else float(e.ratio),
+                 "point": None if e.point is None else {"x": int(e.point[0]), "y": int(e.point[1])}}
+                for (b, a), e in sorted(self.edges.items())]
 
     @classmethod
     def from_edge_rows(cls, rows: Iterable[Mapping],
@@ -107,8 +111,10 @@ class ObstructionGraph:
         edges = {}
         for r in rows:
             a, b = int(r["obj1"]), int(r["obj2"])
-            p = r.get("point") or {"x": 0, "y": 0}
-            edges[(b, a)] = Edge(b, a, float(r["mask_ratio"]), (int(p["x"]), int(p["y"])))
+            p = r.get("point") or {}
+            ratio = r.get("mask_ratio")
+            edges[(b, a)] = Edge(b, a, None if ratio is None else float(ratio),  # type: ignore[arg-type]
+                                 (int(p.get("x", 0)), int(p.get("y", 0))))
         ids = set(nodes) if nodes is not None else set()
         if nodes is None:
             for b, a in edges:

@@ -10,8 +10,6 @@ Every filter is counted in the build summary.
 
 from __future__ import annotations
 
-import io
-import json
 import platform
 import time
 from collections import Counter
@@ -22,13 +20,15 @@ from typing import Any
 import cv2
 import numpy as np
 
-from unograsp.bench import naming, records, splits, stats
+from unograsp.bench import naming, splits, stats
 from unograsp.bench.som import draw_marks
 from unograsp.errors import UsageError
 from unograsp.obstruction import compute_graph
 from unograsp.query import DIFFICULTIES, ViewQueries
 from unograsp.scene import SceneFormatError, View, encode_png
 from unograsp.traces import STYLES
+from unograsp.unobench import layout, records
+from unograsp.unobench.writer import BenchWriter, depth_mm, encode_instance_map, write_json
 
 BUILD_FORMAT = "unograsp-bench/1"
 
@@ -71,25 +71,15 @@ class ViewResult:
     cycle: list[int] | None = None  # one cycle of the view's graph, when it has one
 
 
-def depth_mm(depth_m: np.ndarray) -> np.ndarray:
-    """Metres -> uint16 millimetres, 0 for invalid or out of range."""
-    d = np.asarray(depth_m, dtype=np.float64)
-    mm = np.where(np.isfinite(d) & (d > 0), np.rint(d * 1000.0), 0)
-    mm[mm > 65535] = 0
-    return mm.astype(np.uint16)
-
-
 def encode_files(view: View, points: dict[int, tuple[int, int]]) -> dict[str, bytes]:
     """The four per-image files of spec §4 (those the view has data for)."""
     files: dict[str, bytes] = {}
     if view.rgb is not None:
-        files["images"] = encode_png(view.rgb)
-        files["images_som"] = encode_png(draw_marks(view.rgb, points))
-    buf = io.BytesIO()
-    np.save(buf, view.instance_map.astype(np.int32, copy=False))
-    files["annotations"] = buf.getvalue()
+        files[layout.IMAGES] = encode_png(view.rgb)
+        files[layout.IMAGES_SOM] = encode_png(draw_marks(view.rgb, points))
+    files[layout.ANNOTATIONS] = encode_instance_map(view.instance_map)
     if view.depth is not None:
-        files["depth"] = encode_png(depth_mm(view.depth))
+        files[layout.DEPTH] = encode_png(depth_mm(view.depth))
     return files
 
 
@@ -246,30 +236,6 @@ def _run_all(units, cfg: BuildConfig, progress) -> list[ViewResult]:
     return out
 
 
-def edge_rows(graph, scene_id: str, view_id: int) -> list[dict]:
-    """Spec §4 edge rows; order-file edges have mask_ratio and point null."""
-    rows = []
-    for (b, a), e in sorted(graph.edges.items()):
-        rows.append({"scene_id": scene_id, "view_id": view_id, "obj1": a, "obj2": b,
-                     "mask_ratio": None if e.ratio is None else float(e.ratio),
-                     "point": None if e.point is None else {"x": int(e.point[0]), "y": int(e.point[1])}})
-    return rows
-
-
-# json.dumps(obj, ensure_ascii=False) builds a new encoder per call; one shared
-# encoder with the same settings writes the same bytes without that cost.
-_JSON = json.JSONEncoder(ensure_ascii=False)
-
-
-def _write_json(path: Path, obj: Any) -> None:
-    path.write_text(_JSON.encode(obj) + "\n")
-
-
-def _write_jsonl(path: Path, rows: list[dict]) -> None:
-    with path.open("w", encoding="utf-8") as fh:
-        fh.writelines([_JSON.encode(r) + "\n" for r in rows])
-
-
 def versions() -> dict[str, str]:
     """Versions that can change a build's bytes."""
     import unograsp
@@ -277,12 +243,6 @@ def versions() -> dict[str, str]:
     out = {"unograsp": unograsp.__version__, "python": platform.python_version(), "numpy": np.__version__,
            "opencv": cv2.__version__}
     return out
-
-
-def record_files(split: str) -> list[str]:
-    """The VQA files of one split."""
-    return ([f"{split}_som.jsonl"] + [f"{split}_som_{s}.jsonl" for s in STYLES]
-            + [f"{split}_som_answer_only.jsonl", f"{split}_nlp.jsonl", f"{split}_nlp_answer_only.jsonl"])
 
 
 def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str, Any]:
@@ -300,13 +260,11 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
     for r in sorted(kept, key=lambda r: (r.scene_id, r.view_id)):
         by_scene.setdefault(r.scene_id, []).append(r)
     split_of = splits.split_scenes(list(by_scene), cfg.split, cfg.seed)
-    meta = out / "meta_data"
-    for sub in ("images", "images_som", "annotations", "depth", "meta_data"):
-        (out / sub).mkdir(parents=True, exist_ok=True)
+    writer = BenchWriter(out)
     mapping, cameras, names_all, obs_rows = [], {}, {}, []
     image_id = 0
-    per_split: dict[str, list[tuple[int, ViewResult]]] = {s: [] for s in splits.SPLITS}
-    for split in splits.SPLITS:
+    per_split: dict[str, list[tuple[int, ViewResult]]] = {s: [] for s in layout.SPLITS}
+    for split in layout.SPLITS:
         for sid in split_of[split]:
             for r in by_scene[sid]:
                 per_split[split].append((image_id, r))
@@ -315,17 +273,16 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
                 if r.camera is not None:
                     cameras[str(image_id)] = r.camera
                 if r.names:
-                    names_all[f"{r.scene_id}/{r.view_id}_rgb.png"] = {
+                    names_all[layout.names_key(r.scene_id, r.view_id)] = {
                         str(o): {"name": n, "som_x": int(p[0]), "som_y": int(p[1])} for o, (n, p) in r.names.items()}
-                obs_rows.extend(edge_rows(r.graph, r.scene_id, r.view_id))
+                obs_rows.extend(r.graph.to_rows(r.scene_id, r.view_id))
                 for folder, data in r.files.items():
-                    ext = "npy" if folder == "annotations" else "png"
-                    (out / folder / f"image_{image_id:06d}.{ext}").write_bytes(data)
+                    writer.image_file(folder, image_id, data)
                 image_id += 1
     all_stats: dict[str, dict[str, dict[str, int]]] = {}
     queries_per_level: Counter = Counter()
-    for split in splits.SPLITS:
-        gt, files = [], {name: [] for name in record_files(split)}
+    for split in layout.SPLITS:
+        gt, files = [], {name: [] for name in layout.record_names(split, STYLES)}
         answer = split != "test"
         items = [(iid, r, q) for iid, r in per_split[split] for q in r.queries]
         if split == "test" and cfg.no_occ_test is not None:
@@ -333,38 +290,37 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
             keep = splits.sample_no_occ(no_occ, cfg.no_occ_test, cfg.seed)
             summary["no_occ_test_dropped"] += len(no_occ) - len(keep)
             items = [it for it in items if it[2].difficulty != "No-Occ" or (it[0], it[2].target) in keep]
+        som, nlp = (lambda style=None: layout.records_name(split, "som", style),
+                    lambda style=None: layout.records_name(split, "nlp", style))
         for iid, r, q in items:
             gt.append(q.to_gt_row(iid, r.scene_id, r.view_id))
             queries_per_level[q.difficulty] += 1
             t = records.template_index(cfg.seed, r.scene_id, r.view_id, q.target)
             rel = r.graph.edges
             for s in STYLES:
-                files[f"{split}_som_{s}.jsonl"].append(records.som_record(iid, q, t, rel, s, answer))
+                files[som(s)].append(records.som_record(iid, q, t, rel, s, answer))
             # The main SoM file is the chosen style's file; the record is shared, not written twice.
-            files[f"{split}_som.jsonl"].append(files[f"{split}_som_{cfg.style}.jsonl"][-1])
-            files[f"{split}_som_answer_only.jsonl"].append(records.som_record(iid, q, t, rel, cfg.style, answer,
-                                                                              think=False))
+            files[som()].append(files[som(cfg.style)][-1])
+            files[som(layout.ANSWER_ONLY)].append(records.som_record(iid, q, t, rel, cfg.style, answer, think=False))
             if r.names:
-                files[f"{split}_nlp.jsonl"].append(records.nlp_record(iid, q, t, rel, r.names, answer))
-                files[f"{split}_nlp_answer_only.jsonl"].append(records.nlp_record(iid, q, t, rel, r.names, answer,
-                                                                                  think=False))
+                files[nlp()].append(records.nlp_record(iid, q, t, rel, r.names, answer))
+                files[nlp(layout.ANSWER_ONLY)].append(records.nlp_record(iid, q, t, rel, r.names, answer, think=False))
             else:
                 summary["nlp_skipped_no_masks"] += 1
-        _write_json(out / f"{split}_GT.json", gt)
+        writer.gt(split, gt)
         for name, rows in files.items():
-            _write_jsonl(out / name, rows)
-        all_stats[split] = {"som": stats.count(files[f"{split}_som.jsonl"], gt),
-                            "nlp": stats.count(files[f"{split}_nlp.jsonl"], gt)}
+            writer.records(name, rows)
+        all_stats[split] = {"som": stats.count(files[som()], gt), "nlp": stats.count(files[nlp()], gt)}
         summary[f"queries_{split}"] = len(gt)
-    _write_json(meta / "obs_information.json", obs_rows)
-    _write_json(meta / "name_for_all.json", names_all)
-    _write_json(meta / "image_id_scene_view_id_mapping.json", {"mapping": mapping})
-    _write_json(meta / "cameras.json", cameras)
-    _write_json(meta / "splits.json", {s: split_of[s] for s in splits.SPLITS})
+    writer.meta(layout.EDGES_FILE, obs_rows)
+    writer.meta(layout.NAMES_FILE, names_all)
+    writer.meta(layout.MAPPING_FILE, {"mapping": mapping})
+    writer.meta(layout.CAMERAS_FILE, cameras)
+    writer.meta(layout.SPLITS_FILE, {s: split_of[s] for s in layout.SPLITS})
     stats.write(all_stats, out)
     result = {k: int(v) for k, v in sorted(summary.items())}
     result["queries_per_difficulty"] = {d: int(queries_per_level[d]) for d in DIFFICULTIES}
-    result["scenes_per_split"] = {s: len(split_of[s]) for s in splits.SPLITS}
+    result["scenes_per_split"] = {s: len(split_of[s]) for s in layout.SPLITS}
     result["unreadable"] = unreadable
     # Flagged by name, so a dropped view can be looked at (kept ones too, with --keep-cycles).
     result["cyclic_views"] = [{"scene_id": r.scene_id, "view_id": r.view_id, "cycle": [int(n) for n in r.cycle]}
@@ -389,7 +345,7 @@ def _clear_previous(out: Path) -> None:
     """Remove the files an earlier build wrote (and nothing else), so no stale image survives."""
     import shutil
 
-    for sub in ("images", "images_som", "annotations", "depth", "meta_data", "hf"):
+    for sub in (*layout.IMAGE_FOLDERS, layout.META, "hf"):
         if (out / sub).is_dir():
             shutil.rmtree(out / sub)
     for pattern in ("*_som*.jsonl", "*_nlp*.jsonl", "*_GT.json", "stats.json", "stats.md", "build_config.json"):
@@ -428,7 +384,7 @@ def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
     config = {"format": BUILD_FORMAT, "config": asdict(cfg), "versions": versions(),
               "command": command_for(cfg),
               "summary": done["summary"]}
-    _write_json(out / "build_config.json", config)
+    write_json(out / "build_config.json", config)
     if cfg.hf_export:
         from unograsp.bench import export
 

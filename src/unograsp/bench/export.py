@@ -9,11 +9,11 @@ answer), one Parquet file per split, and a README whose YAML header lets
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError, require
+from unograsp.unobench import UnoBench, layout
 
 CONFIGS = ("som", "nlp", "gt")
 
@@ -29,23 +29,21 @@ def _features(datasets, config: str):
               "conversations": [{"from": s, "value": s}]})
 
 
-def _columns(bench: Path, config: str, split: str, keys: list[str]) -> dict[str, list] | None:
+def _columns(bench: UnoBench, config: str, split: str, keys: list[str]) -> dict[str, list] | None:
     if config == "gt":
-        p = bench / f"{split}_GT.json"
-        if not p.is_file():
+        if not (bench.root / layout.gt_name(split)).is_file():
             return None
-        rows = json.loads(p.read_text())
+        rows = bench.gt(split)
         return {k: [r[k] for r in rows] for k in keys}
-    p = bench / f"{split}_{config}.jsonl"
-    if not p.is_file():
+    if not (bench.root / layout.records_name(split, config)).is_file():
         return None
-    recs = [json.loads(line) for line in p.read_text(encoding="utf-8").splitlines() if line.strip()]
+    recs = bench.records(split, config)
     cache: dict[str, bytes] = {}
     images = []
     for r in recs:
         rel = r["image"][0]
         if rel not in cache:
-            f = bench / rel
+            f = bench.root / rel
             if not f.is_file():
                 raise UsageError(f"HF export: missing image {f} (built with --no-images?)")
             cache[rel] = f.read_bytes()
@@ -63,17 +61,15 @@ def export(bench: str | Path, out: str | Path | None = None) -> Path:
         UsageError: the benchmark lacks an image its records name.
     """
     datasets = require("datasets", "datasets")
-    from unograsp.bench.splits import SPLITS
-
     datasets.disable_progress_bars()  # the build shows its own progress
 
-    bench = Path(bench)
-    out = Path(out) if out is not None else bench / "hf"
+    bench = UnoBench(bench)
+    out = Path(out) if out is not None else bench.root / "hf"
     card = ["---", "configs:"]
     for config in CONFIGS:
         parts = []
         keys = list(_features(datasets, config))
-        for split in SPLITS:
+        for split in layout.SPLITS:
             cols = _columns(bench, config, split, keys)
             if cols is None:
                 continue

@@ -5,7 +5,7 @@ from __future__ import annotations
 import random
 from collections.abc import Sequence
 
-SPLITS = ("train", "val", "test")
+from unograsp.unobench.layout import SPLITS
 
 
 def parse_ratio(text: str) -> tuple[float, float, float]:

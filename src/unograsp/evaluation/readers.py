@@ -10,14 +10,12 @@ from __future__ import annotations
 
 import json
 import re
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from unograsp.errors import UsageError
+from unograsp.unobench.masks import MaskLoader  # noqa: F401 - the one instance-map loader, read here by evaluation
 
 _IMAGE_ID_RE = re.compile(r"image_(\d+)", re.IGNORECASE)
 
@@ -157,56 +155,3 @@ def load_submission(path: str | Path) -> Loaded:
         UsageError: the file is missing or unreadable.
     """
     return _records_from_text(_read_text(path, "submission"))
-
-
-class MaskLoader:
-    """Instance-id maps ``DIR/image_{id:06d}.npy`` loaded at most once per image id.
-
-    Maps are memory-mapped when the file allows it, so a cache of many maps
-    costs little memory and a lookup reads only the pages it touches. A file
-    that is missing or unreadable is remembered (``missing``) and reported once.
-
-    Args:
-        root: the folder of ``.npy`` maps.
-        max_cached: how many maps to keep; the evaluator visits predictions
-            grouped by image, so a small cache already loads each map once.
-    """
-
-    def __init__(self, root: str | Path, max_cached: int = 256) -> None:
-        self.root = Path(root)
-        self.max_cached = max_cached
-        self.missing: dict[int, str] = {}
-        self.loads = 0
-        self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
-
-    def path(self, image_id: int) -> Path:
-        return self.root / f"image_{image_id:06d}.npy"
-
-    def __call__(self, image_id: int) -> np.ndarray | None:
-        """The map for ``image_id``, or ``None`` when its file is missing or unreadable."""
-        cached = self._cache.get(image_id)
-        if cached is not None:
-            self._cache.move_to_end(image_id)
-            return cached
-        if image_id in self.missing:
-            return None
-        path = self.path(image_id)
-        try:
-            try:
-                arr = np.load(path, mmap_mode="r", allow_pickle=False)
-            except ValueError:  # a layout mmap cannot serve
-                arr = np.load(path, allow_pickle=False)
-        except FileNotFoundError:
-            self.missing[image_id] = f"{path} (missing)"
-            return None
-        except (OSError, ValueError, EOFError) as exc:
-            self.missing[image_id] = f"{path} (unreadable: {exc})"
-            return None
-        if arr.ndim != 2 or arr.dtype.kind not in "iub":
-            self.missing[image_id] = f"{path} (not a 2-D integer map: shape {arr.shape}, dtype {arr.dtype})"
-            return None
-        self.loads += 1
-        self._cache[image_id] = arr
-        if len(self._cache) > self.max_cached:
-            self._cache.popitem(last=False)
-        return arr

@@ -247,14 +247,14 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
     """Write the report folder; returns ``{"runs": [...], "files": [...]}`` (what report.json holds)."""
     from unograsp.evaluation.evaluate import evaluate
     from unograsp.evaluation.readers import MaskLoader, load_predictions
-    from unograsp.sources.unobench import UnoBench
+    from unograsp.unobench import UnoBench, layout
 
     if not Path(bench_dir).is_dir():
         raise UsageError(f"--bench {bench_dir}: no such folder")
     bench = UnoBench(bench_dir)
     out = Path(out)
     (out / "examples").mkdir(parents=True, exist_ok=True)
-    masks = MaskLoader(Path(bench_dir) / "annotations")
+    masks = MaskLoader(Path(bench_dir) / layout.ANNOTATIONS)
     runs, images, failures = [], {}, {}
     for k, pred in enumerate(preds):
         run = describe(Path(pred), setting, split)
@@ -269,7 +269,7 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
         failures[key] = worst(run.per_query, n_worst)
         images[key] = []
         for q in pick_examples(run.per_query, examples):
-            name = f"{key}_{run.setting}_image_{q['image_id']:06d}_obj{q['query_object']}.png"
+            name = f"{key}_{run.setting}_{layout.image_stem(q['image_id'])}_obj{q['query_object']}.png"
             draw_example(bench, q, out / "examples" / name)
             images[key].append((name, q))
         runs.append(run)

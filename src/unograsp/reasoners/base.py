@@ -14,6 +14,8 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
+from unograsp.traces import add_image_token
+
 SETTINGS = ("som", "nlp")
 
 # Generation budget of the model reasoners. Traces of many-path Hard queries are long: on a
@@ -58,7 +60,7 @@ class Request:
     @property
     def human(self) -> str:
         """The human turn as recorded: ``<image>\\n`` + question."""
-        return "<image>\n" + self.question
+        return add_image_token(self.question)
 
 
 @runtime_checkable

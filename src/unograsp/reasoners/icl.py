@@ -9,7 +9,6 @@ into the conversation, and maps the answer's points back.
 
 from __future__ import annotations
 
-import json
 import random
 from dataclasses import dataclass
 from functools import lru_cache
@@ -47,24 +46,20 @@ def select_examples(bench: str | Path, setting: str, split: str = "train", seed:
     Raises:
         UsageError: the split has no records with answers, or lacks a kind.
     """
+    from unograsp.unobench import UnoBench, layout
+
     root = Path(bench)
-    rec_path, gt_path = root / f"{split}_{setting}.jsonl", root / f"{split}_GT.json"
-    if not rec_path.is_file() or not gt_path.is_file():
-        raise UsageError(f"--icl needs {rec_path.name} and {gt_path.name} in {root}")
-    gt = {(int(r["image_id"]), int(r["query_object"])): r for r in json.loads(gt_path.read_text())}
+    rec_name, gt_name = layout.records_name(split, setting), layout.gt_name(split)
+    if not (root / rec_name).is_file() or not (root / gt_name).is_file():
+        raise UsageError(f"--icl needs {rec_name} and {gt_name} in {root}")
+    data = UnoBench(root)
+    gt = data.gt_index(split)
     by_kind: dict[str, list[Example]] = {k: [] for k in KINDS}
-    for line in rec_path.read_text().splitlines():
-        if not line.strip():
+    for rec in data.examples(split, setting):
+        row = gt.get((rec.image_id, rec.query_object))
+        if rec.answer is None or row is None:
             continue
-        rec = json.loads(line)
-        conv = {c["from"]: c["value"] for c in rec.get("conversations", [])}
-        row = gt.get((int(rec["image_id"]), int(rec["query_object"])))
-        if "gpt" not in conv or row is None:
-            continue
-        human = conv.get("human", "")
-        question = human.split("\n", 1)[1] if human.startswith("<image>") else human
-        images = rec["image"] if isinstance(rec["image"], list) else [rec["image"]]
-        by_kind[_kind(row)].append(Example(str(root / images[0]), question, conv["gpt"], _kind(row)))
+        by_kind[_kind(row)].append(Example(str(root / rec.image), rec.question, rec.answer, _kind(row)))
     missing = [k for k, v in by_kind.items() if not v]
     if missing:
         raise UsageError(f"--icl: split {split!r} of {root} has no example with {', '.join(missing)}")

@@ -32,18 +32,16 @@ class OracleReasoner(BaseReasoner):
     reads_answer = True
 
     def __init__(self, bench: str | Path, split: str = "test", style: str = "auto") -> None:
-        from unograsp.sources.unobench import UnoBench
+        from unograsp.unobench import UnoBench
 
         self.bench, self.split, self.style = str(bench), split, style
         self._data = UnoBench(bench)
-        self._gt = {(int(r["image_id"]), int(r["query_object"])): r for r in self._data.gt(split)}
+        self._gt = self._data.gt_index(split)
 
-    def _relations(self, image_id: int) -> dict[tuple[int, int], tuple[float, tuple[int, int]]]:
-        out = {}
-        for e in self._data.edges(image_id):
-            pt = e.get("point") or {}
-            out[(int(e["obj2"]), int(e["obj1"]))] = (float(e["mask_ratio"]), (int(pt.get("x", 0)), int(pt.get("y", 0))))
-        return out
+    def _relations(self, image_id: int) -> dict:
+        from unograsp.obstruction import ObstructionGraph
+
+        return ObstructionGraph.from_edge_rows(self._data.edges(image_id)).edges
 
     def settings(self) -> dict[str, Any]:
         return {"bench": self.bench, "split": self.split, "style": self.style, "reads_answer": True}

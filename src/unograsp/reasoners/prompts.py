@@ -106,9 +106,9 @@ def _template_patterns() -> list[re.Pattern]:
 
 def target_from_question(question: str) -> str | None:
     """The target text of a question written from the spec's templates, or None."""
-    q = question.strip()
-    if q.startswith("<image>"):
-        q = q[len("<image>"):].strip()
+    from unograsp.traces import strip_image_token
+
+    q = strip_image_token(question.strip()).strip()
     for pat in _template_patterns():
         m = pat.match(q)
         if m:

@@ -18,9 +18,11 @@ from unograsp.traces.prompts import (
     SOM_SYSTEM_PROMPT,
     STYLE_INSERTS,
     STYLES,
+    add_image_token,
     human_turn,
     question,
     som_system_prompt,
+    strip_image_token,
 )
 from unograsp.traces.write import RelationInfo, degree_word, write_nlp, write_som
 
@@ -31,6 +33,7 @@ __all__ = [
     "SOM_SYSTEM_PROMPT",
     "STYLES",
     "STYLE_INSERTS",
+    "add_image_token",
     "ParsedOutput",
     "RelationInfo",
     "degree_word",
@@ -41,6 +44,7 @@ __all__ = [
     "point_id",
     "question",
     "som_system_prompt",
+    "strip_image_token",
     "write_nlp",
     "write_som",
 ]

@@ -115,6 +115,22 @@ def question(target_text: str, template_index: int) -> str:
     return QUESTION_TEMPLATES[template_index].replace("{target}", target_text)
 
 
+IMAGE_TOKEN = "<image>"
+
+
+def add_image_token(question_text: str) -> str:
+    """The human turn of a question: ``"<image>\\n" + question`` (the released records' form)."""
+    return IMAGE_TOKEN + "\n" + question_text
+
+
+def strip_image_token(human: str) -> str:
+    """The question of a human turn: a leading ``<image>`` and the newlines after it removed.
+
+    The inverse of :func:`add_image_token`; text without the token is returned as it is.
+    """
+    return human[len(IMAGE_TOKEN):].lstrip("\n") if human.startswith(IMAGE_TOKEN) else human
+
+
 def human_turn(target_text: str, template_index: int) -> str:
     """The human turn of a VQA record: ``"<image>\\n" + question``."""
-    return "<image>\n" + question(target_text, template_index)
+    return add_image_token(question(target_text, template_index))

@@ -23,18 +23,24 @@ points back before reading the instance map, exactly as the reasoner does.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError, require
 from unograsp.reasoners.prompts import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
-
-SETTINGS = ("som", "nlp")
+from unograsp.unobench import UnoBench, layout
+from unograsp.unobench.layout import SETTINGS
 POINT_FRAMES = ("resized", "original")
 # The same image sizes as inference (spec: one min/max pixels for training, inference and evaluation).
 DEFAULT_MIN_PIXELS = QWEN_MIN_PIXELS
 DEFAULT_MAX_PIXELS = QWEN_MAX_PIXELS
+
+
+def _file_style(style: str | None, answer_only: bool) -> str | None:
+    """The style part of the records file name: answer-only wins, 'none' means the plain file."""
+    if answer_only:
+        return layout.ANSWER_ONLY
+    return style if style and style != "none" else None
 
 
 def records_path(bench: str | Path, split: str, setting: str, style: str | None = None,
@@ -42,57 +48,16 @@ def records_path(bench: str | Path, split: str, setting: str, style: str | None 
     """The VQA JSONL of one split: plain, per-style or answer-only (spec §4)."""
     if setting not in SETTINGS:
         raise UsageError(f"setting must be one of {', '.join(SETTINGS)}, got {setting!r}")
-    name = f"{split}_{setting}"
-    if answer_only:
-        name += "_answer_only"
-    elif style and style != "none":
-        name += f"_{style}"
-    return Path(bench) / f"{name}.jsonl"
-
-
-def read_jsonl(path: Path) -> list[dict[str, Any]]:
-    """Records of a JSONL file; a broken line is a UsageError naming file and line."""
-    if not path.is_file():
-        raise UsageError(f"no such records file: {path}")
-    out = []
-    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
-        if line.strip():
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError as exc:
-                raise UsageError(f"{path}:{n}: not JSON ({exc.msg})") from None
-    return out
-
-
-def read_gt(bench: str | Path, split: str) -> dict[tuple[int, int], dict[str, Any]]:
-    """``{split}_GT.json`` keyed by (image_id, query_object)."""
-    path = Path(bench) / f"{split}_GT.json"
-    try:
-        rows = json.loads(path.read_text(encoding="utf-8"))
-    except OSError:
-        raise UsageError(f"no ground truth file: {path}") from None
-    except json.JSONDecodeError as exc:
-        raise UsageError(f"{path}: not JSON ({exc.msg})") from None
-    return {(int(r["image_id"]), int(r["query_object"])): r for r in rows}
+    return Path(bench) / layout.records_name(split, setting, _file_style(style, answer_only))
 
 
 def messages(system: str, question: str) -> list[dict[str, str]]:
     """The prompt messages, shared with inference so a model sees one layout.
 
-    The human turn's ``<image>`` marker is dropped: TRL and the processor put
+    ``question`` comes without the ``<image>`` token: TRL and the processor put
     the image block first in the user turn, as Qwen2.5-VL's template expects.
     """
-    q = question[len("<image>"):].lstrip("\n") if question.startswith("<image>") else question
-    return [{"role": "system", "content": system}, {"role": "user", "content": q}]
-
-
-def _turns(record: dict[str, Any], where: str) -> tuple[str, str, str | None]:
-    by_role: dict[str, str] = {}
-    for turn in record.get("conversations", []):
-        by_role.setdefault(turn.get("from", ""), turn.get("value", ""))
-    if "human" not in by_role:
-        raise UsageError(f"{where}: record has no human turn")
-    return by_role.get("system", ""), by_role["human"], by_role.get("gpt")
+    return [{"role": "system", "content": system}, {"role": "user", "content": question}]
 
 
 def resized_hw(height: int, width: int, min_pixels: int, max_pixels: int) -> tuple[int, int]:
@@ -129,20 +94,20 @@ def example_rows(bench: str | Path, split: str, setting: str, style: str | None 
 
     if point_frame not in POINT_FRAMES:
         raise UsageError(f"point_frame must be one of {', '.join(POINT_FRAMES)}, got {point_frame!r}")
-    bench = Path(bench)
     path = records_path(bench, split, setting, style, answer_only)
-    gt = read_gt(bench, split)
+    bench = UnoBench(bench)
+    gt = bench.gt_index(split)
     rows = []
-    for n, rec in enumerate(read_jsonl(path)[:limit], 1):
+    for n, rec in enumerate(bench.examples(split, setting, _file_style(style, answer_only))[:limit], 1):
         where = f"{path}:{n}"
-        system, human, gpt = _turns(rec, where)
+        gpt = rec.answer
         if need_completion and gpt is None:
             raise UsageError(f"{where}: record has no gpt turn (test records cannot be used for SFT)")
-        image_id, target = int(rec["image_id"]), int(rec["query_object"])
+        image_id, target = rec.image_id, rec.query_object
         key = (image_id, target)
         if key not in gt:
-            raise UsageError(f"{where}: image {image_id} object {target} is not in {split}_GT.json")
-        image_path = bench / (rec["image"][0] if isinstance(rec["image"], list) else rec["image"])
+            raise UsageError(f"{where}: image {image_id} object {target} is not in {layout.gt_name(split)}")
+        image_path = bench.root / rec.image
         if not image_path.is_file():
             raise UsageError(f"{where}: image file missing: {image_path}")
         with Image.open(image_path) as im:
@@ -154,14 +119,14 @@ def example_rows(bench: str | Path, split: str, setting: str, style: str | None 
             if gpt is not None:
                 gpt = map_points(gpt, to_resized((height, width), (rh, rw)))
         row = {
-            "prompt": messages(system, human),
+            "prompt": messages(rec.system, rec.question),
             "image": str(image_path),
             "image_id": image_id,
             "query_object": target,
             "top_objects": [int(t) for t in gt[key]["top_objects"]],
             "occlusion_paths": [[int(i) for i in p] for p in gt[key].get("occlusion_paths", [])],
             "setting": setting,
-            "annotation": str(bench / "annotations" / f"image_{image_id:06d}.npy") if setting == "nlp" else "",
+            "annotation": str(bench.path(layout.ANNOTATIONS, image_id)) if setting == "nlp" else "",
             "point_scale": scale,
         }
         if gpt is not None:
@@ -194,5 +159,5 @@ def build_dataset(bench: str | Path, split: str, setting: str, keep_completion: 
     return ds.cast_column("images", datasets.Sequence(datasets.Image()))
 
 
-__all__ = ["build_dataset", "example_rows", "messages", "records_path", "read_gt", "read_jsonl", "resized_hw",
+__all__ = ["build_dataset", "example_rows", "messages", "records_path", "resized_hw",
            "SETTINGS", "POINT_FRAMES", "DEFAULT_MIN_PIXELS", "DEFAULT_MAX_PIXELS"]

@@ -55,7 +55,7 @@ def evaluate_model(model, processor, cfg: dict[str, Any]) -> dict[str, Any]:
         ``{"predictions": path, "official": scores, "strict": scores}``.
     """
     from unograsp.evaluation.evaluate import evaluate
-    from unograsp.evaluation.readers import MaskLoader, load_gt
+    from unograsp.unobench import MaskLoader, UnoBench, layout
     from unograsp.train.rewards import to_original
 
     bench, split, setting = Path(cfg["bench"]), cfg["eval_split"], cfg["setting"]
@@ -73,12 +73,12 @@ def evaluate_model(model, processor, cfg: dict[str, Any]) -> dict[str, Any]:
                    "query_object": row["query_object"], "human": row["prompt"][1]["content"], "model_output": text}
             preds.append(rec)
             f.write(json.dumps(rec) + "\n")
-    gt_rows = load_gt(bench / f"{split}_GT.json")
+    gt_rows = UnoBench(bench).gt(split)
     if cfg.get("eval_limit") is not None:
         # A partial run is scored on the queries it asked, so strict coverage stays meaningful.
         asked = {(r["image_id"], r["query_object"]) for r in rows}
         gt_rows = [g for g in gt_rows if (int(g["image_id"]), int(g["query_object"])) in asked]
-    loader = MaskLoader(bench / "annotations") if setting == "nlp" else None
+    loader = MaskLoader(bench / layout.ANNOTATIONS) if setting == "nlp" else None
     result: dict[str, Any] = {"predictions": str(pred_path)}
     for protocol in ("official", "strict"):
         scores = evaluate(gt_rows, preds, setting, protocol, instance_map_loader=loader)

@@ -20,12 +20,12 @@ lists. The paper gives no weight values; we use ``l_fmt = l_task = 1.0``
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from typing import Any, Sequence
 
+from unograsp.unobench.masks import MaskLoader
+
 DEFAULT_WEIGHTS = {"format": 1.0, "task": 1.0}
-_MAP_CACHE: OrderedDict[str, Any] = OrderedDict()
-_MAP_CACHE_SIZE = 64
+_MAPS = MaskLoader(max_cached=64)
 
 
 def completion_text(completion: Any) -> str:
@@ -45,14 +45,11 @@ def completion_text(completion: Any) -> str:
 
 
 def _instance_map(path: str):
-    """Instance maps are re-read for every completion of a group: keep a few."""
-    import numpy as np
-
-    if path not in _MAP_CACHE:
-        _MAP_CACHE[path] = np.load(path)
-        if len(_MAP_CACHE) > _MAP_CACHE_SIZE:
-            _MAP_CACHE.popitem(last=False)
-    return _MAP_CACHE[path]
+    """Instance maps are re-read for every completion of a group: the shared loader keeps a few."""
+    imap = _MAPS.load(path)
+    if imap is None:  # a training column naming a map that is not there is a broken bench
+        raise FileNotFoundError(_MAPS.missing[str(path)])
+    return imap
 
 
 def parse(text: str, setting: str, query_object: int, annotation: str | None = None,

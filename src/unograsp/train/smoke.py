@@ -1,7 +1,7 @@
 """A tiny offline set-up for smoke runs of the training recipes on a CPU.
 
 ``python -m unograsp.train.smoke DIR`` writes a tiny Qwen2.5-VL
-(:mod:`unograsp.testing.tiny_qwen`) to ``DIR/tiny_qwen`` and a three-image
+(:mod:`unograsp.train.tiny_qwen`) to ``DIR/tiny_qwen`` and a three-image
 benchmark in the spec §4 layout to ``DIR/bench`` (two train images, one val
 image, SoM and NLP records with reasoning traces, GT rows and instance maps),
 then prints the ``unograsp train`` commands that run on them. The tests use
@@ -11,7 +11,6 @@ the same bench, so what the docs tell a newcomer to run is what CI runs.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -35,20 +34,20 @@ def _centre(box):
     return ((x0 + x1) // 2, (y0 + y1) // 2)
 
 
-def _difficulty(paths):
-    k_min = min(len(p) - 1 for p in paths)
-    return "No-Occ" if k_min == 0 else ("Easy" if len(paths) == 1 else "Medium")
-
-
 def write_tiny_bench(root: str | Path) -> Path:
-    """Images, SoM images, instance maps, GT and VQA JSONL of :data:`SCENES` (spec §4 layout)."""
-    from PIL import Image
+    """Images, SoM images, instance maps, GT and VQA JSONL of :data:`SCENES` (spec §4 layout).
 
+    Written through the benchmark's own writer, record type and GT rows, so the
+    tiny bench has exactly the layout `unograsp build` writes.
+    """
     from unograsp import traces
+    from unograsp.query import target_query
+    from unograsp.scene import encode_png
+    from unograsp.unobench import layout
+    from unograsp.unobench.records import Record
+    from unograsp.unobench.writer import BenchWriter, encode_instance_map
 
-    root = Path(root)
-    for sub in ("images", "images_som", "annotations"):
-        (root / sub).mkdir(parents=True, exist_ok=True)
+    writer = BenchWriter(root, all_folders=False)
     records: dict[str, dict[str, list]] = {}
     gts: dict[str, list] = {}
     rng = np.random.default_rng(0)
@@ -57,35 +56,31 @@ def write_tiny_bench(root: str | Path) -> Path:
         for oid, (x0, y0, x1, y1) in boxes.items():
             imap[y0:y1, x0:x1] = oid
         rgb = (rng.integers(0, 255, (H, W, 3))).astype(np.uint8)
-        name = f"image_{image_id:06d}.png"
-        Image.fromarray(rgb).save(root / "images" / name)
-        Image.fromarray(rgb).save(root / "images_som" / name)
-        np.save(root / "annotations" / f"image_{image_id:06d}.npy", imap)
+        png = encode_png(rgb)
+        writer.image_file(layout.IMAGES, image_id, png)
+        writer.image_file(layout.IMAGES_SOM, image_id, png)
+        writer.image_file(layout.ANNOTATIONS, image_id, encode_instance_map(imap))
         names = {oid: (NAMES[oid], _centre(box)) for oid, box in boxes.items()}
         for k, (target, paths) in enumerate(queries):
-            tops = sorted({p[0] for p in paths})
-            gts.setdefault(split, []).append({
-                "image_id": image_id, "scene_id": f"scene{image_id}", "view_id": 0, "query_object": target,
-                "occlusion_paths": paths, "top_objects": tops,
-                "depends_on": sorted({p[-2] for p in paths if len(p) > 1}),
-                "k_min": min(len(p) - 1 for p in paths), "k_max": max(len(p) - 1 for p in paths),
-                "num_paths": len(paths), "new_difficulty": _difficulty(paths)})
-            for setting, system, target_text, gpt, image in (
-                ("som", traces.som_system_prompt("none"), f"object {target}", traces.write_som(paths),
-                 f"images_som/{name}"),
-                ("nlp", traces.NLP_SYSTEM_PROMPT, NAMES[target], traces.write_nlp(paths, None, names),
-                 f"images/{name}"),
+            # The graph the paths (top first) walk down; the query then gives paths, tops and difficulty.
+            obstructed_by: dict[int, set[int]] = {}
+            for p in paths:
+                for upper, lower in zip(p, p[1:]):
+                    obstructed_by.setdefault(lower, set()).add(upper)
+            q = target_query(obstructed_by, target)
+            gts.setdefault(split, []).append(q.to_gt_row(image_id, f"scene{image_id}", 0))
+            for setting, system, target_text, gpt in (
+                ("som", traces.som_system_prompt("none"), f"object {target}", traces.write_som(q.paths)),
+                ("nlp", traces.NLP_SYSTEM_PROMPT, NAMES[target], traces.write_nlp(q.paths, None, names)),
             ):
-                conv = [{"from": "system", "value": system},
-                        {"from": "human", "value": traces.human_turn(target_text, k)},
-                        {"from": "gpt", "value": gpt}]
-                rec = {"image": [image], "image_id": image_id, "query_object": target, "conversations": conv}
-                records.setdefault(split, {}).setdefault(setting, []).append(rec)
+                rec = Record(layout.image_file(layout.record_folder(setting), image_id), image_id, target, system,
+                             traces.question(target_text, k), gpt)
+                records.setdefault(split, {}).setdefault(setting, []).append(rec.to_dict())
     for split, by_setting in records.items():
         for setting, recs in by_setting.items():
-            (root / f"{split}_{setting}.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
-        (root / f"{split}_GT.json").write_text(json.dumps(gts[split]))
-    return root
+            writer.records(layout.records_name(split, setting), recs)
+        writer.gt(split, gts[split])
+    return writer.root
 
 
 def commands(model: Path, bench: Path, out: Path) -> list[str]:
@@ -99,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m unograsp.train.smoke", description=__doc__.splitlines()[0])
     parser.add_argument("out", help="folder to write tiny_qwen/ and bench/ into")
     args = parser.parse_args(argv)
-    from unograsp.testing.tiny_qwen import build_tiny_qwen
+    from unograsp.train.tiny_qwen import build_tiny_qwen
 
     out = Path(args.out)
     model = build_tiny_qwen(out / "tiny_qwen")

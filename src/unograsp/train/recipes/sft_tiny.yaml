@@ -1,4 +1,4 @@
-# CPU smoke run on the tiny offline Qwen2.5-VL (unograsp.testing.tiny_qwen). Pass
+# CPU smoke run on the tiny offline Qwen2.5-VL (unograsp.train.tiny_qwen). Pass
 # --model_name_or_path, --bench and --output_dir.
 model_name_or_path: ""
 bench: ""

@@ -1,4 +1,4 @@
-"""Reader of a released UnoBench folder (spec §4), also what `unograsp build` writes.
+"""The one reader of a released UNOBench folder (spec §4), also what `unograsp build` writes.
 
 Everything is read lazily and cached per file, so opening a benchmark is
 instant and a reasoner touching one image reads one image. Optional folders
@@ -9,26 +9,22 @@ that is there but corrupt raises :class:`UnoBenchError` naming the file.
 from __future__ import annotations
 
 import json
-import re
 from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from unograsp.errors import UsageError
 from unograsp.scene import Intrinsics
 from unograsp.sources.metagraspnet import depth_cm_to_m
-
-_SPLIT_FILE = re.compile(r"^(\w+?)_(?:GT\.json|som\.jsonl|nlp\.jsonl)$")
-_ORDER = {"train": 0, "val": 1, "test": 2}
-
-
-class UnoBenchError(UsageError):
-    """A benchmark file is missing or corrupt."""
+from unograsp.unobench import layout
+from unograsp.unobench.layout import UnoBenchError
+from unograsp.unobench.masks import MaskLoader
+from unograsp.unobench.records import Record
 
 
-def _json(path: Path) -> Any:
+def read_json(path: Path) -> Any:
+    """A JSON file; missing or corrupt raises :class:`UnoBenchError` naming it."""
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -54,12 +50,12 @@ class UnoBench:
         if not self.splits:
             raise UnoBenchError(f"{self.root}: no split files ({{split}}_GT.json / {{split}}_som.jsonl)")
         self._cache: dict[str, Any] = {}
+        self._maps = MaskLoader(self.root / layout.ANNOTATIONS)
 
     @cached_property
     def splits(self) -> list[str]:
         """Splits with a GT or record file, train/val/test first."""
-        found = {m.group(1) for p in self.root.iterdir() if (m := _SPLIT_FILE.match(p.name))}
-        return sorted(found, key=lambda s: (_ORDER.get(s, 3), s))
+        return layout.splits_in(self.root)
 
     def _check_split(self, split: str) -> None:
         if split not in self.splits:
@@ -70,11 +66,16 @@ class UnoBench:
         self._check_split(split)
         key = f"gt:{split}"
         if key not in self._cache:
-            rows = _json(self.root / f"{split}_GT.json")
+            path = self.root / layout.gt_name(split)
+            rows = read_json(path)
             if not isinstance(rows, list):
-                raise UnoBenchError(f"{self.root / f'{split}_GT.json'}: expected a JSON array")
+                raise UnoBenchError(f"{path}: expected a JSON array")
             self._cache[key] = rows
         return self._cache[key]
+
+    def gt_index(self, split: str) -> dict[tuple[int, int], dict[str, Any]]:
+        """The GT rows of a split keyed by (image_id, query_object)."""
+        return {(int(r["image_id"]), int(r["query_object"])): r for r in self.gt(split)}
 
     def records(self, split: str, setting: str, style: str | None = None) -> list[dict[str, Any]]:
         """VQA records of ``{split}_{setting}.jsonl`` or, with a style, ``{split}_{setting}_{style}.jsonl``.
@@ -82,11 +83,14 @@ class UnoBench:
         Args:
             setting: 'som' or 'nlp'.
             style: a reasoning style ('ratio_point', ...) or 'answer_only'.
+
+        Returns:
+            The records as stored (dicts); :meth:`examples` gives them as :class:`Record`.
         """
         self._check_split(split)
-        if setting not in ("som", "nlp"):
+        if setting not in layout.SETTINGS:
             raise UnoBenchError(f"setting {setting!r}: expected som or nlp")
-        path = self.root / (f"{split}_{setting}.jsonl" if style is None else f"{split}_{setting}_{style}.jsonl")
+        path = self.root / layout.records_name(split, setting, style)
         key = f"rec:{path.name}"
         if key not in self._cache:
             if not path.is_file():
@@ -106,29 +110,42 @@ class UnoBench:
             self._cache[key] = rows
         return self._cache[key]
 
+    def examples(self, split: str, setting: str, style: str | None = None) -> list[Record]:
+        """The records of :meth:`records` as :class:`Record` values (question without ``<image>``)."""
+        path = self.root / layout.records_name(split, setting, style)
+        out = []
+        for n, rec in enumerate(self.records(split, setting, style), 1):
+            try:
+                out.append(Record.from_dict(rec))
+            except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+                raise UnoBenchError(f"{path}, record {n}: not a VQA record ({exc!r})") from None
+        return out
+
+    def path(self, folder: str, image_id: int) -> Path:
+        """The file of one image in a per-image folder ('images', 'images_som', 'annotations', 'depth')."""
+        return layout.image_path(self.root, folder, image_id)
+
     # ------------------------------------------------------------ per image
 
     @cached_property
     def mapping(self) -> dict[int, tuple[str, int]]:
         """image_id -> (scene_id, view_id)."""
-        data = _json(self.root / "meta_data" / "image_id_scene_view_id_mapping.json")
+        path = self.root / layout.META / layout.MAPPING_FILE
+        data = read_json(path)
         rows = data.get("mapping") if isinstance(data, dict) else None
         if not isinstance(rows, list):
-            raise UnoBenchError(f"{self.root / 'meta_data/image_id_scene_view_id_mapping.json'}: no mapping list")
+            raise UnoBenchError(f"{path}: no mapping list")
         return {int(r["image_id"]): (str(r["scene_id"]), int(r["view_id"])) for r in rows}
 
     @property
     def image_ids(self) -> list[int]:
         return sorted(self.mapping)
 
-    def _file(self, folder: str, image_id: int, ext: str) -> Path:
-        return self.root / folder / f"image_{int(image_id):06d}.{ext}"
-
     def image(self, image_id: int, som: bool = False) -> np.ndarray:
         """RGB uint8 H x W x 3 (the SoM-marked image with som=True)."""
         import cv2
 
-        path = self._file("images_som" if som else "images", image_id, "png")
+        path = self.path(layout.IMAGES_SOM if som else layout.IMAGES, image_id)
         if not path.is_file():
             raise UnoBenchError(f"missing file {path}")
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
@@ -139,26 +156,30 @@ class UnoBench:
     def _npz(self, image_id: int) -> Path | None:
         if image_id not in self.mapping:
             return None
-        scene, view = self.mapping[image_id]
-        scene = scene if scene.startswith("scene") else f"scene{scene}"
-        p = self.root / "annotations_meta" / "ALL_NPZ" / f"{scene}_view{view}.npz"
+        p = self.root / layout.NPZ_FOLDER / layout.npz_name(*self.mapping[image_id])
         return p if p.is_file() else None
 
     def instance_map(self, image_id: int) -> np.ndarray:
-        """H x W int instance ids, 0 = background (annotations/, else annotations_meta/ALL_NPZ)."""
-        path = self._file("annotations", image_id, "npy")
-        try:
-            if path.is_file():
-                arr = np.load(path, allow_pickle=False)
-            elif (npz := self._npz(image_id)) is not None:
-                with np.load(npz) as data:
-                    arr = data["instances_objects"]
-            else:
+        """H x W int instance ids, 0 = background (annotations/, else annotations_meta/ALL_NPZ).
+
+        Read-only (memory-mapped where the file allows it) and cached.
+        """
+        path = self.path(layout.ANNOTATIONS, image_id)
+        arr = self._maps(int(image_id))
+        if arr is not None:
+            return arr
+        if path.is_file() or (npz := self._npz(image_id)) is None:
+            reason = self._maps.missing[int(image_id)]
+            if reason.endswith("(missing)"):
                 raise UnoBenchError(f"missing file {path}")
+            raise UnoBenchError(f"{path}: corrupt instance map ({reason})")
+        try:
+            with np.load(npz) as data:
+                arr = data["instances_objects"]
         except (OSError, ValueError, KeyError) as exc:
-            raise UnoBenchError(f"{path}: corrupt instance map ({exc})") from None
+            raise UnoBenchError(f"{npz}: corrupt instance map ({exc})") from None
         if arr.ndim != 2 or not np.issubdtype(arr.dtype, np.integer):
-            raise UnoBenchError(f"{path}: expected a 2-D integer array, got {arr.dtype} {arr.shape}")
+            raise UnoBenchError(f"{npz}: expected a 2-D integer array, got {arr.dtype} {arr.shape}")
         return arr
 
     def depth(self, image_id: int) -> np.ndarray | None:
@@ -169,9 +190,9 @@ class UnoBench:
         """
         import cv2
 
-        path = self._file("depth", image_id, "png")
+        path = self.path(layout.DEPTH, image_id)
         if not path.is_file():
-            if (self.root / "depth").is_dir():
+            if (self.root / layout.DEPTH).is_dir():
                 raise UnoBenchError(f"missing file {path}")
             npz = self._npz(int(image_id))
             if npz is None:
@@ -191,8 +212,8 @@ class UnoBench:
 
     @cached_property
     def _cameras(self) -> dict[str, Any]:
-        p = self.root / "meta_data" / "cameras.json"
-        return _json(p) if p.is_file() else {}
+        p = self.root / layout.META / layout.CAMERAS_FILE
+        return read_json(p) if p.is_file() else {}
 
     def camera(self, image_id: int) -> Intrinsics | None:
         """The image's intrinsics, or None when cameras.json (or its entry) is missing."""
@@ -200,29 +221,29 @@ class UnoBench:
         try:
             return Intrinsics.from_dict(c) if c else None
         except (KeyError, TypeError, ValueError) as exc:
-            raise UnoBenchError(f"{self.root / 'meta_data/cameras.json'}: bad entry {image_id} ({exc})") from None
+            raise UnoBenchError(f"{self.root / layout.META / layout.CAMERAS_FILE}: bad entry {image_id} ({exc})") from None
 
     @cached_property
     def _names(self) -> dict[str, Any]:
-        p = self.root / "meta_data" / "name_for_all.json"
-        return _json(p) if p.is_file() else {}
+        p = self.root / layout.META / layout.NAMES_FILE
+        return read_json(p) if p.is_file() else {}
 
     def names(self, image_id: int) -> dict[int, tuple[str, tuple[int, int]]]:
         """{obj_id: (name, (x, y))} of one image; empty when the image has no names."""
         if int(image_id) not in self.mapping:
             raise UnoBenchError(f"{self.root}: unknown image id {image_id}")
         scene, view = self.mapping[int(image_id)]
-        table = self._names.get(f"{scene}/{view}_rgb.png", {})
+        table = self._names.get(layout.names_key(scene, view), {})
         try:
             return {int(k): (v["name"], (int(v["som_x"]), int(v["som_y"]))) for k, v in table.items()}
         except (KeyError, TypeError, ValueError) as exc:
-            raise UnoBenchError(f"{self.root / 'meta_data/name_for_all.json'}: bad entry for {scene}/{view} ({exc})") from None
+            raise UnoBenchError(f"{self.root / layout.META / layout.NAMES_FILE}: bad entry for {scene}/{view} ({exc})") from None
 
     @cached_property
     def _edges(self) -> dict[tuple[str, int], list[dict]]:
-        p = self.root / "meta_data" / "obs_information.json"
+        p = self.root / layout.META / layout.EDGES_FILE
         out: dict[tuple[str, int], list[dict]] = {}
-        for r in (_json(p) if p.is_file() else []):
+        for r in (read_json(p) if p.is_file() else []):
             out.setdefault((str(r["scene_id"]), int(r["view_id"])), []).append(r)
         return out
 

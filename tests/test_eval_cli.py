@@ -9,6 +9,8 @@ import pytest
 
 from unograsp import cli
 from unograsp.traces import write_nlp, write_som
+from unograsp.unobench.layout import ANNOTATIONS
+from unograsp.unobench.writer import BenchWriter, encode_instance_map
 
 
 def _row(image_id, target, paths, difficulty):
@@ -30,7 +32,8 @@ GT = [_row(1, 1, [[1]], "No-Occ"), _row(1, 2, [[3, 2]], "Easy"), _row(2, 4, [[3,
 @pytest.fixture
 def bench(tmp_path):
     """A GT file, SoM predictions with every kind of bad line, and an NLP folder with one map."""
-    (tmp_path / "test_GT.json").write_text(json.dumps(GT))
+    writer = BenchWriter(tmp_path, all_folders=False)
+    writer.gt("test", GT)
     lines = [json.dumps(_pred(r["image_id"], r["query_object"], write_som(r["occlusion_paths"]))) for r in GT[:3]]
     lines += [
         "{not json",                                                    # a broken line
@@ -41,8 +44,7 @@ def bench(tmp_path):
     (tmp_path / "test_som_pred.jsonl").write_text("\n".join(lines) + "\n")
     imap = np.zeros((20, 20), dtype=np.int32)
     imap[:, :10], imap[:, 10:] = 1, 3
-    (tmp_path / "annotations").mkdir()
-    np.save(tmp_path / "annotations" / "image_000001.npy", imap)
+    writer.image_file(ANNOTATIONS, 1, encode_instance_map(imap))
     names = {1: ("red box", (2, 5)), 3: ("blue can", (15, 5)), 2: ("cup", (2, 6))}
     nlp = [_pred(1, 1, write_nlp([[1]], None, names)), _pred(1, 2, write_nlp([[3, 2]], None, names)),
            _pred(2, 4, write_nlp([[3, 4]], None, {3: names[3], 4: ("mug", (1, 1))}))]  # image 2: no map

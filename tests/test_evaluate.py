@@ -10,6 +10,8 @@ import pytest
 from unograsp.evaluation.evaluate import OFFICIAL, STRICT, evaluate
 from unograsp.evaluation.metrics import set_prf
 from unograsp.evaluation.readers import MaskLoader, load_gt, load_predictions
+from unograsp.unobench.layout import ANNOTATIONS
+from unograsp.unobench.writer import BenchWriter, encode_instance_map
 from unograsp.traces import write_nlp, write_som
 
 PERFECT = set_prf([1], [1])[2]  # the epsilon F1 of a perfect match, 0.999999985...
@@ -157,8 +159,7 @@ def _nlp_bench(tmp_path):
     """
     imap = np.zeros((30, 412), dtype=np.int32)
     imap[:, 372:392], imap[:, 392:] = 1, 2
-    (tmp_path / "annotations").mkdir()
-    np.save(tmp_path / "annotations" / "image_000001.npy", imap)
+    BenchWriter(tmp_path, all_folders=False).image_file(ANNOTATIONS, 1, encode_instance_map(imap))
     names = {1: ("red box", (5, 10)), 2: ("blue can", (30, 10))}
     gt = [gt_row(1, 1, [[2, 1]], "Easy"), gt_row(1, 2, [[2]], "Easy"), gt_row(2, 1, [[1]], "No-Occ")]
     return gt, names

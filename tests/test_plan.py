@@ -171,3 +171,24 @@ def test_resolve_target(query, names, expected):
 def _save(path, arr):
     np.save(path, arr)
     return path
+
+
+def test_plan_and_report_marks_sit_on_the_som_marks(tmp_path):
+    """Every id a plan or report image draws sits exactly where the bench's SoM image marks it."""
+    from support import drawn_bench
+
+    from unograsp.plan import id_points, make_plan
+    from unograsp.unobench import UnoBench
+
+    bench = UnoBench(drawn_bench(tmp_path, 4, (4, 9), (120, 160)))
+    checked = 0
+    for iid in bench.image_ids:
+        masks = np.asarray(bench.instance_map(iid))
+        # the bench's name table holds the points its SoM marks were drawn at
+        marks = {oid: point for oid, (_, point) in bench.names(iid).items()}
+        assert id_points(masks) == marks
+        target = min(marks)
+        plan = make_plan(bench.image(iid), bench.depth(iid), masks, target, {})
+        assert tuple(plan["target"]["point"]) == marks[target]
+        checked += len(marks)
+    assert checked > 20  # enough objects to have caught the old, different rule

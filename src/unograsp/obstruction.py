@@ -76,7 +76,7 @@ class ObstructionGraph:
         A 2-cycle (each hides the other) comes back as [a, b]; a self-loop as [a].
         Deterministic: nodes and neighbours are visited in ascending order.
         """
-        return _find_cycle(self.obstructed_by_map())
+        return find_cycle(self.obstructed_by_map())
 
     @property
     def has_cycle(self) -> bool:
@@ -122,8 +122,12 @@ class ObstructionGraph:
         return cls(sorted(int(i) for i in ids), edges, {})
 
 
-def _find_cycle(adj: Mapping[int, Iterable[int]]) -> list[int] | None:
-    """Iterative three-colour DFS; returns the nodes of the first back edge's cycle."""
+def find_cycle(adj: Mapping[int, Iterable[int]]) -> list[int] | None:
+    """One directed cycle of ``node -> successors`` as its nodes in edge order, or None (the one cycle finder).
+
+    Iterative three-colour DFS; nodes and successors are visited in ascending
+    order, so the cycle returned (the first back edge's) is deterministic.
+    """
     state: dict[int, int] = {}  # absent: unseen, 1: on the stack, 2: done
     for start in sorted(adj):
         if start in state:

@@ -118,16 +118,22 @@ def resolve_target(query: str | None, target: int | None, names: dict[int, str],
 
 # -------------------------------------------------------------------- plan
 
+def id_points(masks: np.ndarray) -> dict[int, tuple[int, int]]:
+    """Where each visible id is drawn and pointed at: its SoM mark, exactly where ``images_som`` puts it."""
+    from unograsp.bench.naming import label_points
+
+    return label_points(masks)
+
+
 def make_plan(rgb: np.ndarray, depth: np.ndarray, masks: np.ndarray, target: int, names: dict[int, str],
               reasoner: str = "geometric", model: str | None = None, rgb_path: str | None = None) -> dict[str, Any]:
     """The plan as a JSON-ready dict."""
     from unograsp.reasoners import make
     from unograsp.reasoners.base import Request
-    from unograsp.reasoners.geometric import label_points
     from unograsp.traces import NLP_SYSTEM_PROMPT, parse_nlp, parse_som, question, som_system_prompt
 
     ids = [int(i) for i in np.unique(masks) if i > 0]
-    points = label_points(masks, ids)
+    points = id_points(masks)
     table = {i: (names.get(i, f"object {i}"), points[i]) for i in ids}
     # A name the target shares with another object cannot say which one is meant: ask by id then.
     shared = [i for i in ids if i != target and table[i][0].lower() == table[target][0].lower()]
@@ -169,11 +175,8 @@ def render_plan(rgb: np.ndarray, masks: np.ndarray, target: int, remove_next: li
     """
     import cv2
 
-    from unograsp.reasoners.geometric import label_points
-
     img = np.ascontiguousarray(rgb[:, :, ::-1]).copy()
-    ids = [int(i) for i in np.unique(masks) if i > 0]
-    pts = label_points(masks, ids)
+    pts = id_points(masks)
 
     def outline(oid: int, colour: tuple[int, int, int], thick: int) -> None:
         cs, _ = cv2.findContours((masks == oid).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)

@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterable, Mapping
 
-from unograsp.obstruction import ObstructionGraph, _find_cycle
+from unograsp.obstruction import ObstructionGraph, find_cycle
 
 DIFFICULTIES = ("No-Occ", "Easy", "Medium", "Hard")
 DEFAULT_MAX_PATHS = 10_000
@@ -117,7 +117,7 @@ def target_query(obstructed_by: Mapping[int, Iterable[int]] | ObstructionGraph, 
     adj = {int(k): tuple(sorted(set(int(a) for a in v))) for k, v in obstructed_by.items()}
     sub = _reachable(adj, target)
     sub_adj = {n: adj.get(n, ()) for n in sub}
-    cycle = _find_cycle(sub_adj)
+    cycle = find_cycle(sub_adj)
     if cycle is not None:
         raise ValueError(f"target {target}: obstruction cycle {cycle}")
     if not sub_adj[target]:
@@ -219,7 +219,7 @@ class ViewQueries:
         self.max_paths = max_paths
         self._adj = {int(k): tuple(sorted(set(int(a) for a in v))) for k, v in obstructed_by.items()}
         # One check for the whole view: only a cyclic view needs the per-target check.
-        self._acyclic = _find_cycle(self._adj) is None
+        self._acyclic = find_cycle(self._adj) is None
         self._shortest: dict[int, int] = {}
         self._longest: dict[int, int] = {}
         self._count: dict[int, int] = {}
@@ -274,7 +274,7 @@ class ViewQueries:
         if self._acyclic or target in self._count:  # a filled node reaches no cycle
             return
         sub = _reachable(self._adj, target)
-        cycle = _find_cycle({n: self._adj.get(n, ()) for n in sub})
+        cycle = find_cycle({n: self._adj.get(n, ()) for n in sub})
         if cycle is not None:
             raise ValueError(f"target {target}: obstruction cycle {cycle}")
 

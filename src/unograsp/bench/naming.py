@@ -58,11 +58,13 @@ def label_points(instance_map: np.ndarray, ids: list[int] | None = None) -> dict
     inside = inst > 0
     inside[0, :] = inside[-1, :] = False
     inside[:, 0] = inside[:, -1] = False
-    inside[1:, :] &= inst[1:, :] == inst[:-1, :]
-    inside[:-1, :] &= inst[:-1, :] == inst[1:, :]
-    inside[:, 1:] &= inst[:, 1:] == inst[:, :-1]
-    inside[:, :-1] &= inst[:, :-1] == inst[:, 1:]
-    dist = cv2.distanceTransform(inside.astype(np.uint8), cv2.DIST_L2, 5)
+    same = inst[1:, :] == inst[:-1, :]  # each neighbour comparison once, applied to both pixels
+    inside[1:, :] &= same
+    inside[:-1, :] &= same
+    same = inst[:, 1:] == inst[:, :-1]
+    inside[:, 1:] &= same
+    inside[:, :-1] &= same
+    dist = cv2.distanceTransform(inside.view(np.uint8), cv2.DIST_L2, 5)
     wanted = None if ids is None else set(int(i) for i in ids)
     out: dict[int, Point] = {}
     # Each object is searched only inside its bounding box: a whole-image labelled

@@ -32,6 +32,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from unograsp.bench.naming import label_points  # the SoM mark rule: plans put ids where the images do
+from unograsp.obstruction import find_cycle
 from unograsp.reasoners import register
 from unograsp.reasoners.base import BaseReasoner, Request
 from unograsp.reasoners.failures import FailedOutput
@@ -92,12 +94,25 @@ class Relation:
 
 @dataclass
 class ImageAnalysis:
-    """Everything inferred from one image, reused by every query on it."""
+    """Everything inferred from one image, reused by every query on it.
+
+    ``instance_map`` is kept (not copied: callers must not change it) so the
+    label points are computed only when an answer needs one: SoM answers and
+    NLP answers about named objects never do.
+    """
 
     nodes: list[int]
     relations: dict[tuple[int, int], Relation] = field(default_factory=dict)
-    label_points: dict[int, tuple[int, int]] = field(default_factory=dict)
     dropped_for_cycles: list[tuple[int, int]] = field(default_factory=list)
+    instance_map: np.ndarray | None = field(default=None, repr=False)
+    _points: dict[int, tuple[int, int]] | None = field(default=None, repr=False)
+
+    @property
+    def label_points(self) -> dict[int, tuple[int, int]]:
+        """Per visible object its SoM mark (:func:`unograsp.bench.naming.label_points`); empty without a map."""
+        if self._points is None:
+            self._points = label_points(self.instance_map) if self.instance_map is not None else {}
+        return self._points
 
     def obstructed_by(self) -> dict[int, list[int]]:
         out: dict[int, list[int]] = {n: [] for n in self.nodes}
@@ -172,55 +187,6 @@ def _nearest_to_centroid(ys: np.ndarray, xs: np.ndarray) -> tuple[int, int]:
     return int(xs[k]), int(ys[k])
 
 
-def label_points(inst: np.ndarray, ids: list[int],
-                 boxes: dict[int, tuple[int, int, int, int]] | None = None) -> dict[int, tuple[int, int]]:
-    """Per object the visible pixel farthest from its mask border (the SoM mark rule)."""
-    if boxes is None:
-        boxes = object_boxes(np.asarray(inst))
-    out = {}
-    for oid in ids:
-        if oid not in boxes:
-            continue
-        x0, y0, x1, y1 = boxes[oid]
-        crop = np.pad((inst[y0:y1, x0:x1] == oid).astype(np.uint8), 1)
-        dist = cv2.distanceTransform(crop, cv2.DIST_L2, 5)[1:-1, 1:-1]
-        y, x = np.unravel_index(int(np.argmax(dist)), dist.shape)
-        out[oid] = (int(x0 + x), int(y0 + y))
-    return out
-
-
-def _find_cycle(adj: dict[int, list[int]]) -> list[int] | None:
-    """A directed cycle as a node list (first node not repeated), or None."""
-    colour: dict[int, int] = {}
-    stack_pos: dict[int, int] = {}
-    path: list[int] = []
-    for start in sorted(adj):
-        if colour.get(start):
-            continue
-        work = [(start, iter(adj.get(start, ())))]
-        colour[start] = 1
-        stack_pos[start] = 0
-        path = [start]
-        while work:
-            node, it = work[-1]
-            nxt = next(it, None)
-            if nxt is None:
-                work.pop()
-                colour[node] = 2
-                path.pop()
-                stack_pos.pop(node, None)
-                continue
-            c = colour.get(nxt, 0)
-            if c == 1:
-                return path[stack_pos[nxt]:]
-            if c == 0:
-                colour[nxt] = 1
-                stack_pos[nxt] = len(path)
-                path.append(nxt)
-                work.append((nxt, iter(adj.get(nxt, ()))))
-    return None
-
-
 def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = GeometricParams(),
             with_points: bool = True) -> ImageAnalysis:
     """Infer the obstruction relations of one image from depth and the visible instance map.
@@ -239,10 +205,8 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
         depth = np.where(np.isfinite(depth), depth, 0).astype(np.float32)
     counts = np.bincount(inst.ravel())
     nodes = [int(i) for i in np.nonzero(counts)[0] if i > 0]
-    result = ImageAnalysis(nodes=nodes)
+    result = ImageAnalysis(nodes=nodes, instance_map=inst if with_points else None)
     boxes = object_boxes(inst)
-    if with_points:
-        result.label_points = label_points(inst, nodes, boxes)
     if len(nodes) < 2:
         return result
     n = len(counts)
@@ -305,7 +269,7 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
         adj: dict[int, list[int]] = {}
         for b, a in edges:
             adj.setdefault(b, []).append(a)
-        cyc = _find_cycle(adj)
+        cyc = find_cycle(adj)
         if cyc is None:
             break
         ring = [(cyc[i], cyc[(i + 1) % len(cyc)]) for i in range(len(cyc))]

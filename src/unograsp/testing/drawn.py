@@ -22,9 +22,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
-import cv2
 import numpy as np
 
+from unograsp.bench.naming import label_points
 from unograsp.scene import Intrinsics, ObjectInstance, Scene, View
 
 #: Colour words and the RGB they are drawn with (no grey: that is the floor).
@@ -122,22 +122,6 @@ def _rasterise(shape: Shape, hw: tuple[int, int]):
     return (x0, y0, x1, y1), mask, depth
 
 
-def _label_point(visible: np.ndarray, x0: int, y0: int) -> tuple[int, int] | None:
-    """The visible pixel farthest from the mask's border.
-
-    Ties (a plateau, as in any rectangle longer than it is wide) go to the
-    plateau pixel nearest the plateau's centroid, so marks sit mid-object.
-    """
-    if not visible.any():
-        return None
-    # Pad so the image border counts as the mask's border.
-    padded = np.pad(visible.astype(np.uint8), 1)
-    dist = cv2.distanceTransform(padded, cv2.DIST_L2, 5)[1:-1, 1:-1]
-    ys, xs = np.nonzero(dist >= dist.max() - 1e-3)
-    k = int(np.argmin((xs - xs.mean()) ** 2 + (ys - ys.mean()) ** 2))
-    return int(x0 + xs[k]), int(y0 + ys[k])
-
-
 def _shade(mask: np.ndarray, rgb: Sequence[int]) -> np.ndarray:
     """Fill colour darkening slightly towards the crop's edge, so shapes look lit from above."""
     h, w = mask.shape
@@ -217,6 +201,7 @@ def view_from_shapes(
         rgb = np.rint(rgb_f).astype(np.uint8)
 
     objects = {}
+    points = label_points(inst)  # the builder's SoM mark rule
     for s in shapes:
         words = dict(category=s.category, colour=s.colour, shape=s.shape,
                      meta={"kind": s.kind, "rgb": list(s.rgb)})
@@ -228,7 +213,7 @@ def view_from_shapes(
         objects[s.id] = ObjectInstance(
             s.id, bbox=(x0, y0, x1, y1), amodal_crop=mask,
             depth_crop=depth if with_object_depth else None,
-            label_point=_label_point(inst[y0:y1, x0:x1] == s.id, x0, y0), **words,
+            label_point=points.get(s.id), **words,
         )
     f = float(max(h, w))
     return View(scene_id=scene_id, view_id=view_id, instance_map=inst, rgb=rgb, depth=scene_depth,

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from unograsp.bench.naming import label_points
 from unograsp.scene import Intrinsics, ObjectInstance, Scene, View
 
 from . import builder
@@ -45,18 +46,6 @@ class SceneResult:
 
 def scene_id(index: int) -> str:
     return f"scene_{index:06d}"
-
-
-def label_point(mask: np.ndarray) -> tuple[int, int] | None:
-    """The visible pixel farthest from the mask's border (x, y), or None for an empty mask."""
-    import cv2
-
-    if not mask.any():
-        return None
-    padded = np.pad(mask.astype(np.uint8), 1)
-    dist = cv2.distanceTransform(padded, cv2.DIST_L2, 5)[1:-1, 1:-1]
-    y, x = np.unravel_index(int(np.argmax(dist)), dist.shape)
-    return int(x), int(y)
 
 
 def _broken_mesh_file() -> str:
@@ -160,16 +149,15 @@ class SceneGenerator:
                 raise SceneFailure("non-finite depth")
             fx, fy, cx, cy = cam.intrinsics(cfg.width, cfg.height)
             objects = {}
+            # The SoM mark rule of the builder, so a scene's stored points are the marks models see.
+            points = label_points(rv.instance_map, [p.id for p in plans if p.id in rv.amodal])
             for p in plans:
                 if p.id not in rv.amodal:
                     continue
                 bbox, mask, dcrop = rv.amodal[p.id]
-                x0, y0, x1, y1 = bbox
-                lp = label_point(rv.instance_map[y0:y1, x0:x1] == p.id)
                 objects[p.id] = ObjectInstance(
                     p.id, bbox=bbox, amodal_crop=mask, depth_crop=dcrop, category=p.asset.category,
-                    colour=p.colour, shape=p.asset.shape,
-                    label_point=(lp[0] + x0, lp[1] + y0) if lp is not None else None)
+                    colour=p.colour, shape=p.asset.shape, label_point=points.get(p.id))
             t = self._lap("assemble", t)
             views.append(View(
                 scene_id=sid, view_id=VIEW_NAMES.index(cam.name), instance_map=rv.instance_map, rgb=rv.rgb,

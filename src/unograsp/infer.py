@@ -15,16 +15,15 @@ import argparse
 import inspect
 import json
 import os
-import platform
 import sys
 import time
-from importlib import metadata
 from pathlib import Path
 from typing import Any, Iterable
 
 from unograsp.errors import UsageError
 from unograsp.reasoners.base import Request
 from unograsp.reasoners.failures import FailedOutput
+from unograsp.versions import versions
 
 _VERSIONED = ("unograsp", "numpy", "opencv-python-headless", "torch", "transformers", "qwen-vl-utils",
               "vllm", "openai", "google-genai")
@@ -109,16 +108,6 @@ def _rewrite(path: Path, records: Iterable[dict]) -> None:
 def config_path(out: Path) -> Path:
     return out.with_name(out.name[:-len(".jsonl")] + ".config.json" if out.name.endswith(".jsonl")
                          else out.name + ".config.json")
-
-
-def versions() -> dict[str, str | None]:
-    out: dict[str, str | None] = {"python": platform.python_version()}
-    for pkg in _VERSIONED:
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = None
-    return out
 
 
 # ----------------------------------------------------------------- requests
@@ -296,7 +285,7 @@ def run(args: argparse.Namespace) -> int:
         "reasoner_settings": reasoner.settings() if hasattr(reasoner, "settings") else given,
         "reads_answer": bool(getattr(reasoner, "reads_answer", False)),
         "queries": len(records),
-        "versions": versions(),
+        "versions": versions(_VERSIONED),
         "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     tmp = cfg_file.with_suffix(".json.tmp")

@@ -10,15 +10,11 @@ Every filter is counted in the build summary.
 
 from __future__ import annotations
 
-import platform
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
-
-import cv2
-import numpy as np
 
 from unograsp.bench import naming, splits, stats
 from unograsp.bench.som import draw_marks
@@ -29,6 +25,7 @@ from unograsp.scene import SceneFormatError, View, encode_png
 from unograsp.traces import STYLES
 from unograsp.unobench import layout, records
 from unograsp.unobench.writer import BenchWriter, depth_mm, encode_instance_map, write_json
+from unograsp.versions import versions
 
 BUILD_FORMAT = "unograsp-bench/1"
 
@@ -236,13 +233,8 @@ def _run_all(units, cfg: BuildConfig, progress) -> list[ViewResult]:
     return out
 
 
-def versions() -> dict[str, str]:
-    """Versions that can change a build's bytes."""
-    import unograsp
-
-    out = {"unograsp": unograsp.__version__, "python": platform.python_version(), "numpy": np.__version__,
-           "opencv": cv2.__version__}
-    return out
+# The packages whose versions can change a build's bytes.
+VERSIONED = ("unograsp", "numpy", "opencv-python-headless", "scipy")
 
 
 def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str, Any]:
@@ -381,7 +373,7 @@ def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     done = assemble(results, cfg, out)
     done["seconds"] = round(time.perf_counter() - t0, 3)
-    config = {"format": BUILD_FORMAT, "config": asdict(cfg), "versions": versions(),
+    config = {"format": BUILD_FORMAT, "config": asdict(cfg), "versions": versions(VERSIONED),
               "command": command_for(cfg),
               "summary": done["summary"]}
     write_json(out / "build_config.json", config)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import logging
-import platform
 from pathlib import Path
 from typing import Any
 
@@ -98,17 +97,12 @@ def peft_config(cfg: dict[str, Any]):
                            task_type="CAUSAL_LM")
 
 
-def versions() -> dict[str, str]:
-    """Versions of the stack this run used."""
-    import importlib.metadata as md
+def versions() -> dict[str, str | None]:
+    """Versions of the stack this run used (installed packages only)."""
+    from unograsp.versions import versions as package_versions
 
-    out = {"python": platform.python_version()}
-    for name in ("unograsp", "torch", "transformers", "trl", "accelerate", "datasets", "peft", "deepspeed"):
-        try:
-            out[name] = md.version(name)
-        except md.PackageNotFoundError:
-            continue
-    return out
+    return package_versions(("unograsp", "torch", "transformers", "trl", "accelerate", "datasets", "peft",
+                             "deepspeed"), with_missing=False)
 
 
 def write_record(mode: str, cfg: dict[str, Any], output_dir: str | Path, argv: list[str] | None = None) -> Path:

@@ -12,7 +12,6 @@ package versions go to PRED.config.json beside the predictions.
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import os
 import sys
@@ -184,40 +183,23 @@ def _parse_set(items: list[str]) -> dict[str, Any]:
 
 
 def make_reasoner(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:
-    """Build the reasoner from the flags; flags it does not take are a usage error."""
+    """Build the reasoner from the flags with :func:`unograsp.reasoners.make`; returns it and the given settings."""
     from unograsp import reasoners
 
-    reasoners.available()
-    if args.reasoner not in reasoners.REGISTRY:
-        raise UsageError(f"unknown reasoner {args.reasoner!r}; choose one of {', '.join(reasoners.available())}")
-    factory = reasoners.REGISTRY[args.reasoner]
-    params = inspect.signature(factory).parameters
-    open_kwargs = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
     given = {k: getattr(args, k) for k in ("model", "style", "base_url", "api_key_env", "temperature",
                                            "max_new_tokens", "min_pixels", "max_pixels", "rpm", "retries")
              if getattr(args, k, None) is not None}
     given.update(_parse_set(args.set))
-    for key in given:
-        if key not in params and not open_kwargs:
-            raise UsageError(f"--{key.replace('_', '-')} does not apply to the {args.reasoner} reasoner")
-    context: dict[str, Any] = {"bench": args.bench, "split": args.split, "setting": args.setting}
-    if not args.no_cache:
-        context["cache_path"] = args.cache or str(out.with_name(out.stem + ".cache.sqlite"))
-    else:
-        context["cache_path"] = None
+    context: dict[str, Any] = {"bench": args.bench, "split": args.split, "setting": args.setting,
+                               "cache_path": None if args.no_cache
+                               else args.cache or str(out.with_name(out.stem + ".cache.sqlite"))}
     if args.icl:
-        if "examples" not in params:
+        if not reasoners.takes(args.reasoner, "examples"):
             raise UsageError(f"--icl does not apply to the {args.reasoner} reasoner")
         from unograsp.reasoners.icl import select_examples
 
         context["examples"] = select_examples(args.bench, args.setting, split=args.icl_split)
-    kwargs = dict(given)
-    kwargs.update({k: v for k, v in context.items() if k in params})
-    try:
-        reasoner = factory(**kwargs)
-    except TypeError as exc:
-        raise UsageError(f"{args.reasoner}: {exc}") from None
-    return reasoner, given
+    return reasoners.make(args.reasoner, context, **given), given
 
 
 # --------------------------------------------------------------------- run

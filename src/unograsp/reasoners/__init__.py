@@ -8,6 +8,8 @@ backends lazily, so importing them all to fill the registry is cheap.
 from __future__ import annotations
 
 import importlib
+import inspect
+from collections.abc import Mapping
 from typing import Any, Callable
 
 from unograsp.errors import UsageError
@@ -39,16 +41,44 @@ def available() -> list[str]:
     return sorted(REGISTRY)
 
 
-def make(name: str, **settings: Any) -> Reasoner:
-    """Build a registered reasoner; settings that are None are left to its defaults.
+def make(name: str, context: Mapping[str, Any] | None = None, **settings: Any) -> Reasoner:
+    """Build a registered reasoner (the one factory: ``unograsp infer``, ``plan`` and the tests call it).
+
+    Args:
+        name: the registered name.
+        context: what the caller offers every reasoner (``bench``, ``split``,
+            ``setting``, ``cache_path``, ``examples``); each value goes only to a
+            reasoner that takes it.
+        **settings: the user's settings; None values are left to the reasoner's
+            defaults, and one the reasoner does not take is a usage error.
 
     Raises:
-        UsageError: unknown name.
+        UsageError: unknown name, a setting that does not apply, or settings the reasoner refuses.
     """
+    factory = _factory(name)
+    params = inspect.signature(factory).parameters
+    given = {k: v for k, v in settings.items() if v is not None}
+    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        for key in given:
+            if key not in params:
+                raise UsageError(f"--{key.replace('_', '-')} does not apply to the {name} reasoner")
+    kwargs = {**given, **{k: v for k, v in (context or {}).items() if k in params}}
+    try:
+        return factory(**kwargs)
+    except TypeError as exc:
+        raise UsageError(f"{name}: {exc}") from None
+
+
+def takes(name: str, setting: str) -> bool:
+    """Whether the reasoner's constructor has a parameter ``setting`` (e.g. ``examples`` for ICL)."""
+    return setting in inspect.signature(_factory(name)).parameters
+
+
+def _factory(name: str) -> Callable[..., Reasoner]:
     _load_builtins()
     if name not in REGISTRY:
         raise UsageError(f"unknown reasoner {name!r}; choose one of {', '.join(sorted(REGISTRY))}")
-    return REGISTRY[name](**{k: v for k, v in settings.items() if v is not None})
+    return REGISTRY[name]
 
 
-__all__ = ["REGISTRY", "BaseReasoner", "Reasoner", "Request", "available", "make", "register"]
+__all__ = ["REGISTRY", "BaseReasoner", "Reasoner", "Request", "available", "make", "register", "takes"]

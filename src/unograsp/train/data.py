@@ -159,5 +159,14 @@ def build_dataset(bench: str | Path, split: str, setting: str, keep_completion: 
     return ds.cast_column("images", datasets.Sequence(datasets.Image()))
 
 
-__all__ = ["build_dataset", "example_rows", "messages", "records_path", "resized_hw",
+def recipe_dataset(cfg: dict[str, Any], completion: bool):
+    """The training set of a resolved recipe config: with the gold completion (SFT) or without (GRPO)."""
+    return build_dataset(
+        cfg["bench"], cfg["train_split"], cfg["setting"], keep_completion=completion, need_completion=completion,
+        style=cfg.get("style"), answer_only=completion and bool(cfg.get("answer_only")),
+        min_pixels=int(cfg["min_pixels"]), max_pixels=int(cfg["max_pixels"]),
+        point_frame=cfg.get("point_frame", "resized"), limit=cfg.get("train_limit"))
+
+
+__all__ = ["build_dataset", "recipe_dataset", "example_rows", "messages", "records_path", "resized_hw",
            "SETTINGS", "POINT_FRAMES", "DEFAULT_MIN_PIXELS", "DEFAULT_MAX_PIXELS"]

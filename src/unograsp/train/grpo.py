@@ -11,18 +11,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from unograsp.errors import require
 from unograsp.train import data as datamod
 from unograsp.train import rewards, runner
-from unograsp.train.checkpoints import with_resume
 
 
 def train_dataset(cfg: dict[str, Any]):
     """The GRPO dataset: prompts and images, no completion (the policy writes its own)."""
-    return datamod.build_dataset(
-        cfg["bench"], cfg["train_split"], cfg["setting"], keep_completion=False, need_completion=False,
-        style=cfg.get("style"), min_pixels=int(cfg["min_pixels"]), max_pixels=int(cfg["max_pixels"]),
-        point_frame=cfg.get("point_frame", "resized"), limit=cfg.get("train_limit"))
+    return datamod.recipe_dataset(cfg, completion=False)
 
 
 def reward_funcs(cfg: dict[str, Any]) -> list:
@@ -31,14 +26,8 @@ def reward_funcs(cfg: dict[str, Any]) -> list:
 
 
 def build_trainer(cfg: dict[str, Any]):
-    """A GRPOTrainer ready to ``train()``; resuming restores the checkpoint's weights too."""
-    trl = require("trl", "train")
-    args = runner.trainer_args("grpo", cfg)
-    processor = runner.load_processor(cfg)
-    model = runner.load_model(cfg, args)
-    trainer_class = with_resume(trl.GRPOTrainer)
-    return trainer_class(model=model, reward_funcs=reward_funcs(cfg), args=args, train_dataset=train_dataset(cfg),
-                         processing_class=processor, peft_config=runner.peft_config(cfg))
+    """A GRPOTrainer ready to ``train()`` (see :func:`unograsp.train.runner.build_trainer`)."""
+    return runner.build_trainer("grpo", cfg, "GRPOTrainer", train_dataset, reward_funcs=reward_funcs(cfg))
 
 
 def run(cfg: dict[str, Any], argv: list[str] | None = None) -> dict[str, Any]:

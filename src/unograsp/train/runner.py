@@ -105,6 +105,32 @@ def versions() -> dict[str, str | None]:
                              "deepspeed"), with_missing=False)
 
 
+def build_trainer(mode: str, cfg: dict[str, Any], trainer_name: str, train_dataset, **extra: Any):
+    """A TRL trainer (``SFTTrainer``, ``GRPOTrainer``) ready to ``train()``: the one builder of both recipes.
+
+    The trainer arguments come first, then the model (ZeRO-3 shards while
+    loading), then ``train_dataset(cfg)``. Its ``train(resume_from_checkpoint=...)``
+    restores the checkpoint's weights too (:mod:`unograsp.train.checkpoints`),
+    not only optimizer and step.
+
+    Args:
+        mode: "sft" or "grpo" (the recipe's trainer arguments).
+        cfg: the resolved config.
+        trainer_name: the TRL class name.
+        train_dataset: ``cfg -> datasets.Dataset``.
+        **extra: further trainer arguments (GRPO's ``reward_funcs``).
+    """
+    from unograsp.train.checkpoints import with_resume
+
+    trl = require("trl", "train")
+    args = trainer_args(mode, cfg)
+    processor = load_processor(cfg)
+    model = load_model(cfg, args)
+    trainer_class = with_resume(getattr(trl, trainer_name))
+    return trainer_class(model=model, args=args, train_dataset=train_dataset(cfg), processing_class=processor,
+                         peft_config=peft_config(cfg), **extra)
+
+
 def write_record(mode: str, cfg: dict[str, Any], output_dir: str | Path, argv: list[str] | None = None) -> Path:
     """Resolved config + versions beside the checkpoints (rerun with ``--config`` on its ``config``)."""
     out = Path(output_dir)
@@ -196,5 +222,5 @@ def train_and_evaluate(kind: str, build_trainer, cfg: dict[str, Any], argv: list
     return {"train": result.metrics, "eval": evaluation}
 
 
-__all__ = ["trainer_args", "load_processor", "load_model", "vision_tower", "peft_config", "versions",
+__all__ = ["build_trainer", "trainer_args", "load_processor", "load_model", "vision_tower", "peft_config", "versions",
            "write_record", "resume_arg", "finish", "train_and_evaluate", "merge_adapter", "MERGED_DIR", "RECORD_NAME"]

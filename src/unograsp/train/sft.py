@@ -11,34 +11,18 @@ from __future__ import annotations
 
 from typing import Any
 
-from unograsp.errors import require
 from unograsp.train import data as datamod
 from unograsp.train import runner
-from unograsp.train.checkpoints import with_resume
 
 
 def train_dataset(cfg: dict[str, Any]):
     """The SFT dataset of a resolved config."""
-    return datamod.build_dataset(
-        cfg["bench"], cfg["train_split"], cfg["setting"], keep_completion=True, style=cfg.get("style"),
-        answer_only=bool(cfg.get("answer_only")), min_pixels=int(cfg["min_pixels"]),
-        max_pixels=int(cfg["max_pixels"]), point_frame=cfg.get("point_frame", "resized"),
-        limit=cfg.get("train_limit"))
+    return datamod.recipe_dataset(cfg, completion=True)
 
 
 def build_trainer(cfg: dict[str, Any]):
-    """An SFTTrainer ready to ``train()`` (config first, then model: ZeRO-3 shards while loading).
-
-    Its ``train(resume_from_checkpoint=...)`` restores the checkpoint's weights
-    too (:mod:`unograsp.train.checkpoints`), not only optimizer and step.
-    """
-    trl = require("trl", "train")
-    args = runner.trainer_args("sft", cfg)
-    processor = runner.load_processor(cfg)
-    model = runner.load_model(cfg, args)
-    trainer_class = with_resume(trl.SFTTrainer)
-    return trainer_class(model=model, args=args, train_dataset=train_dataset(cfg), processing_class=processor,
-                         peft_config=runner.peft_config(cfg))
+    """An SFTTrainer ready to ``train()`` (see :func:`unograsp.train.runner.build_trainer`)."""
+    return runner.build_trainer("sft", cfg, "SFTTrainer", train_dataset)
 
 
 def run(cfg: dict[str, Any], argv: list[str] | None = None) -> dict[str, Any]:

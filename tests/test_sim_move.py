@@ -24,7 +24,7 @@ _MUJOCO = "4.0.1"  # the version the hashes were made with; physics bytes differ
 
 # Every file of every scene folder except DONE (empty) and the run's config/summary (timings, paths).
 GOLDEN = {
-    "scene_000000/scene.json": "710d9825b1e26b61",
+    "scene_000000/scene.json": "70e7d367c6fae1a5",
     "scene_000000/view_0_depth.png": "025ef677cbc6244e",
     "scene_000000/view_0_instances.png": "d1560d4ecddc4f61",
     "scene_000000/view_0_objects.npz": "aa5d5e4a29127f8c",
@@ -33,7 +33,7 @@ GOLDEN = {
     "scene_000000/view_1_instances.png": "5b7fc3b04d8cb916",
     "scene_000000/view_1_objects.npz": "8fe8f917e7229b3f",
     "scene_000000/view_1_rgb.png": "1df24f75f9547763",
-    "scene_000001/scene.json": "744d4e096b48b203",
+    "scene_000001/scene.json": "5242f38f5c42b8c3",
     "scene_000001/view_0_depth.png": "9989c2a3f4a9f642",
     "scene_000001/view_0_instances.png": "2a0f3fbb069f9a9a",
     "scene_000001/view_0_objects.npz": "ed2e97aaf6b89eaa",
@@ -42,7 +42,7 @@ GOLDEN = {
     "scene_000001/view_1_instances.png": "490e6d86068202f7",
     "scene_000001/view_1_objects.npz": "5baac84e292b9315",
     "scene_000001/view_1_rgb.png": "a3e0a775eaa10ec9",
-    "scene_000002/scene.json": "c9929219704d3baa",
+    "scene_000002/scene.json": "b644d7fa816a2af9",
     "scene_000002/view_0_depth.png": "72d629972a587aaa",
     "scene_000002/view_0_instances.png": "2fe85d57b52721f3",
     "scene_000002/view_0_objects.npz": "b62c212ea601a537",
@@ -51,7 +51,7 @@ GOLDEN = {
     "scene_000002/view_1_instances.png": "9e98c6f00d562256",
     "scene_000002/view_1_objects.npz": "cb0d1661b2651abf",
     "scene_000002/view_1_rgb.png": "72b8a480e3365976",
-    "scene_000003/scene.json": "7944a39bde10888d",
+    "scene_000003/scene.json": "8f920eefb3c49da2",
     "scene_000003/view_0_depth.png": "d64f6df5178b6900",
     "scene_000003/view_0_instances.png": "f9a26dbbf43211d1",
     "scene_000003/view_0_objects.npz": "f40020d11c627d1a",

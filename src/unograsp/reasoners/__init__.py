@@ -7,6 +7,7 @@ backends lazily, so importing them all to fill the registry is cheap.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import inspect
 from collections.abc import Mapping
@@ -56,13 +57,13 @@ def make(name: str, context: Mapping[str, Any] | None = None, **settings: Any) -
         UsageError: unknown name, a setting that does not apply, or settings the reasoner refuses.
     """
     factory = _factory(name)
-    params = inspect.signature(factory).parameters
+    accepted, open_kwargs = _accepted(factory)
     given = {k: v for k, v in settings.items() if v is not None}
-    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        for key in given:
-            if key not in params:
-                raise UsageError(f"--{key.replace('_', '-')} does not apply to the {name} reasoner")
-    kwargs = {**given, **{k: v for k, v in (context or {}).items() if k in params}}
+    unknown = sorted(set(given) - accepted)
+    if unknown and not open_kwargs:
+        raise UsageError(f"{', '.join(unknown)} does not apply to the {name} reasoner "
+                         f"(its settings: {', '.join(sorted(accepted - {'examples'}))})")
+    kwargs = {**given, **{k: v for k, v in (context or {}).items() if k in accepted}}
     try:
         return factory(**kwargs)
     except TypeError as exc:
@@ -70,8 +71,20 @@ def make(name: str, context: Mapping[str, Any] | None = None, **settings: Any) -
 
 
 def takes(name: str, setting: str) -> bool:
-    """Whether the reasoner's constructor has a parameter ``setting`` (e.g. ``examples`` for ICL)."""
-    return setting in inspect.signature(_factory(name)).parameters
+    """Whether the reasoner takes ``setting`` (e.g. ``examples`` for ICL)."""
+    return setting in _accepted(_factory(name))[0]
+
+
+def _accepted(factory: Callable[..., Reasoner]) -> tuple[set[str], bool]:
+    """The setting names a factory takes (parameters and its ``Settings`` fields), and whether any other is
+    left to the factory to judge (a ``**kwargs`` without a ``Settings`` dataclass)."""
+    params = inspect.signature(factory).parameters
+    names = {n for n, p in params.items() if p.kind is not inspect.Parameter.VAR_KEYWORD}
+    settings_cls = getattr(factory, "Settings", None)
+    if settings_cls is not None:
+        names |= {f.name for f in dataclasses.fields(settings_cls)}
+    open_kwargs = settings_cls is None and any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    return names, open_kwargs
 
 
 def _factory(name: str) -> Callable[..., Reasoner]:

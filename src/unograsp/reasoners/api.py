@@ -14,6 +14,7 @@ import sqlite3
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
@@ -97,30 +98,48 @@ class ResponseCache:
             self._db.close()
 
 
+@dataclass(frozen=True)
+class APISettings:
+    """The settings every API reasoner shares (each reasoner's Settings extends these).
+
+    Attributes:
+        rpm: requests per minute (None or 0: no limit).
+        retries: retries with exponential backoff on retryable errors.
+        concurrency: requests in flight at once.
+        timeout: seconds per request.
+        base_delay: first backoff delay in seconds.
+        cache_path: the sqlite response cache, or None.
+    """
+
+    rpm: float | None = 60.0
+    retries: int = 5
+    concurrency: int = 4
+    timeout: float = 600.0
+    base_delay: float = 1.0
+    cache_path: str | None = None
+
+
 class APIReasonerMixin:
     """Runs ``self._call(request) -> str`` per request with cache, rate limit, retries and threads.
 
-    Subclasses set ``model``, ``temperature``, ``retries``, ``_limiter``, ``_cache``,
-    ``concurrency`` and implement ``_call`` and ``_cache_prompt(request)``.
+    Subclasses have a ``config`` (an :class:`APISettings` with ``model`` and
+    ``temperature``), call :meth:`_init_api` and implement ``_call`` and
+    ``_cache_prompt(request)``.
     """
 
-    model: str
-    temperature: float
-    retries: int
-    concurrency: int
+    config: Any
     _limiter: RateLimiter
     _cache: ResponseCache | None
     calls: int = 0  # requests actually sent (tests and logs read it)
 
-    def _init_api(self, rpm: float | None, retries: int, concurrency: int, timeout: float, base_delay: float,
-                  examples, cache_path: str | Path | None) -> None:
-        """The settings every API reasoner shares: rate limit, retries, threads, ICL examples, cache."""
-        self.rpm, self.retries, self.concurrency = rpm, int(retries), int(concurrency)
-        self.timeout, self.base_delay = float(timeout), float(base_delay)
+    def _init_api(self, examples) -> None:
+        """Rate limit, response cache and ICL examples from the config."""
         self.examples = list(examples or [])
-        self._limiter = RateLimiter(rpm)
-        self._cache = ResponseCache(cache_path) if cache_path else None
-        self.cache_path = cache_path
+        self._limiter = RateLimiter(self.config.rpm)
+        self._cache = ResponseCache(self.config.cache_path) if self.config.cache_path else None
+
+    def recorded(self) -> dict[str, Any]:
+        return {"icl": [e.image_path for e in self.examples]}
 
     def _call(self, request: Any) -> str:
         raise NotImplementedError
@@ -129,11 +148,12 @@ class APIReasonerMixin:
         raise NotImplementedError
 
     def _one(self, request: Any) -> str:
-        use_cache = self._cache is not None and not (self.temperature and self.temperature > 0)
+        c = self.config
+        use_cache = self._cache is not None and not (c.temperature and c.temperature > 0)
         key = None
         if use_cache:
             prompt, images = self._cache_prompt(request)
-            key = ResponseCache.key(self.model, prompt, [file_hash(p) for p in images])
+            key = ResponseCache.key(c.model, prompt, [file_hash(p) for p in images])
             hit = self._cache.get(key)
             if hit is not None:
                 return hit
@@ -144,19 +164,18 @@ class APIReasonerMixin:
             return self._call(request)
 
         try:
-            text = with_retries(attempt, self.retries, base_delay=self.base_delay)
+            text = with_retries(attempt, int(c.retries), base_delay=float(c.base_delay))
         except Exception as exc:  # noqa: BLE001 - recorded as this request's failure
             return FailedOutput(f"{type(exc).__name__}: {exc}")
         if key is not None:
-            self._cache.put(key, self.model, text)
+            self._cache.put(key, c.model, text)
         return text
 
-    base_delay: float = 1.0
-
     def reason(self, requests: list[Any]) -> list[str]:
-        if self.concurrency <= 1 or len(requests) <= 1:
+        workers = int(self.config.concurrency)
+        if workers <= 1 or len(requests) <= 1:
             return [self._one(r) for r in requests]
-        with ThreadPoolExecutor(max_workers=min(self.concurrency, len(requests))) as pool:
+        with ThreadPoolExecutor(max_workers=min(workers, len(requests))) as pool:
             return list(pool.map(self._one, requests))
 
     def close(self) -> None:

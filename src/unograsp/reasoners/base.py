@@ -9,6 +9,8 @@ from the benchmark it was built with, and says so in its name).
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
@@ -86,13 +88,33 @@ class BaseReasoner:
     name: ClassVar[str] = "base"
     inputs: ClassVar[frozenset[str]] = frozenset()
     reads_answer: ClassVar[bool] = False
+    #: The dataclass of a reasoner's settings (one field per setting, with its default), or None.
+    Settings: ClassVar[type | None] = None
+    config: Any = None
+
+    def configure(self, given: Mapping[str, Any]) -> Any:
+        """``self.config = Settings(**given)``; a setting the dataclass lacks is a usage error naming the valid ones."""
+        from unograsp.errors import UsageError
+
+        names = [f.name for f in dataclasses.fields(self.Settings)]
+        unknown = sorted(set(given) - set(names))
+        if unknown:
+            raise UsageError(f"{', '.join(unknown)} does not apply to the {self.name} reasoner "
+                             f"(its settings: {', '.join(names)})")
+        self.config = self.Settings(**given)
+        return self.config
 
     def reason(self, requests: list[Request]) -> list[str]:
         raise NotImplementedError
 
-    def settings(self) -> dict[str, Any]:
-        """The resolved settings, recorded beside the predictions."""
+    def recorded(self) -> dict[str, Any]:
+        """What :meth:`settings` records besides the config (derived values, ICL images)."""
         return {}
+
+    def settings(self) -> dict[str, Any]:
+        """The resolved settings, recorded beside the predictions: the config, then :meth:`recorded`."""
+        config = dataclasses.asdict(self.config) if self.config is not None else {}
+        return {**config, **self.recorded()}
 
     def close(self) -> None:
         """Release clients, caches or engines."""

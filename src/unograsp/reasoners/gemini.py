@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import mimetypes
 import os
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from unograsp.errors import require
 from unograsp.reasoners import register
-from unograsp.reasoners.api import APIReasonerMixin
+from unograsp.reasoners.api import APIReasonerMixin, APISettings
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.frames import check_frame, frame_maps
 from unograsp.reasoners.icl import Example, cache_prompt, conversation, image_size
@@ -25,52 +26,60 @@ from unograsp.reasoners.prompts import GEMINI_NOTE, map_points
 DEFAULT_MODEL = "gemini-robotics-er-1.5-preview"  # the paper's; retired upstream, pass a current ER id
 
 
-@register("gemini")
-class GeminiReasoner(APIReasonerMixin, BaseReasoner):
-    """Gemini through google-genai.
+@dataclass(frozen=True)
+class GeminiSettings(APISettings):
+    """Settings of the Gemini reasoner (and the shared API ones, with Gemini's slower pacing).
 
-    Args:
+    Attributes:
         model: model id (default the paper's, retired upstream).
         base_url: API endpoint override (tests point it at a local server).
         api_key_env: environment variable with the key (default GEMINI_API_KEY, then GOOGLE_API_KEY).
         temperature, thinking_budget, max_new_tokens: decoding (0.1 and 2000 as in the paper; 8192 new tokens).
         point_frame: ``yx1000`` (Gemini's own) or ``pixels``.
-        rpm, retries, concurrency, timeout, cache_path, examples: as for the openai reasoner.
+    """
+
+    rpm: float | None = 10.0
+    concurrency: int = 2
+    base_delay: float = 2.0
+    model: str = DEFAULT_MODEL
+    base_url: str | None = None
+    api_key_env: str = "GEMINI_API_KEY"
+    temperature: float = 0.1
+    thinking_budget: int = 2000
+    max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS
+    point_frame: str = "yx1000"
+
+
+@register("gemini")
+class GeminiReasoner(APIReasonerMixin, BaseReasoner):
+    """Gemini through google-genai.
+
+    Args:
+        examples: ICL examples, as for the openai reasoner.
+        **settings: fields of :class:`GeminiSettings`.
     """
 
     name = "gemini"
+    Settings = GeminiSettings
 
-    def __init__(self, model: str = DEFAULT_MODEL, base_url: str | None = None, api_key_env: str = "GEMINI_API_KEY",
-                 temperature: float = 0.1, thinking_budget: int = 2000, max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS,
-                 point_frame: str = "yx1000", rpm: float = 10.0, retries: int = 5, concurrency: int = 2,
-                 timeout: float = 600.0, base_delay: float = 2.0, cache_path: str | None = None,
-                 examples: list[Example] | None = None) -> None:
+    def __init__(self, examples: list[Example] | None = None, **settings: Any) -> None:
+        c = self.configure(settings)
         genai = require("google.genai", "gemini")
         self._types = require("google.genai.types", "gemini")
-        self.model, self.base_url, self.api_key_env = model, base_url, api_key_env
-        self.temperature, self.thinking_budget = float(temperature), int(thinking_budget)
-        self.max_new_tokens = int(max_new_tokens)
-        self.point_frame = check_frame(point_frame)
-        self._init_api(rpm, retries, concurrency, timeout, base_delay, examples, cache_path)
-        key = os.environ.get(api_key_env) or os.environ.get("GOOGLE_API_KEY") or "missing-key"
+        c = self.config = replace(c, point_frame=check_frame(c.point_frame))
+        self._init_api(examples)
+        key = os.environ.get(c.api_key_env) or os.environ.get("GOOGLE_API_KEY") or "missing-key"
         t = self._types
         # One attempt per call: backoff and rate limits are ours, shared with the other APIs.
-        http = t.HttpOptions(base_url=base_url, timeout=int(self.timeout * 1000),
+        http = t.HttpOptions(base_url=c.base_url, timeout=int(float(c.timeout) * 1000),
                              retry_options=t.HttpRetryOptions(attempts=1))
         self._client = genai.Client(api_key=key, http_options=http)
 
-    def settings(self) -> dict[str, Any]:
-        return {"model": self.model, "base_url": self.base_url, "api_key_env": self.api_key_env,
-                "temperature": self.temperature, "thinking_budget": self.thinking_budget,
-                "max_new_tokens": self.max_new_tokens, "point_frame": self.point_frame, "rpm": self.rpm,
-                "retries": self.retries, "concurrency": self.concurrency, "cache_path": self.cache_path,
-                "icl": [e.image_path for e in self.examples]}
-
     def _to_model(self, path: str):
-        return frame_maps(self.point_frame, image_size(path))[0]
+        return frame_maps(self.config.point_frame, image_size(path))[0]
 
     def _conversation(self, request: Request):
-        note = GEMINI_NOTE if self.point_frame == "yx1000" else ""
+        note = GEMINI_NOTE if self.config.point_frame == "yx1000" else ""
         return conversation(request, self.examples, self._to_model, system_suffix=note)
 
     def contents(self, request: Request) -> tuple[str, list[Any]]:
@@ -91,17 +100,18 @@ class GeminiReasoner(APIReasonerMixin, BaseReasoner):
 
     def _cache_prompt(self, request: Request):
         system, turns = self._conversation(request)
-        return cache_prompt(system, turns, thinking_budget=self.thinking_budget,
-                            max_tokens=self.max_new_tokens, frame=self.point_frame)
+        c = self.config
+        return cache_prompt(system, turns, thinking_budget=c.thinking_budget, max_tokens=c.max_new_tokens,
+                            frame=c.point_frame)
 
     def _call(self, request: Request) -> str:
-        t = self._types
+        t, c = self._types, self.config
         system, contents = self.contents(request)
         config = t.GenerateContentConfig(
-            system_instruction=system, temperature=self.temperature,
-            max_output_tokens=self.max_new_tokens + self.thinking_budget,
-            thinking_config=t.ThinkingConfig(thinking_budget=self.thinking_budget))
-        resp = self._client.models.generate_content(model=self.model, contents=contents, config=config)
+            system_instruction=system, temperature=c.temperature,
+            max_output_tokens=c.max_new_tokens + c.thinking_budget,
+            thinking_config=t.ThinkingConfig(thinking_budget=c.thinking_budget))
+        resp = self._client.models.generate_content(model=c.model, contents=contents, config=config)
         text = resp.text or ""
-        back = frame_maps(self.point_frame, image_size(request.image_path))[1]
+        back = frame_maps(c.point_frame, image_size(request.image_path))[1]
         return map_points(text, back)

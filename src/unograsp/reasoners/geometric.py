@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import zlib
 from collections import OrderedDict
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 import cv2
@@ -362,34 +362,35 @@ def _fingerprint(arr: np.ndarray) -> tuple:
     return arr.shape, arr.dtype.str, zlib.crc32(np.ascontiguousarray(arr[::3, ::3]).view(np.uint8))
 
 
+@dataclass(frozen=True)
+class GeometricSettings(GeometricParams):
+    """The geometric reasoner's settings: the thresholds, then how it answers.
+
+    Attributes:
+        style: SoM reasoning style; ``auto`` reads it off the system prompt.
+        cache_size: analysed images kept for later queries on the same image.
+    """
+
+    style: str = "auto"
+    cache_size: int = 64
+
+
 @register("geometric")
 class GeometricReasoner(BaseReasoner):
     """Perception-only reasoner on RGB-D and visible masks; CPU, milliseconds per image.
 
     Args:
-        style: SoM reasoning style; ``auto`` reads it off the system prompt.
-        cache_size: analysed images kept for later queries on the same image.
-        **params: overrides of :class:`GeometricParams`.
+        **settings: fields of :class:`GeometricSettings` (the thresholds of :class:`GeometricParams`,
+            ``style``, ``cache_size``).
     """
 
     name = "geometric"
     inputs = frozenset({"depth", "instance_map", "names"})
+    Settings = GeometricSettings
 
-    def __init__(self, style: str = "auto", cache_size: int = 64, **params: Any) -> None:
-        fields = set(GeometricParams.__dataclass_fields__)
-        unknown = set(params) - fields
-        if unknown:
-            from unograsp.errors import UsageError
-
-            raise UsageError(f"{', '.join(sorted(unknown))} does not apply to the geometric reasoner "
-                             f"(its settings: style, cache_size, {', '.join(sorted(fields))})")
-        self.params = GeometricParams(**params)
-        self.style = style
-        self.cache_size = cache_size
+    def __init__(self, **settings: Any) -> None:
+        self.params = self.configure(settings)  # the settings are the analysis thresholds too
         self._cache: OrderedDict[Any, ImageAnalysis] = OrderedDict()
-
-    def settings(self) -> dict[str, Any]:
-        return {"style": self.style, "cache_size": self.cache_size, **asdict(self.params)}
 
     def analysis(self, req: Request) -> ImageAnalysis:
         if req.depth is None or req.instance_map is None:
@@ -402,7 +403,7 @@ class GeometricReasoner(BaseReasoner):
             return hit
         result = analyze(req.depth, req.instance_map, self.params)
         self._cache[key] = result
-        while len(self._cache) > self.cache_size:
+        while len(self._cache) > self.config.cache_size:
             self._cache.popitem(last=False)
         return result
 
@@ -412,7 +413,7 @@ class GeometricReasoner(BaseReasoner):
             target = som_target_id(req.target_text)
             if target is None:
                 return FailedOutput(f"no 'object N' in the target {req.target_text!r}")
-            style = style_from_prompt(req.system_prompt) if self.style == "auto" else self.style
+            style = style_from_prompt(req.system_prompt) if self.config.style == "auto" else self.config.style
             return answer(analysis, target, "som", style=style)
         names = req.names or {}
         target = _resolve_name(req.target_text, names)

@@ -11,12 +11,13 @@ from __future__ import annotations
 import base64
 import mimetypes
 import os
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError, require
 from unograsp.reasoners import register
-from unograsp.reasoners.api import APIReasonerMixin
+from unograsp.reasoners.api import APIReasonerMixin, APISettings
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.frames import check_frame, frame_maps
 from unograsp.reasoners.icl import Example, cache_prompt, conversation, image_size
@@ -31,51 +32,57 @@ def data_url(path: str | Path) -> str:
     return f"data:{mime};base64,{base64.b64encode(Path(path).read_bytes()).decode()}"
 
 
+@dataclass(frozen=True)
+class OpenAISettings(APISettings):
+    """Settings of the OpenAI-compatible reasoner (and the shared API ones).
+
+    Attributes:
+        model: the served model name (required).
+        base_url: server URL; default ``$OPENAI_BASE_URL`` or http://localhost:8000/v1.
+        api_key_env: environment variable with the key (a local server without auth gets "EMPTY").
+        temperature, max_new_tokens: decoding (defaults 0.0 and 8192).
+        point_frame: ``pixels``, ``qwen`` or ``yx1000`` (see frames.py).
+        min_pixels, max_pixels: the resize bounds of the ``qwen`` frame.
+    """
+
+    model: str | None = None
+    base_url: str | None = None
+    api_key_env: str = "OPENAI_API_KEY"
+    temperature: float = 0.0
+    max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS
+    point_frame: str = "pixels"
+    min_pixels: int = QWEN_MIN_PIXELS
+    max_pixels: int = QWEN_MAX_PIXELS
+
+
 @register("openai")
 class OpenAIReasoner(APIReasonerMixin, BaseReasoner):
     """Chat completions against an OpenAI-compatible server.
 
     Args:
-        model: the served model name (required).
-        base_url: server URL; default ``$OPENAI_BASE_URL`` or http://localhost:8000/v1.
-        api_key_env: environment variable with the key (default OPENAI_API_KEY; a
-            local server without auth gets "EMPTY").
-        temperature, max_new_tokens: decoding (defaults 0.0 and 8192).
-        point_frame: ``pixels``, ``qwen`` or ``yx1000`` (see frames.py).
-        rpm, retries, concurrency, timeout: request pacing and robustness.
-        cache_path: sqlite response cache, or None.
         examples: ICL examples (from :func:`unograsp.reasoners.icl.select_examples`).
+        **settings: fields of :class:`OpenAISettings`.
     """
 
     name = "openai"
+    Settings = OpenAISettings
 
-    def __init__(self, model: str | None = None, base_url: str | None = None, api_key_env: str = "OPENAI_API_KEY",
-                 temperature: float = 0.0, max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS, point_frame: str = "pixels",
-                 min_pixels: int = QWEN_MIN_PIXELS, max_pixels: int = QWEN_MAX_PIXELS, rpm: float = 60.0,
-                 retries: int = 5, concurrency: int = 4, timeout: float = 600.0, base_delay: float = 1.0,
-                 cache_path: str | None = None, examples: list[Example] | None = None) -> None:
-        if not model:
+    def __init__(self, examples: list[Example] | None = None, **settings: Any) -> None:
+        c = self.configure(settings)
+        if not c.model:
             raise UsageError("the openai reasoner needs --model (the served model name)")
         openai = require("openai", "openai")
-        self.model, self.temperature, self.max_new_tokens = model, float(temperature), int(max_new_tokens)
-        self.base_url = base_url or os.environ.get("OPENAI_BASE_URL") or DEFAULT_BASE_URL
-        self.api_key_env = api_key_env
-        self.point_frame = check_frame(point_frame)
-        self.min_pixels, self.max_pixels = int(min_pixels), int(max_pixels)
-        self._init_api(rpm, retries, concurrency, timeout, base_delay, examples, cache_path)
+        # Defaults resolved here are recorded, so the settings name the server that answered.
+        c = self.config = replace(c, base_url=c.base_url or os.environ.get("OPENAI_BASE_URL") or DEFAULT_BASE_URL,
+                                  point_frame=check_frame(c.point_frame))
+        self._init_api(examples)
         # Our own retries and backoff: the client's would hide 429s from the rate logic.
-        self._client = openai.OpenAI(base_url=self.base_url, api_key=os.environ.get(api_key_env) or "EMPTY",
-                                     max_retries=0, timeout=self.timeout)
-
-    def settings(self) -> dict[str, Any]:
-        return {"model": self.model, "base_url": self.base_url, "api_key_env": self.api_key_env,
-                "temperature": self.temperature, "max_new_tokens": self.max_new_tokens,
-                "point_frame": self.point_frame, "min_pixels": self.min_pixels, "max_pixels": self.max_pixels,
-                "rpm": self.rpm, "retries": self.retries, "concurrency": self.concurrency,
-                "cache_path": self.cache_path, "icl": [e.image_path for e in self.examples]}
+        self._client = openai.OpenAI(base_url=c.base_url, api_key=os.environ.get(c.api_key_env) or "EMPTY",
+                                     max_retries=0, timeout=float(c.timeout))
 
     def _to_model(self, path: str):
-        return frame_maps(self.point_frame, image_size(path), self.min_pixels, self.max_pixels)[0]
+        c = self.config
+        return frame_maps(c.point_frame, image_size(path), c.min_pixels, c.max_pixels)[0]
 
     def messages(self, request: Request) -> list[dict]:
         """The chat messages of one request (system, ICL turns, the query)."""
@@ -92,12 +99,12 @@ class OpenAIReasoner(APIReasonerMixin, BaseReasoner):
 
     def _cache_prompt(self, request: Request):
         system, turns = conversation(request, self.examples, self._to_model)
-        return cache_prompt(system, turns, max_tokens=self.max_new_tokens, frame=self.point_frame)
+        return cache_prompt(system, turns, max_tokens=self.config.max_new_tokens, frame=self.config.point_frame)
 
     def _call(self, request: Request) -> str:
+        c = self.config
         resp = self._client.chat.completions.create(
-            model=self.model, messages=self.messages(request), temperature=self.temperature,
-            max_tokens=self.max_new_tokens)
+            model=c.model, messages=self.messages(request), temperature=c.temperature, max_tokens=c.max_new_tokens)
         text = resp.choices[0].message.content or ""
-        back = frame_maps(self.point_frame, image_size(request.image_path), self.min_pixels, self.max_pixels)[1]
+        back = frame_maps(c.point_frame, image_size(request.image_path), c.min_pixels, c.max_pixels)[1]
         return map_points(text, back)

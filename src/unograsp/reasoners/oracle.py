@@ -8,7 +8,7 @@ would say for the query.
 
 from __future__ import annotations
 
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 from unograsp.reasoners import register
@@ -17,34 +17,48 @@ from unograsp.reasoners.failures import FailedOutput
 from unograsp.reasoners.prompts import style_from_prompt
 
 
-@register("oracle")
-class OracleReasoner(BaseReasoner):
-    """Ground truth as a trace (reads the answer: an upper bound, not a method).
+@dataclass(frozen=True)
+class OracleSettings:
+    """The oracle's settings.
 
-    Args:
+    Attributes:
         bench: the benchmark folder whose GT is used.
         split: the split whose ``{split}_GT.json`` holds the queries.
         style: SoM style; ``auto`` reads it off the request's system prompt.
     """
 
+    bench: str = ""
+    split: str = "test"
+    style: str = "auto"
+
+
+@register("oracle")
+class OracleReasoner(BaseReasoner):
+    """Ground truth as a trace (reads the answer: an upper bound, not a method).
+
+    Args:
+        **settings: fields of :class:`OracleSettings` (``unograsp infer`` passes its bench and split).
+    """
+
     name = "oracle"
     inputs = frozenset({"names"})
     reads_answer = True
+    Settings = OracleSettings
 
-    def __init__(self, bench: str | Path, split: str = "test", style: str = "auto") -> None:
+    def __init__(self, **settings: Any) -> None:
         from unograsp.unobench import UnoBench
 
-        self.bench, self.split, self.style = str(bench), split, style
-        self._data = UnoBench(bench)
-        self._gt = self._data.gt_index(split)
+        c = self.configure({k: str(v) if k == "bench" else v for k, v in settings.items()})
+        self._data = UnoBench(c.bench)
+        self._gt = self._data.gt_index(c.split)
+
+    def recorded(self) -> dict[str, Any]:
+        return {"reads_answer": True}
 
     def _relations(self, image_id: int) -> dict:
         from unograsp.obstruction import ObstructionGraph
 
         return ObstructionGraph.from_edge_rows(self._data.edges(image_id)).edges
-
-    def settings(self) -> dict[str, Any]:
-        return {"bench": self.bench, "split": self.split, "style": self.style, "reads_answer": True}
 
     def _one(self, req: Request) -> str:
         from unograsp.traces import write_nlp, write_som
@@ -55,7 +69,7 @@ class OracleReasoner(BaseReasoner):
         paths = [list(p) for p in row["occlusion_paths"]]
         relations = self._relations(int(req.image_id))
         if req.setting == "som":
-            style = style_from_prompt(req.system_prompt) if self.style == "auto" else self.style
+            style = style_from_prompt(req.system_prompt) if self.config.style == "auto" else self.config.style
             return write_som(paths, relations, style=style, answer=sorted(row["top_objects"]))
         if not req.names:
             return FailedOutput(f"no names for image {req.image_id}")

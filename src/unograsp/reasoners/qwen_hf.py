@@ -9,6 +9,7 @@ original with ``x * W / w_resized``. ICL example answers go the other way.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -69,62 +70,84 @@ def _load_images(paths: list[str]):
     return out
 
 
-@register("qwen")
-class QwenHFReasoner(BaseReasoner):
-    """Qwen2.5-VL from a local folder, via transformers.
+@dataclass(frozen=True)
+class QwenSettings:
+    """Settings of the transformers Qwen2.5-VL reasoner.
 
-    Args:
+    Attributes:
         model: the model folder (or anything ``from_pretrained`` loads offline).
         temperature: 0 (default) decodes greedily; > 0 samples with ``top_p``.
+        top_p: nucleus sampling mass when sampling.
         max_new_tokens: generation budget (default 8192, enough for long Hard traces).
         min_pixels, max_pixels: processor resize bounds (default: the processor's own).
         device: ``cuda``, ``cpu`` or None (cuda when available).
         dtype: ``auto``, ``bfloat16``, ``float16`` or ``float32``.
         attn_implementation: e.g. ``sdpa`` or ``flash_attention_2``.
-        examples: ICL examples.
         seed: sampling seed.
     """
 
-    name = "qwen"
+    model: str | None = None
+    temperature: float = 0.0
+    top_p: float = 1.0
+    max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS
+    min_pixels: int | None = None
+    max_pixels: int | None = None
+    device: str | None = None
+    dtype: str = "auto"
+    attn_implementation: str | None = None
+    seed: int = 0
 
-    def __init__(self, model: str | None = None, temperature: float = 0.0, top_p: float = 1.0,
-                 max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS, min_pixels: int | None = None,
-                 max_pixels: int | None = None,
-                 device: str | None = None, dtype: str = "auto", attn_implementation: str | None = None,
-                 examples: list[Example] | None = None, seed: int = 0) -> None:
-        if not model:
+
+@register("qwen")
+class QwenHFReasoner(BaseReasoner):
+    """Qwen2.5-VL from a local folder, via transformers.
+
+    Args:
+        examples: ICL examples.
+        **settings: fields of :class:`QwenSettings`.
+    """
+
+    name = "qwen"
+    Settings = QwenSettings
+
+    def __init__(self, examples: list[Example] | None = None, **settings: Any) -> None:
+        c = self.configure(settings)
+        if not c.model:
             raise UsageError("the qwen reasoner needs --model (a local Qwen2.5-VL folder)")
         torch = require("torch", "hf")
         transformers = require("transformers", "hf")
-        self.model_path, self.temperature, self.top_p = str(model), float(temperature), float(top_p)
-        self.max_new_tokens, self.seed = int(max_new_tokens), int(seed)
-        self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
-        self.dtype = dtype
         # A hub id is "org/name"; anything else path-like must be an existing folder.
-        looks_local = self.model_path.startswith((".", "/", "~")) or self.model_path.count("/") > 1
-        if looks_local and not Path(self.model_path).expanduser().is_dir():
-            raise UsageError(f"--model {self.model_path}: no such model folder")
+        looks_local = c.model.startswith((".", "/", "~")) or c.model.count("/") > 1
+        if looks_local and not Path(c.model).expanduser().is_dir():
+            raise UsageError(f"--model {c.model}: no such model folder")
         try:
-            self.processor = transformers.AutoProcessor.from_pretrained(self.model_path)
-            kwargs: dict[str, Any] = {"dtype": dtype if dtype == "auto" else getattr(torch, dtype)}
-            if attn_implementation:
-                kwargs["attn_implementation"] = attn_implementation
-            self.model = transformers.Qwen2_5_VLForConditionalGeneration.from_pretrained(self.model_path, **kwargs)
+            self.processor = transformers.AutoProcessor.from_pretrained(c.model)
+            kwargs: dict[str, Any] = {"dtype": c.dtype if c.dtype == "auto" else getattr(torch, c.dtype)}
+            if c.attn_implementation:
+                kwargs["attn_implementation"] = c.attn_implementation
+            self.model = transformers.Qwen2_5_VLForConditionalGeneration.from_pretrained(c.model, **kwargs)
         except (OSError, ValueError) as exc:
-            raise UsageError(f"--model {self.model_path}: cannot load a Qwen2.5-VL model ({exc})") from None
-        self.model.to(self.device).eval()
-        self.processor.tokenizer.padding_side = "left"  # batched generation continues from the right edge
+            raise UsageError(f"--model {c.model}: cannot load a Qwen2.5-VL model ({exc})") from None
         ip = self.processor.image_processor
-        self.min_pixels = int(min_pixels or ip.size.shortest_edge)
-        self.max_pixels = int(max_pixels or ip.size.longest_edge)
+        # Defaults resolved here are recorded, so the settings reproduce the run on another machine.
+        c = self.config = replace(c, device=c.device or ("cuda" if torch.cuda.is_available() else "cpu"),
+                                  min_pixels=int(c.min_pixels or ip.size.shortest_edge),
+                                  max_pixels=int(c.max_pixels or ip.size.longest_edge))
+        self.model.to(c.device).eval()
+        self.processor.tokenizer.padding_side = "left"  # batched generation continues from the right edge
         self.patch = int(ip.patch_size)
-        self.prompter = QwenPrompter(self.min_pixels, self.max_pixels, self.patch * int(ip.merge_size), examples)
+        self.prompter = QwenPrompter(c.min_pixels, c.max_pixels, self.patch * int(ip.merge_size), examples)
 
-    def settings(self) -> dict[str, Any]:
-        return {"model": self.model_path, "temperature": self.temperature, "top_p": self.top_p,
-                "do_sample": self.temperature > 0, "max_new_tokens": self.max_new_tokens,
-                "min_pixels": self.min_pixels, "max_pixels": self.max_pixels, "device": self.device,
-                "dtype": self.dtype, "seed": self.seed, "padding_side": "left",
+    @property
+    def min_pixels(self) -> int:
+        return self.config.min_pixels
+
+    @property
+    def max_pixels(self) -> int:
+        return self.config.max_pixels
+
+    def recorded(self) -> dict[str, Any]:
+        return {"do_sample": self.config.temperature > 0, "padding_side": "left",
                 "icl": [e.image_path for e in self.prompter.examples]}
 
     def prepare(self, requests: list[Request]):
@@ -145,11 +168,12 @@ class QwenHFReasoner(BaseReasoner):
         import torch
 
         inputs, resized = self.prepare(requests)
-        inputs = inputs.to(self.device)
-        gen: dict[str, Any] = {"max_new_tokens": self.max_new_tokens, "do_sample": self.temperature > 0}
-        if self.temperature > 0:
-            torch.manual_seed(self.seed)
-            gen.update(temperature=self.temperature, top_p=self.top_p)
+        c = self.config
+        inputs = inputs.to(c.device)
+        gen: dict[str, Any] = {"max_new_tokens": c.max_new_tokens, "do_sample": c.temperature > 0}
+        if c.temperature > 0:
+            torch.manual_seed(c.seed)
+            gen.update(temperature=c.temperature, top_p=c.top_p)
         else:
             gen.update(temperature=None, top_p=None, top_k=None)
         with torch.inference_mode():

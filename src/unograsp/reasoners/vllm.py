@@ -9,6 +9,7 @@ and the mapping of its points back, are the transformers one.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 from unograsp.errors import UsageError, require
@@ -29,49 +30,61 @@ def vllm_inputs(processor: Any, prompter: QwenPrompter, requests: list[Request])
     return out
 
 
+@dataclass(frozen=True)
+class VLLMSettings:
+    """Settings of the vLLM Qwen2.5-VL reasoner.
+
+    Attributes:
+        model: model folder or id vLLM can load offline.
+        temperature, top_p, max_new_tokens, seed: sampling (greedy at 0; 8192 tokens).
+        min_pixels, max_pixels: image resize bounds, passed to vLLM's processor.
+        tensor_parallel_size, gpu_memory_utilization, max_model_len, dtype: engine settings.
+    """
+
+    model: str | None = None
+    temperature: float = 0.0
+    top_p: float = 1.0
+    max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS
+    min_pixels: int = QWEN_MIN_PIXELS
+    max_pixels: int = QWEN_MAX_PIXELS
+    tensor_parallel_size: int = 1
+    gpu_memory_utilization: float = 0.9
+    max_model_len: int = 16384
+    dtype: str = "auto"
+    seed: int = 0
+
+
 @register("vllm")
 class VLLMReasoner(BaseReasoner):
     """Qwen2.5-VL with vLLM's offline ``LLM`` engine.
 
     Args:
-        model: model folder or id vLLM can load offline.
-        temperature, top_p, max_new_tokens, seed: sampling (greedy at 0; 8192 tokens).
-        min_pixels, max_pixels: image resize bounds, passed to vLLM's processor.
-        tensor_parallel_size, gpu_memory_utilization, max_model_len, dtype: engine settings.
         examples: ICL examples (each prompt then carries 4 images).
+        **settings: fields of :class:`VLLMSettings`.
     """
 
     name = "vllm"
+    Settings = VLLMSettings
 
-    def __init__(self, model: str | None = None, temperature: float = 0.0, top_p: float = 1.0,
-                 max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS, min_pixels: int = QWEN_MIN_PIXELS,
-                 max_pixels: int = QWEN_MAX_PIXELS,
-                 tensor_parallel_size: int = 1, gpu_memory_utilization: float = 0.9,
-                 max_model_len: int = 16384, dtype: str = "auto", seed: int = 0,
-                 examples: list[Example] | None = None) -> None:
-        if not model:
+    def __init__(self, examples: list[Example] | None = None, **settings: Any) -> None:
+        c = self.configure(settings)
+        if not c.model:
             raise UsageError("the vllm reasoner needs --model")
         vllm = require("vllm", "vllm")
         transformers = require("transformers", "hf")
-        self.model_path, self.temperature, self.top_p = str(model), float(temperature), float(top_p)
-        self.max_new_tokens, self.seed = int(max_new_tokens), int(seed)
-        self.prompter = QwenPrompter(min_pixels, max_pixels, examples=examples)
+        self.prompter = QwenPrompter(c.min_pixels, c.max_pixels, examples=examples)
         self.images_per_prompt = 1 + len(self.prompter.examples)
-        self.engine = {"tensor_parallel_size": int(tensor_parallel_size),
-                       "gpu_memory_utilization": float(gpu_memory_utilization),
-                       "max_model_len": int(max_model_len), "dtype": dtype}
-        self.processor = transformers.AutoProcessor.from_pretrained(self.model_path)
-        self.llm = vllm.LLM(model=self.model_path, limit_mm_per_prompt={"image": self.images_per_prompt},
-                            mm_processor_kwargs={"min_pixels": int(min_pixels), "max_pixels": int(max_pixels)},
-                            seed=self.seed, **self.engine)
-        self.sampling = vllm.SamplingParams(temperature=self.temperature, top_p=self.top_p,
-                                            max_tokens=self.max_new_tokens, seed=self.seed)
+        self.processor = transformers.AutoProcessor.from_pretrained(c.model)
+        self.llm = vllm.LLM(model=c.model, limit_mm_per_prompt={"image": self.images_per_prompt},
+                            mm_processor_kwargs={"min_pixels": int(c.min_pixels), "max_pixels": int(c.max_pixels)},
+                            seed=c.seed, tensor_parallel_size=int(c.tensor_parallel_size),
+                            gpu_memory_utilization=float(c.gpu_memory_utilization),
+                            max_model_len=int(c.max_model_len), dtype=c.dtype)
+        self.sampling = vllm.SamplingParams(temperature=float(c.temperature), top_p=float(c.top_p),
+                                            max_tokens=int(c.max_new_tokens), seed=c.seed)
 
-    def settings(self) -> dict[str, Any]:
-        return {"model": self.model_path, "temperature": self.temperature, "top_p": self.top_p,
-                "max_new_tokens": self.max_new_tokens, "min_pixels": self.prompter.min_pixels,
-                "max_pixels": self.prompter.max_pixels, "seed": self.seed,
-                "limit_mm_per_prompt": {"image": self.images_per_prompt}, **self.engine,
+    def recorded(self) -> dict[str, Any]:
+        return {"limit_mm_per_prompt": {"image": self.images_per_prompt},
                 "icl": [e.image_path for e in self.prompter.examples]}
 
     def reason(self, requests: list[Request]) -> list[str]:

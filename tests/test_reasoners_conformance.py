@@ -72,7 +72,9 @@ def bench(tmp_path_factory):
 
 
 def test_every_registered_reasoner_has_a_row():
-    assert set(reasoners.available()) == set(ROWS)
+    # Reasoners other test modules register for their own use are not part of the package.
+    shipped = {n for n in reasoners.available() if reasoners.REGISTRY[n].__module__.startswith("unograsp.")}
+    assert shipped == set(ROWS)
 
 
 @pytest.mark.parametrize("name", [

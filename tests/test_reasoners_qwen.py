@@ -15,7 +15,7 @@ import pytest
 
 from unograsp import cli
 from unograsp.reasoners.base import Request
-from unograsp.reasoners.prompts import qwen_resized_size
+from unograsp.reasoners.frames import qwen_resized_size
 
 from support import drawn_bench
 

@@ -140,7 +140,7 @@ def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str]
     ``last`` shares the arrays of consecutive records on one image (reasoners only read them).
     """
     last = last or _LastImage()
-    from unograsp.reasoners.prompts import target_from_question
+    from unograsp.reasoners.questions import target_from_question
     from unograsp.traces import strip_image_token
 
     image_id = int(record["image_id"])

@@ -21,7 +21,7 @@ from unograsp.reasoners.api import APIReasonerMixin, APISettings
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.frames import check_frame, frame_maps
 from unograsp.reasoners.icl import Example, cache_prompt, conversation, image_size
-from unograsp.reasoners.prompts import GEMINI_NOTE, map_points
+from unograsp.reasoners.frames import GEMINI_NOTE, map_points
 
 DEFAULT_MODEL = "gemini-robotics-er-1.5-preview"  # the paper's; retired upstream, pass a current ER id
 

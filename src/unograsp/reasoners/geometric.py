@@ -37,7 +37,7 @@ from unograsp.obstruction import find_cycle
 from unograsp.reasoners import register
 from unograsp.reasoners.base import BaseReasoner, Request
 from unograsp.reasoners.failures import FailedOutput
-from unograsp.reasoners.prompts import som_target_id, style_from_prompt
+from unograsp.reasoners.questions import som_target_id, style_from_prompt
 
 # Offsets between the two compared pixels: both axes and both diagonals.
 _DIRECTIONS = ((0, 1), (1, 0), (1, 1), (1, -1))

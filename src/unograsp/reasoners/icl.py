@@ -3,7 +3,7 @@
 One example per kind of answer (no obstruction, one path, several paths),
 in the query's setting, drawn from the train split with a fixed seed. The
 gold traces are written in original-image pixels; each backend maps their
-points into its own frame (:mod:`unograsp.reasoners.prompts`) before they go
+points into its own frame (:mod:`unograsp.reasoners.frames`) before they go
 into the conversation, and maps the answer's points back.
 """
 
@@ -84,7 +84,7 @@ def conversation(request: Request, examples: list[Example] | None, frame: FrameF
     {"type": "text", "text": T}]}``; ICL examples come first, the query last.
     Example answers have their points mapped with ``frame(image_path)``.
     """
-    from unograsp.reasoners.prompts import map_points
+    from unograsp.reasoners.frames import map_points
 
     turns: list[dict] = []
     for ex in examples or []:

@@ -21,7 +21,7 @@ from unograsp.reasoners.api import APIReasonerMixin, APISettings
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.frames import check_frame, frame_maps
 from unograsp.reasoners.icl import Example, cache_prompt, conversation, image_size
-from unograsp.reasoners.prompts import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS, map_points
+from unograsp.reasoners.frames import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS, map_points
 
 DEFAULT_BASE_URL = "http://localhost:8000/v1"
 

@@ -14,7 +14,7 @@ from typing import Any
 from unograsp.reasoners import register
 from unograsp.reasoners.base import BaseReasoner, Request
 from unograsp.reasoners.failures import FailedOutput
-from unograsp.reasoners.prompts import style_from_prompt
+from unograsp.reasoners.questions import style_from_prompt
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from unograsp.errors import UsageError, require
 from unograsp.reasoners import register
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.icl import Example, conversation, image_paths, image_size
-from unograsp.reasoners.prompts import from_resized, map_points, qwen_resized_size, to_resized
+from unograsp.reasoners.frames import from_resized, map_points, qwen_resized_size, to_resized
 
 
 def chat_messages(system: str, turns: list[dict]) -> list[dict]:

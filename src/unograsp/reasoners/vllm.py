@@ -16,7 +16,7 @@ from unograsp.errors import UsageError, require
 from unograsp.reasoners import register
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.icl import Example
-from unograsp.reasoners.prompts import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
+from unograsp.reasoners.frames import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
 from unograsp.reasoners.qwen_hf import QwenPrompter, _load_images
 
 

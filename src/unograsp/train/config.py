@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError, require
-from unograsp.reasoners.prompts import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
+from unograsp.reasoners.frames import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
 
 MODES = ("sft", "grpo")
 RECIPES_DIR = Path(__file__).parent / "recipes"

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError, require
-from unograsp.reasoners.prompts import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
+from unograsp.reasoners.frames import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
 from unograsp.unobench import UnoBench, layout
 from unograsp.unobench.layout import SETTINGS
 POINT_FRAMES = ("resized", "original")
@@ -62,7 +62,7 @@ def messages(system: str, question: str) -> list[dict[str, str]]:
 
 def resized_hw(height: int, width: int, min_pixels: int, max_pixels: int) -> tuple[int, int]:
     """(h, w) of the Qwen2.5-VL processor's resize (the reasoners' rule)."""
-    from unograsp.reasoners.prompts import qwen_resized_size
+    from unograsp.reasoners.frames import qwen_resized_size
 
     return qwen_resized_size(height, width, min_pixels=min_pixels, max_pixels=max_pixels)
 
@@ -90,7 +90,7 @@ def example_rows(bench: str | Path, split: str, setting: str, style: str | None 
     """
     from PIL import Image
 
-    from unograsp.reasoners.prompts import map_points, to_resized
+    from unograsp.reasoners.frames import map_points, to_resized
 
     if point_frame not in POINT_FRAMES:
         raise UsageError(f"point_frame must be one of {', '.join(POINT_FRAMES)}, got {point_frame!r}")

@@ -82,7 +82,7 @@ def to_original(text: str, point_scale: Sequence[float] | None) -> str:
     sx, sy = (point_scale or (1.0, 1.0))[:2]
     if (sx, sy) == (1.0, 1.0):
         return text
-    from unograsp.reasoners.prompts import map_points
+    from unograsp.reasoners.frames import map_points
 
     return map_points(text, lambda x, y: (x * sx, y * sy))
 

@@ -90,10 +90,16 @@ class BaseReasoner:
     reads_answer: ClassVar[bool] = False
     #: The dataclass of a reasoner's settings (one field per setting, with its default), or None.
     Settings: ClassVar[type | None] = None
+    #: What ``model`` must name, for a reasoner that cannot run without one (None: it can).
+    model_help: ClassVar[str | None] = None
     config: Any = None
 
     def configure(self, given: Mapping[str, Any]) -> Any:
-        """``self.config = Settings(**given)``; a setting the dataclass lacks is a usage error naming the valid ones."""
+        """``self.config = Settings(**given)``.
+
+        Raises:
+            UsageError: a setting the dataclass lacks (naming the valid ones), or no model where one is needed.
+        """
         from unograsp.errors import UsageError
 
         names = [f.name for f in dataclasses.fields(self.Settings)]
@@ -102,6 +108,8 @@ class BaseReasoner:
             raise UsageError(f"{', '.join(unknown)} does not apply to the {self.name} reasoner "
                              f"(its settings: {', '.join(names)})")
         self.config = self.Settings(**given)
+        if self.model_help is not None and not getattr(self.config, "model", None):
+            raise UsageError(f"the {self.name} reasoner needs --model ({self.model_help})")
         return self.config
 
     def reason(self, requests: list[Request]) -> list[str]:

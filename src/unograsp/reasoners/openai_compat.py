@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from unograsp.errors import UsageError, require
+from unograsp.errors import require
 from unograsp.reasoners import register
 from unograsp.reasoners.api import APIReasonerMixin, APISettings
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
@@ -66,11 +66,10 @@ class OpenAIReasoner(APIReasonerMixin, BaseReasoner):
 
     name = "openai"
     Settings = OpenAISettings
+    model_help = "the served model name"
 
     def __init__(self, examples: list[Example] | None = None, **settings: Any) -> None:
         c = self.configure(settings)
-        if not c.model:
-            raise UsageError("the openai reasoner needs --model (the served model name)")
         openai = require("openai", "openai")
         # Defaults resolved here are recorded, so the settings name the server that answered.
         c = self.config = replace(c, base_url=c.base_url or os.environ.get("OPENAI_BASE_URL") or DEFAULT_BASE_URL,

@@ -109,11 +109,10 @@ class QwenHFReasoner(BaseReasoner):
 
     name = "qwen"
     Settings = QwenSettings
+    model_help = "a local Qwen2.5-VL folder"
 
     def __init__(self, examples: list[Example] | None = None, **settings: Any) -> None:
         c = self.configure(settings)
-        if not c.model:
-            raise UsageError("the qwen reasoner needs --model (a local Qwen2.5-VL folder)")
         torch = require("torch", "hf")
         transformers = require("transformers", "hf")
         # A hub id is "org/name"; anything else path-like must be an existing folder.

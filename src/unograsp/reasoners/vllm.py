@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from unograsp.errors import UsageError, require
+from unograsp.errors import require
 from unograsp.reasoners import register
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.icl import Example
@@ -65,11 +65,10 @@ class VLLMReasoner(BaseReasoner):
 
     name = "vllm"
     Settings = VLLMSettings
+    model_help = "a model folder or id vLLM loads offline"
 
     def __init__(self, examples: list[Example] | None = None, **settings: Any) -> None:
         c = self.configure(settings)
-        if not c.model:
-            raise UsageError("the vllm reasoner needs --model")
         vllm = require("vllm", "vllm")
         transformers = require("transformers", "hf")
         self.prompter = QwenPrompter(c.min_pixels, c.max_pixels, examples=examples)

@@ -19,7 +19,15 @@ from typing import Any
 
 import numpy as np
 
-from unograsp.errors import UsageError
+from unograsp.errors import UsageError, check_file, writable_file
+
+# Share of the target's visible pixels (and of the ring of neighbour pixels around it) that need
+# valid depth: below it the depth cannot say what lies on the target, so no plan is given.
+MIN_VALID_DEPTH = 0.5
+# Depth beyond this many metres over the target is a wrong --depth-scale, not a bin on a table.
+MAX_PLAUSIBLE_DEPTH = 50.0
+# Reasoners that need a benchmark's ground truth cannot plan for a new image.
+BENCH_ONLY_REASONERS = ("oracle",)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -41,15 +49,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _read_array(path: str, what: str, color: bool = False) -> np.ndarray:
     import cv2
 
-    p = Path(path)
-    if not p.is_file():
-        raise UsageError(f"--{what} {path}: no such file")
+    p = check_file(path, f"--{what}")
     if p.suffix.lower() == ".npy":
         try:
-            return np.load(p, allow_pickle=False)
-        except (OSError, ValueError) as exc:
-            raise UsageError(f"--{what} {path}: not a readable .npy ({exc})") from None
-    arr = cv2.imread(str(p), cv2.IMREAD_COLOR if color else cv2.IMREAD_UNCHANGED)
+            arr = np.load(p, allow_pickle=False)
+        except Exception as exc:  # noqa: BLE001 - any malformed file is the user's input, not our bug
+            raise UsageError(f"--{what} {path}: not a readable .npy ({type(exc).__name__})") from None
+        if not isinstance(arr, np.ndarray) or arr.dtype.kind not in "biuf":
+            raise UsageError(f"--{what} {path}: expected a numeric array")
+        return arr
+    try:
+        arr = cv2.imread(str(p), cv2.IMREAD_COLOR if color else cv2.IMREAD_UNCHANGED)
+    except cv2.error:
+        arr = None
     if arr is None:
         raise UsageError(f"--{what} {path}: not a readable image")
     return arr[:, :, ::-1].copy() if color else arr
@@ -64,15 +76,24 @@ def load_inputs(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, np.nd
     if depth.ndim != 2:
         raise UsageError(f"--depth {args.depth}: expected a 2-D depth map, got shape {depth.shape}")
     if Path(args.depth).suffix.lower() != ".npy":
-        if not np.issubdtype(depth.dtype, np.integer):
-            raise UsageError(f"--depth {args.depth}: expected an integer PNG, got {depth.dtype}")
+        # 8-bit depth has lost the depth (255 levels over the whole range): answers from it are guesses.
+        if depth.dtype != np.uint16:
+            raise UsageError(f"--depth {args.depth}: expected a 16-bit depth PNG, got {depth.dtype} "
+                             "(an 8-bit image is not depth)")
         depth = depth.astype(np.float32) * np.float32(args.depth_scale)
-    depth = np.where(np.isfinite(depth), depth, 0).astype(np.float32)
+    with np.errstate(invalid="ignore", over="ignore"):
+        depth = depth.astype(np.float32)
+        # Invalid depth is 0 for the reasoners: NaN, infinities and non-positive values alike.
+        depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0).astype(np.float32)
     masks = _read_array(args.masks, "masks")
     if masks.ndim == 3:  # a colour PNG of ids: only the first channel carries them
         masks = masks[:, :, 0]
     if masks.ndim != 2 or not np.issubdtype(masks.dtype, np.integer):
         raise UsageError(f"--masks {args.masks}: expected a 2-D integer id map, got {masks.dtype} {masks.shape}")
+    if masks.size and (masks.min() < 0 or masks.max() > np.iinfo(np.int32).max):
+        raise UsageError(f"--masks {args.masks}: ids must be 0 (background) or positive 32-bit integers")
+    if rgb.dtype != np.uint8:
+        raise UsageError(f"--rgb {args.rgb}: expected 8-bit colour, got {rgb.dtype}")
     if not (rgb.shape[:2] == depth.shape == masks.shape):
         raise UsageError(f"shapes differ: rgb {rgb.shape[:2]}, depth {depth.shape}, masks {masks.shape}")
     return rgb, depth, masks.astype(np.int32)
@@ -82,14 +103,15 @@ def load_names(path: str | None, ids: list[int]) -> dict[int, str]:
     """{id: name} from --names, or empty."""
     if not path:
         return {}
-    p = Path(path)
+    p = check_file(path, "--names")
     try:
-        raw = json.loads(p.read_text())
+        raw = json.loads(p.read_text(encoding="utf-8"))
         names = {int(k): str(v["name"] if isinstance(v, dict) else v) for k, v in raw.items()}
-    except FileNotFoundError:
-        raise UsageError(f"--names {path}: no such file") from None
-    except (json.JSONDecodeError, AttributeError, ValueError, TypeError, KeyError) as exc:
-        raise UsageError(f"--names {path}: expected a JSON object {{id: name}} ({exc})") from None
+    except OSError as exc:
+        raise UsageError(f"--names {path}: cannot read ({exc.strerror or exc})") from None
+    except (json.JSONDecodeError, AttributeError, ValueError, TypeError, KeyError, RecursionError) as exc:
+        why = "not UTF-8" if isinstance(exc, UnicodeDecodeError) else str(exc)[:120]
+        raise UsageError(f"--names {path}: expected a JSON object {{id: name}} ({why})") from None
     return {k: v for k, v in names.items() if k in ids}
 
 
@@ -116,6 +138,39 @@ def resolve_target(query: str | None, target: int | None, names: dict[int, str],
     return target
 
 
+def check_depth(depth: np.ndarray, masks: np.ndarray, target: int, depth_flag: str = "--depth") -> None:
+    """Refuse depth that cannot support an answer about ``target``.
+
+    Which object lies on the target is read from depth over the target and
+    over the neighbour pixels around it; with too little valid depth there
+    (all NaN, zeros, a wrong scale) every neighbour looks unobstructing and
+    the plan would say "grasp it now" with nothing behind it.
+
+    Raises:
+        UsageError: under :data:`MIN_VALID_DEPTH` valid pixels over the target
+            or its neighbour ring, or an implausible depth over the target.
+    """
+    import cv2
+
+    on_target = masks == target
+    valid = depth > 0
+    n_target = int(on_target.sum())
+    share = float(valid[on_target].mean()) if n_target else 0.0
+    if share < MIN_VALID_DEPTH:
+        raise UsageError(f"{depth_flag}: only {100 * share:.0f}% of target {target}'s {n_target} pixels have valid "
+                         f"depth (need {100 * MIN_VALID_DEPTH:.0f}%); no plan from this depth")
+    ring = cv2.dilate(on_target.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool) & ~on_target & (masks > 0)
+    if ring.any():
+        ring_share = float(valid[ring].mean())
+        if ring_share < MIN_VALID_DEPTH:
+            raise UsageError(f"{depth_flag}: only {100 * ring_share:.0f}% of the neighbour pixels around target "
+                             f"{target} have valid depth (need {100 * MIN_VALID_DEPTH:.0f}%); no plan from this depth")
+    median = float(np.median(depth[on_target & valid]))
+    if median > MAX_PLAUSIBLE_DEPTH:
+        raise UsageError(f"{depth_flag}: the target lies {median:.0f} m away; check --depth-scale "
+                         "(metres per PNG unit, 0.001 for millimetres)")
+
+
 # -------------------------------------------------------------------- plan
 
 def make_plan(rgb: np.ndarray, depth: np.ndarray, masks: np.ndarray, target: int, names: dict[int, str],
@@ -139,7 +194,17 @@ def make_plan(rgb: np.ndarray, depth: np.ndarray, masks: np.ndarray, target: int
                   target_text=target_text, setting=setting,
                   system_prompt=NLP_SYSTEM_PROMPT if setting == "nlp" else som_system_prompt("ratio_point"),
                   rgb=rgb, depth=depth, instance_map=masks, names=table, query_object=target)
-    trace = r.reason([req])[0]
+    try:
+        trace = r.reason([req])[0]
+    except UsageError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a reasoner that breaks gives no plan, said as one line
+        from unograsp.reasoners.failures import FailedOutput
+
+        trace = FailedOutput(f"{type(exc).__name__}: {exc}")
+    finally:
+        if hasattr(r, "close"):
+            r.close()
     error = getattr(trace, "error", None)
     parsed = parse_nlp(trace, target, masks) if setting == "nlp" else parse_som(trace, target)
     paths = [[int(n) for n in p] for p in parsed.paths] or [[target]]
@@ -210,16 +275,42 @@ def draw_plan(rgb: np.ndarray, masks: np.ndarray, plan: dict[str, Any], out: str
         raise UsageError(f"--image {out}: could not write (use a .png or .jpg name in a writable folder)")
 
 
+def check_options(args: argparse.Namespace) -> None:
+    """Options that are wrong whatever the files hold, checked before any file is read."""
+    import math
+
+    from unograsp import reasoners
+
+    if args.reasoner in BENCH_ONLY_REASONERS:
+        raise UsageError(f"--reasoner {args.reasoner}: it reads a benchmark's ground truth, which a new image "
+                         "does not have (use `unograsp infer --reasoner oracle` on a bench)")
+    if args.reasoner not in reasoners.available():
+        raise UsageError(f"unknown reasoner {args.reasoner!r}; choose one of "
+                         f"{', '.join(r for r in reasoners.available() if r not in BENCH_ONLY_REASONERS)}")
+    if not (math.isfinite(args.depth_scale) and args.depth_scale > 0):
+        raise UsageError(f"--depth-scale {args.depth_scale}: must be a positive number of metres per PNG unit")
+    if args.image:
+        writable_file(args.image, "--image")
+    if args.target is not None and args.target < 1:
+        raise UsageError(f"--target {args.target}: instance ids start at 1 (0 is the background)")
+
+
 def run(args: argparse.Namespace) -> int:
+    check_options(args)
     rgb, depth, masks = load_inputs(args)
     ids = [int(i) for i in np.unique(masks) if i > 0]
     if not ids:
         raise UsageError(f"--masks {args.masks}: no objects (all background)")
     names = load_names(args.names, ids)
     target = resolve_target(args.query, args.target, names, ids)
+    check_depth(depth, masks, target)
     plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb)
+    if plan.get("error") or not plan["parse_ok"]:
+        # No answer is not "unobstructed": say so, and print no plan a robot could act on.
+        why = plan.get("error") or "its output has no parsable answer"
+        sys.stderr.write(f"unograsp plan: no plan: the {args.reasoner} reasoner gave no answer ({why})\n")
+        return 1
     if args.image:
-        Path(args.image).parent.mkdir(parents=True, exist_ok=True)
         draw_plan(rgb, masks, plan, args.image)
         plan["image"] = args.image
     sys.stdout.write(json.dumps(plan, indent=1) + "\n")

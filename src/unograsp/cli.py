@@ -1,17 +1,22 @@
 """The one `unograsp` command.
 
 Each subcommand lives in its own module, which exposes
-``add_arguments(parser)`` and ``run(args) -> int``. Modules are imported only
-when their subcommand runs (or for --help), so heavy backends never load for
-an unrelated command. A :class:`~unograsp.errors.UsageError` anywhere becomes
-one line on stderr and exit code 2.
+``add_arguments(parser)`` and ``run(args) -> int``. Only the chosen
+subcommand's module is imported (none for ``unograsp --help``), so heavy
+backends never load for an unrelated command. A
+:class:`~unograsp.errors.UsageError` anywhere becomes one line on stderr and
+exit code 2. The first Ctrl-C stops the command (finished work is kept, exit
+130); a second one while it cleans up ends the process and its workers at once.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
+import threading
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -50,7 +55,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"unograsp {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, (_, help_text) in COMMANDS.items():
-        if only is not None and name != only:
+        if name != only:  # listed by name only: importing every module would make --help slow
             sub.add_parser(name, help=help_text, add_help=False)
             continue
         module = _load(name)
@@ -60,6 +65,21 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         module.add_arguments(p)
         p.set_defaults(_module=module)
     return parser
+
+
+def _second_interrupt_handler(signum, frame) -> None:
+    """SIGINT while the first one is being handled: end the workers and exit now, without a traceback."""
+    from unograsp.workers import stop_all_children
+
+    os.write(2, b"interrupted again: stopping now; finished work is kept\n")
+    stop_all_children()
+    os._exit(130)
+
+
+def _interrupt_handler(signum, frame) -> None:
+    # The first Ctrl-C unwinds the command normally (its cleanup runs); from now on a second one exits at once.
+    signal.signal(signal.SIGINT, _second_interrupt_handler)
+    raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -73,6 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "command", None) is None or not hasattr(args, "_module"):
         parser.print_help()
         return 0 if not argv else 2
+    # Only when Python's own handler is in place: an embedding program (or a test runner) keeps its own.
+    own_sigint = (threading.current_thread() is threading.main_thread()
+                  and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+    if own_sigint:
+        signal.signal(signal.SIGINT, _interrupt_handler)
     try:
         return int(args._module.run(args) or 0)
     except UsageError as exc:
@@ -81,6 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("interrupted; finished work is kept, rerun the same command to resume\n")
         return 130
+    finally:
+        if own_sigint:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 if __name__ == "__main__":

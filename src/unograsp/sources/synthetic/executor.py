@@ -101,12 +101,15 @@ def _run_pool(cfg: GenConfig, queue: deque, out: str, workers: int, threads: int
     every other scene has gone to ``on_result``.
     """
     import multiprocessing as mp
-    from concurrent.futures import ALL_COMPLETED, FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import ALL_COMPLETED, FIRST_COMPLETED, wait
     from concurrent.futures.process import BrokenProcessPool
 
+    from unograsp.workers import WorkerPool
+
     lost: list[int] = []
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                             initializer=_init_worker, initargs=(threads,)) as pool:
+    # Ctrl-C reaches the parent only; it then ends the workers at once (finished scenes are on disk).
+    with WorkerPool(max_workers=workers, mp_context=mp.get_context("spawn"),
+                    initializer=_init_worker, initargs=(threads,)) as pool:
         running: dict = {}
         cfg_dict = cfg.to_dict()
         while queue or running:

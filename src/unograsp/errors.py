@@ -49,29 +49,56 @@ def check_folder(path: str | os.PathLike, flag: str) -> Path:
     return p
 
 
-def writable_folder(path: str | os.PathLike, flag: str) -> Path:
-    """Create folder ``path`` (and its parents) or raise one clear UsageError why it cannot be."""
+def writable_folder(path: str | os.PathLike, flag: str, create: bool = True) -> Path:
+    """Check that folder ``path`` can be made and written, before any work; raise one clear UsageError if not.
+
+    Missing folders are created to find out (a test file is written and
+    removed); with ``create=False`` the ones this made are removed again, so a
+    refused run leaves nothing behind. Trying is the only check that holds for
+    root and for read-only or virtual file systems.
+    """
+    import tempfile
+
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise UsageError(f"{flag} {path}: is a file, expected a folder")
+    made: list[Path] = []
+    q = p
+    while not q.exists() and q != q.parent:
+        made.append(q)
+        q = q.parent
+    if q.exists() and not q.is_dir():
+        raise UsageError(f"{flag} {path}: {q} is a file, not a folder")
     try:
-        p.mkdir(parents=True, exist_ok=True)
+        for d in reversed(made):
+            d.mkdir()
+        fd, probe = tempfile.mkstemp(dir=p, prefix=".unograsp-write-test-")
+        os.close(fd)
+        os.unlink(probe)
     except OSError as exc:
-        raise UsageError(f"{flag} {path}: cannot create the folder ({exc.strerror or exc})") from None
-    if not os.access(p, os.W_OK | os.X_OK):
-        raise UsageError(f"{flag} {path}: the folder is not writable")
+        raise UsageError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
+    finally:
+        if not create:
+            for d in made:
+                try:
+                    d.rmdir()
+                except FileNotFoundError:
+                    continue  # never made (the failure came first)
+                except OSError:
+                    break
     return p
 
 
-def writable_file(path: str | os.PathLike, flag: str) -> Path:
-    """Check that file ``path`` can be written (its folder is created); raise one clear UsageError if not."""
+def writable_file(path: str | os.PathLike, flag: str, create: bool = True) -> Path:
+    """Check that file ``path`` can be written (its folder is made unless ``create`` is False); UsageError if not."""
     p = Path(path)
     if p.is_dir():
         raise UsageError(f"{flag} {path}: is a folder, expected a file")
-    parent = p.parent
-    if parent.exists() and not parent.is_dir():
-        raise UsageError(f"{flag} {path}: {parent} is a file, not a folder")
-    writable_folder(parent, flag)
-    if p.exists() and not os.access(p, os.W_OK):
-        raise UsageError(f"{flag} {path}: the file is not writable")
+    writable_folder(p.parent, flag, create=create)
+    if p.exists():
+        try:
+            with p.open("ab"):
+                pass
+        except OSError as exc:
+            raise UsageError(f"{flag} {path}: cannot write it ({exc.strerror or exc})") from None
     return p

@@ -237,9 +237,10 @@ def _run_all(units, cfg: BuildConfig, progress) -> list[ViewResult]:
             out.extend(run_unit(u, cfg))
             progress()
         return out
-    from concurrent.futures import ProcessPoolExecutor
+    from unograsp.workers import WorkerPool
 
-    with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
+    # Ctrl-C reaches this process only; it ends the workers at once instead of waiting for them.
+    with WorkerPool(max_workers=cfg.workers) as pool:
         for res in pool.map(run_unit, units, [cfg] * len(units), chunksize=1):
             out.extend(res)
             progress()
@@ -412,11 +413,12 @@ def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
         raise UsageError(f"--out {out}: folder is not empty and holds no earlier build; choose another")
     units = _load_units(cfg)
     t0 = time.perf_counter()
-    from rich.progress import Progress
+    from unograsp.progress import progress_bar
 
-    with Progress(console=console, transient=True, disable=console is None) as bar:
-        task = bar.add_task("building", total=len(units))
-        results = _run_all(units, cfg, lambda: bar.advance(task))
+    # A bar on a terminal, a line every few scenes in a log file.
+    with progress_bar(len(units), disable=console is None, label="building",
+                      stream=getattr(console, "file", None)) as advance:
+        results = _run_all(units, cfg, advance)
     if results and all(r.error is not None for r in results):
         raise UsageError(f"--scenes {cfg.scenes}: no readable scene ({results[0].error})")
     # An earlier build is replaced only now, so a build that fails above leaves it whole.

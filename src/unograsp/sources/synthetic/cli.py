@@ -22,7 +22,7 @@ import time
 from importlib import metadata
 from pathlib import Path
 
-from unograsp.errors import UsageError
+from unograsp.errors import UsageError, writable_folder
 
 from .layout import VIEW_NAMES
 
@@ -129,10 +129,32 @@ def _validate(args) -> tuple:
         raise UsageError("--inject-fault ...:crash needs --workers 2 or more (it would end this very process)")
     cfg = GenConfig(seed=args.seed, objects=objects, views=views, width=w, height=h, sources=tuple(sources),
                     shadows=not args.no_shadows, faults=faults)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a folder")
+    out = writable_folder(args.out, "--out", create=False)
+    if args.executor == "ray" and args.ray_address:
+        check_ray_address(args.ray_address)
     return cfg, out
+
+
+# Seconds to wait for a Ray cluster's port to answer: Ray's own connect retries for minutes.
+RAY_CONNECT_TIMEOUT_S = 5.0
+
+
+def check_ray_address(address: str) -> None:
+    """Refuse a --ray-address whose host:port does not accept a connection (checked before ray.init)."""
+    import socket
+
+    if address == "auto":
+        return  # Ray finds the local cluster itself and says so when there is none
+    hostport = address.split("://", 1)[-1].rstrip("/")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise UsageError(f"--ray-address {address}: expected HOST:PORT (or ray://HOST:PORT, or auto)")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=RAY_CONNECT_TIMEOUT_S):
+            pass
+    except (OSError, ValueError, OverflowError) as exc:
+        why = "timed out" if isinstance(exc, TimeoutError) else (getattr(exc, "strerror", None) or str(exc))
+        raise UsageError(f"--ray-address {address}: no Ray cluster answers there ({why})") from None
 
 
 def _check_same_config(scene_dir: Path, cfg) -> None:

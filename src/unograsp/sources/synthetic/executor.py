@@ -25,7 +25,8 @@ from unograsp.scene import DONE_MARKER, save_scene
 from .generate import SceneGenerationError, SceneGenerator, scene_id
 from .plan import GenConfig
 
-_WORKER: dict = {}  # per process: the generator for the current config
+_WORKER: dict = {}
+RAY_CONNECT_TRIES = 5  # one a second: how long a --ray-address that does not answer as Ray is tried  # per process: the generator for the current config
 
 
 def _generator(cfg: GenConfig) -> SceneGenerator:
@@ -187,10 +188,21 @@ def run_ray(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, work
     """Run the scenes as Ray tasks (``ray.init()`` locally with ``workers`` CPUs, or on ``address``)."""
     from unograsp.errors import require
 
+    from unograsp.errors import UsageError
+
     ray = require("ray", "ray")
     if not ray.is_initialized():
         kwargs = {"address": address} if address else {"num_cpus": workers}
-        ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+        if address:
+            # Ray retries a cluster that does not answer for ~20 s (once a second); a few tries tell.
+            os.environ.setdefault("RAY_gcs_server_port_wait_time_s", str(RAY_CONNECT_TRIES))
+        try:
+            ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+        except (ConnectionError, RuntimeError, TimeoutError, ValueError) as exc:
+            where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+            raise UsageError(f"--ray-address: cannot connect to {where} ({first})" if address
+                             else f"cannot start {where} ({first})") from None
     task = ray.remote(num_cpus=1, max_retries=2)(_ray_task)
     refs = {task.remote(cfg.to_dict(), i): i for i in indices}
     out = Path(out)

@@ -137,10 +137,11 @@ def test_openai_request_shape_cache_and_retries(bench, tmp_path):
 
 
 def test_openai_gives_up_after_retries_and_records_a_failure(bench, tmp_path):
-    # a server that keeps failing: each query becomes a counted failure, nothing crashes
+    # a server that keeps failing: each query becomes a counted failure, nothing crashes, and a run
+    # where every record failed exits 1 (it answered nothing)
     with FakeServer(_openai_reply(SOM_ANSWER), fail_first=[500] * 100) as srv:
         assert _infer(bench, tmp_path / "p.jsonl", "--setting", "som", "--reasoner", "openai", "--model", "m",
-                      "--base-url", srv.url + "/v1", "--retries", "1", "--limit", "2") == 0
+                      "--base-url", srv.url + "/v1", "--retries", "1", "--limit", "2") == 1
     recs = _records(tmp_path / "p.jsonl")
     assert len(recs) == 2 and all(r["model_output"] == "" and "500" in r["error"] for r in recs)
 

@@ -49,7 +49,7 @@ def check_folder(path: str | os.PathLike, flag: str) -> Path:
     return p
 
 
-def writable_folder(path: str | os.PathLike, flag: str, create: bool = True) -> Path:
+def writable_folder(path: str | os.PathLike, flag: str, create: bool = True, shown: str | None = None) -> Path:
     """Check that folder ``path`` can be made and written, before any work; raise one clear UsageError if not.
 
     Missing folders are created to find out (a test file is written and
@@ -60,15 +60,17 @@ def writable_folder(path: str | os.PathLike, flag: str, create: bool = True) -> 
     import tempfile
 
     p = Path(path)
+    shown = shown or str(path)
     if p.exists() and not p.is_dir():
-        raise UsageError(f"{flag} {path}: is a file, expected a folder")
+        raise UsageError(f"{flag} {shown}: " + (f"{p} is a file, not a folder" if shown != str(path)
+                                               else "is a file, expected a folder"))
     made: list[Path] = []
     q = p
     while not q.exists() and q != q.parent:
         made.append(q)
         q = q.parent
     if q.exists() and not q.is_dir():
-        raise UsageError(f"{flag} {path}: {q} is a file, not a folder")
+        raise UsageError(f"{flag} {shown}: {q} is a file, not a folder")
     try:
         for d in reversed(made):
             d.mkdir()
@@ -76,7 +78,7 @@ def writable_folder(path: str | os.PathLike, flag: str, create: bool = True) -> 
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise UsageError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
+        raise UsageError(f"{flag} {shown}: cannot write there ({exc.strerror or exc})") from None
     finally:
         if not create:
             for d in made:
@@ -94,7 +96,7 @@ def writable_file(path: str | os.PathLike, flag: str, create: bool = True) -> Pa
     p = Path(path)
     if p.is_dir():
         raise UsageError(f"{flag} {path}: is a folder, expected a file")
-    writable_folder(p.parent, flag, create=create)
+    writable_folder(p.parent, flag, create=create, shown=str(path))
     if p.exists():
         try:
             with p.open("ab"):

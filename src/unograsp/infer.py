@@ -22,9 +22,9 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, Iterable
 
-from unograsp.errors import UsageError
+from unograsp.errors import UsageError, check_folder, writable_file
 from unograsp.reasoners.base import Request
-from unograsp.reasoners.failures import FailedOutput
+from unograsp.reasoners.failures import FailedOutput, RunAborted
 
 _VERSIONED = ("unograsp", "numpy", "opencv-python-headless", "torch", "transformers", "qwen-vl-utils",
               "vllm", "openai", "google-genai")
@@ -62,32 +62,50 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 # ----------------------------------------------------------- prediction file
 
-def read_done(path: Path) -> tuple[dict[int, dict], int]:
-    """Finished records by index, and the byte length of the file's intact part.
+def read_done(path: Path) -> tuple[dict[int, dict], int, bool]:
+    """Finished records by index, the byte length of the file's intact part, and whether a line is damaged.
 
-    A last line without its newline (a write cut short) or that is not JSON is
-    not counted; the caller truncates the file to the returned length.
+    A last line without its newline (a write cut short) is not counted; the
+    caller truncates the file to the returned length. A complete line that
+    is not a record (a damaged middle line) is skipped, so only its query is
+    redone, and the caller rewrites the file without it.
     """
     done: dict[int, dict] = {}
     if not path.is_file():
-        return done, 0
+        return done, 0, False
     data = path.read_bytes()
-    good = 0
-    pos = 0
+    good, pos, damaged = 0, 0, False
     while pos < len(data):
         nl = data.find(b"\n", pos)
         if nl < 0:
             break  # torn last line
         line = data[pos:nl].strip()
         pos = nl + 1
-        if line:
-            try:
-                rec = json.loads(line)
-                done.setdefault(int(rec["index"]), rec)
-            except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-                break  # treat as torn: nothing after it was acknowledged
         good = pos
-    return done, good
+        if not line:
+            continue
+        rec = _parse_record(line)
+        if rec is None:
+            damaged = True
+            continue
+        done.setdefault(rec["index"], rec)
+    return done, good, damaged
+
+
+def _parse_record(line: bytes) -> dict | None:
+    """One prediction line as a record with an int ``index`` >= 0 and a text ``model_output``, or None."""
+    try:
+        rec = json.loads(line)
+    except (ValueError, RecursionError):  # not JSON, not UTF-8, or nested beyond reason
+        return None
+    if not isinstance(rec, dict):
+        return None
+    index = rec.get("index")
+    if isinstance(index, bool) or not isinstance(index, int) or index < 0:
+        return None
+    if not isinstance(rec.get("model_output", ""), str):
+        return None
+    return rec
 
 
 def _append(fh, record: dict) -> None:
@@ -225,8 +243,12 @@ def make_reasoner(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, A
     kwargs.update({k: v for k, v in context.items() if k in params})
     try:
         reasoner = factory(**kwargs)
-    except TypeError as exc:
-        raise UsageError(f"{args.reasoner}: {exc}") from None
+    except UsageError:
+        raise
+    except (TypeError, ValueError, KeyError, AttributeError, IndexError, OverflowError) as exc:
+        # e.g. the oracle reading a GT file whose rows have the wrong types
+        what = f"{type(exc).__name__}: {exc}"[:200]
+        raise UsageError(f"--reasoner {args.reasoner}: cannot start it from these inputs ({what})") from None
     return reasoner, given
 
 
@@ -238,6 +260,8 @@ def _answer_batch(reasoner: Any, batch: list[Request]) -> list[tuple[str, str | 
         outs = list(reasoner.reason(batch))
         if len(outs) != len(batch):
             raise RuntimeError(f"reasoner returned {len(outs)} outputs for {len(batch)} requests")
+    except RunAborted:
+        raise  # nothing can be answered now: the run stops
     except Exception as exc:  # noqa: BLE001 - one bad request must not lose the others
         if len(batch) == 1:
             return [("", f"{type(exc).__name__}: {exc}")]
@@ -245,22 +269,63 @@ def _answer_batch(reasoner: Any, batch: list[Request]) -> list[tuple[str, str | 
     return [("", o.error) if isinstance(o, FailedOutput) else (str(o), None) for o in outs]
 
 
+def check_options(args: argparse.Namespace) -> None:
+    """Every option that can be wrong on its own, checked before any work."""
+    import math
+
+    from unograsp.traces import STYLES
+
+    for flag, value, low in (("--batch-size", args.batch_size, 1), ("--limit", args.limit, 1),
+                             ("--retries", args.retries, 0), ("--max-new-tokens", args.max_new_tokens, 1),
+                             ("--min-pixels", args.min_pixels, 1), ("--max-pixels", args.max_pixels, 1)):
+        if value is not None and value < low:
+            raise UsageError(f"{flag} {value}: must be {low} or more")
+    if args.min_pixels and args.max_pixels and args.min_pixels > args.max_pixels:
+        raise UsageError(f"--min-pixels {args.min_pixels} is above --max-pixels {args.max_pixels}")
+    if args.rpm is not None and not (math.isfinite(args.rpm) and args.rpm > 0):
+        raise UsageError(f"--rpm {args.rpm}: must be a positive number of requests per minute")
+    if args.temperature is not None and not (math.isfinite(args.temperature) and args.temperature >= 0):
+        raise UsageError(f"--temperature {args.temperature}: must be 0 or more")
+    if args.style is not None and args.style not in (*STYLES, "auto"):
+        raise UsageError(f"--style {args.style!r}: choose one of {', '.join(STYLES)} or auto")
+    writable_file(args.out, "--out")
+    if args.cache and not args.no_cache:
+        writable_file(args.cache, "--cache")
+
+
+def _check_record(rec: dict, path: str, n: int) -> None:
+    """A VQA record the runner can turn into a request, or a UsageError naming its line."""
+    where = f"{path}, record {n}"
+    try:
+        int(rec["image_id"])
+    except (KeyError, TypeError, ValueError, OverflowError):
+        raise UsageError(f"{where}: image_id is missing or not an integer") from None
+    conv = rec.get("conversations")
+    if not isinstance(conv, list) or not all(isinstance(c, dict) for c in conv):
+        raise UsageError(f"{where}: conversations is not a list of turns")
+    qo = rec.get("query_object")
+    if qo is not None and (isinstance(qo, bool) or not isinstance(qo, (int, str)) or not str(qo).isdigit()):
+        raise UsageError(f"{where}: query_object is not an integer")
+
+
 def run(args: argparse.Namespace) -> int:
     from unograsp.sources.unobench import UnoBench
 
+    check_options(args)
     out = Path(args.out)
-    if args.batch_size < 1:
-        raise UsageError(f"--batch-size must be >= 1, got {args.batch_size}")
-    if not Path(args.bench).is_dir():
-        raise UsageError(f"--bench {args.bench}: no such folder")
+    check_folder(args.bench, "--bench")
     bench = UnoBench(args.bench)
     try:
         records = list(bench.records(args.split, args.setting))
     except FileNotFoundError as exc:
         raise UsageError(f"--bench {args.bench}: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"--bench {args.bench}: {args.split}_{args.setting}.jsonl is not UTF-8 text "
+                         f"(byte {exc.start})") from None
+    for n, rec in enumerate(records, 1):
+        _check_record(rec, f"{args.split}_{args.setting}.jsonl", n)
     if args.limit is not None:
-        records = records[: max(args.limit, 0)]
-    out.parent.mkdir(parents=True, exist_ok=True)
+        records = records[: args.limit]
     cfg_file = config_path(out)
 
     reasoner, given = make_reasoner(args, out)
@@ -271,21 +336,25 @@ def run(args: argparse.Namespace) -> int:
         out.unlink(missing_ok=True)
     elif out.exists() and cfg_file.is_file():
         try:
-            old = json.loads(cfg_file.read_text()).get("identity", {})
-        except json.JSONDecodeError:
-            old = {}
+            old = json.loads(cfg_file.read_text(encoding="utf-8"))
+            old = old.get("identity", {}) if isinstance(old, dict) else {}
+        except (OSError, ValueError, RecursionError):
+            old = {}  # an unreadable config says nothing against resuming
+        old = old if isinstance(old, dict) else {}
         # Every identity setting must match for a resumed run to continue the same predictions.
         diff = [k for k in identity if k in old and old[k] != identity[k]]
         if diff:
             raise UsageError(f"{out} holds predictions of another run ({', '.join(diff)} differ); "
                              "use another --out or --restart")
 
-    done, good = read_done(out)
+    done, good, damaged = read_done(out)
     if out.exists() and good < out.stat().st_size:
         with out.open("r+b") as fh:  # drop the torn tail
             fh.truncate(good)
     if args.retry_failed and any("error" in r for r in done.values()):
         done = {i: r for i, r in done.items() if "error" not in r}
+        damaged = True
+    if damaged:  # without the damaged lines (and failures being redone); their queries run again
         _rewrite(out, [done[i] for i in sorted(done)])
 
     config = {
@@ -307,6 +376,7 @@ def run(args: argparse.Namespace) -> int:
     failures = sum(1 for r in done.values() if "error" in r)
     written = 0
     last = _LastImage()
+    aborted, last_error = None, None
     try:
         with out.open("a", encoding="utf-8") as fh, _progress(args, len(records), len(done)) as advance:
             for start in range(0, len(pending), args.batch_size):
@@ -321,15 +391,26 @@ def run(args: argparse.Namespace) -> int:
                     if error is not None:
                         record["error"] = error
                         failures += 1
+                        last_error = error
                     _append(fh, record)
                     written += 1
                 advance(len(chunk))
+    except RunAborted as exc:
+        aborted = str(exc)
     finally:
         if hasattr(reasoner, "close"):
             reasoner.close()
     total = len(done) + written
     sys.stderr.write(f"unograsp infer: {total}/{len(records)} queries in {out} "
                      f"({written} new, {failures} failed){' [oracle: reads the answer]' if config['reads_answer'] else ''}\n")
+    if aborted:
+        sys.stderr.write(f"unograsp infer: stopped: {aborted}; the {total} finished records are kept, "
+                         "rerun the same command to go on\n")
+        return 1
+    if total and failures == total:
+        first = next((r["error"] for r in done.values() if "error" in r), None) or last_error
+        sys.stderr.write(f"unograsp infer: every record failed (first error: {str(first)[:200]})\n")
+        return 1
     return 0
 
 

@@ -13,11 +13,19 @@ import random
 import sqlite3
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-from unograsp.reasoners.failures import FailedOutput
+from unograsp.errors import UsageError
+from unograsp.reasoners.failures import FailedOutput, RunAborted
+
+# Connection failures in a row, with no success between them, after which the service counts as
+# unreachable and the run stops (each failure is one attempt, retries included).
+MAX_CONNECTION_FAILURES = 5
+
+
+class BadResponse(Exception):
+    """A success status whose body is not the expected JSON (a proxy's error page): retried like a 500."""
 
 
 class RateLimiter:
@@ -39,13 +47,37 @@ class RateLimiter:
             time.sleep(start - now)
 
 
+def _chain(exc: BaseException):
+    """``exc`` and the exceptions it was raised from (clients wrap the socket error)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        yield exc
+        exc = exc.__cause__ or exc.__context__
+
+
+def is_connection_error(exc: BaseException) -> bool:
+    """The server was not reached or did not answer: refused, unresolvable, reset, timed out."""
+    for e in _chain(exc):
+        if isinstance(e, (ConnectionError, TimeoutError)):
+            return True
+        names = " ".join(k.__name__.lower() for k in type(e).__mro__)
+        if "connect" in names or "timeout" in names:
+            return True
+    return False
+
+
 def is_retryable(exc: BaseException) -> bool:
-    """Rate limits, server errors, timeouts and dropped connections are worth a retry."""
+    """Rate limits, server errors, bodies that are not JSON, timeouts and dropped connections are worth a retry."""
+    if isinstance(exc, RunAborted):
+        return False
     status = getattr(exc, "status_code", None) or getattr(exc, "code", None) or getattr(exc, "status", None)
     if isinstance(status, int):
         return status == 408 or status == 429 or status >= 500
+    if isinstance(exc, (BadResponse, json.JSONDecodeError)):
+        return True  # a 200 with an HTML error page in it is a server hiccup, not an answer
     name = type(exc).__name__.lower()
-    return any(w in name for w in ("timeout", "connection", "ratelimit", "unavailable", "servererror"))
+    return is_connection_error(exc) or any(w in name for w in ("ratelimit", "unavailable", "servererror"))
 
 
 def with_retries(fn: Callable[[], Any], retries: int, base_delay: float = 1.0, max_delay: float = 60.0,
@@ -59,7 +91,38 @@ def with_retries(fn: Callable[[], Any], retries: int, base_delay: float = 1.0, m
                 raise
             delay = min(max_delay, base_delay * (2 ** attempt)) * (0.5 + random.random() / 2)
             sleep(delay)
-    raise AssertionError("unreachable")
+    raise ValueError(f"retries must be 0 or more, got {retries}")  # range(retries + 1) was empty
+
+
+def is_loopback(url: str | None) -> bool:
+    """Whether ``url`` points at this machine (a local server may need no key)."""
+    from urllib.parse import urlparse
+
+    host = (urlparse(url or "").hostname or "").lower()
+    return host in ("localhost", "::1") or host.startswith("127.")
+
+
+def api_key(env_names: tuple[str, ...], explicit: bool, needed: bool, reasoner: str) -> str | None:
+    """The API key from the first set variable of ``env_names``, checked before any work.
+
+    Args:
+        env_names: variables to read, in order.
+        explicit: the user named the variable (--api-key-env): unset is an error.
+        needed: the endpoint needs a key (a remote server): unset is an error.
+        reasoner: name for the message.
+
+    Raises:
+        UsageError: no key where one is needed.
+    """
+    import os
+
+    for name in env_names:
+        if os.environ.get(name):
+            return os.environ[name]
+    if explicit or needed:
+        raise UsageError(f"the {reasoner} reasoner needs an API key: set {' or '.join(env_names)}"
+                         + ("" if explicit else " (or --api-key-env NAME)"))
+    return None
 
 
 def file_hash(path: str | Path) -> str:
@@ -71,11 +134,18 @@ class ResponseCache:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
-        self._db = sqlite3.connect(str(self.path), check_same_thread=False, timeout=30)
-        self._db.execute("CREATE TABLE IF NOT EXISTS responses (key TEXT PRIMARY KEY, model TEXT, text TEXT, created REAL)")
-        self._db.commit()
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._db = sqlite3.connect(str(self.path), check_same_thread=False, timeout=30)
+            self._db.execute("CREATE TABLE IF NOT EXISTS responses "
+                             "(key TEXT PRIMARY KEY, model TEXT, text TEXT, created REAL)")
+            self._db.commit()
+        except (OSError, sqlite3.Error) as exc:
+            why = "not an sqlite database" if isinstance(exc, sqlite3.DatabaseError) and "not a database" in str(exc) \
+                else str(exc)
+            raise UsageError(f"--cache {path}: cannot use it as the response cache ({why}); "
+                             "pass another --cache or --no-cache") from None
 
     @staticmethod
     def key(model: str, prompt: Any, image_hashes: Iterable[str]) -> str:
@@ -139,12 +209,21 @@ class APIReasonerMixin:
                 return hit
 
         def attempt() -> str:
+            self._check_reachable()
             self._limiter.wait()
             self.calls += 1
-            return self._call(request)
+            try:
+                text = self._call(request)
+            except Exception as exc:  # noqa: BLE001 - counted, then classified by with_retries
+                self._count_failure(exc)
+                raise
+            self._connection_failures = 0
+            return text
 
         try:
             text = with_retries(attempt, self.retries, base_delay=self.base_delay)
+        except RunAborted:
+            raise
         except Exception as exc:  # noqa: BLE001 - recorded as this request's failure
             return FailedOutput(f"{type(exc).__name__}: {exc}")
         if key is not None:
@@ -152,14 +231,69 @@ class APIReasonerMixin:
         return text
 
     base_delay: float = 1.0
+    _connection_failures: int = 0
+    _unreachable: str | None = None
+
+    def _count_failure(self, exc: BaseException) -> None:
+        """Count a connection failure; MAX_CONNECTION_FAILURES in a row make the service unreachable."""
+        if not is_connection_error(exc):
+            self._connection_failures = 0  # the server answered, if only with an error
+            return
+        self._connection_failures += 1
+        if self._connection_failures >= MAX_CONNECTION_FAILURES and self._unreachable is None:
+            where = getattr(self, "base_url", None) or "its default endpoint"
+            self._unreachable = (f"the {getattr(self, 'name', 'API')} server at {where} did not answer "
+                                 f"{self._connection_failures} times in a row ({type(exc).__name__}: "
+                                 f"{str(exc)[:120]})")
+        self._check_reachable()
+
+    def _check_reachable(self) -> None:
+        if self._unreachable is not None:
+            raise RunAborted(self._unreachable)
 
     def reason(self, requests: list[Any]) -> list[str]:
+        self._check_reachable()
         if self.concurrency <= 1 or len(requests) <= 1:
             return [self._one(r) for r in requests]
-        with ThreadPoolExecutor(max_workers=min(self.concurrency, len(requests))) as pool:
-            return list(pool.map(self._one, requests))
+        return _map_in_daemon_threads(self._one, requests, min(self.concurrency, len(requests)))
 
     def close(self) -> None:
         if self._cache is not None:
             self._cache.close()
             self._cache = None
+
+
+def _map_in_daemon_threads(fn: Callable[[Any], Any], items: list[Any], workers: int) -> list[Any]:
+    """``[fn(x) for x in items]`` on ``workers`` daemon threads, in order; the first exception is raised.
+
+    Daemon threads, not a ThreadPoolExecutor: on Ctrl-C the main thread leaves
+    at once, where an executor (and the interpreter's exit) would wait for
+    every request in flight, each up to the client's timeout.
+    """
+    results: list[Any] = [None] * len(items)
+    errors: list[BaseException] = []
+    lock = threading.Lock()
+    todo = iter(range(len(items)))
+    finished = threading.Semaphore(0)
+
+    def work() -> None:
+        try:
+            while not errors:
+                with lock:
+                    i = next(todo, None)
+                if i is None:
+                    return
+                try:
+                    results[i] = fn(items[i])
+                except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
+                    errors.append(exc)
+        finally:
+            finished.release()
+
+    for _ in range(workers):
+        threading.Thread(target=work, daemon=True).start()
+    for _ in range(workers):
+        finished.acquire()  # interruptible: Ctrl-C raises here
+    if errors:
+        raise errors[0]
+    return results

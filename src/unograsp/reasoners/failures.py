@@ -20,3 +20,11 @@ class FailedOutput(str):
 
     def __repr__(self) -> str:
         return f"FailedOutput({self.error!r})"
+
+
+class RunAborted(Exception):
+    """A reasoner cannot go on at all (e.g. its server stopped answering): the run stops, keeping what is done.
+
+    Raised from ``reason``; the runner writes no record for the batch it
+    interrupts, so a rerun of the same command picks those queries up.
+    """

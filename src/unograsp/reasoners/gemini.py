@@ -10,13 +10,12 @@ upstream in favour of newer ER versions, so the id is a setting.
 from __future__ import annotations
 
 import mimetypes
-import os
 from pathlib import Path
 from typing import Any
 
 from unograsp.errors import require
 from unograsp.reasoners import register
-from unograsp.reasoners.api import APIReasonerMixin
+from unograsp.reasoners.api import APIReasonerMixin, api_key, is_loopback
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.frames import check_frame, frame_maps
 from unograsp.reasoners.icl import Example, cache_prompt, conversation, image_size
@@ -52,7 +51,10 @@ class GeminiReasoner(APIReasonerMixin, BaseReasoner):
         self.max_new_tokens = int(max_new_tokens)
         self.point_frame = check_frame(point_frame)
         self._init_api(rpm, retries, concurrency, timeout, base_delay, examples, cache_path)
-        key = os.environ.get(api_key_env) or os.environ.get("GOOGLE_API_KEY") or "missing-key"
+        # Google's endpoint refuses every request without a key: say so before any work. A local
+        # endpoint (a proxy, a test server) may not need one.
+        key = api_key((api_key_env, "GOOGLE_API_KEY"), explicit=api_key_env != "GEMINI_API_KEY",
+                      needed=not is_loopback(base_url), reasoner="gemini") or "local-endpoint"
         t = self._types
         # One attempt per call: backoff and rate limits are ours, shared with the other APIs.
         http = t.HttpOptions(base_url=base_url, timeout=int(self.timeout * 1000),

@@ -16,13 +16,14 @@ from typing import Any
 
 from unograsp.errors import UsageError, require
 from unograsp.reasoners import register
-from unograsp.reasoners.api import APIReasonerMixin
+from unograsp.reasoners.api import APIReasonerMixin, BadResponse, api_key, is_loopback
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.frames import check_frame, frame_maps
 from unograsp.reasoners.icl import Example, cache_prompt, conversation, image_size
 from unograsp.reasoners.prompts import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS, map_points
 
 DEFAULT_BASE_URL = "http://localhost:8000/v1"
+CONNECT_TIMEOUT_S = 10.0
 
 
 def data_url(path: str | Path) -> str:
@@ -38,8 +39,9 @@ class OpenAIReasoner(APIReasonerMixin, BaseReasoner):
     Args:
         model: the served model name (required).
         base_url: server URL; default ``$OPENAI_BASE_URL`` or http://localhost:8000/v1.
-        api_key_env: environment variable with the key (default OPENAI_API_KEY; a
-            local server without auth gets "EMPTY").
+        api_key_env: environment variable with the key (default OPENAI_API_KEY). A
+            remote server needs it set (else a UsageError before any work); a local
+            server without auth gets "EMPTY".
         temperature, max_new_tokens: decoding (defaults 0.0 and 8192).
         point_frame: ``pixels``, ``qwen`` or ``yx1000`` (see frames.py).
         rpm, retries, concurrency, timeout: request pacing and robustness.
@@ -49,7 +51,7 @@ class OpenAIReasoner(APIReasonerMixin, BaseReasoner):
 
     name = "openai"
 
-    def __init__(self, model: str | None = None, base_url: str | None = None, api_key_env: str = "OPENAI_API_KEY",
+    def __init__(self, model: str | None = None, base_url: str | None = None, api_key_env: str | None = None,
                  temperature: float = 0.0, max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS, point_frame: str = "pixels",
                  min_pixels: int = QWEN_MIN_PIXELS, max_pixels: int = QWEN_MAX_PIXELS, rpm: float = 60.0,
                  retries: int = 5, concurrency: int = 4, timeout: float = 600.0, base_delay: float = 1.0,
@@ -59,13 +61,17 @@ class OpenAIReasoner(APIReasonerMixin, BaseReasoner):
         openai = require("openai", "openai")
         self.model, self.temperature, self.max_new_tokens = model, float(temperature), int(max_new_tokens)
         self.base_url = base_url or os.environ.get("OPENAI_BASE_URL") or DEFAULT_BASE_URL
-        self.api_key_env = api_key_env
+        self.api_key_env = api_key_env or "OPENAI_API_KEY"
+        # A local server (vllm serve) takes any key; a remote one without a key would fail every request.
+        key = api_key((self.api_key_env,), explicit=api_key_env is not None, needed=not is_loopback(self.base_url),
+                      reasoner="openai")
         self.point_frame = check_frame(point_frame)
         self.min_pixels, self.max_pixels = int(min_pixels), int(max_pixels)
         self._init_api(rpm, retries, concurrency, timeout, base_delay, examples, cache_path)
         # Our own retries and backoff: the client's would hide 429s from the rate logic.
-        self._client = openai.OpenAI(base_url=self.base_url, api_key=os.environ.get(api_key_env) or "EMPTY",
-                                     max_retries=0, timeout=self.timeout)
+        # A host that drops packets is found out in seconds; an answer may take the whole timeout.
+        self._client = openai.OpenAI(base_url=self.base_url, api_key=key or "EMPTY", max_retries=0,
+                                     timeout=openai.Timeout(self.timeout, connect=min(self.timeout, CONNECT_TIMEOUT_S)))
 
     def settings(self) -> dict[str, Any]:
         return {"model": self.model, "base_url": self.base_url, "api_key_env": self.api_key_env,
@@ -98,6 +104,10 @@ class OpenAIReasoner(APIReasonerMixin, BaseReasoner):
         resp = self._client.chat.completions.create(
             model=self.model, messages=self.messages(request), temperature=self.temperature,
             max_tokens=self.max_new_tokens)
-        text = resp.choices[0].message.content or ""
+        try:
+            text = resp.choices[0].message.content or ""
+        except (AttributeError, IndexError, TypeError):
+            # A 200 whose body is not a chat completion (a proxy's page): a hiccup to retry, not an answer.
+            raise BadResponse(f"the server's answer is not a chat completion: {str(resp)[:80]!r}") from None
         back = frame_maps(self.point_frame, image_size(request.image_path), self.min_pixels, self.max_pixels)[1]
         return map_points(text, back)

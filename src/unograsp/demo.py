@@ -20,6 +20,7 @@ from unograsp.errors import UsageError
 SETTINGS = ("som", "nlp")
 REASONERS = ("geometric", "oracle")
 PROTOCOLS = ("official", "strict")
+SPLITS = ("train", "val", "test")  # what `unograsp build` writes
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -99,14 +100,34 @@ def _plan_images(console, bench: Path, split: str, report: Path, n: int = 3) -> 
     return written
 
 
+def check_options(args: argparse.Namespace) -> None:
+    """Every option, before generate and build run (a bad one found later would waste minutes)."""
+    from unograsp.errors import writable_folder
+    from unograsp.sources.synthetic.cli import parse_range
+
+    if args.scenes < 3:
+        raise UsageError("--scenes must be at least 3 (train, val and test need a scene each)")
+    if args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be at least 1")
+    if args.seed < 0:
+        raise UsageError(f"--seed {args.seed}: must be 0 or more")
+    if args.split not in SPLITS:
+        raise UsageError(f"--split {args.split!r}: choose one of {', '.join(SPLITS)}")
+    parse_range(args.objects)
+    if args.assets is not None:
+        from unograsp.sources.synthetic.assets import parse_sources
+
+        parse_sources(args.assets)
+    writable_folder(args.out, "--out", create=False)
+
+
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     console = Console()
     if not console.is_terminal:  # a log file: rich would assume 80 columns and cut the table's cells
         console = Console(width=120)
-    if args.scenes < 3:
-        raise UsageError("--scenes must be at least 3 (train, val and test need a scene each)")
+    check_options(args)
     out: Path = args.out
     scenes, bench, preds, report = out / "scenes", out / "bench", out / "predictions", out / "report"
     for d in (preds, report):

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import argparse
 
-from unograsp.errors import UsageError
+from unograsp.errors import UsageError, check_folder, require, writable_folder
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -51,6 +51,12 @@ def config_from_args(args: argparse.Namespace):
         raise UsageError(f"--workers {args.workers}: must be 1 or more")
     if args.max_paths < 1:
         raise UsageError(f"--max-paths {args.max_paths}: must be 1 or more")
+    check_folder(args.scenes, "--scenes")
+    writable_folder(args.out, "--out", create=False)
+    if args.hf_export:  # found missing only after the whole bench was written, otherwise
+        require("datasets", "datasets")
+    if args.executor == "ray":
+        require("ray", "ray")
     return BuildConfig(scenes=args.scenes, out=args.out, source=args.source, style=args.style, seed=args.seed,
                        split=ratio, no_occ_test=args.no_occ_test, min_edge_ratio=args.min_edge_ratio,
                        min_visible=args.min_visible, keep_cycles=args.keep_cycles, max_paths=args.max_paths,

@@ -26,6 +26,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="resume from the latest checkpoint in output_dir, or from PATH")
     parser.add_argument("overrides", nargs=argparse.REMAINDER, metavar="--key value",
                         help="override any recipe key or trainer option")
+    parser.set_defaults(_parser=parser)
+
+
+def _help(args: argparse.Namespace, config: str | None) -> str:
+    """The help of ``train MODE``: the flags, our recipe keys, and a recipe's values when one is given."""
+    lines = [args._parser.format_help().rstrip() if hasattr(args, "_parser") else "", "",
+             "recipe keys of unograsp (default, meaning); every TRL "
+             f"{'SFTConfig' if args.mode == 'sft' else 'GRPOConfig'} field is a key too:"]
+    lines += [f"  {k:<22} {d!r:<10} {meaning}" for k, (d, meaning) in cfgmod.OWN_KEYS.items()]
+    if config:
+        lines += ["", f"values in {config}:"]
+        lines += [f"  {k}: {v!r}" for k, v in cfgmod.load_recipe(config).items()]
+    shipped = ", ".join(sorted(p.name for p in cfgmod.RECIPES_DIR.glob("*.yaml")))
+    lines += ["", f"shipped recipes: {shipped}; see docs/TRAINING.md"]
+    return "\n".join(lines).lstrip("\n") + "\n"
 
 
 def _pull(argv: list[str], flag: str, optional_value: bool = False) -> tuple[str | None, list[str]]:
@@ -49,6 +64,11 @@ def _pull(argv: list[str], flag: str, optional_value: bool = False) -> tuple[str
     return value, rest
 
 
+def _wants_help(args: argparse.Namespace) -> bool:
+    # argparse hands everything after the mode to the overrides, --help included.
+    return any(a in ("-h", "--help") for a in (args.overrides or []))
+
+
 def resolved_config(args: argparse.Namespace) -> dict:
     """The resolved configuration of parsed arguments (recipe + overrides)."""
     config, rest = _pull(list(args.overrides or []), "--config")
@@ -64,7 +84,13 @@ def resolved_config(args: argparse.Namespace) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    if _wants_help(args):
+        rest = [a for a in args.overrides if a not in ("-h", "--help")]
+        config, _ = _pull(rest, "--config")
+        print(_help(args, config or args.config), end="")
+        return 0
     cfg = resolved_config(args)
+    cfgmod.check_paths(cfg)  # before torch loads: a wrong path is found in a second, not after start-up
     if args.mode == "sft":
         from unograsp.train.sft import run as train
     else:

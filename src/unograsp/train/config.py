@@ -12,6 +12,7 @@ does not set is read as YAML (``--max_steps 2`` -> 2, ``--eval_limit null``).
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 from typing import Any
 
@@ -69,16 +70,87 @@ def trainer_fields(mode: str) -> set[str]:
     return {f.name for f in dataclasses.fields(trainer_config_class(mode)) if f.init}
 
 
+# Where the trainer config classes are defined, relative to their installed packages: read as
+# source (not imported) so recipe keys are checked in milliseconds, before torch loads.
+_CONFIG_SOURCES = {"sft": (("trl", "trainer/sft_config.py", "SFTConfig"),),
+                   "grpo": (("trl", "trainer/grpo_config.py", "GRPOConfig"),)}
+_BASE_SOURCES = (("trl", "trainer/base_config.py"), ("transformers", "training_args.py"))
+
+
+def _source_fields(path: Path) -> dict[str, tuple[list[str], set[str]]]:
+    """Per class in a source file: (base class names, names of its init dataclass fields)."""
+    import ast
+
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    out = {}
+    for node in tree.body:
+        if not isinstance(node, ast.ClassDef):
+            continue
+        names = set()
+        for item in node.body:
+            if not (isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name)):
+                continue
+            if "ClassVar" in ast.unparse(item.annotation):
+                continue
+            value = item.value
+            if (isinstance(value, ast.Call) and any(k.arg == "init" and isinstance(k.value, ast.Constant)
+                                                    and k.value.value is False for k in value.keywords)):
+                continue  # field(init=False): not a constructor argument
+            names.add(item.target.id)
+        out[node.name] = ([ast.unparse(b).split(".")[-1] for b in node.bases], names)
+    return out
+
+
+def fast_trainer_fields(mode: str) -> set[str]:
+    """The trainer config's field names read from TRL's and transformers' source, without importing them.
+
+    Importing TRL loads torch (seconds); a typo in a recipe is found before
+    that. Falls back to :func:`trainer_fields` (the import) when the sources
+    are not where this expects them.
+    """
+    import importlib.util
+
+    if mode not in MODES:
+        raise UsageError(f"mode must be sft or grpo, got {mode!r}")
+    try:
+        classes: dict[str, tuple[list[str], set[str]]] = {}
+        for pkg, rel, *_ in (*_CONFIG_SOURCES[mode], *_BASE_SOURCES):
+            spec = importlib.util.find_spec(pkg)  # the top-level package only: nothing is imported
+            root = Path(next(iter(spec.submodule_search_locations)))
+            classes.update(_source_fields(root / rel))
+        fields, todo, seen = set(), [_CONFIG_SOURCES[mode][0][2]], set()
+        while todo:
+            name = todo.pop()
+            if name in seen or name not in classes:
+                continue
+            seen.add(name)
+            bases, names = classes[name]
+            fields |= names
+            todo.extend(bases)
+        if "TrainingArguments" in seen and {"output_dir", "learning_rate"} <= fields:
+            return fields
+    except (ImportError, AttributeError, TypeError, OSError, SyntaxError, ValueError, StopIteration):
+        pass
+    return trainer_fields(mode)
+
+
 def load_recipe(path: str | Path) -> dict[str, Any]:
     """A recipe file as a flat dict (aliases resolved)."""
     yaml = require("yaml", "train")
     p = Path(path)
     if not p.is_file() and (RECIPES_DIR / p.name).is_file() and not p.parent.name:
         p = RECIPES_DIR / p.name  # bare names refer to the shipped recipes
+    if p.is_dir():
+        raise UsageError(f"--config {path}: is a folder, expected a recipe YAML file")
+    if not p.is_file():
+        shipped = ", ".join(sorted(q.name for q in RECIPES_DIR.glob("*.yaml")))
+        raise UsageError(f"--config {path}: no such file (shipped recipes: {shipped})")
     try:
         data = yaml.safe_load(p.read_text(encoding="utf-8")) or {}
-    except OSError:
-        raise UsageError(f"cannot read recipe {path}") from None
+    except OSError as exc:
+        raise UsageError(f"--config {path}: cannot read it ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"--config {path}: not UTF-8 text (byte {exc.start})") from None
     except yaml.YAMLError as exc:
         raise UsageError(f"{path}: not YAML ({str(exc).splitlines()[0]})") from None
     if not isinstance(data, dict):
@@ -142,7 +214,7 @@ def resolve(mode: str, recipe: dict[str, Any], overrides: dict[str, str] | None 
     Returns:
         The flat resolved configuration.
     """
-    allowed = trainer_fields(mode) | set(OWN_KEYS)
+    allowed = fast_trainer_fields(mode) | set(OWN_KEYS)
     cfg = {k: d for k, (d, _) in OWN_KEYS.items()}
     for key, value in recipe.items():
         if key not in allowed:
@@ -159,6 +231,26 @@ def resolve(mode: str, recipe: dict[str, Any], overrides: dict[str, str] | None 
     if cfg.get("deepspeed"):
         cfg["deepspeed"] = deepspeed_path(cfg["deepspeed"])
     return cfg
+
+
+def _looks_like_path(value: str) -> bool:
+    """A local path rather than a hub id (``org/name``): absolute, relative, home, or deeper than org/name."""
+    return value.startswith(("/", "./", "../", "~")) or value.count("/") > 1 or Path(value).exists()
+
+
+def check_paths(cfg: dict[str, Any]) -> None:
+    """The recipe's files and folders, checked before torch is imported and any work starts.
+
+    Raises:
+        UsageError: a missing model folder or bench, or an output_dir that cannot be written.
+    """
+    from unograsp.errors import check_folder, writable_folder
+
+    model = str(cfg["model_name_or_path"])
+    if _looks_like_path(model):
+        check_folder(os.path.expanduser(model), "--model_name_or_path")
+    check_folder(cfg["bench"], "--bench")
+    writable_folder(cfg["output_dir"], "--output_dir", create=False)
 
 
 def deepspeed_path(value: Any) -> Any:
@@ -185,5 +277,6 @@ def split(mode: str, cfg: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any
     return own, trainer
 
 
-__all__ = ["MODES", "OWN_KEYS", "ALIASES", "RECIPES_DIR", "DEEPSPEED_DIR", "deepspeed_path", "load_recipe",
+__all__ = ["MODES", "OWN_KEYS", "ALIASES", "RECIPES_DIR", "DEEPSPEED_DIR", "check_paths", "deepspeed_path",
+           "fast_trainer_fields", "load_recipe",
            "parse_overrides", "resolve", "split", "trainer_fields", "trainer_config_class"]

@@ -29,6 +29,8 @@ def trainer_args(mode: str, cfg: dict[str, Any]):
             if kwargs.get(key):
                 log.warning("no CUDA device: %s turned off for this CPU run", key)
                 kwargs[key] = False
+        # TRL turns bf16 on when a recipe leaves it out, and transformers then stops with a GPU error.
+        kwargs.setdefault("bf16", False)
         if kwargs.get("deepspeed"):
             raise UsageError("DeepSpeed needs CUDA GPUs; drop --deepspeed for a CPU run")
     kwargs.pop("resume_from_checkpoint", None)  # passed to train(), the config field is unused by Trainer

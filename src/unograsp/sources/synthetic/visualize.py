@@ -122,9 +122,9 @@ def save_examples(scene_dirs: list[Path], out: Path, object_id: int | None = Non
 
 
 def run(args) -> int:
-    root = Path(args.scenes)
-    if not root.is_dir():
-        raise UsageError(f"--scenes {root}: not a folder")
+    from unograsp.errors import check_folder
+
+    root = check_folder(args.scenes, "--scenes")
     if args.n < 1:
         raise UsageError(f"--n {args.n}: must be at least 1")
     dirs = iter_scene_dirs(root)
@@ -132,9 +132,9 @@ def run(args) -> int:
         dirs = [root]  # one scene folder given directly
     if not dirs:
         raise UsageError(f"--scenes {root}: no complete scene folders (made by unograsp generate)")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a folder")
+    from unograsp.errors import writable_folder
+
+    out = writable_folder(args.out, "--out")
     written, problems = save_examples(dirs[:args.n], out, args.object)
     for p in problems:
         print(f"skipped: {p}", file=sys.stderr)

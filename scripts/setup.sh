@@ -11,10 +11,13 @@ dev=0
 gl_pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libosmesa6"
 missing=""
 for p in $gl_pkgs; do dpkg -s "$p" >/dev/null 2>&1 || missing="$missing $p"; done
+# shellcheck source=scripts/apt_wait.sh
+. scripts/apt_wait.sh  # apt_retry: waits for another apt/dpkg process instead of failing
 if [ -n "$missing" ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     echo "installing Debian packages:$missing"
-    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $missing) >/dev/null
+    (apt_retry apt-get -o DPkg::Lock::Timeout=$APT_WAIT_S update -qq \
+      && DEBIAN_FRONTEND=noninteractive apt_retry apt-get -o DPkg::Lock::Timeout=$APT_WAIT_S install -y -qq $missing) >/dev/null
   else
     echo "warning: headless GL packages missing:$missing (install them as root: apt-get install$missing)" >&2
   fi

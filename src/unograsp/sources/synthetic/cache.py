@@ -13,10 +13,27 @@ from pathlib import Path
 
 
 def cache_dir() -> Path:
-    """``$UNOGRASP_CACHE`` or ``~/.cache/unograsp`` (created)."""
+    """``$UNOGRASP_CACHE`` or ``~/.cache/unograsp`` (created).
+
+    Raises:
+        UsageError: the folder cannot be created (one line, naming UNOGRASP_CACHE).
+    """
+    from unograsp.errors import UsageError
+
     root = Path(os.environ.get("UNOGRASP_CACHE") or Path.home() / ".cache" / "unograsp")
-    root.mkdir(parents=True, exist_ok=True)
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"asset cache {root}: cannot create it ({exc.strerror or exc}); "
+                         "set UNOGRASP_CACHE to a writable folder") from None
     return root
+
+
+def check_cache_writable() -> Path:
+    """The cache folder, after checking that a file can be written there (a run checks this first)."""
+    from unograsp.errors import writable_folder
+
+    return writable_folder(cache_dir(), "asset cache (UNOGRASP_CACHE)")
 
 
 def file_key(path: str | os.PathLike, *extra: object) -> str:

@@ -118,7 +118,7 @@ def check_options(args: argparse.Namespace) -> None:
         raise UsageError(f"--split {args.split!r}: choose one of {', '.join(SPLITS)}")
     parse_range(args.objects)
     if args.assets is not None:
-        from unograsp.sources.synthetic.assets import parse_sources
+        from unograsp.sim.assets import parse_sources
 
         parse_sources(args.assets)
     writable_folder(args.out, "--out", create=False)

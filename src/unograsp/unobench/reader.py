@@ -96,14 +96,16 @@ class UnoBench:
             if not path.is_file():
                 raise UnoBenchError(f"missing file {path}")
             rows = []
-            with path.open(encoding="utf-8") as fh:
-                for n, line in enumerate(fh, 1):
-                    if not line.strip():
+            with path.open("rb") as fh:
+                for n, raw in enumerate(fh, 1):
+                    if not raw.strip():
                         continue
                     try:
-                        rec = json.loads(line)
-                    except json.JSONDecodeError as exc:
-                        raise UnoBenchError(f"{path}, line {n}: corrupt JSON ({exc.msg})") from None
+                        rec = json.loads(raw.decode("utf-8"))
+                    except UnicodeDecodeError:
+                        raise UnoBenchError(f"{path}, line {n}: not UTF-8 text") from None
+                    except (json.JSONDecodeError, RecursionError) as exc:
+                        raise UnoBenchError(f"{path}, line {n}: corrupt JSON ({getattr(exc, 'msg', exc)})") from None
                     if not isinstance(rec, dict) or "conversations" not in rec:
                         raise UnoBenchError(f"{path}, line {n}: not a VQA record (no conversations)")
                     rows.append(rec)

@@ -130,7 +130,7 @@ def _validate(args) -> tuple:
     cfg = GenConfig(seed=args.seed, objects=objects, views=views, width=w, height=h, sources=tuple(sources),
                     shadows=not args.no_shadows, faults=faults)
     out = writable_folder(args.out, "--out", create=False)
-    from .cache import check_cache_writable
+    from unograsp.sim.cache import check_cache_writable
 
     check_cache_writable()  # workers write prepared meshes and textures there
     if args.executor == "ray" and args.ray_address:

@@ -66,8 +66,12 @@ def make(name: str, context: Mapping[str, Any] | None = None, **settings: Any) -
     kwargs = {**given, **{k: v for k, v in (context or {}).items() if k in accepted}}
     try:
         return factory(**kwargs)
-    except TypeError as exc:
-        raise UsageError(f"{name}: {exc}") from None
+    except UsageError:
+        raise
+    except (TypeError, ValueError, KeyError, AttributeError, IndexError, OverflowError) as exc:
+        # e.g. a setting of the wrong type, or the oracle reading a GT file whose rows have the wrong types
+        what = f"{type(exc).__name__}: {exc}"[:200]
+        raise UsageError(f"--reasoner {name}: cannot start it from these inputs ({what})") from None
 
 
 def takes(name: str, setting: str) -> bool:

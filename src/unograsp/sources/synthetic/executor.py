@@ -25,7 +25,8 @@ from unograsp.scene import DONE_MARKER, save_scene
 from .generate import SceneGenerationError, SceneGenerator, scene_id
 from .plan import GenConfig
 
-_WORKER: dict = {}  # per process: the generator for the current config
+_WORKER: dict = {}
+RAY_CONNECT_TRIES = 5  # one a second: how long a --ray-address that does not answer as Ray is tried  # per process: the generator for the current config
 
 
 def _generator(cfg: GenConfig) -> SceneGenerator:
@@ -101,12 +102,15 @@ def _run_pool(cfg: GenConfig, queue: deque, out: str, workers: int, threads: int
     every other scene has gone to ``on_result``.
     """
     import multiprocessing as mp
-    from concurrent.futures import ALL_COMPLETED, FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import ALL_COMPLETED, FIRST_COMPLETED, wait
     from concurrent.futures.process import BrokenProcessPool
 
+    from unograsp.workers import WorkerPool
+
     lost: list[int] = []
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                             initializer=_init_worker, initargs=(threads,)) as pool:
+    # Ctrl-C reaches the parent only; it then ends the workers at once (finished scenes are on disk).
+    with WorkerPool(max_workers=workers, mp_context=mp.get_context("spawn"),
+                    initializer=_init_worker, initargs=(threads,)) as pool:
         running: dict = {}
         cfg_dict = cfg.to_dict()
         while queue or running:
@@ -184,10 +188,21 @@ def run_ray(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, work
     """Run the scenes as Ray tasks (``ray.init()`` locally with ``workers`` CPUs, or on ``address``)."""
     from unograsp.errors import require
 
+    from unograsp.errors import UsageError
+
     ray = require("ray", "ray")
     if not ray.is_initialized():
         kwargs = {"address": address} if address else {"num_cpus": workers}
-        ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+        if address:
+            # Ray retries a cluster that does not answer for ~20 s (once a second); a few tries tell.
+            os.environ.setdefault("RAY_gcs_server_port_wait_time_s", str(RAY_CONNECT_TRIES))
+        try:
+            ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+        except (ConnectionError, RuntimeError, TimeoutError, ValueError) as exc:
+            where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+            raise UsageError(f"--ray-address: cannot connect to {where} ({first})" if address
+                             else f"cannot start {where} ({first})") from None
     task = ray.remote(num_cpus=1, max_retries=2)(_ray_task)
     refs = {task.remote(cfg.to_dict(), i): i for i in indices}
     out = Path(out)

@@ -179,6 +179,18 @@ SOM_QUIRKS = [
     ("<THINK>Object 1 is not occluded.</THINK><ANSWER>[1]</ANSWER>", 1, ([1], [[1]], True), ([1], [[1]], True)),
     # an answer that is no literal is a failure with an empty answer in both
     ("<think>Object 1 is not occluded.</think><answer>[one]</answer>", 1, ([], [[1]], False), ([], [[1]], False)),
+    # official: any whitespace run between the words around the ids, newlines included
+    ("<think>Object  3\nis occluded by object\t5. Object 5 is not occluded.</think><answer>[5]</answer>", 3,
+     ([5], [[5, 3]], True), ([5], [[5, 3]], True)),
+    # official is case-sensitive on "Object"/"object": the lower-case relation is no relation, and the
+    # part's first "Object N" (here 4) is its single-object path
+    ("<think>object 3 is occluded by Object 4.</think><answer>[4]</answer>", 3,
+     ([4], [[4]], True), ([4], [[4, 3]], True)),
+    # an empty think block gives no paths (not [[target]]) in both
+    ("<think>  </think><answer>[2]</answer>", 2, ([2], [], True), ([2], [], True)),
+    # a repeated relation: official chains it, and the de-duplication keeps the first place of each id
+    ("<think>Object 2 is occluded by object 4. Object 2 is occluded by object 4.</think><answer>[4]</answer>", 2,
+     ([4], [[4, 2]], True), ([4], [], False)),
 ]
 
 
@@ -208,23 +220,76 @@ NLP_QUIRKS = [
     ("<think>a at (3.5, 0) is occluded by b at (2.5, 0). b at (2.5, 0) is not occluded.</think>"
      "<answer>[<points 2.5 0>b</points>, <points 4.5 1>c</points>]</answer>", 4, (0, 0),
      ([2, 4], [[2, 4]], True), ([2, 4], [[2, 4]], True)),
-    # the real-image crop offset moves points before the lookup
-    ("<answer>[<points 0 0>x</points>]</answer>", 1, (3, 0), ([3], [[1]], True), ([3], [], True)),
-    # no think block: official [[target]], strict none
-    ("<answer>[<points 5 0>x</points>]</answer>", 9, (0, 0), ([5], [[9]], True), ([5], [], True)),
-    # the degree style and "x, y" points are read by strict only
+    # the real-image crop offset moves points before the lookup (no think: no paths in both)
+    ("<answer>[<points 0 0>x</points>]</answer>", 1, (3, 0), ([3], [], True), ([3], [], True)),
+    # the offset is added before rounding: 1.4999999999999998 + 2 is the float 3.5, which rounds to 4
+    ("<answer>[<points 1.4999999999999998 0>x</points>]</answer>", 1, (2, 0), ([4], [], True), ([4], [], True)),
+    # no think block: no paths in both protocols (unlike SoM's official [[target]])
+    ("<answer>[<points 5 0>x</points>]</answer>", 9, (0, 0), ([5], [], True), ([5], [], True)),
+    # an empty think block: no paths either
+    ("<think> \n </think><answer>[<points 5 0>x</points>]</answer>", 9, (0, 0), ([5], [], True), ([5], [], True)),
+    # the degree style and "x, y" points are read by strict only; official's part without relation
+    # reads its first "at (x, y)", object 3
     ("<think>a at (3, 0) is heavily occluded by b at (6, 0).</think><answer>[<points 6, 0>b</points>]</answer>", 3,
      (0, 0), ([], [[3]], True), ([6], [[6, 3]], True)),
-    # official NLP answer tags are case-sensitive
-    ("<ANSWER>[<points 5 0>x</points>]</ANSWER>", 9, (0, 0), ([], [[9]], False), ([5], [], True)),
+    # answer tags and points are case-insensitive in both
+    ("<ANSWER>[<POINTS 5 0>x</Points>]</Answer>", 9, (0, 0), ([5], [], True), ([5], [], True)),
+    # official: a part without relation counts only when its first point hits an object; on the
+    # background (0, 0) it gives no path at all (strict: no path after dropping the miss)
+    ("<think>mug at (0, 0) is not occluded.</think><answer>[]</answer>", 2, (0, 0), ([], [], True), ([], [], True)),
+    # official: that first "at (x, y)" is case-sensitive and may sit inside a word ("cat (4, 0)");
+    # "AT (6, 0)" is skipped. Strict wants whitespace before a case-insensitive "at".
+    ("<think>the cat (4, 0) sits. lid AT (6, 0) is not occluded.</think><answer>[]</answer>", 2, (0, 0),
+     ([], [[4]], True), ([], [[6]], True)),
+    # official relations are case-insensitive ("AT", "IS OCCLUDED BY")
+    ("<think>a AT (2, 0) IS OCCLUDED BY b at (5, 0).</think><answer>[<points 5 0>b</points>]</answer>", 2, (0, 0),
+     ([5], [[5, 2]], True), ([5], [[5, 2]], True)),
+    # a point split over two lines inside <points ...> matches (\s+), a name over two lines does not
+    ("<answer>[<points 5\n0>x</points>, <points 6 0>two\nlines</points>]</answer>", 9, (0, 0),
+     ([5], [], True), ([5, 6], [], True)),
+    # relations that do not link up: official chains child0, then every parent (reversed, de-duplicated)
+    ("<think>a at (2, 0) is occluded by b at (4, 0). c at (7, 0) is occluded by d at (8, 0).</think>"
+     "<answer>[<points 8 0>d</points>]</answer>", 2, (0, 0), ([8], [[8, 4, 2]], True), ([8], [], False)),
+    # a stripped part decides where a name may start: "  at (2, 0) ..." after "Path1:" is no relation
+    # (its name would be empty), so the part names object 2 alone
+    ("<think>Path1:  at (2, 0) is occluded by b at (4, 0).</think><answer>[]</answer>", 2, (0, 0),
+     ([], [[2]], True), ([], [[4, 2]], True)),
+    # a coordinate that is no number ("1.2.3") is a miss (the released tool stops with an exception here)
+    ("<answer>[<points 1.2.3 0>x</points>, <points 3 0>y</points>]</answer>", 9, (0, 0),
+     ([3], [], True), ([3], [], True)),
+    # a negative id in an odd map is no answer (only ids > 0 are objects)
+    ("<answer>[<points 0 3>x</points>]</answer>", 9, (0, 0), ([], [], True), ([], [], True)),
 ]
+
+
+def _strip_map_with_negative():
+    imap = _strip_map()
+    imap[3, 0] = -1
+    return imap
 
 
 @pytest.mark.parametrize("text, target, offset, official, strict", NLP_QUIRKS)
 def test_nlp_quirks_official_and_strict(text, target, offset, official, strict):
     for protocol, (answer, paths, ok) in (("official", official), ("strict", strict)):
-        out = parse_nlp(text, target, _strip_map(), offset=offset, protocol=protocol)
+        out = parse_nlp(text, target, _strip_map_with_negative(), offset=offset, protocol=protocol)
         assert (sorted(out.answer), sorted(out.paths), out.ok) == (answer, sorted(paths), ok), protocol
+
+
+# (text, expected (points, hits)): every coordinate looked up is counted, as the released tool's summary
+NLP_POINT_COUNTS = [
+    # two answer points, one on the background
+    ("<answer>[<points 3 0>a</points>, <points 0 0>b</points>]</answer>", (2, 1)),
+    # a relation counts both ends; the part without relation counts its one mention, a miss here
+    ("<think>a at (2, 0) is occluded by b at (11, 0). Path2: c at (0, 0) is here.</think>", (3, 1)),
+    # no think and no answer: nothing read
+    ("nothing", (0, 0)),
+]
+
+
+@pytest.mark.parametrize("text, counts", NLP_POINT_COUNTS)
+def test_nlp_point_counts(text, counts):
+    out = parse_nlp(text, 1, _strip_map())
+    assert (out.points, out.hits) == counts
 
 
 def test_epsilon_f1_of_a_perfect_match():
@@ -377,5 +442,6 @@ def test_linear_scanners_match_the_reference_regexes(answer_text, points_text, r
         assert parse_mod._points(points_text, opts) == opts.nlp_points.findall(points_text)
         ref = [(a[1], a[2], a[4], a[5]) for a in opts.nlp_relation.findall(relation_text)]
         assert opts.nlp_relations.findall(relation_text) == ref
-        m = opts.nlp_mention.search(relation_text)
-        assert opts.nlp_relations.first_coords(relation_text) == (m.groups() if m else None)
+        if not opts.mention_anywhere:  # official searches its mention regex as it is
+            m = opts.nlp_mention.search(relation_text)
+            assert opts.nlp_relations.first_coords(relation_text) == (m.groups() if m else None)

@@ -5,7 +5,10 @@ F1_rel, MP_NED as percentages; Balanced SR-F1; coverage; parse failures) and
 what could not be used (broken lines, unknown ids, duplicates, missing masks).
 ``--json OUT`` writes the DESIGN.md schema with fractions in [0, 1]; with
 ``--protocol both`` the official object is written with the strict one under
-its extra key ``"strict"``.
+its extra key ``"strict"``. ``--per-query OUT.jsonl`` writes one record per
+scored query (docs/INTERFACES.md).
+
+Nothing heavy is imported before the options are parsed, so ``--help`` is fast.
 """
 
 from __future__ import annotations
@@ -16,8 +19,10 @@ from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError
-from unograsp.evaluation.evaluate import GROUPS, METRICS, evaluate
-from unograsp.evaluation.readers import MaskLoader, load_gt, load_predictions, load_submission
+
+# Mirrors evaluate.GROUPS / METRICS (checked by the tests) so that --help imports no numpy.
+GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
+METRICS = ("SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,6 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="predicted points are in the 1200x1200 centre crop of a 1944x1200 real image: "
                              "add (372, 0) before reading the instance map (the released real split, whose maps are "
                              "uncropped; not for benches built by unograsp, whose real maps are cropped already)")
+    parser.add_argument("--dataset-type", "--dataset_type", choices=("synthetic", "real"), default=None,
+                        help="the released evaluator's name for the same choice: 'real' is --real-crop")
     parser.add_argument("--challenge", action="store_true",
                         help="--pred is a challenge submission: test_index indexes the GT rows in order and output "
                              "is the answer only ([3, 5] for som, [[x, y], ...] for nlp); path metrics are not available")
@@ -48,6 +55,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "Hard: {n, SR-P, SR-R, SR-F1, OP, OR, F1_rel, MP_NED}}, balanced_sr_f1, coverage: {gt, "
                              "predicted, scored}, parse_failures} with fractions in [0, 1], plus the counts of unusable "
                              "input; with --protocol both the strict results sit under the key 'strict'")
+    parser.add_argument("--per-query", metavar="OUT.jsonl", default=None,
+                        help="also write one JSON object a line per scored query: image_id, query_object, group, "
+                             "answer, paths, SR-P, SR-R, SR-F1, OP, OR, F1_rel, MP_NED (fractions: a group's mean is "
+                             "its table figure), error, gt_top_objects, gt_paths, pred_index (0-based line of the "
+                             "prediction used) and protocol")
 
 
 def _setting(args: argparse.Namespace) -> str:
@@ -56,7 +68,9 @@ def _setting(args: argparse.Namespace) -> str:
     return "nlp" if "_nlp" in Path(args.pred).name.lower() else "som"
 
 
-def _masks(args: argparse.Namespace) -> MaskLoader:
+def _masks(args: argparse.Namespace):
+    from unograsp.evaluation.readers import MaskLoader
+
     root = Path(args.masks) if args.masks else Path(args.gt).resolve().parent / "annotations"
     if not root.is_dir():
         how = "--masks" if args.masks else "default --masks (the 'annotations' folder beside the GT file)"
@@ -64,31 +78,73 @@ def _masks(args: argparse.Namespace) -> MaskLoader:
     return MaskLoader(root)
 
 
+def _out_path(value: str | None, flag: str) -> Path | None:
+    if value is None:
+        return None
+    out = Path(value)
+    if out.is_dir():
+        raise UsageError(f"cannot write {flag} {out}: it is a folder, expected a file name")
+    if not out.parent.is_dir():
+        raise UsageError(f"cannot write {flag} {out}: folder {out.parent} does not exist")
+    return out
+
+
+def _nothing_scored(results: list[dict[str, Any]], records: list, args: argparse.Namespace) -> str | None:
+    """Why nothing could be scored, or None when some prediction matched a GT query."""
+    res = results[0]
+    if res["coverage"]["predicted"]:
+        return None
+    n = len(records)
+    if n == 0:
+        why = f"--pred {args.pred} holds no prediction records"
+    else:
+        why = f"none of the {n} records in --pred {args.pred} matches a GT query of --gt {args.gt}"
+    looks_gt = n and all(isinstance(r, dict) and "occlusion_paths" in r for r in records[:50])
+    hint = ("; --pred looks like a GT file: are --pred and --gt swapped?" if looks_gt else
+            "; check that both files are of the same split (or --pred and --gt are not swapped)")
+    if res["unknown_predictions"] == 0 and res["invalid_records"] and not looks_gt:
+        hint = f"; {res['invalid_records']} records lack an image id or query_object" + hint
+    return why + hint
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``unograsp eval``; returns the exit code."""
+    from unograsp.evaluation.evaluate import evaluate
+    from unograsp.evaluation.readers import load_gt, load_predictions, load_submission
+
     setting = _setting(args)
+    real_crop = args.real_crop or args.dataset_type == "real"
+    out = _out_path(args.json, "--json")
+    per_query = _out_path(args.per_query, "--per-query")
     gt_rows = load_gt(args.gt)
     loaded = load_submission(args.pred) if args.challenge else load_predictions(args.pred)
-    out = Path(args.json) if args.json else None
-    if out is not None and not out.parent.is_dir():
-        raise UsageError(f"cannot write --json {out}: folder {out.parent} does not exist")
     loader = _masks(args) if setting == "nlp" else None
     names = ("official", "strict") if args.protocol == "both" else (args.protocol,)
     results = [
-        evaluate(gt_rows, loaded.records, setting, name, instance_map_loader=loader, real_crop=args.real_crop,
+        evaluate(gt_rows, loaded.records, setting, name, instance_map_loader=loader, real_crop=real_crop,
                  challenge=args.challenge, malformed_lines=loaded.malformed)
         for name in names
     ]
+    why = _nothing_scored(results, loaded.records, args)
+    if why:
+        raise UsageError(why)
+    records = [res.pop("queries") for res in results]
     _print(results, loaded.examples, args)
     if out is not None:
         payload = dict(results[0])
         if len(results) == 2:
             payload["strict"] = results[1]
-        try:
-            out.write_text(json.dumps(payload, indent=2) + "\n", encoding="utf-8")
-        except OSError as exc:
-            raise UsageError(f"cannot write --json {out}: {exc.strerror or exc}") from None
+        _write(out, "--json", json.dumps(payload, indent=2) + "\n")
+    if per_query is not None:
+        _write(per_query, "--per-query", "".join(json.dumps(r) + "\n" for recs in records for r in recs))
     return 0
+
+
+def _write(path: Path, flag: str, text: str) -> None:
+    try:
+        path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise UsageError(f"cannot write {flag} {path}: {exc.strerror or exc}") from None
 
 
 def _pct(value: float | None) -> str:
@@ -116,11 +172,17 @@ def _print(results: list[dict[str, Any]], examples: list[str], args: argparse.Na
         say(f"Balanced SR-F1: {_pct(res['balanced_sr_f1'])}   "
                       f"coverage: {cov['scored']} scored / {cov['predicted']} predicted / {cov['gt']} GT queries   "
                       f"parse failures: {res['parse_failures']}")
+        for g in res.get("empty_groups", []):
+            say(f"{g}: no queries, counted as 0 in Balanced SR-F1")
+        pts = res.get("points")
+        if pts and pts["parsed"]:
+            say(f"coordinates read: {pts['parsed']}, on an object: {pts['hits']}, misses: {pts['misses']} "
+                f"({100 * pts['hits'] / pts['parsed']:.2f}% hits)")
         if not res["path_metrics"]:
             say("path metrics (OP, OR, F1_rel, MP_NED): n/a, a challenge submission holds answers only")
         problems = {k: res.get(k, 0) for k in
                     ("malformed_lines", "invalid_records", "unknown_predictions", "duplicates",
-                     "gt_invalid_rows", "ungrouped", "mask_failures")}
+                     "ungrouped", "mask_failures")}
         shown = ", ".join(f"{k.replace('_', ' ')}: {v}" for k, v in problems.items() if v)
         if shown:
             say(f"not used or not grouped: {shown}")

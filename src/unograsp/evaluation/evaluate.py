@@ -11,27 +11,40 @@ path. Predictions are joined to GT rows by ``(image_id, query_object)``:
   as ``duplicates``; every GT query is scored, a missing or unusable
   prediction (and a parse failure) as an empty one (SR 0, MP_NED 1).
 
+GT rows are checked by :func:`~unograsp.evaluation.readers.check_gt_row`:
+a row of the wrong type raises :class:`~unograsp.evaluation.readers.GTRowError`.
+
+A record without ``model_output`` is read as an empty output under the
+official protocol (the released SoM tool does so) and is invalid under strict.
+
 Both count what they could not use: ``malformed_lines`` (not JSON),
-``invalid_records`` (no image id, query object or output),
+``invalid_records`` (no image id or query object; strict: no output),
 ``unknown_predictions`` (a key not in the GT), ``duplicates``, and for NLP
 ``missing_masks`` (each unreadable map file once) and ``mask_failures``
 (predictions whose map was missing: the official protocol reads every point
 as a miss, as the released tool does; strict scores them as empty).
 
-All text parsing goes through :mod:`unograsp.traces`.
+Beside the aggregates, ``evaluate`` returns ``queries``: one record per
+scored query (its id, group, parsed answer and paths, each metric as a
+fraction, the parse error), so that a group's mean of a metric over these
+records is the table's figure. NLP results also count the coordinates read
+(``points``: parsed, hits, misses), as the released tool prints them.
+
+All text parsing goes through :mod:`unograsp.traces`; nothing here imports
+scipy (MP_NED loads it only for more than three paths a side).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from unograsp import traces
 from unograsp.evaluation.metrics import OFFICIAL_EPS, mp_ned, pairs_of_paths, set_prf
-from unograsp.evaluation.readers import as_int, image_id_of
+from unograsp.evaluation.readers import as_int, check_gt_row, image_id_of
 
 GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
 METRICS = ("SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED")
@@ -50,6 +63,8 @@ class Protocol:
         skip_missing: a GT query without a usable prediction is not scored.
         last_duplicate_wins: which of several predictions of one key is used.
         failure_is_empty: a prediction that fails to parse scores as an empty one.
+        no_output_is_empty: a record without ``model_output`` is the empty output
+            (else it is an invalid record).
     """
 
     name: str
@@ -57,10 +72,13 @@ class Protocol:
     skip_missing: bool
     last_duplicate_wins: bool
     failure_is_empty: bool
+    no_output_is_empty: bool
 
 
-OFFICIAL = Protocol("official", OFFICIAL_EPS, skip_missing=True, last_duplicate_wins=True, failure_is_empty=False)
-STRICT = Protocol("strict", 0.0, skip_missing=False, last_duplicate_wins=False, failure_is_empty=True)
+OFFICIAL = Protocol("official", OFFICIAL_EPS, skip_missing=True, last_duplicate_wins=True, failure_is_empty=False,
+                    no_output_is_empty=True)
+STRICT = Protocol("strict", 0.0, skip_missing=False, last_duplicate_wins=False, failure_is_empty=True,
+                  no_output_is_empty=False)
 PROTOCOLS = {"official": OFFICIAL, "strict": STRICT}
 
 
@@ -76,57 +94,42 @@ class GTQuery:
     difficulty: str
 
 
-def prepare_gt(rows: Sequence[Any], setting: str, protocol: Protocol) -> tuple[list[GTQuery], dict, list[int | None], int]:
+def prepare_gt(rows: Sequence[Any], setting: str, protocol: Protocol) -> tuple[list[GTQuery], dict, list[int]]:
     """Turn GT rows into unique queries.
 
-    Like the released tools: rows are keyed by ``(image_id, query_object)``
-    (official: a later duplicate row replaces an earlier one but keeps its
-    place; strict: the first row stays, as for predictions), empty
-    ``occlusion_paths`` mean ``[[target]]``, missing ``top_objects`` are the
-    paths' first ids, a missing ``new_difficulty`` is ``"Easy"``, and under the
-    official NLP protocol a query whose GT paths all have length 1 is No-Occ.
+    Every row is checked (:func:`~unograsp.evaluation.readers.check_gt_row`,
+    which also applies the released defaults). Like the released tools, rows
+    are keyed by ``(image_id, query_object)`` (official: a later duplicate
+    row replaces an earlier one but keeps its place; strict: the first row
+    stays, as for predictions), and under the official NLP protocol a query
+    whose GT paths all have length 1 is No-Occ.
 
     Returns:
-        ``(queries, index_of_key, query_of_row, invalid_rows)``; ``query_of_row[i]``
-        is the query index of row ``i`` (``None`` for an unusable row), which the
-        challenge format's ``test_index`` needs.
+        ``(queries, index_of_key, query_of_row)``; ``query_of_row[i]`` is the
+        query index of row ``i``, which the challenge format's ``test_index`` needs.
+
+    Raises:
+        GTRowError: a row of the wrong type, named by its 1-based number.
     """
     queries: list[GTQuery] = []
     index: dict[tuple[int, int], int] = {}
-    of_row: list[int | None] = []
-    invalid = 0
-    for row in rows:
-        q = _gt_query(row, setting, protocol) if isinstance(row, dict) else None
-        if q is None:
-            invalid += 1
-            of_row.append(None)
-            continue
-        key = (q.image_id, q.target)
-        if key in index:
-            # Same duplicate rule as for predictions, so both sides of a join agree.
-            if protocol.last_duplicate_wins:
-                queries[index[key]] = q
-        else:
-            index[key] = len(queries)
+    of_row: list[int] = []
+    recount = setting == "nlp" and protocol.name == "official"
+    for number, row in enumerate(rows, 1):
+        image_id, target, paths, tops, difficulty = check_gt_row(row, number)
+        if recount and all(len(p) == 1 for p in paths):
+            difficulty = "No-Occ"
+        q = GTQuery(image_id, target, tops, paths, pairs_of_paths(paths), difficulty)
+        key = (image_id, target)
+        k = index.get(key)
+        if k is None:
+            index[key] = k = len(queries)
             queries.append(q)
-        of_row.append(index[key])
-    return queries, index, of_row, invalid
-
-
-def _gt_query(row: dict, setting: str, protocol: Protocol) -> GTQuery | None:
-    image_id, target = image_id_of(row), as_int(row.get("query_object"))
-    if image_id is None or target is None:
-        return None
-    try:
-        paths = [list(map(int, p)) for p in (row.get("occlusion_paths") or ())] or [[target]]
-        tops = row.get("top_objects")
-        tops = frozenset(map(int, tops)) if tops is not None else frozenset(p[0] for p in paths)
-    except (TypeError, ValueError, IndexError):
-        return None
-    difficulty = row.get("new_difficulty", "Easy")
-    if setting == "nlp" and protocol.name == "official" and all(len(p) == 1 for p in paths):
-        difficulty = "No-Occ"
-    return GTQuery(image_id, target, tops, paths, pairs_of_paths(paths), str(difficulty))
+        elif protocol.last_duplicate_wins:
+            # Same duplicate rule as for predictions, so both sides of a join agree.
+            queries[k] = q
+        of_row.append(k)
+    return queries, index, of_row
 
 
 def _score(gt: GTQuery, answer: Iterable[int], paths: list[list[int]] | None, eps: float) -> tuple:
@@ -164,6 +167,14 @@ def _challenge_output(output: Any, setting: str) -> list | None:
     return points
 
 
+class _Parsed(NamedTuple):
+    answer: list[int]
+    paths: list[list[int]] | None
+    error: str | None
+    points: int = 0
+    hits: int = 0
+
+
 def evaluate(
     gt_rows: Sequence[Any],
     predictions: Iterable[Any],
@@ -190,110 +201,161 @@ def evaluate(
         malformed_lines: lines the reader could not parse, reported as they are.
 
     Returns:
-        The ``--json`` schema of DESIGN.md plus the counters named in the module docstring.
+        The ``--json`` schema of DESIGN.md plus the counters named in the module
+        docstring, ``empty_groups`` (groups without a scored query, which count 0
+        in Balanced SR-F1) and ``queries`` (the per-query records).
+
+    Raises:
+        GTRowError: a GT row of the wrong type.
     """
     proto = PROTOCOLS[protocol] if isinstance(protocol, str) else protocol
     if setting not in ("som", "nlp"):
         raise ValueError(f"setting must be 'som' or 'nlp', got {setting!r}")
     if setting == "nlp" and instance_map_loader is None:
         raise ValueError("the nlp setting needs an instance_map_loader")
-    queries, index, of_row, gt_invalid = prepare_gt(gt_rows, setting, proto)
+    queries, index, of_row = prepare_gt(gt_rows, setting, proto)
+    records = predictions if isinstance(predictions, list) else list(predictions)
     offset = REAL_CROP_OFFSET if real_crop else (0, 0)
     counts = {"invalid_records": 0, "unknown_predictions": 0, "duplicates": 0}
 
-    # Join: query index -> the prediction record used for it.
-    chosen: dict[int, Any] = {}
-    for rec in predictions:
-        qi = _join(rec, index, of_row, challenge, counts)
-        if qi is None:
-            continue
-        if qi in chosen:
+    # Join: query index -> position of the prediction record used for it. Records
+    # with an image id that are not used still have their points counted (NLP).
+    chosen: dict[int, int] = {}
+    unused: list[tuple[int, int]] = []  # (position, image id)
+    for pos, rec in enumerate(records):
+        qi, image_id = _join(rec, index, of_row, challenge, proto, counts)
+        if qi is not None and qi in chosen:
             counts["duplicates"] += 1
-            if not proto.last_duplicate_wins:
+            if proto.last_duplicate_wins:
+                unused.append((chosen[qi], image_id))
+            else:
+                unused.append((pos, image_id))
                 continue
-        chosen[qi] = rec
+        elif qi is None:
+            if image_id is not None:
+                unused.append((pos, image_id))
+            continue
+        chosen[qi] = pos
 
     scores: list[tuple | None] = [None] * len(queries)
-    parse_failures = mask_failures = 0
+    parsed: list[_Parsed | None] = [None] * len(queries)
+    parse_failures = mask_failures = points = hits = 0
+    nlp = setting == "nlp"
     # Visiting by image keeps each instance map hot: it is loaded once.
-    for qi in sorted(chosen, key=lambda i: (queries[i].image_id, i)):
-        gt, rec = queries[qi], chosen[qi]
+    order = sorted(chosen, key=lambda i: (queries[i].image_id, i)) if nlp else chosen
+    for qi in order:
+        gt = queries[qi]
         imap = None
-        if setting == "nlp":
+        if nlp:
             imap = instance_map_loader(gt.image_id)
-            if imap is None:
-                mask_failures += 1
-        answer, paths, ok = _parse(rec, gt, setting, proto, imap, offset, challenge)
-        if not ok:
-            parse_failures += 1
-        if imap is None and setting == "nlp" and proto.failure_is_empty:
-            answer, paths = [], ([] if not challenge else None)
-        scores[qi] = _score(gt, answer, paths, proto.eps)
+            mask_failures += imap is None
+        p = _parse(records[chosen[qi]], gt.target, setting, proto, imap, offset, challenge)
+        parse_failures += p.error is not None
+        points += p.points
+        hits += p.hits
+        if imap is None and nlp:
+            p = p._replace(error=_join_errors(p.error, "instance map missing: every point is a miss"))
+            if proto.failure_is_empty:
+                p = p._replace(answer=[], paths=None if challenge else [])
+        parsed[qi] = p
+        scores[qi] = _score(gt, p.answer, p.paths, proto.eps)
+    if nlp and not challenge:
+        for pos, image_id in unused:
+            p = _parse(records[pos], 0, setting, proto, instance_map_loader(image_id), offset, False)
+            points += p.points
+            hits += p.hits
 
     empty = [] if not challenge else None
     for qi, gt in enumerate(queries):
         if scores[qi] is None and not proto.skip_missing:
             scores[qi] = _score(gt, [], empty, proto.eps)
+            parsed[qi] = _Parsed([], empty, "no prediction")
 
     result = _aggregate(queries, scores, proto, setting)
     result["coverage"] = {"gt": len(queries), "predicted": len(chosen), "scored": sum(s is not None for s in scores)}
     result["parse_failures"] = parse_failures
     result.update(counts)
     result["malformed_lines"] = malformed_lines
-    result["gt_invalid_rows"] = gt_invalid
     result["path_metrics"] = not challenge
     result["real_crop"] = bool(real_crop)
     result["challenge"] = bool(challenge)
-    if setting == "nlp":
+    if nlp:
         missing = getattr(instance_map_loader, "missing", {})
         result["mask_failures"] = mask_failures
         result["missing_masks"] = sorted(missing.values())
+        if not challenge:
+            result["points"] = {"parsed": points, "hits": hits, "misses": points - hits}
+    result["queries"] = per_query_records(queries, scores, parsed, chosen, proto)
     return result
 
 
-def _join(rec: Any, index: dict, of_row: list, challenge: bool, counts: dict) -> int | None:
+def _join_errors(a: str | None, b: str) -> str:
+    return b if a is None else f"{a}; {b}"
+
+
+def per_query_records(queries: list[GTQuery], scores: list, parsed: list, chosen: dict, proto: Protocol) -> list[dict]:
+    """One JSON-ready record per scored query, in GT order; metric values are fractions."""
+    out = []
+    for qi, s in enumerate(scores):
+        if s is None:
+            continue
+        gt, p = queries[qi], parsed[qi]
+        rec = {"image_id": gt.image_id, "query_object": gt.target, "group": gt.difficulty,
+               "answer": p.answer, "paths": p.paths}
+        rec.update(zip(METRICS, s))
+        rec["error"] = p.error
+        rec["gt_top_objects"] = sorted(gt.tops)
+        rec["gt_paths"] = gt.paths
+        rec["pred_index"] = chosen.get(qi)  # position of the prediction record used, None if there was none
+        rec["protocol"] = proto.name
+        out.append(rec)
+    return out
+
+
+def _join(rec: Any, index: dict, of_row: list, challenge: bool, proto: Protocol, counts: dict):
+    """``(query index or None, image id or None)`` of one prediction record; counts what is unusable."""
     if not isinstance(rec, dict):
         counts["invalid_records"] += 1
-        return None
+        return None, None
     if challenge:
         ti = as_int(rec.get("test_index"))
         if ti is None or "output" not in rec:
             counts["invalid_records"] += 1
-            return None
-        if not 0 <= ti < len(of_row) or of_row[ti] is None:
+            return None, None
+        if not 0 <= ti < len(of_row):
             counts["unknown_predictions"] += 1
-            return None
-        return of_row[ti]
+            return None, None
+        return of_row[ti], None
     image_id, target = image_id_of(rec), as_int(rec.get("query_object"))
-    if image_id is None or target is None or "model_output" not in rec:
+    if image_id is None or target is None or ("model_output" not in rec and not proto.no_output_is_empty):
         counts["invalid_records"] += 1
-        return None
+        return None, image_id
     qi = index.get((image_id, target))
     if qi is None:
         counts["unknown_predictions"] += 1
-    return qi
+    return qi, image_id
 
 
-def _parse(rec, gt: GTQuery, setting, proto: Protocol, imap, offset, challenge):
-    """``(answer, paths, ok)`` of one prediction; paths are ``None`` for challenge records."""
+def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge) -> _Parsed:
+    """The answer, paths (``None`` for challenge records), error and point counts of one prediction."""
     if challenge:
         out = _challenge_output(rec.get("output"), setting)
         if out is None:
-            return [], None, False
+            return _Parsed([], None, "malformed challenge output")
         if setting == "som":
-            return out, None, True
-        return point_ids(out, _MISS_MAP if imap is None else imap, offset), None, True
+            return _Parsed(out, None, None)
+        return _Parsed(point_ids(out, _MISS_MAP if imap is None else imap, offset), None, None)
     text = rec.get("model_output")
     if not isinstance(text, str):
-        text = ""
+        text = ""  # null or missing: the released tools read "" (another type stops them)
     if setting == "som":
-        parsed = traces.parse_som(text, gt.target, protocol=proto.name)
+        p = traces.parse_som(text, target, protocol=proto.name)
     else:
         # A missing map reads every point as background, as the released tool does.
-        parsed = traces.parse_nlp(text, gt.target, _MISS_MAP if imap is None else imap, offset=offset, protocol=proto.name)
-    if not parsed.ok and proto.failure_is_empty:
-        return [], [], False
-    return parsed.answer, parsed.paths, parsed.ok
+        p = traces.parse_nlp(text, target, _MISS_MAP if imap is None else imap, offset=offset, protocol=proto.name)
+    if not p.ok and proto.failure_is_empty:
+        return _Parsed([], [], p.error, p.points, p.hits)
+    return _Parsed(p.answer, p.paths, p.error, p.points, p.hits)
 
 
 def _aggregate(queries: list[GTQuery], scores: list[tuple | None], proto: Protocol, setting: str) -> dict[str, Any]:
@@ -302,18 +364,20 @@ def _aggregate(queries: list[GTQuery], scores: list[tuple | None], proto: Protoc
     for gt, s in zip(queries, scores):
         if s is None:
             continue
-        if gt.difficulty in per_group:
-            per_group[gt.difficulty].append(s)
-        else:
+        rows = per_group.get(gt.difficulty)
+        if rows is None:
             ungrouped += 1
+        else:
+            rows.append(s)
     groups = {}
     for g in GROUPS:
         rows = per_group[g]
         entry: dict[str, Any] = {"n": len(rows)}
-        for k, name in enumerate(METRICS):
-            col = [r[k] for r in rows]
+        cols = list(zip(*rows)) if rows else [()] * len(METRICS)
+        for name, col in zip(METRICS, cols):
             # np.mean, as the released tools use, so the official numbers match to the bit.
             entry[name] = float(np.mean(col)) if col and col[0] is not None else None
         groups[g] = entry
     balanced = 0.25 * sum(groups[g]["SR-F1"] or 0.0 for g in GROUPS)
-    return {"protocol": proto.name, "setting": setting, "groups": groups, "balanced_sr_f1": balanced, "ungrouped": ungrouped}
+    return {"protocol": proto.name, "setting": setting, "groups": groups, "balanced_sr_f1": balanced,
+            "ungrouped": ungrouped, "empty_groups": [g for g in GROUPS if not groups[g]["n"]]}

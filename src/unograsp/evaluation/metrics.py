@@ -14,7 +14,6 @@ from itertools import permutations
 
 import numpy as np
 from rapidfuzz.distance import Levenshtein
-from scipy.optimize import linear_sum_assignment
 
 OFFICIAL_EPS = 1e-8
 
@@ -79,6 +78,10 @@ def ned(p: Sequence[int], g: Sequence[int]) -> float:
 
 def _mp_ned_hungarian(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]]) -> float:
     """The general MP_NED: padded square cost matrix and the Hungarian assignment."""
+    # Imported here: scipy.optimize costs half a second of start-up, and most
+    # queries never get here (up to three paths a side are solved by hand).
+    from scipy.optimize import linear_sum_assignment
+
     m, n = len(pred_paths), len(gt_paths)
     size = max(m, n)
     # Padding rows/columns cost 1: an unmatched path is wholly wrong.

@@ -1,9 +1,11 @@
-"""Readers for the files evaluation consumes (spec §4), all forgiving by design.
+"""Readers for the files evaluation consumes (spec §4).
 
-A broken line or a record without its join key is counted, never raised:
-one bad line in a 10,000-line prediction file must not hide the other 9,999.
-Only a file that cannot be opened at all (or a GT file that is not a JSON
-array) raises :class:`~unograsp.errors.UsageError`.
+Predictions are read forgivingly: a broken line or a record without its
+join key is counted, never raised, since one bad line in a 10,000-line
+prediction file must not hide the other 9,999. Ground truth is checked:
+a GT row of the wrong type would silently change every figure, so
+:func:`check_gt_row` rejects it with its row number (:class:`GTRowError`).
+A file that cannot be opened at all raises :class:`~unograsp.errors.UsageError`.
 """
 
 from __future__ import annotations
@@ -88,6 +90,76 @@ def as_int(value: Any) -> int | None:
         return int(value)
     except (TypeError, ValueError, OverflowError):
         return None
+
+
+class GTRowError(UsageError):
+    """A GT row of the wrong shape or type; the message names its row (1-based)."""
+
+
+def _int_field(value: Any) -> int | None:
+    """An id as the released tools read it: an int, or a string of digits (they ``int()`` it)."""
+    if type(value) is int:
+        return value
+    if isinstance(value, str) and value.strip().isdigit() and value.strip().isascii():
+        return int(value)
+    return None
+
+
+def _id_list(value: Any) -> list[int] | None:
+    if not isinstance(value, list) or not all(type(v) is int for v in value):
+        return None
+    return value
+
+
+def check_gt_row(row: Any, number: int) -> tuple[int, int, list[list[int]], frozenset[int], str]:
+    """Validate one GT row; ``(image_id, query_object, paths, top_objects, new_difficulty)``.
+
+    Kept from the released evaluators, and so documented rather than
+    rejected: a missing ``image_id`` read from the ``image_000123`` of the
+    row's ``image`` path; ids given as strings of digits; missing or empty
+    ``occlusion_paths`` meaning ``[[query_object]]``; missing ``top_objects``
+    meaning the paths' first ids; a missing ``new_difficulty`` meaning
+    ``"Easy"``. Anything else of the wrong type (``top_objects: "36"``,
+    ``occlusion_paths: null``, ``image_id: 10.7``, a path that is empty or
+    holds a non-integer) is an error.
+
+    Args:
+        row: the parsed JSON value of the row.
+        number: its 1-based position in the GT array, for the message.
+
+    Raises:
+        GTRowError: the row cannot be used as it is.
+    """
+    def bad(what: str) -> GTRowError:
+        return GTRowError(f"GT row {number}: {what}")
+
+    if not isinstance(row, dict):
+        raise bad(f"not a JSON object ({type(row).__name__})")
+    if row.get("image_id") is None:
+        image_id = image_id_of(row)
+        if image_id is None:
+            raise bad("no image_id, and no image path naming image_<id>")
+    else:
+        image_id = _int_field(row["image_id"])
+        if image_id is None:
+            raise bad(f"image_id must be an integer, got {row['image_id']!r:.40}")
+    target = _int_field(row.get("query_object"))
+    if target is None:
+        raise bad(f"query_object must be an integer, got {row.get('query_object')!r:.40}")
+    paths = row.get("occlusion_paths", [])
+    if not isinstance(paths, list) or not all(_id_list(p) for p in paths):
+        raise bad(f"occlusion_paths must be a list of non-empty lists of integers, got {paths!r:.60}")
+    paths = paths or [[target]]
+    if "top_objects" in row:
+        tops = _id_list(row["top_objects"])
+        if tops is None:
+            raise bad(f"top_objects must be a list of integers, got {row['top_objects']!r:.60}")
+    else:
+        tops = [p[0] for p in paths]
+    difficulty = row.get("new_difficulty", "Easy")
+    if not isinstance(difficulty, str):
+        raise bad(f"new_difficulty must be a string, got {difficulty!r:.40}")
+    return image_id, target, paths, frozenset(tops), difficulty
 
 
 def load_gt(path: str | Path) -> list[dict[str, Any]]:

@@ -36,6 +36,10 @@ class ParsedOutput:
         has_think: a closed ``<think>...</think>`` block was found.
         has_answer: a closed ``<answer>...</answer>`` block was found.
         answer_points: NLP only, the raw ``(x, y)`` of each answer point (before offset).
+        points: NLP only, how many coordinates were looked up in the instance map
+            (answer points, both ends of every relation, single mentions), as the
+            released tool counts them in its "Total parsed coordinates".
+        hits: NLP only, how many of those landed on an object (id > 0).
     """
 
     answer: list[int] = field(default_factory=list)
@@ -45,6 +49,8 @@ class ParsedOutput:
     has_think: bool = False
     has_answer: bool = False
     answer_points: list[tuple[float, float]] = field(default_factory=list)
+    points: int = 0
+    hits: int = 0
 
 
 class _Options(NamedTuple):
@@ -61,8 +67,10 @@ class _Options(NamedTuple):
     nlp_points_close: re.Pattern
     nlp_relation: re.Pattern  # the reference form; nlp_relations finds the same matches linearly
     nlp_relations: RelationFinder
-    nlp_mention: re.Pattern  # the reference form; nlp_relations.first_coords finds it linearly
-    no_think_is_target: bool  # missing think -> [[target]] (official) or [] (strict)
+    nlp_mention: re.Pattern  # a part without relation: its first point (see mention_anywhere)
+    mention_anywhere: bool  # official: nlp_mention is searched as is (linear); strict: through nlp_relations
+    strip_parts: bool  # official: each Path part is stripped before reading (it moves where a name may start)
+    no_think_is_target: bool  # SoM: missing think -> [[target]] (official) or [] (strict); NLP is [] in both
     strict_chain: bool  # broken or cyclic chains are errors; misses dropped from paths
 
 
@@ -74,23 +82,28 @@ OFFICIAL = _Options(
     som_answer=re.compile(r"<answer>\s*(\[.*?\])\s*</answer>", re.IGNORECASE),
     # Quirk: case-sensitive, so "path1:" is not a separator.
     path_split=re.compile(r"Path\d*:"),
-    # Quirk: case-sensitive and exact wording, so the degree style
-    # ("is slightly occluded by") is not a relation.
-    som_relation=re.compile(r"Object (\d+) is occluded by object (\d+)"),
-    som_object=re.compile(r"Object (\d+)"),
-    # Quirk: the NLP answer tags are matched case-sensitively (only the think
-    # relations carry re.IGNORECASE in the released tool).
-    nlp_answer_open=re.compile(r"<answer>"),
-    nlp_answer_close=re.compile(r"</answer>"),
-    nlp_points=re.compile(rf"<points\s+{_NUM}\s+{_NUM}>(.*?)</points>"),
-    nlp_points_head=re.compile(rf"<points\s+{_NUM}\s+{_NUM}>"),
-    nlp_points_close=re.compile(r"</points>"),
+    # Quirk: case-sensitive ("object 3 is occluded by Object 4" is no relation) and
+    # exact wording, so the degree style ("is slightly occluded by") is not a relation;
+    # any whitespace run may stand between the words around the ids.
+    som_relation=re.compile(r"Object\s+(\d+)\s+is occluded by object\s+(\d+)"),
+    som_object=re.compile(r"Object\s+(\d+)"),
+    # The NLP answer block and its points are case-insensitive; a point does
+    # not span lines (no DOTALL), the block may.
+    nlp_answer_open=re.compile(r"<answer>", re.IGNORECASE),
+    nlp_answer_close=re.compile(r"</answer>", re.IGNORECASE),
+    nlp_points=re.compile(rf"<points\s+{_NUM}\s+{_NUM}>(.*?)</points>", re.IGNORECASE),
+    nlp_points_head=re.compile(rf"<points\s+{_NUM}\s+{_NUM}>", re.IGNORECASE),
+    nlp_points_close=re.compile(r"</points>", re.IGNORECASE),
     nlp_relation=re.compile(
         rf"(.+?)\s+at\s+\({_NUM},\s*{_NUM}\)\s+is occluded by\s+(.+?)\s+at\s+\({_NUM},\s*{_NUM}\)",
         re.IGNORECASE,
     ),
     nlp_relations=RelationFinder(r"\s+is occluded by", re.IGNORECASE),
-    nlp_mention=re.compile(rf"\s+at\s+\({_NUM},\s*{_NUM}\)", re.IGNORECASE),
+    # Quirk: a part without relation reads the first case-sensitive "at (x, y)",
+    # even inside a word ("cat (3, 4)"), and counts only when it hits an object.
+    nlp_mention=re.compile(rf"at\s+\({_NUM},\s*{_NUM}\)"),
+    mention_anywhere=True,
+    strip_parts=True,
     no_think_is_target=True,
     strict_chain=False,
 )
@@ -115,6 +128,8 @@ STRICT = _Options(
     ),
     nlp_relations=RelationFinder(rf"\s+is\s+{_DEGREE}occluded\s+by", _I, name_max=200),
     nlp_mention=re.compile(rf"\s+at\s+\({_NUM},\s*{_NUM}\)", _I),
+    mention_anywhere=False,
+    strip_parts=False,
     no_think_is_target=False,
     strict_chain=True,
 )
@@ -186,7 +201,12 @@ def _paths(think: str, opts: _Options, relations, mention) -> tuple[list[list[in
     """
     paths = []
     for part in opts.path_split.split(think):
-        # Empty parts (the text before "Path1:") yield nothing: no relation, no mention.
+        # Official parts are stripped, as the released tools do: it decides
+        # where a relation's first name may start. Empty parts yield nothing.
+        if opts.strip_parts:
+            part = part.strip()
+        if not part:
+            continue
         pairs = relations(part)
         if pairs:
             chain, err = _chain(pairs, opts.strict_chain)
@@ -201,16 +221,18 @@ def _paths(think: str, opts: _Options, relations, mention) -> tuple[list[list[in
 
 
 def _think_paths(
-    text: str, target: int, opts: _Options, relations, mention, out: ParsedOutput
+    text: str, no_think: list[list[int]], opts: _Options, relations, mention, out: ParsedOutput
 ) -> None:
-    """Fill ``out.paths``/``has_think`` from the first think block; set ``out.error`` on failure."""
+    """Fill ``out.paths``/``has_think`` from the first think block; set ``out.error`` on failure.
+
+    Args:
+        no_think: the paths of an output without a (closed) think block.
+    """
     think, opened = _block(text, _THINK_OPEN, _THINK_CLOSE)
     out.has_think = think is not None
     if think is None:
-        if opts.no_think_is_target:
-            # Quirk: no think block counts as the unobstructed path [[target]].
-            out.paths = [[target]]
-        elif opened:
+        out.paths = no_think
+        if opened and opts.strict_chain:
             out.error = "unclosed <think>"
         # Strict without any think: answer-only output, paths [] and no error.
         return
@@ -321,7 +343,8 @@ def parse_som(text: Any, target: int, protocol: str = "official") -> ParsedOutpu
             m = obj.search(part)
             return int(m.group(1)) if m else None
 
-        _think_paths(s, target, opts, relations, mention, out)
+        # Quirk (official SoM): no think block counts as the unobstructed path [[target]].
+        _think_paths(s, [[target]] if opts.no_think_is_target else [], opts, relations, mention, out)
 
     return _parse(text, protocol, read)
 
@@ -347,12 +370,15 @@ def _parse(text: Any, protocol: str, read) -> ParsedOutput:
 def point_id(instance_map: np.ndarray, x: str | float, y: str | float, offset=(0, 0)) -> int:
     """Instance id at a predicted point; 0 (miss) outside the image or for a bad number.
 
-    Coordinates are rounded with Python's round (half to even: 2.5 -> 2,
-    3.5 -> 4), as the released tool does, then shifted by the offset.
+    As the released tool does, the offset is added to the float coordinates
+    first, then they are rounded with Python's round (half to even:
+    2.5 -> 2, 3.5 -> 4); adding after rounding can differ in the last bit.
+    A coordinate that is no number ("1.2.3") or infinite is a miss here;
+    the released tool stops with an exception on it.
     """
     try:
-        xi = round(float(x)) + int(offset[0])
-        yi = round(float(y)) + int(offset[1])
+        xi = round(float(x) + offset[0])
+        yi = round(float(y) + offset[1])
     except (ValueError, OverflowError):
         return 0
     h, w = instance_map.shape[:2]
@@ -405,8 +431,8 @@ def _nlp_answer(text: str, opts: _Options, lookup, out: ParsedOutput) -> None:
         except ValueError:  # "1.2.3" matches [\d\.]+ but is no number: a miss
             pass
         ids.append(lookup(x, y))
-    # Misses (id 0) are dropped from answers in both protocols.
-    out.answer = list(dict.fromkeys(i for i in ids if i != 0))
+    # Misses (id 0, and negative ids of an odd map) are dropped from answers in both protocols.
+    out.answer = list(dict.fromkeys(i for i in ids if i > 0))
     if not ids and opts.strict_chain and content.strip() not in ("", "[]"):
         out.error = "no <points x y>name</points> in the answer"
 
@@ -422,33 +448,48 @@ def parse_nlp(
 
     Args:
         text: the model output.
-        target: the query object (official no-think rule).
+        target: the query object (unused: an NLP output without think has no paths
+            in both protocols; kept so that both parsers take the same arguments).
         instance_map: H x W instance ids, 0 background.
-        offset: added to rounded predicted points, e.g. (372, 0) for centre-cropped real images.
+        offset: added to predicted points before rounding, e.g. (372, 0) for centre-cropped real images.
         protocol: ``"official"`` or ``"strict"``.
 
     Returns:
         A ParsedOutput. Official keeps misses (0) inside relation paths, as the
         released tool does; strict drops them. Answers never hold 0.
+        ``points``/``hits`` count every coordinate looked up.
     """
     def read(s: str, opts: _Options, out: ParsedOutput) -> None:
         imap = np.asarray(instance_map)
 
         def lookup(x: str, y: str) -> int:
-            return point_id(imap, x, y, offset)
+            i = point_id(imap, x, y, offset)
+            out.points += 1
+            out.hits += i > 0
+            return i
 
         _nlp_answer(s, opts, lookup, out)
         finder = opts.nlp_relations
+        mention_re = opts.nlp_mention
 
         def relations(part: str) -> list[tuple[int, int]]:
             return [(lookup(bx, by), lookup(ox, oy)) for bx, by, ox, oy in finder.findall(part)]
 
         def mention(part: str) -> int | None:
-            # Our reading of "a part with no relation": its first "at (x, y)" names one object.
-            xy = finder.first_coords(part)
-            return lookup(*xy) if xy else None
+            # A part with no relation names one object by its first point.
+            if opts.mention_anywhere:
+                m = mention_re.search(part)
+                xy = m.groups() if m else None
+            else:
+                xy = finder.first_coords(part)
+            if xy is None:
+                return None
+            i = lookup(*xy)
+            # Official: only a hit makes a path (a miss gives nothing, not [0]).
+            return i if i > 0 or not opts.mention_anywhere else None
 
-        _think_paths(s, target, opts, relations, mention, out)
+        # No think block, or an empty one, gives no paths in both protocols.
+        _think_paths(s, [], opts, relations, mention, out)
         if opts.strict_chain:
             out.paths = [p for p in ([i for i in path if i != 0] for path in out.paths) if p]
 

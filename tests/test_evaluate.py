@@ -117,16 +117,16 @@ def test_unknown_and_invalid_records_are_counted():
         pred(1, 42, write_som([[42]])),                      # unknown query object on a known image
         {"image_id": 1, "model_output": "<answer>[2]</answer>"},  # no query_object
         {"query_object": 2, "model_output": "x"},            # no image id and no image path
-        {"image_id": 2, "query_object": 3},                  # no model_output
+        {"image_id": 2, "query_object": 3},                  # no model_output: official reads "", strict: invalid
         {"image_id": float("inf"), "query_object": 3, "model_output": "x"},  # JSON Infinity as an id
         {"image": ["images_som/image_000002.png"], "query_object": "4",
          "model_output": write_som([[6, 4]])},               # id from the image path, string target: usable
     ]
-    for protocol in (OFFICIAL, STRICT):
+    for protocol, invalid, predicted in ((OFFICIAL, 3, 3), (STRICT, 4, 2)):
         res = evaluate(GT, preds, "som", protocol)
         assert res["unknown_predictions"] == 2
-        assert res["invalid_records"] == 4
-        assert res["coverage"]["predicted"] == 2
+        assert res["invalid_records"] == invalid
+        assert res["coverage"]["predicted"] == predicted
 
 
 def test_garbage_output_is_a_parse_failure_not_a_crash():

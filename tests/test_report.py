@@ -85,18 +85,18 @@ def test_worst_failures_rank_a_wrong_answer_first(runs, tmp_path):
     assert _report(bench, tmp_path / "rep", broken) == 0
     fails = [json.loads(x) for x in (tmp_path / "rep" / "failures.jsonl").read_text().splitlines()]
     assert [(f["image_id"], f["query_object"]) for f in fails] == [(bad["image_id"], bad["query_object"])]
-    assert fails[0]["sr_f1"] == 0 and fails[0]["pred_tops"] == [99]
+    assert fails[0]["SR-F1"] == 0 and fails[0]["answer"] == [99]
 
 
 @pytest.mark.parametrize("queries,n,expected", [
     # no query failed: nothing is a failure
-    ([{"sr_f1": 1.0, "mp_ned": 0.0, "difficulty": "Easy", "image_id": 1, "query_object": 1}], 5, []),
+    ([{"SR-F1": 1.0, "MP_NED": 0.0, "group": "Easy", "image_id": 1, "query_object": 1}], 5, []),
     # lower SR-F1 first, then the larger path error
-    ([{"sr_f1": 0.5, "mp_ned": 0.1, "difficulty": "Easy", "image_id": 1, "query_object": 1},
-      {"sr_f1": 0.0, "mp_ned": 0.2, "difficulty": "Easy", "image_id": 2, "query_object": 1},
-      {"sr_f1": 0.5, "mp_ned": 0.9, "difficulty": "Hard", "image_id": 3, "query_object": 1}], 2, [2, 3]),
+    ([{"SR-F1": 0.5, "MP_NED": 0.1, "group": "Easy", "image_id": 1, "query_object": 1},
+      {"SR-F1": 0.0, "MP_NED": 0.2, "group": "Easy", "image_id": 2, "query_object": 1},
+      {"SR-F1": 0.5, "MP_NED": 0.9, "group": "Hard", "image_id": 3, "query_object": 1}], 2, [2, 3]),
     # a right answer with a wrong path is still a failure
-    ([{"sr_f1": 1.0, "mp_ned": 0.5, "difficulty": "Hard", "image_id": 4, "query_object": 1}], 3, [4]),
+    ([{"SR-F1": 1.0, "MP_NED": 0.5, "group": "Hard", "image_id": 4, "query_object": 1}], 3, [4]),
 ])
 def test_worst_order(queries, n, expected):
     assert [q["image_id"] for q in worst(queries, n)] == expected
@@ -104,9 +104,9 @@ def test_worst_order(queries, n, expected):
 
 def test_examples_cover_each_difficulty_first():
     # one example per difficulty, hardest first, each group shown by its worst query (Easy by 9, not 1)
-    qs = [{"sr_f1": 1.0, "mp_ned": 0.0, "difficulty": g, "image_id": i, "query_object": 1}
+    qs = [{"SR-F1": 1.0, "MP_NED": 0.0, "group": g, "image_id": i, "query_object": 1}
           for i, g in enumerate(("No-Occ", "Easy", "Medium", "Hard"))]
-    qs.append({"sr_f1": 0.0, "mp_ned": 1.0, "difficulty": "Easy", "image_id": 9, "query_object": 1})
+    qs.append({"SR-F1": 0.0, "MP_NED": 1.0, "group": "Easy", "image_id": 9, "query_object": 1})
     assert [q["image_id"] for q in pick_examples(qs, 5)] == [3, 2, 9, 0]
 
 

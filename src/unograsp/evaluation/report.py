@@ -12,11 +12,17 @@ prints) and writes into DIR:
 - ``examples/*.png``: a few queries with the ground-truth plan (left) and
   the predicted plan (right) drawn over the image;
 - ``failures.jsonl``: per file the worst queries (lowest SR-F1, then highest
-  MP_NED), with their question, GT and output.
+  MP_NED), with their question, GT and output;
+- ``outputs/*.txt``: the whole model output of each failure shown in the
+  page, which shows at most :data:`PAGE_CHARS` characters of it.
 
-Per-query scores for the failure list use the official parser and epsilon,
-the same functions the evaluator uses. No plotting library is needed: the
-images are drawn with OpenCV and the tables are plain HTML.
+Per-query scores are the official per-query records that
+:func:`~unograsp.evaluation.evaluate.evaluate` returns: nothing is parsed
+again. No plotting library is needed: the images are drawn with OpenCV and
+the tables are plain HTML.
+
+An existing ``--out`` is reused only when it holds an earlier report (whose
+files are removed first) or nothing; the bench folder is never an ``--out``.
 """
 
 from __future__ import annotations
@@ -38,7 +44,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bench", required=True, help="benchmark folder (spec §4 layout)")
     p.add_argument("--pred", required=True, action="append", metavar="PRED.jsonl",
                    help="predictions of `unograsp infer`; repeat to compare several runs in one report")
-    p.add_argument("--out", required=True, help="report folder (created)")
+    p.add_argument("--out", required=True,
+                   help="report folder (created; an earlier report there is replaced, another non-empty folder "
+                        "is refused)")
     p.add_argument("--split", help="split of the GT (default: from PRED.config.json, else test)")
     p.add_argument("--setting", choices=("som", "nlp"),
                    help="setting of every --pred (default: from PRED.config.json, else the file name)")
@@ -90,52 +98,22 @@ def describe(pred: Path, setting: str | None, split: str | None) -> Run:
 
 # ---------------------------------------------------------------- scoring
 
-def score_queries(gt_rows: list[dict], records: list[dict], setting: str, masks) -> list[dict]:
-    """Per GT query with a prediction: its official scores, parsed answer and paths.
-
-    GT rows are read and predictions joined as :func:`evaluate` does (the last
-    prediction of a key wins, as in the official protocol), and scored with its
-    own scoring function, so a query here and in the tables can never disagree.
-    """
-    import numpy as np
-
-    from unograsp import traces
-    from unograsp.evaluation.evaluate import OFFICIAL, _score, prepare_gt
-    from unograsp.evaluation.readers import as_int, image_id_of
-
-    queries, _, _, _ = prepare_gt(gt_rows, setting, OFFICIAL)
-    preds: dict[tuple[int, int], dict] = {}
-    for rec in records:
-        iid, qo = image_id_of(rec), as_int(rec.get("query_object"))
-        if iid is not None and qo is not None:
-            preds[(iid, qo)] = rec
+def report_queries(result: dict[str, Any], records: list[dict]) -> list[dict]:
+    """The evaluator's per-query records with each one's question and model output added."""
     out = []
-    for gt in queries:
-        rec = preds.get((gt.image_id, gt.target))
-        if rec is None:
-            continue
-        text = rec.get("model_output") if isinstance(rec.get("model_output"), str) else ""
-        if setting == "som":
-            parsed = traces.parse_som(text, gt.target)
-        else:
-            imap = masks(gt.image_id)
-            parsed = traces.parse_nlp(text, gt.target, imap if imap is not None else np.zeros((1, 1), np.int32))
-        score = _score(gt, parsed.answer, parsed.paths, OFFICIAL.eps)
-        out.append({
-            "image_id": gt.image_id, "query_object": gt.target, "difficulty": gt.difficulty,
-            "question": rec.get("human", ""), "gt_tops": sorted(gt.tops), "gt_paths": gt.paths,
-            "pred_tops": sorted(set(parsed.answer)), "pred_paths": parsed.paths, "parse_ok": parsed.ok,
-            "error": rec.get("error") or parsed.error, "sr_f1": score[2], "mp_ned": score[6],
-            "model_output": text,
-        })
+    for q in result["queries"]:
+        rec = records[q["pred_index"]] if q["pred_index"] is not None else {}
+        text = rec.get("model_output")
+        out.append({**q, "question": str(rec.get("human", "")), "model_output": text if isinstance(text, str) else "",
+                    "error": rec.get("error") or q["error"]})
     return out
 
 
 def worst(per_query: list[dict], n: int) -> list[dict]:
     """The n worst queries: lowest SR-F1, then highest MP_NED, then hardest; only real failures."""
     rank = {g: i for i, g in enumerate(reversed(GROUPS))}
-    bad = [q for q in per_query if q["sr_f1"] < 0.999 or q["mp_ned"] > 1e-9]
-    bad.sort(key=lambda q: (q["sr_f1"], -q["mp_ned"], rank.get(q["difficulty"], 9), q["image_id"], q["query_object"]))
+    bad = [q for q in per_query if q["SR-F1"] < 0.999 or q["MP_NED"] > 1e-9]
+    bad.sort(key=lambda q: (q["SR-F1"], -q["MP_NED"], rank.get(q["group"], 9), q["image_id"], q["query_object"]))
     return bad[:max(n, 0)]
 
 
@@ -143,8 +121,8 @@ def pick_examples(per_query: list[dict], n: int) -> list[dict]:
     """Up to n queries to draw: the worst one per difficulty (hardest first), then further failures."""
     chosen: list[dict] = []
     for g in reversed(GROUPS):
-        group = worst([q for q in per_query if q["difficulty"] == g], 1) or \
-            [q for q in per_query if q["difficulty"] == g][:1]
+        group = worst([q for q in per_query if q["group"] == g], 1) or \
+            [q for q in per_query if q["group"] == g][:1]
         chosen.extend(group)
     for q in worst(per_query, n):
         if q not in chosen:
@@ -164,10 +142,11 @@ def draw_example(bench, query: dict, out: Path) -> None:
     rgb = bench.image(query["image_id"])  # plain image: the ids are drawn anyway
     masks = np.asarray(bench.instance_map(query["image_id"]))
     t = query["query_object"]
-    left = render_plan(rgb, masks, t, [i for i in query["gt_tops"] if i != t], query["gt_paths"],
-                       title=f"GT: remove {query['gt_tops']}")
-    right = render_plan(rgb, masks, t, [i for i in query["pred_tops"] if i != t], query["pred_paths"],
-                        title=f"predicted: {query['pred_tops']}  SR-F1 {100 * query['sr_f1']:.0f}")
+    pred_tops = sorted(set(query["answer"]))
+    left = render_plan(rgb, masks, t, [i for i in query["gt_top_objects"] if i != t], query["gt_paths"],
+                       title=f"GT: remove {query['gt_top_objects']}")
+    right = render_plan(rgb, masks, t, [i for i in pred_tops if i != t], query["paths"] or [],
+                        title=f"predicted: {pred_tops}  SR-F1 {100 * query['SR-F1']:.0f}")
     gap = np.full((left.shape[0], 6, 3), 255, dtype=np.uint8)
     if not cv2.imwrite(str(out), np.hstack([left, gap, right])):
         raise UsageError(f"--out {out.parent}: could not write {out.name}")
@@ -198,6 +177,8 @@ def _markdown(runs: list[Run]) -> str:
         parts.append(f"\n## {run.label} · {run.setting.upper()} · split {run.split}\n\n`{run.path}`\n")
         parts.append("| " + " | ".join(_HEAD) + " |\n|" + "---|" * len(_HEAD))
         parts.extend("| " + " | ".join(r) + " |" for r in table_rows(run))
+        parts.extend(f"\n{proto}: {g}: no queries, counted as 0 in Balanced SR-F1" for proto in ("official", "strict")
+                     for g in run.results[proto].get("empty_groups", []))
     return "\n".join(parts) + "\n"
 
 
@@ -205,6 +186,13 @@ def _html_table(head: list[str], rows: list[list[str]]) -> str:
     th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
     body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows)
     return f"<table><tr>{th}</tr>{body}</table>"
+
+
+PAGE_CHARS = 4000  # the most characters of one model output shown in the page
+
+
+def _output_name(key: str, q: dict) -> str:
+    return f"{key}_image_{q['image_id']:06d}_obj{q['query_object']}.txt"
 
 
 def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: dict[str, list[dict]]) -> str:
@@ -226,21 +214,70 @@ def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: 
                    "</code>" + (" (reads the answer: an upper bound)" if run.reads_answer else "") + "</p>")
         out.append(_html_table(_HEAD, table_rows(run)))
         for name, q in images.get(key, []):
-            out.append(f"<p>image {q['image_id']}, target {q['query_object']} ({q['difficulty']})</p>"
+            out.append(f"<p>image {q['image_id']}, target {q['query_object']} ({q['group']})</p>"
                        f"<img src='examples/{html.escape(name)}' alt='plan'>")
-        rows = [[str(q["image_id"]), str(q["query_object"]), str(q["difficulty"]), str(q["gt_tops"]),
-                 str(q["pred_tops"]), _pct(q["sr_f1"]), f"{q['mp_ned']:.2f}", q["error"] or ""]
+        rows = [[str(q["image_id"]), str(q["query_object"]), str(q["group"]), str(q["gt_top_objects"]),
+                 str(sorted(set(q["answer"]))), _pct(q["SR-F1"]), f"{q['MP_NED']:.2f}", _cut(q["error"] or "", 300)]
                 for q in failures.get(key, [])]
         out.append("<h3>Worst failures</h3>" + (_html_table(
             ["image", "target", "difficulty", "GT tops", "predicted", "SR-F1", "MP_NED", "error"], rows)
             if rows else "<p>none</p>"))
-        for q in failures.get(key, [])[:3]:
-            out.append(f"<pre>{html.escape(q['question'])}\n{html.escape(q['model_output'] or '(empty)')}</pre>")
+        for q in failures.get(key, [])[:SHOWN_OUTPUTS]:
+            text = q["model_output"] or "(empty)"
+            more = ""
+            if len(text) > PAGE_CHARS:
+                name = html.escape(_output_name(key, q))
+                more = (f"\n… {len(text) - PAGE_CHARS:,} more characters: "
+                        f"<a href='outputs/{name}'>the whole output</a>")
+            out.append(f"<pre>{html.escape(_cut(q['question'], PAGE_CHARS))}\n"
+                       f"{html.escape(text[:PAGE_CHARS])}{more}</pre>")
     out.append("</body></html>")
     return "\n".join(out)
 
 
+def _cut(text: str, n: int) -> str:
+    return text if len(text) <= n else text[:n] + "…"
+
+
+SHOWN_OUTPUTS = 3  # failures per file whose output the page shows
+
+
 # -------------------------------------------------------------------- run
+
+_REPORT_FILES = ("report.json", "tables.md", "failures.jsonl", "index.html")
+_REPORT_DIRS = ("examples", "outputs")
+
+
+def prepare_out(out: Path, bench_dir: Path) -> None:
+    """Make ``out`` an empty report folder: create it, or empty an earlier report; refuse anything else.
+
+    Raises:
+        UsageError: ``out`` is the bench (or holds it), a file, or a non-empty
+            folder that is no report.
+    """
+    bench, target = bench_dir.resolve(), out.resolve()
+    if target == bench or target in bench.parents:
+        raise UsageError(f"--out {out}: that is {'the bench folder' if target == bench else 'a folder holding the bench'}"
+                         "; give the report its own folder")
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: is a file, expected a folder")
+    if out.is_dir():
+        entries = {p.name for p in out.iterdir()}
+        ours = set(_REPORT_FILES) | set(_REPORT_DIRS)
+        if entries and not (entries <= ours and "report.json" in entries):
+            raise UsageError(f"--out {out}: folder is not empty and holds no earlier report "
+                             f"({len(entries)} entries); choose a new or empty folder")
+        for name in _REPORT_FILES:
+            (out / name).unlink(missing_ok=True)
+        for name in _REPORT_DIRS:
+            folder = out / name
+            if folder.is_dir():
+                for f in folder.iterdir():
+                    if f.is_file():
+                        f.unlink()
+    (out / "examples").mkdir(parents=True, exist_ok=True)
+    (out / "outputs").mkdir(exist_ok=True)
+
 
 def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path, split: str | None = None,
                 setting: str | None = None, examples: int = 4, n_worst: int = 10) -> dict[str, Any]:
@@ -253,20 +290,28 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
         raise UsageError(f"--bench {bench_dir}: no such folder")
     bench = UnoBench(bench_dir)
     out = Path(out)
-    (out / "examples").mkdir(parents=True, exist_ok=True)
+    runs_in = [describe(Path(p), setting, split) for p in preds]  # every --pred checked before any work
+    prepare_out(out, Path(bench_dir))
     masks = MaskLoader(Path(bench_dir) / "annotations")
     runs, images, failures = [], {}, {}
-    for k, pred in enumerate(preds):
-        run = describe(Path(pred), setting, split)
+    for k, run in enumerate(runs_in):
         gt = bench.gt(run.split)
         loaded = load_predictions(run.path)
         for proto in ("official", "strict"):
             run.results[proto] = evaluate(gt, loaded.records, run.setting, proto,
                                           instance_map_loader=masks if run.setting == "nlp" else None,
                                           malformed_lines=loaded.malformed)
-        run.per_query = score_queries(gt, loaded.records, run.setting, masks)
+        if not run.results["official"]["coverage"]["predicted"]:
+            raise UsageError(f"--pred {run.path}: none of its {len(loaded.records)} records matches a GT query of "
+                             f"split {run.split} in --bench {bench_dir}; wrong bench, split or file?")
+        run.per_query = report_queries(run.results["official"], loaded.records)
+        for res in run.results.values():
+            res.pop("queries")
         key = f"run{k}"
         failures[key] = worst(run.per_query, n_worst)
+        for q in failures[key][:SHOWN_OUTPUTS]:
+            if len(q["model_output"]) > PAGE_CHARS:
+                (out / "outputs" / _output_name(key, q)).write_text(q["model_output"], encoding="utf-8")
         images[key] = []
         for q in pick_examples(run.per_query, examples):
             name = f"{key}_{run.setting}_image_{q['image_id']:06d}_obj{q['query_object']}.png"

@@ -105,10 +105,22 @@ def _int_field(value: Any) -> int | None:
     return None
 
 
+_INT = frozenset({int})  # bools are no ids: type(True) is bool, not int
+
+
 def _id_list(value: Any) -> list[int] | None:
-    if not isinstance(value, list) or not all(type(v) is int for v in value):
-        return None
-    return value
+    if type(value) is list and _INT.issuperset(map(type, value)):
+        return value
+    return None
+
+
+def _paths_ok(paths: Any) -> bool:
+    if type(paths) is not list:
+        return False
+    for p in paths:
+        if type(p) is not list or not p or not _INT.issuperset(map(type, p)):
+            return False
+    return True
 
 
 def check_gt_row(row: Any, number: int) -> tuple[int, int, list[list[int]], frozenset[int], str]:
@@ -147,7 +159,7 @@ def check_gt_row(row: Any, number: int) -> tuple[int, int, list[list[int]], froz
     if target is None:
         raise bad(f"query_object must be an integer, got {row.get('query_object')!r:.40}")
     paths = row.get("occlusion_paths", [])
-    if not isinstance(paths, list) or not all(_id_list(p) for p in paths):
+    if not _paths_ok(paths):
         raise bad(f"occlusion_paths must be a list of non-empty lists of integers, got {paths!r:.60}")
     paths = paths or [[target]]
     if "top_objects" in row:

@@ -145,6 +145,7 @@ _ANY_ANSWER_CLOSE = re.compile(r"</answer>", re.IGNORECASE)
 # slow path, as do floats, strings and anything else.
 _INT_LIST = re.compile(r"\[[ \t]*(?:(?:0|[1-9]\d*)[ \t]*,[ \t]*)*(?:(?:0|[1-9]\d*)[ \t]*,?[ \t]*)?\]", re.ASCII)
 _DIGITS = re.compile(r"\d+")
+_DOTALL = int(re.DOTALL)  # an int: "flags & re.DOTALL" would build an enum member per call
 
 
 def _block(text: str, open_re: re.Pattern, close_re: re.Pattern) -> tuple[str | None, bool]:
@@ -257,7 +258,7 @@ def _answer_list(text: str, opts: _Options) -> str | None:
     next newline only move forward, so each is searched for at most anew
     when a later opening tag has passed it.
     """
-    one_line = not (opts.som_answer.flags & re.DOTALL)
+    one_line = not (opts.som_answer.flags & _DOTALL)
     tail = None  # the first "]\s*</answer>" at or after the current list start
     newline = None  # the first newline at or after the current list start
     for m in _ANY_ANSWER_OPEN.finditer(text):
@@ -396,7 +397,7 @@ def _points(content: str, opts: _Options) -> list[tuple[str, str, str]]:
     name ends at the first closing tag after it; without DOTALL a newline
     before that tag makes this head fail and the scan go on after it.
     """
-    one_line = not (opts.nlp_points.flags & re.DOTALL)
+    one_line = not (opts.nlp_points.flags & _DOTALL)
     found = []
     close = newline = None
     pos = 0

@@ -158,3 +158,138 @@ def test_help_documents_every_option(capsys):
     out = capsys.readouterr().out
     for flag in ("--pred", "--gt", "--setting", "--masks", "--protocol", "--real-crop", "--challenge", "--json"):
         assert flag in out
+
+
+# ---------------------------------------------------------------- GT rows validated by type (issue 12 item 5)
+
+def _bad_gt(row_change):
+    rows = [dict(r) for r in GT]
+    row_change(rows[1])
+    return rows
+
+
+BAD_GT_ROWS = [
+    # a string where a list of ids belongs: it was read as {"3"} or {3, 6} before
+    (lambda r: r.update(top_objects="36"), "GT row 2: top_objects"),
+    # null paths: they silently became [[target]] before
+    (lambda r: r.update(occlusion_paths=None), "GT row 2: occlusion_paths"),
+    # a non-integer image id: it became 10 before
+    (lambda r: r.update(image_id=10.7), "GT row 2: image_id"),
+    # a bool is no id
+    (lambda r: r.update(query_object=True), "GT row 2: query_object"),
+    # an empty path inside the paths
+    (lambda r: r.update(occlusion_paths=[[3, 2], []]), "GT row 2: occlusion_paths"),
+    # ids that are strings inside a path
+    (lambda r: r.update(occlusion_paths=[["3", "2"]]), "GT row 2: occlusion_paths"),
+    # a difficulty that is no string
+    (lambda r: r.update(new_difficulty=2), "GT row 2: new_difficulty"),
+    # no image id and no image path
+    (lambda r: r.pop("image_id"), "GT row 2: no image_id"),
+]
+
+
+@pytest.mark.parametrize("change, words", BAD_GT_ROWS)
+def test_wrong_typed_gt_row_is_exit_2_with_its_number(bench, capsys, change, words):
+    (bench / "bad_GT.json").write_text(json.dumps(_bad_gt(change)))
+    code = cli.main(["eval", "--gt", str(bench / "bad_GT.json"), "--pred", str(bench / "test_som_pred.jsonl")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and words in err
+
+
+def test_released_gt_defaults_are_kept(bench, capsys):
+    # kept quirks: an id as a digit string, no top_objects (the paths' first ids), no new_difficulty (Easy),
+    # empty occlusion_paths ([[target]]), the image id from the image path
+    rows = [dict(r) for r in GT]
+    rows[0].update(image_id="1", occlusion_paths=[])
+    del rows[1]["top_objects"], rows[1]["new_difficulty"]
+    del rows[2]["image_id"]
+    rows[2]["image"] = "images/image_000002.png"
+    (bench / "quirk_GT.json").write_text(json.dumps(rows))
+    a, b = bench / "a.json", bench / "b.json"
+    assert _eval(bench, "--pred", str(bench / "test_som_pred.jsonl"), "--json", str(a)) == 0
+    assert cli.main(["eval", "--gt", str(bench / "quirk_GT.json"), "--pred", str(bench / "test_som_pred.jsonl"),
+                     "--json", str(b)]) == 0
+    assert json.loads(a.read_text())["groups"] == json.loads(b.read_text())["groups"]
+
+
+# ---------------------------------------------------------------- scoring nothing (issue 12 item 6)
+
+NOTHING_SCORED = [
+    # an empty prediction file
+    (lambda d: _write(d / "empty.jsonl", ""), "no prediction records"),
+    # every id unknown
+    (lambda d: _write(d / "other.jsonl", json.dumps(_pred(99, 1, "<answer>[1]</answer>")) + "\n"), "matches"),
+    # arguments swapped: the GT file given as --pred
+    (lambda d: d / "test_GT.json", "swapped"),
+]
+
+
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("make_pred, words", NOTHING_SCORED)
+def test_scoring_nothing_is_exit_2(bench, capsys, make_pred, words):
+    pred = make_pred(bench)
+    assert _eval(bench, "--pred", str(pred), "--setting", "som") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and words in err
+
+
+def test_an_empty_group_is_said_to_count_as_zero(bench, capsys):
+    # the SoM predictions leave Hard with nothing scored (its one prediction is garbage... and official
+    # still scores it), so drop that record: Hard then has no queries
+    lines = [x for x in (bench / "test_som_pred.jsonl").read_text().splitlines() if '"query_object": 6' not in x]
+    pred = _write(bench / "nohard_som.jsonl", "\n".join(lines) + "\n")
+    assert _eval(bench, "--pred", str(pred)) == 0
+    assert "Hard: no queries, counted as 0 in Balanced SR-F1" in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------- per-query records
+
+def test_per_query_records_file(bench, capsys):
+    out, js = bench / "pq.jsonl", bench / "res.json"
+    assert _eval(bench, "--pred", str(bench / "test_som_pred.jsonl"), "--protocol", "both",
+                 "--per-query", str(out), "--json", str(js)) == 0
+    recs = [json.loads(x) for x in out.read_text().splitlines()]
+    res = json.loads(js.read_text())
+    need = {"image_id", "query_object", "group", "answer", "paths", "SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel",
+            "MP_NED", "error"}
+    assert all(need <= set(r) for r in recs)
+    for proto, table in (("official", res), ("strict", res["strict"])):
+        mine = [r for r in recs if r["protocol"] == proto]
+        assert len(mine) == table["coverage"]["scored"]
+        for g, row in table["groups"].items():
+            vals = [r["SR-F1"] for r in mine if r["group"] == g]
+            assert (not vals and row["n"] == 0) or float(np.mean(vals)) == row["SR-F1"]
+    # the garbage output of query (2, 6) carries its parse error in both protocols
+    assert all(r["error"] for r in recs if (r["image_id"], r["query_object"]) == (2, 6))
+    assert "queries" not in res  # the records go to --per-query, not into --json
+
+
+def test_dataset_type_real_is_the_real_crop(bench, capsys):
+    a, b = bench / "a.json", bench / "b.json"
+    base = ["--pred", str(bench / "test_nlp_pred.jsonl")]
+    assert _eval(bench, *base, "--real-crop", "--json", str(a)) == 0
+    assert _eval(bench, *base, "--dataset_type", "real", "--json", str(b)) == 0
+    assert json.loads(a.read_text()) == json.loads(b.read_text())
+    assert json.loads(a.read_text())["real_crop"] is True
+
+
+def test_help_imports_nothing_heavy():
+    # `unograsp eval --help` must not load numpy or scipy (it took 0.7 s with scipy.optimize)
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom unograsp import cli\ntry:\n    cli.main(['eval', '--help'])\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('numpy', 'scipy', 'scipy.optimize', 'rich') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().splitlines()[-1] == "[]"
+
+
+def test_cli_group_and_metric_names_mirror_the_evaluator():
+    from unograsp.evaluation import cli as eval_cli
+    from unograsp.evaluation import evaluate as ev
+
+    assert (eval_cli.GROUPS, eval_cli.METRICS) == (ev.GROUPS, ev.METRICS)

@@ -92,17 +92,19 @@ def _out_path(value: str | None, flag: str) -> Path | None:
 def _nothing_scored(results: list[dict[str, Any]], records: list, args: argparse.Namespace) -> str | None:
     """Why nothing could be scored, or None when some prediction matched a GT query."""
     res = results[0]
+    n = len(records)
+    looks_gt = n and all(isinstance(r, dict) and "occlusion_paths" in r for r in records[:50])
+    if looks_gt or (n and not args.challenge and not any("model_output" in r for r in records)):
+        hint = "it looks like a GT file: are --pred and --gt swapped?" if looks_gt else "is it a prediction file?"
+        return f"no record in --pred {args.pred} has a model_output; {hint}"
     if res["coverage"]["predicted"]:
         return None
-    n = len(records)
     if n == 0:
         why = f"--pred {args.pred} holds no prediction records"
     else:
         why = f"none of the {n} records in --pred {args.pred} matches a GT query of --gt {args.gt}"
-    looks_gt = n and all(isinstance(r, dict) and "occlusion_paths" in r for r in records[:50])
-    hint = ("; --pred looks like a GT file: are --pred and --gt swapped?" if looks_gt else
-            "; check that both files are of the same split (or --pred and --gt are not swapped)")
-    if res["unknown_predictions"] == 0 and res["invalid_records"] and not looks_gt:
+    hint = "; check that both files are of the same split (or --pred and --gt are not swapped)"
+    if res["unknown_predictions"] == 0 and res["invalid_records"]:
         hint = f"; {res['invalid_records']} records lack an image id or query_object" + hint
     return why + hint
 

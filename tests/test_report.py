@@ -135,3 +135,81 @@ def test_missing_bench_is_exit_2(tmp_path, capsys):
 def _touch(path: Path) -> Path:
     path.write_text("")
     return path
+
+
+# ---------------------------------------------------------------- --out handling and long outputs (issue 12 item 10)
+
+def _edited(preds, tmp_path, name, edit):
+    recs = [json.loads(x) for x in preds[("oracle", "som")].read_text().splitlines()]
+    edit(recs)
+    path = tmp_path / name
+    path.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    return path
+
+
+def test_an_earlier_report_is_replaced_not_mixed(runs, tmp_path):
+    # a second report into the same folder keeps none of the first one's example images
+    bench, preds = runs
+    out = tmp_path / "rep"
+    assert _report(bench, out, preds[("geometric", "som")], preds[("geometric", "nlp")], extra=["--examples", "3"]) == 0
+    assert len(list((out / "examples").iterdir())) == 6
+    assert _report(bench, out, preds[("geometric", "som")], extra=["--examples", "1"]) == 0
+    assert len(list((out / "examples").iterdir())) == 1
+    assert json.loads((out / "report.json").read_text())["runs"][0]["pred"].endswith("geometric_som.jsonl")
+
+
+@pytest.mark.parametrize("make_out, needle", [
+    # the bench folder itself
+    (lambda b, t: b, "bench folder"),
+    # a folder holding the bench
+    (lambda b, t: b.parent, "holding the bench"),
+    # a non-empty folder that holds no report
+    (lambda b, t: _touch_in(t / "busy", "notes.txt"), "not empty"),
+    # a file where the folder belongs
+    (lambda b, t: _touch(t / "afile"), "is a file"),
+])
+def test_bad_out_is_refused(runs, tmp_path, capsys, make_out, needle):
+    bench, preds = runs
+    out = make_out(bench, tmp_path)
+    before = sorted(p.name for p in out.iterdir()) if out.is_dir() else None
+    assert _report(bench, out, preds[("geometric", "som")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err
+    assert before is None or sorted(p.name for p in out.iterdir()) == before  # nothing written or removed
+
+
+def test_long_output_is_cut_in_the_page_with_a_link(runs, tmp_path):
+    # a 2 MB wrong output: the page shows its start and links to the whole text
+    bench, preds = runs
+    huge = "<think>" + "Object 99 is not occluded. " * 80_000 + "</think><answer>[99]</answer>"
+
+    def edit(recs):
+        next(r for r in recs if "occluded by" in r["model_output"])["model_output"] = huge
+
+    path = _edited(preds, tmp_path, "long_som.jsonl", edit)
+    out = tmp_path / "rep"
+    assert _report(bench, out, path) == 0
+    page = (out / "index.html").read_text()
+    assert len(page) < 200_000 and "the whole output" in page
+    links = [s.split("'")[0] for s in page.split("<a href='")[1:]]
+    assert len(links) == 1 and (out / links[0]).read_text() == huge
+
+
+def test_a_report_against_the_wrong_bench_is_exit_2(runs, tmp_path, capsys):
+    # predictions whose image ids the bench does not have score nothing
+    bench, preds = runs
+
+    def edit(recs):
+        for r in recs:
+            r["image_id"] += 10_000
+            r.pop("image", None)
+
+    path = _edited(preds, tmp_path, "other_som.jsonl", edit)
+    assert _report(bench, tmp_path / "rep", path) == 2
+    assert "matches" in capsys.readouterr().err
+
+
+def _touch_in(folder: Path, name: str) -> Path:
+    folder.mkdir()
+    _touch(folder / name)
+    return folder

@@ -39,8 +39,11 @@ def _random_paths(rng: random.Random, target: int, others: list[int]) -> list[li
     return [list(p) for p in dict.fromkeys(tuple(p) for p in paths)]
 
 
-def make_bench(root: Path, n_queries: int, n_images: int, seed: int = 0) -> None:
-    """Write ``test_GT.json``, ``test_som_pred.jsonl``, ``test_nlp_pred.jsonl`` and ``annotations/``."""
+def make_bench(root: Path, n_queries: int, n_images: int, seed: int = 0, dtype: str = "int32") -> None:
+    """Write ``test_GT.json``, ``test_som_pred.jsonl``, ``test_nlp_pred.jsonl`` and ``annotations/``.
+
+    ``dtype`` is that of the instance maps (uint8 keeps 4,000 maps at 1.2 GB).
+    """
     rng = random.Random(seed)
     (root / "annotations").mkdir()
     per_image = -(-n_queries // n_images)
@@ -49,7 +52,7 @@ def make_bench(root: Path, n_queries: int, n_images: int, seed: int = 0) -> None
     gt, som, nlp = [], [], []
     grid_w = W // N_OBJ
     for image_id in range(1, n_images + 1):
-        imap = np.zeros((H, W), dtype=np.int32)
+        imap = np.zeros((H, W), dtype=dtype)
         for k in range(N_OBJ):
             imap[40:440, k * grid_w + 4:(k + 1) * grid_w - 4] = k + 1
         np.save(root / "annotations" / f"image_{image_id:06d}.npy", imap)

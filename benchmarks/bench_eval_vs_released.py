@@ -1,0 +1,93 @@
+"""Whole-process speed of `unograsp eval` against the released evaluators, side by side.
+
+Builds a 640x480 case (default 20,000 queries over 4,000 images, made by
+``bench_eval.make_bench``: well-formed traces, a share of them perturbed),
+then runs, as separate processes with start-up included, the released
+``evaluate_som.py`` / ``evaluate_nlp.py`` and ``unograsp eval`` (official
+protocol) on the same files, alternating tools, and prints per setting the
+best wall and CPU (user+sys) seconds of each and the ratios. It also checks
+that both printed the same figures. The released scripts are found as
+:mod:`unograsp.testing.released` finds them (a local mirror of
+tev-fbk/UnoGrasp or ``$UNOGRASP_RELEASED_EVAL``) and need numpy, scipy and
+editdistance.
+
+On a shared machine the CPU ratio is the steadier figure; both tools run in
+the same session, one after the other, so they see the same load.
+
+Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_eval_vs_released.py [--queries 20000] [--images 4000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_eval import make_bench  # noqa: E402
+
+from unograsp.testing import released  # noqa: E402
+
+
+def _timed(cmd: list[str]) -> tuple[float, float, str]:
+    """Wall and CPU seconds of one child process, and its stdout."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode:
+        raise SystemExit(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, proc.stdout
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--queries", type=int, default=20_000)
+    ap.add_argument("--images", type=int, default=4_000)
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each tool; the best is kept (default 3)")
+    args = ap.parse_args()
+    if released.why_not_runnable():
+        raise SystemExit(released.why_not_runnable())
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        folder = released.find_scripts(root / "released")
+        if folder is None:
+            raise SystemExit("the released evaluators were not found (set UNOGRASP_RELEASED_EVAL to their folder)")
+        t = time.perf_counter()
+        make_bench(root, args.queries, args.images, dtype="uint8")
+        print(f"case: {args.queries} queries over {args.images} 640x480 maps, written in {time.perf_counter() - t:.0f} s")
+        ours_cmd = [sys.executable, "-m", "unograsp.cli", "eval", "--gt", str(root / "test_GT.json")]
+        for setting in ("som", "nlp"):
+            pred = root / f"test_{setting}_pred.jsonl"
+            theirs = released.command(folder, setting, pred, root / "test_GT.json", root / "annotations")
+            ours = ours_cmd + ["--pred", str(pred), "--setting", setting, "--masks", str(root / "annotations"),
+                               "--json", str(root / f"{setting}.json")]
+            best = {"released": [float("inf")] * 2, "unograsp": [float("inf")] * 2}
+            for _ in range(args.repeat):
+                for name, cmd in (("released", theirs), ("unograsp", ours)):
+                    wall, cpu, out = _timed(cmd)
+                    best[name] = [min(best[name][0], wall), min(best[name][1], cpu)]
+                    if name == "released":
+                        figures = released.released_figures(out)
+            import json
+
+            mine = released.our_figures(json.loads((root / f"{setting}.json").read_text()))
+            diff = released.differences(mine, figures)
+            (rw, rc), (ow, oc) = best["released"], best["unograsp"]
+            print(f"[{setting}] released: wall {rw:6.2f} s, CPU {rc:6.2f} s | unograsp eval: wall {ow:6.2f} s, "
+                  f"CPU {oc:6.2f} s | ratio wall {rw / ow:5.1f}x, CPU {rc / oc:5.1f}x | figures equal: "
+                  f"{len(figures) - len(diff)}/{len(figures)}")
+            for line in diff:
+                print("   differs:", line)
+
+
+if __name__ == "__main__":
+    main()

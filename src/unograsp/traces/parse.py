@@ -284,6 +284,7 @@ def _som_answer(text: str, opts: _Options, out: ParsedOutput) -> None:
     if s is None:
         out.error = "no <answer>[...]</answer> list"
         return
+    out.has_answer = True
     try:
         if _INT_LIST.fullmatch(s):
             values: Any = [int(d) for d in _DIGITS.findall(s)]
@@ -361,8 +362,9 @@ def _parse(text: Any, protocol: str, read) -> ParsedOutput:
         return ParsedOutput(ok=False, error=f"output is not text ({type(text).__name__})")
     out = ParsedOutput()
     try:
-        out.has_answer = _has_answer(s)
         read(s, opts, out)
+        if not out.has_answer:  # the readers set it when they found an answer block
+            out.has_answer = _has_answer(s)
     except Exception as exc:  # e.g. int() of a 5,000-digit id; never let one output stop an eval
         out = ParsedOutput(error=f"unreadable output: {type(exc).__name__}")
     return _finish(out)
@@ -425,6 +427,7 @@ def _nlp_answer(text: str, opts: _Options, lookup, out: ParsedOutput) -> None:
     if content is None:
         out.error = "no <answer>...</answer> block"
         return
+    out.has_answer = True
     ids = []
     for x, y, _name in _points(content, opts):
         try:
@@ -462,12 +465,29 @@ def parse_nlp(
     """
     def read(s: str, opts: _Options, out: ParsedOutput) -> None:
         imap = np.asarray(instance_map)
+        if imap.ndim == 2 and imap.dtype.kind in "iu":
+            # point_id inlined for the common map: item() is the cheapest read of one pixel
+            h, w = imap.shape
+            item, ox, oy = imap.item, offset[0], offset[1]
 
-        def lookup(x: str, y: str) -> int:
-            i = point_id(imap, x, y, offset)
-            out.points += 1
-            out.hits += i > 0
-            return i
+            def lookup(x: str, y: str) -> int:
+                out.points += 1
+                try:
+                    xi, yi = round(float(x) + ox), round(float(y) + oy)
+                except (ValueError, OverflowError):
+                    return 0
+                if 0 <= xi < w and 0 <= yi < h:
+                    i = item(yi, xi)
+                    if i > 0:
+                        out.hits += 1
+                    return i
+                return 0
+        else:
+            def lookup(x: str, y: str) -> int:
+                i = point_id(imap, x, y, offset)
+                out.points += 1
+                out.hits += i > 0
+                return i
 
         _nlp_answer(s, opts, lookup, out)
         finder = opts.nlp_relations

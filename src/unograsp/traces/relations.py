@@ -24,6 +24,7 @@ import re
 from bisect import bisect_left, bisect_right
 
 _NUM = r"([\d\.]+)"
+_LONG_SPACE = re.compile(r"\s{8}")
 
 
 class RelationFinder:
@@ -41,9 +42,33 @@ class RelationFinder:
         self._at = re.compile(rf"at\s+\({_NUM},\s*{_NUM}\)", flags)
         self._anchor = re.compile(anchor, flags)
         self._name_max = name_max
+        # The relation from its first "at": the regex without the lazy first name,
+        # which is what makes the reference regex quadratic (see findall).
+        self._from_at = re.compile(rf"(?<=\s)at\s+\({_NUM},\s*{_NUM}\){anchor}\s+.+?\s+at\s+\({_NUM},\s*{_NUM}\)",
+                                   flags)
 
     def findall(self, text: str) -> list[tuple[str, str, str, str]]:
-        """The coordinate groups of every non-overlapping relation, left to right."""
+        """The coordinate groups of every non-overlapping relation, left to right.
+
+        The common text, one line without long whitespace runs (the Path parts
+        of real outputs), is read by one regex that starts at the first "at":
+        there the reference regex's first name always begins at the scan
+        position, so its matches are this regex's, as long as each leaves that
+        name a character (else the general scan below decides). Without a
+        newline or a run of 8 whitespace characters that regex is linear.
+        """
+        if self._name_max is None and "\n" not in text and _LONG_SPACE.search(text) is None:
+            found, pos = [], 0
+            for m in self._from_at.finditer(text):
+                if m.start() - 1 <= pos:  # no room for the first name: the general scan decides
+                    break
+                found.append(m.groups())
+                pos = m.end()
+            else:
+                return found
+        return self._findall(text)
+
+    def _findall(self, text: str) -> list[tuple[str, str, str, str]]:
         coords = _Coords(text, self._at)
         if len(coords.starts) < 2:
             return []

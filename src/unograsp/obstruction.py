@@ -76,7 +76,7 @@ class ObstructionGraph:
         A 2-cycle (each hides the other) comes back as [a, b]; a self-loop as [a].
         Deterministic: nodes and neighbours are visited in ascending order.
         """
-        return _find_cycle(self.obstructed_by_map())
+        return find_cycle(self.obstructed_by_map())
 
     @property
     def has_cycle(self) -> bool:
@@ -89,10 +89,14 @@ class ObstructionGraph:
                                 dict(self.visible_fraction))
 
     def to_rows(self, scene_id: str, view_id: int) -> list[dict]:
-        """Spec §4 edge rows, sorted by (obstructed, obstructor)."""
-        return [{"scene_id": scene_id, "view_id": view_id, "obj1": e.obstructor, "obj2": e.obstructed,
-                 "mask_ratio": float(e.ratio), "point": {"x": int(e.point[0]), "y": int(e.point[1])}}
-                for _, e in sorted(self.edges.items())]
+        """Spec §4 edge rows (the one writer), sorted by (obstructed, obstructor).
+
+        Edges from MetaGraspNet order files carry no ratio or point: those are null.
+        """
+        return [{"scene_id": scene_id, "view_id": view_id, "obj1": a, "obj2": b,
+                 "mask_ratio": None if e.ratio is None else float(e.ratio),
+                 "point": None if e.point is None else {"x": int(e.point[0]), "y": int(e.point[1])}}
+                for (b, a), e in sorted(self.edges.items())]
 
     @classmethod
     def from_edge_rows(cls, rows: Iterable[Mapping],
@@ -107,8 +111,10 @@ class ObstructionGraph:
         edges = {}
         for r in rows:
             a, b = int(r["obj1"]), int(r["obj2"])
-            p = r.get("point") or {"x": 0, "y": 0}
-            edges[(b, a)] = Edge(b, a, float(r["mask_ratio"]), (int(p["x"]), int(p["y"])))
+            p = r.get("point") or {}
+            ratio = r.get("mask_ratio")
+            edges[(b, a)] = Edge(b, a, None if ratio is None else float(ratio),  # type: ignore[arg-type]
+                                 (int(p.get("x", 0)), int(p.get("y", 0))))
         ids = set(nodes) if nodes is not None else set()
         if nodes is None:
             for b, a in edges:
@@ -116,8 +122,12 @@ class ObstructionGraph:
         return cls(sorted(int(i) for i in ids), edges, {})
 
 
-def _find_cycle(adj: Mapping[int, Iterable[int]]) -> list[int] | None:
-    """Iterative three-colour DFS; returns the nodes of the first back edge's cycle."""
+def find_cycle(adj: Mapping[int, Iterable[int]]) -> list[int] | None:
+    """One directed cycle of ``node -> successors`` as its nodes in edge order, or None (the one cycle finder).
+
+    Iterative three-colour DFS; nodes and successors are visited in ascending
+    order, so the cycle returned (the first back edge's) is deterministic.
+    """
     state: dict[int, int] = {}  # absent: unseen, 1: on the stack, 2: done
     for start in sorted(adj):
         if start in state:

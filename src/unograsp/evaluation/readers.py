@@ -12,14 +12,12 @@ from __future__ import annotations
 
 import json
 import re
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from unograsp.errors import UsageError
+from unograsp.unobench.masks import MaskLoader  # noqa: F401 - the one instance-map loader, read here by evaluation
 
 _IMAGE_ID_RE = re.compile(r"image_(\d+)", re.IGNORECASE)
 _SCAN = json.JSONDecoder().scan_once
@@ -249,104 +247,3 @@ def load_submission(path: str | Path) -> Loaded:
         UsageError: the file is missing or unreadable.
     """
     return _records_from_text(_read_text(path, "submission"))
-
-
-_HEADERS: dict[bytes, tuple] = {}  # raw .npy header -> (shape, fortran, dtype); maps of a bench share one
-
-
-def _npy_header(fh) -> tuple[tuple, bool, np.dtype, int]:
-    """``(shape, fortran_order, dtype, data offset)`` of an open ``.npy`` file."""
-    import io
-
-    from numpy.lib import format as npy
-
-    head = fh.read(12)
-    major = head[6:7]
-    size = 2 if major == b"\x01" else 4
-    if len(head) < 8 + size or head[:6] != b"\x93NUMPY":
-        raise ValueError("not a .npy file")
-    header_len = int.from_bytes(head[8:8 + size], "little")
-    raw = head + fh.read(8 + size + header_len - len(head))
-    known = _HEADERS.get(raw)
-    if known is None:
-        # numpy's own reader (a safe literal parse of the header), once per distinct header
-        buf = io.BytesIO(raw)
-        version = npy.read_magic(buf)
-        read = npy.read_array_header_1_0 if version == (1, 0) else npy.read_array_header_2_0
-        known = _HEADERS[raw] = read(buf)
-    return (*known, len(raw))
-
-
-def _map_npy(path: Path) -> np.ndarray:
-    """A ``.npy`` array, as a read-only ``np.frombuffer`` view of an ``mmap`` of its file.
-
-    Cheaper per file than ``np.load(mmap_mode="r")`` (4,000 maps are 4,000
-    opens): the header is parsed once per distinct header, and a lookup reads
-    only the pages it touches.
-    """
-    import mmap
-
-    with open(path, "rb") as fh:
-        shape, fortran, dtype, offset = _npy_header(fh)
-        if dtype.hasobject:
-            raise ValueError("object arrays are not instance maps")
-        count = 1
-        for n in shape:
-            count *= n
-        if count == 0:
-            return np.zeros(shape, dtype=dtype)
-        buf = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
-    arr = np.frombuffer(buf, dtype=dtype, count=count, offset=offset)
-    return arr.reshape(shape, order="F" if fortran else "C")
-
-
-class MaskLoader:
-    """Instance-id maps ``DIR/image_{id:06d}.npy`` loaded at most once per image id.
-
-    Maps are memory-mapped when the file allows it, so a cache of many maps
-    costs little memory and a lookup reads only the pages it touches. A file
-    that is missing or unreadable is remembered (``missing``) and reported once.
-
-    Args:
-        root: the folder of ``.npy`` maps.
-        max_cached: how many maps to keep; the evaluator visits predictions
-            grouped by image, so a small cache already loads each map once.
-    """
-
-    def __init__(self, root: str | Path, max_cached: int = 256) -> None:
-        self.root = Path(root)
-        self.max_cached = max_cached
-        self.missing: dict[int, str] = {}
-        self.loads = 0
-        self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
-
-    def path(self, image_id: int) -> Path:
-        return self.root / f"image_{image_id:06d}.npy"
-
-    def __call__(self, image_id: int) -> np.ndarray | None:
-        """The map for ``image_id``, or ``None`` when its file is missing or unreadable."""
-        cached = self._cache.get(image_id)
-        if cached is not None:
-            self._cache.move_to_end(image_id)
-            return cached
-        if image_id in self.missing:
-            return None
-        path = self.path(image_id)
-        try:
-            arr = _map_npy(path)
-        except FileNotFoundError:
-            self.missing[image_id] = f"{path} (missing)"
-            return None
-        except (OSError, ValueError, EOFError) as exc:
-            self.missing[image_id] = f"{path} (unreadable: {exc})"
-            return None
-        if arr.ndim != 2 or arr.dtype.kind not in "iub":
-            self.missing[image_id] = f"{path} (not a 2-D integer map: shape {arr.shape}, dtype {arr.dtype})"
-            return None
-        if arr.dtype.kind == "b":
-            arr = arr.astype(np.uint8)  # lookups then give ints, as the released tool's astype(int)
-        self.loads += 1
-        self._cache[image_id] = arr
-        if len(self._cache) > self.max_cached:
-            self._cache.popitem(last=False)
-        return arr

@@ -284,7 +284,7 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
     """Write the report folder; returns ``{"runs": [...], "files": [...]}`` (what report.json holds)."""
     from unograsp.evaluation.evaluate import evaluate
     from unograsp.evaluation.readers import MaskLoader, load_predictions
-    from unograsp.sources.unobench import UnoBench
+    from unograsp.unobench import UnoBench, layout
 
     if not Path(bench_dir).is_dir():
         raise UsageError(f"--bench {bench_dir}: no such folder")
@@ -292,7 +292,7 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
     out = Path(out)
     runs_in = [describe(Path(p), setting, split) for p in preds]  # every --pred checked before any work
     prepare_out(out, Path(bench_dir))
-    masks = MaskLoader(Path(bench_dir) / "annotations")
+    masks = MaskLoader(Path(bench_dir) / layout.ANNOTATIONS)
     runs, images, failures = [], {}, {}
     for k, run in enumerate(runs_in):
         gt = bench.gt(run.split)
@@ -314,7 +314,7 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
                 (out / "outputs" / _output_name(key, q)).write_text(q["model_output"], encoding="utf-8")
         images[key] = []
         for q in pick_examples(run.per_query, examples):
-            name = f"{key}_{run.setting}_image_{q['image_id']:06d}_obj{q['query_object']}.png"
+            name = f"{key}_{run.setting}_{layout.image_stem(q['image_id'])}_obj{q['query_object']}.png"
             draw_example(bench, q, out / "examples" / name)
             images[key].append((name, q))
         runs.append(run)

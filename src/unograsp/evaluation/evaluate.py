@@ -116,7 +116,8 @@ def prepare_gt(rows: Sequence[Any], setting: str, protocol: Protocol) -> tuple[l
     of_row: list[int] = []
     recount = setting == "nlp" and protocol.name == "official"
     for number, row in enumerate(rows, 1):
-        image_id, target, paths, tops, difficulty = check_gt_row(row, number)
+        fast = _well_formed(row)
+        image_id, target, paths, tops, difficulty = fast or check_gt_row(row, number)
         if recount and all(len(p) == 1 for p in paths):
             difficulty = "No-Occ"
         q = GTQuery(image_id, target, tops, paths, pairs_of_paths(paths), difficulty)
@@ -132,11 +133,44 @@ def prepare_gt(rows: Sequence[Any], setting: str, protocol: Protocol) -> tuple[l
     return queries, index, of_row
 
 
+def _well_formed(row: Any) -> tuple | None:
+    """:func:`check_gt_row`'s result for a row with every field present and of its type, else None."""
+    if type(row) is not dict:
+        return None
+    image_id, target = row.get("image_id"), row.get("query_object")
+    paths, tops, difficulty = row.get("occlusion_paths"), row.get("top_objects"), row.get("new_difficulty")
+    if not (type(image_id) is int and type(target) is int and type(difficulty) is str and type(tops) is list
+            and type(paths) is list and paths and _INTS.issuperset(map(type, tops))):
+        return None
+    for p in paths:
+        if type(p) is not list or not p or not _INTS.issuperset(map(type, p)):
+            return None
+    return image_id, target, paths, frozenset(tops), difficulty
+
+
+_INTS = frozenset({int})
+
+
 def _score(gt: GTQuery, answer: Iterable[int], paths: list[list[int]] | None, eps: float) -> tuple:
-    sr = set_prf(answer, gt.tops, eps)
-    if paths is None:  # answers only (challenge format): no path metrics
-        return (*sr, None, None, None, None)
-    return (*sr, *set_prf(pairs_of_paths(paths), gt.pairs, eps), mp_ned(paths, gt.paths))
+    if not eps:
+        sr = set_prf(answer, gt.tops, eps)
+        if paths is None:  # answers only (challenge format): no path metrics
+            return (*sr, None, None, None, None)
+        return (*sr, *set_prf(pairs_of_paths(paths), gt.pairs, eps), mp_ned(paths, gt.paths))
+    # set_prf's epsilon rule written out: this runs once per query. tp + fp is len(pred)
+    # exactly, so each float is the one the released tp / (tp + fp + 1e-8) gives.
+    a = set(answer)
+    tp = len(a & gt.tops)
+    p = tp / (len(a) + eps)
+    r = tp / (len(gt.tops) + eps)
+    f = 2 * p * r / (p + r + eps)
+    if paths is None:
+        return (p, r, f, None, None, None, None)
+    pairs = set(zip(paths[0], paths[0][1:])) if len(paths) == 1 else pairs_of_paths(paths)
+    tp = len(pairs & gt.pairs)
+    op = tp / (len(pairs) + eps)
+    orr = tp / (len(gt.pairs) + eps)
+    return (p, r, f, op, orr, 2 * op * orr / (op + orr + eps), mp_ned(paths, gt.paths))
 
 
 def point_ids(points: Iterable[Sequence[float]], instance_map: np.ndarray, offset: tuple[float, float]) -> list[int]:

@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError
-from unograsp.unobench.masks import MaskLoader  # noqa: F401 - the one instance-map loader, read here by evaluation
 
 _IMAGE_ID_RE = re.compile(r"image_(\d+)", re.IGNORECASE)
 _SCAN = json.JSONDecoder().scan_once
@@ -247,3 +246,13 @@ def load_submission(path: str | Path) -> Loaded:
         UsageError: the file is missing or unreadable.
     """
     return _records_from_text(_read_text(path, "submission"))
+
+
+def __getattr__(name: str):
+    # MaskLoader (the one instance-map loader, unobench.masks) is offered here too, imported
+    # only when asked for: the unobench package costs 50 ms of start-up that SoM never needs.
+    if name == "MaskLoader":
+        from unograsp.unobench.masks import MaskLoader
+
+        return MaskLoader
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

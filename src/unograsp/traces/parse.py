@@ -56,6 +56,7 @@ class ParsedOutput:
 class _Options(NamedTuple):
     """The knobs that make a protocol; one instance per protocol below."""
 
+    name: str
     som_answer: re.Pattern
     path_split: re.Pattern
     som_relation: re.Pattern
@@ -78,6 +79,7 @@ _NUM = r"([\d\.]+)"
 _DEGREE = r"(?:(?:slightly|partially|mostly|heavily)\s+)?"
 
 OFFICIAL = _Options(
+    name="official",
     # Quirk: no DOTALL, so an answer list spanning lines is not matched -> [].
     som_answer=re.compile(r"<answer>\s*(\[.*?\])\s*</answer>", re.IGNORECASE),
     # Quirk: case-sensitive, so "path1:" is not a separator.
@@ -111,6 +113,7 @@ OFFICIAL = _Options(
 _I = re.IGNORECASE
 _IS = re.IGNORECASE | re.DOTALL
 STRICT = _Options(
+    name="strict",
     som_answer=re.compile(r"<answer>\s*(\[.*?\])\s*</answer>", _IS),
     path_split=re.compile(r"path\s*\d*\s*:", _I),
     som_relation=re.compile(rf"object\s+(\d+)\s+is\s+{_DEGREE}occluded\s+by\s+object\s+(\d+)", _I),
@@ -135,6 +138,7 @@ STRICT = _Options(
 )
 
 _PROTOCOL_OPTIONS = {"official": OFFICIAL, "strict": STRICT}
+_SOM_PARTS: dict = {}  # filled below, once _som_part_readers is defined
 
 _THINK_OPEN = re.compile(r"<think>", re.IGNORECASE)
 _THINK_CLOSE = re.compile(r"</think>", re.IGNORECASE)
@@ -334,35 +338,46 @@ def parse_som(text: Any, target: int, protocol: str = "official") -> ParsedOutpu
     Returns:
         A ParsedOutput; on a failed answer ``answer == []`` and ``ok`` is False.
     """
-    def read(s: str, opts: _Options, out: ParsedOutput) -> None:
-        _som_answer(s, opts, out)
-        rel, obj = opts.som_relation, opts.som_object
-
-        def relations(part: str) -> list[tuple[int, int]]:
-            return [(int(a), int(b)) for a, b in rel.findall(part)]
-
-        def mention(part: str) -> int | None:
-            m = obj.search(part)
-            return int(m.group(1)) if m else None
-
-        # Quirk (official SoM): no think block counts as the unobstructed path [[target]].
-        _think_paths(s, [[target]] if opts.no_think_is_target else [], opts, relations, mention, out)
-
-    return _parse(text, protocol, read)
+    return _parse(text, protocol, _SOM_READ, target)
 
 
-def _parse(text: Any, protocol: str, read) -> ParsedOutput:
+def _som_read(s: str, opts: _Options, out: ParsedOutput, target: int) -> None:
+    _som_answer(s, opts, out)
+    relations, mention = _SOM_PARTS[opts.name]
+    # Quirk (official SoM): no think block counts as the unobstructed path [[target]].
+    _think_paths(s, [[target]] if opts.no_think_is_target else [], opts, relations, mention, out)
+
+
+def _som_part_readers(opts: _Options):
+    """``(relations, mention)`` of one SoM part under ``opts``, made once per protocol."""
+    findall, search = opts.som_relation.findall, opts.som_object.search
+
+    def relations(part: str) -> list[tuple[int, int]]:
+        return [(int(a), int(b)) for a, b in findall(part)]
+
+    def mention(part: str) -> int | None:
+        m = search(part)
+        return int(m.group(1)) if m else None
+
+    return relations, mention
+
+
+_SOM_READ = _som_read
+_SOM_PARTS.update({name: _som_part_readers(o) for name, o in _PROTOCOL_OPTIONS.items()})
+
+
+def _parse(text: Any, protocol: str, read, *args) -> ParsedOutput:
     """What both parsers share: options, the text check, has_answer, and no exception escaping.
 
-    ``read(s, opts, out)`` fills ``out`` from the text ``s``.
+    ``read(s, opts, out, *args)`` fills ``out`` from the text ``s``.
     """
-    opts = _options(protocol)
-    s = _to_text(text)
+    opts = _PROTOCOL_OPTIONS.get(protocol) or _options(protocol)
+    s = text if type(text) is str else _to_text(text)
     if s is None:
         return ParsedOutput(ok=False, error=f"output is not text ({type(text).__name__})")
     out = ParsedOutput()
     try:
-        read(s, opts, out)
+        read(s, opts, out, *args)
         if not out.has_answer:  # the readers set it when they found an answer block
             out.has_answer = _has_answer(s)
     except Exception as exc:  # e.g. int() of a 5,000-digit id; never let one output stop an eval

@@ -85,18 +85,18 @@ def test_worst_failures_rank_a_wrong_answer_first(runs, tmp_path):
     assert _report(bench, tmp_path / "rep", broken) == 0
     fails = [json.loads(x) for x in (tmp_path / "rep" / "failures.jsonl").read_text().splitlines()]
     assert [(f["image_id"], f["query_object"]) for f in fails] == [(bad["image_id"], bad["query_object"])]
-    assert fails[0]["sr_f1"] == 0 and fails[0]["pred_tops"] == [99]
+    assert fails[0]["SR-F1"] == 0 and fails[0]["answer"] == [99]
 
 
 @pytest.mark.parametrize("queries,n,expected", [
     # no query failed: nothing is a failure
-    ([{"sr_f1": 1.0, "mp_ned": 0.0, "difficulty": "Easy", "image_id": 1, "query_object": 1}], 5, []),
+    ([{"SR-F1": 1.0, "MP_NED": 0.0, "group": "Easy", "image_id": 1, "query_object": 1}], 5, []),
     # lower SR-F1 first, then the larger path error
-    ([{"sr_f1": 0.5, "mp_ned": 0.1, "difficulty": "Easy", "image_id": 1, "query_object": 1},
-      {"sr_f1": 0.0, "mp_ned": 0.2, "difficulty": "Easy", "image_id": 2, "query_object": 1},
-      {"sr_f1": 0.5, "mp_ned": 0.9, "difficulty": "Hard", "image_id": 3, "query_object": 1}], 2, [2, 3]),
+    ([{"SR-F1": 0.5, "MP_NED": 0.1, "group": "Easy", "image_id": 1, "query_object": 1},
+      {"SR-F1": 0.0, "MP_NED": 0.2, "group": "Easy", "image_id": 2, "query_object": 1},
+      {"SR-F1": 0.5, "MP_NED": 0.9, "group": "Hard", "image_id": 3, "query_object": 1}], 2, [2, 3]),
     # a right answer with a wrong path is still a failure
-    ([{"sr_f1": 1.0, "mp_ned": 0.5, "difficulty": "Hard", "image_id": 4, "query_object": 1}], 3, [4]),
+    ([{"SR-F1": 1.0, "MP_NED": 0.5, "group": "Hard", "image_id": 4, "query_object": 1}], 3, [4]),
 ])
 def test_worst_order(queries, n, expected):
     assert [q["image_id"] for q in worst(queries, n)] == expected
@@ -104,9 +104,9 @@ def test_worst_order(queries, n, expected):
 
 def test_examples_cover_each_difficulty_first():
     # one example per difficulty, hardest first, each group shown by its worst query (Easy by 9, not 1)
-    qs = [{"sr_f1": 1.0, "mp_ned": 0.0, "difficulty": g, "image_id": i, "query_object": 1}
+    qs = [{"SR-F1": 1.0, "MP_NED": 0.0, "group": g, "image_id": i, "query_object": 1}
           for i, g in enumerate(("No-Occ", "Easy", "Medium", "Hard"))]
-    qs.append({"sr_f1": 0.0, "mp_ned": 1.0, "difficulty": "Easy", "image_id": 9, "query_object": 1})
+    qs.append({"SR-F1": 0.0, "MP_NED": 1.0, "group": "Easy", "image_id": 9, "query_object": 1})
     assert [q["image_id"] for q in pick_examples(qs, 5)] == [3, 2, 9, 0]
 
 
@@ -135,3 +135,81 @@ def test_missing_bench_is_exit_2(tmp_path, capsys):
 def _touch(path: Path) -> Path:
     path.write_text("")
     return path
+
+
+# ---------------------------------------------------------------- --out handling and long outputs (issue 12 item 10)
+
+def _edited(preds, tmp_path, name, edit):
+    recs = [json.loads(x) for x in preds[("oracle", "som")].read_text().splitlines()]
+    edit(recs)
+    path = tmp_path / name
+    path.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    return path
+
+
+def test_an_earlier_report_is_replaced_not_mixed(runs, tmp_path):
+    # a second report into the same folder keeps none of the first one's example images
+    bench, preds = runs
+    out = tmp_path / "rep"
+    assert _report(bench, out, preds[("geometric", "som")], preds[("geometric", "nlp")], extra=["--examples", "3"]) == 0
+    assert len(list((out / "examples").iterdir())) == 6
+    assert _report(bench, out, preds[("geometric", "som")], extra=["--examples", "1"]) == 0
+    assert len(list((out / "examples").iterdir())) == 1
+    assert json.loads((out / "report.json").read_text())["runs"][0]["pred"].endswith("geometric_som.jsonl")
+
+
+@pytest.mark.parametrize("make_out, needle", [
+    # the bench folder itself
+    (lambda b, t: b, "bench folder"),
+    # a folder holding the bench
+    (lambda b, t: b.parent, "holding the bench"),
+    # a non-empty folder that holds no report
+    (lambda b, t: _touch_in(t / "busy", "notes.txt"), "not empty"),
+    # a file where the folder belongs
+    (lambda b, t: _touch(t / "afile"), "is a file"),
+])
+def test_bad_out_is_refused(runs, tmp_path, capsys, make_out, needle):
+    bench, preds = runs
+    out = make_out(bench, tmp_path)
+    before = sorted(p.name for p in out.iterdir()) if out.is_dir() else None
+    assert _report(bench, out, preds[("geometric", "som")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err
+    assert before is None or sorted(p.name for p in out.iterdir()) == before  # nothing written or removed
+
+
+def test_long_output_is_cut_in_the_page_with_a_link(runs, tmp_path):
+    # a 2 MB wrong output: the page shows its start and links to the whole text
+    bench, preds = runs
+    huge = "<think>" + "Object 99 is not occluded. " * 80_000 + "</think><answer>[99]</answer>"
+
+    def edit(recs):
+        next(r for r in recs if "occluded by" in r["model_output"])["model_output"] = huge
+
+    path = _edited(preds, tmp_path, "long_som.jsonl", edit)
+    out = tmp_path / "rep"
+    assert _report(bench, out, path) == 0
+    page = (out / "index.html").read_text()
+    assert len(page) < 200_000 and "the whole output" in page
+    links = [s.split("'")[0] for s in page.split("<a href='")[1:]]
+    assert len(links) == 1 and (out / links[0]).read_text() == huge
+
+
+def test_a_report_against_the_wrong_bench_is_exit_2(runs, tmp_path, capsys):
+    # predictions whose image ids the bench does not have score nothing
+    bench, preds = runs
+
+    def edit(recs):
+        for r in recs:
+            r["image_id"] += 10_000
+            r.pop("image", None)
+
+    path = _edited(preds, tmp_path, "other_som.jsonl", edit)
+    assert _report(bench, tmp_path / "rep", path) == 2
+    assert "matches" in capsys.readouterr().err
+
+
+def _touch_in(folder: Path, name: str) -> Path:
+    folder.mkdir()
+    _touch(folder / name)
+    return folder

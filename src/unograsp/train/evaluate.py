@@ -82,7 +82,12 @@ def evaluate_model(model, processor, cfg: dict[str, Any]) -> dict[str, Any]:
     result: dict[str, Any] = {"predictions": str(pred_path)}
     for protocol in ("official", "strict"):
         scores = evaluate(gt_rows, preds, setting, protocol, instance_map_loader=loader)
-        (out / f"eval_{split}_{setting}_{protocol}.json").write_text(json.dumps(scores, indent=2), encoding="utf-8")
+        # The same files `unograsp eval --json` and `--per-query` write.
+        queries = scores.pop("queries")
+        stem = out / f"eval_{split}_{setting}_{protocol}"
+        stem.with_suffix(".json").write_text(json.dumps(scores, indent=2), encoding="utf-8")
+        stem.with_name(stem.name + "_per_query.jsonl").write_text(
+            "".join(json.dumps(q) + "\n" for q in queries), encoding="utf-8")
         result[protocol] = scores
     return result
 

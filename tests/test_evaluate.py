@@ -10,6 +10,8 @@ import pytest
 from unograsp.evaluation.evaluate import OFFICIAL, STRICT, evaluate
 from unograsp.evaluation.metrics import set_prf
 from unograsp.evaluation.readers import MaskLoader, load_gt, load_predictions
+from unograsp.unobench.layout import ANNOTATIONS
+from unograsp.unobench.writer import BenchWriter, encode_instance_map
 from unograsp.traces import write_nlp, write_som
 
 PERFECT = set_prf([1], [1])[2]  # the epsilon F1 of a perfect match, 0.999999985...
@@ -117,16 +119,16 @@ def test_unknown_and_invalid_records_are_counted():
         pred(1, 42, write_som([[42]])),                      # unknown query object on a known image
         {"image_id": 1, "model_output": "<answer>[2]</answer>"},  # no query_object
         {"query_object": 2, "model_output": "x"},            # no image id and no image path
-        {"image_id": 2, "query_object": 3},                  # no model_output
+        {"image_id": 2, "query_object": 3},                  # no model_output: official reads "", strict: invalid
         {"image_id": float("inf"), "query_object": 3, "model_output": "x"},  # JSON Infinity as an id
         {"image": ["images_som/image_000002.png"], "query_object": "4",
          "model_output": write_som([[6, 4]])},               # id from the image path, string target: usable
     ]
-    for protocol in (OFFICIAL, STRICT):
+    for protocol, invalid, predicted in ((OFFICIAL, 3, 3), (STRICT, 4, 2)):
         res = evaluate(GT, preds, "som", protocol)
         assert res["unknown_predictions"] == 2
-        assert res["invalid_records"] == 4
-        assert res["coverage"]["predicted"] == 2
+        assert res["invalid_records"] == invalid
+        assert res["coverage"]["predicted"] == predicted
 
 
 def test_garbage_output_is_a_parse_failure_not_a_crash():
@@ -157,8 +159,7 @@ def _nlp_bench(tmp_path):
     """
     imap = np.zeros((30, 412), dtype=np.int32)
     imap[:, 372:392], imap[:, 392:] = 1, 2
-    (tmp_path / "annotations").mkdir()
-    np.save(tmp_path / "annotations" / "image_000001.npy", imap)
+    BenchWriter(tmp_path, all_folders=False).image_file(ANNOTATIONS, 1, encode_instance_map(imap))
     names = {1: ("red box", (5, 10)), 2: ("blue can", (30, 10))}
     gt = [gt_row(1, 1, [[2, 1]], "Easy"), gt_row(1, 2, [[2]], "Easy"), gt_row(2, 1, [[1]], "No-Occ")]
     return gt, names

@@ -15,7 +15,7 @@ import pytest
 
 from unograsp import cli
 from unograsp.reasoners.base import Request
-from unograsp.reasoners.prompts import qwen_resized_size
+from unograsp.reasoners.frames import qwen_resized_size
 
 from support import drawn_bench
 
@@ -25,7 +25,7 @@ pytestmark = [pytest.mark.hf, pytest.mark.skipif(not HAS_HF, reason="needs torch
 
 @pytest.fixture(scope="session")
 def tiny_qwen(tmp_path_factory):
-    from unograsp.testing.tiny_qwen import build_tiny_qwen
+    from unograsp.train.tiny_qwen import build_tiny_qwen
 
     return build_tiny_qwen(tmp_path_factory.mktemp("tiny_qwen"))
 

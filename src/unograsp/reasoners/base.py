@@ -9,10 +9,14 @@ from the benchmark it was built with, and says so in its name).
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
+
+from unograsp.traces import add_image_token
 
 SETTINGS = ("som", "nlp")
 
@@ -58,7 +62,7 @@ class Request:
     @property
     def human(self) -> str:
         """The human turn as recorded: ``<image>\\n`` + question."""
-        return "<image>\n" + self.question
+        return add_image_token(self.question)
 
 
 @runtime_checkable
@@ -84,13 +88,41 @@ class BaseReasoner:
     name: ClassVar[str] = "base"
     inputs: ClassVar[frozenset[str]] = frozenset()
     reads_answer: ClassVar[bool] = False
+    #: The dataclass of a reasoner's settings (one field per setting, with its default), or None.
+    Settings: ClassVar[type | None] = None
+    #: What ``model`` must name, for a reasoner that cannot run without one (None: it can).
+    model_help: ClassVar[str | None] = None
+    config: Any = None
+
+    def configure(self, given: Mapping[str, Any]) -> Any:
+        """``self.config = Settings(**given)``.
+
+        Raises:
+            UsageError: a setting the dataclass lacks (naming the valid ones), or no model where one is needed.
+        """
+        from unograsp.errors import UsageError
+
+        names = [f.name for f in dataclasses.fields(self.Settings)]
+        unknown = sorted(set(given) - set(names))
+        if unknown:
+            raise UsageError(f"{', '.join(unknown)} does not apply to the {self.name} reasoner "
+                             f"(its settings: {', '.join(names)})")
+        self.config = self.Settings(**given)
+        if self.model_help is not None and not getattr(self.config, "model", None):
+            raise UsageError(f"the {self.name} reasoner needs --model ({self.model_help})")
+        return self.config
 
     def reason(self, requests: list[Request]) -> list[str]:
         raise NotImplementedError
 
-    def settings(self) -> dict[str, Any]:
-        """The resolved settings, recorded beside the predictions."""
+    def recorded(self) -> dict[str, Any]:
+        """What :meth:`settings` records besides the config (derived values, ICL images)."""
         return {}
+
+    def settings(self) -> dict[str, Any]:
+        """The resolved settings, recorded beside the predictions: the config, then :meth:`recorded`."""
+        config = dataclasses.asdict(self.config) if self.config is not None else {}
+        return {**config, **self.recorded()}
 
     def close(self) -> None:
         """Release clients, caches or engines."""

@@ -93,6 +93,10 @@ def _check_run(args, suite: dict) -> None:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
     if args.icl and not args.icl_bench:
         raise UsageError("--icl needs --icl-bench (a benchmark whose train split gives the examples)")
+    if args.icl:
+        for name in args.reasoner:
+            if not reasoners.takes(name, "examples"):
+                raise UsageError(f"--icl does not apply to the {name} reasoner")
     if not suite["scenarios"]:
         raise UsageError(f"--suite {args.suite}: holds no scenarios")
     out = Path(args.out)

@@ -10,7 +10,6 @@ after ``kill -9`` and a rerun are the same bytes as an uninterrupted run.
 from __future__ import annotations
 
 import argparse
-import inspect
 import os
 from pathlib import Path
 from typing import Any
@@ -31,11 +30,13 @@ def contestants(opts: dict) -> list[Contestant]:
     reasoners.available()  # fills the registry (a fresh worker process starts empty)
     out = []
     for name in opts["reasoners"]:
-        factory = reasoners.REGISTRY[name]
-        per_step = "bench" in inspect.signature(factory).parameters and not opts.get("icl_bench")
+        # A reasoner that reads the bench (the oracle and its GT) is built on every step's one-image folder.
+        per_step = reasoners.takes(name, "bench")
 
-        def make(bench_dir: str, name=name) -> Any:
-            ns = argparse.Namespace(reasoner=name, bench=opts.get("icl_bench") or bench_dir, split="test",
+        def make(bench_dir: str, name=name, per_step=per_step) -> Any:
+            # ICL examples come from --icl-bench; a bench reader (the oracle) reads this step's folder.
+            bench = bench_dir if per_step else (opts.get("icl_bench") or bench_dir)
+            ns = argparse.Namespace(reasoner=name, bench=bench, split="test",
                                     setting=opts["setting"], set=list(opts.get("set", [])), icl=opts.get("icl", False),
                                     icl_split=opts.get("icl_split", "train"), no_cache=True, cache=None,
                                     **{k: opts.get(k) for k in REASONER_FLAGS})

@@ -57,12 +57,15 @@ def main() -> None:
         steps = [s for s in steps if "step" in s]
         sim = [s["seconds_sim"] for s in steps if s["executed"]]
         attempts = sum(max(1, s["outcome"]["attempts"]) for s in steps if s["executed"])
+        # One observation per (episode, step), shared by the reasoners of a paper-mode step.
+        observe = {(s["scenario"], s["episode"], s["step"]): s.get("seconds_observe", 0.0) for s in steps}
         rss = max(json.loads(x)["worker_peak_rss_mb"] for x in (run / "episodes.jsonl").read_text().splitlines())
         print(markdown_table(results))
         print(f"{mode}/{executor}: wall {wall:.1f} s for {results['scenarios']} scenarios on {args.workers} workers; "
               f"{len(steps)} reasoner steps, {wall * args.workers / max(1, len(steps)):.2f} worker-s per step; "
               f"simulation per execution mean {np.mean(sim) if sim else 0:.2f} s (max {max(sim, default=0):.2f}), "
-              f"per attempt {sum(sim) / max(1, attempts):.2f} s; peak worker RSS {rss:.0f} MB\n", flush=True)
+              f"per attempt {sum(sim) / max(1, attempts):.2f} s; rendering per observation "
+              f"{np.mean(list(observe.values())):.3f} s; peak worker RSS {rss:.0f} MB\n", flush=True)
 
 
 if __name__ == "__main__":

@@ -171,7 +171,9 @@ class Episode:
 
     # ------------------------------------------------------------ one observation, one answer
     def _look(self, tmp: Path, step: int):
+        t = time.perf_counter()
         obs = self.robot.observe()
+        self._t_observe = time.perf_counter() - t  # rendering (simulation) or the camera and segmenter (real)
         view = view_of(obs)
         graph, cut = current_graph(view)
         tr = truth(graph, self.sc.target, cut)
@@ -194,7 +196,8 @@ class Episode:
                "truth": {"tops": list(tr.tops), "ancestors": list(tr.ancestors), "free": tr.free,
                          "cyclic": tr.cyclic},
                "executed": outcome is not None, "outcome": outcome.to_dict() if outcome is not None else None,
-               "seconds_reason": round(t_reason, 4), "seconds_sim": round(t_sim, 4)}
+               "seconds_reason": round(t_reason, 4), "seconds_sim": round(t_sim, 4),
+               "seconds_observe": round(getattr(self, "_t_observe", 0.0), 4)}
         if old is None:
             self.log.append(row)
             if self.images is not None:

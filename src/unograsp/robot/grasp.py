@@ -19,10 +19,10 @@ import numpy as np
 from unograsp.robot.interface import Outcome
 
 STROKE_M = 0.085
-MAX_WIDTH_M = 0.079  # the object across the finger line, leaving 3 mm each side
+MAX_WIDTH_M = 0.081  # the object across the finger line, leaving 2 mm each side
 MIN_OVERLAP_M = 0.008  # pad length on the object, at least
-PRESHAPE_M = 0.010  # opening beyond the object on each side
-FINGER_T = 0.012  # finger thickness along the closing line
+PRESHAPE_M = 0.006  # opening beyond the object on each side
+FINGER_T = 0.008  # finger thickness along the closing line
 FINGER_W = 0.02  # finger width across it
 FINGER_L = 0.05  # finger length below the palm
 GRIP_DEPTH = 0.02  # fingertips this far below the object's top

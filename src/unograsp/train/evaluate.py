@@ -82,6 +82,7 @@ def evaluate_model(model, processor, cfg: dict[str, Any]) -> dict[str, Any]:
     result: dict[str, Any] = {"predictions": str(pred_path)}
     for protocol in ("official", "strict"):
         scores = evaluate(gt_rows, preds, setting, protocol, instance_map_loader=loader)
+        scores.pop("queries")  # the per-query records: the files hold the `unograsp eval --json` schema
         (out / f"eval_{split}_{setting}_{protocol}.json").write_text(json.dumps(scores, indent=2), encoding="utf-8")
         result[protocol] = scores
     return result

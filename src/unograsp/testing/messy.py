@@ -112,7 +112,10 @@ def _case(rng: random.Random, word: str) -> str:
 
 def _tag(rng: random.Random, name: str, closing: bool = False) -> str:
     t = f"</{name}>" if closing else f"<{name}>"
-    return _case(rng, t) if rng.random() < 0.15 else t
+    r = rng.random()
+    if r < 0.02:  # letters that case-fold to ASCII: long s and the Kelvin sign
+        return t.replace("s", "\u017f").replace("k", "\u212a")
+    return _case(rng, t) if r < 0.15 else t
 
 
 def _som_step(rng: random.Random, child: int, parent: int) -> str:

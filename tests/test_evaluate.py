@@ -215,3 +215,17 @@ def test_challenge_nl_points(tmp_path):
     # row 1's GT path has length 1: No-Occ under official NLP; row 2 has no prediction: skipped
     assert (res["groups"]["No-Occ"]["n"], res["groups"]["No-Occ"]["SR-P"]) == (1, 0.0)
     assert res["groups"]["Easy"]["OP"] is None
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_evaluate_leaves_the_collector_as_it_found_it(enabled):
+    # evaluate() pauses the cyclic collector while it runs; the caller's setting comes back
+    import gc
+
+    was = gc.isenabled()
+    try:
+        (gc.enable if enabled else gc.disable)()
+        evaluate(GT, [perfect(r) for r in GT], "som", OFFICIAL)
+        assert gc.isenabled() is enabled
+    finally:
+        (gc.enable if was else gc.disable)()

@@ -111,6 +111,20 @@ def _nothing_scored(results: list[dict[str, Any]], records: list, args: argparse
 
 def run(args: argparse.Namespace) -> int:
     """Run ``unograsp eval``; returns the exit code."""
+    import gc
+
+    # The command builds tens of thousands of records and frees little: the cyclic
+    # collector would only rescan them while they pile up (evaluate() pauses it too).
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _run(args)
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _run(args: argparse.Namespace) -> int:
     from unograsp.evaluation.evaluate import evaluate
     from unograsp.evaluation.readers import load_gt, load_predictions, load_submission
 

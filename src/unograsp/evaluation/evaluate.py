@@ -36,6 +36,7 @@ scipy (MP_NED loads it only for more than three paths a side).
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -242,6 +243,20 @@ def evaluate(
     Raises:
         GTRowError: a GT row of the wrong type.
     """
+    # The collector would walk every record and parsed output again and again while
+    # they pile up (a fifth of the time on 20,000 queries); nothing here makes cycles.
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
+                         malformed_lines)
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
+              malformed_lines) -> dict[str, Any]:
     proto = PROTOCOLS[protocol] if isinstance(protocol, str) else protocol
     if setting not in ("som", "nlp"):
         raise ValueError(f"setting must be 'som' or 'nlp', got {setting!r}")

@@ -10,15 +10,11 @@ Every filter is counted in the build summary.
 
 from __future__ import annotations
 
-import platform
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
-
-import cv2
-import numpy as np
 
 from unograsp.bench import naming, splits, stats
 from unograsp.bench.som import draw_marks
@@ -29,6 +25,7 @@ from unograsp.scene import SceneFormatError, View, encode_png
 from unograsp.traces import STYLES
 from unograsp.unobench import layout, records
 from unograsp.unobench.writer import BenchWriter, depth_mm, encode_instance_map, write_json
+from unograsp.versions import versions
 
 BUILD_FORMAT = "unograsp-bench/1"
 
@@ -227,22 +224,18 @@ def _run_all(units, cfg: BuildConfig, progress) -> list[ViewResult]:
             out.extend(run_unit(u, cfg))
             progress()
         return out
-    from concurrent.futures import ProcessPoolExecutor
+    from unograsp.workers import WorkerPool
 
-    with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
+    # Ctrl-C reaches this process only; it ends the workers at once instead of waiting for them.
+    with WorkerPool(max_workers=cfg.workers) as pool:
         for res in pool.map(run_unit, units, [cfg] * len(units), chunksize=1):
             out.extend(res)
             progress()
     return out
 
 
-def versions() -> dict[str, str]:
-    """Versions that can change a build's bytes."""
-    import unograsp
-
-    out = {"unograsp": unograsp.__version__, "python": platform.python_version(), "numpy": np.__version__,
-           "opencv": cv2.__version__}
-    return out
+# The packages whose versions can change a build's bytes.
+VERSIONED = ("unograsp", "numpy", "opencv-python-headless", "scipy")
 
 
 def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str, Any]:
@@ -368,11 +361,12 @@ def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
         raise UsageError(f"--out {out}: folder is not empty and holds no earlier build; choose another")
     units = _load_units(cfg)
     t0 = time.perf_counter()
-    from rich.progress import Progress
+    from unograsp.progress import progress_bar
 
-    with Progress(console=console, transient=True, disable=console is None) as bar:
-        task = bar.add_task("building", total=len(units))
-        results = _run_all(units, cfg, lambda: bar.advance(task))
+    # A bar on a terminal, a line every few scenes in a log file.
+    with progress_bar(len(units), disable=console is None, label="building",
+                      stream=getattr(console, "file", None)) as advance:
+        results = _run_all(units, cfg, advance)
     if results and all(r.error is not None for r in results):
         raise UsageError(f"--scenes {cfg.scenes}: no readable scene ({results[0].error})")
     # An earlier build is replaced only now, so a build that fails above leaves it whole.
@@ -381,7 +375,7 @@ def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     done = assemble(results, cfg, out)
     done["seconds"] = round(time.perf_counter() - t0, 3)
-    config = {"format": BUILD_FORMAT, "config": asdict(cfg), "versions": versions(),
+    config = {"format": BUILD_FORMAT, "config": asdict(cfg), "versions": versions(VERSIONED),
               "command": command_for(cfg),
               "summary": done["summary"]}
     write_json(out / "build_config.json", config)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import logging
-import platform
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +28,8 @@ def trainer_args(mode: str, cfg: dict[str, Any]):
             if kwargs.get(key):
                 log.warning("no CUDA device: %s turned off for this CPU run", key)
                 kwargs[key] = False
+        # TRL turns bf16 on when a recipe leaves it out, and transformers then stops with a GPU error.
+        kwargs.setdefault("bf16", False)
         if kwargs.get("deepspeed"):
             raise UsageError("DeepSpeed needs CUDA GPUs; drop --deepspeed for a CPU run")
     kwargs.pop("resume_from_checkpoint", None)  # passed to train(), the config field is unused by Trainer
@@ -98,17 +99,38 @@ def peft_config(cfg: dict[str, Any]):
                            task_type="CAUSAL_LM")
 
 
-def versions() -> dict[str, str]:
-    """Versions of the stack this run used."""
-    import importlib.metadata as md
+def versions() -> dict[str, str | None]:
+    """Versions of the stack this run used (installed packages only)."""
+    from unograsp.versions import versions as package_versions
 
-    out = {"python": platform.python_version()}
-    for name in ("unograsp", "torch", "transformers", "trl", "accelerate", "datasets", "peft", "deepspeed"):
-        try:
-            out[name] = md.version(name)
-        except md.PackageNotFoundError:
-            continue
-    return out
+    return package_versions(("unograsp", "torch", "transformers", "trl", "accelerate", "datasets", "peft",
+                             "deepspeed"), with_missing=False)
+
+
+def build_trainer(mode: str, cfg: dict[str, Any], trainer_name: str, train_dataset, **extra: Any):
+    """A TRL trainer (``SFTTrainer``, ``GRPOTrainer``) ready to ``train()``: the one builder of both recipes.
+
+    The trainer arguments come first, then the model (ZeRO-3 shards while
+    loading), then ``train_dataset(cfg)``. Its ``train(resume_from_checkpoint=...)``
+    restores the checkpoint's weights too (:mod:`unograsp.train.checkpoints`),
+    not only optimizer and step.
+
+    Args:
+        mode: "sft" or "grpo" (the recipe's trainer arguments).
+        cfg: the resolved config.
+        trainer_name: the TRL class name.
+        train_dataset: ``cfg -> datasets.Dataset``.
+        **extra: further trainer arguments (GRPO's ``reward_funcs``).
+    """
+    from unograsp.train.checkpoints import with_resume
+
+    trl = require("trl", "train")
+    args = trainer_args(mode, cfg)
+    processor = load_processor(cfg)
+    model = load_model(cfg, args)
+    trainer_class = with_resume(getattr(trl, trainer_name))
+    return trainer_class(model=model, args=args, train_dataset=train_dataset(cfg), processing_class=processor,
+                         peft_config=peft_config(cfg), **extra)
 
 
 def write_record(mode: str, cfg: dict[str, Any], output_dir: str | Path, argv: list[str] | None = None) -> Path:
@@ -202,5 +224,5 @@ def train_and_evaluate(kind: str, build_trainer, cfg: dict[str, Any], argv: list
     return {"train": result.metrics, "eval": evaluation}
 
 
-__all__ = ["trainer_args", "load_processor", "load_model", "vision_tower", "peft_config", "versions",
+__all__ = ["build_trainer", "trainer_args", "load_processor", "load_model", "vision_tower", "peft_config", "versions",
            "write_record", "resume_arg", "finish", "train_and_evaluate", "merge_adapter", "MERGED_DIR", "RECORD_NAME"]

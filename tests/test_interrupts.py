@@ -98,15 +98,17 @@ GEN = ["--scenes", "200", "--workers", "2", "--size", "160x120", "--objects", "5
 
 @needs_gl
 @pytest.mark.parametrize("times,when", [
-    (1, "scene"),    # once, after a scene is done: the summary says interrupted, the scene is kept
-    (2, "scene"),    # twice: the second Ctrl-C ends it at once, still without a traceback
-    (1, "start"),    # once while the workers are still starting (their imports must not print tracebacks)
-    (2, "start"),    # twice while they start
+    (1, "scene"),  # once, after a scene is done: the summary says interrupted, the scene is kept
+    (2, "scene"),  # twice: the second Ctrl-C ends it at once, still without a traceback
+    (1, 0.5),      # once while the workers are still starting (their imports must not print tracebacks)
+    (2, 0.5),      # twice while they start
+    (1, 0.8),      # ... a little later in their start-up
+    (2, 0.8),
 ])
 def test_generate_with_workers_stops_at_once(tmp_path, times, when):
     out = tmp_path / "scenes"
     started = time.monotonic()
-    ready = _scenes_done(out) if when == "scene" else (lambda err: time.monotonic() - started > 0.6)
+    ready = _scenes_done(out) if when == "scene" else (lambda err: time.monotonic() - started > when)
     got = interrupt(["generate", "--out", str(out), *GEN], ready, times, tmp_path)
     _assert_clean(got)
     from unograsp.scene import is_complete
@@ -115,8 +117,9 @@ def test_generate_with_workers_stops_at_once(tmp_path, times, when):
     if when == "scene":
         assert kept, "the finished scene was lost"
     if times == 1 and when == "scene":
+        # the summary says so (it counts the scenes whose results arrived; a worker may have saved one more)
         summary = json.loads((out / "run_summary.json").read_text())
-        assert summary["interrupted"] and summary["scenes"] >= len(kept) >= 1
+        assert summary["interrupted"] and summary["scenes"] <= len(kept)
 
 
 @pytest.fixture(scope="module")
@@ -133,8 +136,9 @@ def big_scenes(tmp_path_factory):
 
 @pytest.mark.parametrize("times", [1, 2])  # once, and twice in a row
 def test_build_with_workers_stops_at_once(tmp_path, big_scenes, times):
+    started = time.monotonic()
     got = interrupt(["build", "--scenes", str(big_scenes), "--out", str(tmp_path / "bench"), "--workers", "2"],
-                    lambda err: "building " in err, times, tmp_path)
+                    lambda err: "building " in err or time.monotonic() - started > 2.0, times, tmp_path)
     _assert_clean(got)
     assert not (tmp_path / "bench" / "build_config.json").exists()  # an interrupted build writes no bench
 

@@ -76,15 +76,43 @@ def _second_interrupt_handler(signum, frame) -> None:
     os._exit(130)
 
 
+_STATE = {"interrupted": False}  # set by a real Ctrl-C (SIGINT), not by a KeyboardInterrupt raised in code
+
+
 def _interrupt_handler(signum, frame) -> None:
     # The first Ctrl-C unwinds the command normally (its cleanup runs); from now on a second one exits at once.
+    _STATE["interrupted"] = True
     signal.signal(signal.SIGINT, _second_interrupt_handler)
     raise KeyboardInterrupt
+
+
+def _interrupted() -> int:
+    sys.stderr.write("interrupted; finished work is kept, rerun the same command to resume\n")
+    return 130
+
+
+def _leave_after_interrupt() -> None:
+    """End the process now with 130, after its exit handlers, once a Ctrl-C has stopped the command.
+
+    The command's own cleanup has run. Python's normal shutdown would then
+    reset SIGINT (a second Ctrl-C in that stretch kills the process by
+    signal) and, when the Ctrl-C landed inside an ``eval`` of a half-done
+    import, exits by SIGINT itself instead of with 130.
+    """
+    import atexit
+
+    try:
+        atexit._run_exitfuncs()  # multiprocessing's clean-up (semaphores, children), logging's flush
+        sys.stdout.flush()
+        sys.stderr.flush()
+    finally:
+        os._exit(130)
 
 
 def main(argv: list[str] | None = None) -> int:
     from unograsp.errors import UsageError
 
+    entry_point = argv is None  # the program itself (console script, python -m), not a caller in Python
     argv = list(sys.argv[1:] if argv is None else argv)
     # Only the chosen subcommand's module is imported (first positional word).
     chosen = next((a for a in argv if not a.startswith("-")), None)
@@ -97,18 +125,25 @@ def main(argv: list[str] | None = None) -> int:
     own_sigint = (threading.current_thread() is threading.main_thread()
                   and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
     if own_sigint:
+        _STATE["interrupted"] = False
         signal.signal(signal.SIGINT, _interrupt_handler)
     try:
         return int(args._module.run(args) or 0)
-    except UsageError as exc:
-        sys.stderr.write(f"unograsp {args.command}: error: {exc}\n")
-        return 2
     except KeyboardInterrupt:
-        sys.stderr.write("interrupted; finished work is kept, rerun the same command to resume\n")
-        return 130
+        return _interrupted()
+    except Exception as exc:
+        if _STATE["interrupted"]:
+            # Some library turned the Ctrl-C into its own error (an import failing half-way): still an interrupt.
+            return _interrupted()
+        if isinstance(exc, UsageError):
+            sys.stderr.write(f"unograsp {args.command}: error: {exc}\n")
+            return 2
+        raise
     finally:
-        if own_sigint:
+        if own_sigint and not _STATE["interrupted"]:
             signal.signal(signal.SIGINT, signal.default_int_handler)
+        elif own_sigint and entry_point:
+            _leave_after_interrupt()
 
 
 if __name__ == "__main__":

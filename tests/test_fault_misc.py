@@ -134,3 +134,44 @@ def test_package_metadata_and_docs_agree():
     assert len(set(pins.values())) == 1, pins
     readme = (ROOT / "README.md").read_text()
     assert "~/.cache/unograsp" in readme and "UNOGRASP_CACHE" in readme
+
+
+def test_a_minimal_recipe_on_a_cpu_builds_its_trainer_config(tmp_path):
+    # TRL turns bf16 on when a recipe leaves it out, and transformers then refuses a machine without a GPU
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("trl")
+    if torch.cuda.is_available():
+        pytest.skip("the CPU fallback is what is tested")
+    from unograsp.train import config, runner
+
+    cfg = config.resolve("sft", {"model_name_or_path": str(tmp_path), "bench": str(tmp_path),
+                                 "output_dir": str(tmp_path / "o")})
+    assert runner.trainer_args("sft", cfg).bf16 is False
+
+
+def test_plan_gives_no_plan_when_the_reasoner_gives_no_answer(tmp_path, capsys):
+    # a reasoner that fails is not "unobstructed: grasp it now": no JSON, one line, exit 1
+    import cv2
+    import numpy as np
+
+    from unograsp.reasoners import register
+    from unograsp.reasoners.base import BaseReasoner
+    from unograsp.reasoners.failures import FailedOutput
+    from unograsp.testing.drawn import Shape, view_from_shapes
+
+    @register("test-failing")
+    class Failing(BaseReasoner):
+        name = "test-failing"
+
+        def reason(self, requests):
+            return [FailedOutput("the model server is down") for _ in requests]
+
+    view = view_from_shapes((40, 60), [Shape(1, (5, 5, 30, 30), depth=0.9), Shape(2, (20, 10, 50, 35), depth=0.85)])
+    cv2.imwrite(str(tmp_path / "rgb.png"), view.rgb[:, :, ::-1])
+    cv2.imwrite(str(tmp_path / "depth.png"), np.round(view.depth * 1000).astype(np.uint16))
+    np.save(tmp_path / "masks.npy", view.instance_map)
+    code = cli.main(["plan", "--rgb", str(tmp_path / "rgb.png"), "--depth", str(tmp_path / "depth.png"),
+                     "--masks", str(tmp_path / "masks.npy"), "--target", "1", "--reasoner", "test-failing"])
+    out = capsys.readouterr()
+    assert code == 1 and out.out == "" and "the model server is down" in out.err
+    assert len(out.err.strip().splitlines()) == 1

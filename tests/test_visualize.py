@@ -84,7 +84,7 @@ def test_a_damaged_scene_is_skipped_and_reported(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("make, flags, message", [
-    (lambda d: None, [], "not a folder"),                        # --scenes does not exist
+    (lambda d: None, [], "no such folder"),                      # --scenes does not exist
     (lambda d: d.mkdir(), [], "no complete scene folders"),      # an empty folder
     (lambda d: d.mkdir(), ["--n", "0"], "--n"),                  # nothing to show
 ])

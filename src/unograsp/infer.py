@@ -12,19 +12,17 @@ package versions go to PRED.config.json beside the predictions.
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import os
-import platform
 import sys
 import time
-from importlib import metadata
 from pathlib import Path
 from typing import Any, Iterable
 
 from unograsp.errors import UsageError, check_folder, writable_file
 from unograsp.reasoners.base import Request
 from unograsp.reasoners.failures import FailedOutput, RunAborted
+from unograsp.versions import versions
 
 _VERSIONED = ("unograsp", "numpy", "opencv-python-headless", "torch", "transformers", "qwen-vl-utils",
               "vllm", "openai", "google-genai")
@@ -129,16 +127,6 @@ def config_path(out: Path) -> Path:
                          else out.name + ".config.json")
 
 
-def versions() -> dict[str, str | None]:
-    out: dict[str, str | None] = {"python": platform.python_version()}
-    for pkg in _VERSIONED:
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = None
-    return out
-
-
 # ----------------------------------------------------------------- requests
 
 def _turn(record: dict, who: str) -> str:
@@ -170,7 +158,7 @@ def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str]
     ``last`` shares the arrays of consecutive records on one image (reasoners only read them).
     """
     last = last or _LastImage()
-    from unograsp.reasoners.prompts import target_from_question
+    from unograsp.reasoners.questions import target_from_question
     from unograsp.traces import strip_image_token
 
     image_id = int(record["image_id"])
@@ -213,44 +201,23 @@ def _parse_set(items: list[str]) -> dict[str, Any]:
 
 
 def make_reasoner(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:
-    """Build the reasoner from the flags; flags it does not take are a usage error."""
+    """Build the reasoner from the flags with :func:`unograsp.reasoners.make`; returns it and the given settings."""
     from unograsp import reasoners
 
-    reasoners.available()
-    if args.reasoner not in reasoners.REGISTRY:
-        raise UsageError(f"unknown reasoner {args.reasoner!r}; choose one of {', '.join(reasoners.available())}")
-    factory = reasoners.REGISTRY[args.reasoner]
-    params = inspect.signature(factory).parameters
-    open_kwargs = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
     given = {k: getattr(args, k) for k in ("model", "style", "base_url", "api_key_env", "temperature",
                                            "max_new_tokens", "min_pixels", "max_pixels", "rpm", "retries")
              if getattr(args, k, None) is not None}
     given.update(_parse_set(args.set))
-    for key in given:
-        if key not in params and not open_kwargs:
-            raise UsageError(f"--{key.replace('_', '-')} does not apply to the {args.reasoner} reasoner")
-    context: dict[str, Any] = {"bench": args.bench, "split": args.split, "setting": args.setting}
-    if not args.no_cache:
-        context["cache_path"] = args.cache or str(out.with_name(out.stem + ".cache.sqlite"))
-    else:
-        context["cache_path"] = None
+    context: dict[str, Any] = {"bench": args.bench, "split": args.split, "setting": args.setting,
+                               "cache_path": None if args.no_cache
+                               else args.cache or str(out.with_name(out.stem + ".cache.sqlite"))}
     if args.icl:
-        if "examples" not in params:
+        if not reasoners.takes(args.reasoner, "examples"):
             raise UsageError(f"--icl does not apply to the {args.reasoner} reasoner")
         from unograsp.reasoners.icl import select_examples
 
         context["examples"] = select_examples(args.bench, args.setting, split=args.icl_split)
-    kwargs = dict(given)
-    kwargs.update({k: v for k, v in context.items() if k in params})
-    try:
-        reasoner = factory(**kwargs)
-    except UsageError:
-        raise
-    except (TypeError, ValueError, KeyError, AttributeError, IndexError, OverflowError) as exc:
-        # e.g. the oracle reading a GT file whose rows have the wrong types
-        what = f"{type(exc).__name__}: {exc}"[:200]
-        raise UsageError(f"--reasoner {args.reasoner}: cannot start it from these inputs ({what})") from None
-    return reasoner, given
+    return reasoners.make(args.reasoner, context, **given), given
 
 
 # --------------------------------------------------------------------- run
@@ -365,7 +332,7 @@ def run(args: argparse.Namespace) -> int:
         "reasoner_settings": reasoner.settings() if hasattr(reasoner, "settings") else given,
         "reads_answer": bool(getattr(reasoner, "reads_answer", False)),
         "queries": len(records),
-        "versions": versions(),
+        "versions": versions(_VERSIONED),
         "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     tmp = cfg_file.with_suffix(".json.tmp")

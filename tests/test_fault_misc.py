@@ -175,3 +175,14 @@ def test_plan_gives_no_plan_when_the_reasoner_gives_no_answer(tmp_path, capsys):
     out = capsys.readouterr()
     assert code == 1 and out.out == "" and "the model server is down" in out.err
     assert len(out.err.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(not __import__("support").gl_ok(), reason="no headless OpenGL for MuJoCo here")
+def test_generate_prints_progress_lines_into_a_log(tmp_path):
+    # stderr to a pipe (a log file): a line per scene here (two scenes), the last at 2/2
+    env = dict(os.environ, PYTHONPATH=str(SRC), OMP_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-m", "unograsp.cli", "generate", "--out", str(tmp_path / "s"),
+                           "--scenes", "2", "--size", "64x64", "--objects", "2-3", "--views", "top",
+                           "--assets", "primitives"], capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "scenes 1/2 (50%)" in proc.stderr and "scenes 2/2 (100%)" in proc.stderr

@@ -10,7 +10,7 @@ import pytest
 
 from unograsp.bench.build import BuildConfig, build
 from unograsp.scene import save_scene
-from unograsp.unobench import UnoBench, UnoBenchError
+from unograsp.unobench import Record, UnoBench, UnoBenchError, layout
 
 
 @pytest.fixture(scope="module")
@@ -124,3 +124,72 @@ def test_released_npz_fallback_for_depth(bench):
     assert d.dtype == np.float32 and d[0, 0] == 0.0 and d[0, 1] == 0.0  # invalid -> 0
     assert d[5, 5] == pytest.approx(0.555)  # centimetres -> metres
     assert UnoBench(bench).depth(ub.image_ids[1]) is None  # no file for that view: no depth
+
+
+# (call, expected): every released file name comes from unograsp.unobench.layout.
+LAYOUT_NAMES = [
+    (lambda: layout.image_stem(123), "image_000123"),                                # six-digit ids
+    (lambda: layout.image_file(layout.IMAGES_SOM, 7), "images_som/image_000007.png"),  # a SoM image
+    (lambda: layout.image_file(layout.ANNOTATIONS, 7), "annotations/image_000007.npy"),  # an instance map
+    (lambda: layout.gt_name("val"), "val_GT.json"),                                   # GT of a split
+    (lambda: layout.records_name("test", "nlp"), "test_nlp.jsonl"),                   # the plain records
+    (lambda: layout.records_name("train", "som", "answer_only"), "train_som_answer_only.jsonl"),  # a variant
+    (lambda: layout.npz_name("12", 3), "scene12_view3.npz"),                          # released npz fallback
+    (lambda: layout.names_key("scene_000001", 1), "scene_000001/1_rgb.png"),          # name_for_all key
+]
+
+
+@pytest.mark.parametrize("call,expected", LAYOUT_NAMES)
+def test_layout_names(call, expected):
+    assert call() == expected
+
+
+# (human turn as stored, question): the one <image> rule.
+IMAGE_TOKEN_CASES = [
+    ("<image>\nWhich object?", "Which object?"),     # the released form
+    ("<image>\n\nWhich object?", "Which object?"),   # extra newlines after the token
+    ("Which object?", "Which object?"),             # no token: unchanged
+]
+
+
+@pytest.mark.parametrize("human,question", IMAGE_TOKEN_CASES)
+def test_image_token_rule(human, question):
+    from unograsp.traces import add_image_token, strip_image_token
+
+    assert strip_image_token(human) == question
+    assert strip_image_token(add_image_token(question)) == question
+
+
+def test_writer_record_and_reader_round_trip(tmp_path):
+    from unograsp.unobench.writer import BenchWriter, encode_instance_map
+
+    imap = np.arange(12, dtype=np.int32).reshape(3, 4) % 3
+    rec = Record(layout.image_file(layout.IMAGES_SOM, 5), 5, 2, "sys", "Which object?", "<answer>[1]</answer>")
+    gt = [{"image_id": 5, "scene_id": "s", "view_id": 0, "query_object": 2, "top_objects": [1]}]
+    writer = BenchWriter(tmp_path, all_folders=False)
+    writer.image_file(layout.ANNOTATIONS, 5, encode_instance_map(imap))
+    writer.records(layout.records_name("train", "som"), [rec.to_dict()])
+    writer.gt("train", gt)
+    ub = UnoBench(tmp_path)
+    assert ub.records("train", "som")[0]["conversations"][1]["value"] == "<image>\nWhich object?"
+    assert ub.examples("train", "som") == [rec] and ub.gt_index("train") == {(5, 2): gt[0]}
+    assert np.array_equal(ub.instance_map(5), imap) and not ub.instance_map(5).flags.writeable  # memory-mapped
+    assert not (tmp_path / layout.DEPTH).exists()  # no empty depth/ that would promise depth files
+
+
+def test_mask_loader_by_path_reports_missing_once(tmp_path):
+    from unograsp.unobench import MaskLoader
+
+    np.save(tmp_path / "m.npy", np.ones((2, 2), np.int32))
+    loader = MaskLoader(max_cached=1)
+    assert loader.load(tmp_path / "m.npy").sum() == 4 and loader.load(tmp_path / "m.npy") is not None
+    assert loader.loads == 1  # the second lookup came from the cache
+    assert loader.load(tmp_path / "gone.npy") is None and "missing" in loader.missing[str(tmp_path / "gone.npy")]
+
+
+def test_versions_name_missing_packages():
+    from unograsp.versions import versions
+
+    got = versions(["numpy", "no-such-package-unograsp"])
+    assert got["python"] and got["numpy"] == np.__version__ and got["no-such-package-unograsp"] is None
+    assert "no-such-package-unograsp" not in versions(["no-such-package-unograsp"], with_missing=False)

@@ -94,14 +94,9 @@ def load_gt(path: str | Path) -> list[dict[str, Any]]:
     Raises:
         UsageError: the file is missing, unreadable, not JSON or not an array.
     """
-    text = _read_text(path, "GT")
-    try:
-        rows = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise UsageError(f"GT file {path} is not valid JSON (line {exc.lineno}: {exc.msg})") from None
-    if not isinstance(rows, list):
-        raise UsageError(f"GT file {path} must hold a JSON array of GT rows, found {type(rows).__name__}")
-    return rows
+    from unograsp.unobench.reader import read_gt  # the benchmark's one GT reader
+
+    return read_gt(path)
 
 
 def _records_from_text(text: str) -> Loaded:

@@ -33,6 +33,30 @@ def read_json(path: Path) -> Any:
         raise UnoBenchError(f"{path}: corrupt JSON ({exc})") from None
 
 
+def read_gt(path: str | Path) -> list[dict[str, Any]]:
+    """A GT file (``{split}_GT.json``: a JSON array of GT rows, spec §4); the one GT reader.
+
+    Raises:
+        UnoBenchError: the file is missing, a folder, not JSON or not an array (the message names it).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UnoBenchError(f"GT file not found: {path}") from None
+    except IsADirectoryError:
+        raise UnoBenchError(f"GT path is a directory, expected a file: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UnoBenchError(f"cannot read GT file {path}: {exc}") from None
+    try:
+        rows = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UnoBenchError(f"GT file {path}: corrupt JSON (line {exc.lineno}: {exc.msg})") from None
+    if not isinstance(rows, list):
+        raise UnoBenchError(f"GT file {path}: expected a JSON array of GT rows, found {type(rows).__name__}")
+    return rows
+
+
 class UnoBench:
     """A UnoBench folder.
 
@@ -66,11 +90,7 @@ class UnoBench:
         self._check_split(split)
         key = f"gt:{split}"
         if key not in self._cache:
-            path = self.root / layout.gt_name(split)
-            rows = read_json(path)
-            if not isinstance(rows, list):
-                raise UnoBenchError(f"{path}: expected a JSON array")
-            self._cache[key] = rows
+            self._cache[key] = read_gt(self.root / layout.gt_name(split))
         return self._cache[key]
 
     def gt_index(self, split: str) -> dict[tuple[int, int], dict[str, Any]]:

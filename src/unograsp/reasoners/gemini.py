@@ -10,14 +10,13 @@ upstream in favour of newer ER versions, so the id is a setting.
 from __future__ import annotations
 
 import mimetypes
-import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from unograsp.errors import require
 from unograsp.reasoners import register
-from unograsp.reasoners.api import APIReasonerMixin, APISettings
+from unograsp.reasoners.api import APIReasonerMixin, APISettings, api_key, is_loopback
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.frames import check_frame, frame_maps
 from unograsp.reasoners.icl import Example, cache_prompt, conversation, image_size
@@ -68,7 +67,10 @@ class GeminiReasoner(APIReasonerMixin, BaseReasoner):
         self._types = require("google.genai.types", "gemini")
         c = self.config = replace(c, point_frame=check_frame(c.point_frame))
         self._init_api(examples)
-        key = os.environ.get(c.api_key_env) or os.environ.get("GOOGLE_API_KEY") or "missing-key"
+        # Google's endpoint refuses every request without a key: say so before any work. A local
+        # endpoint (a proxy, a test server) may not need one.
+        key = api_key((c.api_key_env, "GOOGLE_API_KEY"), explicit=c.api_key_env != "GEMINI_API_KEY",
+                      needed=not is_loopback(c.base_url), reasoner="gemini") or "local-endpoint"
         t = self._types
         # One attempt per call: backoff and rate limits are ours, shared with the other APIs.
         http = t.HttpOptions(base_url=c.base_url, timeout=int(float(c.timeout) * 1000),

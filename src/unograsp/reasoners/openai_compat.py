@@ -17,13 +17,14 @@ from typing import Any
 
 from unograsp.errors import require
 from unograsp.reasoners import register
-from unograsp.reasoners.api import APIReasonerMixin, APISettings
+from unograsp.reasoners.api import APIReasonerMixin, APISettings, BadResponse, api_key, is_loopback
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.frames import check_frame, frame_maps
 from unograsp.reasoners.icl import Example, cache_prompt, conversation, image_size
 from unograsp.reasoners.frames import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS, map_points
 
 DEFAULT_BASE_URL = "http://localhost:8000/v1"
+CONNECT_TIMEOUT_S = 10.0
 
 
 def data_url(path: str | Path) -> str:
@@ -74,10 +75,15 @@ class OpenAIReasoner(APIReasonerMixin, BaseReasoner):
         # Defaults resolved here are recorded, so the settings name the server that answered.
         c = self.config = replace(c, base_url=c.base_url or os.environ.get("OPENAI_BASE_URL") or DEFAULT_BASE_URL,
                                   point_frame=check_frame(c.point_frame))
+        # A local server (vllm serve) takes any key; a remote one without a key would fail every request.
+        key = api_key((c.api_key_env,), explicit=c.api_key_env != "OPENAI_API_KEY", needed=not is_loopback(c.base_url),
+                      reasoner="openai")
         self._init_api(examples)
         # Our own retries and backoff: the client's would hide 429s from the rate logic.
-        self._client = openai.OpenAI(base_url=c.base_url, api_key=os.environ.get(c.api_key_env) or "EMPTY",
-                                     max_retries=0, timeout=float(c.timeout))
+        # A host that drops packets is found out in seconds; an answer may take the whole timeout.
+        timeout = float(c.timeout)
+        self._client = openai.OpenAI(base_url=c.base_url, api_key=key or "EMPTY", max_retries=0,
+                                     timeout=openai.Timeout(timeout, connect=min(timeout, CONNECT_TIMEOUT_S)))
 
     def _to_model(self, path: str):
         c = self.config
@@ -104,6 +110,10 @@ class OpenAIReasoner(APIReasonerMixin, BaseReasoner):
         c = self.config
         resp = self._client.chat.completions.create(
             model=c.model, messages=self.messages(request), temperature=c.temperature, max_tokens=c.max_new_tokens)
-        text = resp.choices[0].message.content or ""
+        try:
+            text = resp.choices[0].message.content or ""
+        except (AttributeError, IndexError, TypeError):
+            # A 200 whose body is not a chat completion (a proxy's page): a hiccup to retry, not an answer.
+            raise BadResponse(f"the server's answer is not a chat completion: {str(resp)[:80]!r}") from None
         back = frame_maps(c.point_frame, image_size(request.image_path), c.min_pixels, c.max_pixels)[1]
         return map_points(text, back)

@@ -115,7 +115,7 @@ def write_bench(view: View, graph, folder: Path, scenario_id: str, seed: int, st
 def request_for(folder: Path, target: int, setting: str, inputs: frozenset[str]):
     """The builder's record for ``target`` in a one-image folder, as an ``infer`` request (None if absent)."""
     from unograsp.infer import build_request
-    from unograsp.sources.unobench import UnoBench
+    from unograsp.unobench import UnoBench
 
     bench = UnoBench(folder)
     for rec in bench.records("test", setting):

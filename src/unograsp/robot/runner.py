@@ -10,7 +10,6 @@ after ``kill -9`` and a rerun are the same bytes as an uninterrupted run.
 from __future__ import annotations
 
 import argparse
-import inspect
 import os
 from pathlib import Path
 from typing import Any
@@ -31,8 +30,7 @@ def contestants(opts: dict) -> list[Contestant]:
     reasoners.available()  # fills the registry (a fresh worker process starts empty)
     out = []
     for name in opts["reasoners"]:
-        factory = reasoners.REGISTRY[name]
-        per_step = "bench" in inspect.signature(factory).parameters and not opts.get("icl_bench")
+        per_step = reasoners.takes(name, "bench") and not opts.get("icl_bench")
 
         def make(bench_dir: str, name=name) -> Any:
             ns = argparse.Namespace(reasoner=name, bench=opts.get("icl_bench") or bench_dir, split="test",

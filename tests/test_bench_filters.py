@@ -131,7 +131,7 @@ def test_metagraspnet_annotation_build(tmp_path):
 
 
 @pytest.mark.parametrize("argv,needle", [
-    (["build", "--scenes", "/nonexistent", "--out", "OUT"], "not a folder"),     # missing scenes folder
+    (["build", "--scenes", "/nonexistent", "--out", "OUT"], "no such folder"),   # missing scenes folder
     (["build", "--scenes", "SCENES", "--out", "OUT", "--split", "7:1"], "--split"),  # two parts
     (["build", "--scenes", "SCENES", "--out", "OUT", "--min-edge-ratio", "2"], "--min-edge-ratio"),  # > 1
     (["build", "--scenes", "SCENES", "--out", "OUT", "--workers", "0"], "--workers"),  # no workers
@@ -239,7 +239,8 @@ def test_unreadable_scenes_are_counted_not_fatal(cyclic_scenes, capsys, broken, 
     assert _exit_code(["build", "--scenes", str(cyclic_scenes / "scenes"), "--out", str(out), "--keep-cycles"]) == code
     err = capsys.readouterr().err
     if code == 2:
-        assert len(err.strip().splitlines()) == 1 and "no readable scene" in err
+        errors = [line for line in err.strip().splitlines() if not line.startswith("building ")]  # progress lines
+        assert len(errors) == 1 and "no readable scene" in errors[0]
         assert not out.exists()  # nothing half-written
         return
     summary = json.loads((out / "build_config.json").read_text())["summary"]

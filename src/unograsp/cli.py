@@ -115,20 +115,22 @@ def main(argv: list[str] | None = None) -> int:
 
     entry_point = argv is None  # the program itself (console script, python -m), not a caller in Python
     argv = list(sys.argv[1:] if argv is None else argv)
-    # Only the chosen subcommand's module is imported (first positional word).
-    chosen = next((a for a in argv if not a.startswith("-")), None)
-    parser = build_parser(only=chosen if chosen in COMMANDS else None)
-    args = parser.parse_args(argv)
-    if getattr(args, "command", None) is None or not hasattr(args, "_module"):
-        parser.print_help()
-        return 0 if not argv else 2
     # Only when Python's own handler is in place: an embedding program (or a test runner) keeps its own.
+    # Installed first: a Ctrl-C while the subcommand's module still imports is an interrupt too.
     own_sigint = (threading.current_thread() is threading.main_thread()
                   and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
     if own_sigint:
         _STATE["interrupted"] = False
         signal.signal(signal.SIGINT, _interrupt_handler)
+    args = argparse.Namespace(command=None)
     try:
+        # Only the chosen subcommand's module is imported (first positional word).
+        chosen = next((a for a in argv if not a.startswith("-")), None)
+        parser = build_parser(only=chosen if chosen in COMMANDS else None)
+        args = parser.parse_args(argv)
+        if getattr(args, "command", None) is None or not hasattr(args, "_module"):
+            parser.print_help()
+            return 0 if not argv else 2
         return int(args._module.run(args) or 0)
     except KeyboardInterrupt:
         return _interrupted()
@@ -137,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
             # Some library turned the Ctrl-C into its own error (an import failing half-way): still an interrupt.
             return _interrupted()
         if isinstance(exc, UsageError):
-            sys.stderr.write(f"unograsp {args.command}: error: {exc}\n")
+            prog = f"unograsp {args.command}" if getattr(args, "command", None) else "unograsp"
+            sys.stderr.write(f"{prog}: error: {exc}\n")
             return 2
         raise
     finally:

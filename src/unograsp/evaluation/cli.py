@@ -69,13 +69,14 @@ def _setting(args: argparse.Namespace) -> str:
 
 
 def _masks(args: argparse.Namespace):
-    from unograsp.evaluation.readers import MaskLoader
+    # Pixels read straight from the .npy files: no numpy to import (odd files go to MaskLoader).
+    from unograsp.evaluation.pixels import PixelMaps
 
     root = Path(args.masks) if args.masks else Path(args.gt).resolve().parent / "annotations"
     if not root.is_dir():
         how = "--masks" if args.masks else "default --masks (the 'annotations' folder beside the GT file)"
         raise UsageError(f"instance-map folder not found: {root} ({how}); the nlp setting needs it")
-    return MaskLoader(root)
+    return PixelMaps(root)
 
 
 def _out_path(value: str | None, flag: str) -> Path | None:

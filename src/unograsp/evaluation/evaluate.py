@@ -41,17 +41,31 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-import numpy as np
-
 from unograsp import traces
-from unograsp.evaluation.metrics import OFFICIAL_EPS, mp_ned, pairs_of_paths, set_prf
+from unograsp.evaluation.metrics import OFFICIAL_EPS, mean, mp_ned, pairs_of_paths, set_prf
 from unograsp.evaluation.readers import as_int, check_gt_row, image_id_of
 
 GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
 METRICS = ("SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED")
 PATH_METRICS = ("OP", "OR", "F1_rel", "MP_NED")
 REAL_CROP_OFFSET = (372, 0)  # (1944 - 1200) / 2: real images are centre-cropped to 1200x1200
-_MISS_MAP = np.zeros((1, 1), dtype=np.int32)  # a map where every point is background
+
+
+class _NoMap:
+    """A 1x1 instance map of background, standing in for a missing one (every point is a miss).
+
+    It is a pixel map as :func:`traces.parse_nlp` reads one (``shape``, ``item``), so no numpy is needed.
+    """
+
+    is_pixel_map = True
+    shape = (1, 1)
+
+    @staticmethod
+    def item(y: int, x: int) -> int:
+        return 0
+
+
+_MISS_MAP = _NoMap()
 
 
 @dataclass(frozen=True)
@@ -174,7 +188,7 @@ def _score(gt: GTQuery, answer: Iterable[int], paths: list[list[int]] | None, ep
     return (p, r, f, op, orr, 2 * op * orr / (op + orr + eps), mp_ned(paths, gt.paths))
 
 
-def point_ids(points: Iterable[Sequence[float]], instance_map: np.ndarray, offset: tuple[float, float]) -> list[int]:
+def point_ids(points: Iterable[Sequence[float]], instance_map: Any, offset: tuple[float, float]) -> list[int]:
     """Object ids under pixel points ``(x, y)`` (read as :func:`traces.point_id` reads them), misses dropped.
 
     Used for the challenge format, whose NL outputs are bare points with no text to parse.
@@ -192,6 +206,8 @@ def _challenge_output(output: Any, setting: str) -> list | None:
     if setting == "som":
         ids = [as_int(x) for x in output]
         return None if any(i is None for i in ids) else ids
+    import numpy as np  # np.isfinite, as the check has always been (a huge int included)
+
     points = []
     for pt in output:
         if not (isinstance(pt, (list, tuple)) and len(pt) == 2):
@@ -215,7 +231,7 @@ def evaluate(
     predictions: Iterable[Any],
     setting: str,
     protocol: Protocol | str = OFFICIAL,
-    instance_map_loader: Callable[[int], np.ndarray | None] | None = None,
+    instance_map_loader: Callable[[int], Any] | None = None,
     real_crop: bool = False,
     challenge: bool = False,
     malformed_lines: int = 0,
@@ -424,8 +440,8 @@ def _aggregate(queries: list[GTQuery], scores: list[tuple | None], proto: Protoc
         entry: dict[str, Any] = {"n": len(rows)}
         cols = list(zip(*rows)) if rows else [()] * len(METRICS)
         for name, col in zip(METRICS, cols):
-            # np.mean, as the released tools use, so the official numbers match to the bit.
-            entry[name] = float(np.mean(col)) if col and col[0] is not None else None
+            # np.mean's summation order, as the released tools use it, so the official numbers match to the bit.
+            entry[name] = mean(col) if col and col[0] is not None else None
         groups[g] = entry
     balanced = 0.25 * sum(groups[g]["SR-F1"] or 0.0 for g in GROUPS)
     return {"protocol": proto.name, "setting": setting, "groups": groups, "balanced_sr_f1": balanced,

@@ -12,10 +12,49 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from itertools import permutations
 
-import numpy as np
-from rapidfuzz.distance import Levenshtein
-
 OFFICIAL_EPS = 1e-8
+_levenshtein = None  # rapidfuzz's Levenshtein.distance, imported on the first NED of two unequal paths
+
+
+def mean(values: Sequence[float]) -> float:
+    """``float(np.mean(values))`` to the bit, without numpy, for a non-empty list of floats.
+
+    numpy sums a contiguous float64 array pairwise (blocks of up to 128
+    values summed in eight interleaved partial sums, longer runs split in
+    halves rounded down to a multiple of 8) and divides by the count; this
+    is the same order of additions, so the rounding is the same (the tests
+    compare the two on random lists of many lengths). Importing numpy only
+    for this costs a tenth of a second of start-up.
+    """
+    values = values if isinstance(values, list) else list(values)
+    return _pairwise_sum(values, 0, len(values)) / len(values)
+
+
+def _pairwise_sum(a: list[float], lo: int, n: int) -> float:
+    if n < 8:
+        s = -0.0  # numpy's start value: the sum of [-0.0] is -0.0
+        for i in range(lo, lo + n):
+            s += a[i]
+        return s
+    if n <= 128:
+        r0, r1, r2, r3, r4, r5, r6, r7 = a[lo:lo + 8]
+        stop = lo + n - n % 8
+        for j in range(lo + 8, stop, 8):
+            r0 += a[j]
+            r1 += a[j + 1]
+            r2 += a[j + 2]
+            r3 += a[j + 3]
+            r4 += a[j + 4]
+            r5 += a[j + 5]
+            r6 += a[j + 6]
+            r7 += a[j + 7]
+        s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        for j in range(stop, lo + n):
+            s += a[j]
+        return s
+    half = n // 2
+    half -= half % 8
+    return _pairwise_sum(a, lo, half) + _pairwise_sum(a, lo + half, n - half)
 
 
 def set_prf(pred: Iterable, gt: Iterable, eps: float = OFFICIAL_EPS) -> tuple[float, float, float]:
@@ -73,13 +112,19 @@ def ned(p: Sequence[int], g: Sequence[int]) -> float:
     size = max(len(p), len(g))
     if size == 0:
         return 0.0
-    return Levenshtein.distance(p, g) / size
+    global _levenshtein
+    if _levenshtein is None:
+        from rapidfuzz.distance import Levenshtein
+
+        _levenshtein = Levenshtein.distance
+    return _levenshtein(p, g) / size
 
 
 def _mp_ned_hungarian(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]]) -> float:
     """The general MP_NED: padded square cost matrix and the Hungarian assignment."""
     # Imported here: scipy.optimize costs half a second of start-up, and most
     # queries never get here (up to three paths a side are solved by hand).
+    import numpy as np
     from scipy.optimize import linear_sum_assignment
 
     m, n = len(pred_paths), len(gt_paths)

@@ -17,8 +17,6 @@ import re
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
-import numpy as np
-
 from unograsp.traces.relations import RelationFinder
 
 PROTOCOLS = ("official", "strict")
@@ -341,7 +339,76 @@ def parse_som(text: Any, target: int, protocol: str = "official") -> ParsedOutpu
     return _parse(text, protocol, _SOM_READ, target)
 
 
+# The SoM text as write_som writes it (every style but degree_only), which is also the
+# released models' form: one think block of Path parts, each relation sentences then one
+# "Object N is not occluded.", then the answer list. In such a text both protocols read
+# the same things (see _som_canonical), so it is read by two regex passes instead of the
+# general parser; anything else, down to one extra space, takes the general parser.
+_ID = r"[0-9]{1,9}"
+_XY = r"\(-?[0-9]{1,9}, -?[0-9]{1,9}\)"
+_PCT = r"-?[0-9]{1,9}"
+_SOM_REL = (rf"Object {_ID} is occluded by object {_ID}"
+            rf"(?:(?: at the contact point {_XY})?(?: with the occlusion ratio of {_PCT}%)?"
+            rf"|(?: with {_PCT}% occlusion)?(?: at {_XY})?)\.")
+_SOM_PART = rf"(?:{_SOM_REL} )*Object {_ID} is not occluded\."
+_ANSWER_ID = r"(?:0|[1-9][0-9]{0,8})"
+_SOM_CANONICAL = re.compile(
+    rf"[ \n]*<think>((?:{_SOM_PART})|Path[0-9]{{1,9}}: {_SOM_PART}(?: Path[0-9]{{1,9}}: {_SOM_PART})*)</think>"
+    rf"[ \n]*<answer>\[((?:{_ANSWER_ID}, )*{_ANSWER_ID})?\]</answer>[ \n]*"
+)
+_SOM_SENTENCE = re.compile(rf"Object ({_ID}) is (?:occluded by object ({_ID})|not occluded)")
+
+
+def _som_canonical(s: str) -> tuple[list[int], list] | None:
+    """``(answer, parts)`` of a text of the canonical SoM form, else None.
+
+    Each part is its list of ``(child, parent)`` relations, or the id of a
+    part without relation. Why both protocols read exactly this from such a
+    text: it holds each tag once and no newline inside the answer list, so
+    both find that list (ints without leading zeros, as literal_eval reads
+    them) and that think block; "Path" occurs only as the separators, which
+    both split on; within a part, the only "Object N is occluded by object M"
+    (in either case) are the relation sentences and no degree word occurs, so
+    both relation regexes find exactly those, and a part without relation
+    names its target first. The protocols then differ only by the chain
+    checks, which the caller applies.
+    """
+    m = _SOM_CANONICAL.fullmatch(s)
+    if m is None:
+        return None
+    ids = m.group(2)
+    answer = list(dict.fromkeys(map(int, ids.split(", ")))) if ids else []
+    parts: list = []
+    pairs: list[tuple[int, int]] = []
+    # Every part ends with its one "not occluded" sentence.
+    for a, b in _SOM_SENTENCE.findall(m.group(1)):
+        if b:
+            pairs.append((int(a), int(b)))
+        elif pairs:
+            parts.append(pairs)
+            pairs = []
+        else:
+            parts.append(int(a))
+    return answer, parts
+
+
 def _som_read(s: str, opts: _Options, out: ParsedOutput, target: int) -> None:
+    fast = _som_canonical(s)
+    if fast is not None:
+        out.answer, parts = fast
+        out.has_answer = out.has_think = True
+        paths = []
+        for part in parts:
+            if type(part) is int:
+                paths.append([part])
+                continue
+            chain, err = _chain(part, opts.strict_chain)
+            if err:  # as _think_paths: the first broken part empties the paths
+                out.error = err
+                return
+            paths.append(chain)
+        out.paths = paths
+        return
     _som_answer(s, opts, out)
     relations, mention = _SOM_PARTS[opts.name]
     # Quirk (official SoM): no think block counts as the unobstructed path [[target]].
@@ -385,7 +452,7 @@ def _parse(text: Any, protocol: str, read, *args) -> ParsedOutput:
     return _finish(out)
 
 
-def point_id(instance_map: np.ndarray, x: str | float, y: str | float, offset=(0, 0)) -> int:
+def point_id(instance_map: Any, x: str | float, y: str | float, offset=(0, 0)) -> int:
     """Instance id at a predicted point; 0 (miss) outside the image or for a bad number.
 
     As the released tool does, the offset is added to the float coordinates
@@ -401,6 +468,8 @@ def point_id(instance_map: np.ndarray, x: str | float, y: str | float, offset=(0
         return 0
     h, w = instance_map.shape[:2]
     if 0 <= xi < w and 0 <= yi < h:
+        if getattr(instance_map, "is_pixel_map", False):
+            return instance_map.item(yi, xi)
         return int(instance_map[yi, xi])
     return 0
 
@@ -459,7 +528,7 @@ def _nlp_answer(text: str, opts: _Options, lookup, out: ParsedOutput) -> None:
 def parse_nlp(
     text: Any,
     target: int,
-    instance_map: np.ndarray,
+    instance_map: Any,
     offset: tuple[int, int] = (0, 0),
     protocol: str = "official",
 ) -> ParsedOutput:
@@ -469,7 +538,9 @@ def parse_nlp(
         text: the model output.
         target: the query object (unused: an NLP output without think has no paths
             in both protocols; kept so that both parsers take the same arguments).
-        instance_map: H x W instance ids, 0 background.
+        instance_map: H x W instance ids, 0 background: a numpy array, or a pixel map
+            (an object with ``is_pixel_map = True``, ``shape == (H, W)`` and
+            ``item(y, x) -> int``, as the evaluator's numpy-free map reader gives).
         offset: added to predicted points before rounding, e.g. (372, 0) for centre-cropped real images.
         protocol: ``"official"`` or ``"strict"``.
 
@@ -479,8 +550,14 @@ def parse_nlp(
         ``points``/``hits`` count every coordinate looked up.
     """
     def read(s: str, opts: _Options, out: ParsedOutput) -> None:
-        imap = np.asarray(instance_map)
-        if imap.ndim == 2 and imap.dtype.kind in "iu":
+        pixel_map = getattr(instance_map, "is_pixel_map", False)
+        if pixel_map:
+            imap = instance_map
+        else:
+            import numpy as np  # only for array maps: the evaluator passes pixel maps
+
+            imap = np.asarray(instance_map)
+        if pixel_map or (imap.ndim == 2 and imap.dtype.kind in "iu"):
             # point_id inlined for the common map: item() is the cheapest read of one pixel
             h, w = imap.shape
             item, ox, oy = imap.item, offset[0], offset[1]

@@ -139,7 +139,7 @@ def _run(args: argparse.Namespace) -> int:
     names = ("official", "strict") if args.protocol == "both" else (args.protocol,)
     results = [
         evaluate(gt_rows, loaded.records, setting, name, instance_map_loader=loader, real_crop=real_crop,
-                 challenge=args.challenge, malformed_lines=loaded.malformed)
+                 challenge=args.challenge, malformed_lines=loaded.malformed, per_query=per_query is not None)
         for name in names
     ]
     why = _nothing_scored(results, loaded.records, args)
@@ -168,27 +168,18 @@ def _pct(value: float | None) -> str:
     return "—" if value is None else f"{100 * value:.1f}"
 
 
-def _print(results: list[dict[str, Any]], examples: list[str], args: argparse.Namespace) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
-    console = Console(highlight=False)
-    say = lambda text: console.print(text, soft_wrap=True, markup=False)  # noqa: E731  paths stay unbroken
+def _blocks(results: list[dict[str, Any]], examples: list[str], args: argparse.Namespace) -> list[tuple]:
+    """What ``unograsp eval`` prints: ``("table", title, header, rows)``, ``("line", text)`` and ``("blank",)``."""
+    out: list[tuple] = []
+    say = lambda text: out.append(("line", text))  # noqa: E731
     for res in results:
         title = f"{res['setting'].upper()} · {res['protocol']} protocol · {args.pred}"
-        table = Table(title=title, title_justify="left")
-        table.add_column("difficulty")
-        table.add_column("n", justify="right")
-        for name in METRICS:
-            table.add_column(name, justify="right")
-        for g in GROUPS:
-            row = res["groups"][g]
-            table.add_row(g, str(row["n"]), *(_pct(row[m]) for m in METRICS))
-        console.print(table)
+        rows = [[g, str(res["groups"][g]["n"]), *(_pct(res["groups"][g][m]) for m in METRICS)] for g in GROUPS]
+        out.append(("table", title, ["difficulty", "n", *METRICS], rows))
         cov = res["coverage"]
         say(f"Balanced SR-F1: {_pct(res['balanced_sr_f1'])}   "
-                      f"coverage: {cov['scored']} scored / {cov['predicted']} predicted / {cov['gt']} GT queries   "
-                      f"parse failures: {res['parse_failures']}")
+            f"coverage: {cov['scored']} scored / {cov['predicted']} predicted / {cov['gt']} GT queries   "
+            f"parse failures: {res['parse_failures']}")
         for g in res.get("empty_groups", []):
             say(f"{g}: no queries, counted as 0 in Balanced SR-F1")
         pts = res.get("points")
@@ -205,6 +196,86 @@ def _print(results: list[dict[str, Any]], examples: list[str], args: argparse.Na
             say(f"not used or not grouped: {shown}")
         for path in res.get("missing_masks", []):
             say(f"instance map unavailable: {path}")
-        console.print()
+        out.append(("blank",))
     for where in examples:
         say(f"malformed input, {where}")
+    return out
+
+
+def _print(results: list[dict[str, Any]], examples: list[str], args: argparse.Namespace) -> None:
+    import sys
+
+    blocks = _blocks(results, examples, args)
+    text = _plain(blocks, sys.stdout)
+    if text is not None:
+        sys.stdout.write(text)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(highlight=False)
+    for block in blocks:
+        if block[0] == "table":
+            _, title, header, rows = block
+            table = Table(title=title, title_justify="left")
+            for k, name in enumerate(header):
+                table.add_column(name, justify="left" if k == 0 else "right")
+            for row in rows:
+                table.add_row(*row)
+            console.print(table)
+        elif block[0] == "line":
+            console.print(block[1], soft_wrap=True, markup=False)  # paths stay unbroken
+        else:
+            console.print()
+
+
+# Characters whose width is one cell and that rich prints as they are.
+_PLAIN_CHARS = frozenset(chr(c) for c in range(32, 127)) | {"·", "—"}
+_EMOJI_CODE = None  # rich replaces ":name:" codes; such text goes through rich
+
+
+def _plain(blocks: list[tuple], stream) -> str | None:
+    """The text rich prints for ``blocks`` to a stream that is not a terminal, or None to let rich print.
+
+    Importing rich costs a tenth of the whole run, so the common case (output to a
+    file or pipe, ASCII text, a table that fits 80 columns, no environment variable
+    that changes rich's output) is written here, character for character as rich
+    writes it (the tests compare the two); anything else goes to rich.
+    """
+    import os
+    import re
+
+    global _EMOJI_CODE
+    isatty = getattr(stream, "isatty", None)
+    if isatty is None or isatty() or any(
+            os.environ.get(v) for v in ("FORCE_COLOR", "TTY_COMPATIBLE", "TTY_INTERACTIVE", "COLUMNS", "LINES",
+                                        "JUPYTER_COLUMNS", "JUPYTER_LINES", "TERM_PROGRAM", "CLICOLOR_FORCE")):
+        return None
+    if _EMOJI_CODE is None:
+        _EMOJI_CODE = re.compile(r":\S*?:")
+    lines = []
+    for block in blocks:
+        if block[0] == "blank":
+            lines.append("")
+            continue
+        texts = [block[1]] if block[0] == "line" else [block[1], *block[2], *(c for r in block[3] for c in r)]
+        if any(not _PLAIN_CHARS.issuperset(t) or _EMOJI_CODE.search(t) for t in texts):
+            return None
+        if block[0] == "line":
+            lines.append(block[1])
+            continue
+        _, title, header, rows = block
+        widths = [max(len(header[k]), *(len(r[k]) for r in rows)) for k in range(len(header))]
+        width = sum(widths) + 3 * len(widths) + 1
+        if width > 80 or len(title) > width:
+            return None  # rich would wrap or shrink
+        cells = lambda row: [c.ljust(w) if k == 0 else c.rjust(w)  # noqa: E731
+                             for k, (c, w) in enumerate(zip(row, widths))]
+        rule = lambda a, b, c, fill: a + b.join(fill * (w + 2) for w in widths) + c  # noqa: E731
+        lines.append(title.ljust(width))
+        lines.append(rule("┏", "┳", "┓", "━"))
+        lines.append("┃ " + " ┃ ".join(cells(header)) + " ┃")
+        lines.append(rule("┡", "╇", "┩", "━"))
+        lines.extend("│ " + " │ ".join(cells(r)) + " │" for r in rows)
+        lines.append(rule("└", "┴", "┘", "─"))
+    return "".join(line + "\n" for line in lines)

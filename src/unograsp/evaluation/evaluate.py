@@ -44,6 +44,7 @@ from typing import Any, NamedTuple
 from unograsp import traces
 from unograsp.evaluation.metrics import OFFICIAL_EPS, mean, mp_ned, pairs_of_paths, set_prf
 from unograsp.evaluation.readers import as_int, check_gt_row, image_id_of
+from unograsp.traces.parse import som_canonical
 
 GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
 METRICS = ("SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED")
@@ -235,6 +236,7 @@ def evaluate(
     real_crop: bool = False,
     challenge: bool = False,
     malformed_lines: int = 0,
+    per_query: bool = True,
 ) -> dict[str, Any]:
     """Score predictions against GT rows.
 
@@ -250,6 +252,8 @@ def evaluate(
         challenge: the predictions are a challenge submission (answers only,
             so path metrics are reported as ``None``).
         malformed_lines: lines the reader could not parse, reported as they are.
+        per_query: build the per-query records (False: ``queries`` is left empty,
+            for callers that only want the aggregates).
 
     Returns:
         The ``--json`` schema of DESIGN.md plus the counters named in the module
@@ -265,14 +269,14 @@ def evaluate(
     gc.disable()
     try:
         return _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
-                         malformed_lines)
+                         malformed_lines, per_query)
     finally:
         if was_enabled:
             gc.enable()
 
 
 def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
-              malformed_lines) -> dict[str, Any]:
+              malformed_lines, per_query) -> dict[str, Any]:
     proto = PROTOCOLS[protocol] if isinstance(protocol, str) else protocol
     if setting not in ("som", "nlp"):
         raise ValueError(f"setting must be 'som' or 'nlp', got {setting!r}")
@@ -350,7 +354,7 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
         result["missing_masks"] = sorted(missing.values())
         if not challenge:
             result["points"] = {"parsed": points, "hits": hits, "misses": points - hits}
-    result["queries"] = per_query_records(queries, scores, parsed, chosen, proto)
+    result["queries"] = per_query_records(queries, scores, parsed, chosen, proto) if per_query else []
     return result
 
 
@@ -414,6 +418,11 @@ def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge) 
     if not isinstance(text, str):
         text = ""  # null or missing: the released tools read "" (another type stops them)
     if setting == "som":
+        fast = som_canonical(text, proto.name)  # parse_som's answer, paths and error for the common text
+        if fast is not None:
+            if fast[2] is not None and proto.failure_is_empty:
+                return _Parsed([], [], fast[2])
+            return _Parsed(*fast)
         p = traces.parse_som(text, target, protocol=proto.name)
     else:
         # A missing map reads every point as background, as the released tool does.

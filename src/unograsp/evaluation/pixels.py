@@ -28,7 +28,8 @@ _ORDER = {b"<": "little", b"|": "little", b">": "big", b"=": sys.byteorder}
 class PixelMap:
     """One open instance map: ``shape`` and ``item(y, x)``, as :func:`unograsp.traces.parse_nlp` reads maps.
 
-    Pixels already read are remembered (a chain names each object twice).
+    Pixels already read are remembered (a chain names each object twice), and
+    ``text_memo`` is the parser's own record of what coordinate strings read.
     The file is closed when the object goes.
     """
 
@@ -44,6 +45,8 @@ class PixelMap:
         self._signed = signed
         self._offset = offset
         self._seen: dict[tuple[int, int], int] = {}
+        # For the parser: per offset, coordinate strings -> id (see unograsp.traces.parse_nlp).
+        self.text_memo: dict[tuple, dict] = {}
 
     def item(self, y: int, x: int) -> int:
         """The id at row ``y``, column ``x`` (both inside ``shape``)."""

@@ -392,22 +392,37 @@ def _som_canonical(s: str) -> tuple[list[int], list] | None:
     return answer, parts
 
 
+def som_canonical(text: Any, protocol: str = "official") -> tuple[list[int], list[list[int]], str | None] | None:
+    """``(answer, paths, error)`` as :func:`parse_som` reads a text of the canonical form, else None.
+
+    The evaluator's shortcut past :class:`ParsedOutput`: for such a text
+    ``parse_som`` gives these three with ``has_think`` and ``has_answer``
+    true (the tests compare the two); None means "ask parse_som".
+    """
+    if type(text) is not str:
+        return None
+    fast = _som_canonical(text)
+    if fast is None:
+        return None
+    answer, parts = fast
+    strict = _options(protocol).strict_chain
+    paths = []
+    for part in parts:
+        if type(part) is int:
+            paths.append([part])
+            continue
+        chain, err = _chain(part, strict)
+        if err:  # as _think_paths: the first broken part empties the paths
+            return answer, [], err
+        paths.append(chain)
+    return answer, paths, None
+
+
 def _som_read(s: str, opts: _Options, out: ParsedOutput, target: int) -> None:
-    fast = _som_canonical(s)
+    fast = som_canonical(s, opts.name)
     if fast is not None:
-        out.answer, parts = fast
+        out.answer, out.paths, out.error = fast
         out.has_answer = out.has_think = True
-        paths = []
-        for part in parts:
-            if type(part) is int:
-                paths.append([part])
-                continue
-            chain, err = _chain(part, opts.strict_chain)
-            if err:  # as _think_paths: the first broken part empties the paths
-                out.error = err
-                return
-            paths.append(chain)
-        out.paths = paths
         return
     _som_answer(s, opts, out)
     relations, mention = _SOM_PARTS[opts.name]
@@ -525,6 +540,86 @@ def _nlp_answer(text: str, opts: _Options, lookup, out: ParsedOutput) -> None:
         out.error = "no <points x y>name</points> in the answer"
 
 
+# The NLP text as write_nlp writes it, with plain names (ASCII words of letters, digits,
+# _ ' -, at most 6 words of 16 characters, single spaces). In such a text both protocols
+# find the same coordinates in the same roles (see _nlp_canonical), so it is read by two
+# regex passes; anything else takes the general parser.
+_WORD = r"[A-Za-z0-9_'-]{1,16}"
+_NAME = rf"{_WORD}(?: {_WORD}){{0,5}}"
+_NXY = r"\([0-9]{1,9}, [0-9]{1,9}\)"
+_NLP_REL = rf"{_NAME} at {_NXY} is occluded by {_NAME} at {_NXY}(?: with the occlusion ratio of [0-9]{{1,3}}%)?\."
+_NLP_PART = rf"(?:{_NLP_REL} )*{_NAME} at {_NXY} is not occluded\."
+_NLP_POINT = rf"<points [0-9]{{1,9}} [0-9]{{1,9}}>{_NAME}</points>"
+_NLP_CANONICAL = re.compile(
+    rf"[ \n]*<think>((?:{_NLP_PART})|Path[0-9]{{1,9}}: {_NLP_PART}(?: Path[0-9]{{1,9}}: {_NLP_PART})*)</think>"
+    rf"[ \n]*<answer>(\[(?:{_NLP_POINT}(?:, {_NLP_POINT})*)?\])</answer>[ \n]*"
+)
+# Each coordinate of the think text, and what follows it: a relation's first point, a
+# part's last ("not") or a relation's second point (nothing).
+_NLP_COORD = re.compile(r" at \(([0-9]{1,9}), ([0-9]{1,9})\)( is occluded| is not)?")
+_NLP_ANSWER_POINT = re.compile(r"<points ([0-9]{1,9}) ([0-9]{1,9})>")
+
+
+def _nlp_canonical(s: str) -> tuple[list[tuple[str, str]], list] | None:
+    """``(answer points, parts)`` of a text of the canonical NLP form, else None.
+
+    Each part is its list of ``(x1, y1, x2, y2)`` relations, or the ``(x, y)``
+    of a part without relation (strings, as the regexes give them). Why both
+    protocols find exactly these: each tag occurs once; names hold no
+    parenthesis, colon, angle bracket or newline, so the only ``at (x, y)``
+    are the written points, "Path" occurs only as the separators, and each
+    answer point is one ``<points x y>name</points>``; a relation's anchor
+    ("is occluded by", no degree word) follows only a relation's first point,
+    so the relation regex, from wherever its lazy first name starts, ends
+    each match at the second point of a relation sentence; and every first
+    name, counted from the end of the previous match, is shorter than the
+    strict bound of 200 characters (6 words of 16, plus at most the
+    " with the occlusion ratio of 100%. " before it). A part without
+    relation reads its one point in both.
+    """
+    m = _NLP_CANONICAL.fullmatch(s)
+    if m is None:
+        return None
+    points = _NLP_ANSWER_POINT.findall(m.group(2))
+    parts: list = []
+    rels: list[tuple[str, str, str, str]] = []
+    coords = iter(_NLP_COORD.findall(m.group(1)))
+    for x, y, role in coords:
+        if role == " is occluded":
+            x2, y2, _ = next(coords)
+            rels.append((x, y, x2, y2))
+        elif role:  # the part's "... is not occluded."
+            parts.append(rels or (x, y))
+            rels = []
+    return points, parts
+
+
+def _nlp_read_canonical(fast: tuple, opts: _Options, lookup, out: ParsedOutput) -> None:
+    """Fill ``out`` from :func:`_nlp_canonical`'s result, looking points up as the general reader does."""
+    points, parts = fast
+    out.has_answer = out.has_think = True
+    ids = []
+    for x, y in points:
+        out.answer_points.append((float(x), float(y)))
+        ids.append(lookup(x, y))
+    out.answer = list(dict.fromkeys(i for i in ids if i > 0))
+    paths = []
+    for part in parts:
+        if type(part) is tuple:
+            i = lookup(*part)
+            if i > 0 or not opts.mention_anywhere:
+                paths.append([i])
+            continue
+        chain, err = _chain([(lookup(a, b), lookup(c, d)) for a, b, c, d in part], opts.strict_chain)
+        if err:  # as _think_paths: the first broken part stops the reading and empties the paths
+            out.error = err
+            return
+        paths.append(chain)
+    if opts.strict_chain:
+        paths = [p for p in ([i for i in path if i != 0] for path in paths) if p]
+    out.paths = paths
+
+
 def parse_nlp(
     text: Any,
     target: int,
@@ -562,18 +657,29 @@ def parse_nlp(
             h, w = imap.shape
             item, ox, oy = imap.item, offset[0], offset[1]
 
-            def lookup(x: str, y: str) -> int:
-                out.points += 1
+            def pixel(x: str, y: str) -> int:
                 try:
                     xi, yi = round(float(x) + ox), round(float(y) + oy)
                 except (ValueError, OverflowError):
                     return 0
                 if 0 <= xi < w and 0 <= yi < h:
-                    i = item(yi, xi)
-                    if i > 0:
-                        out.hits += 1
-                    return i
+                    return item(yi, xi)
                 return 0
+
+            # A pixel map keeps what its coordinate strings read (a chain names each point
+            # twice, and the queries of one image share their objects' points).
+            store = getattr(imap, "text_memo", None)
+            memo = {} if store is None else store.setdefault((ox, oy), {})
+            memo_get = memo.get
+
+            def lookup(x: str, y: str) -> int:
+                out.points += 1
+                i = memo_get((x, y))
+                if i is None:
+                    i = memo[x, y] = pixel(x, y)
+                if i > 0:
+                    out.hits += 1
+                return i
         else:
             def lookup(x: str, y: str) -> int:
                 i = point_id(imap, x, y, offset)
@@ -581,6 +687,10 @@ def parse_nlp(
                 out.hits += i > 0
                 return i
 
+        fast = _nlp_canonical(s)
+        if fast is not None:
+            _nlp_read_canonical(fast, opts, lookup, out)
+            return
         _nlp_answer(s, opts, lookup, out)
         finder = opts.nlp_relations
         mention_re = opts.nlp_mention

@@ -17,8 +17,6 @@ import re
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
-import numpy as np
-
 from unograsp.traces.relations import RelationFinder
 
 PROTOCOLS = ("official", "strict")
@@ -341,7 +339,91 @@ def parse_som(text: Any, target: int, protocol: str = "official") -> ParsedOutpu
     return _parse(text, protocol, _SOM_READ, target)
 
 
+# The SoM text as write_som writes it (every style but degree_only), which is also the
+# released models' form: one think block of Path parts, each relation sentences then one
+# "Object N is not occluded.", then the answer list. In such a text both protocols read
+# the same things (see _som_canonical), so it is read by two regex passes instead of the
+# general parser; anything else, down to one extra space, takes the general parser.
+_ID = r"[0-9]{1,9}"
+_XY = r"\(-?[0-9]{1,9}, -?[0-9]{1,9}\)"
+_PCT = r"-?[0-9]{1,9}"
+_SOM_REL = (rf"Object {_ID} is occluded by object {_ID}"
+            rf"(?:(?: at the contact point {_XY})?(?: with the occlusion ratio of {_PCT}%)?"
+            rf"|(?: with {_PCT}% occlusion)?(?: at {_XY})?)\.")
+_SOM_PART = rf"(?:{_SOM_REL} )*Object {_ID} is not occluded\."
+_ANSWER_ID = r"(?:0|[1-9][0-9]{0,8})"
+_SOM_CANONICAL = re.compile(
+    rf"[ \n]*<think>((?:{_SOM_PART})|Path[0-9]{{1,9}}: {_SOM_PART}(?: Path[0-9]{{1,9}}: {_SOM_PART})*)</think>"
+    rf"[ \n]*<answer>\[((?:{_ANSWER_ID}, )*{_ANSWER_ID})?\]</answer>[ \n]*"
+)
+_SOM_SENTENCE = re.compile(rf"Object ({_ID}) is (?:occluded by object ({_ID})|not occluded)")
+
+
+def _som_canonical(s: str) -> tuple[list[int], list] | None:
+    """``(answer, parts)`` of a text of the canonical SoM form, else None.
+
+    Each part is its list of ``(child, parent)`` relations, or the id of a
+    part without relation. Why both protocols read exactly this from such a
+    text: it holds each tag once and no newline inside the answer list, so
+    both find that list (ints without leading zeros, as literal_eval reads
+    them) and that think block; "Path" occurs only as the separators, which
+    both split on; within a part, the only "Object N is occluded by object M"
+    (in either case) are the relation sentences and no degree word occurs, so
+    both relation regexes find exactly those, and a part without relation
+    names its target first. The protocols then differ only by the chain
+    checks, which the caller applies.
+    """
+    m = _SOM_CANONICAL.fullmatch(s)
+    if m is None:
+        return None
+    ids = m.group(2)
+    answer = list(dict.fromkeys(map(int, ids.split(", ")))) if ids else []
+    parts: list = []
+    pairs: list[tuple[int, int]] = []
+    # Every part ends with its one "not occluded" sentence.
+    for a, b in _SOM_SENTENCE.findall(m.group(1)):
+        if b:
+            pairs.append((int(a), int(b)))
+        elif pairs:
+            parts.append(pairs)
+            pairs = []
+        else:
+            parts.append(int(a))
+    return answer, parts
+
+
+def som_canonical(text: Any, protocol: str = "official") -> tuple[list[int], list[list[int]], str | None] | None:
+    """``(answer, paths, error)`` as :func:`parse_som` reads a text of the canonical form, else None.
+
+    The evaluator's shortcut past :class:`ParsedOutput`: for such a text
+    ``parse_som`` gives these three with ``has_think`` and ``has_answer``
+    true (the tests compare the two); None means "ask parse_som".
+    """
+    if type(text) is not str:
+        return None
+    fast = _som_canonical(text)
+    if fast is None:
+        return None
+    answer, parts = fast
+    strict = _options(protocol).strict_chain
+    paths = []
+    for part in parts:
+        if type(part) is int:
+            paths.append([part])
+            continue
+        chain, err = _chain(part, strict)
+        if err:  # as _think_paths: the first broken part empties the paths
+            return answer, [], err
+        paths.append(chain)
+    return answer, paths, None
+
+
 def _som_read(s: str, opts: _Options, out: ParsedOutput, target: int) -> None:
+    fast = som_canonical(s, opts.name)
+    if fast is not None:
+        out.answer, out.paths, out.error = fast
+        out.has_answer = out.has_think = True
+        return
     _som_answer(s, opts, out)
     relations, mention = _SOM_PARTS[opts.name]
     # Quirk (official SoM): no think block counts as the unobstructed path [[target]].
@@ -385,7 +467,7 @@ def _parse(text: Any, protocol: str, read, *args) -> ParsedOutput:
     return _finish(out)
 
 
-def point_id(instance_map: np.ndarray, x: str | float, y: str | float, offset=(0, 0)) -> int:
+def point_id(instance_map: Any, x: str | float, y: str | float, offset=(0, 0)) -> int:
     """Instance id at a predicted point; 0 (miss) outside the image or for a bad number.
 
     As the released tool does, the offset is added to the float coordinates
@@ -401,6 +483,8 @@ def point_id(instance_map: np.ndarray, x: str | float, y: str | float, offset=(0
         return 0
     h, w = instance_map.shape[:2]
     if 0 <= xi < w and 0 <= yi < h:
+        if getattr(instance_map, "is_pixel_map", False):
+            return instance_map.item(yi, xi)
         return int(instance_map[yi, xi])
     return 0
 
@@ -456,10 +540,90 @@ def _nlp_answer(text: str, opts: _Options, lookup, out: ParsedOutput) -> None:
         out.error = "no <points x y>name</points> in the answer"
 
 
+# The NLP text as write_nlp writes it, with plain names (ASCII words of letters, digits,
+# _ ' -, at most 6 words of 16 characters, single spaces). In such a text both protocols
+# find the same coordinates in the same roles (see _nlp_canonical), so it is read by two
+# regex passes; anything else takes the general parser.
+_WORD = r"[A-Za-z0-9_'-]{1,16}"
+_NAME = rf"{_WORD}(?: {_WORD}){{0,5}}"
+_NXY = r"\([0-9]{1,9}, [0-9]{1,9}\)"
+_NLP_REL = rf"{_NAME} at {_NXY} is occluded by {_NAME} at {_NXY}(?: with the occlusion ratio of [0-9]{{1,3}}%)?\."
+_NLP_PART = rf"(?:{_NLP_REL} )*{_NAME} at {_NXY} is not occluded\."
+_NLP_POINT = rf"<points [0-9]{{1,9}} [0-9]{{1,9}}>{_NAME}</points>"
+_NLP_CANONICAL = re.compile(
+    rf"[ \n]*<think>((?:{_NLP_PART})|Path[0-9]{{1,9}}: {_NLP_PART}(?: Path[0-9]{{1,9}}: {_NLP_PART})*)</think>"
+    rf"[ \n]*<answer>(\[(?:{_NLP_POINT}(?:, {_NLP_POINT})*)?\])</answer>[ \n]*"
+)
+# Each coordinate of the think text, and what follows it: a relation's first point, a
+# part's last ("not") or a relation's second point (nothing).
+_NLP_COORD = re.compile(r" at \(([0-9]{1,9}), ([0-9]{1,9})\)( is occluded| is not)?")
+_NLP_ANSWER_POINT = re.compile(r"<points ([0-9]{1,9}) ([0-9]{1,9})>")
+
+
+def _nlp_canonical(s: str) -> tuple[list[tuple[str, str]], list] | None:
+    """``(answer points, parts)`` of a text of the canonical NLP form, else None.
+
+    Each part is its list of ``(x1, y1, x2, y2)`` relations, or the ``(x, y)``
+    of a part without relation (strings, as the regexes give them). Why both
+    protocols find exactly these: each tag occurs once; names hold no
+    parenthesis, colon, angle bracket or newline, so the only ``at (x, y)``
+    are the written points, "Path" occurs only as the separators, and each
+    answer point is one ``<points x y>name</points>``; a relation's anchor
+    ("is occluded by", no degree word) follows only a relation's first point,
+    so the relation regex, from wherever its lazy first name starts, ends
+    each match at the second point of a relation sentence; and every first
+    name, counted from the end of the previous match, is shorter than the
+    strict bound of 200 characters (6 words of 16, plus at most the
+    " with the occlusion ratio of 100%. " before it). A part without
+    relation reads its one point in both.
+    """
+    m = _NLP_CANONICAL.fullmatch(s)
+    if m is None:
+        return None
+    points = _NLP_ANSWER_POINT.findall(m.group(2))
+    parts: list = []
+    rels: list[tuple[str, str, str, str]] = []
+    coords = iter(_NLP_COORD.findall(m.group(1)))
+    for x, y, role in coords:
+        if role == " is occluded":
+            x2, y2, _ = next(coords)
+            rels.append((x, y, x2, y2))
+        elif role:  # the part's "... is not occluded."
+            parts.append(rels or (x, y))
+            rels = []
+    return points, parts
+
+
+def _nlp_read_canonical(fast: tuple, opts: _Options, lookup, out: ParsedOutput) -> None:
+    """Fill ``out`` from :func:`_nlp_canonical`'s result, looking points up as the general reader does."""
+    points, parts = fast
+    out.has_answer = out.has_think = True
+    ids = []
+    for x, y in points:
+        out.answer_points.append((float(x), float(y)))
+        ids.append(lookup(x, y))
+    out.answer = list(dict.fromkeys(i for i in ids if i > 0))
+    paths = []
+    for part in parts:
+        if type(part) is tuple:
+            i = lookup(*part)
+            if i > 0 or not opts.mention_anywhere:
+                paths.append([i])
+            continue
+        chain, err = _chain([(lookup(a, b), lookup(c, d)) for a, b, c, d in part], opts.strict_chain)
+        if err:  # as _think_paths: the first broken part stops the reading and empties the paths
+            out.error = err
+            return
+        paths.append(chain)
+    if opts.strict_chain:
+        paths = [p for p in ([i for i in path if i != 0] for path in paths) if p]
+    out.paths = paths
+
+
 def parse_nlp(
     text: Any,
     target: int,
-    instance_map: np.ndarray,
+    instance_map: Any,
     offset: tuple[int, int] = (0, 0),
     protocol: str = "official",
 ) -> ParsedOutput:
@@ -469,7 +633,9 @@ def parse_nlp(
         text: the model output.
         target: the query object (unused: an NLP output without think has no paths
             in both protocols; kept so that both parsers take the same arguments).
-        instance_map: H x W instance ids, 0 background.
+        instance_map: H x W instance ids, 0 background: a numpy array, or a pixel map
+            (an object with ``is_pixel_map = True``, ``shape == (H, W)`` and
+            ``item(y, x) -> int``, as the evaluator's numpy-free map reader gives).
         offset: added to predicted points before rounding, e.g. (372, 0) for centre-cropped real images.
         protocol: ``"official"`` or ``"strict"``.
 
@@ -479,24 +645,41 @@ def parse_nlp(
         ``points``/``hits`` count every coordinate looked up.
     """
     def read(s: str, opts: _Options, out: ParsedOutput) -> None:
-        imap = np.asarray(instance_map)
-        if imap.ndim == 2 and imap.dtype.kind in "iu":
+        pixel_map = getattr(instance_map, "is_pixel_map", False)
+        if pixel_map:
+            imap = instance_map
+        else:
+            import numpy as np  # only for array maps: the evaluator passes pixel maps
+
+            imap = np.asarray(instance_map)
+        if pixel_map or (imap.ndim == 2 and imap.dtype.kind in "iu"):
             # point_id inlined for the common map: item() is the cheapest read of one pixel
             h, w = imap.shape
             item, ox, oy = imap.item, offset[0], offset[1]
 
-            def lookup(x: str, y: str) -> int:
-                out.points += 1
+            def pixel(x: str, y: str) -> int:
                 try:
                     xi, yi = round(float(x) + ox), round(float(y) + oy)
                 except (ValueError, OverflowError):
                     return 0
                 if 0 <= xi < w and 0 <= yi < h:
-                    i = item(yi, xi)
-                    if i > 0:
-                        out.hits += 1
-                    return i
+                    return item(yi, xi)
                 return 0
+
+            # A pixel map keeps what its coordinate strings read (a chain names each point
+            # twice, and the queries of one image share their objects' points).
+            store = getattr(imap, "text_memo", None)
+            memo = {} if store is None else store.setdefault((ox, oy), {})
+            memo_get = memo.get
+
+            def lookup(x: str, y: str) -> int:
+                out.points += 1
+                i = memo_get((x, y))
+                if i is None:
+                    i = memo[x, y] = pixel(x, y)
+                if i > 0:
+                    out.hits += 1
+                return i
         else:
             def lookup(x: str, y: str) -> int:
                 i = point_id(imap, x, y, offset)
@@ -504,6 +687,10 @@ def parse_nlp(
                 out.hits += i > 0
                 return i
 
+        fast = _nlp_canonical(s)
+        if fast is not None:
+            _nlp_read_canonical(fast, opts, lookup, out)
+            return
         _nlp_answer(s, opts, lookup, out)
         finder = opts.nlp_relations
         mention_re = opts.nlp_mention

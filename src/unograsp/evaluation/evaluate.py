@@ -36,21 +36,37 @@ scipy (MP_NED loads it only for more than three paths a side).
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-import numpy as np
-
 from unograsp import traces
-from unograsp.evaluation.metrics import OFFICIAL_EPS, mp_ned, pairs_of_paths, set_prf
+from unograsp.evaluation.metrics import OFFICIAL_EPS, mean, mp_ned, pairs_of_paths, set_prf
 from unograsp.evaluation.readers import as_int, check_gt_row, image_id_of
+from unograsp.traces.parse import som_canonical
 
 GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
 METRICS = ("SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED")
 PATH_METRICS = ("OP", "OR", "F1_rel", "MP_NED")
 REAL_CROP_OFFSET = (372, 0)  # (1944 - 1200) / 2: real images are centre-cropped to 1200x1200
-_MISS_MAP = np.zeros((1, 1), dtype=np.int32)  # a map where every point is background
+
+
+class _NoMap:
+    """A 1x1 instance map of background, standing in for a missing one (every point is a miss).
+
+    It is a pixel map as :func:`traces.parse_nlp` reads one (``shape``, ``item``), so no numpy is needed.
+    """
+
+    is_pixel_map = True
+    shape = (1, 1)
+
+    @staticmethod
+    def item(y: int, x: int) -> int:
+        return 0
+
+
+_MISS_MAP = _NoMap()
 
 
 @dataclass(frozen=True)
@@ -173,7 +189,7 @@ def _score(gt: GTQuery, answer: Iterable[int], paths: list[list[int]] | None, ep
     return (p, r, f, op, orr, 2 * op * orr / (op + orr + eps), mp_ned(paths, gt.paths))
 
 
-def point_ids(points: Iterable[Sequence[float]], instance_map: np.ndarray, offset: tuple[float, float]) -> list[int]:
+def point_ids(points: Iterable[Sequence[float]], instance_map: Any, offset: tuple[float, float]) -> list[int]:
     """Object ids under pixel points ``(x, y)`` (read as :func:`traces.point_id` reads them), misses dropped.
 
     Used for the challenge format, whose NL outputs are bare points with no text to parse.
@@ -191,6 +207,8 @@ def _challenge_output(output: Any, setting: str) -> list | None:
     if setting == "som":
         ids = [as_int(x) for x in output]
         return None if any(i is None for i in ids) else ids
+    import numpy as np  # np.isfinite, as the check has always been (a huge int included)
+
     points = []
     for pt in output:
         if not (isinstance(pt, (list, tuple)) and len(pt) == 2):
@@ -214,10 +232,11 @@ def evaluate(
     predictions: Iterable[Any],
     setting: str,
     protocol: Protocol | str = OFFICIAL,
-    instance_map_loader: Callable[[int], np.ndarray | None] | None = None,
+    instance_map_loader: Callable[[int], Any] | None = None,
     real_crop: bool = False,
     challenge: bool = False,
     malformed_lines: int = 0,
+    per_query: bool = True,
 ) -> dict[str, Any]:
     """Score predictions against GT rows.
 
@@ -233,6 +252,8 @@ def evaluate(
         challenge: the predictions are a challenge submission (answers only,
             so path metrics are reported as ``None``).
         malformed_lines: lines the reader could not parse, reported as they are.
+        per_query: build the per-query records (False: ``queries`` is left empty,
+            for callers that only want the aggregates).
 
     Returns:
         The ``--json`` schema of DESIGN.md plus the counters named in the module
@@ -242,6 +263,20 @@ def evaluate(
     Raises:
         GTRowError: a GT row of the wrong type.
     """
+    # The collector would walk every record and parsed output again and again while
+    # they pile up (a fifth of the time on 20,000 queries); nothing here makes cycles.
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
+                         malformed_lines, per_query)
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
+              malformed_lines, per_query) -> dict[str, Any]:
     proto = PROTOCOLS[protocol] if isinstance(protocol, str) else protocol
     if setting not in ("som", "nlp"):
         raise ValueError(f"setting must be 'som' or 'nlp', got {setting!r}")
@@ -319,7 +354,7 @@ def evaluate(
         result["missing_masks"] = sorted(missing.values())
         if not challenge:
             result["points"] = {"parsed": points, "hits": hits, "misses": points - hits}
-    result["queries"] = per_query_records(queries, scores, parsed, chosen, proto)
+    result["queries"] = per_query_records(queries, scores, parsed, chosen, proto) if per_query else []
     return result
 
 
@@ -383,6 +418,11 @@ def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge) 
     if not isinstance(text, str):
         text = ""  # null or missing: the released tools read "" (another type stops them)
     if setting == "som":
+        fast = som_canonical(text, proto.name)  # parse_som's answer, paths and error for the common text
+        if fast is not None:
+            if fast[2] is not None and proto.failure_is_empty:
+                return _Parsed([], [], fast[2])
+            return _Parsed(*fast)
         p = traces.parse_som(text, target, protocol=proto.name)
     else:
         # A missing map reads every point as background, as the released tool does.
@@ -409,8 +449,8 @@ def _aggregate(queries: list[GTQuery], scores: list[tuple | None], proto: Protoc
         entry: dict[str, Any] = {"n": len(rows)}
         cols = list(zip(*rows)) if rows else [()] * len(METRICS)
         for name, col in zip(METRICS, cols):
-            # np.mean, as the released tools use, so the official numbers match to the bit.
-            entry[name] = float(np.mean(col)) if col and col[0] is not None else None
+            # np.mean's summation order, as the released tools use it, so the official numbers match to the bit.
+            entry[name] = mean(col) if col and col[0] is not None else None
         groups[g] = entry
     balanced = 0.25 * sum(groups[g]["SR-F1"] or 0.0 for g in GROUPS)
     return {"protocol": proto.name, "setting": setting, "groups": groups, "balanced_sr_f1": balanced,

@@ -5,6 +5,7 @@ why: Mesa's LLVM and torch's triton must not meet in one process). Scenes
 are small generated primitive bins (--robot-ready, 320x240, top view).
 """
 
+import importlib.util
 import json
 import os
 import signal
@@ -194,3 +195,19 @@ def test_sampler_refuses_a_wide_object_and_the_jaw_lifts_a_5cm_box():
     n_cube, n_slab = map(int, lines["candidates"].split())
     assert n_cube > 0 and n_slab == 0
     assert lines["grasp"] == "True 1 [1]"  # first attempt, the cube left the bin in the jaw
+
+
+@pytest.mark.skipif(importlib.util.find_spec("mink") is None, reason="needs mink (the robot extra)")
+@pytest.mark.parametrize("x, y, ok", [
+    (0.0, 0.0, True),     # the bin's centre: reachable, tool down
+    (0.19, 0.14, True),   # the far corner, just inside the walls
+    (0.90, 0.0, False),   # beyond the UR5e's 850 mm reach from its base beside the bin
+])
+def test_ur5e_reachability(x, y, ok):
+    proc = _py(f"""
+        from unograsp.robot.arm import reachable
+        from unograsp.sim.layout import BinSpec
+        print(reachable(BinSpec(), {x}, {y}, 0.02, 0.3)[0])
+        """)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == str(ok)

@@ -31,6 +31,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--reasoner", action="append", required=True, help="an `infer` reasoner; repeatable")
     r.add_argument("--mode", choices=("paper", "closed"), default="paper")
     r.add_argument("--executor", choices=("lift", "grasp"), default="lift")
+    r.add_argument("--arm", choices=("none", "ur5e"), default="none",
+                   help="ur5e: keep only grasps a UR5e beside the bin reaches without touching it (grasp executor; "
+                        "needs mink, the robot extra); the jaw itself floats")
     r.add_argument("--out", required=True, help="output folder")
     r.add_argument("--setting", choices=("som", "nlp"), default="som", help="SoM ids or NLP names (default som)")
     r.add_argument("--seed", type=int, default=0, help="seeds the grasp sampler and question templates")
@@ -89,6 +92,14 @@ def _check_run(args, suite: dict) -> None:
             raise UsageError(f"unknown reasoner {name!r}; choose one of {', '.join(known)}")
     if len(set(args.reasoner)) != len(args.reasoner):
         raise UsageError("--reasoner: each reasoner once")
+    if args.arm != "none" and args.executor != "grasp":
+        raise UsageError("--arm ur5e needs --executor grasp")
+    if args.arm == "ur5e":
+        import importlib.util
+
+        # Found, not imported: mink imports MuJoCo, which must first get its headless GL (sim.gl).
+        if importlib.util.find_spec("mink") is None:
+            raise UsageError("--arm ur5e needs mink; install it with: pip install 'unograsp[robot]'")
     if args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
     if args.icl and not args.icl_bench:
@@ -111,7 +122,8 @@ def _check_run(args, suite: dict) -> None:
 
 def _identity(args) -> dict:
     return {"suite": str(Path(args.suite).resolve()), "reasoners": list(args.reasoner), "mode": args.mode,
-            "executor": args.executor, "setting": args.setting, "seed": args.seed, "limit": args.limit,
+            "executor": args.executor, "arm": args.arm, "setting": args.setting, "seed": args.seed,
+            "limit": args.limit,
             "model": args.model, "style": args.style, "icl": args.icl}
 
 
@@ -133,6 +145,7 @@ def _run(args) -> int:
         "command": "robot run", "identity": _identity(args), "argv": sys.argv,
         "args": {k: v for k, v in sorted(vars(args).items()) if not k.startswith("_")}}, indent=1, default=str))
     opts = {"reasoners": list(args.reasoner), "mode": args.mode, "executor": args.executor, "out": str(out),
+            "arm": None if args.arm == "none" else args.arm,
             "setting": args.setting, "seed": args.seed, "images": not args.no_images, "animate": args.animate,
             "workers": args.workers, "backend": args.backend, "set": args.set, "icl": args.icl,
             "icl_bench": args.icl_bench, "icl_split": args.icl_split,

@@ -275,8 +275,12 @@ def _attempt(world, jaw: _Jaw, oid: int, c: Candidate, on_chunk) -> tuple[bool, 
     return False, f"rose {risen * 1000:.0f} mm, {'held' if held else 'not held'} between the jaws"
 
 
-def grasp(world, oid: int, observation, rng: np.random.Generator, observe=None) -> Outcome:
-    """Plan on the observation, grasp and lift; retry (re-planned on ``observe()``) up to 2 times."""
+def grasp(world, oid: int, observation, rng: np.random.Generator, observe=None, arm: str | None = None) -> Outcome:
+    """Plan on the observation, grasp and lift; retry (re-planned on ``observe()``) up to 2 times.
+
+    ``arm="ur5e"`` keeps only the candidates a UR5e beside the bin reaches without touching it
+    (:mod:`unograsp.robot.arm`); the jaw still moves on its floating base.
+    """
     from unograsp.robot.lift import drop_escaped, positions_array
 
     others = [i for i in sorted(world.present) if i != oid]
@@ -294,6 +298,13 @@ def grasp(world, oid: int, observation, rng: np.random.Generator, observe=None) 
     ok = False
     for attempt in range(1 + RETRIES):
         cands = candidates(obs, oid, (world.bin_spec.half_x, world.bin_spec.half_y), rng)
+        if arm == "ur5e" and cands:
+            from unograsp.robot.arm import reachable
+
+            kept = [c for c in cands if reachable(world.bin_spec, c.x, c.y, c.z_tip, c.yaw)[0]]
+            if not kept:
+                reason = "no grasp candidate the UR5e reaches without touching the bin"
+            cands = kept
         if not cands:
             break
         attempts += 1

@@ -47,11 +47,12 @@ class SimRobot:
         seed: seeds the grasp sampler.
     """
 
-    def __init__(self, scene_dir: str | Path, executor: str = "lift", camera: str = "top", seed: int = 0):
+    def __init__(self, scene_dir: str | Path, executor: str = "lift", camera: str = "top", seed: int = 0,
+                 arm: str | None = None):
         from unograsp.robot import grasp, lift
         from unograsp.sim.world import World
 
-        self.executor, self.camera, self.seed = executor, camera, seed
+        self.executor, self.camera, self.seed, self.arm = executor, camera, seed, arm
         adders = [lift.add_lift_rig] + ([grasp.add_jaw] if executor == "grasp" else [])
 
         def extras(spec, mujoco):
@@ -101,7 +102,7 @@ class SimRobot:
             out = lift.lift(self.world, object_id)
         else:
             rng = np.random.default_rng(np.random.SeedSequence([self.seed, self.steps, object_id]))
-            out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe)
+            out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe, arm=self.arm)
         self.steps += 1
         out.seconds = time.perf_counter() - t
         return out

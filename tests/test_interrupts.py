@@ -197,3 +197,41 @@ def test_infer_stops_at_once_with_requests_in_flight(tmp_path, bench, times):
     finally:
         srv.close()
     _assert_clean(got)
+
+
+@pytest.fixture(scope="module")
+def robot_suite(tmp_path_factory):
+    """A 6-scenario robot suite on generated robot-ready scenes (made in child processes)."""
+    root = tmp_path_factory.mktemp("robot-interrupt")
+    env = dict(os.environ, PYTHONPATH=str(SRC), OMP_NUM_THREADS="1")
+    run = lambda *argv: subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], env=env,  # noqa: E731
+                                       capture_output=True, text=True, timeout=600)
+    gen = run("generate", "--out", str(root / "scenes"), "--scenes", "16", "--seed", "0", "--robot-ready",
+              "--assets", "primitives", "--objects", "16-24", "--views", "top", "--size", "320x240", "--quiet")
+    assert gen.returncode == 0, gen.stderr
+    sc = run("robot", "scenarios", "--scenes", str(root / "scenes"), "--out", str(root / "suite.json"), "--n", "6")
+    assert sc.returncode == 0, sc.stderr
+    return root / "suite.json"
+
+
+@needs_gl
+@pytest.mark.parametrize("times", [1, 2])  # once, and twice in a row
+def test_robot_run_with_workers_stops_at_once_and_resumes(tmp_path, robot_suite, times):
+    out = tmp_path / "run"
+    argv = ["robot", "run", "--suite", str(robot_suite), "--reasoner", "oracle", "--reasoner", "geometric",
+            "--mode", "closed", "--executor", "lift", "--workers", "2", "--no-images", "--quiet", "--out", str(out)]
+    got = interrupt(argv, lambda err: any(p.stat().st_size for p in out.glob("steps/*.jsonl")), times, tmp_path)
+    _assert_clean(got)
+    assert not (out / "results.json").exists()  # an interrupted run writes no results ...
+    logged = {p.name: p.read_text() for p in out.glob("steps/*.jsonl") if p.stat().st_size}
+    assert logged, "the finished steps were lost"
+    # ... and the same command finishes it, keeping every step already logged.
+    env = dict(os.environ, PYTHONPATH=str(SRC), OMP_NUM_THREADS="1")
+    done = subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert json.loads((out / "results.json").read_text())["scenarios"] == 6
+    for name, text in logged.items():
+        # a torn last line may be dropped and redone; every complete line stays as it was
+        complete = text[: text.rfind("\n") + 1]
+        assert (out / "steps" / name).read_text().startswith(complete)

@@ -21,6 +21,7 @@ from unograsp.robot.interface import Outcome
 STROKE_M = 0.085
 MAX_WIDTH_M = 0.081  # the object across the finger line, leaving 2 mm each side
 MIN_OVERLAP_M = 0.008  # pad length on the object, at least
+BULGE_TOL = 0.0015  # points this close to the object's extent on the finger line count as its widest part
 PRESHAPE_M = 0.006  # opening beyond the object on each side
 FINGER_T = 0.008  # finger thickness along the closing line
 FINGER_W = 0.02  # finger width across it
@@ -155,20 +156,23 @@ def _world_maps(obs) -> tuple[np.ndarray, np.ndarray]:
     return xyz, d / intr["fx"]
 
 
-def _band_top(inst, z, oid, u0, v0, du, dv, t0: float, t1: float, across: int) -> float:
-    """The highest non-object surface in the band a finger sweeps (pixels t0..t1 along the line), -inf if none."""
-    h, w = inst.shape
-    ts = np.arange(t0, t1 + 1)
-    cs = np.arange(-across, across + 1)
-    T, C = np.meshgrid(ts, cs)
-    pu = np.rint(u0 + T * du - C * dv).astype(int)
-    pv = np.rint(v0 + T * dv + C * du).astype(int)
-    if pu.min() < 0 or pv.min() < 0 or pu.max() >= w or pv.max() >= h:
-        return np.inf  # the finger would leave the picture: no way to know it is free
-    other = inst[pv, pu] != oid
-    zz = z[pv, pu][other]
-    zz = zz[np.isfinite(zz)]
-    return float(zz.max()) if zz.size else -np.inf
+def _band_top(pts: np.ndarray, centre: np.ndarray, along: np.ndarray, s0: float, s1: float,
+              min_points: int) -> float:
+    """The highest seen non-object surface over a finger's footprint in world x, y, ``inf`` if unseen.
+
+    The footprint runs ``s0..s1`` metres along the closing line from ``centre`` and ``FINGER_W`` across it.
+    Points are placed where they are in the world, not where they show in the picture: a tall
+    neighbour's side seen at an angle covers pixels beside the object but not the floor the finger
+    lands on. A footprint with fewer than ``min_points`` seen points lies in a shadow (occluded, or
+    outside the picture): nothing says it is free.
+    """
+    rel = pts[:, :2] - centre[:2]
+    s = rel @ along
+    c = rel @ np.array([-along[1], along[0]])
+    inside = (s >= s0) & (s <= s1) & (np.abs(c) <= FINGER_W / 2)
+    if int(inside.sum()) < min_points:
+        return np.inf
+    return float(pts[inside, 2].max())
 
 
 def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Generator, k: int = K) -> list[Candidate]:
@@ -196,16 +200,36 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
     dist = cv2.distanceTransform(np.pad(mask.astype(np.uint8), 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
     cy, cx = np.unravel_index(int(np.argmax(dist)), dist.shape)
     ys, xs = np.nonzero(mask)
-    # The deepest inside point, the centroid, and a point half-way along the mask's ridge (long objects).
+    # The deepest inside point, the centroid, a point half-way along the mask's ridge, and points a quarter
+    # of the way from the middle to each end of the mask's long axis (long objects held off their middle
+    # where a neighbour crowds it).
     ridge = np.argwhere(dist >= 0.8 * dist.max())
     centres = [(int(cx), int(cy)), (int(round(xs.mean())), int(round(ys.mean())))]
     if len(ridge) > 2:
         y, x = ridge[np.argsort(np.hypot(ridge[:, 0] - cy, ridge[:, 1] - cx))[len(ridge) // 2]]
         centres.append((int(x), int(y)))
+    if len(xs) > 10:
+        m = np.array([xs.mean(), ys.mean()])
+        evals, evecs = np.linalg.eigh(np.cov(np.stack([xs, ys]) - m[:, None]))
+        axis = evecs[:, 1]
+        half_len = 2.0 * np.sqrt(max(evals[1], 0.0))  # a uniform bar's half length is sqrt(3) sigma
+        for f in (-0.5, 0.5):
+            u, v = np.rint(m + f * half_len * axis).astype(int)
+            if 0 <= v < mask.shape[0] and 0 <= u < mask.shape[1] and mask[v, u]:
+                centres.append((int(u), int(v)))
     px_m = float(np.nanmedian(mpp[mask]))  # metres per pixel on the object's top
     h, w = inst.shape
     reach = int(np.ceil((STROKE_M / 2 + FINGER_T + 0.01) / px_m))
-    across = max(1, int(np.ceil(FINGER_W / 2 / px_m)))
+    # Everything else the camera sees near the object, in world coordinates, for the finger footprints.
+    obj_pts = xyz[mask]
+    obj_pts = obj_pts[np.isfinite(obj_pts).all(1)]
+    if len(obj_pts) < 4:
+        return []
+    mid_xy = obj_pts[:, :2].mean(0)
+    radius = float(np.linalg.norm(obj_pts[:, :2] - mid_xy, axis=1).max()) + STROKE_M / 2 + FINGER_T + 0.02
+    rest = xyz[~mask]
+    rest = rest[np.isfinite(rest).all(1)]
+    rest = rest[np.linalg.norm(rest[:, :2] - mid_xy, axis=1) <= radius]
     out = []
     angles = (np.arange(24) + rng.uniform(0, 1)) * np.pi / 24
     for (u0, v0) in dict.fromkeys(centres):
@@ -227,25 +251,32 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
             if lo == 0 or hi == len(ts) - 1:
                 continue  # the object runs past the jaw's reach
             a, b = xyz[vv[lo], uu[lo]], xyz[vv[hi], uu[hi]]
-            if np.isnan(a).any() or np.isnan(b).any():
+            if np.isnan(a).any() or np.isnan(b).any() or np.linalg.norm((b - a)[:2]) < px_m:
                 continue
-            width = float(np.linalg.norm((b - a)[:2])) + px_m
+            # The object's profile on the finger line, in world coordinates: s along the line, z up.
+            along = (b - a)[:2] / np.linalg.norm((b - a)[:2])
+            line = xyz[vv[lo:hi + 1], uu[lo:hi + 1]][on[lo:hi + 1]]
+            line = line[np.isfinite(line).all(1)]
+            sl = (line[:, :2] - a[:2]) @ along
+            s_min, s_max = float(sl.min()), float(sl.max())
+            width = s_max - s_min + px_m
             if width > MAX_WIDTH_M:
                 continue
             opening = min(STROKE_M, width + 2 * PRESHAPE_M)
-            band = int(np.ceil(((opening - width) / 2 + FINGER_T) / px_m))
-            tops = [_band_top(inst, z, oid, u0, v0, du, dv, lo - mid - band, lo - mid - 1, across),
-                    _band_top(inst, z, oid, u0, v0, du, dv, hi - mid + 1, hi - mid + band, across)]
-            # The silhouette's edge along the line is the object's bulge there: the pads must reach below it,
-            # or squeezing pushes a round object down and out.
-            bulge = float(min(a[2], b[2]))
+            centre = np.array([*(a[:2] + along * (s_min + s_max) / 2), 0.0])
+            reach_out = opening / 2 + FINGER_T
+            need = max(4, int(0.25 * FINGER_W * (reach_out - width / 2) / px_m ** 2))
+            tops = [_band_top(rest, centre, along, -reach_out, -width / 2, need),
+                    _band_top(rest, centre, along, width / 2, reach_out, need)]
+            # The object's bulge on each side: the highest point still at its full extent there (a box's
+            # wall seen from above is vertical, a ball's widest part is its equator). The pads must reach
+            # below it, or squeezing pushes a round object down and out.
+            bulge = float(min(line[sl <= s_min + BULGE_TOL, 2].max(), line[sl >= s_max - BULGE_TOL, 2].max()))
             z_tip = max(min(want_tip, bulge - 0.005), max(tops) + 0.003)
             if z_tip > min(z_top - MIN_OVERLAP_M, bulge - 0.002):
                 continue  # no room for the fingers beside the object, below its widest part
-            centre = (a + b) / 2
-            yaw = float(np.arctan2(b[1] - a[1], b[0] - a[0]))
-            outer = width / 2 + (opening - width) / 2 + FINGER_T
-            ux, uy = abs(np.cos(yaw)) * outer, abs(np.sin(yaw)) * outer
+            yaw = float(np.arctan2(along[1], along[0]))
+            ux, uy = abs(np.cos(yaw)) * reach_out, abs(np.sin(yaw)) * reach_out
             if abs(centre[0]) + ux > bin_half[0] or abs(centre[1]) + uy > bin_half[1]:
                 continue  # a finger would land on a bin wall
             off = float(np.hypot(u0 - cx, v0 - cy)) * px_m

@@ -156,23 +156,46 @@ def _world_maps(obs) -> tuple[np.ndarray, np.ndarray]:
     return xyz, d / intr["fx"]
 
 
-def _band_top(pts: np.ndarray, centre: np.ndarray, along: np.ndarray, s0: float, s1: float,
-              min_points: int) -> float:
-    """The highest seen non-object surface over a finger's footprint in world x, y, ``inf`` if unseen.
+CELL_M = 0.001  # the height map's cell for the finger footprints
+
+
+def _height_map(pts: np.ndarray, origin: np.ndarray, n: int) -> np.ndarray:
+    """The highest seen point in each ``CELL_M`` cell of an ``n`` x ``n`` grid from ``origin`` (NaN: unseen)."""
+    ij = np.floor((pts[:, :2] - origin) / CELL_M).astype(int)
+    ok = (ij >= 0).all(1) & (ij < n).all(1)
+    hmap = np.full(n * n, -np.inf)
+    np.maximum.at(hmap, ij[ok, 0] * n + ij[ok, 1], pts[ok, 2])
+    hmap[np.isneginf(hmap)] = np.nan
+    return hmap.reshape(n, n)
+
+
+def _band_top(hmap: np.ndarray, origin: np.ndarray, centre: np.ndarray, along: np.ndarray, s0: float,
+              s1: float) -> float:
+    """The highest seen non-object surface over a finger's footprint in world x, y, ``inf`` if mostly unseen.
 
     The footprint runs ``s0..s1`` metres along the closing line from ``centre`` and ``FINGER_W`` across it.
-    Points are placed where they are in the world, not where they show in the picture: a tall
-    neighbour's side seen at an angle covers pixels beside the object but not the floor the finger
-    lands on. A footprint with fewer than ``min_points`` seen points lies in a shadow (occluded, or
-    outside the picture): nothing says it is free.
+    Points sit where they are in the world, not where they show in the picture: a tall neighbour's side
+    seen at an angle covers pixels beside the object but not the floor the finger lands on. A footprint
+    with under a quarter of its cells seen lies in a shadow (occluded, or outside the picture): nothing
+    says it is free.
     """
-    rel = pts[:, :2] - centre[:2]
-    s = rel @ along
-    c = rel @ np.array([-along[1], along[0]])
-    inside = (s >= s0) & (s <= s1) & (np.abs(c) <= FINGER_W / 2)
-    if int(inside.sum()) < min_points:
+    # Sample half a cell in from the edges: a cell only partly under the footprint is not under it.
+    ss = np.arange(s0 + CELL_M / 2, s1 - CELL_M / 4, CELL_M / 2)
+    cs = np.arange(-FINGER_W / 2 + CELL_M / 2, FINGER_W / 2 - CELL_M / 4, CELL_M / 2)
+    S, C = np.meshgrid(ss, cs)
+    x = centre[0] + S * along[0] - C * along[1]
+    y = centre[1] + S * along[1] + C * along[0]
+    i = np.floor((x - origin[0]) / CELL_M).astype(int)
+    j = np.floor((y - origin[1]) / CELL_M).astype(int)
+    n = hmap.shape[0]
+    if i.min() < 0 or j.min() < 0 or i.max() >= n or j.max() >= n:
         return np.inf
-    return float(pts[inside, 2].max())
+    cells = np.unique(i * n + j)
+    zz = hmap.reshape(-1)[cells]
+    seen = zz[np.isfinite(zz)]
+    if len(seen) < 0.25 * len(cells):
+        return np.inf
+    return float(seen.max()) if len(seen) else -np.inf
 
 
 def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Generator, k: int = K) -> list[Candidate]:
@@ -229,7 +252,8 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
     radius = float(np.linalg.norm(obj_pts[:, :2] - mid_xy, axis=1).max()) + STROKE_M / 2 + FINGER_T + 0.02
     rest = xyz[~mask]
     rest = rest[np.isfinite(rest).all(1)]
-    rest = rest[np.linalg.norm(rest[:, :2] - mid_xy, axis=1) <= radius]
+    origin = mid_xy - radius
+    hmap = _height_map(rest, origin, int(np.ceil(2 * radius / CELL_M)))
     out = []
     angles = (np.arange(24) + rng.uniform(0, 1)) * np.pi / 24
     for (u0, v0) in dict.fromkeys(centres):
@@ -265,9 +289,8 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
             opening = min(STROKE_M, width + 2 * PRESHAPE_M)
             centre = np.array([*(a[:2] + along * (s_min + s_max) / 2), 0.0])
             reach_out = opening / 2 + FINGER_T
-            need = max(4, int(0.25 * FINGER_W * (reach_out - width / 2) / px_m ** 2))
-            tops = [_band_top(rest, centre, along, -reach_out, -width / 2, need),
-                    _band_top(rest, centre, along, width / 2, reach_out, need)]
+            tops = [_band_top(hmap, origin, centre, along, -reach_out, -width / 2),
+                    _band_top(hmap, origin, centre, along, width / 2, reach_out)]
             # The object's bulge on each side: the highest point still at its full extent there (a box's
             # wall seen from above is vertical, a ball's widest part is its equator). The pads must reach
             # below it, or squeezing pushes a round object down and out.

@@ -202,11 +202,12 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
     """The best ``k`` top-down grasps of ``oid`` from depth and its visible mask, best first (may be empty).
 
     The fingertips go 20 mm below the object's top, or just below its lowest
-    visible point or the silhouette's edge on the finger line when those are
-    higher up (round things are held below their bulge), but never lower than
-    the tallest neighbour in the bands the fingers sweep: a grasp in tight
-    clutter is shallower, and one that cannot reach below the bulge with at
-    least 8 mm of pad on the object is no candidate.
+    visible point or its bulge on the finger line (the highest point at its
+    full extent there) when those are higher up (round things are held below
+    their bulge), but never lower than the tallest neighbour seen in the world
+    footprints the fingers sweep: a grasp in tight clutter is shallower, and
+    one that cannot reach below the bulge with at least 8 mm of pad on the
+    object, or whose footprint is mostly unseen, is no candidate.
     """
     import cv2
 

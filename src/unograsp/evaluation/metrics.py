@@ -27,12 +27,13 @@ def mean(values: Sequence[float]) -> float:
     for this costs a tenth of a second of start-up.
     """
     values = values if isinstance(values, list) else list(values)
-    return _pairwise_sum(values, 0, len(values)) / len(values)
+    # The reduction starts from add's identity 0.0 (so -0.0 sums to 0.0).
+    return (0.0 + _pairwise_sum(values, 0, len(values))) / len(values)
 
 
 def _pairwise_sum(a: list[float], lo: int, n: int) -> float:
     if n < 8:
-        s = -0.0  # numpy's start value: the sum of [-0.0] is -0.0
+        s = -0.0  # numpy's start value of a short block
         for i in range(lo, lo + n):
             s += a[i]
         return s
@@ -161,8 +162,10 @@ def mp_ned(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]
     m, n = len(pred_paths), len(gt_paths)
     if m == 0 or n == 0:
         return 0.0 if m == n else 1.0
-    if m == n and all(p == g for p, g in zip(pred_paths, gt_paths)):
-        return 0.0  # the identity matching costs nothing
+    if pred_paths == gt_paths:
+        # The identity matching costs nothing. (Equal paths in containers of other
+        # types get 0.0 below as well: every NED of equal paths is 0.)
+        return 0.0
     size = max(m, n)
     if size == 1:
         return ned(pred_paths[0], gt_paths[0])

@@ -3,10 +3,12 @@
 Builds a 640x480 case (default 20,000 queries over 4,000 images, made by
 ``bench_eval.make_bench``: well-formed traces, a share of them perturbed),
 then runs, as separate processes with start-up included, the released
-``evaluate_som.py`` / ``evaluate_nlp.py`` and ``unograsp eval`` (official
-protocol) on the same files, alternating tools, and prints per setting the
-best wall and CPU (user+sys) seconds of each and the ratios. It also checks
-that both printed the same figures. The released scripts are found as
+``evaluate_som.py`` / ``evaluate_nlp.py`` and ``unograsp eval`` with
+``--protocol official`` and with ``--protocol both`` (official and strict in
+one process) on the same files, alternating the tools, and prints per
+setting the best wall and CPU (user+sys) seconds of each and each ratio
+against the released script. It also checks that the official figures equal
+the released ones, and prints the machine's load average. The released scripts are found as
 :mod:`unograsp.testing.released` finds them (a local mirror of
 tev-fbk/UnoGrasp or ``$UNOGRASP_RELEASED_EVAL``) and need numpy, scipy and
 editdistance.
@@ -15,11 +17,13 @@ On a shared machine the CPU ratio is the steadier figure; both tools run in
 the same session, one after the other, so they see the same load.
 
 Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_eval_vs_released.py [--queries 20000] [--images 4000]
+     [--repeat 3] [--case DIR]   (--case keeps the generated case in DIR and reuses it when it is there)
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
 import subprocess
@@ -53,40 +57,51 @@ def main() -> None:
     ap.add_argument("--queries", type=int, default=20_000)
     ap.add_argument("--images", type=int, default=4_000)
     ap.add_argument("--repeat", type=int, default=3, help="runs of each tool; the best is kept (default 3)")
+    ap.add_argument("--case", default=None, help="folder for the case: made there if absent, else reused")
+    ap.add_argument("--settings", default="som,nlp", help="comma-separated: som, nlp (default both)")
     args = ap.parse_args()
     if released.why_not_runnable():
         raise SystemExit(released.why_not_runnable())
     with tempfile.TemporaryDirectory() as tmp:
-        root = Path(tmp)
-        folder = released.find_scripts(root / "released")
+        root = Path(args.case) if args.case else Path(tmp) / "case"
+        folder = released.find_scripts(Path(tmp) / "released")
         if folder is None:
             raise SystemExit("the released evaluators were not found (set UNOGRASP_RELEASED_EVAL to their folder)")
-        t = time.perf_counter()
-        make_bench(root, args.queries, args.images, dtype="uint8")
-        print(f"case: {args.queries} queries over {args.images} 640x480 maps, written in {time.perf_counter() - t:.0f} s")
+        if not (root / "test_GT.json").is_file():
+            root.mkdir(parents=True, exist_ok=True)
+            t = time.perf_counter()
+            make_bench(root, args.queries, args.images, dtype="uint8")
+            print(f"case: {args.queries} queries over {args.images} 640x480 maps, written in "
+                  f"{time.perf_counter() - t:.0f} s")
+        print(f"case: {root}; load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
+              f"on {os.cpu_count()} CPUs")
         ours_cmd = [sys.executable, "-m", "unograsp.cli", "eval", "--gt", str(root / "test_GT.json")]
-        for setting in ("som", "nlp"):
+        for setting in args.settings.split(","):
             pred = root / f"test_{setting}_pred.jsonl"
-            theirs = released.command(folder, setting, pred, root / "test_GT.json", root / "annotations")
-            ours = ours_cmd + ["--pred", str(pred), "--setting", setting, "--masks", str(root / "annotations"),
-                               "--json", str(root / f"{setting}.json")]
-            best = {"released": [float("inf")] * 2, "unograsp": [float("inf")] * 2}
+            tools = {"released": released.command(folder, setting, pred, root / "test_GT.json", root / "annotations")}
+            for protocol in ("official", "both"):
+                tools[f"unograsp {protocol}"] = ours_cmd + [
+                    "--pred", str(pred), "--setting", setting, "--masks", str(root / "annotations"),
+                    "--protocol", protocol, "--json", str(root / f"{setting}_{protocol}.json")]
+            best = {name: [float("inf")] * 2 for name in tools}
             for _ in range(args.repeat):
-                for name, cmd in (("released", theirs), ("unograsp", ours)):
+                for name, cmd in tools.items():  # alternating, so that all see the same load
                     wall, cpu, out = _timed(cmd)
                     best[name] = [min(best[name][0], wall), min(best[name][1], cpu)]
                     if name == "released":
                         figures = released.released_figures(out)
-            import json
-
-            mine = released.our_figures(json.loads((root / f"{setting}.json").read_text()))
-            diff = released.differences(mine, figures)
-            (rw, rc), (ow, oc) = best["released"], best["unograsp"]
-            print(f"[{setting}] released: wall {rw:6.2f} s, CPU {rc:6.2f} s | unograsp eval: wall {ow:6.2f} s, "
-                  f"CPU {oc:6.2f} s | ratio wall {rw / ow:5.1f}x, CPU {rc / oc:5.1f}x | figures equal: "
-                  f"{len(figures) - len(diff)}/{len(figures)}")
-            for line in diff:
-                print("   differs:", line)
+            rw, rc = best["released"]
+            print(f"[{setting}] released: wall {rw:6.2f} s, CPU {rc:6.2f} s")
+            for protocol in ("official", "both"):
+                ow, oc = best[f"unograsp {protocol}"]
+                mine = released.our_figures(json.loads((root / f"{setting}_{protocol}.json").read_text()))
+                diff = released.differences(mine, figures)
+                print(f"[{setting}] unograsp eval --protocol {protocol:8s}: wall {ow:6.2f} s, CPU {oc:6.2f} s | "
+                      f"ratio wall {rw / ow:5.1f}x, CPU {rc / oc:5.1f}x | official figures equal: "
+                      f"{len(figures) - len(diff)}/{len(figures)}")
+                for line in diff:
+                    print("   differs:", line)
+        print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":

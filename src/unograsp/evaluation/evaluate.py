@@ -291,8 +291,16 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
     # with an image id that are not used still have their points counted (NLP).
     chosen: dict[int, int] = {}
     unused: list[tuple[int, int]] = []  # (position, image id)
+    output_optional = proto.no_output_is_empty
     for pos, rec in enumerate(records):
-        qi, image_id = _join(rec, index, of_row, challenge, proto, counts)
+        # The common record (a dict with int ids and an output) joined inline, as _join joins it.
+        if (not challenge and type(rec) is dict and type(image_id := rec.get("image_id")) is int
+                and type(target := rec.get("query_object")) is int and (output_optional or "model_output" in rec)):
+            qi = index.get((image_id, target))
+            if qi is None:
+                counts["unknown_predictions"] += 1
+        else:
+            qi, image_id = _join(rec, index, of_row, challenge, proto, counts)
         if qi is not None and qi in chosen:
             counts["duplicates"] += 1
             if proto.last_duplicate_wins:

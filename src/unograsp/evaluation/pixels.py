@@ -28,9 +28,9 @@ _ORDER = {b"<": "little", b"|": "little", b">": "big", b"=": sys.byteorder}
 class PixelMap:
     """One open instance map: ``shape`` and ``item(y, x)``, as :func:`unograsp.traces.parse_nlp` reads maps.
 
-    Pixels already read are remembered (a chain names each object twice), and
-    ``text_memo`` is the parser's own record of what coordinate strings read.
-    The file is closed when the object goes.
+    Each row (a column for Fortran order) is read whole on its first use, one
+    ``pread`` for all the points on it; ``text_memo`` is the parser's own
+    record of what coordinate strings read.
     """
 
     is_pixel_map = True
@@ -44,20 +44,20 @@ class PixelMap:
         self._order = order
         self._signed = signed
         self._offset = offset
-        self._seen: dict[tuple[int, int], int] = {}
+        self._line = (shape[0] if fortran else shape[1]) * itemsize  # bytes of one row (column)
+        self._lines: dict[int, bytes] = {}
         # For the parser: per offset, coordinate strings -> id (see unograsp.traces.parse_nlp).
         self.text_memo: dict[tuple, dict] = {}
 
     def item(self, y: int, x: int) -> int:
         """The id at row ``y``, column ``x`` (both inside ``shape``)."""
-        key = (y, x)
-        value = self._seen.get(key)
-        if value is None:
-            h, w = self.shape
-            index = x * h + y if self._fortran else y * w + x
-            raw = os.pread(self._fd, self._size, self._offset + index * self._size)
-            value = self._seen[key] = int.from_bytes(raw, self._order, signed=self._signed)
-        return value
+        line, k = (x, y) if self._fortran else (y, x)
+        data = self._lines.get(line)
+        if data is None:
+            data = self._lines[line] = os.pread(self._fd, self._line, self._offset + line * self._line)
+        if self._size == 1 and not self._signed:
+            return data[k]
+        return int.from_bytes(data[k * self._size:(k + 1) * self._size], self._order, signed=self._signed)
 
     def __del__(self) -> None:
         fd, self._fd = self._fd, -1

@@ -182,6 +182,10 @@ def _score(gt: GTQuery, answer: Iterable[int], paths: list[list[int]] | None, ep
     f = 2 * p * r / (p + r + eps)
     if paths is None:
         return (p, r, f, None, None, None, None)
+    if paths == gt.paths:  # the common perfect trace: its pairs are the GT's, its MP_NED 0
+        tp = len(gt.pairs)
+        op = orr = tp / (tp + eps)
+        return (p, r, f, op, orr, 2 * op * orr / (op + orr + eps), 0.0)
     pairs = set(zip(paths[0], paths[0][1:])) if len(paths) == 1 else pairs_of_paths(paths)
     tp = len(pairs & gt.pairs)
     op = tp / (len(pairs) + eps)

@@ -268,3 +268,27 @@ def test_plain_table_leaves_terminals_to_rich():
 
     blocks = eval_cli._blocks([_result(0.5)], [], types.SimpleNamespace(pred="p.jsonl"))
     assert eval_cli._plain(blocks, Tty()) is None
+
+
+# ---------------------------------------------------------------- one reading for two protocols
+
+
+@pytest.mark.parametrize("setting", ["som", "nlp"])
+def test_a_shared_parse_cache_changes_no_result(setting):
+    from unograsp.evaluation.evaluate import evaluate
+
+    texts = list(_som_texts(7, 300) if setting == "som" else _nlp_texts(7, 300))
+    gt = [{"image_id": k // 16 + 1, "query_object": k % 16, "occlusion_paths": [[(k + 3) % 16, k % 16]],
+           "top_objects": [(k + 3) % 16], "new_difficulty": ("Easy", "Hard")[k % 2]} for k in range(len(texts))]
+    preds = [{"image_id": g["image_id"], "query_object": g["query_object"], "model_output": text}
+             for g, (_, text) in zip(gt, texts)]
+    imap = np.random.default_rng(3).integers(0, 9, size=(24, 28)).astype(np.int32)
+    maps = {}
+    loader = lambda image_id: maps.setdefault(image_id, _ArrayAsPixels(imap))  # noqa: E731
+    cache: dict = {}
+    for protocol in ("official", "strict", "official"):  # the third call reads everything from the cache
+        kw = {"instance_map_loader": loader} if setting == "nlp" else {}
+        alone = evaluate(gt, preds, setting, protocol, **kw)
+        shared = evaluate(gt, preds, setting, protocol, parse_cache=cache, **kw)
+        assert shared == alone
+    assert len(cache) == len(set(texts[k][1] for k in range(len(texts))))

@@ -137,9 +137,11 @@ def _run(args: argparse.Namespace) -> int:
     loaded = load_submission(args.pred) if args.challenge else load_predictions(args.pred)
     loader = _masks(args) if setting == "nlp" else None
     names = ("official", "strict") if args.protocol == "both" else (args.protocol,)
+    cache = {} if len(names) > 1 else None  # each text's protocol-free reading, shared by the two
     results = [
         evaluate(gt_rows, loaded.records, setting, name, instance_map_loader=loader, real_crop=real_crop,
-                 challenge=args.challenge, malformed_lines=loaded.malformed, per_query=per_query is not None)
+                 challenge=args.challenge, malformed_lines=loaded.malformed, per_query=per_query is not None,
+                 parse_cache=cache)
         for name in names
     ]
     why = _nothing_scored(results, loaded.records, args)

@@ -241,6 +241,7 @@ def evaluate(
     challenge: bool = False,
     malformed_lines: int = 0,
     per_query: bool = True,
+    parse_cache: dict | None = None,
 ) -> dict[str, Any]:
     """Score predictions against GT rows.
 
@@ -258,6 +259,8 @@ def evaluate(
         malformed_lines: lines the reader could not parse, reported as they are.
         per_query: build the per-query records (False: ``queries`` is left empty,
             for callers that only want the aggregates).
+        parse_cache: a dict to pass to every call on the same predictions (one
+            per protocol): the protocol-free part of reading each text is then done once.
 
     Returns:
         The ``--json`` schema of DESIGN.md plus the counters named in the module
@@ -273,14 +276,14 @@ def evaluate(
     gc.disable()
     try:
         return _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
-                         malformed_lines, per_query)
+                         malformed_lines, per_query, parse_cache)
     finally:
         if was_enabled:
             gc.enable()
 
 
 def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
-              malformed_lines, per_query) -> dict[str, Any]:
+              malformed_lines, per_query, parse_cache) -> dict[str, Any]:
     proto = PROTOCOLS[protocol] if isinstance(protocol, str) else protocol
     if setting not in ("som", "nlp"):
         raise ValueError(f"setting must be 'som' or 'nlp', got {setting!r}")
@@ -330,7 +333,7 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
         if nlp:
             imap = instance_map_loader(gt.image_id)
             mask_failures += imap is None
-        p = _parse(records[chosen[qi]], gt.target, setting, proto, imap, offset, challenge)
+        p = _parse(records[chosen[qi]], gt.target, setting, proto, imap, offset, challenge, parse_cache)
         parse_failures += p.error is not None
         points += p.points
         hits += p.hits
@@ -342,7 +345,7 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
         scores[qi] = _score(gt, p.answer, p.paths, proto.eps)
     if nlp and not challenge:
         for pos, image_id in unused:
-            p = _parse(records[pos], 0, setting, proto, instance_map_loader(image_id), offset, False)
+            p = _parse(records[pos], 0, setting, proto, instance_map_loader(image_id), offset, False, parse_cache)
             points += p.points
             hits += p.hits
 
@@ -417,7 +420,7 @@ def _join(rec: Any, index: dict, of_row: list, challenge: bool, proto: Protocol,
     return qi, image_id
 
 
-def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge) -> _Parsed:
+def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge, cache=None) -> _Parsed:
     """The answer, paths (``None`` for challenge records), error and point counts of one prediction."""
     if challenge:
         out = _challenge_output(rec.get("output"), setting)
@@ -430,7 +433,7 @@ def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge) 
     if not isinstance(text, str):
         text = ""  # null or missing: the released tools read "" (another type stops them)
     if setting == "som":
-        fast = som_canonical(text, proto.name)  # parse_som's answer, paths and error for the common text
+        fast = som_canonical(text, proto.name, cache)  # parse_som's answer, paths and error for the common text
         if fast is not None:
             if fast[2] is not None and proto.failure_is_empty:
                 return _Parsed([], [], fast[2])
@@ -438,7 +441,8 @@ def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge) 
         p = traces.parse_som(text, target, protocol=proto.name)
     else:
         # A missing map reads every point as background, as the released tool does.
-        p = traces.parse_nlp(text, target, _MISS_MAP if imap is None else imap, offset=offset, protocol=proto.name)
+        p = traces.parse_nlp(text, target, _MISS_MAP if imap is None else imap, offset=offset, protocol=proto.name,
+                             cache=cache)
     if not p.ok and proto.failure_is_empty:
         return _Parsed([], [], p.error, p.points, p.hits)
     return _Parsed(p.answer, p.paths, p.error, p.points, p.hits)

@@ -392,19 +392,38 @@ def _som_canonical(s: str) -> tuple[list[int], list] | None:
     return answer, parts
 
 
-def som_canonical(text: Any, protocol: str = "official") -> tuple[list[int], list[list[int]], str | None] | None:
+_UNSEEN = object()
+
+
+def _cached(cache: dict | None, text: str, read):
+    """``read(text)``, kept in ``cache`` (text -> result) when one is given."""
+    if cache is None:
+        return read(text)
+    found = cache.get(text, _UNSEEN)
+    if found is _UNSEEN:
+        found = cache[text] = read(text)
+    return found
+
+
+def som_canonical(text: Any, protocol: str = "official",
+                  cache: dict | None = None) -> tuple[list[int], list[list[int]], str | None] | None:
     """``(answer, paths, error)`` as :func:`parse_som` reads a text of the canonical form, else None.
 
     The evaluator's shortcut past :class:`ParsedOutput`: for such a text
     ``parse_som`` gives these three with ``has_think`` and ``has_answer``
     true (the tests compare the two); None means "ask parse_som".
+
+    Args:
+        cache: a dict kept by the caller across calls (text -> the protocol-free
+            reading), so that a second protocol does not read the text again.
     """
     if type(text) is not str:
         return None
-    fast = _som_canonical(text)
+    fast = _cached(cache, text, _som_canonical)
     if fast is None:
         return None
     answer, parts = fast
+    answer = list(answer)  # the cached list is shared between protocols
     strict = _options(protocol).strict_chain
     paths = []
     for part in parts:
@@ -626,6 +645,8 @@ def parse_nlp(
     instance_map: Any,
     offset: tuple[int, int] = (0, 0),
     protocol: str = "official",
+    *,
+    cache: dict | None = None,
 ) -> ParsedOutput:
     """Read an NLP output: points to ids through the instance map.
 
@@ -638,6 +659,8 @@ def parse_nlp(
             ``item(y, x) -> int``, as the evaluator's numpy-free map reader gives).
         offset: added to predicted points before rounding, e.g. (372, 0) for centre-cropped real images.
         protocol: ``"official"`` or ``"strict"``.
+        cache: a dict kept by the caller across calls (text -> the protocol-free
+            reading of a canonical text), as for :func:`som_canonical`.
 
     Returns:
         A ParsedOutput. Official keeps misses (0) inside relation paths, as the
@@ -687,7 +710,7 @@ def parse_nlp(
                 out.hits += i > 0
                 return i
 
-        fast = _nlp_canonical(s)
+        fast = _cached(cache, s, _nlp_canonical)
         if fast is not None:
             _nlp_read_canonical(fast, opts, lookup, out)
             return

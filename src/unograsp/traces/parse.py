@@ -573,16 +573,17 @@ _NLP_CANONICAL = re.compile(
     rf"[ \n]*<think>((?:{_NLP_PART})|Path[0-9]{{1,9}}: {_NLP_PART}(?: Path[0-9]{{1,9}}: {_NLP_PART})*)</think>"
     rf"[ \n]*<answer>(\[(?:{_NLP_POINT}(?:, {_NLP_POINT})*)?\])</answer>[ \n]*"
 )
-# Each coordinate of the think text, and what follows it: a relation's first point, a
-# part's last ("not") or a relation's second point (nothing).
-_NLP_COORD = re.compile(r" at \(([0-9]{1,9}), ([0-9]{1,9})\)( is occluded| is not)?")
+# In a canonical think text: each relation sentence (its two points; a name holds no
+# parenthesis) or a part's last sentence (its point, then "n" of "not").
+_NLP_SENTENCE = re.compile(r" at \(([0-9]{1,9}), ([0-9]{1,9})\) is (?:occluded by [^()]+ at \(([0-9]{1,9}), "
+                           r"([0-9]{1,9})\)|(n)ot)")
 _NLP_ANSWER_POINT = re.compile(r"<points ([0-9]{1,9}) ([0-9]{1,9})>")
 
 
 def _nlp_canonical(s: str) -> tuple[list[tuple[str, str]], list] | None:
     """``(answer points, parts)`` of a text of the canonical NLP form, else None.
 
-    Each part is its list of ``(x1, y1, x2, y2)`` relations, or the ``(x, y)``
+    Each part is its list of ``(x1, y1, x2, y2, "")`` relations, or the ``(x, y)``
     of a part without relation (strings, as the regexes give them). Why both
     protocols find exactly these: each tag occurs once; names hold no
     parenthesis, colon, angle bracket or newline, so the only ``at (x, y)``
@@ -601,15 +602,13 @@ def _nlp_canonical(s: str) -> tuple[list[tuple[str, str]], list] | None:
         return None
     points = _NLP_ANSWER_POINT.findall(m.group(2))
     parts: list = []
-    rels: list[tuple[str, str, str, str]] = []
-    coords = iter(_NLP_COORD.findall(m.group(1)))
-    for x, y, role in coords:
-        if role == " is occluded":
-            x2, y2, _ = next(coords)
-            rels.append((x, y, x2, y2))
-        elif role:  # the part's "... is not occluded."
-            parts.append(rels or (x, y))
+    rels: list[tuple[str, str, str, str, str]] = []
+    for sentence in _NLP_SENTENCE.findall(m.group(1)):
+        if sentence[4]:  # the part's "... is not occluded."
+            parts.append(rels or sentence[:2])
             rels = []
+        else:
+            rels.append(sentence)
     return points, parts
 
 
@@ -629,7 +628,7 @@ def _nlp_read_canonical(fast: tuple, opts: _Options, lookup, out: ParsedOutput) 
             if i > 0 or not opts.mention_anywhere:
                 paths.append([i])
             continue
-        chain, err = _chain([(lookup(a, b), lookup(c, d)) for a, b, c, d in part], opts.strict_chain)
+        chain, err = _chain([(lookup(a, b), lookup(c, d)) for a, b, c, d, _ in part], opts.strict_chain)
         if err:  # as _think_paths: the first broken part stops the reading and empties the paths
             out.error = err
             return

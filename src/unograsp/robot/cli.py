@@ -31,6 +31,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--reasoner", action="append", required=True, help="an `infer` reasoner; repeatable")
     r.add_argument("--mode", choices=("paper", "closed"), default="paper")
     r.add_argument("--executor", choices=("lift", "grasp"), default="lift")
+    r.add_argument("--arm", choices=("none", "ur5e"), default="none",
+                   help="grasp executor: the floating jaw (none) or the jaw on a UR5e (needs mink, the robot extra)")
     r.add_argument("--out", required=True, help="output folder")
     r.add_argument("--setting", choices=("som", "nlp"), default="som", help="SoM ids or NLP names (default som)")
     r.add_argument("--seed", type=int, default=0, help="seeds the grasp sampler and question templates")
@@ -99,6 +101,12 @@ def _check_run(args, suite: dict) -> None:
                 raise UsageError(f"--icl does not apply to the {name} reasoner")
     if not suite["scenarios"]:
         raise UsageError(f"--suite {args.suite}: holds no scenarios")
+    if args.arm != "none":
+        if args.executor != "grasp":
+            raise UsageError(f"--arm {args.arm} needs --executor grasp")
+        from unograsp.robot.arm import require_mink
+
+        require_mink()
     out = Path(args.out)
     cfg = out / "run_config.json"
     if cfg.is_file():
@@ -112,7 +120,9 @@ def _check_run(args, suite: dict) -> None:
 def _identity(args) -> dict:
     return {"suite": str(Path(args.suite).resolve()), "reasoners": list(args.reasoner), "mode": args.mode,
             "executor": args.executor, "setting": args.setting, "seed": args.seed, "limit": args.limit,
-            "model": args.model, "style": args.style, "icl": args.icl}
+            "model": args.model, "style": args.style, "icl": args.icl,
+            # Only when set, so that runs from before --arm existed still resume.
+            **({"arm": args.arm} if args.arm != "none" else {})}
 
 
 def _run(args) -> int:
@@ -132,7 +142,8 @@ def _run(args) -> int:
     (out / "run_config.json").write_text(json.dumps({
         "command": "robot run", "identity": _identity(args), "argv": sys.argv,
         "args": {k: v for k, v in sorted(vars(args).items()) if not k.startswith("_")}}, indent=1, default=str))
-    opts = {"reasoners": list(args.reasoner), "mode": args.mode, "executor": args.executor, "out": str(out),
+    opts = {"reasoners": list(args.reasoner), "mode": args.mode, "executor": args.executor, "arm": args.arm,
+            "out": str(out),
             "setting": args.setting, "seed": args.seed, "images": not args.no_images, "animate": args.animate,
             "workers": args.workers, "backend": args.backend, "set": args.set, "icl": args.icl,
             "icl_bench": args.icl_bench, "icl_split": args.icl_split,

@@ -39,7 +39,6 @@ SUCCESS_RISE_M = 0.10
 
 def add_jaw(spec, mujoco, ids) -> None:
     """The jaw, parked far from the bin: base (mocap), palm, two coupled slide fingers, one servo."""
-    box = mujoco.mjtGeom.mjGEOM_BOX
     # A mocap body's motion is kinematic (it has no velocity), so friction would never drag an object along:
     # the jaw is a free body welded to the mocap target, and that weld moves it.
     spec.worldbody.add_body(name=TARGET, pos=list(PARK), mocap=True)
@@ -49,6 +48,15 @@ def add_jaw(spec, mujoco, ids) -> None:
                              name1=TARGET, name2=BASE)
     weld.data[:11] = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1]
     weld.solref = [0.008, 1.0]  # stiff (2 timesteps): the jaw should be where the target is
+    add_jaw_hand(spec, mujoco, base)
+
+
+def add_jaw_hand(spec, mujoco, base) -> None:
+    """Palm, two coupled slide fingers and their servo on ``base`` (the floating base, or an arm's flange).
+
+    The base's origin is the palm's underside; the fingers hang along its -z.
+    """
+    box = mujoco.mjtGeom.mjGEOM_BOX
     base.add_geom(name="jaw_palm", type=box, size=[STROKE_M / 2 + FINGER_T, FINGER_W / 2, 0.008], pos=[0, 0, 0.008],
                   rgba=[0.2, 0.2, 0.22, 1], group=1, contype=0, conaffinity=0, mass=0.5)
     half = STROKE_M / 2
@@ -76,12 +84,18 @@ def add_jaw(spec, mujoco, ids) -> None:
 
 
 class _Jaw:
+    """The floating jaw; :class:`unograsp.robot.arm.ArmHand` is the same jaw on an arm's flange."""
+
     def __init__(self, world):
         m, mj = world.model, world.mujoco
-        self.world = world
+        self._find_fingers(world)
         self.mid = int(m.body_mocapid[mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, TARGET)])
         j = m.body_jntadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, BASE)]
         self.base_q, self.base_v = m.jnt_qposadr[j], m.jnt_dofadr[j]
+
+    def _find_fingers(self, world) -> None:
+        m, mj = world.model, world.mujoco
+        self.world = world
         self.act = mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, "jaw_servo")
         self.q = [m.jnt_qposadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, f"jaw_{s}_slide")] for s in ("left", "right")]
         self.v = [m.jnt_dofadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, f"jaw_{s}_slide")] for s in ("left", "right")]
@@ -113,6 +127,13 @@ class _Jaw:
             if on_chunk is not None:
                 on_chunk()
 
+    def attempt(self, oid: int, cands: list["Candidate"], on_chunk) -> tuple[bool, str | None]:
+        """Grasp and lift with the best candidate (the arm's hand tries the next ones it can reach)."""
+        return _attempt(self.world, self, oid, cands[0], on_chunk)
+
+    def park(self) -> None:
+        self.place(PARK, 0.0, STROKE_M)
+
     def touching(self, oid: int) -> set[int]:
         """Which pads touch the object now."""
         d, gi = self.world.data, self.world.geom_inst
@@ -126,7 +147,7 @@ class _Jaw:
 
 
 def park_jaw(world) -> None:
-    _Jaw(world).place(PARK, 0.0, STROKE_M)
+    _Jaw(world).park()
 
 
 # ------------------------------------------------------------------ planning
@@ -275,14 +296,18 @@ def _attempt(world, jaw: _Jaw, oid: int, c: Candidate, on_chunk) -> tuple[bool, 
     return False, f"rose {risen * 1000:.0f} mm, {'held' if held else 'not held'} between the jaws"
 
 
-def grasp(world, oid: int, observation, rng: np.random.Generator, observe=None) -> Outcome:
-    """Plan on the observation, grasp and lift; retry (re-planned on ``observe()``) up to 2 times."""
+def grasp(world, oid: int, observation, rng: np.random.Generator, observe=None, hand=None) -> Outcome:
+    """Plan on the observation, grasp and lift; retry (re-planned on ``observe()``) up to 2 times.
+
+    ``hand`` is the jaw that does it: the floating one by default, or an arm's
+    (:class:`unograsp.robot.arm.ArmHand`).
+    """
     from unograsp.robot.lift import drop_escaped, positions_array
 
     others = [i for i in sorted(world.present) if i != oid]
     base = world.mujoco.MjData(world.model)  # the do-nothing baseline runs beside the grasp
     world.mujoco.mj_copyData(base, world.model, world.data)
-    jaw = _Jaw(world)
+    jaw = _Jaw(world) if hand is None else hand
     worst = [0.0]
 
     def on_chunk() -> None:
@@ -297,11 +322,11 @@ def grasp(world, oid: int, observation, rng: np.random.Generator, observe=None) 
         if not cands:
             break
         attempts += 1
-        ok, reason = _attempt(world, jaw, oid, cands[0], on_chunk)
+        ok, reason = jaw.attempt(oid, cands, on_chunk)
         if ok:
             break
         jaw.move(0.0, 0.3, ctrl=0.0, on_chunk=on_chunk)  # open, let it drop
-        park_jaw(world)
+        jaw.park()
         world.settle(max_time=1.0)
         if observe is None:
             break
@@ -309,7 +334,7 @@ def grasp(world, oid: int, observation, rng: np.random.Generator, observe=None) 
     if ok:
         jaw.move(0.0, 0.2, ctrl=0.0, on_chunk=on_chunk)
         world.remove(oid)
-    park_jaw(world)
+    jaw.park()
     for _ in range(int(1.0 / (5 * world.model.opt.timestep))):
         world.mujoco.mj_step(world.model, world.data, nstep=5)
         on_chunk()

@@ -70,7 +70,7 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
 
         def robot():
             return SimRobot(scene_dir, executor=opts["executor"], camera=sc_dict.get("camera", "top"),
-                            seed=opts["seed"])
+                            seed=opts["seed"], arm=opts.get("arm", "none"))
 
         if opts["mode"] == "paper" and todo:
             # Paper mode shares one state among all reasoners: a partly done episode reruns them all (logged

@@ -45,14 +45,22 @@ class SimRobot:
         executor: ``lift`` (mocap weld) or ``grasp`` (the parallel jaw).
         camera: the view observed (``top``).
         seed: seeds the grasp sampler.
+        arm: ``none`` (the floating jaw) or ``ur5e`` (the jaw on a UR5e, :mod:`unograsp.robot.arm`).
     """
 
-    def __init__(self, scene_dir: str | Path, executor: str = "lift", camera: str = "top", seed: int = 0):
+    def __init__(self, scene_dir: str | Path, executor: str = "lift", camera: str = "top", seed: int = 0,
+                 arm: str = "none"):
         from unograsp.robot import grasp, lift
         from unograsp.sim.world import World
 
         self.executor, self.camera, self.seed = executor, camera, seed
-        adders = [lift.add_lift_rig] + ([grasp.add_jaw] if executor == "grasp" else [])
+        if arm == "ur5e":
+            from unograsp.robot import arm as ur5e
+
+            jaw_adder = ur5e.add_arm
+        else:
+            jaw_adder = grasp.add_jaw
+        adders = [lift.add_lift_rig] + ([jaw_adder] if executor == "grasp" else [])
 
         def extras(spec, mujoco):
             for add in adders:
@@ -69,7 +77,10 @@ class SimRobot:
         self.steps = 0
         # No settling here: the first observation is the stored view itself, so the scenario's difficulty holds.
         # Piles still creep a little; the executors measure disturbance against a do-nothing baseline.
-        if executor == "grasp":
+        self.hand = ur5e.ArmHand(self.world) if executor == "grasp" and arm == "ur5e" else None
+        if self.hand is not None:
+            self.hand.park()  # out of the camera's view
+        elif executor == "grasp":
             grasp.park_jaw(self.world)
 
     # ------------------------------------------------------------ robot
@@ -101,7 +112,7 @@ class SimRobot:
             out = lift.lift(self.world, object_id)
         else:
             rng = np.random.default_rng(np.random.SeedSequence([self.seed, self.steps, object_id]))
-            out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe)
+            out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe, hand=self.hand)
         self.steps += 1
         out.seconds = time.perf_counter() - t
         return out

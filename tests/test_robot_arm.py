@@ -122,18 +122,23 @@ def test_the_parked_arm_is_outside_the_camera_view():
         with Renderer(320, 240) as r:
             wa, hand = world(with_arm=True)
             parked = wa.render(r, "top")
+            seen_parked = hand.pixels_in_view(r, "top")
             hand._set_arm(np.array(arm.READY_Q), 0.0)
             ready = wa.render(r, "top")
+            seen_ready = hand.pixels_in_view(r, "top")
             wj, _ = world(with_arm=False)
             none = wj.render(r, "top")
         print(json.dumps({
             "inst_parked": int((parked.instance_map != none.instance_map).sum()),
             "depth_parked": int((np.abs(parked.depth - none.depth) > 1e-4).sum()),
             "rgb_parked": int((parked.rgb != none.rgb).any(-1).sum()),
-            "depth_ready": int((np.abs(ready.depth - none.depth) > 1e-4).sum())}))
+            "depth_ready": int((np.abs(ready.depth - none.depth) > 1e-4).sum()),
+            "seen_parked": seen_parked, "seen_ready": seen_ready}))
         """)
     assert out["inst_parked"] == 0 and out["depth_parked"] == 0 and out["rgb_parked"] == 0
     assert out["depth_ready"] > 1000  # the arm above the bin covers thousands of pixels
+    # The arm's own pixel count (a render with only its geoms marked) agrees.
+    assert out["seen_parked"] == 0 and out["seen_ready"] > 1000
 
 
 def test_the_arm_grasps_a_free_5cm_cube():

@@ -186,7 +186,8 @@ class ArmHand(_Jaw):
         self.arm_act = np.array([mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, f"{n}_servo") for n in JOINTS])
         base = mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, "ur5e_base")
         arm_bodies = {b for b in range(m.nbody) if self._descends(m, b, base)}
-        self.arm_geoms = {g for g in range(m.ngeom) if m.geom_bodyid[g] in arm_bodies and m.geom_contype[g]}
+        self.drawn_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in arm_bodies]
+        self.arm_geoms = {g for g in self.drawn_geoms if m.geom_contype[g]}  # those that can touch the bin
         self.bin_geoms = {mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, n) for n in BIN_GEOMS} - {-1}
         self.site = mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, "ur5e_tool_site")
         self.line = None  # (tool z values, joint angles) of the planned vertical line
@@ -309,6 +310,17 @@ class ArmHand(_Jaw):
             except Unplannable as e:
                 reason = reason or str(e)
         return False, reason
+
+    def pixels_in_view(self, renderer, camera: str) -> int:
+        """How many pixels of ``camera``'s image show the arm or its jaw as it is now (a render, not a guess)."""
+        w, mj = self.world, self.world.mujoco
+        if getattr(renderer, "_model", None) is not w.model:
+            renderer.set_model(w.model)
+        mark = np.zeros(w.model.ngeom, dtype=np.int32)
+        mark[self.drawn_geoms] = 1
+        mj.mj_forward(w.model, w.data)
+        rv = renderer.render(w.data, mj.mj_name2id(w.model, mj.mjtObj.mjOBJ_CAMERA, camera), w.cams[camera], mark, {})
+        return int((rv.instance_map == 1).sum())
 
     def park(self) -> None:
         """Upright beside the bin, out of the camera's view, jaw open."""

@@ -79,7 +79,12 @@ class SimRobot:
         # Piles still creep a little; the executors measure disturbance against a do-nothing baseline.
         self.hand = ur5e.ArmHand(self.world) if executor == "grasp" and arm == "ur5e" else None
         if self.hand is not None:
-            self.hand.park()  # out of the camera's view
+            self.hand.park()
+            seen = self.hand.pixels_in_view(renderer_for(self.world.width, self.world.height, self.world.shadows), camera)
+            if seen:
+                from unograsp.sim.physics import SceneFailure
+
+                raise SceneFailure(f"the parked UR5e shows in camera {camera!r} ({seen} pixels)")
         elif executor == "grasp":
             grasp.park_jaw(self.world)
 

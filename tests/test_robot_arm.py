@@ -6,6 +6,7 @@ MuJoCo work runs in child processes, as in tests/test_robot_sim.py
 
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -52,8 +53,9 @@ def _py(code: str) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def _cli(*argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True, timeout=300)
+def _cli(*argv: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True, timeout=300,
+                          env=env)
 
 
 def test_built_arm_matches_the_dh_forward_kinematics():
@@ -188,8 +190,10 @@ def suite(tmp_path_factory):
 ])
 def test_robot_run_with_the_arm(tmp_path, suite, argv, code, says):
     out = tmp_path / "run"
+    # Without MUJOCO_GL set, as from a shell: importing mink (which imports mujoco) must not pick the GL backend.
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     proc = _cli("robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--out", str(out), "--quiet",
-                "--no-images", *argv)
+                "--no-images", *argv, env=env)
     assert proc.returncode == code, proc.stderr
     if says:
         assert len(proc.stderr.strip().splitlines()) == 1 and says in proc.stderr

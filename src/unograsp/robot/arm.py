@@ -46,6 +46,9 @@ BIN_GEOMS = ("ground", "bin_floor", "bin_wall_xp", "bin_wall_xn", "bin_wall_yp",
 
 def require_mink():
     """The ``mink`` module, or one clear error naming the extra that installs it."""
+    from unograsp.sim.gl import mujoco_module
+
+    mujoco_module()  # mink imports mujoco: the GL backend must be chosen before that first import
     try:
         import mink
         import qpsolvers

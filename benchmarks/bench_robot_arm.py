@@ -1,0 +1,74 @@
+"""The grasp executor with the floating jaw and with the UR5e (`--arm none|ur5e`): success, reasons, timings.
+
+    python benchmarks/bench_robot_arm.py [--scenes DIR] [--out DIR] [--n 15] [--mode paper] [--workers 1]
+
+Makes robot-ready scenes when DIR holds none (--n-scenes scenes, seed 1,
+primitives and household, 10-22 objects, top view at 640x480, as
+bench_robot.py), a suite of --n scenarios, then runs the oracle with
+`unograsp robot run --executor grasp` once per arm in a fresh process each
+and prints, per arm: the paper's table, the grasp failures by reason (the
+arm's "unreachable" and "arm collides with the bin" among them), wall time,
+and the wall seconds per execution and per grasp attempt (simulation and
+planning: the IK and collision checks are inside). Figures go to
+benchmarks/RESULTS.md by hand, with the machine's load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _cli(*argv: str) -> None:
+    subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], check=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenes", default="/tmp/unograsp-bench-arm/scenes")
+    ap.add_argument("--out", default="/tmp/unograsp-bench-arm")
+    ap.add_argument("--n-scenes", type=int, default=30)
+    ap.add_argument("--n", type=int, default=15)
+    ap.add_argument("--mode", choices=("paper", "closed"), default="paper")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--arms", default="none,ur5e")
+    args = ap.parse_args()
+    scenes, out = Path(args.scenes), Path(args.out)
+    if not any(scenes.glob("scene_*/DONE")):
+        _cli("generate", "--out", str(scenes), "--scenes", str(args.n_scenes), "--seed", "1", "--robot-ready",
+             "--assets", "primitives,household", "--objects", "10-22", "--views", "top", "--workers",
+             str(args.workers), "--quiet")
+    suite = out / "suite.json"
+    _cli("robot", "scenarios", "--scenes", str(scenes), "--out", str(suite), "--n", str(args.n))
+    from unograsp.robot.results import markdown_table
+
+    for arm in args.arms.split(","):
+        run = out / f"{args.mode}_grasp_{arm}"
+        t0 = time.perf_counter()
+        _cli("robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--mode", args.mode, "--executor", "grasp",
+             "--arm", arm, "--out", str(run), "--workers", str(args.workers), "--quiet", "--no-images")
+        wall = time.perf_counter() - t0
+        results = json.loads((run / "results.json").read_text())
+        steps = [json.loads(x) for f in sorted((run / "steps").glob("*.jsonl")) for x in f.read_text().splitlines()]
+        done = [s for s in steps if "step" in s and s["executed"]]
+        sim = [s["seconds_sim"] for s in done]
+        attempts = sum(max(1, s["outcome"]["attempts"]) for s in done)
+        # Physical misses ("rose 3 mm, not held ...") are counted together; planning failures by their words.
+        reasons = collections.Counter("slipped or missed" if (s["outcome"]["reason"] or "").startswith("rose")
+                                      else s["outcome"]["reason"] for s in done if not s["outcome"]["success"])
+        print(markdown_table(results))
+        print(f"--arm {arm}: wall {wall:.1f} s for {results['scenarios']} scenarios; {len(done)} executions, "
+              f"{attempts} attempts, {sum(s['outcome']['success'] for s in done)} succeeded; failures: {dict(reasons)}; "
+              f"seconds per execution mean {np.mean(sim) if sim else 0:.2f} (max {max(sim, default=0):.2f}), "
+              f"per attempt {sum(sim) / max(1, attempts):.2f}\n", flush=True)
+
+
+if __name__ == "__main__":
+    main()

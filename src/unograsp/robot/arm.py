@@ -33,12 +33,15 @@ LINK_MASS = (3.7, 8.393, 2.275, 1.219, 1.219, 0.1879)
 LINK_RADIUS = (0.06, 0.055, 0.045, 0.04, 0.04, 0.035)
 JOINTS = tuple(f"ur5e_joint{i}" for i in range(1, 7))
 BASE_POS = (0.0, -0.42, 0.0)  # beside the bin's long side, outside the top camera's view
-TOOL_OFFSET = 0.02  # flange to the palm's underside (a coupling)
+# Flange to the palm's underside: a coupling that makes flange-to-fingertip 15 cm, about the 2F-85's length,
+# so that the wrist stays above the bin's walls when the fingers reach the floor beside one.
+TOOL_OFFSET = 0.10
+PALM_T = 0.016  # the jaw's palm thickness (grasp.add_jaw_hand)
 KP, ARMATURE = 3000.0, 0.2
 # Upright, turned away from the bin: every link is outside the top camera's frustum.
 PARK_Q = (np.pi / 2, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0)
 # Tool pointing down 30 cm above the bin centre: the IK seed (and its posture) keeps the elbow up.
-READY_Q = (-1.894, -1.707, 2.138, -2.002, -1.571, -0.323)  # the tool at (0, 0, 0.30), yaw 0
+READY_Q = (-1.894, -1.773, 1.977, -1.774, -1.571, -0.323)  # the tool at (0, 0, 0.30), yaw 0
 POS_TOL_M, ROT_TOL_RAD = 1e-3, 1e-2
 APPROACH_M, PREGRASP_M, LIFT_M = 0.10, 0.05, 0.20
 BIN_GEOMS = ("ground", "bin_floor", "bin_wall_xp", "bin_wall_xn", "bin_wall_yp", "bin_wall_yn")
@@ -103,9 +106,9 @@ def _add_chain(parent, mujoco, collide: bool, degree: bool):
     flange = body.add_body(name="ur5e_flange", pos=[DH_A[5], 0, DH_D[5]], quat=_quat_x(DH_ALPHA[5]))
     # The jaw's fingers hang along its -z; the flange's z points out of the wrist: turn half a turn about x.
     tool = flange.add_body(name="ur5e_tool", pos=[0, 0, TOOL_OFFSET], quat=[0, 1, 0, 0], gravcomp=1.0)
-    tool.add_geom(name="ur5e_coupling", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.032, TOOL_OFFSET / 2],
-                  pos=[0, 0, TOOL_OFFSET / 2 + 0.016], mass=0.1, rgba=[0.2, 0.2, 0.22, 1], group=1,
-                  contype=0, conaffinity=0)
+    tool.add_geom(name="ur5e_coupling", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                  size=[0.035, (TOOL_OFFSET - PALM_T) / 2], pos=[0, 0, (TOOL_OFFSET + PALM_T) / 2], mass=0.3,
+                  rgba=[0.2, 0.2, 0.22, 1], group=1, **kind)
     tool.add_site(name="ur5e_tool_site", size=[0.005, 0.005, 0.005], group=4)
     return tool
 
@@ -231,7 +234,9 @@ class ArmHand(_Jaw):
             if not ok:
                 continue
             path = np.array(qs[::-1])
-            if self._collides(np.vstack([self._transit(path[np.searchsorted(zs, round(z_start, 6))]), path])):
+            # Over the ready pose to the top of the line (the lift height, the fingertips above the walls), then
+            # straight down it: an arm coming in sideways low would sweep the fingers through a wall.
+            if self._collides(np.vstack([self._transit(path[-1]), path[::-1]])):
                 why = "arm collides with the bin"
                 continue
             cost = float(np.abs(path[-1] - np.asarray(READY_Q)).sum())
@@ -245,10 +250,12 @@ class ArmHand(_Jaw):
     def _within_limits(q) -> bool:
         return all(lo - 1e-6 <= v <= hi + 1e-6 for v, (lo, hi) in zip(q, LIMITS))
 
-    def _transit(self, q_to, n: int = 24) -> np.ndarray:
-        """From the parked pose to ``q_to``, linear in joint space."""
+    @staticmethod
+    def _transit(q_to, n: int = 12) -> np.ndarray:
+        """From the parked pose over the ready pose (high above the bin) to ``q_to``, linear in joint space."""
         a = np.linspace(0.0, 1.0, n)[:, None]
-        return (1 - a) * np.asarray(PARK_Q) + a * np.asarray(q_to)
+        park, ready = np.asarray(PARK_Q), np.asarray(READY_Q)
+        return np.vstack([(1 - a) * park + a * ready, (1 - a) * ready + a * np.asarray(q_to)])
 
     def _collides(self, path: np.ndarray) -> bool:
         """Whether any arm or finger geom touches a bin geom at any configuration of ``path`` (objects as now)."""

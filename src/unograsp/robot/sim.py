@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from unograsp.errors import UsageError
 from unograsp.robot.interface import Observation, Outcome
 from unograsp.scene import Intrinsics, ObjectInstance, View
 
@@ -82,9 +83,8 @@ class SimRobot:
             self.hand.park()
             seen = self.hand.pixels_in_view(renderer_for(self.world.width, self.world.height, self.world.shadows), camera)
             if seen:
-                from unograsp.sim.physics import SceneFailure
-
-                raise SceneFailure(f"the parked UR5e shows in camera {camera!r} ({seen} pixels)")
+                raise UsageError(f"--arm ur5e: the parked arm shows in camera {camera!r} of {scene_dir} "
+                                 f"({seen} pixels); robot scenes need the top camera over the bin")
         elif executor == "grasp":
             grasp.park_jaw(self.world)
 

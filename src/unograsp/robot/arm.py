@@ -20,8 +20,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from functools import lru_cache
+
 from unograsp.errors import UsageError
-from unograsp.robot.grasp import STROKE_M, _Jaw, _attempt, add_jaw_hand
+from unograsp.robot.grasp import FINGER_L, STROKE_M, _Jaw, _attempt, add_jaw_hand
 
 # UR5e (Universal Robots' published DH table): link lengths a, offsets d (metres), twists alpha.
 DH_A = (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0)
@@ -207,8 +209,10 @@ class ArmHand(_Jaw):
         return False
 
     # ------------------------------------------------------------ planning
-    def plan(self, x: float, y: float, z_start: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    def plan(self, x: float, y: float, z_start: float, yaw: float, travel: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """The joint path of a vertical line from ``z_start - APPROACH_M`` (the grasp) to the lift height.
+
+        ``travel``: each finger's closing travel from fully open, as it will be on the way down (the pre-shape).
 
         Both jaw orientations (yaw and yaw + 180°) are tried; the one nearer the
         ready pose wins.
@@ -236,7 +240,7 @@ class ArmHand(_Jaw):
             path = np.array(qs[::-1])
             # Over the ready pose to the top of the line (the lift height, the fingertips above the walls), then
             # straight down it: an arm coming in sideways low would sweep the fingers through a wall.
-            if self._collides(np.vstack([self._transit(path[-1]), path[::-1]])):
+            if self._collides(np.vstack([self._transit(path[-1]), path[::-1]]), travel):
                 why = "arm collides with the bin"
                 continue
             cost = float(np.abs(path[-1] - np.asarray(READY_Q)).sum())
@@ -257,11 +261,12 @@ class ArmHand(_Jaw):
         park, ready = np.asarray(PARK_Q), np.asarray(READY_Q)
         return np.vstack([(1 - a) * park + a * ready, (1 - a) * ready + a * np.asarray(q_to)])
 
-    def _collides(self, path: np.ndarray) -> bool:
+    def _collides(self, path: np.ndarray, travel: float) -> bool:
         """Whether any arm or finger geom touches a bin geom at any configuration of ``path`` (objects as now)."""
         mj, m = self.world.mujoco, self.world.model
         scratch = mj.MjData(m)
         mj.mj_copyData(scratch, m, self.world.data)
+        scratch.qpos[self.q] = travel
         for q in path:
             scratch.qpos[self.arm_q] = q
             mj.mj_fwdPosition(m, scratch)
@@ -287,10 +292,11 @@ class ArmHand(_Jaw):
 
     def place(self, pos, yaw: float, opening: float) -> None:
         """Plan the grasp below ``pos`` and put the arm at its start (the approach pose), jaw open to ``opening``."""
-        zs, path = self.plan(float(pos[0]), float(pos[1]), float(pos[2]), yaw)
+        travel = max(0.0, (STROKE_M - opening) / 2)
+        zs, path = self.plan(float(pos[0]), float(pos[1]), float(pos[2]), yaw, travel)
         self.line = (zs, path)
         self.z_cmd = float(pos[2])
-        self._set_arm(self._q_at(self.z_cmd), max(0.0, (STROKE_M - opening) / 2))
+        self._set_arm(self._q_at(self.z_cmd), travel)
 
     def _q_at(self, z: float) -> np.ndarray:
         zs, path = self.line
@@ -336,3 +342,26 @@ class ArmHand(_Jaw):
         """Upright beside the bin, out of the camera's view, jaw open."""
         self.line = None
         self._set_arm(np.asarray(PARK_Q), 0.0)
+
+
+@lru_cache(maxsize=2)
+def _bare_hand(bin_key: tuple) -> ArmHand:
+    from unograsp.sim.layout import BinSpec
+    from unograsp.sim.world import World
+
+    w = World([], BinSpec(*bin_key), [], 16, 16, shadows=False, extras=lambda spec, mj: add_arm(spec, mj, []))
+    hand = ArmHand(w)
+    hand.park()
+    return hand
+
+
+def reachable(bin_spec, x: float, y: float, z_tip: float, yaw: float, opening: float = STROKE_M) -> tuple[bool, str]:
+    """Whether the UR5e can make a top-down grasp (fingertips at ``z_tip``, closing along ``yaw``, the jaw open
+    to ``opening``) in an empty bin: the same plan and checks as :meth:`ArmHand.plan`; (ok, the reason when not)."""
+    b = bin_spec
+    hand = _bare_hand((b.half_x, b.half_y, b.wall_height, b.wall, b.floor))
+    try:
+        hand.plan(x, y, z_tip + FINGER_L + APPROACH_M, yaw, max(0.0, (STROKE_M - opening) / 2))
+    except Unplannable as e:
+        return False, str(e)
+    return True, ""

@@ -46,11 +46,11 @@ class SimRobot:
         executor: ``lift`` (mocap weld) or ``grasp`` (the parallel jaw).
         camera: the view observed (``top``).
         seed: seeds the grasp sampler.
-        arm: ``none`` (the floating jaw) or ``ur5e`` (the jaw on a UR5e, :mod:`unograsp.robot.arm`).
+        arm: ``none`` or None (the floating jaw) or ``ur5e`` (the jaw on a UR5e, :mod:`unograsp.robot.arm`).
     """
 
     def __init__(self, scene_dir: str | Path, executor: str = "lift", camera: str = "top", seed: int = 0,
-                 arm: str = "none"):
+                 arm: str | None = "none"):
         from unograsp.robot import grasp, lift
         from unograsp.sim.world import World
 

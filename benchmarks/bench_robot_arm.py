@@ -72,7 +72,8 @@ def main() -> None:
                                       else s["outcome"]["reason"] for s in done if not s["outcome"]["success"])
         print(markdown_table(results))
         print(f"--arm {arm}: wall {wall:.1f} s for {results['scenarios']} scenarios; {len(done)} executions, "
-              f"{attempts} attempts, {sum(s['outcome']['success'] for s in done)} succeeded; failures: {dict(reasons)}; "
+              f"{attempts} attempts, {sum(s['outcome']['success'] for s in done)} succeeded; "
+              f"failures: {dict(reasons)}; "
               f"seconds per execution mean {np.mean(sim) if sim else 0:.2f} (max {max(sim, default=0):.2f}), "
               f"per attempt {sum(sim) / max(1, attempts):.2f}\n", flush=True)
 

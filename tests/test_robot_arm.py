@@ -37,7 +37,8 @@ WORLD = """
 
     def world(with_arm=True, cube=(-0.1, 0.0)):
         w = World(PLANS, BinSpec(), CAMS, 320, 240,
-                  extras=lambda s, m: (add_lift_rig(s, m, [1, 2]), (arm.add_arm if with_arm else add_jaw)(s, m, [1, 2])))
+                  extras=lambda s, m: (add_lift_rig(s, m, [1, 2]),
+                                       (arm.add_arm if with_arm else add_jaw)(s, m, [1, 2])))
         w.set_poses({1: ((cube[0], cube[1], 0.025), (1, 0, 0, 0)), 2: ((0.08, 0.0, 0.02), (1, 0, 0, 0))})
         hand = arm.ArmHand(w) if with_arm else None
         hand.park() if with_arm else park_jaw(w)

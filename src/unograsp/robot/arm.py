@@ -6,7 +6,8 @@ jaw (:func:`unograsp.robot.grasp.add_jaw_hand`) on its flange. Inverse
 kinematics is ``mink`` on a separate arm-only model with the same chain.
 Before a grasp runs, IK must reach the approach (10 cm above), pre-grasp
 (5 cm above), grasp and lift (20 cm above) poses, and the joint-space path
-from the parked arm down to the grasp and up again must not touch the bin
+from the parked arm over a ready pose to the top of that vertical line and
+down it must not touch the bin
 (MuJoCo contacts between arm geoms and bin geoms, on a scratch copy of the
 state); otherwise the candidate fails as "unreachable" or "arm collides with
 the bin" and the next one is tried. The transit from the parked pose to the
@@ -18,9 +19,9 @@ top camera's view.
 
 from __future__ import annotations
 
-import numpy as np
-
 from functools import lru_cache
+
+import numpy as np
 
 from unograsp.errors import UsageError
 from unograsp.robot.grasp import FINGER_L, STROKE_M, _Jaw, _attempt, add_jaw_hand
@@ -36,7 +37,7 @@ LINK_RADIUS = (0.06, 0.055, 0.045, 0.04, 0.04, 0.035)
 JOINTS = tuple(f"ur5e_joint{i}" for i in range(1, 7))
 BASE_POS = (0.0, -0.42, 0.0)  # beside the bin's long side, outside the top camera's view
 # Flange to the palm's underside: a coupling that makes flange-to-fingertip 15 cm, about the 2F-85's length,
-# so that the wrist stays above the bin's walls when the fingers reach the floor beside one.
+# so that the wrist stays well above what the fingers reach for (the coupling itself can still meet a wall).
 TOOL_OFFSET = 0.10
 PALM_T = 0.016  # the jaw's palm thickness (grasp.add_jaw_hand)
 KP, ARMATURE = 3000.0, 0.2
@@ -100,7 +101,8 @@ def _add_chain(parent, mujoco, collide: bool, degree: bool):
         body = body.add_body(name=f"ur5e_link{i + 1}", gravcomp=1.0,
                              **({} if i == 0 else {"pos": [DH_A[i - 1], 0, DH_D[i - 1]],
                                                    "quat": _quat_x(DH_ALPHA[i - 1])}))
-        body.add_joint(name=JOINTS[i], type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], range=[v * unit for v in LIMITS[i]],
+        body.add_joint(name=JOINTS[i], type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
+                       range=[v * unit for v in LIMITS[i]],
                        armature=ARMATURE, damping=[5.0, 0, 0])
         body.add_geom(name=f"ur5e_link{i + 1}_geom", type=cap, size=[LINK_RADIUS[i], 0, 0],
                       fromto=[0, 0, 0, DH_A[i], 0, DH_D[i]], mass=LINK_MASS[i], rgba=[0.55, 0.6, 0.65, 1],
@@ -209,7 +211,8 @@ class ArmHand(_Jaw):
         return False
 
     # ------------------------------------------------------------ planning
-    def plan(self, x: float, y: float, z_start: float, yaw: float, travel: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    def plan(self, x: float, y: float, z_start: float, yaw: float,
+             travel: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """The joint path of a vertical line from ``z_start - APPROACH_M`` (the grasp) to the lift height.
 
         ``travel``: each finger's closing travel from fully open, as it will be on the way down (the pre-shape).

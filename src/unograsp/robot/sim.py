@@ -81,7 +81,8 @@ class SimRobot:
         self.hand = ur5e.ArmHand(self.world) if executor == "grasp" and arm == "ur5e" else None
         if self.hand is not None:
             self.hand.park()
-            seen = self.hand.pixels_in_view(renderer_for(self.world.width, self.world.height, self.world.shadows), camera)
+            w = self.world
+            seen = self.hand.pixels_in_view(renderer_for(w.width, w.height, w.shadows), camera)
             if seen:
                 raise UsageError(f"--arm ur5e: the parked arm shows in camera {camera!r} of {scene_dir} "
                                  f"({seen} pixels); robot scenes need the top camera over the bin")

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from unograsp.errors import UsageError
 from unograsp.robot.interface import Observation, Outcome
 from unograsp.scene import Intrinsics, ObjectInstance, View
 
@@ -45,15 +46,22 @@ class SimRobot:
         executor: ``lift`` (mocap weld) or ``grasp`` (the parallel jaw).
         camera: the view observed (``top``).
         seed: seeds the grasp sampler.
+        arm: ``none`` or None (the floating jaw) or ``ur5e`` (the jaw on a UR5e, :mod:`unograsp.robot.arm`).
     """
 
     def __init__(self, scene_dir: str | Path, executor: str = "lift", camera: str = "top", seed: int = 0,
-                 arm: str | None = None):
+                 arm: str | None = "none"):
         from unograsp.robot import grasp, lift
         from unograsp.sim.world import World
 
-        self.executor, self.camera, self.seed, self.arm = executor, camera, seed, arm
-        adders = [lift.add_lift_rig] + ([grasp.add_jaw] if executor == "grasp" else [])
+        self.executor, self.camera, self.seed = executor, camera, seed
+        if arm == "ur5e":
+            from unograsp.robot import arm as ur5e
+
+            jaw_adder = ur5e.add_arm
+        else:
+            jaw_adder = grasp.add_jaw
+        adders = [lift.add_lift_rig] + ([jaw_adder] if executor == "grasp" else [])
 
         def extras(spec, mujoco):
             for add in adders:
@@ -70,7 +78,15 @@ class SimRobot:
         self.steps = 0
         # No settling here: the first observation is the stored view itself, so the scenario's difficulty holds.
         # Piles still creep a little; the executors measure disturbance against a do-nothing baseline.
-        if executor == "grasp":
+        self.hand = ur5e.ArmHand(self.world) if executor == "grasp" and arm == "ur5e" else None
+        if self.hand is not None:
+            self.hand.park()
+            w = self.world
+            seen = self.hand.pixels_in_view(renderer_for(w.width, w.height, w.shadows), camera)
+            if seen:
+                raise UsageError(f"--arm ur5e: the parked arm shows in camera {camera!r} of {scene_dir} "
+                                 f"({seen} pixels); robot scenes need the top camera over the bin")
+        elif executor == "grasp":
             grasp.park_jaw(self.world)
 
     # ------------------------------------------------------------ robot
@@ -102,7 +118,7 @@ class SimRobot:
             out = lift.lift(self.world, object_id)
         else:
             rng = np.random.default_rng(np.random.SeedSequence([self.seed, self.steps, object_id]))
-            out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe, arm=self.arm)
+            out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe, hand=self.hand)
         self.steps += 1
         out.seconds = time.perf_counter() - t
         return out

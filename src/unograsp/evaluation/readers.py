@@ -178,7 +178,7 @@ def load_gt(path: str | Path) -> list[dict[str, Any]]:
     Raises:
         UsageError: the file is missing, unreadable, not JSON or not an array.
     """
-    from unograsp.unobench.reader import read_gt  # the benchmark's one GT reader
+    from unograsp.unobench.gt import read_gt  # the benchmark's one GT reader (light: no numpy)
 
     return read_gt(path)
 

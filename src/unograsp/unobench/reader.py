@@ -18,6 +18,7 @@ import numpy as np
 from unograsp.scene import Intrinsics
 from unograsp.sources.metagraspnet import depth_cm_to_m
 from unograsp.unobench import layout
+from unograsp.unobench.gt import read_gt  # noqa: F401 - the one GT reader, also offered here
 from unograsp.unobench.layout import UnoBenchError
 from unograsp.unobench.masks import MaskLoader
 from unograsp.unobench.records import Record
@@ -31,30 +32,6 @@ def read_json(path: Path) -> Any:
         raise UnoBenchError(f"missing file {path}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise UnoBenchError(f"{path}: corrupt JSON ({exc})") from None
-
-
-def read_gt(path: str | Path) -> list[dict[str, Any]]:
-    """A GT file (``{split}_GT.json``: a JSON array of GT rows, spec §4); the one GT reader.
-
-    Raises:
-        UnoBenchError: the file is missing, a folder, not JSON or not an array (the message names it).
-    """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UnoBenchError(f"GT file not found: {path}") from None
-    except IsADirectoryError:
-        raise UnoBenchError(f"GT path is a directory, expected a file: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UnoBenchError(f"cannot read GT file {path}: {exc}") from None
-    try:
-        rows = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise UnoBenchError(f"GT file {path}: corrupt JSON (line {exc.lineno}: {exc.msg})") from None
-    if not isinstance(rows, list):
-        raise UnoBenchError(f"GT file {path}: expected a JSON array of GT rows, found {type(rows).__name__}")
-    return rows
 
 
 class UnoBench:

@@ -200,7 +200,8 @@ def test_sampler_refuses_a_wide_object_and_the_jaw_lifts_a_5cm_box():
 @pytest.mark.skipif(importlib.util.find_spec("mink") is None, reason="needs mink (the robot extra)")
 @pytest.mark.parametrize("x, y, ok", [
     (0.0, 0.0, True),     # the bin's centre: reachable, tool down
-    (0.19, 0.14, True),   # the far corner, just inside the walls
+    (0.14, 0.09, True),   # towards the far corner, the open jaw still clear of the walls
+    (0.19, 0.14, False),  # the far corner: the open jaw's fingers (and the coupling) would meet the walls
     (0.90, 0.0, False),   # beyond the UR5e's 850 mm reach from its base beside the bin
 ])
 def test_ur5e_reachability(x, y, ok):

@@ -182,6 +182,10 @@ def _score(gt: GTQuery, answer: Iterable[int], paths: list[list[int]] | None, ep
     f = 2 * p * r / (p + r + eps)
     if paths is None:
         return (p, r, f, None, None, None, None)
+    if paths == gt.paths:  # the common perfect trace: its pairs are the GT's, its MP_NED 0
+        tp = len(gt.pairs)
+        op = orr = tp / (tp + eps)
+        return (p, r, f, op, orr, 2 * op * orr / (op + orr + eps), 0.0)
     pairs = set(zip(paths[0], paths[0][1:])) if len(paths) == 1 else pairs_of_paths(paths)
     tp = len(pairs & gt.pairs)
     op = tp / (len(pairs) + eps)
@@ -237,6 +241,7 @@ def evaluate(
     challenge: bool = False,
     malformed_lines: int = 0,
     per_query: bool = True,
+    parse_cache: dict | None = None,
 ) -> dict[str, Any]:
     """Score predictions against GT rows.
 
@@ -254,6 +259,8 @@ def evaluate(
         malformed_lines: lines the reader could not parse, reported as they are.
         per_query: build the per-query records (False: ``queries`` is left empty,
             for callers that only want the aggregates).
+        parse_cache: a dict to pass to every call on the same predictions (one
+            per protocol): the protocol-free part of reading each text is then done once.
 
     Returns:
         The ``--json`` schema of DESIGN.md plus the counters named in the module
@@ -269,14 +276,14 @@ def evaluate(
     gc.disable()
     try:
         return _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
-                         malformed_lines, per_query)
+                         malformed_lines, per_query, parse_cache)
     finally:
         if was_enabled:
             gc.enable()
 
 
 def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
-              malformed_lines, per_query) -> dict[str, Any]:
+              malformed_lines, per_query, parse_cache) -> dict[str, Any]:
     proto = PROTOCOLS[protocol] if isinstance(protocol, str) else protocol
     if setting not in ("som", "nlp"):
         raise ValueError(f"setting must be 'som' or 'nlp', got {setting!r}")
@@ -291,8 +298,16 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
     # with an image id that are not used still have their points counted (NLP).
     chosen: dict[int, int] = {}
     unused: list[tuple[int, int]] = []  # (position, image id)
+    output_optional = proto.no_output_is_empty
     for pos, rec in enumerate(records):
-        qi, image_id = _join(rec, index, of_row, challenge, proto, counts)
+        # The common record (a dict with int ids and an output) joined inline, as _join joins it.
+        if (not challenge and type(rec) is dict and type(image_id := rec.get("image_id")) is int
+                and type(target := rec.get("query_object")) is int and (output_optional or "model_output" in rec)):
+            qi = index.get((image_id, target))
+            if qi is None:
+                counts["unknown_predictions"] += 1
+        else:
+            qi, image_id = _join(rec, index, of_row, challenge, proto, counts)
         if qi is not None and qi in chosen:
             counts["duplicates"] += 1
             if proto.last_duplicate_wins:
@@ -318,7 +333,7 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
         if nlp:
             imap = instance_map_loader(gt.image_id)
             mask_failures += imap is None
-        p = _parse(records[chosen[qi]], gt.target, setting, proto, imap, offset, challenge)
+        p = _parse(records[chosen[qi]], gt.target, setting, proto, imap, offset, challenge, parse_cache)
         parse_failures += p.error is not None
         points += p.points
         hits += p.hits
@@ -330,7 +345,7 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
         scores[qi] = _score(gt, p.answer, p.paths, proto.eps)
     if nlp and not challenge:
         for pos, image_id in unused:
-            p = _parse(records[pos], 0, setting, proto, instance_map_loader(image_id), offset, False)
+            p = _parse(records[pos], 0, setting, proto, instance_map_loader(image_id), offset, False, parse_cache)
             points += p.points
             hits += p.hits
 
@@ -405,7 +420,7 @@ def _join(rec: Any, index: dict, of_row: list, challenge: bool, proto: Protocol,
     return qi, image_id
 
 
-def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge) -> _Parsed:
+def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge, cache=None) -> _Parsed:
     """The answer, paths (``None`` for challenge records), error and point counts of one prediction."""
     if challenge:
         out = _challenge_output(rec.get("output"), setting)
@@ -418,7 +433,7 @@ def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge) 
     if not isinstance(text, str):
         text = ""  # null or missing: the released tools read "" (another type stops them)
     if setting == "som":
-        fast = som_canonical(text, proto.name)  # parse_som's answer, paths and error for the common text
+        fast = som_canonical(text, proto.name, cache)  # parse_som's answer, paths and error for the common text
         if fast is not None:
             if fast[2] is not None and proto.failure_is_empty:
                 return _Parsed([], [], fast[2])
@@ -426,7 +441,8 @@ def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge) 
         p = traces.parse_som(text, target, protocol=proto.name)
     else:
         # A missing map reads every point as background, as the released tool does.
-        p = traces.parse_nlp(text, target, _MISS_MAP if imap is None else imap, offset=offset, protocol=proto.name)
+        p = traces.parse_nlp(text, target, _MISS_MAP if imap is None else imap, offset=offset, protocol=proto.name,
+                             cache=cache)
     if not p.ok and proto.failure_is_empty:
         return _Parsed([], [], p.error, p.points, p.hits)
     return _Parsed(p.answer, p.paths, p.error, p.points, p.hits)

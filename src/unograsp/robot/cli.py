@@ -32,8 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--mode", choices=("paper", "closed"), default="paper")
     r.add_argument("--executor", choices=("lift", "grasp"), default="lift")
     r.add_argument("--arm", choices=("none", "ur5e"), default="none",
-                   help="ur5e: keep only grasps a UR5e beside the bin reaches without touching it (grasp executor; "
-                        "needs mink, the robot extra); the jaw itself floats")
+                   help="grasp executor: the floating jaw (none) or the jaw on a UR5e (needs mink, the robot extra)")
     r.add_argument("--out", required=True, help="output folder")
     r.add_argument("--setting", choices=("som", "nlp"), default="som", help="SoM ids or NLP names (default som)")
     r.add_argument("--seed", type=int, default=0, help="seeds the grasp sampler and question templates")
@@ -92,14 +91,6 @@ def _check_run(args, suite: dict) -> None:
             raise UsageError(f"unknown reasoner {name!r}; choose one of {', '.join(known)}")
     if len(set(args.reasoner)) != len(args.reasoner):
         raise UsageError("--reasoner: each reasoner once")
-    if args.arm != "none" and args.executor != "grasp":
-        raise UsageError("--arm ur5e needs --executor grasp")
-    if args.arm == "ur5e":
-        import importlib.util
-
-        # Found, not imported: mink imports MuJoCo, which must first get its headless GL (sim.gl).
-        if importlib.util.find_spec("mink") is None:
-            raise UsageError("--arm ur5e needs mink; install it with: pip install 'unograsp[robot]'")
     if args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
     if args.icl and not args.icl_bench:
@@ -110,6 +101,12 @@ def _check_run(args, suite: dict) -> None:
                 raise UsageError(f"--icl does not apply to the {name} reasoner")
     if not suite["scenarios"]:
         raise UsageError(f"--suite {args.suite}: holds no scenarios")
+    if args.arm != "none":
+        if args.executor != "grasp":
+            raise UsageError(f"--arm {args.arm} needs --executor grasp")
+        from unograsp.robot.arm import require_mink
+
+        require_mink()
     out = Path(args.out)
     cfg = out / "run_config.json"
     if cfg.is_file():
@@ -122,9 +119,10 @@ def _check_run(args, suite: dict) -> None:
 
 def _identity(args) -> dict:
     return {"suite": str(Path(args.suite).resolve()), "reasoners": list(args.reasoner), "mode": args.mode,
-            "executor": args.executor, "arm": args.arm, "setting": args.setting, "seed": args.seed,
-            "limit": args.limit,
-            "model": args.model, "style": args.style, "icl": args.icl}
+            "executor": args.executor, "setting": args.setting, "seed": args.seed, "limit": args.limit,
+            "model": args.model, "style": args.style, "icl": args.icl,
+            # Only when set, so that runs from before --arm existed still resume.
+            **({"arm": args.arm} if args.arm != "none" else {})}
 
 
 def _run(args) -> int:
@@ -144,8 +142,8 @@ def _run(args) -> int:
     (out / "run_config.json").write_text(json.dumps({
         "command": "robot run", "identity": _identity(args), "argv": sys.argv,
         "args": {k: v for k, v in sorted(vars(args).items()) if not k.startswith("_")}}, indent=1, default=str))
-    opts = {"reasoners": list(args.reasoner), "mode": args.mode, "executor": args.executor, "out": str(out),
-            "arm": None if args.arm == "none" else args.arm,
+    opts = {"reasoners": list(args.reasoner), "mode": args.mode, "executor": args.executor, "arm": args.arm,
+            "out": str(out),
             "setting": args.setting, "seed": args.seed, "images": not args.no_images, "animate": args.animate,
             "workers": args.workers, "backend": args.backend, "set": args.set, "icl": args.icl,
             "icl_bench": args.icl_bench, "icl_split": args.icl_split,

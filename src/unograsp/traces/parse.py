@@ -392,19 +392,38 @@ def _som_canonical(s: str) -> tuple[list[int], list] | None:
     return answer, parts
 
 
-def som_canonical(text: Any, protocol: str = "official") -> tuple[list[int], list[list[int]], str | None] | None:
+_UNSEEN = object()
+
+
+def _cached(cache: dict | None, text: str, read):
+    """``read(text)``, kept in ``cache`` (text -> result) when one is given."""
+    if cache is None:
+        return read(text)
+    found = cache.get(text, _UNSEEN)
+    if found is _UNSEEN:
+        found = cache[text] = read(text)
+    return found
+
+
+def som_canonical(text: Any, protocol: str = "official",
+                  cache: dict | None = None) -> tuple[list[int], list[list[int]], str | None] | None:
     """``(answer, paths, error)`` as :func:`parse_som` reads a text of the canonical form, else None.
 
     The evaluator's shortcut past :class:`ParsedOutput`: for such a text
     ``parse_som`` gives these three with ``has_think`` and ``has_answer``
     true (the tests compare the two); None means "ask parse_som".
+
+    Args:
+        cache: a dict kept by the caller across calls (text -> the protocol-free
+            reading), so that a second protocol does not read the text again.
     """
     if type(text) is not str:
         return None
-    fast = _som_canonical(text)
+    fast = _cached(cache, text, _som_canonical)
     if fast is None:
         return None
     answer, parts = fast
+    answer = list(answer)  # the cached list is shared between protocols
     strict = _options(protocol).strict_chain
     paths = []
     for part in parts:
@@ -554,16 +573,17 @@ _NLP_CANONICAL = re.compile(
     rf"[ \n]*<think>((?:{_NLP_PART})|Path[0-9]{{1,9}}: {_NLP_PART}(?: Path[0-9]{{1,9}}: {_NLP_PART})*)</think>"
     rf"[ \n]*<answer>(\[(?:{_NLP_POINT}(?:, {_NLP_POINT})*)?\])</answer>[ \n]*"
 )
-# Each coordinate of the think text, and what follows it: a relation's first point, a
-# part's last ("not") or a relation's second point (nothing).
-_NLP_COORD = re.compile(r" at \(([0-9]{1,9}), ([0-9]{1,9})\)( is occluded| is not)?")
+# In a canonical think text: each relation sentence (its two points; a name holds no
+# parenthesis) or a part's last sentence (its point, then "n" of "not").
+_NLP_SENTENCE = re.compile(r" at \(([0-9]{1,9}), ([0-9]{1,9})\) is (?:occluded by [^()]+ at \(([0-9]{1,9}), "
+                           r"([0-9]{1,9})\)|(n)ot)")
 _NLP_ANSWER_POINT = re.compile(r"<points ([0-9]{1,9}) ([0-9]{1,9})>")
 
 
 def _nlp_canonical(s: str) -> tuple[list[tuple[str, str]], list] | None:
     """``(answer points, parts)`` of a text of the canonical NLP form, else None.
 
-    Each part is its list of ``(x1, y1, x2, y2)`` relations, or the ``(x, y)``
+    Each part is its list of ``(x1, y1, x2, y2, "")`` relations, or the ``(x, y)``
     of a part without relation (strings, as the regexes give them). Why both
     protocols find exactly these: each tag occurs once; names hold no
     parenthesis, colon, angle bracket or newline, so the only ``at (x, y)``
@@ -582,15 +602,13 @@ def _nlp_canonical(s: str) -> tuple[list[tuple[str, str]], list] | None:
         return None
     points = _NLP_ANSWER_POINT.findall(m.group(2))
     parts: list = []
-    rels: list[tuple[str, str, str, str]] = []
-    coords = iter(_NLP_COORD.findall(m.group(1)))
-    for x, y, role in coords:
-        if role == " is occluded":
-            x2, y2, _ = next(coords)
-            rels.append((x, y, x2, y2))
-        elif role:  # the part's "... is not occluded."
-            parts.append(rels or (x, y))
+    rels: list[tuple[str, str, str, str, str]] = []
+    for sentence in _NLP_SENTENCE.findall(m.group(1)):
+        if sentence[4]:  # the part's "... is not occluded."
+            parts.append(rels or sentence[:2])
             rels = []
+        else:
+            rels.append(sentence)
     return points, parts
 
 
@@ -610,7 +628,7 @@ def _nlp_read_canonical(fast: tuple, opts: _Options, lookup, out: ParsedOutput) 
             if i > 0 or not opts.mention_anywhere:
                 paths.append([i])
             continue
-        chain, err = _chain([(lookup(a, b), lookup(c, d)) for a, b, c, d in part], opts.strict_chain)
+        chain, err = _chain([(lookup(a, b), lookup(c, d)) for a, b, c, d, _ in part], opts.strict_chain)
         if err:  # as _think_paths: the first broken part stops the reading and empties the paths
             out.error = err
             return
@@ -626,6 +644,8 @@ def parse_nlp(
     instance_map: Any,
     offset: tuple[int, int] = (0, 0),
     protocol: str = "official",
+    *,
+    cache: dict | None = None,
 ) -> ParsedOutput:
     """Read an NLP output: points to ids through the instance map.
 
@@ -638,6 +658,8 @@ def parse_nlp(
             ``item(y, x) -> int``, as the evaluator's numpy-free map reader gives).
         offset: added to predicted points before rounding, e.g. (372, 0) for centre-cropped real images.
         protocol: ``"official"`` or ``"strict"``.
+        cache: a dict kept by the caller across calls (text -> the protocol-free
+            reading of a canonical text), as for :func:`som_canonical`.
 
     Returns:
         A ParsedOutput. Official keeps misses (0) inside relation paths, as the
@@ -687,7 +709,7 @@ def parse_nlp(
                 out.hits += i > 0
                 return i
 
-        fast = _nlp_canonical(s)
+        fast = _cached(cache, s, _nlp_canonical)
         if fast is not None:
             _nlp_read_canonical(fast, opts, lookup, out)
             return

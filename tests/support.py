@@ -6,6 +6,8 @@ import functools
 import os
 import subprocess
 import sys
+import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 
@@ -47,3 +49,34 @@ def drawn_bench(root: Path, n_scenes: int, n_objects: tuple[int, int], shape_hw:
         save_scene(random_scene(seed, n_objects=n_objects, shape_hw=shape_hw), root / "scenes" / f"s{seed}")
     assert cli.main(["build", "--scenes", str(root / "scenes"), "--out", str(root / "bench")]) == 0
     return root / "bench"
+
+
+class QuietHandler(BaseHTTPRequestHandler):
+    """A request handler that keeps test output clean (no access log)."""
+
+    def log_message(self, *args):
+        pass
+
+
+class LocalServer:
+    """A threaded HTTP server on 127.0.0.1 (a free port) on a daemon thread; use ``with`` or :meth:`close`.
+
+    Subclasses make their handler class and call :meth:`serve`; ``url`` is the
+    base URL (``suffix`` appended, e.g. ``/v1``).
+    """
+
+    def serve(self, handler: type[BaseHTTPRequestHandler], suffix: str = "") -> None:
+        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler)
+        self.httpd.daemon_threads = True
+        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}{suffix}"
+        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
+
+    def close(self) -> None:
+        self.httpd.shutdown()
+        self.httpd.server_close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -9,9 +9,7 @@ the retry count and the connection-failure limit.
 from __future__ import annotations
 
 import json
-import threading
 import time
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import pytest
@@ -19,22 +17,19 @@ import pytest
 from unograsp import cli
 from unograsp.reasoners.api import MAX_CONNECTION_FAILURES
 
-from support import drawn_bench
+from support import LocalServer, QuietHandler, drawn_bench
 
 ANSWER = "<think>Object 1 is not occluded.</think>\n<answer>[1]</answer>"
 
 
-class ScriptedServer:
+class ScriptedServer(LocalServer):
     """Answers request k with ``script[k]`` (then ``then``): "drop", "html", "html-as-json" or "ok"."""
 
     def __init__(self, script, then="ok"):
         self.script, self.then, self.seen = list(script), then, []
         server = self
 
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *a):
-                pass
-
+        class Handler(QuietHandler):
             def do_POST(self):
                 self.rfile.read(int(self.headers.get("Content-Length", 0)))
                 what = server.script.pop(0) if server.script else server.then
@@ -56,17 +51,7 @@ class ScriptedServer:
                 self.end_headers()
                 self.wfile.write(body)
 
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.httpd.daemon_threads = True
-        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.httpd.shutdown()
-        self.httpd.server_close()
+        self.serve(Handler, "/v1")
 
 
 @pytest.fixture(scope="module")

@@ -12,14 +12,12 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import pytest
 
-from support import drawn_bench, gl_ok
+from support import LocalServer, QuietHandler, drawn_bench, gl_ok
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 EXIT_S = 10.0  # a prompt exit: seconds from the last Ctrl-C to the process being gone
@@ -143,17 +141,14 @@ def test_build_with_workers_stops_at_once(tmp_path, big_scenes, times):
     assert not (tmp_path / "bench" / "build_config.json").exists()  # an interrupted build writes no bench
 
 
-class SlowServer:
+class SlowServer(LocalServer):
     """An OpenAI-compatible server on 127.0.0.1 that takes ``delay`` seconds per answer."""
 
     def __init__(self, delay: float):
         self.requests = 0
         server = self
 
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *a):
-                pass
-
+        class Handler(QuietHandler):
             def do_POST(self):
                 self.rfile.read(int(self.headers["Content-Length"]))
                 server.requests += 1
@@ -171,14 +166,7 @@ class SlowServer:
                 except OSError:
                     pass  # the client left (it was interrupted)
 
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.httpd.daemon_threads = True
-        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
-
-    def close(self):
-        self.httpd.shutdown()
-        self.httpd.server_close()
+        self.serve(Handler, "/v1")
 
 
 @pytest.fixture(scope="module")

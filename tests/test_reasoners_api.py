@@ -10,18 +10,16 @@ from __future__ import annotations
 
 import base64
 import json
-import threading
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import pytest
 
 from unograsp import cli
 
-from support import drawn_bench
+from support import LocalServer, QuietHandler, drawn_bench
 
 
-class FakeServer:
+class FakeServer(LocalServer):
     """A JSON-over-HTTP server: records every request, answers from ``reply(path, body)``.
 
     ``fail_first`` holds status codes to answer before any success (e.g. [429, 500]).
@@ -33,10 +31,7 @@ class FakeServer:
         self.reply = reply
         server = self
 
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *a):  # keep test output clean
-                pass
-
+        class Handler(QuietHandler):
             def do_POST(self):
                 body = json.loads(self.rfile.read(int(self.headers["Content-Length"])) or b"{}")
                 server.requests.append((self.path, body))
@@ -54,17 +49,7 @@ class FakeServer:
                 self.end_headers()
                 self.wfile.write(data)
 
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}"
-        self.thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
-
-    def __enter__(self):
-        self.thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self.httpd.shutdown()
-        self.httpd.server_close()
+        self.serve(Handler)
 
 
 @pytest.fixture(scope="module")

@@ -51,6 +51,21 @@ def drawn_bench(root: Path, n_scenes: int, n_objects: tuple[int, int], shape_hw:
     return root / "bench"
 
 
+def run_cli(*argv: str, env: dict | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``python -m unograsp.cli ARGV`` in a child process (rendering never enters the pytest process)."""
+    return subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def robot_scenes(root: Path, n: int = 6, seed: int = 2, objects: str = "8-12", size: str = "320x240") -> Path:
+    """Generate ``n`` robot-ready primitive scenes (top view) under root/scenes in a child process."""
+    proc = run_cli("generate", "--out", str(root / "scenes"), "--scenes", str(n), "--seed", str(seed), "--robot-ready",
+                   "--assets", "primitives", "--size", size, "--objects", objects, "--views", "top", "--quiet",
+                   timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    return root / "scenes"
+
+
 class QuietHandler(BaseHTTPRequestHandler):
     """A request handler that keeps test output clean (no access log)."""
 

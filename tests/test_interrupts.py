@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from support import LocalServer, QuietHandler, drawn_bench, gl_ok
+from support import LocalServer, QuietHandler, drawn_bench, gl_ok, robot_scenes, run_cli
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 EXIT_S = 10.0  # a prompt exit: seconds from the last Ctrl-C to the process being gone
@@ -191,13 +191,8 @@ def test_infer_stops_at_once_with_requests_in_flight(tmp_path, bench, times):
 def robot_suite(tmp_path_factory):
     """A 6-scenario robot suite on generated robot-ready scenes (made in child processes)."""
     root = tmp_path_factory.mktemp("robot-interrupt")
-    env = dict(os.environ, PYTHONPATH=str(SRC), OMP_NUM_THREADS="1")
-    run = lambda *argv: subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], env=env,  # noqa: E731
-                                       capture_output=True, text=True, timeout=600)
-    gen = run("generate", "--out", str(root / "scenes"), "--scenes", "16", "--seed", "0", "--robot-ready",
-              "--assets", "primitives", "--objects", "16-24", "--views", "top", "--size", "320x240", "--quiet")
-    assert gen.returncode == 0, gen.stderr
-    sc = run("robot", "scenarios", "--scenes", str(root / "scenes"), "--out", str(root / "suite.json"), "--n", "6")
+    scenes = robot_scenes(root, n=16, seed=0, objects="16-24")
+    sc = run_cli("robot", "scenarios", "--scenes", str(scenes), "--out", str(root / "suite.json"), "--n", "6")
     assert sc.returncode == 0, sc.stderr
     return root / "suite.json"
 

@@ -13,7 +13,7 @@ import textwrap
 
 import pytest
 
-from support import gl_problem
+from support import gl_problem, robot_scenes, run_cli
 
 pytestmark = [
     pytest.mark.skipif(importlib.util.find_spec("mink") is None, reason="needs mink (the robot extra)"),
@@ -54,9 +54,7 @@ def _py(code: str) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def _cli(*argv: str, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True, timeout=300,
-                          env=env)
+_cli = run_cli
 
 
 def test_built_arm_matches_the_dh_forward_kinematics():
@@ -176,9 +174,7 @@ def test_the_arm_grasps_a_free_5cm_cube():
 @pytest.fixture(scope="module")
 def suite(tmp_path_factory):
     root = tmp_path_factory.mktemp("arm")
-    proc = _cli("generate", "--out", str(root / "scenes"), "--scenes", "6", "--seed", "2", "--robot-ready",
-                "--assets", "primitives", "--size", "320x240", "--objects", "8-12", "--views", "top", "--quiet")
-    assert proc.returncode == 0, proc.stderr
+    robot_scenes(root)
     out = root / "suite.json"
     proc = _cli("robot", "scenarios", "--scenes", str(root / "scenes"), "--out", str(out), "--n", "3", "--seed", "1")
     assert proc.returncode == 0, proc.stderr

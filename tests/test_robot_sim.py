@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from support import gl_problem
+from support import gl_problem, robot_scenes, run_cli
 
 pytestmark = pytest.mark.skipif(gl_problem() is not None, reason=f"needs MuJoCo and a headless GL ({gl_problem()})")
 
@@ -27,17 +27,12 @@ def _py(code: str, *args: str) -> subprocess.CompletedProcess:
                           timeout=300)
 
 
-def _cli(*argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True, timeout=300)
+_cli = run_cli
 
 
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
-    root = tmp_path_factory.mktemp("robot")
-    proc = _cli("generate", "--out", str(root / "scenes"), "--scenes", "6", "--seed", "2", "--robot-ready",
-                "--assets", "primitives", "--size", "320x240", "--objects", "8-12", "--views", "top", "--quiet")
-    assert proc.returncode == 0, proc.stderr
-    return root / "scenes"
+    return robot_scenes(tmp_path_factory.mktemp("robot"))
 
 
 @pytest.fixture(scope="module")

@@ -113,6 +113,16 @@ def test_same_seed_same_results_and_oracle_succeeds(tmp_path, suite, mode):
     assert runs[0]["reasoners"]["oracle"]["step_validity"] == 1.0
 
 
+def test_ray_backend_gives_the_local_results(tmp_path, suite):
+    pytest.importorskip("ray")
+    argv = ["robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--reasoner", "geometric",
+            "--mode", "paper", "--quiet", "--no-images", "--workers", "2"]
+    for backend in ("local", "ray"):  # the command starts a local Ray itself
+        proc = _cli(*argv, "--backend", backend, "--out", str(tmp_path / backend))
+        assert proc.returncode == 0, proc.stderr
+    assert _results(tmp_path / "ray") == _results(tmp_path / "local")
+
+
 def test_kill_and_resume_give_the_same_results(tmp_path, suite):
     argv = ["robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--reasoner", "geometric",
             "--mode", "closed", "--quiet", "--no-images"]

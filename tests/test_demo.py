@@ -3,19 +3,17 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from unograsp import cli
 
-from support import gl_ok
+from support import gl_ok, run_cli
 
 
 def _demo(argv):
     """The demo as a user runs it: its own process (it renders with MuJoCo)."""
-    return subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True, timeout=900)
+    return run_cli(*argv, timeout=900)
 
 
 pytestmark = [pytest.mark.slow, pytest.mark.sim,

@@ -22,15 +22,12 @@ from unograsp import cli
 from unograsp.obstruction import pairwise_ratios
 from unograsp.scene import DEPTH_SCALE_M, iter_scene_dirs, load_scene
 
-from support import gl_problem
+from support import gl_problem, run_cli
 
 _USER_CACHE = os.environ.get("UNOGRASP_CACHE")  # before this module's own cache replaces it
 
 
-def _cli(*argv: str, env: dict | None = None) -> subprocess.CompletedProcess:
-    """``unograsp ARGV`` in a fresh process (see the module docstring for why)."""
-    return subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True,
-                          timeout=300, env=env)
+_cli = run_cli  # ``unograsp ARGV`` in a fresh process (see the module docstring for why)
 
 
 @pytest.fixture(scope="session")

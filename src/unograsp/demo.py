@@ -15,13 +15,12 @@ import shlex
 import time
 from pathlib import Path
 
-from unograsp.errors import UsageError
-from unograsp.unobench.layout import ANNOTATIONS, gt_name
+from unograsp.errors import UsageError, writable_folder
+from unograsp.unobench.layout import ANNOTATIONS, SPLITS, gt_name
 
 SETTINGS = ("som", "nlp")
 REASONERS = ("geometric", "oracle")
 PROTOCOLS = ("official", "strict")
-SPLITS = ("train", "val", "test")  # what `unograsp build` writes
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -105,7 +104,6 @@ def _plan_images(console, bench: Path, split: str, report: Path, n: int = 3) -> 
 
 def check_options(args: argparse.Namespace) -> None:
     """Every option, before generate and build run (a bad one found later would waste minutes)."""
-    from unograsp.errors import writable_folder
     from unograsp.sources.synthetic.cli import parse_range
 
     if args.scenes < 3:

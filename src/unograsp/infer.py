@@ -283,13 +283,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     check_folder(args.bench, "--bench")
     bench = UnoBench(args.bench)
-    try:
-        records = list(bench.records(args.split, args.setting))
-    except FileNotFoundError as exc:
-        raise UsageError(f"--bench {args.bench}: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise UsageError(f"--bench {args.bench}: {args.split}_{args.setting}.jsonl is not UTF-8 text "
-                         f"(byte {exc.start})") from None
+    records = list(bench.records(args.split, args.setting))  # a missing or non-UTF-8 file: UnoBenchError
     for n, rec in enumerate(records, 1):
         _check_record(rec, f"{args.split}_{args.setting}.jsonl", n)
     if args.limit is not None:
@@ -304,10 +298,10 @@ def run(args: argparse.Namespace) -> int:
         out.unlink(missing_ok=True)
     elif out.exists() and cfg_file.is_file():
         try:
-            old = json.loads(cfg_file.read_text(encoding="utf-8"))
-            old = old.get("identity", {}) if isinstance(old, dict) else {}
+            raw = json.loads(cfg_file.read_text(encoding="utf-8"))
         except (OSError, ValueError, RecursionError):
-            old = {}  # an unreadable config says nothing against resuming
+            raw = None  # an unreadable config says nothing against resuming
+        old = raw.get("identity") if isinstance(raw, dict) else None
         old = old if isinstance(old, dict) else {}
         # Every identity setting must match for a resumed run to continue the same predictions.
         diff = [k for k in identity if k in old and old[k] != identity[k]]

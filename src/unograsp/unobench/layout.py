@@ -52,7 +52,7 @@ def image_file(folder: str, image_id: int) -> str:
 
 def image_path(root: str | Path, folder: str, image_id: int) -> Path:
     """``root / image_file(folder, image_id)``."""
-    return Path(root) / folder / f"{image_stem(image_id)}.{IMAGE_FOLDERS[folder]}"
+    return Path(root) / image_file(folder, image_id)
 
 
 def record_folder(setting: str) -> str:

@@ -206,7 +206,7 @@ def run(args) -> int:
 
     stats = {"scenes": 0, "views": 0, "objects": 0, "retries": 0, "failures": 0, "failed_scenes": [],
              "retried_scenes": [], "peak_rss_mb": 0.0}
-    from .progress import progress_bar
+    from unograsp.progress import progress_bar
 
     t0 = time.perf_counter()
     with progress_bar(len(todo), disable=args.quiet) as advance:

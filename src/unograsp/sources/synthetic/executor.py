@@ -25,8 +25,8 @@ from unograsp.scene import DONE_MARKER, save_scene
 from .generate import SceneGenerationError, SceneGenerator, scene_id
 from .plan import GenConfig
 
-_WORKER: dict = {}
-RAY_CONNECT_TRIES = 5  # one a second: how long a --ray-address that does not answer as Ray is tried  # per process: the generator for the current config
+_WORKER: dict = {}  # per process: the generator for the current config
+RAY_CONNECT_TRIES = 5  # one a second: how long a --ray-address that does not answer as Ray is tried
 
 
 def _generator(cfg: GenConfig) -> SceneGenerator:
@@ -186,9 +186,7 @@ def _write_files(out: Path, index: int, files: dict[str, bytes]) -> None:
 def run_ray(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, workers: int,
             address: str | None, on_result: Callable[[dict], None]) -> None:
     """Run the scenes as Ray tasks (``ray.init()`` locally with ``workers`` CPUs, or on ``address``)."""
-    from unograsp.errors import require
-
-    from unograsp.errors import UsageError
+    from unograsp.errors import UsageError, require
 
     ray = require("ray", "ray")
     if not ray.is_initialized():

@@ -186,7 +186,7 @@ def _score(gt: GTQuery, answer: Iterable[int], paths: list[list[int]] | None, ep
         tp = len(gt.pairs)
         op = orr = tp / (tp + eps)
         return (p, r, f, op, orr, 2 * op * orr / (op + orr + eps), 0.0)
-    pairs = set(zip(paths[0], paths[0][1:])) if len(paths) == 1 else pairs_of_paths(paths)
+    pairs = pairs_of_paths(paths)
     tp = len(pairs & gt.pairs)
     op = tp / (len(pairs) + eps)
     orr = tp / (len(gt.pairs) + eps)

@@ -1,8 +1,7 @@
 """Instance-map pixels for the evaluator, read with ``os.pread`` instead of numpy.
 
 The NLP evaluation reads a few dozen pixels of each 640x480 map, each map
-once. Importing numpy and the ``unograsp.unobench`` package for that costs
-more start-up than the reads themselves, so :class:`PixelMaps` reads the
+once. Importing numpy for that costs more start-up than the reads themselves, so :class:`PixelMaps` reads the
 ``.npy`` header of a plain map (a 2-D C- or Fortran-ordered integer array,
 the header exactly as numpy writes it) and then one pixel per point at its
 byte offset. Any other file (missing, short, boolean, another header) is
@@ -18,6 +17,8 @@ import re
 import sys
 from pathlib import Path
 from typing import Any
+
+from unograsp.unobench.layout import image_stem
 
 # The header numpy's format 1.0 writes for a 2-D integer array (the spaces pad it to 64 bytes).
 _HEADER = re.compile(rb"\{'descr': '([<>|=])([iu])([1248])', 'fortran_order': (False|True), "
@@ -108,8 +109,7 @@ class PixelMaps:
 
     def _plain(self, image_id: int) -> PixelMap | None:
         """The map as a PixelMap when its file is a plain, complete 2-D integer ``.npy``; else None."""
-        # The name MaskLoader.path gives (unobench.layout: image_{id:06d}.npy).
-        path = f"{self._folder}/image_{image_id:06d}.npy"
+        path = f"{self._folder}/{image_stem(image_id)}.npy"  # the name MaskLoader.path gives
         try:
             fd = os.open(path, os.O_RDONLY)
         except OSError:

@@ -383,8 +383,8 @@ def grasp(world, oid: int, observation, rng: np.random.Generator, observe=None, 
         jaw.move(0.0, 0.3, ctrl=0.0, on_chunk=on_chunk)  # open, let it drop
         jaw.park()
         world.settle(max_time=1.0)
-        if observe is None:
-            break
+        if observe is None or attempt == RETRIES:
+            break  # no re-planning after the last attempt: its observation would go unused
         obs = observe()
     if ok:
         jaw.move(0.0, 0.2, ctrl=0.0, on_chunk=on_chunk)

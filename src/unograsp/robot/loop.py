@@ -227,7 +227,7 @@ class Episode:
                         if old is not None and old.get("outcome") is not None:
                             from unograsp.robot.interface import Outcome
 
-                            outcome = Outcome(**{k: v for k, v in old["outcome"].items()})
+                            outcome = Outcome(**old["outcome"])
                             t_sim = old["seconds_sim"]
                         else:
                             t = time.perf_counter()

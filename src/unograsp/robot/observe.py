@@ -126,9 +126,7 @@ def request_for(folder: Path, target: int, setting: str, inputs: frozenset[str])
 
 def predicted_ids(text: str, setting: str, target: int, instance_map: np.ndarray) -> list[int]:
     """The object ids an answer names (NLP points read on the instance map; 0 = bin or a miss)."""
-    from unograsp.traces import parse_nlp, parse_som
-
-    from unograsp.traces import point_id
+    from unograsp.traces import parse_nlp, parse_som, point_id
 
     out = parse_som(text, target) if setting == "som" else parse_nlp(text, target, instance_map)
     if not out.ok:

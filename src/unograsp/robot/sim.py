@@ -65,16 +65,14 @@ class SimRobot:
 
         def extras(spec, mujoco):
             for add in adders:
-                add(spec, mujoco, [p.id for p in plans])
+                add(spec, mujoco, ids)
 
-        from unograsp.sim.world import plans_from_rows
         import json
 
         meta = json.loads((Path(scene_dir) / "scene.json").read_text())
-        plans = plans_from_rows(meta["objects"])
+        ids = sorted(int(r["id"]) for r in meta["objects"])  # the world's object order (plans_from_rows sorts by id)
         self.world = World.from_scene_dir(scene_dir, extras=extras)
         self.words = {int(r["id"]): (r.get("category"), r.get("colour"), r.get("shape")) for r in meta["objects"]}
-        self.rows = {int(r["id"]): r for r in meta["objects"]}
         self.steps = 0
         # No settling here: the first observation is the stored view itself, so the scenario's difficulty holds.
         # Piles still creep a little; the executors measure disturbance against a do-nothing baseline.

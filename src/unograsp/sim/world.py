@@ -123,14 +123,9 @@ class World:
         world = cls(plans_from_rows(meta["objects"]), bin_spec, cams, width, height,
                     shadows=cfg.get("shadows", True) if shadows is None else shadows, extras=extras)
         world.set_poses({int(r["id"]): (r["position"], r["quaternion"]) for r in meta["objects"]})
-        world.scene_meta = meta
         return world
 
     # ------------------------------------------------------------ state
-    def qpos_slice(self, oid: int) -> slice:
-        q = self.objs.qadr[oid]
-        return slice(q, q + 7)
-
     def set_poses(self, poses: dict[int, tuple]) -> None:
         """Put objects at (position, quaternion) with zero velocity."""
         for oid, (pos, quat) in poses.items():
@@ -139,11 +134,6 @@ class World:
             self.data.qpos[q + 3:q + 7] = quat
             self.data.qvel[v:v + 6] = 0.0
         self.mujoco.mj_forward(self.model, self.data)
-
-    def positions(self, ids: Iterable[int] | None = None) -> dict[int, np.ndarray]:
-        """World positions of the objects' bodies (copies)."""
-        ids = sorted(self.present) if ids is None else ids
-        return {i: self.data.xpos[self.objs.body[i]].copy() for i in ids}
 
     def remove(self, oid: int) -> None:
         """Take an object out of the bin: parked far away, floating, out of every view."""
@@ -169,9 +159,6 @@ class World:
         for i in self.ids:
             self.model.body_gravcomp[self.objs.body[i]] = 0.0 if i in self.present else 1.0
         self.mujoco.mj_forward(self.model, d)
-
-    def step(self, seconds: float) -> None:
-        self.mujoco.mj_step(self.model, self.data, nstep=max(1, int(round(seconds / self.model.opt.timestep))))
 
     def settle(self, max_time: float = 2.0, cfg: SettleConfig = SettleConfig()) -> tuple[float, bool]:
         """Run physics until the objects in the bin rest (or ``max_time``); (sim seconds, at rest).

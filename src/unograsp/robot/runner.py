@@ -159,19 +159,14 @@ def run_all(suite: dict, opts: dict, on_rows) -> None:
             _close_worker()
         return
     import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, wait
 
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker)
-    try:
+    from unograsp.workers import WorkerPool
+
+    # Ctrl-C or a broken worker ends the pool at once (WorkerPool); what is logged stays, and a rerun resumes.
+    with WorkerPool(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
         futs = {pool.submit(run_scenario, s, root, opts) for s in scs}
         while futs:
             done, futs = wait(futs, return_when=FIRST_COMPLETED)
             for f in done:
                 on_rows(f.result())
-    except BaseException:
-        # Ctrl-C or a broken worker: stop the others now, keep what is logged (a rerun resumes).
-        for p in list(getattr(pool, "_processes", {}).values()):
-            p.terminate()
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)

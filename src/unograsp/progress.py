@@ -18,8 +18,8 @@ def log_every(total: int) -> int:
 
 @contextlib.contextmanager
 def progress_bar(total: int, disable: bool = False, label: str = "scenes",
-                 stream=None) -> Iterator[Callable[[int], None]]:
-    """Yield ``advance(n=1)``.
+                 stream=None) -> Iterator[Callable[..., None]]:
+    """Yield ``advance(n=1, note="")``; ``note`` says what the last item did (shown beside the bar).
 
     On a terminal it moves a rich bar; otherwise (output to a log file or a
     pipe) it writes ``label done/total (pct), elapsed, left`` every
@@ -27,12 +27,12 @@ def progress_bar(total: int, disable: bool = False, label: str = "scenes",
     """
     stream = stream or sys.stderr
     if disable or total == 0:
-        yield lambda n=1: None
+        yield lambda n=1, note="": None
         return
     if not stream.isatty():
         every, state, t0 = log_every(total), {"done": 0, "shown": 0}, time.perf_counter()
 
-        def advance(n: int = 1) -> None:
+        def advance(n: int = 1, note: str = "") -> None:
             state["done"] += n
             done = state["done"]
             if done - state["shown"] >= every or done >= total:
@@ -40,14 +40,16 @@ def progress_bar(total: int, disable: bool = False, label: str = "scenes",
                 spent = time.perf_counter() - t0
                 left = spent / done * (total - done) if done else 0.0
                 stream.write(f"{label} {done}/{total} ({100 * done / total:.0f}%), {spent:.1f} s elapsed, "
-                             f"~{left:.0f} s left\n")
+                             f"~{left:.0f} s left" + (f"; {note}" if note else "") + "\n")
                 stream.flush()
 
         yield advance
         return
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
+        TimeRemainingColumn
 
     with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), TimeRemainingColumn(), transient=False) as prog:
-        task = prog.add_task(label, total=total)
-        yield lambda n=1: prog.advance(task, n)
+                  TimeElapsedColumn(), TimeRemainingColumn(), TextColumn("{task.fields[note]}"),
+                  transient=False) as prog:
+        task = prog.add_task(label, total=total, note="")
+        yield lambda n=1, note="": prog.update(task, advance=n, note=note)

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from unograsp.errors import UsageError
+from unograsp.progress import progress_bar
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -150,11 +151,11 @@ def _run(args) -> int:
             **{k: getattr(args, k) for k in REASONER_FLAGS}}
     rows: list[dict] = []
     t0 = time.perf_counter()
-    with _progress(len(suite["scenarios"]), args.quiet) as advance:
+    with progress_bar(len(suite["scenarios"]), disable=args.quiet, label="robot") as advance:
         def on_rows(r: list[dict]) -> None:
             rows.extend(r)
             ok = sum(x["result"]["success"] for x in r)
-            advance(f"{r[0]['scenario'] if r else ''}: {ok}/{len(r)} succeeded")
+            advance(note=f"{r[0]['scenario'] if r else ''}: {ok}/{len(r)} succeeded")
 
         run_all(suite, opts, on_rows)
     order = {s["id"]: k for k, s in enumerate(suite["scenarios"])}
@@ -167,25 +168,3 @@ def _run(args) -> int:
     print(f"{len(suite['scenarios'])} scenarios, {len(args.reasoner)} reasoner(s), "
           f"{time.perf_counter() - t0:.1f} s -> {out / 'results.json'}", file=sys.stderr)
     return 0
-
-
-class _progress:
-    def __init__(self, total: int, quiet: bool):
-        self.total, self.quiet = total, quiet
-
-    def __enter__(self):
-        if self.quiet:
-            return lambda text="": None
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
-            TimeRemainingColumn
-
-        self._p = Progress(TextColumn("robot"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                           TimeRemainingColumn(), TextColumn("{task.description}"), transient=False)
-        self._p.__enter__()
-        task = self._p.add_task("", total=self.total)
-        return lambda text="": self._p.update(task, advance=1, description=text)
-
-    def __exit__(self, *exc):
-        if not self.quiet:
-            self._p.__exit__(*exc)
-        return False

@@ -20,7 +20,8 @@ from typing import Any
 
 from unograsp.errors import UsageError
 
-# Mirrors evaluate.GROUPS / METRICS (checked by the tests) so that --help imports no numpy.
+# Mirrors evaluate.GROUPS / METRICS (checked by the tests) so that --help does not import the evaluator
+# (its regexes cost about 16 ms to compile).
 GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
 METRICS = ("SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED")
 

@@ -211,6 +211,7 @@ def test_hf_export_round_trips(built, tmp_path):
                                                  reason="ray is not installed")),  # the cluster executor
 ])
 def test_same_seed_same_bytes(built, tmp_path, executor):
+    """Two builds on this machine, compared with each other: exact bytes hold on any processor (nothing golden)."""
     bench, _, _ = built
     scenes = Path(json.loads((bench / "build_config.json").read_text())["config"]["scenes"])
     build(BuildConfig(scenes=str(scenes), out=str(tmp_path / "again"), seed=3, workers=2, executor=executor))

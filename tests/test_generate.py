@@ -78,6 +78,7 @@ def run_a(tmp_path_factory, gl, cache):
 ], ids=["same-command", "two-workers"])
 @pytest.mark.sim
 def test_same_seed_same_bytes(run_a, tmp_path, extra):
+    """Two runs on this machine, compared with each other: exact bytes hold on any processor (nothing golden)."""
     assert _generate(tmp_path / "b", *extra).returncode == 0
     a, b = _scene_files(run_a), _scene_files(tmp_path / "b")
     assert sorted(a) == sorted(b) and len(a) > 10

@@ -90,6 +90,7 @@ def test_round_trip_is_exact(tmp_path):
 
 
 def test_same_scene_same_bytes(tmp_path):
+    """Two saves of one scene on this machine, compared with each other: exact on any processor."""
     scene = Scene("scene_000001", [_two_object_view()])
     save_scene(scene, tmp_path / "a"); save_scene(scene, tmp_path / "b")
     for f in sorted((tmp_path / "a").iterdir()):

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -22,6 +21,8 @@ from typing import Any, Iterable
 from unograsp.errors import UsageError, check_folder, writable_file
 from unograsp.reasoners.base import Request
 from unograsp.reasoners.failures import FailedOutput, RunAborted
+from unograsp.runs import (JsonlLog, OutputLock, check_resume, file_digest, fingerprint, inside, read_identity,
+                           write_json_atomic)
 from unograsp.versions import versions
 
 _VERSIONED = ("unograsp", "numpy", "opencv-python-headless", "torch", "transformers", "qwen-vl-utils",
@@ -63,63 +64,30 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def read_done(path: Path) -> tuple[dict[int, dict], int, bool]:
     """Finished records by index, the byte length of the file's intact part, and whether a line is damaged.
 
-    A last line without its newline (a write cut short) is not counted; the
-    caller truncates the file to the returned length. A complete line that
-    is not a record (a damaged middle line) is skipped, so only its query is
-    redone, and the caller rewrites the file without it.
+    The file is read by :class:`unograsp.runs.JsonlLog` (the one rule for
+    every log): a last line without its newline (a write cut short) is cut
+    off the file; a complete line that is not a record (a damaged middle
+    line) is skipped, so only its query is redone, and the caller rewrites
+    the file without it.
     """
+    from unograsp.runs import JsonlLog
+
+    log = JsonlLog(path, accept=_accept_record)
     done: dict[int, dict] = {}
-    if not path.is_file():
-        return done, 0, False
-    data = path.read_bytes()
-    good, pos, damaged = 0, 0, False
-    while pos < len(data):
-        nl = data.find(b"\n", pos)
-        if nl < 0:
-            break  # torn last line
-        line = data[pos:nl].strip()
-        pos = nl + 1
-        good = pos
-        if not line:
-            continue
-        rec = _parse_record(line)
-        if rec is None:
-            damaged = True
-            continue
+    for rec in log.records:
         done.setdefault(rec["index"], rec)
-    return done, good, damaged
+    size = path.stat().st_size if path.is_file() else 0
+    return done, size, log.damaged > 0 or len(done) < len(log.records)
 
 
-def _parse_record(line: bytes) -> dict | None:
-    """One prediction line as a record with an int ``index`` >= 0 and a text ``model_output``, or None."""
-    try:
-        rec = json.loads(line)
-    except (ValueError, RecursionError):  # not JSON, not UTF-8, or nested beyond reason
-        return None
-    if not isinstance(rec, dict):
-        return None
+def _accept_record(rec: dict) -> dict | None:
+    """A parsed line as a record with an int ``index`` >= 0 and a text ``model_output``, or None."""
     index = rec.get("index")
     if isinstance(index, bool) or not isinstance(index, int) or index < 0:
         return None
     if not isinstance(rec.get("model_output", ""), str):
         return None
     return rec
-
-
-def _append(fh, record: dict) -> None:
-    fh.write(json.dumps(record, ensure_ascii=False) + "\n")
-    fh.flush()
-    os.fsync(fh.fileno())
-
-
-def _rewrite(path: Path, records: Iterable[dict]) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with tmp.open("w") as fh:
-        for r in records:
-            fh.write(json.dumps(r, ensure_ascii=False) + "\n")
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def config_path(out: Path) -> Path:
@@ -261,9 +229,16 @@ def check_options(args: argparse.Namespace) -> None:
         writable_file(args.cache, "--cache")
 
 
-def _check_record(rec: dict, path: str, n: int) -> None:
-    """A VQA record the runner can turn into a request, or a UsageError naming its line."""
+def _check_record(rec: dict, path: str, n: int, root: Any = None) -> None:
+    """A VQA record the runner can turn into a request, or a UsageError naming its line.
+
+    Its image must lie inside the bench (``root``): a reasoner may send it to a server.
+    """
     where = f"{path}, record {n}"
+    if root is not None:
+        images = rec.get("image")
+        for rel in (images if isinstance(images, list) else [] if images is None else [images]):
+            inside(root, rel, f"{where}: image")
     try:
         int(rec["image_id"])
     except (KeyError, TypeError, ValueError, OverflowError):
@@ -276,6 +251,28 @@ def _check_record(rec: dict, path: str, n: int) -> None:
         raise UsageError(f"{where}: query_object is not an integer")
 
 
+# Reasoner settings that change how answers are fetched, not what they are.
+_NOT_IN_IDENTITY = frozenset({"rpm", "retries", "concurrency", "timeout", "base_delay", "cache_path", "api_key_env"})
+
+
+def run_identity(args: argparse.Namespace, settings: dict[str, Any]) -> dict[str, Any]:
+    """What this run's predictions depend on: the records' and GT's content, the options, the reasoner settings.
+
+    ``--limit`` is left out: a record's prediction does not depend on how
+    many others run, so a longer run may continue a shorter one.
+    """
+    from unograsp.unobench import layout
+
+    root = Path(args.bench)
+    inputs = {}
+    for name in (layout.records_name(args.split, args.setting), layout.gt_name(args.split)):
+        if (root / name).is_file():
+            inputs[name] = file_digest(root / name)
+    return fingerprint(command="infer", bench_files=inputs, split=args.split, setting=args.setting,
+                       reasoner=args.reasoner, icl=args.icl, icl_split=args.icl_split if args.icl else None,
+                       reasoner_settings={k: v for k, v in settings.items() if k not in _NOT_IN_IDENTITY})
+
+
 def run(args: argparse.Namespace) -> int:
     from unograsp.unobench import UnoBench
 
@@ -285,53 +282,46 @@ def run(args: argparse.Namespace) -> int:
     bench = UnoBench(args.bench)
     records = list(bench.records(args.split, args.setting))  # a missing or non-UTF-8 file: UnoBenchError
     for n, rec in enumerate(records, 1):
-        _check_record(rec, f"{args.split}_{args.setting}.jsonl", n)
+        _check_record(rec, f"{args.split}_{args.setting}.jsonl", n, bench.root)
     if args.limit is not None:
         records = records[: args.limit]
-    cfg_file = config_path(out)
+    with OutputLock(out):  # one writer per prediction file, taken before a model loads
+        reasoner, given = make_reasoner(args, out)
+        settings = reasoner.settings() if hasattr(reasoner, "settings") else given
+        identity = run_identity(args, settings)
+        return _run_locked(args, out, bench, records, reasoner, settings, identity)
 
-    reasoner, given = make_reasoner(args, out)
-    identity = {"bench": str(Path(args.bench).resolve()), "split": args.split, "setting": args.setting,
-                "reasoner": args.reasoner, "model": args.model, "style": args.style, "icl": args.icl,
-                "temperature": args.temperature, "limit": args.limit}
+
+def _run_locked(args, out: Path, bench, records: list[dict], reasoner, settings: dict, identity: dict) -> int:
+    cfg_file = config_path(out)
     if args.restart:
         out.unlink(missing_ok=True)
-    elif out.exists() and cfg_file.is_file():
-        try:
-            raw = json.loads(cfg_file.read_text(encoding="utf-8"))
-        except (OSError, ValueError, RecursionError):
-            raw = None  # an unreadable config says nothing against resuming
-        old = raw.get("identity") if isinstance(raw, dict) else None
-        old = old if isinstance(old, dict) else {}
-        # Every identity setting must match for a resumed run to continue the same predictions.
-        diff = [k for k in identity if k in old and old[k] != identity[k]]
-        if diff:
-            raise UsageError(f"{out} holds predictions of another run ({', '.join(diff)} differ); "
-                             "use another --out or --restart")
+    elif out.exists() and out.stat().st_size:
+        stored = read_identity(cfg_file)
+        if stored is None:
+            raise UsageError(f"{out} holds predictions without their {cfg_file.name}, so a resume cannot be "
+                             "checked; use another --out or --restart")
+        check_resume(stored, identity, str(out))
 
-    done, good, damaged = read_done(out)
-    if out.exists() and good < out.stat().st_size:
-        with out.open("r+b") as fh:  # drop the torn tail
-            fh.truncate(good)
+    done, _, damaged = read_done(out)
     if args.retry_failed and any("error" in r for r in done.values()):
         done = {i: r for i, r in done.items() if "error" not in r}
         damaged = True
+    log = JsonlLog(out)
     if damaged:  # without the damaged lines (and failures being redone); their queries run again
-        _rewrite(out, [done[i] for i in sorted(done)])
+        log.rewrite([done[i] for i in sorted(done)])
 
     config = {
         "identity": identity,
         "argv": list(sys.argv),
         "args": {k: v for k, v in vars(args).items() if not k.startswith("_")},
-        "reasoner_settings": reasoner.settings() if hasattr(reasoner, "settings") else given,
+        "reasoner_settings": settings,
         "reads_answer": bool(getattr(reasoner, "reads_answer", False)),
         "queries": len(records),
         "versions": versions(_VERSIONED),
         "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
-    tmp = cfg_file.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(config, indent=1, default=str))
-    os.replace(tmp, cfg_file)
+    write_json_atomic(cfg_file, config)
 
     pending = [(i, r) for i, r in enumerate(records) if i not in done]
     inputs = frozenset(getattr(reasoner, "inputs", frozenset()))
@@ -340,7 +330,7 @@ def run(args: argparse.Namespace) -> int:
     last = _LastImage()
     aborted, last_error = None, None
     try:
-        with out.open("a", encoding="utf-8") as fh, _progress(args, len(records), len(done)) as advance:
+        with log, _progress(args, len(records), len(done)) as advance:
             for start in range(0, len(pending), args.batch_size):
                 chunk = pending[start:start + args.batch_size]
                 batch = []
@@ -354,7 +344,7 @@ def run(args: argparse.Namespace) -> int:
                         record["error"] = error
                         failures += 1
                         last_error = error
-                    _append(fh, record)
+                    log.append(record)
                     written += 1
                 advance(len(chunk))
     except RunAborted as exc:

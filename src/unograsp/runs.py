@@ -1,0 +1,356 @@
+"""What every resumable command shares: its identity, its lock, its files and its log.
+
+A resumable command (``generate``, ``build``, ``infer``, ``robot run``)
+writes into an output that a later run of the same command continues. Four
+things keep that honest, one home each:
+
+* :func:`fingerprint` and :func:`check_resume`: the identity of a run is
+  everything its results depend on (content hashes of its inputs, its
+  options, its reasoners' settings, the package version). A resume whose
+  identity differs is refused naming what differs; ``--restart`` starts over.
+* :class:`OutputLock`: one writer per output (an exclusive ``fcntl`` lock);
+  a second one is refused naming the holder's pid.
+* :func:`write_bytes_atomic` and friends: a file is written under a
+  temporary name and renamed, so a crash or a full disk never leaves a
+  half-written file under its real name.
+* :class:`JsonlLog`: an append-only JSONL log, flushed and fsynced per
+  record. On reading, a last line without its newline (a write cut short)
+  is cut off, and a complete line that is not a record (a damaged middle
+  line) is skipped and counted, so only its work is redone.
+
+And two guards for names and paths that come from input files:
+:func:`safe_name` (an id that becomes a file name) and :func:`inside` (a
+path read from a record must stay inside its folder).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import unicodedata
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+from unograsp.errors import UsageError
+
+# ----------------------------------------------------------------- names and paths
+
+MAX_NAME = 200  # bytes; file systems allow 255, and a suffix is often added
+
+
+def safe_name(name: Any, what: str) -> str:
+    """``name`` when it can be a file name on its own; otherwise a UsageError naming ``what``.
+
+    Refused: anything but a non-empty string, a path separator (``/`` or
+    ``\\``), ``..``, ``:`` (Windows drives and streams), a leading dot
+    (hidden files, ``.`` itself), control characters and names over
+    :data:`MAX_NAME` bytes.
+    """
+    if not isinstance(name, str) or not name:
+        raise UsageError(f"{what}: {name!r} is not a usable name (a non-empty string)")
+    why = None
+    if "/" in name or "\\" in name:
+        why = "holds a path separator"
+    elif ".." in name:
+        why = "holds '..'"
+    elif ":" in name:
+        why = "holds ':'"
+    elif name.startswith("."):
+        why = "starts with '.'"
+    elif any(unicodedata.category(ch).startswith("C") for ch in name):
+        why = "holds a control character"
+    elif len(name.encode("utf-8", "surrogatepass")) > MAX_NAME:
+        why = f"is longer than {MAX_NAME} bytes"
+    if why:
+        raise UsageError(f"{what}: {name[:80]!r} {why}; it cannot be a file name")
+    return name
+
+
+def inside(root: str | os.PathLike, rel: Any, what: str) -> Path:
+    """``root / rel`` resolved, when it stays inside ``root``; otherwise a UsageError naming ``what``.
+
+    ``rel`` comes from an input file (a bench record's image, a scene's file
+    list, a suite's scene): an absolute path, ``..`` or a symbolic link that
+    leads out of ``root`` is refused, so no file outside it is read (or sent
+    to a model server).
+    """
+    if not isinstance(rel, str) or not rel or "\x00" in rel:
+        raise UsageError(f"{what}: {rel!r} is not a relative path")
+    base = Path(root).resolve()
+    p = Path(rel)
+    if p.is_absolute():
+        raise UsageError(f"{what}: {rel!r} is an absolute path; paths in it must stay inside {root}")
+    full = (base / p).resolve()
+    if full != base and base not in full.parents:
+        raise UsageError(f"{what}: {rel!r} leads outside {root}")
+    return full
+
+
+# ----------------------------------------------------------------- identity
+
+def file_digest(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes (hex), read in blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def folder_digest(path: str | os.PathLike) -> str:
+    """One SHA-256 over every file under a folder (relative names and contents, in name order)."""
+    root = Path(path)
+    h = hashlib.sha256()
+    for p in sorted(q for q in root.rglob("*") if q.is_file()):
+        h.update(p.relative_to(root).as_posix().encode("utf-8", "surrogateescape") + b"\0")
+        h.update(file_digest(p).encode() + b"\n")
+    return h.hexdigest()
+
+
+def value_digest(value: Any) -> str:
+    """The SHA-256 of a JSON value in canonical form (sorted keys)."""
+    text = json.dumps(value, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()
+
+
+def fingerprint(**parts: Any) -> dict[str, Any]:
+    """A run's identity: the given parts (JSON values, digests of inputs) and the package version."""
+    from unograsp import __version__
+
+    # Through JSON once, so that what is compared is what a stored identity reads back as.
+    return json.loads(json.dumps({**parts, "unograsp": __version__}, sort_keys=True, default=str))
+
+
+def differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    """The keys whose values differ (a key on one side only differs too)."""
+    return sorted(k for k in set(old) | set(new) if old.get(k, _MISSING) != new.get(k, _MISSING))
+
+
+_MISSING = object()
+
+
+def read_identity(path: Path, key: str = "identity") -> dict[str, Any] | None:
+    """The identity stored in a run's config file, None when there is no file.
+
+    Raises:
+        UsageError: the file exists but holds no readable identity (corrupt,
+            or from a version before identities): a resume cannot be checked.
+    """
+    if not path.exists():
+        return None
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError) as exc:
+        raise UsageError(f"{path}: unreadable ({type(exc).__name__}), so a resume cannot be checked; "
+                         "pass --restart to start over") from None
+    ident = raw.get(key) if isinstance(raw, dict) else None
+    if not isinstance(ident, dict):
+        raise UsageError(f"{path}: holds no run identity, so a resume cannot be checked; "
+                         "pass --restart to start over")
+    return ident
+
+
+def check_resume(stored: dict[str, Any] | None, identity: dict[str, Any], where: str) -> None:
+    """Refuse to continue ``where`` when its stored identity differs from this run's.
+
+    Raises:
+        UsageError: naming every part that differs.
+    """
+    if stored is None:
+        return
+    diff = differences(stored, identity)
+    if diff:
+        raise UsageError(f"{where} holds the results of another run ({', '.join(diff)} differ); "
+                         "rerun with the same inputs and options, use another output, or pass --restart")
+
+
+# ----------------------------------------------------------------- one writer
+
+class OutputLock:
+    """An exclusive lock on an output (a folder, or a file's sidecar ``.NAME.lock``), held while in ``with``.
+
+    The lock file holds the holder's pid, so a second writer is refused
+    naming it. ``fcntl.flock`` locks are released by the kernel when the
+    holder dies, so a killed run never leaves a stale lock behind.
+    """
+
+    def __init__(self, output: str | os.PathLike, flag: str = "--out") -> None:
+        out = Path(output)
+        self.output, self.flag = out, flag
+        self.path = out / ".unograsp.lock" if out.is_dir() else out.with_name(f".{out.name}.lock")
+        self._fd: int | None = None
+
+    def acquire(self) -> "OutputLock":
+        import fcntl
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
+                os.close(fd)
+                raise UsageError(f"{self.flag} {self.output}: another unograsp process (pid {holder}) is "
+                                 "writing there; wait for it to end or choose another output") from None
+            # The holder before us may have removed the file after we opened it: lock the file that is there.
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            os.unlink(self.path)  # while still held, so no one locks a file that is about to go
+        except OSError:
+            pass
+        os.close(self._fd)
+        self._fd = None
+
+    def __enter__(self) -> "OutputLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> bool:
+        self.release()
+        return False
+
+
+# ----------------------------------------------------------------- whole files
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in its folder, fsynced, then renamed.
+
+    A crash or a full disk leaves the old file (or none), never a part of
+    the new one; the temporary file is removed on failure.
+    """
+    p = Path(path)
+    tmp = p.with_name(f".{p.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    """:func:`write_bytes_atomic` for UTF-8 text."""
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_json_atomic(path: str | os.PathLike, value: Any, **dump: Any) -> None:
+    """:func:`write_bytes_atomic` for a JSON value (``dump`` goes to ``json.dumps``; indent 1 by default)."""
+    dump.setdefault("indent", 1)
+    write_text_atomic(path, json.dumps(value, default=str, **dump) + "\n")
+
+
+def png_ok(path: str | os.PathLike) -> bool:
+    """Whether a file is a whole PNG: its signature first and its IEND chunk last (a cut-short write fails)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+            fh.seek(0, os.SEEK_END)
+            if fh.tell() < 20:
+                return False
+            fh.seek(-12, os.SEEK_END)
+            tail = fh.read(12)
+    except OSError:
+        return False
+    return head == b"\x89PNG\r\n\x1a\n" and tail[4:8] == b"IEND"
+
+
+# ----------------------------------------------------------------- the log
+
+def parse_object(line: bytes) -> dict | None:
+    """A JSON object from one line, or None (not JSON, not UTF-8, nested beyond reason, not an object)."""
+    try:
+        value = json.loads(line)
+    except (ValueError, RecursionError):
+        return None
+    return value if isinstance(value, dict) else None
+
+
+class JsonlLog:
+    """An append-only JSONL log of records, one per line, each flushed and fsynced on :meth:`append`.
+
+    Opening reads what is there: a torn last line (no newline: a write cut
+    short by a crash) is cut off the file; a complete line that ``accept``
+    refuses (or that is not a JSON object) is damaged: it is skipped and
+    counted in ``damaged``, and :meth:`rewrite` can drop it from the file.
+
+    Args:
+        path: the log file (made with its folder on the first append).
+        accept: returns the record for a parsed line, or None to count it damaged.
+        sort_keys: write records with sorted keys.
+    """
+
+    def __init__(self, path: str | os.PathLike, accept: Callable[[dict], dict | None] | None = None,
+                 sort_keys: bool = False) -> None:
+        self.path = Path(path)
+        self.sort_keys = sort_keys
+        self.records: list[dict] = []
+        self.damaged = 0
+        self._fh = None
+        if not self.path.is_file():
+            return
+        data = self.path.read_bytes()
+        good = pos = 0
+        while (nl := data.find(b"\n", pos)) >= 0:
+            line = data[pos:nl].strip()
+            pos = good = nl + 1
+            if not line:
+                continue
+            rec = parse_object(line)
+            if rec is not None and accept is not None:
+                rec = accept(rec)
+            if rec is None:
+                self.damaged += 1
+            else:
+                self.records.append(rec)
+        if good < len(data):  # the torn tail goes now, so that appends start on a line of their own
+            with self.path.open("r+b") as fh:
+                fh.truncate(good)
+
+    def _line(self, record: dict) -> str:
+        return json.dumps(record, ensure_ascii=False, sort_keys=self.sort_keys) + "\n"
+
+    def append(self, record: dict) -> None:
+        """Write one record and make it durable before returning."""
+        if self._fh is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = self.path.open("a", encoding="utf-8")
+        self._fh.write(self._line(record))
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def rewrite(self, records: Iterable[dict]) -> None:
+        """Replace the whole log with ``records`` (atomically), e.g. without its damaged lines."""
+        self.close()
+        records = list(records)
+        write_text_atomic(self.path, "".join(self._line(r) for r in records))
+        self.records, self.damaged = records, 0
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self) -> "JsonlLog":
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.close()
+        return False

@@ -403,14 +403,27 @@ def load_scene(directory: str | os.PathLike, with_rgb: bool = True) -> Scene:
         raise SceneFormatError(f"{meta_path}: malformed metadata ({type(exc).__name__}: {exc})") from None
 
 
+def _scene_files(d: Path, files: Any) -> dict[str, Path]:
+    """A view's ``files`` as paths, each of which must lie inside the scene folder (no ``..``, no absolute path)."""
+    from unograsp.errors import UsageError
+    from unograsp.runs import inside
+
+    if not isinstance(files, dict):
+        raise SceneFormatError(f"{d / 'scene.json'}: a view's files is not an object")
+    try:
+        return {k: inside(d, v, f"{d / 'scene.json'}: files.{k}") for k, v in files.items()}
+    except UsageError as exc:
+        raise SceneFormatError(str(exc)) from None
+
+
 def _load_views(d: Path, meta: dict, with_rgb: bool) -> Scene:
     views = []
     for vm in meta["views"]:
-        files = vm["files"]
-        inst = _read_png(d / files["instances"], color=False).astype(np.int32)
-        rgb = _read_png(d / files["rgb"], color=True) if with_rgb and "rgb" in files else None
-        depth = depth_from_uint16(_read_png(d / files["depth"], color=False)) if "depth" in files else None
-        npz_path = d / files["objects"]
+        files = _scene_files(d, vm["files"])
+        inst = _read_png(files["instances"], color=False).astype(np.int32)
+        rgb = _read_png(files["rgb"], color=True) if with_rgb and "rgb" in files else None
+        depth = depth_from_uint16(_read_png(files["depth"], color=False)) if "depth" in files else None
+        npz_path = files["objects"]
         if not npz_path.is_file():
             raise SceneFormatError(f"missing file {npz_path}")
         try:
@@ -421,7 +434,7 @@ def _load_views(d: Path, meta: dict, with_rgb: bool) -> Scene:
         shape = (int(vm["height"]), int(vm["width"]))
         for name, arr in (("instances", inst), ("rgb", rgb), ("depth", depth)):
             if arr is not None and arr.shape[:2] != shape:
-                raise SceneFormatError(f"{d / files[name]}: size {arr.shape[1]}x{arr.shape[0]}, "
+                raise SceneFormatError(f"{files[name]}: size {arr.shape[1]}x{arr.shape[0]}, "
                                        f"scene.json says {shape[1]}x{shape[0]}")
         for oid, (bbox, _, _) in packed.items():
             if bbox is not None and not (0 <= bbox[0] < bbox[2] <= shape[1] and 0 <= bbox[1] < bbox[3] <= shape[0]):

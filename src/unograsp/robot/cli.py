@@ -16,8 +16,10 @@ import sys
 import time
 from pathlib import Path
 
-from unograsp.errors import UsageError
+from unograsp.errors import UsageError, writable_file, writable_folder
 from unograsp.progress import progress_bar
+from unograsp.runs import (OutputLock, check_resume, file_digest, fingerprint, folder_digest, read_identity,
+                           write_json_atomic, write_text_atomic)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -26,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--scenes", required=True, help="folder of generated scenes (generate --robot-ready)")
     s.add_argument("--out", required=True, help="suite JSON to write")
     s.add_argument("--n", type=int, default=30, help="scenarios, split evenly over Easy/Medium/Hard (default 30)")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=int, default=0, help="seeds the draw of scenarios (default 0)")
     r = sub.add_parser("run", help="run the step-wise protocol for one or more reasoners")
     r.add_argument("--suite", required=True, help="suite JSON from `unograsp robot scenarios`")
     r.add_argument("--reasoner", action="append", required=True, help="an `infer` reasoner; repeatable")
@@ -43,18 +45,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--no-images", action="store_true", help="no per-step images")
     r.add_argument("--animate", action="store_true", help="a GIF per scenario (needs imageio)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--restart", action="store_true",
+                   help="discard the steps and results already in --out instead of resuming them")
     for flag in ("--model", "--style", "--base-url", "--api-key-env"):
         r.add_argument(flag, help="as for `unograsp infer`")
-    r.add_argument("--temperature", type=float)
-    r.add_argument("--max-new-tokens", type=int)
-    r.add_argument("--min-pixels", type=int)
-    r.add_argument("--max-pixels", type=int)
-    r.add_argument("--rpm", type=float)
-    r.add_argument("--retries", type=int)
+    r.add_argument("--temperature", type=float, help="as for `unograsp infer`")
+    r.add_argument("--max-new-tokens", type=int, help="as for `unograsp infer`")
+    r.add_argument("--min-pixels", type=int, help="as for `unograsp infer`")
+    r.add_argument("--max-pixels", type=int, help="as for `unograsp infer`")
+    r.add_argument("--rpm", type=float, help="as for `unograsp infer`")
+    r.add_argument("--retries", type=int, help="as for `unograsp infer`")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra reasoner setting")
     r.add_argument("--icl", action="store_true", help="ICL examples (from --icl-bench)")
     r.add_argument("--icl-bench", help="benchmark folder the ICL examples come from")
-    r.add_argument("--icl-split", default="train")
+    r.add_argument("--icl-split", default="train", help="split of --icl-bench the examples come from (default train)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,10 +74,9 @@ def _scenarios(args) -> int:
 
     if args.n < 1:
         raise UsageError(f"--n {args.n}: must be at least 1")
+    out = writable_file(args.out, "--out")
     suite = make_suite(Path(args.scenes), args.n, args.seed)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(suite, indent=1) + "\n")
+    write_json_atomic(out, suite)
     c = suite["counts"]
     print(f"{len(suite['scenarios'])} scenarios (Easy {c['Easy']}, Medium {c['Medium']}, Hard {c['Hard']}; "
           f"{suite['distinct_models']} object models) -> {out}")
@@ -108,41 +111,75 @@ def _check_run(args, suite: dict) -> None:
         from unograsp.robot.arm import require_mink
 
         require_mink()
-    out = Path(args.out)
+
+
+# Reasoner flags that change how answers are fetched, not what they are.
+_NOT_IN_IDENTITY = ("api_key_env", "rpm", "retries")
+
+
+def _identity(args, suite_path: Path, root: str, scene_names: list[str]) -> dict:
+    """What this run's results depend on: the suite's and its scenes' content, the options, the reasoners.
+
+    ``--limit``, ``--workers`` and ``--backend`` are left out: a scenario's
+    result does not depend on them, so a longer run may continue a shorter one.
+    """
+    from unograsp.robot.runner import REASONER_FLAGS
+
+    scenes = {name: folder_digest(Path(root) / name) for name in scene_names}
+    icl = None
+    if args.icl:
+        bench = Path(args.icl_bench)
+        icl = {"split": args.icl_split, "files": {p.name: file_digest(p) for p in sorted(bench.glob(f"{args.icl_split}_*"))
+                                                  if p.is_file()}}
+    return fingerprint(command="robot run", suite=file_digest(suite_path), scenes=scenes,
+                       reasoners=list(args.reasoner), mode=args.mode, executor=args.executor, arm=args.arm,
+                       setting=args.setting, seed=args.seed, images=not args.no_images, icl=icl,
+                       set=list(args.set), **{k: getattr(args, k) for k in REASONER_FLAGS if k not in _NOT_IN_IDENTITY})
+
+
+def _start(args, out: Path, identity: dict) -> None:
+    """Resume only what this very run made (else exit 2 naming what differs); ``--restart`` clears OUT first."""
+    import shutil
+
     cfg = out / "run_config.json"
-    if cfg.is_file():
-        old = json.loads(cfg.read_text()).get("identity", {})
-        new = _identity(args)
-        diff = [k for k in new if old.get(k) != new[k]]
-        if diff:
-            raise UsageError(f"--out {out} holds a run with other settings ({', '.join(diff)}); use another --out")
-
-
-def _identity(args) -> dict:
-    return {"suite": str(Path(args.suite).resolve()), "reasoners": list(args.reasoner), "mode": args.mode,
-            "executor": args.executor, "setting": args.setting, "seed": args.seed, "limit": args.limit,
-            "model": args.model, "style": args.style, "icl": args.icl,
-            # Only when set, so that runs from before --arm existed still resume.
-            **({"arm": args.arm} if args.arm != "none" else {})}
+    if args.restart:
+        for name in ("steps", "images"):
+            shutil.rmtree(out / name, ignore_errors=True)
+        for name in ("run_config.json", "results.json", "results.md", "episodes.jsonl"):
+            (out / name).unlink(missing_ok=True)
+    elif cfg.exists() or (out / "steps").is_dir():
+        stored = read_identity(cfg)
+        if stored is None:
+            raise UsageError(f"--out {out}: holds step logs without their run_config.json, so a resume "
+                             "cannot be checked; use another --out or --restart")
+        check_resume(stored, identity, f"--out {out}")
+    write_json_atomic(cfg, {"command": "robot run", "identity": identity, "argv": sys.argv,
+                            "args": {k: v for k, v in sorted(vars(args).items()) if not k.startswith("_")}})
 
 
 def _run(args) -> int:
+    from unograsp.robot.scenarios import load_suite, validate_against_scenes
+
+    if args.limit is not None and args.limit < 1:
+        raise UsageError(f"--limit {args.limit}: must be 1 or more")
+    suite = load_suite(Path(args.suite))
+    scenes = sorted({s["scene"] for s in suite["scenarios"]})  # of the whole suite: --limit keeps the identity
+    if args.limit is not None:
+        suite["scenarios"] = suite["scenarios"][: args.limit]
+    _check_run(args, suite)
+    validate_against_scenes(suite, Path(args.suite))
+    out = writable_folder(args.out, "--out")
+    with OutputLock(out):  # one writer per run folder
+        _start(args, out, _identity(args, Path(args.suite), suite["scenes"], scenes))
+        return _run_locked(args, out, suite)
+
+
+def _run_locked(args, out: Path, suite: dict) -> int:
     from unograsp.robot.results import aggregate, markdown_table, print_table
     from unograsp.robot.runner import REASONER_FLAGS, run_all
-    from unograsp.robot.scenarios import load_suite
-
-    suite = load_suite(Path(args.suite))
-    if args.limit is not None:
-        suite["scenarios"] = suite["scenarios"][: max(0, args.limit)]
-    _check_run(args, suite)
     from unograsp.sim.gl import check_gl
 
     check_gl()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "run_config.json").write_text(json.dumps({
-        "command": "robot run", "identity": _identity(args), "argv": sys.argv,
-        "args": {k: v for k, v in sorted(vars(args).items()) if not k.startswith("_")}}, indent=1, default=str))
     opts = {"reasoners": list(args.reasoner), "mode": args.mode, "executor": args.executor, "arm": args.arm,
             "out": str(out),
             "setting": args.setting, "seed": args.seed, "images": not args.no_images, "animate": args.animate,
@@ -161,9 +198,9 @@ def _run(args) -> int:
     order = {s["id"]: k for k, s in enumerate(suite["scenarios"])}
     rows.sort(key=lambda r: (order[r["scenario"]], r["reasoner"]))
     results = aggregate(rows, args.mode, args.executor, args.seed, len(suite["scenarios"]))
-    (out / "results.json").write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
-    (out / "episodes.jsonl").write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
-    (out / "results.md").write_text(markdown_table(results))
+    write_json_atomic(out / "results.json", results, sort_keys=True)
+    write_text_atomic(out / "episodes.jsonl", "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+    write_text_atomic(out / "results.md", markdown_table(results))
     print_table(results)
     print(f"{len(suite['scenarios'])} scenarios, {len(args.reasoner)} reasoner(s), "
           f"{time.perf_counter() - t0:.1f} s -> {out / 'results.json'}", file=sys.stderr)

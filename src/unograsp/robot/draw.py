@@ -28,10 +28,11 @@ def step_image(obs, predicted: list[int], tr, target: int, title: str) -> np.nda
 
 
 def save_step_image(path: Path, obs, predicted: list[int], tr, target: int, title: str) -> None:
+    from unograsp.runs import write_bytes_atomic
     from unograsp.scene import encode_png
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(encode_png(step_image(obs, predicted, tr, target, title)))
+    write_bytes_atomic(path, encode_png(step_image(obs, predicted, tr, target, title)))  # never a cut-short PNG
 
 
 def save_animation(frames: list[Path], out: Path, fps: float = 1.0) -> bool:

@@ -16,8 +16,6 @@ run resumes to the same results.
 
 from __future__ import annotations
 
-import json
-import os
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -81,42 +79,41 @@ class Contestant:
 
 
 class StepLog:
-    """One scenario's steps, appended as JSONL; a torn last line (kill -9) is dropped on reading."""
+    """One scenario's steps in a :class:`unograsp.runs.JsonlLog` (its rules for a torn or damaged line)."""
 
     def __init__(self, path: Path):
+        from unograsp.runs import JsonlLog
+
         self.path = path
         self.rows: dict[tuple, dict] = {}
         self.done: dict[str, dict] = {}
-        if path.is_file():
-            data = path.read_bytes()
-            good, pos = 0, 0
-            while (nl := data.find(b"\n", pos)) >= 0:
-                try:
-                    row = json.loads(data[pos:nl])
-                except json.JSONDecodeError:
-                    break
-                pos = good = nl + 1
-                if "episode_done" in row:
-                    self.done[row["episode_done"]] = row
-                else:
-                    self.rows[(row["episode"], row["step"], row["reasoner"])] = row
-            if good < len(data):
-                with path.open("r+b") as fh:
-                    fh.truncate(good)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = path.open("a", encoding="utf-8")
+        self._log = JsonlLog(path, accept=_step_row, sort_keys=True)
+        for row in self._log.records:
+            self._keep(row)
+        if self._log.damaged:  # without the damaged lines: their steps run again
+            self._log.rewrite(self._log.records)
 
-    def append(self, row: dict) -> None:
-        self._fh.write(json.dumps(row, sort_keys=True) + "\n")
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+    def _keep(self, row: dict) -> None:
         if "episode_done" in row:
             self.done[row["episode_done"]] = row
         else:
             self.rows[(row["episode"], row["step"], row["reasoner"])] = row
 
+    def append(self, row: dict) -> None:
+        self._log.append(row)
+        self._keep(row)
+
     def close(self) -> None:
-        self._fh.close()
+        self._log.close()
+
+
+def _step_row(row: dict) -> dict | None:
+    """A logged line as a step or an episode's end, or None (damaged)."""
+    if "episode_done" in row:
+        return row if isinstance(row["episode_done"], str) and isinstance(row.get("result"), dict) else None
+    ok = (isinstance(row.get("episode"), str) and isinstance(row.get("step"), int)
+          and isinstance(row.get("reasoner"), str) and isinstance(row.get("output"), str))
+    return row if ok else None
 
 
 def validate(ids: list[int], tr, present: list[int], target: int) -> str | None:
@@ -200,11 +197,14 @@ class Episode:
                "seconds_observe": round(getattr(self, "_t_observe", 0.0), 4)}
         if old is None:
             self.log.append(row)
-            if self.images is not None:
-                from unograsp.robot.draw import save_step_image
+        if self.images is not None:
+            from unograsp.robot.draw import save_step_image
+            from unograsp.runs import png_ok
 
-                save_step_image(self.images / self.sc.id / f"{episode}_{step:02d}_{c.name}.png", obs, ids, tr,
-                                self.sc.target, f"{c.name} step {step}: {'valid' if reason is None else 'INVALID'}")
+            image = self.images / self.sc.id / f"{episode}_{step:02d}_{c.name}.png"
+            if old is None or not png_ok(image):  # a resumed step's image is redrawn when it is not whole
+                save_step_image(image, obs, ids, tr, self.sc.target,
+                                f"{c.name} step {step}: {'valid' if reason is None else 'INVALID'}")
         self.on_step(row)
         return row
 

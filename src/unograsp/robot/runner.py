@@ -58,9 +58,11 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
     """Every episode of one scenario; returns rows {scenario, difficulty, reasoner, result}."""
     from unograsp.robot.sim import SimRobot
 
+    from unograsp.runs import safe_name
+
     sc = Scenario.from_dict(sc_dict)
     out_dir = Path(opts["out"])
-    log = StepLog(out_dir / "steps" / f"{sc.id}.jsonl")
+    log = StepLog(out_dir / "steps" / f"{safe_name(sc.id, 'scenario id')}.jsonl")  # an id never leaves OUT
     images = out_dir / "images" if opts.get("images", True) else None
     scene_dir = Path(scenes_root) / sc.scene
     rows = []

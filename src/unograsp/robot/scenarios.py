@@ -92,22 +92,114 @@ def make_suite(scenes: Path, n: int = 30, seed: int = 0) -> dict:
             "counts": counts, "distinct_models": len(models), "scenarios": chosen}
 
 
+MAX_POSITION_M = 5.0  # no object of a bin lies farther than this from the world origin
+RECOMPUTED = ("difficulty", "k_min", "k_max", "num_objects")  # what a scene says of its target
+
+
 def load_suite(path: Path) -> dict:
-    """A suite file, checked: its scene folders must exist.
+    """A suite file, checked on its own: its shape, safe unique ids, scene folders inside its scenes root.
 
     Raises:
-        UsageError: missing or malformed suite, or a missing scene folder.
+        UsageError: missing or malformed suite, an id that cannot be a file
+            name or comes twice, or a scene folder that is missing or lies
+            outside the suite's scenes folder.
     """
-    if not path.is_file():
-        raise UsageError(f"--suite {path}: no such file")
+    from unograsp.errors import check_file
+    from unograsp.runs import inside, safe_name
+
+    check_file(path, "--suite")
     try:
-        suite = json.loads(path.read_text())
-        scenarios = suite["scenarios"]
-        root = Path(suite["scenes"])
-    except (ValueError, KeyError, TypeError):
-        raise UsageError(f"--suite {path}: not a robot suite (make one with `unograsp robot scenarios`)") from None
-    for s in scenarios:
-        d = root / s["scene"]
+        suite = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, RecursionError):  # not JSON, not UTF-8, nested beyond reason
+        suite = None
+    if (not isinstance(suite, dict) or not isinstance(suite.get("scenes"), str)
+            or not isinstance(suite.get("scenarios"), list)
+            or not all(isinstance(s, dict) for s in suite["scenarios"])):
+        raise UsageError(f"--suite {path}: not a robot suite (make one with `unograsp robot scenarios`)")
+    root = Path(suite["scenes"])
+    if not root.is_dir():
+        raise UsageError(f"--suite {path}: its scenes folder {root} is missing")
+    seen: set[str] = set()
+    for n, s in enumerate(suite["scenarios"]):
+        where = f"--suite {path}: scenario {n}"
+        sid = safe_name(s.get("id"), f"{where}: id")
+        if sid in seen:
+            raise UsageError(f"{where}: id {sid!r} comes twice")
+        seen.add(sid)
+        where = f"--suite {path}: scenario {sid}"
+        d = inside(root, safe_name(s.get("scene"), f"{where}: scene"), f"{where}: scene")
         if not (d / "scene.json").is_file():
-            raise UsageError(f"--suite {path}: scene folder {d} of scenario {s['id']} is missing")
+            raise UsageError(f"{where}: scene folder {d} is missing")
+        target = s.get("target")
+        if isinstance(target, bool) or not isinstance(target, int):
+            raise UsageError(f"{where}: target {target!r} is not an object id")
+        if not isinstance(s.get("prompt"), str) or not s["prompt"].strip():
+            raise UsageError(f"{where}: prompt is missing or not text")
+        if not isinstance(s.setdefault("camera", "top"), str):
+            raise UsageError(f"{where}: camera {s['camera']!r} is not a camera name")
     return suite
+
+
+def validate_against_scenes(suite: dict, path: Path) -> None:
+    """Check every scenario against its scene before any work; fill in what the scene decides.
+
+    The scene must be robot-ready, hold objects at finite, plausible poses,
+    the target and the camera; the target must be an Easy, Medium or Hard
+    target of that view. Its difficulty, k_min, k_max and object count are
+    recomputed from the scene: a suite value that differs is refused, a
+    missing one is filled in.
+
+    Raises:
+        UsageError: naming the scenario and what is wrong.
+    """
+    import math
+
+    root = Path(suite["scenes"])
+    metas: dict[str, dict] = {}
+    rows: dict[str, list[dict]] = {}
+    for s in suite["scenarios"]:
+        where = f"--suite {path}: scenario {s['id']}"
+        d = root / s["scene"]
+        if s["scene"] not in metas:
+            try:
+                meta = json.loads((d / "scene.json").read_text(encoding="utf-8"))
+                objs = meta["objects"]
+                views = meta["views"]
+                robot_ready = bool(meta["meta"]["config"].get("robot_ready"))
+                cameras = [v.get("meta", {}).get("camera") for v in views]
+                poses = [(int(o["id"]), [float(x) for x in o["position"]], [float(x) for x in o["quaternion"]])
+                         for o in objs]
+            except (OSError, ValueError, RecursionError, KeyError, TypeError, AttributeError) as exc:
+                raise UsageError(f"{where}: {d / 'scene.json'} is unreadable ({type(exc).__name__})") from None
+            if not robot_ready:
+                raise UsageError(f"{where}: scene {s['scene']} was not made with `generate --robot-ready`")
+            if not poses:
+                raise UsageError(f"{where}: scene {s['scene']} holds no objects")
+            for oid, pos, quat in poses:
+                if (len(pos) != 3 or len(quat) != 4 or not all(math.isfinite(x) for x in pos + quat)
+                        or max(abs(x) for x in pos) > MAX_POSITION_M or not 0.5 < sum(q * q for q in quat) < 2):
+                    raise UsageError(f"{where}: object {oid} of scene {s['scene']} has an impossible pose "
+                                     f"(position {pos}, quaternion {quat})")
+            metas[s["scene"]] = {"ids": {oid for oid, _, _ in poses}, "cameras": cameras}
+        info = metas[s["scene"]]
+        if s["camera"] not in info["cameras"]:
+            raise UsageError(f"{where}: camera {s['camera']!r} is not a view of scene {s['scene']} "
+                             f"(it has {', '.join(map(str, info['cameras']))})")
+        if s["target"] not in info["ids"]:
+            raise UsageError(f"{where}: target {s['target']} is not an object of scene {s['scene']}")
+        if s["scene"] not in rows:
+            from unograsp.scene import SceneFormatError
+
+            seed = suite.get("seed") if isinstance(suite.get("seed"), int) else 0
+            try:
+                rows[s["scene"]] = candidates(d, seed)
+            except SceneFormatError as exc:
+                raise UsageError(f"{where}: {exc}") from None
+        row = next((r for r in rows[s["scene"]] if r["target"] == s["target"] and r["camera"] == s["camera"]), None)
+        if row is None:
+            raise UsageError(f"{where}: object {s['target']} is not an Easy, Medium or Hard target of the "
+                             f"{s['camera']} view of scene {s['scene']} (free, hidden or filtered out)")
+        for key in RECOMPUTED:
+            if key in s and s[key] != row[key]:
+                raise UsageError(f"{where}: {key} {s[key]!r} differs from the scene's {row[key]!r}")
+            s[key] = row[key]

@@ -39,8 +39,11 @@ def group_members(pgid: int) -> list[str]:
     return out
 
 
-def interrupt(argv: list[str], ready, times: int, cwd: Path, settle: float = 0.2) -> dict:
-    """Start ``unograsp ARGV``, wait until ``ready(stderr_so_far)``, send SIGINT ``times`` times to its group.
+def interrupt(argv: list[str], ready, times: int, cwd: Path, settle: float = 0.2, sig: int = signal.SIGINT,
+              group: bool = True) -> dict:
+    """Start ``unograsp ARGV``, wait until ``ready(stderr_so_far)``, send ``sig`` ``times`` times to its group.
+
+    With ``group`` False the signal goes to the parent process only (as ``kill PID`` or a service manager sends it).
 
     Returns its exit code, stderr, the seconds from the last SIGINT to its
     exit, and the processes of its group still alive a few seconds later.
@@ -58,7 +61,10 @@ def interrupt(argv: list[str], ready, times: int, cwd: Path, settle: float = 0.2
         for k in range(times):
             if k:
                 time.sleep(settle)
-            os.killpg(proc.pid, signal.SIGINT)
+            if group:
+                os.killpg(proc.pid, sig)
+            else:
+                os.kill(proc.pid, sig)
         t0 = time.monotonic()
         try:
             proc.wait(timeout=60)
@@ -78,9 +84,9 @@ def interrupt(argv: list[str], ready, times: int, cwd: Path, settle: float = 0.2
             proc.wait()
 
 
-def _assert_clean(got: dict) -> None:
+def _assert_clean(got: dict, code: int = 130) -> None:
     assert "Traceback" not in got["stderr"] and "KeyboardInterrupt" not in got["stderr"], got["stderr"]
-    assert got["code"] == 130, got["stderr"]
+    assert got["code"] == code, got["stderr"]
     assert got["seconds"] < EXIT_S, f"took {got['seconds']:.1f} s to exit"
     assert got["left"] == [], f"processes left behind: {got['left']}"
 
@@ -218,3 +224,38 @@ def test_robot_run_with_workers_stops_at_once_and_resumes(tmp_path, robot_suite,
         # a torn last line may be dropped and redone; every complete line stays as it was
         complete = text[: text.rfind("\n") + 1]
         assert (out / "steps" / name).read_text().startswith(complete)
+
+
+# SIGTERM and SIGHUP stop like Ctrl-C: workers ended, finished work kept, exit 128 + the signal's number.
+STOPS = [
+    (signal.SIGTERM, False),  # kill PID: to the parent alone, its workers must not outlive it
+    (signal.SIGHUP, False),   # a lost terminal, to the parent alone
+    (signal.SIGTERM, True),   # to the whole group, as a service manager stops a unit
+    (signal.SIGHUP, True),    # a closed terminal hangs up its whole foreground group
+]
+
+
+@needs_gl
+@pytest.mark.parametrize("sig,group", STOPS, ids=[f"{s.name}-{'group' if g else 'parent'}" for s, g in STOPS])
+def test_generate_stops_on_sigterm_and_sighup(tmp_path, sig, group):
+    out = tmp_path / "scenes"
+    got = interrupt(["generate", "--out", str(out), *GEN], _scenes_done(out), 1, tmp_path, sig=sig, group=group)
+    _assert_clean(got, 128 + sig)
+    from unograsp.scene import is_complete
+
+    assert any(is_complete(d) for d in out.glob("scene_*")), "the finished scene was lost"
+
+
+@needs_gl
+@pytest.mark.parametrize("sig,group", STOPS[:2], ids=["SIGTERM-parent", "SIGHUP-parent"])
+def test_robot_run_stops_on_sigterm_and_sighup(tmp_path, robot_suite, sig, group):
+    out = tmp_path / "run"
+    argv = ["robot", "run", "--suite", str(robot_suite), "--reasoner", "oracle", "--reasoner", "geometric",
+            "--mode", "closed", "--executor", "lift", "--workers", "2", "--no-images", "--quiet", "--out", str(out)]
+    got = interrupt(argv, lambda err: any(p.stat().st_size for p in out.glob("steps/*.jsonl")), 1, tmp_path,
+                    sig=sig, group=group)
+    _assert_clean(got, 128 + sig)
+    sizes = {p: p.stat().st_size for p in out.glob("steps/*.jsonl")}
+    assert sizes and not (out / "results.json").exists()
+    time.sleep(2.0)  # nothing appends after the stop (no orphaned worker goes on)
+    assert {p: p.stat().st_size for p in out.glob("steps/*.jsonl")} == sizes

@@ -5,8 +5,10 @@ Each subcommand lives in its own module, which exposes
 subcommand's module is imported (none for ``unograsp --help``), so heavy
 backends never load for an unrelated command. A
 :class:`~unograsp.errors.UsageError` anywhere becomes one line on stderr and
-exit code 2. The first Ctrl-C stops the command (finished work is kept, exit
-130); a second one while it cleans up ends the process and its workers at once.
+exit code 2; a full disk becomes one line and exit 1. The first Ctrl-C
+stops the command (finished work is kept, exit 130); a second one while it
+cleans up ends the process and its workers at once. SIGTERM and SIGHUP stop
+it the same way, with exit 143 and 129 (128 + the signal's number).
 """
 
 from __future__ import annotations
@@ -68,28 +70,37 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+# Set by a real stop signal (not by a KeyboardInterrupt raised in code), with the signal that came.
+_STATE: dict = {"interrupted": False, "signum": signal.SIGINT}
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _interrupt_handler(signum, frame) -> None:
+    # The first stop signal unwinds the command normally (its cleanup, workers ended); a second one exits at once.
+    _STATE["interrupted"] = True
+    _STATE["signum"] = signum
+    for sig in _STOP_SIGNALS:
+        signal.signal(sig, _second_interrupt_handler)
+    raise KeyboardInterrupt
+
+
+def _exit_code() -> int:
+    return 128 + int(_STATE["signum"])  # 130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP, as a shell reports
+
+
 def _second_interrupt_handler(signum, frame) -> None:
-    """SIGINT while the first one is being handled: end the workers and exit now, without a traceback."""
+    """A stop signal while the first one is being handled: end the workers and exit now, without a traceback."""
     from unograsp.workers import stop_all_children
 
     os.write(2, b"interrupted again: stopping now; finished work is kept\n")
     stop_all_children()
-    os._exit(130)
-
-
-_STATE = {"interrupted": False}  # set by a real Ctrl-C (SIGINT), not by a KeyboardInterrupt raised in code
-
-
-def _interrupt_handler(signum, frame) -> None:
-    # The first Ctrl-C unwinds the command normally (its cleanup runs); from now on a second one exits at once.
-    _STATE["interrupted"] = True
-    signal.signal(signal.SIGINT, _second_interrupt_handler)
-    raise KeyboardInterrupt
+    os._exit(_exit_code())
 
 
 def _interrupted() -> int:
-    sys.stderr.write("interrupted; finished work is kept, rerun the same command to resume\n")
-    return 130
+    name = {signal.SIGINT: "interrupted"}.get(_STATE["signum"]) or f"stopped by {signal.Signals(_STATE['signum']).name}"
+    sys.stderr.write(f"{name}; finished work is kept, rerun the same command to resume\n")
+    return _exit_code() if _STATE["interrupted"] else 130
 
 
 def _leave_after_interrupt() -> None:
@@ -107,7 +118,29 @@ def _leave_after_interrupt() -> None:
         sys.stdout.flush()
         sys.stderr.flush()
     finally:
-        os._exit(130)
+        os._exit(_exit_code())
+
+
+def _disk_full(exc: BaseException) -> bool:
+    """Whether an error (or one it was raised from) is a full disk or an exceeded quota."""
+    import errno
+
+    seen = 0
+    while exc is not None and seen < 10:
+        if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            return True
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return False
+
+
+def _where(exc: BaseException) -> str:
+    for _ in range(10):
+        if exc is None:
+            break
+        if isinstance(exc, OSError) and exc.filename:
+            return str(exc.filename)
+        exc = exc.__cause__ or exc.__context__
+    return "while writing"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -119,9 +152,12 @@ def main(argv: list[str] | None = None) -> int:
     # Installed first: a Ctrl-C while the subcommand's module still imports is an interrupt too.
     own_sigint = (threading.current_thread() is threading.main_thread()
                   and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+    own_others = own_sigint and all(signal.getsignal(s) is signal.SIG_DFL for s in _STOP_SIGNALS[1:])
     if own_sigint:
         _STATE["interrupted"] = False
-        signal.signal(signal.SIGINT, _interrupt_handler)
+        _STATE["signum"] = signal.SIGINT
+        for sig in _STOP_SIGNALS if own_others else _STOP_SIGNALS[:1]:
+            signal.signal(sig, _interrupt_handler)
     args = argparse.Namespace(command=None)
     try:
         # Only the chosen subcommand's module is imported (first positional word).
@@ -138,14 +174,21 @@ def main(argv: list[str] | None = None) -> int:
         if _STATE["interrupted"]:
             # Some library turned the Ctrl-C into its own error (an import failing half-way): still an interrupt.
             return _interrupted()
+        prog = f"unograsp {args.command}" if getattr(args, "command", None) else "unograsp"
         if isinstance(exc, UsageError):
-            prog = f"unograsp {args.command}" if getattr(args, "command", None) else "unograsp"
             sys.stderr.write(f"{prog}: error: {exc}\n")
             return 2
+        if _disk_full(exc):
+            sys.stderr.write(f"{prog}: error: no space left on the device ({_where(exc)}); finished work is "
+                             "kept, free some space and rerun the same command to resume\n")
+            return 1
         raise
     finally:
         if own_sigint and not _STATE["interrupted"]:
             signal.signal(signal.SIGINT, signal.default_int_handler)
+            if own_others:
+                for sig in _STOP_SIGNALS[1:]:
+                    signal.signal(sig, signal.SIG_DFL)
         elif own_sigint and entry_point:
             _leave_after_interrupt()
 

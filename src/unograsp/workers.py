@@ -30,7 +30,8 @@ def sigint_blocked() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    # SIGHUP too: a closed terminal hangs up the whole group, and the parent alone stops the run (exit 129).
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGHUP})
     try:
         yield
     finally:
@@ -48,9 +49,13 @@ class WorkerPool:
     def __init__(self, max_workers: int, mp_context: Any = None, initializer: Any = None,
                  initargs: tuple = ()) -> None:
         from concurrent.futures import ProcessPoolExecutor
+        from multiprocessing import resource_tracker
 
-        self._pool = ProcessPoolExecutor(max_workers=max_workers, mp_context=mp_context,
-                                         initializer=initializer, initargs=initargs)
+        # The pool's locks start multiprocessing's resource tracker: it must not die of a hang-up either.
+        with sigint_blocked():
+            resource_tracker.ensure_running()
+            self._pool = ProcessPoolExecutor(max_workers=max_workers, mp_context=mp_context,
+                                             initializer=initializer, initargs=initargs)
 
     def submit(self, fn, *args, **kwargs):
         # Workers start inside submit (all at once with fork, one by one with spawn).

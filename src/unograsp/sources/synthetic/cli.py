@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from unograsp.errors import UsageError, writable_folder
+from unograsp.runs import check_resume, fingerprint, read_identity, write_json_atomic
 from unograsp.versions import versions
 
 from unograsp.sim.layout import VIEW_NAMES
@@ -77,6 +78,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="scenes for `unograsp robot`: top camera about 0.8 m up, graspable objects only "
                         "(<= 80 mm across somewhere, <= 1 kg)")
     p.add_argument("--resume", action="store_true", help="keep complete scene folders and make only the missing ones")
+    p.add_argument("--restart", action="store_true",
+                   help="delete the scene folders and run files already in --out, then generate")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--inject-fault", action="append", default=[], metavar="INDEX:ATTEMPT:KIND",
                    help="testing aid: make attempt ATTEMPT (or * for all) of scene INDEX fail with KIND "
@@ -156,10 +159,40 @@ def check_ray_address(address: str) -> None:
         raise UsageError(f"--ray-address {address}: no Ray cluster answers there ({why})") from None
 
 
-def _check_same_config(scene_dir: Path, cfg) -> None:
-    """--resume must not mix scenes of two configurations in one folder."""
+def run_identity(cfg) -> dict:
+    """What a scene's bytes depend on: the configuration (injected faults aside) and the package version."""
+    config = cfg.to_dict()
+    config.pop("faults", None)  # a testing aid: retried scenes come out as they would have
+    return fingerprint(command="generate", config=config)
+
+
+def _check_same_run(out: Path, cfg, args) -> None:
+    """Scenes of one folder come from one configuration: refuse to add to a folder made with another.
+
+    Any complete scene counts, not only those of this ``--start`` range:
+    a run split across processes shares its folder. The identity in
+    run_config.json is checked, and the configuration a scene stores (for
+    folders from before identities).
+    """
+    from unograsp.scene import is_complete
+
+    scenes = [d for d in sorted(out.glob("scene_*")) if d.is_dir() and is_complete(d)] if out.is_dir() else []
+    if args.restart:
+        import shutil
+
+        for d in sorted(out.glob("scene_*")) if out.is_dir() else []:
+            if d.is_dir():
+                shutil.rmtree(d)
+        for name in ("run_config.json", "run_summary.json"):
+            (out / name).unlink(missing_ok=True)
+        return
+    if not scenes:
+        return
+    if (out / "run_config.json").exists():
+        stored = read_identity(out / "run_config.json")
+        check_resume(stored, run_identity(cfg), f"--out {out}")
     try:
-        old = json.loads((scene_dir / "scene.json").read_text())["meta"]["config"]
+        old = json.loads((scenes[0] / "scene.json").read_text())["meta"]["config"]
     except (OSError, ValueError, KeyError, TypeError):
         return  # unreadable: the scene will fail to load later with its own clear error
     new = cfg.to_dict()
@@ -168,8 +201,8 @@ def _check_same_config(scene_dir: Path, cfg) -> None:
     if old != new:
         diff = ", ".join(f"{k} {old.get(k)!r} -> {new.get(k)!r}" for k in sorted(set(old) | set(new))
                          if old.get(k) != new.get(k))
-        raise UsageError(f"--resume: {scene_dir.parent} was made with another configuration ({diff}); "
-                         "use the same options or another --out")
+        raise UsageError(f"--out {out}: holds scenes made with another configuration ({diff}); "
+                         "use the same options, another --out, or --restart")
 
 
 def run(args) -> int:
@@ -181,13 +214,16 @@ def run(args) -> int:
     from unograsp.sim.household import household_models, skipped_household
 
     cfg, out = _validate(args)
+    if args.resume and args.restart:
+        raise UsageError("--resume and --restart: choose one")
     indices = list(range(args.start, args.start + args.scenes))
     done = [i for i in indices if is_complete(out / scene_id(i))]
-    if done and not args.resume:
+    if done and not (args.resume or args.restart):
         raise UsageError(f"--out {out}: already holds {len(done)} of these scenes; "
-                         "pass --resume to keep them, or choose another folder")
-    if done:
-        _check_same_config(out / scene_id(done[0]), cfg)
+                         "pass --resume to keep them, --restart to make them again, or choose another folder")
+    _check_same_run(out, cfg, args)
+    if args.restart:
+        done = []
     # On a remote Ray cluster the workers render, not this machine; they report GL errors per scene.
     backend = check_gl() if not (args.executor == "ray" and args.ray_address) else "remote"
     done_set = set(done)
@@ -198,11 +234,11 @@ def run(args) -> int:
     if "household" in cfg.sources:
         hh = {"loadable": len(household_models()), "skipped": skipped_household()}
     out.mkdir(parents=True, exist_ok=True)
-    run_config = {"command": "generate", "config": cfg.to_dict(), "start": args.start, "scenes": args.scenes,
+    run_config = {"command": "generate", "identity": run_identity(cfg), "config": cfg.to_dict(), "start": args.start, "scenes": args.scenes,
                   "workers": args.workers, "executor": args.executor, "ray_address": args.ray_address,
                   "resume": args.resume, "gl_backend": backend, "household_assets": hh, "versions": versions(_VERSIONED),
                   "args": {k: v for k, v in sorted(vars(args).items()) if not k.startswith("_")}}
-    (out / "run_config.json").write_text(json.dumps(run_config, indent=1, sort_keys=True))
+    write_json_atomic(out / "run_config.json", run_config, sort_keys=True)
 
     stats = {"scenes": 0, "views": 0, "objects": 0, "retries": 0, "failures": 0, "failed_scenes": [],
              "retried_scenes": [], "peak_rss_mb": 0.0}
@@ -251,4 +287,4 @@ def _write_summary(out: Path, stats: dict, kept: int, seconds: float) -> None:
     stats["retried_scenes"].sort(key=lambda f: f["index"])
     stats.update(skipped_complete=kept, seconds=round(seconds, 3),
                  scenes_per_hour=round(3600 * stats["scenes"] / seconds, 1) if seconds > 0 else None)
-    (out / "run_summary.json").write_text(json.dumps(stats, indent=1, sort_keys=True))
+    write_json_atomic(out / "run_summary.json", stats, sort_keys=True)

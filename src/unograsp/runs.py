@@ -122,9 +122,18 @@ def fingerprint(**parts: Any) -> dict[str, Any]:
     return json.loads(json.dumps({**parts, "unograsp": __version__}, sort_keys=True, default=str))
 
 
-def differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
-    """The keys whose values differ (a key on one side only differs too)."""
-    return sorted(k for k in set(old) | set(new) if old.get(k, _MISSING) != new.get(k, _MISSING))
+def differences(old: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
+    """The keys whose values differ, nested keys as ``a.b`` (a key on one side only differs too)."""
+    out = []
+    for k in sorted(set(old) | set(new), key=str):
+        a, b = old.get(k, _MISSING), new.get(k, _MISSING)
+        if a == b:
+            continue
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += differences(a, b, f"{prefix}{k}.")
+        else:
+            out.append(f"{prefix}{k}")
+    return out
 
 
 _MISSING = object()
@@ -167,6 +176,9 @@ def check_resume(stored: dict[str, Any] | None, identity: dict[str, Any], where:
 
 # ----------------------------------------------------------------- one writer
 
+LOCK_NAME = ".unograsp.lock"  # the lock file inside a locked folder
+
+
 class OutputLock:
     """An exclusive lock on an output (a folder, or a file's sidecar ``.NAME.lock``), held while in ``with``.
 
@@ -178,7 +190,7 @@ class OutputLock:
     def __init__(self, output: str | os.PathLike, flag: str = "--out") -> None:
         out = Path(output)
         self.output, self.flag = out, flag
-        self.path = out / ".unograsp.lock" if out.is_dir() else out.with_name(f".{out.name}.lock")
+        self.path = out / LOCK_NAME if out.is_dir() else out.with_name(f".{out.name}.lock")
         self._fd: int | None = None
 
     def acquire(self) -> "OutputLock":
@@ -227,19 +239,23 @@ class OutputLock:
 
 # ----------------------------------------------------------------- whole files
 
-def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in its folder, fsynced, then renamed.
+def write_bytes_atomic(path: str | os.PathLike, data: bytes, durable: bool = True) -> None:
+    """Write ``data`` to ``path`` through a temporary file in its folder, then rename it.
 
     A crash or a full disk leaves the old file (or none), never a part of
-    the new one; the temporary file is removed on failure.
+    the new one; the temporary file is removed on failure. ``durable``
+    fsyncs before the rename (so a power cut cannot leave it empty either);
+    many small files of one build can skip that, the rename alone keeps a
+    killed process from leaving a part.
     """
     p = Path(path)
     tmp = p.with_name(f".{p.name}.tmp-{os.getpid()}")
     try:
         with open(tmp, "wb") as fh:
             fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
         os.replace(tmp, p)
     except BaseException:
         tmp.unlink(missing_ok=True)

@@ -354,11 +354,19 @@ def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
     """
     if cfg.style not in STYLES:
         raise UsageError(f"--style {cfg.style!r}: expected one of {', '.join(STYLES)}")
+    from unograsp.runs import LOCK_NAME, OutputLock
+
     out = Path(cfg.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not (out / "build_config.json").is_file():
-        raise UsageError(f"--out {out}: folder is not empty and holds no earlier build; choose another")
+    with OutputLock(out):  # one build per folder: a second one is refused naming this one's pid
+        if (out.is_dir() and any(p.name != LOCK_NAME for p in out.iterdir())
+                and not (out / "build_config.json").is_file()):
+            raise UsageError(f"--out {out}: folder is not empty and holds no earlier build; choose another")
+        return _build(cfg, console, out)
+
+
+def _build(cfg: BuildConfig, console, out: Path) -> dict[str, Any]:
     units = _load_units(cfg)
     t0 = time.perf_counter()
     from unograsp.progress import progress_bar

@@ -56,8 +56,10 @@ def table_markdown(stats: Mapping[str, Mapping[str, Mapping[str, int]]]) -> str:
 
 def write(stats: Mapping, out_dir: Path) -> None:
     """stats.json and stats.md in the benchmark folder."""
-    (out_dir / "stats.json").write_text(json.dumps(stats, indent=1) + "\n")
-    (out_dir / "stats.md").write_text("# UNOBench statistics (query objects per difficulty)\n\n" + table_markdown(stats))
+    from unograsp.runs import write_text_atomic
+
+    write_text_atomic(out_dir / "stats.json", json.dumps(stats, indent=1) + "\n")
+    write_text_atomic(out_dir / "stats.md", "# UNOBench statistics (query objects per difficulty)\n\n" + table_markdown(stats))
 
 
 def print_table(stats: Mapping, console=None) -> None:

@@ -15,6 +15,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from unograsp.runs import write_bytes_atomic, write_text_atomic
 from unograsp.unobench import layout
 
 # json.dumps(obj, ensure_ascii=False) builds a new encoder per call; one shared
@@ -23,14 +24,13 @@ _JSON = json.JSONEncoder(ensure_ascii=False)
 
 
 def write_json(path: Path, obj: Any) -> None:
-    """One JSON value and a newline."""
-    path.write_text(_JSON.encode(obj) + "\n")
+    """One JSON value and a newline (written to a temporary name and renamed: never half a file)."""
+    write_text_atomic(path, _JSON.encode(obj) + "\n")
 
 
 def write_jsonl(path: Path, rows: Iterable[dict]) -> None:
-    """One JSON value per line."""
-    with path.open("w", encoding="utf-8") as fh:
-        fh.writelines([_JSON.encode(r) + "\n" for r in rows])
+    """One JSON value per line (written to a temporary name and renamed)."""
+    write_text_atomic(path, "".join(_JSON.encode(r) + "\n" for r in rows))
 
 
 def encode_instance_map(instance_map: np.ndarray) -> bytes:
@@ -68,7 +68,7 @@ class BenchWriter:
         """One per-image file ('images', 'images_som', 'annotations' or 'depth'), already encoded."""
         path = layout.image_path(self.root, folder, image_id)
         path.parent.mkdir(exist_ok=True)
-        path.write_bytes(data)
+        write_bytes_atomic(path, data, durable=False)  # renamed into place: a stopped build leaves no part
 
     def gt(self, split: str, rows: list[dict]) -> None:
         """``{split}_GT.json``."""

@@ -188,21 +188,22 @@ def _check_same_run(out: Path, cfg, args) -> None:
         return
     if not scenes:
         return
-    if (out / "run_config.json").exists():
-        stored = read_identity(out / "run_config.json")
-        check_resume(stored, run_identity(cfg), f"--out {out}")
     try:
         old = json.loads((scenes[0] / "scene.json").read_text())["meta"]["config"]
     except (OSError, ValueError, KeyError, TypeError):
-        return  # unreadable: the scene will fail to load later with its own clear error
+        old = None  # unreadable: the scene will fail to load later with its own clear error
     new = cfg.to_dict()
-    old.pop("faults", None)
+    if isinstance(old, dict):
+        old.pop("faults", None)
     new.pop("faults", None)
-    if old != new:
+    if isinstance(old, dict) and old != new:
         diff = ", ".join(f"{k} {old.get(k)!r} -> {new.get(k)!r}" for k in sorted(set(old) | set(new))
                          if old.get(k) != new.get(k))
         raise UsageError(f"--out {out}: holds scenes made with another configuration ({diff}); "
                          "use the same options, another --out, or --restart")
+    if (out / "run_config.json").exists():
+        stored = read_identity(out / "run_config.json")
+        check_resume(stored, run_identity(cfg), f"--out {out}")
 
 
 def run(args) -> int:

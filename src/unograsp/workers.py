@@ -80,8 +80,32 @@ class WorkerPool:
         """Cancel queued tasks and end every worker now (terminate, then kill after a grace period)."""
         # CPython keeps the pool's processes in ``_processes``; nothing public lists them.
         procs = list((getattr(self._pool, "_processes", None) or {}).values())
+        _quiet_cancelled_race()
         self._pool.shutdown(wait=False, cancel_futures=True)
         stop_processes(procs)
+
+
+def _quiet_cancelled_race() -> None:
+    """Keep the pool's manager thread from printing a traceback when workers end while futures are cancelled.
+
+    CPython 3.11's ``terminate_broken`` sets BrokenProcessPool on every
+    pending future, also one that ``shutdown(cancel_futures=True)`` has just
+    cancelled: that raises InvalidStateError in the manager thread, whose
+    traceback would land on the user's terminal after a clean stop.
+    """
+    from concurrent.futures import InvalidStateError
+
+    if getattr(threading.excepthook, "_unograsp", False):
+        return
+    previous = threading.excepthook
+
+    def hook(args) -> None:
+        if isinstance(args.exc_value, InvalidStateError):
+            return
+        previous(args)
+
+    hook._unograsp = True
+    threading.excepthook = hook
 
 
 def stop_processes(procs: list) -> None:

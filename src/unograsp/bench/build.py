@@ -140,6 +140,21 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
     return res
 
 
+def _check_scene_files(d: Path) -> None:
+    """Refuse, before any work, a scene.json whose files lead out of its folder (they would enter the bench)."""
+    import json
+
+    from unograsp.runs import inside
+
+    try:
+        views = json.loads((d / "scene.json").read_text(encoding="utf-8"))["views"]
+        files = [(k, v) for view in views for k, v in view["files"].items()]
+    except (OSError, ValueError, RecursionError, KeyError, TypeError, AttributeError):
+        return  # malformed: the scene's own load reports it, counted like any unreadable scene
+    for key, rel in files:
+        inside(d, rel, f"--scenes: {d / 'scene.json'}: files.{key}")
+
+
 def _load_units(cfg: BuildConfig) -> list[tuple[str, Any]]:
     """The work units: one per native scene folder, one per MetaGraspNet view."""
     root = Path(cfg.scenes)
@@ -151,6 +166,8 @@ def _load_units(cfg: BuildConfig) -> list[tuple[str, Any]]:
         dirs = iter_scene_dirs(root)
         if not dirs:
             raise UsageError(f"--scenes {root}: no complete native scene folders (scene.json + DONE)")
+        for d in dirs:
+            _check_scene_files(d)
         return [("native", str(d)) for d in dirs]
     if cfg.source == "metagraspnet":
         from unograsp.sources import metagraspnet

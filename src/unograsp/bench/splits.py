@@ -12,14 +12,16 @@ def parse_ratio(text: str) -> tuple[float, float, float]:
     """'7:1:2' -> (7.0, 1.0, 2.0).
 
     Raises:
-        ValueError: not three non-negative numbers with a positive sum.
+        ValueError: not three finite non-negative numbers with a positive sum (nan and inf are refused).
     """
     parts = text.split(":")
     try:
         vals = tuple(float(p) for p in parts)
     except ValueError:
         raise ValueError(f"split {text!r} is not three numbers like 7:1:2") from None
-    if len(vals) != 3 or any(v < 0 for v in vals) or sum(vals) <= 0:
+    import math
+
+    if len(vals) != 3 or not all(math.isfinite(v) and v >= 0 for v in vals) or sum(vals) <= 0:
         raise ValueError(f"split {text!r} must be three non-negative numbers with a positive sum, like 7:1:2")
     return vals  # type: ignore[return-value]
 

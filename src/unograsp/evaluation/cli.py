@@ -91,6 +91,52 @@ def _out_path(value: str | None, flag: str) -> Path | None:
     return out
 
 
+_SHAPE_N = 200  # records looked at to tell which setting predictions were made for
+
+
+def _shape_of(record: Any) -> str | None:
+    """The setting a prediction record was made for, from its answer's form or its image folder (None: unclear).
+
+    An empty answer ``[]`` reads as SoM: NLP writes nothing between the tags then, SoM-trained models ``[]``.
+    """
+    import re
+
+    if not isinstance(record, dict):
+        return None
+    if "output" in record and "model_output" not in record:  # a challenge submission
+        out = record["output"]
+        if isinstance(out, list) and out:
+            if all(isinstance(x, int) and not isinstance(x, bool) for x in out):
+                return "som"
+            if all(isinstance(x, list) and len(x) == 2 for x in out):
+                return "nlp"
+        return None
+    text = record.get("model_output")
+    m = re.search(r"<answer>(.*?)</answer>", text, re.S | re.I) if isinstance(text, str) else None
+    if m is not None and re.search(r"<points\s", m.group(1), re.I):
+        return "nlp"
+    if m is not None and re.fullmatch(r"\s*\[[\d\s,]*\]\s*", m.group(1)):
+        return "som"
+    # An answer of another form (or none): the marked image only SoM records point at.
+    image = record.get("image")
+    first = image[0] if isinstance(image, list) and image else image
+    return "som" if isinstance(first, str) and first.startswith("images_som/") else None
+
+
+def check_setting(records: list, setting: str, pred: str) -> None:
+    """Refuse predictions made for the other setting: they would score 0 without a word.
+
+    Raises:
+        UsageError: most recognisable records (of the first few hundred) are of the other setting.
+    """
+    shapes = [sh for sh in (_shape_of(r) for r in records[:_SHAPE_N]) if sh is not None]
+    other = "nlp" if setting == "som" else "som"
+    if shapes and shapes.count(other) > len(shapes) / 2:
+        raise UsageError(f"--pred {pred}: its records are {other.upper()} predictions "
+                         f"({shapes.count(other)} of the {len(shapes)} recognised), but the setting is {setting}; "
+                         f"pass --setting {other}")
+
+
 def _nothing_scored(results: list[dict[str, Any]], records: list, args: argparse.Namespace) -> str | None:
     """Why nothing could be scored, or None when some prediction matched a GT query."""
     res = results[0]
@@ -136,6 +182,7 @@ def _run(args: argparse.Namespace) -> int:
     per_query = _out_path(args.per_query, "--per-query")
     gt_rows = load_gt(args.gt)
     loaded = load_submission(args.pred) if args.challenge else load_predictions(args.pred)
+    check_setting(loaded.records, setting, args.pred)
     loader = _masks(args) if setting == "nlp" else None
     names = ("official", "strict") if args.protocol == "both" else (args.protocol,)
     cache = {} if len(names) > 1 else None  # each text's protocol-free reading, shared by the two

@@ -44,7 +44,7 @@ class Loaded:
 
 def _read_text(path: str | Path, what: str) -> str:
     try:
-        return Path(path).read_text(encoding="utf-8", errors="replace")
+        return Path(path).read_text(encoding="utf-8-sig", errors="replace")  # a UTF-8 BOM is not a record
     except FileNotFoundError:
         raise UsageError(f"{what} file not found: {path}") from None
     except IsADirectoryError:
@@ -192,6 +192,9 @@ def _records_from_text(text: str) -> Loaded:
             items = json.loads(stripped)
         except json.JSONDecodeError as exc:
             loaded.bad(f"JSON list: {exc.msg} at line {exc.lineno}")
+            return loaded
+        except RecursionError:
+            loaded.bad("JSON list: nested too deeply")
             return loaded
         for i, item in enumerate(items):
             if isinstance(item, dict):

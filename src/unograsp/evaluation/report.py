@@ -184,9 +184,19 @@ def _markdown(runs: list[Run]) -> str:
     return "\n".join(parts) + "\n"
 
 
+# The page runs no script at all: an injected <script> (or on* attribute) from a GT or prediction file is inert.
+CSP = ("<meta http-equiv='Content-Security-Policy' content=\"default-src 'none'; img-src 'self'; "
+       "style-src 'unsafe-inline'; base-uri 'none'; form-action 'none'\">")
+
+
+def _e(value) -> str:
+    """Any value as HTML text: every value on the page comes from input files."""
+    return html.escape(str(value))
+
+
 def _html_table(head: list[str], rows: list[list[str]]) -> str:
-    th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows)
+    th = "".join(f"<th>{_e(h)}</th>" for h in head)
+    body = "".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in r) + "</tr>" for r in rows)
     return f"<table><tr>{th}</tr>{body}</table>"
 
 
@@ -201,7 +211,7 @@ def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: 
     css = ("body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin:1em 0}"
            "td,th{border:1px solid #bbb;padding:2px 8px;text-align:right}img{max-width:100%;margin:.5em 0}"
            "pre{white-space:pre-wrap;background:#f4f4f4;padding:4px;font-size:85%}")
-    out = [f"<!doctype html><html><head><meta charset='utf-8'><title>unograsp report</title><style>{css}</style>"
+    out = [f"<!doctype html><html><head><meta charset='utf-8'>{CSP}<title>unograsp report</title><style>{css}</style>"
            "</head><body><h1>unograsp report</h1><p>Metrics in percent; MP_NED lower is better. "
            "Left: ground truth, right: prediction (target red, objects to remove green, arrows point up a path)."
            "</p>"]
@@ -212,12 +222,12 @@ def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: 
                             "Hard SR-F1 (official)", "Hard SR-F1 (strict)"], summary))
     for k, run in enumerate(runs):
         key = f"run{k}"
-        out.append(f"<h2>{html.escape(run.label)} · {run.setting.upper()}</h2><p><code>{html.escape(str(run.path))}"
+        out.append(f"<h2>{_e(run.label)} · {_e(run.setting.upper())}</h2><p><code>{_e(run.path)}"
                    "</code>" + (" (reads the answer: an upper bound)" if run.reads_answer else "") + "</p>")
         out.append(_html_table(_HEAD, table_rows(run)))
         for name, q in images.get(key, []):
-            out.append(f"<p>image {q['image_id']}, target {q['query_object']} ({q['group']})</p>"
-                       f"<img src='examples/{html.escape(name)}' alt='plan'>")
+            out.append(f"<p>image {_e(q['image_id'])}, target {_e(q['query_object'])} ({_e(q['group'])})</p>"
+                       f"<img src='examples/{_e(name)}' alt='plan'>")
         rows = [[str(q["image_id"]), str(q["query_object"]), str(q["group"]), str(q["gt_top_objects"]),
                  str(sorted(set(q["answer"]))), _pct(q["SR-F1"]), f"{q['MP_NED']:.2f}", _cut(q["error"] or "", 300)]
                 for q in failures.get(key, [])]

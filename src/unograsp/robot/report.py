@@ -29,12 +29,23 @@ def _strip(frames: list[Path], height: int = 160) -> np.ndarray | None:
 
 
 def _episodes_to_show(run_dir: Path, n_first: int) -> list[tuple[str, str]]:
-    rows = [json.loads(x) for x in (run_dir / "episodes.jsonl").read_text().splitlines() if x.strip()]
-    picks = [(r["scenario"], r["reasoner"]) for r in rows[: n_first]]
-    for name in sorted({r["reasoner"] for r in rows}):
-        bad = next((r for r in rows if r["reasoner"] == name and not r["result"]["success"]), None)
-        if bad is not None:
-            picks.append((bad["scenario"], name))
+    """(scenario, reasoner) pairs whose frames to show; both are names of files under the run folder."""
+    from unograsp.runs import safe_name
+
+    where = f"--robot {run_dir}: episodes.jsonl"
+    try:
+        rows = [json.loads(x) for x in (run_dir / "episodes.jsonl").read_text(encoding="utf-8").splitlines()
+                if x.strip()]
+        picks = [(r["scenario"], r["reasoner"]) for r in rows[: n_first]]
+        for name in sorted({r["reasoner"] for r in rows}):
+            bad = next((r for r in rows if r["reasoner"] == name and not r["result"]["success"]), None)
+            if bad is not None:
+                picks.append((bad["scenario"], name))
+    except (OSError, ValueError, RecursionError, KeyError, TypeError, AttributeError) as exc:
+        raise UsageError(f"{where} is missing or damaged ({type(exc).__name__}); rerun `unograsp robot run`") from None
+    for sid, name in picks:  # frames are looked up by these: they must not lead out of the run folder
+        safe_name(sid, f"{where}: scenario")
+        safe_name(name, f"{where}: reasoner")
     return list(dict.fromkeys(picks))
 
 
@@ -53,12 +64,17 @@ def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
     for k, d in enumerate(Path(x) for x in run_dirs):
         if not (d / "results.json").is_file():
             raise UsageError(f"--robot {d}: no results.json (run `unograsp robot run` first)")
-        results = json.loads((d / "results.json").read_text())
-        md.append(markdown_table(results))
-        head, rows = table_rows(results)
-        th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
-        body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows)
-        parts.append(f"<h2>{html.escape(results['mode'])} mode, {html.escape(results['executor'])} "
+        try:
+            results = json.loads((d / "results.json").read_text(encoding="utf-8"))
+            md.append(markdown_table(results))
+            head, rows = table_rows(results)
+            mode, executor = str(results["mode"]), str(results["executor"])
+        except (ValueError, RecursionError, KeyError, TypeError, AttributeError, IndexError) as exc:
+            raise UsageError(f"--robot {d}: results.json is not a robot run's results ({type(exc).__name__}); "
+                             "rerun `unograsp robot run`") from None
+        th = "".join(f"<th>{html.escape(str(h))}</th>" for h in head)
+        body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
+        parts.append(f"<h2>{html.escape(mode)} mode, {html.escape(executor)} "
                      f"<code>{html.escape(str(d))}</code></h2><table><tr>{th}</tr>{body}</table>")
         for sid, name in _episodes_to_show(d, n_first):
             frames = sorted((d / "images" / sid).glob(f"*_{name}.png"))
@@ -73,7 +89,10 @@ def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
             parts.append(f"<p>{html.escape(sid)} · {html.escape(name)}</p><img src='robot/{html.escape(fname)}'>")
     (out / "robot" / "robot.md").write_text("\n".join(md))
     index = out / "index.html"
-    text = index.read_text() if index.is_file() else "<!doctype html><html><body></body></html>"
+    from unograsp.evaluation.report import CSP
+
+    text = (index.read_text() if index.is_file()
+            else f"<!doctype html><html><head><meta charset='utf-8'>{CSP}</head><body></body></html>")
     index.write_text(text.replace("</body></html>", "\n".join(parts) + "\n</body></html>"))
     with (out / "tables.md").open("a") as fh:
         fh.write("\n" + "\n".join(md))

@@ -17,7 +17,7 @@ def read_gt(path: str | Path) -> list[dict[str, Any]]:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a UTF-8 BOM (some editors write one) is accepted
     except FileNotFoundError:
         raise UnoBenchError(f"GT file not found: {path}") from None
     except IsADirectoryError:
@@ -28,6 +28,8 @@ def read_gt(path: str | Path) -> list[dict[str, Any]]:
         rows = json.loads(text)
     except json.JSONDecodeError as exc:
         raise UnoBenchError(f"GT file {path}: corrupt JSON (line {exc.lineno}: {exc.msg})") from None
+    except RecursionError:
+        raise UnoBenchError(f"GT file {path}: corrupt JSON (nested too deeply)") from None
     if not isinstance(rows, list):
         raise UnoBenchError(f"GT file {path}: expected a JSON array of GT rows, found {type(rows).__name__}")
     return rows

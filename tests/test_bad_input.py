@@ -46,6 +46,26 @@ TINY_GEN = ("--scenes", "1", "--size", "64x64", "--objects", "2-3", "--views", "
 NO_KEYS = {"OPENAI_API_KEY": None, "GEMINI_API_KEY": None, "GOOGLE_API_KEY": None, "NOPE_KEY": None}
 UNREACHABLE = "http://unograsp-test.invalid"  # .invalid never resolves: no request leaves the machine
 
+ROBOT = ("--reasoner", "oracle", "--quiet", "--no-images")
+# Broken robot suites (made by make_fixtures from one good suite): file name, what is wrong, text of the error.
+SUITE_CASES = [
+    ("target-999", "target 999 is no object", "target 999"),
+    ("target-0", "target 0 (the bin)", "target 0"),
+    ("target-str", "target a string", "not an object id"),
+    ("target-none", "no target", "not an object id"),
+    ("num-neg", "negative num_objects", "num_objects"),
+    ("kmax-neg", "negative k_max", "k_max"),
+    ("dup-id", "a scenario id twice", "twice"),
+    ("huge-pose", "an object at 1e30 m", "impossible pose"),
+    ("nan-pose", "an object at NaN", "impossible pose"),
+    ("no-objects", "a scene of zero objects", "no objects"),
+    ("not-ready", "scenes not made --robot-ready", "--robot-ready"),
+    ("camera", "an unknown camera", "camera"),
+    ("scenarios-str", "scenarios a string", "not a robot suite"),
+    ("scenarios-ints", "scenarios a list of numbers", "not a robot suite"),
+    ("deep", "'[' x 100000", "not a robot suite"),
+]
+
 CASES = [
     # --- item 1: plan must not answer from depth that cannot support an answer
     Case("plan all-NaN depth .npy", (*PLAN, "--depth", "{d}/plan/nan.npy")),
@@ -128,6 +148,77 @@ CASES = [
     Case("train sft --config --help", ("train", "sft", "--config", "sft_tiny.yaml", "--help"), code=0,
          stdout_has="values in sft_tiny.yaml", one_line=False),
     Case("train unknown recipe key", ("train", "sft", "--config", "{d}/typo.yaml")),
+    # === issue 17 ===
+    # --- item 1: paths read from inputs stay inside their folder, refused before any work naming the record
+    Case("infer record image ../../../../etc/passwd", ("infer", "--bench", "{d}/bench-up", "--setting", "som",
+                                                       "--no-progress", "--out", "{d}/p-up.jsonl"),
+         err_has="record 2", absent="{d}/p-up.jsonl"),
+    Case("infer record image an absolute path", ("infer", "--bench", "{d}/bench-abs", "--setting", "som",
+                                                 "--no-progress", "--out", "{d}/p-abs.jsonl"),
+         err_has="absolute", absent="{d}/p-abs.jsonl"),
+    Case("build scene.json files.rgb ../../secret", ("build", "--scenes", "{d}/scenes-up", "--out", "{d}/bench-up2"),
+         err_has="files.rgb", absent="{d}/bench-up2"),
+    Case("robot run scene ../ outside the scenes", ("robot", "run", "--suite", "{d}/suites/scene-up.json",
+                                                    *ROBOT, "--out", "{d}/r-scene-up"), absent="{d}/r-scene-up"),
+    Case("report --robot episode names a path", ("report", "--bench", "{d}/bench", "--pred", "{d}/p-som.jsonl",
+                                                 "--out", "{d}/rep-up", "--robot", "{d}/r-badeps"),
+         err_has="episodes.jsonl"),
+    # --- item 2: ids become file names only when they can be one
+    Case("robot run id ../../../../ESCAPED", ("robot", "run", "--suite", "{d}/suites/id-up.json", *ROBOT,
+                                              "--out", "{d}/r-id-up/o"), err_has="cannot be a file name",
+         absent="{d}/r-id-up"),
+    Case("robot run id with ':'", ("robot", "run", "--suite", "{d}/suites/id-colon.json", *ROBOT,
+                                   "--out", "{d}/r-id-colon"), absent="{d}/r-id-colon"),
+    Case("robot run id with a newline", ("robot", "run", "--suite", "{d}/suites/id-nl.json", *ROBOT,
+                                         "--out", "{d}/r-id-nl"), err_has="control", absent="{d}/r-id-nl"),
+    # --- item 4: a resume whose results would depend on other inputs or settings is refused, naming them
+    Case("infer resume with another --style", ("infer", *BENCH, "--out", "{d}/p-resume.jsonl", "--style",
+                                               "ratio_point"), err_has="reasoner_settings"),
+    Case("infer resume on edited bench records", ("infer", "--bench", "{d}/bench-edit", "--setting", "som",
+                                                  "--no-progress", "--out", "{d}/p-edit.jsonl"), err_has="bench_files"),
+    Case("infer resume with a corrupt PRED.config.json", ("infer", *BENCH, "--out", "{d}/p-badcfg.jsonl"),
+         err_has="--restart"),
+    Case("robot run resume with another --seed", ("robot", "run", "--suite", "{d}/suites/done.json", *ROBOT,
+                                                  "--limit", "1", "--seed", "3", "--out", "{d}/r-done"),
+         err_has="seed"),
+    Case("robot run resume with another --reasoner", ("robot", "run", "--suite", "{d}/suites/done.json",
+                                                      "--reasoner", "geometric", "--quiet", "--no-images",
+                                                      "--limit", "1", "--out", "{d}/r-done"), err_has="reasoners"),
+    Case("robot run resume after the suite was edited", ("robot", "run", "--suite", "{d}/suites/edited.json", *ROBOT,
+                                                         "--limit", "1", "--out", "{d}/r-edited"), err_has="suite"),
+    Case("robot run resume after a scene.json was edited", ("robot", "run", "--suite", "{d}/suites/done-b.json",
+                                                            *ROBOT, "--limit", "1", "--out", "{d}/r-done-scene"),
+         err_has="scenes."),
+    Case("robot run corrupt run_config.json", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT,
+                                               "--out", "{d}/r-badcfg"), err_has="run_config.json"),
+    Case("generate --start 2 with another seed into a folder of scenes 0-1",
+         ("generate", "--out", "{d}/g-made", "--start", "2", *TINY_GEN, "--seed", "7"), err_has="seed",
+         absent="{d}/g-made/scene_000002"),
+    # --- item 5: suites checked against their scenes before any work
+    *[Case(f"robot run suite: {why}", ("robot", "run", "--suite", f"{{d}}/suites/{name}.json", *ROBOT,
+                                       "--out", f"{{d}}/r-{name}"), err_has=has, absent=f"{{d}}/r-{name}")
+      for name, why, has in SUITE_CASES],
+    # --- item 10: wrong-typed inputs, unwritable outputs, deep nesting, NaN: one line, never a traceback
+    Case("robot run --out is a file", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT, "--out", "{d}/afile")),
+    Case("robot run --out unwritable", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT,
+                                        "--out", "/proc/unograsp-test/run")),
+    Case("robot scenarios --out under a file", ("robot", "scenarios", "--scenes", "{d}/rscenes",
+                                                "--out", "{d}/afile/suite.json")),
+    Case("report --robot corrupt results.json", ("report", "--bench", "{d}/bench", "--pred", "{d}/p-som.jsonl",
+                                                 "--out", "{d}/rep-badres", "--robot", "{d}/r-badres"),
+         err_has="results.json"),
+    Case("eval GT '[' x 100000", ("eval", "--gt", "{d}/deep.json", "--pred", "{d}/p-som.jsonl", "--setting", "som")),
+    Case("eval predictions '[' x 100000", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred", "{d}/deep.json",
+                                           "--setting", "som")),
+    Case("build --split nan:1:1", ("build", "--scenes", "{d}/scenes", "--out", "{d}/bench-nan", "--split", "nan:1:1"),
+         absent="{d}/bench-nan"),
+    Case("build --split inf:1:1", ("build", "--scenes", "{d}/scenes", "--out", "{d}/bench-inf", "--split", "inf:1:1"),
+         absent="{d}/bench-inf"),
+    # --- item 11: predictions of the other setting are named, not scored 0
+    Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
+                                                     "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),
+    Case("eval NLP predictions with --setting som", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
+                                                     "{d}/p-nlp.jsonl", "--setting", "som"), err_has="--setting nlp"),
 ]
 
 
@@ -180,7 +271,115 @@ def make_fixtures(d: Path) -> Path:
     nd = d / "no-datasets" / "datasets"
     nd.mkdir(parents=True, exist_ok=True)
     (nd / "__init__.py").write_text("raise ImportError('datasets is blocked for this test')\n")
+    _issue17_fixtures(d, bench)
     return d
+
+
+def _cli_ok(*argv: str) -> None:
+    """Run ``unograsp ARGV`` in a child process (it may render) and insist that it succeeds."""
+    env = dict(os.environ, PYTHONPATH=str(SRC), OMP_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True, env=env,
+                          timeout=600)
+    assert proc.returncode == 0, (argv, proc.stderr)
+
+
+def _edit_json(src: Path, dst: Path, change) -> None:
+    data = json.loads(src.read_text())
+    change(data)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    dst.write_text(json.dumps(data))
+
+
+def _issue17_fixtures(d: Path, bench: Path) -> None:
+    """Inputs of the issue-17 cases: escaping paths and ids, runs to resume wrongly, broken suites."""
+    from unograsp import cli
+
+    def records_with_image(folder: str, image: str) -> None:
+        b = d / folder
+        shutil.copytree(bench, b)
+        recs = [json.loads(x) for x in (b / "test_som.jsonl").read_text().splitlines()]
+        recs[1]["image"] = [image]
+        (b / "test_som.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+
+    records_with_image("bench-up", "../../../../etc/passwd")
+    records_with_image("bench-abs", "/etc/passwd")
+    shutil.copytree(d / "scenes", d / "scenes-up")
+    first = sorted((d / "scenes-up").iterdir())[0] / "scene.json"
+    _edit_json(first, first, lambda m: m["views"][0]["files"].update(rgb="../../secret/private.png"))
+    # predictions of both settings, a run to resume with other settings, a run on records edited afterwards
+    quiet = ("--no-progress",)
+    for setting in ("som", "nlp"):
+        assert cli.main(["infer", "--bench", str(bench), "--setting", setting, *quiet,
+                         "--out", str(d / f"p-{setting}.jsonl")]) == 0
+    assert cli.main(["infer", *[a.format(d=d) for a in BENCH], "--limit", "2", "--out", str(d / "p-resume.jsonl")]) == 0
+    shutil.copy(d / "p-resume.jsonl", d / "p-badcfg.jsonl")
+    (d / "p-badcfg.config.json").write_text("{not json")
+    shutil.copytree(bench, d / "bench-edit")
+    assert cli.main(["infer", "--bench", str(d / "bench-edit"), "--setting", "som", *quiet,
+                     "--out", str(d / "p-edit.jsonl")]) == 0
+    recs = [json.loads(x) for x in (d / "bench-edit" / "test_som.jsonl").read_text().splitlines()]
+    recs[0]["edited"] = True
+    (d / "bench-edit" / "test_som.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    (d / "deep.json").write_text("[" * 100_000)
+    # generated scenes 0-1 (seed 0) for a --start 2 run of another seed
+    _cli_ok("generate", "--out", str(d / "g-made"), "--scenes", "2", "--size", "64x64", "--objects", "2-3",
+            "--views", "top", "--quiet")
+    # robot scenes, a good suite, and suites that are wrong in one way each
+    _cli_ok("generate", "--out", str(d / "rscenes"), "--scenes", "2", "--seed", "2", "--robot-ready", "--assets",
+            "primitives", "--size", "240x180", "--objects", "8-10", "--views", "top", "--quiet")
+    suites = d / "suites"
+    suites.mkdir()
+    _cli_ok("robot", "scenarios", "--scenes", str(d / "rscenes"), "--out", str(suites / "ok.json"), "--n", "3")
+    ok = json.loads((suites / "ok.json").read_text())
+    s0 = ok["scenarios"][0]
+
+    def suite(name: str, change=None, scenes: Path | None = None, scene_change=None) -> None:
+        data = json.loads(json.dumps(ok))
+        if scenes is not None:
+            shutil.copytree(d / "rscenes", scenes)
+            data["scenes"] = str(scenes)
+            if scene_change is not None:
+                meta = scenes / s0["scene"] / "scene.json"
+                _edit_json(meta, meta, scene_change)
+        if change is not None:
+            change(data, data["scenarios"][0])
+        (suites / f"{name}.json").write_text(json.dumps(data))
+
+    suite("target-999", lambda s, x: x.update(target=999))
+    suite("target-0", lambda s, x: x.update(target=0))
+    suite("target-str", lambda s, x: x.update(target=str(x["target"])))
+    suite("target-none", lambda s, x: x.pop("target"))
+    suite("num-neg", lambda s, x: x.update(num_objects=-5))
+    suite("kmax-neg", lambda s, x: x.update(k_max=-1))
+    suite("dup-id", lambda s, x: s.update(scenarios=[x, dict(x)]))
+    suite("huge-pose", scenes=d / "rs-huge", scene_change=lambda m: m["objects"][0].update(position=[1e30, 0, 0]))
+    suite("nan-pose", scenes=d / "rs-nan", scene_change=lambda m: m["objects"][0].update(position=[float("nan"), 0, 0]))
+    suite("no-objects", scenes=d / "rs-none", scene_change=lambda m: m.update(objects=[]))
+    suite("not-ready", scenes=d / "rs-notready", scene_change=lambda m: m["meta"]["config"].pop("robot_ready"))
+    suite("camera", lambda s, x: x.update(camera="side"))
+    suite("scenarios-str", lambda s, x: s.update(scenarios="nope"))
+    suite("scenarios-ints", lambda s, x: s.update(scenarios=[1, 2]))
+    (suites / "deep.json").write_text("[" * 100_000)
+    suite("id-up", lambda s, x: x.update(id="../../../../ESCAPED"))
+    suite("id-colon", lambda s, x: x.update(id="C:escaped"))
+    suite("id-nl", lambda s, x: x.update(id="a\nb"))
+    suite("scene-up", lambda s, x: x.update(scene=f"../rscenes/{x['scene']}"))
+    # finished runs (one scenario each) to resume wrongly: other options, an edited suite, an edited scene.json
+    suite("done", scenes=d / "rs-done")
+    suite("edited")
+    suite("done-b", scenes=d / "rs-done-b")
+    for name, out in (("done", "r-done"), ("edited", "r-edited"), ("done-b", "r-done-scene")):
+        _cli_ok("robot", "run", "--suite", str(suites / f"{name}.json"), *ROBOT, "--limit", "1", "--out", str(d / out))
+    _edit_json(suites / "edited.json", suites / "edited.json", lambda s: s["scenarios"][0].update(prompt="grasp it"))
+    meta = d / "rs-done-b" / s0["scene"] / "scene.json"
+    _edit_json(meta, meta, lambda m: m.update(note="edited after the run"))
+    (d / "r-badcfg").mkdir()
+    (d / "r-badcfg" / "run_config.json").write_text("{garbage")
+    (d / "r-badres").mkdir()
+    (d / "r-badres" / "results.json").write_text('{"mode": ')
+    shutil.copytree(d / "r-done", d / "r-badeps")
+    (d / "r-badeps" / "episodes.jsonl").write_text(json.dumps({"scenario": "../../../etc", "reasoner": "oracle",
+                                                               "result": {"success": True}}) + "\n")
 
 
 def run_case(case: Case, d: Path, src: Path = SRC, timeout: float = 120.0) -> dict:

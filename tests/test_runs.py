@@ -1,0 +1,268 @@
+"""`unograsp.runs`, the one home of what resumable commands share, and the issue-17 classes it closes.
+
+Names and paths from input files (safe_name, inside), the crash-safe JSONL
+log, atomic files, the exclusive output lock (a second writer is refused
+naming the holder), and what the report and the evaluator make of hostile
+or odd input (escaped HTML with a CSP, a UTF-8 BOM).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from unograsp import cli
+from unograsp.errors import UsageError
+from unograsp.runs import (JsonlLog, OutputLock, check_resume, differences, fingerprint, inside, png_ok, safe_name,
+                           write_bytes_atomic)
+
+from support import drawn_bench
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+
+@pytest.mark.parametrize("name, ok", [
+    ("000_easy_scene_000001_t8", True),   # a suite's own ids
+    ("oracle", True),                     # a reasoner name
+    ("café-ü", True),                     # non-ASCII letters are fine
+    ("../../../../ESCAPED", False),       # climbs out of OUT/steps
+    ("a/b", False),                       # a separator
+    ("a\\b", False),                      # a Windows separator
+    ("..", False),                        # the parent itself
+    ("x..y", False),                      # '..' anywhere
+    ("C:stream", False),                  # a drive or an NTFS stream
+    (".hidden", False),                   # a hidden file (and '.')
+    ("a\nb", False),                      # a control character
+    ("a\x00b", False),                    # NUL
+    ("a\u202eb", False),                  # a bidi override (format character)
+    ("", False),                          # empty
+    ("x" * 201, False),                   # longer than a file name may be, with a suffix
+    (7, False),                           # not a string
+    (None, False),                        # missing
+])
+def test_safe_name(name, ok):
+    if ok:
+        assert safe_name(name, "id") == name
+    else:
+        with pytest.raises(UsageError, match="^id: "):
+            safe_name(name, "id")
+
+
+@pytest.mark.parametrize("rel, ok", [
+    ("images/image_000001.png", True),    # a record's image
+    ("./images/x.png", True),             # a harmless dot
+    ("images/../images/x.png", True),     # climbs and comes back: still inside
+    ("../secret/x.png", False),           # one level out
+    ("../../../../etc/passwd", False),    # far out
+    ("/etc/passwd", False),               # absolute
+    ("link/passwd", False),               # a symbolic link that leads out
+    ("", False),                          # empty
+    (["images/x.png"], False),            # not a string
+    ("a\x00b", False),                    # NUL
+])
+def test_inside(tmp_path, rel, ok):
+    root = tmp_path / "bench"
+    (root / "images").mkdir(parents=True)
+    (root / "link").symlink_to("/etc")
+    if ok:
+        assert inside(root, rel, "record 1") .is_relative_to(root.resolve())
+    else:
+        with pytest.raises(UsageError, match="^record 1: "):
+            inside(root, rel, "record 1")
+
+
+@pytest.mark.parametrize("data, records, damaged, left", [
+    (b"", [], 0, b""),                                                          # empty
+    (b'{"a": 1}\n{"a": 2}\n', [{"a": 1}, {"a": 2}], 0, None),                   # whole
+    (b'{"a": 1}\n{"a": 2', [{"a": 1}], 0, b'{"a": 1}\n'),                       # a torn last line is cut off
+    (b'{"a": 1}\n{"a": \n{"a": 3}\n', [{"a": 1}, {"a": 3}], 1, None),          # a damaged middle line is skipped
+    (b'{"a": 1}\n[1, 2]\n', [{"a": 1}], 1, None),                               # not an object: damaged
+    (b'{"a": 1}\n' + b"[" * 100_000 + b"\n", [{"a": 1}], 1, None),             # nesting beyond reason
+    (b'\xff\xfe\n{"a": 1}\n', [{"a": 1}], 1, None),                             # not UTF-8
+    (b'{"b": 1}\n{"a": 1}\n', [{"a": 1}], 1, None),                             # refused by accept
+])
+def test_jsonl_log_reading(tmp_path, data, records, damaged, left):
+    path = tmp_path / "log.jsonl"
+    path.write_bytes(data)
+    log = JsonlLog(path, accept=lambda r: r if "a" in r else None)
+    assert log.records == records and log.damaged == damaged
+    assert path.read_bytes() == (data if left is None else left)
+    log.append({"a": 9})  # appends start on a line of their own
+    log.close()
+    assert JsonlLog(path, accept=lambda r: r).records[-1] == {"a": 9}
+
+
+def test_jsonl_log_rewrite_drops_damaged_lines(tmp_path):
+    path = tmp_path / "log.jsonl"
+    path.write_bytes(b'{"a": 1}\nxx\n{"a": 2}\n')
+    log = JsonlLog(path)
+    log.rewrite(log.records)
+    assert path.read_bytes() == b'{"a": 1}\n{"a": 2}\n' and log.damaged == 0
+
+
+def test_atomic_write_keeps_the_old_file_when_it_fails(tmp_path):
+    path = tmp_path / "results.json"
+    path.write_text("old")
+    with pytest.raises(TypeError):
+        write_bytes_atomic(path, "not bytes")  # fails half-way: the old file stays, no temporary is left
+    assert path.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
+
+
+@pytest.mark.parametrize("cut, ok", [(None, True), (-1, False), (-12, False), (40, False), (8, False)])
+def test_png_ok_spots_a_cut_short_png(tmp_path, cut, ok):
+    import numpy as np
+
+    from unograsp.scene import encode_png
+
+    data = encode_png(np.zeros((8, 8, 3), np.uint8))
+    (tmp_path / "x.png").write_bytes(data if cut is None else data[:cut])
+    assert png_ok(tmp_path / "x.png") is ok
+
+
+@pytest.mark.parametrize("old, new, diff", [
+    ({"a": 1}, {"a": 1}, []),                                   # the same
+    ({"a": 1}, {"a": 2}, ["a"]),                                # a value
+    ({"c": {"seed": 0, "w": 1}}, {"c": {"seed": 7, "w": 1}}, ["c.seed"]),  # nested: named to the leaf
+    ({"a": 1}, {"a": 1, "arm": "ur5e"}, ["arm"]),               # a key on one side only
+])
+def test_differences(old, new, diff):
+    assert differences(old, new) == diff
+    if diff:
+        with pytest.raises(UsageError, match=", ".join(diff)):
+            check_resume(old, new, "OUT")
+
+
+def test_fingerprint_holds_the_package_version():
+    from unograsp import __version__
+
+    assert fingerprint(x=(1, 2))["unograsp"] == __version__ and fingerprint(x=(1, 2))["x"] == [1, 2]
+
+
+# ------------------------------------------------------------------ one writer
+
+def _holder(path: Path) -> subprocess.Popen:
+    """A child process that holds the lock on ``path`` until killed."""
+    code = ("import sys, time\nfrom unograsp.runs import OutputLock\n"
+            f"OutputLock({str(path)!r}).acquire()\nprint('held', flush=True)\ntime.sleep(120)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                            env=dict(os.environ, PYTHONPATH=str(SRC)))
+    assert proc.stdout.readline().strip() == "held"
+    return proc
+
+
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory):
+    return drawn_bench(tmp_path_factory.mktemp("runsbench"), 6, (3, 5), (80, 100))
+
+
+@pytest.mark.parametrize("kind", ["infer", "folder"])
+def test_a_second_writer_is_refused_naming_the_holder(bench, tmp_path, capsys, kind):
+    out = tmp_path / ("p.jsonl" if kind == "infer" else "run")
+    if kind == "folder":
+        out.mkdir()
+    holder = _holder(out)
+    try:
+        if kind == "infer":
+            code = cli.main(["infer", "--bench", str(bench), "--setting", "som", "--no-progress", "--out", str(out)])
+            err = capsys.readouterr().err
+            assert code == 2 and f"pid {holder.pid}" in err and len(err.strip().splitlines()) == 1
+            assert not out.exists()  # refused before it wrote anything
+        else:
+            with pytest.raises(UsageError, match=f"pid {holder.pid}"):
+                OutputLock(out).acquire()
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
+    with OutputLock(out):  # the kernel freed the killed holder's lock: no stale lock is left
+        pass
+    assert not any(p.name.endswith(".lock") for p in tmp_path.rglob("*"))
+
+
+def test_two_infer_processes_on_one_output_write_each_record_once(bench, tmp_path):
+    out = tmp_path / "p.jsonl"
+    argv = [sys.executable, "-m", "unograsp.cli", "infer", "--bench", str(bench), "--setting", "som", "--split",
+            "train", "--no-progress", "--batch-size", "1", "--out", str(out)]
+    env = dict(os.environ, PYTHONPATH=str(SRC), OMP_NUM_THREADS="1")
+    procs = [subprocess.Popen(argv, env=env, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    codes = [p.wait(timeout=120) for p in procs]
+    assert sorted(codes) in ([0, 0], [0, 2])  # the second is refused, or starts after the first finished
+    idx = [json.loads(x)["index"] for x in out.read_text().splitlines()]
+    assert len(idx) == len(set(idx))
+
+
+# ------------------------------------------------------------------ output of hostile or odd input
+
+def test_report_escapes_every_value_and_forbids_scripts(bench, tmp_path):
+    hostile = tmp_path / "bench"
+    import shutil
+
+    shutil.copytree(bench, hostile)
+    gt = json.loads((hostile / "test_GT.json").read_text())
+    for row in gt:
+        row["new_difficulty"] = "<script>alert(1)</script>"
+    (hostile / "test_GT.json").write_text(json.dumps(gt))
+    pred = tmp_path / "p.jsonl"
+    assert cli.main(["infer", "--bench", str(hostile), "--setting", "som", "--no-progress", "--out", str(pred)]) == 0
+    assert cli.main(["report", "--bench", str(hostile), "--pred", str(pred), "--out", str(tmp_path / "rep")]) == 0
+    page = (tmp_path / "rep" / "index.html").read_text()
+    assert "<script" not in page.lower() and "&lt;script&gt;" in page
+    assert "Content-Security-Policy" in page and "default-src 'none'" in page
+
+
+@pytest.mark.parametrize("bom_in", ["pred", "gt", "both"])
+def test_eval_accepts_a_utf8_bom(bench, tmp_path, capsys, bom_in):
+    pred = tmp_path / "p.jsonl"
+    assert cli.main(["infer", "--bench", str(bench), "--setting", "som", "--no-progress", "--out", str(pred)]) == 0
+    gt = bench / "test_GT.json"
+    def figures(gt_path, pred_path, name):
+        assert cli.main(["eval", "--gt", str(gt_path), "--pred", str(pred_path), "--setting", "som",
+                         "--json", str(tmp_path / name)]) == 0
+        res = json.loads((tmp_path / name).read_text())
+        return res["groups"], res["balanced_sr_f1"], res["coverage"], res.get("malformed_lines")
+
+    plain = figures(gt, pred, "plain.json")
+    files = {"pred": pred, "gt": gt}
+    for key in ("pred", "gt") if bom_in == "both" else (bom_in,):
+        copy = tmp_path / f"bom-{files[key].name}"
+        copy.write_bytes(b"\xef\xbb\xbf" + files[key].read_bytes())
+        files[key] = copy
+    # the same figures, every prediction read (the first line is not lost to the BOM, the GT not refused)
+    assert figures(files["gt"], files["pred"], "bom.json") == plain
+
+
+# A on B on the target (drawn shapes, no simulator): 3 covers 2, which covers 1, the target.
+STACK = [
+    {"id": 1, "box": (20, 20, 70, 60), "depth": 0.9, "colour": "red", "category": "box"},
+    {"id": 2, "box": (35, 10, 85, 50), "depth": 0.8, "colour": "blue", "category": "book"},
+    {"id": 3, "box": (60, 30, 95, 75), "depth": 0.7, "colour": "green", "category": "box"},
+]
+
+
+def test_robot_resume_redraws_a_cut_short_step_image(tmp_path):
+    from unograsp import reasoners
+    from unograsp.robot.fake import FakeRobot
+    from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
+
+    SCENARIO = Scenario("stack", "none", 1, "grasp the red box", "Medium", 2, 2, 3)
+
+    def oracle():
+        return Contestant("oracle", lambda b: reasoners.make("oracle", bench=b, split="test"), per_step=True)
+
+    images, log = tmp_path / "images", tmp_path / "log.jsonl"
+    Episode(FakeRobot(STACK), SCENARIO, [oracle()], StepLog(log), images=images).run_paper()
+    frames = sorted(images.rglob("*.png"))
+    assert frames and all(png_ok(f) for f in frames)
+    whole = frames[0].read_bytes()
+    frames[0].write_bytes(whole[: len(whole) // 2])  # a disk-full stop mid-write, from before atomic writes
+    mtimes = {f: f.stat().st_mtime_ns for f in frames[1:]}
+    time.sleep(0.01)
+    Episode(FakeRobot(STACK), SCENARIO, [oracle()], StepLog(log), images=images).run_paper()
+    assert png_ok(frames[0]) and frames[0].read_bytes() == whole
+    assert {f: f.stat().st_mtime_ns for f in frames[1:]} == mtimes  # whole images are reused as they are

@@ -266,3 +266,50 @@ def test_robot_resume_redraws_a_cut_short_step_image(tmp_path):
     Episode(FakeRobot(STACK), SCENARIO, [oracle()], StepLog(log), images=images).run_paper()
     assert png_ok(frames[0]) and frames[0].read_bytes() == whole
     assert {f: f.stat().st_mtime_ns for f in frames[1:]} == mtimes  # whole images are reused as they are
+
+
+# ------------------------------------------------------------------ a full disk
+
+def _capped(argv: list[str], limit: int) -> subprocess.CompletedProcess:
+    """``unograsp ARGV`` with every file capped at ``limit`` bytes (``ulimit -f``): a write past it fails (EFBIG).
+
+    A portable stand-in for a full disk that needs no root and no mount.
+    """
+    def cap():
+        import resource
+
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write fails with EFBIG instead of a kill
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    env = dict(os.environ, PYTHONPATH=str(SRC), OMP_NUM_THREADS="1")
+    return subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True, env=env,
+                          preexec_fn=cap, timeout=300)
+
+
+def test_infer_on_a_full_disk_is_one_line_exit_1_and_resumes(bench, tmp_path):
+    argv = ["infer", "--bench", str(bench), "--setting", "som", "--split", "train", "--no-progress"]
+    full = tmp_path / "full.jsonl"
+    assert cli.main([*argv, "--out", str(full)]) == 0
+    limit = full.stat().st_size // 2
+    assert (tmp_path / "full.config.json").stat().st_size < limit, "the case needs a config that fits"
+    out = tmp_path / "p.jsonl"
+    got = _capped([*argv, "--out", str(out)], limit)
+    lines = got.stderr.strip().splitlines()
+    assert got.returncode == 1 and len(lines) == 1 and "no space" in lines[0], got.stderr
+    data = out.read_bytes()
+    assert data and data.endswith(b"\n") and len(data) <= limit  # whole lines only: nothing half-written
+    assert all(json.loads(x) for x in data.splitlines())
+    assert cli.main([*argv, "--out", str(out)]) == 0  # room again: the same command finishes the job
+    assert out.read_bytes() == full.read_bytes()
+
+
+@pytest.mark.skipif(not __import__("support").gl_ok(), reason="no headless OpenGL for MuJoCo here")
+def test_generate_on_a_full_disk_is_one_line_exit_1_and_leaves_no_part(tmp_path):
+    out = tmp_path / "scenes"
+    got = _capped(["generate", "--out", str(out), "--scenes", "3", "--size", "160x120", "--objects", "4-6",
+                   "--views", "top", "--assets", "primitives", "--quiet"], 6000)
+    lines = got.stderr.strip().splitlines()
+    assert got.returncode == 1 and len(lines) == 1 and "no space" in lines[0], got.stderr
+    from unograsp.scene import is_complete
+
+    assert all(is_complete(d) for d in out.glob("scene_*"))  # no half-written scene folder is left

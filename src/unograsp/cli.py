@@ -122,15 +122,27 @@ def _leave_after_interrupt() -> None:
 
 
 def _disk_full(exc: BaseException) -> bool:
-    """Whether an error (or one it was raised from) is a full disk or an exceeded quota."""
-    import errno
+    """Whether an error (or one it was raised from) is a full disk, an exceeded quota or file size limit."""
+    from unograsp.runs import NO_SPACE
 
     seen = 0
     while exc is not None and seen < 10:
-        if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        if isinstance(exc, OSError) and exc.errno in NO_SPACE:
             return True
         exc, seen = exc.__cause__ or exc.__context__, seen + 1
     return False
+
+
+def _errno(exc: BaseException) -> int:
+    import errno
+
+    for _ in range(10):
+        if exc is None:
+            break
+        if isinstance(exc, OSError) and exc.errno:
+            return exc.errno
+        exc = exc.__cause__ or exc.__context__
+    return errno.ENOSPC
 
 
 def _where(exc: BaseException) -> str:
@@ -140,7 +152,7 @@ def _where(exc: BaseException) -> str:
         if isinstance(exc, OSError) and exc.filename:
             return str(exc.filename)
         exc = exc.__cause__ or exc.__context__
-    return "while writing"
+    return "its output"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -179,8 +191,8 @@ def main(argv: list[str] | None = None) -> int:
             sys.stderr.write(f"{prog}: error: {exc}\n")
             return 2
         if _disk_full(exc):
-            sys.stderr.write(f"{prog}: error: no space left on the device ({_where(exc)}); finished work is "
-                             "kept, free some space and rerun the same command to resume\n")
+            sys.stderr.write(f"{prog}: error: no space to write {_where(exc)} ({os.strerror(_errno(exc))}); "
+                             "finished work is kept, free some space and rerun the same command to resume\n")
             return 1
         raise
     finally:

@@ -25,6 +25,7 @@ path read from a record must stay inside its folder).
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -33,6 +34,9 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from unograsp.errors import UsageError
+
+#: errno values that mean "no room to write": a full disk, a quota, a file size limit (ulimit -f).
+NO_SPACE = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
 
 # ----------------------------------------------------------------- names and paths
 
@@ -319,7 +323,7 @@ class JsonlLog:
         self.sort_keys = sort_keys
         self.records: list[dict] = []
         self.damaged = 0
-        self._fh = None
+        self._fh: int | None = None
         if not self.path.is_file():
             return
         data = self.path.read_bytes()
@@ -344,13 +348,24 @@ class JsonlLog:
         return json.dumps(record, ensure_ascii=False, sort_keys=self.sort_keys) + "\n"
 
     def append(self, record: dict) -> None:
-        """Write one record and make it durable before returning."""
+        """Write one record and make it durable before returning; a failed write leaves no part of it."""
         if self._fh is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = self.path.open("a", encoding="utf-8")
-        self._fh.write(self._line(record))
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+            # A raw descriptor, not a buffered file: a line that failed to go out must not go out later.
+            self._fh = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        data = self._line(record).encode("utf-8", "surrogatepass")
+        start = os.lseek(self._fh, 0, os.SEEK_END)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self._fh, view):]
+            os.fsync(self._fh)
+        except OSError:
+            try:  # a full disk may have taken part of the line: cut it off, the log holds whole lines only
+                os.ftruncate(self._fh, start)
+            except OSError:
+                pass  # a torn last line is dropped on the next reading anyway
+            raise
 
     def rewrite(self, records: Iterable[dict]) -> None:
         """Replace the whole log with ``records`` (atomically), e.g. without its damaged lines."""
@@ -361,7 +376,7 @@ class JsonlLog:
 
     def close(self) -> None:
         if self._fh is not None:
-            self._fh.close()
+            os.close(self._fh)
             self._fh = None
 
     def __enter__(self) -> "JsonlLog":

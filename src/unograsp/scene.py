@@ -215,8 +215,10 @@ def _write_png(path: Path, array: np.ndarray) -> None:
     data = encode_png(array)
     try:
         path.write_bytes(data)
-    except OSError:
-        raise OSError(f"could not write {path}") from None
+    except OSError as exc:
+        err = OSError(f"could not write {path}")
+        err.errno, err.filename = exc.errno, str(path)  # a full disk stays recognisable as one
+        raise err from None
 
 
 def _read_png(path: Path, color: bool) -> np.ndarray:

@@ -261,6 +261,10 @@ def run(args) -> int:
                 stats["failures"] += 1
                 stats["failed_scenes"].append({"index": row["index"], "error": row["error"],
                                                "failures": row.get("failures", [])})
+                if row.get("no_space"):
+                    import errno
+
+                    raise OSError(errno.ENOSPC, row["error"], str(out / scene_id(row["index"])))
             advance()
 
         try:

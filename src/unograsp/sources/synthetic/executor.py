@@ -69,8 +69,15 @@ def run_one(cfg: GenConfig, index: int, out: str | os.PathLike) -> dict:
     try:
         save_scene(res.scene, Path(out) / scene_id(index))
     except OSError as exc:
-        return _failure_row(index, res.attempts, res.failures + [f"write: {exc}"],
-                            f"{scene_id(index)}: could not write ({exc})")
+        import shutil
+
+        from unograsp.runs import NO_SPACE
+
+        shutil.rmtree(Path(out) / scene_id(index), ignore_errors=True)  # no half-written scene stays behind
+        row = _failure_row(index, res.attempts, res.failures + [f"write: {exc}"],
+                           f"{scene_id(index)}: could not write ({exc})")
+        row["no_space"] = exc.errno in NO_SPACE  # the run stops: every later scene would fail the same way
+        return row
     timings = dict(res.timings, save=time.perf_counter() - t)
     return {"timings": timings, "index": index, "ok": True, "attempts": res.attempts, "failures": res.failures,
             "views": len(res.scene.views), "objects": len(res.scene.objects), "seconds": res.seconds,

@@ -201,6 +201,17 @@ CASES = [
     *[Case(f"robot run suite: {why}", ("robot", "run", "--suite", f"{{d}}/suites/{name}.json", *ROBOT,
                                        "--out", f"{{d}}/r-{name}"), err_has=has, absent=f"{{d}}/r-{name}")
       for name, why, has in SUITE_CASES],
+    # --- item 9: sizes: a decompression bomb is refused from its header, views and targets too small to judge
+    Case("plan --rgb a PNG declaring 20000x20000", ("plan", "--rgb", "{d}/plan/bomb.png", "--depth",
+                                                   "{d}/plan/depth.png", "--masks", "{d}/plan/masks.npy",
+                                                   "--target", "1"), err_has="declares 20000x20000"),
+    Case("plan --masks a .npy declaring 20000x20000", (*PLAN[:4], "{d}/plan/bomb.npy", "--target", "1",
+                                                       "--depth", "{d}/plan/depth.png"),
+         err_has="declares 20000x20000"),
+    Case("plan a 1x1 view", ("plan", "--rgb", "{d}/plan/one.png", "--depth", "{d}/plan/one.npy", "--masks",
+                             "{d}/plan/one-masks.npy", "--target", "1"), err_has="too small"),
+    Case("plan a target of 3 visible pixels", (*PLAN[:4], "{d}/plan/speck.npy", "--target", "1",
+                                               "--depth", "{d}/plan/depth.png"), err_has="too few"),
     # --- item 10: wrong-typed inputs, unwritable outputs, deep nesting, NaN: one line, never a traceback
     Case("robot run --out is a file", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT, "--out", "{d}/afile")),
     Case("robot run --out unwritable", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT,
@@ -255,6 +266,15 @@ def make_fixtures(d: Path) -> Path:
     np.save(p / "nan.npy", np.full(view.depth.shape, np.nan, np.float32))
     np.save(p / "hole.npy", np.where(view.instance_map == 1, 0, view.depth).astype(np.float32))
     np.save(p / "ring.npy", np.where(view.instance_map == 1, view.depth, np.nan).astype(np.float32))
+    _bomb_png(p / "bomb.png", 20000, 20000)
+    with (p / "bomb.npy").open("wb") as fh:  # a header declaring 400 M pixels, and no data
+        np.lib.format.write_array_header_1_0(fh, {"descr": "<i4", "fortran_order": False, "shape": (20000, 20000)})
+    cv2.imwrite(str(p / "one.png"), np.zeros((1, 1, 3), np.uint8))
+    np.save(p / "one.npy", np.ones((1, 1), np.float32))
+    np.save(p / "one-masks.npy", np.ones((1, 1), np.int32))
+    speck = np.where(view.instance_map == 1, 0, view.instance_map).astype(np.int32)
+    speck[30, 20:23] = 1
+    np.save(p / "speck.npy", speck)
     # a bench whose SoM records hold a Latin-1 line, and one whose GT has a wrong-typed image_id
     latin = d / "bench-latin1"
     shutil.copytree(bench, latin)
@@ -383,6 +403,21 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     shutil.copytree(d / "r-done", d / "r-badeps")
     (d / "r-badeps" / "episodes.jsonl").write_text(json.dumps({"scenario": "../../../etc", "reasoner": "oracle",
                                                                "result": {"success": True}}) + "\n")
+
+
+def _bomb_png(path: Path, width: int, height: int) -> None:
+    """A valid 1-bit PNG of ``width`` x ``height`` zeros: tens of kB that decode to gigabytes."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    z = zlib.compressobj(9)
+    row = bytes(1 + (width + 7) // 8)  # filter byte 0, then the row's bits
+    body = b"".join(z.compress(row) for _ in range(height)) + z.flush()
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 1, 0, 0, 0, 0))
+                     + chunk(b"IDAT", body) + chunk(b"IEND", b""))
 
 
 def run_case(case: Case, d: Path, src: Path = SRC, timeout: float = 120.0) -> dict:

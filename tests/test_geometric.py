@@ -215,3 +215,26 @@ def test_generated_mujoco_stacks(tmp_path):
                 out = make("geometric").reason([_request(view, t)])[0]
                 assert parse_som(out, t, protocol="strict").answer == _tops(view, t)
     assert clear >= 1  # at least one real stack among them
+
+
+@pytest.mark.parametrize("seed, scale, offset", [
+    (0, 1, 1023),        # just at the renumbering threshold
+    (1, 7919, 60001),    # ids of 60001 and up: (max id + 1)^2 pair tables would need 27 GiB
+    (2, 1, 2**31 - 64),  # near the top of int32
+])
+def test_huge_instance_ids_give_the_same_analysis(seed, scale, offset):
+    from unograsp.reasoners.geometric import analyze
+    from unograsp.testing.drawn import random_scene
+
+    view = random_scene(seed, n_objects=(4, 8), shape_hw=(120, 160)).views[0]
+    small = analyze(view.depth, view.instance_map)
+    ids = view.instance_map.astype(np.int64)
+    big = analyze(view.depth, np.where(ids > 0, ids * scale + offset, 0))
+
+    def up(i):
+        return int(i) * scale + offset
+
+    assert big.nodes == [up(n) for n in small.nodes]
+    assert {k: (r.obstructed, r.obstructor, r.ratio, r.point) for k, r in big.relations.items()} == {
+        (up(b), up(a)): (up(b), up(a), r.ratio, r.point) for (b, a), r in small.relations.items()}
+    assert big.label_points == {up(k): p for k, p in small.label_points.items()}

@@ -6,6 +6,11 @@ prints the plan as JSON: the target, the objects to remove next (with a
 pixel point each), the paths and the trace. ``--image OUT`` draws it: the
 next objects outlined in green, the target in red, arrows from each object
 to the one lying on it.
+
+Inputs are checked before they are decoded: an image (or ``.npy``) that
+declares more than ``unograsp.scene.MAX_IMAGE_PIXELS`` (40 million) pixels
+is refused from its header, and a view under 16 pixels a side or a target
+with fewer than 16 visible pixels is too small to judge.
 """
 
 from __future__ import annotations
@@ -26,6 +31,10 @@ from unograsp.errors import UsageError, check_file, writable_file
 MIN_VALID_DEPTH = 0.5
 # Depth beyond this many metres over the target is a wrong --depth-scale, not a bin on a table.
 MAX_PLAUSIBLE_DEPTH = 50.0
+# Smallest view (pixels a side) and smallest visible target (pixels) a plan can be judged from:
+# below them nothing can be seen to lie on the target, and "unobstructed" would be a guess.
+MIN_VIEW_SIDE = 16
+MIN_TARGET_PIXELS = 16
 # Reasoners that need a benchmark's ground truth cannot plan for a new image.
 BENCH_ONLY_REASONERS = ("oracle",)
 
@@ -49,8 +58,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _read_array(path: str, what: str, color: bool = False) -> np.ndarray:
     import cv2
 
+    from unograsp.scene import MAX_IMAGE_PIXELS, SceneFormatError, check_image_size
+
     p = check_file(path, f"--{what}")
     if p.suffix.lower() == ".npy":
+        try:
+            with open(p, "rb") as fh:  # the declared shape first: a huge array is refused unread
+                fmt = np.lib.format
+                version = fmt.read_magic(fh)
+                shape = (fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0)(fh)[0]
+        except Exception:  # noqa: BLE001 - np.load below names what is wrong
+            shape = ()
+        if len(shape) >= 2 and int(np.prod(shape[:2], dtype=np.float64)) > MAX_IMAGE_PIXELS:
+            raise UsageError(f"--{what} {path}: declares {shape[1]}x{shape[0]} pixels, more than the "
+                             f"{MAX_IMAGE_PIXELS:,} an image may have here; not read")
         try:
             arr = np.load(p, allow_pickle=False)
         except Exception as exc:  # noqa: BLE001 - any malformed file is the user's input, not our bug
@@ -58,6 +79,10 @@ def _read_array(path: str, what: str, color: bool = False) -> np.ndarray:
         if not isinstance(arr, np.ndarray) or arr.dtype.kind not in "biuf":
             raise UsageError(f"--{what} {path}: expected a numeric array")
         return arr
+    try:
+        check_image_size(p, f"--{what} {path}")
+    except SceneFormatError as exc:
+        raise UsageError(str(exc)) from None
     try:
         arr = cv2.imread(str(p), cv2.IMREAD_COLOR if color else cv2.IMREAD_UNCHANGED)
     except cv2.error:
@@ -96,6 +121,9 @@ def load_inputs(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, np.nd
         raise UsageError(f"--rgb {args.rgb}: expected 8-bit colour, got {rgb.dtype}")
     if not (rgb.shape[:2] == depth.shape == masks.shape):
         raise UsageError(f"shapes differ: rgb {rgb.shape[:2]}, depth {depth.shape}, masks {masks.shape}")
+    if min(rgb.shape[:2]) < MIN_VIEW_SIDE:
+        raise UsageError(f"--rgb {args.rgb}: {rgb.shape[1]}x{rgb.shape[0]} pixels is too small to judge what "
+                         f"lies on an object (at least {MIN_VIEW_SIDE} a side)")
     return rgb, depth, masks.astype(np.int32)
 
 
@@ -306,6 +334,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--masks {args.masks}: no objects (all background)")
     names = load_names(args.names, ids)
     target = resolve_target(args.query, args.target, names, ids)
+    seen = int(np.count_nonzero(masks == target))
+    if seen < MIN_TARGET_PIXELS:
+        raise UsageError(f"target {target}: {seen} visible pixel(s) in --masks is too few to judge what lies on it "
+                         f"(at least {MIN_TARGET_PIXELS})")
     check_depth(depth, masks, target)
     plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb)
     if plan.get("error") or not plan["parse_ok"]:

@@ -221,11 +221,49 @@ def _write_png(path: Path, array: np.ndarray) -> None:
         raise err from None
 
 
+# The most pixels an image file may declare before it is decoded (8K UHD is 33 M): a small file that
+# declares 20000x20000 (a decompression bomb) would take gigabytes and many seconds to decode.
+MAX_IMAGE_PIXELS = 40_000_000
+
+
+def image_header_size(path: str | os.PathLike) -> tuple[int, int] | None:
+    """(width, height) an image file declares, read from its header without decoding; None if unknown.
+
+    PNG is read by hand (its IHDR chunk comes first); other formats through
+    Pillow, which also reads only the header on open.
+    """
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(24)
+        if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+            return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+        from PIL import Image
+
+        Image.MAX_IMAGE_PIXELS = None  # the limit is ours, checked by the caller; no warning for big files
+        with Image.open(path) as im:
+            return im.size
+    except Exception:  # noqa: BLE001 - an unknown or unreadable format: the decoder says what is wrong
+        return None
+
+
+def check_image_size(path: str | os.PathLike, what: str, limit: int = MAX_IMAGE_PIXELS) -> None:
+    """Refuse an image that declares more than ``limit`` pixels, before decoding it.
+
+    Raises:
+        SceneFormatError: naming the file, its declared size and the limit.
+    """
+    size = image_header_size(path)
+    if size is not None and size[0] * size[1] > limit:
+        raise SceneFormatError(f"{what}: declares {size[0]}x{size[1]} pixels, more than the {limit:,} "
+                               "an image may have here (unograsp.scene.MAX_IMAGE_PIXELS); not decoded")
+
+
 def _read_png(path: Path, color: bool) -> np.ndarray:
     import cv2
 
     if not path.is_file():
         raise SceneFormatError(f"missing file {path}")
+    check_image_size(path, str(path))
     arr = cv2.imread(str(path), cv2.IMREAD_COLOR if color else cv2.IMREAD_UNCHANGED)
     if arr is None:
         raise SceneFormatError(f"unreadable image {path}")

@@ -187,6 +187,31 @@ def _nearest_to_centroid(ys: np.ndarray, xs: np.ndarray) -> tuple[int, int]:
     return int(xs[k]), int(ys[k])
 
 
+# Ids at or above this are renumbered 1..k first: the pair tables are (max id + 1)^2 long, so an id of
+# 60001 would ask for 27 GiB. Renumbering keeps their order, so every result is the same.
+COMPACT_IDS_FROM = 1024
+
+
+def _analyze_compacted(depth: np.ndarray, inst: np.ndarray, params: "GeometricParams",
+                       with_points: bool) -> "ImageAnalysis":
+    """:func:`analyze` on the map renumbered 1..k (order kept), with every id of the result mapped back."""
+    uniq, compact = np.unique(inst, return_inverse=True)
+    if uniq[0] != 0:  # no background pixel: 0 stays the background all the same
+        uniq, compact = np.concatenate([[0], uniq]), compact + 1
+    compact = compact.reshape(inst.shape).astype(np.int32)
+    res = analyze(depth, compact, params, with_points)
+    back = [int(x) for x in uniq]
+    relations = {}
+    for (b, a), r in res.relations.items():
+        r.obstructed, r.obstructor = back[r.obstructed], back[r.obstructor]
+        relations[(back[b], back[a])] = r
+    out = ImageAnalysis(nodes=[back[n] for n in res.nodes], relations=relations,
+                        dropped_for_cycles=[(back[b], back[a]) for b, a in res.dropped_for_cycles])
+    if with_points:  # from the compact map: a find_objects over the raw ids would be as long as the largest id
+        out._points = {back[k]: p for k, p in res.label_points.items()}
+    return out
+
+
 def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = GeometricParams(),
             with_points: bool = True) -> ImageAnalysis:
     """Infer the obstruction relations of one image from depth and the visible instance map.
@@ -200,6 +225,8 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
     inst = np.ascontiguousarray(inst, dtype=np.int32)  # find_objects and bincount want native ints
     if inst.size and inst.min() < 0:
         raise ValueError("instance ids must be >= 0 (0 = background)")
+    if inst.size and int(inst.max()) >= COMPACT_IDS_FROM:
+        return _analyze_compacted(depth, inst, params, with_points)
     depth = np.asarray(depth, dtype=np.float32)
     if not np.isfinite(depth).all():
         depth = np.where(np.isfinite(depth), depth, 0).astype(np.float32)

@@ -187,6 +187,35 @@ def test_benchmark_reads_back_unchanged(built):
         assert ub.names(iid) == {int(k): (v["name"], (v["som_x"], v["som_y"])) for k, v in entry.items()}
 
 
+@pytest.mark.parametrize("setting, keys", [
+    ("som", ["image", "image_id", "query_object", "conversations"]),   # the released SoM files' order
+    ("nlp", ["image", "conversations", "image_id", "query_object"]),   # the released NLP files put the turns second
+])
+def test_records_keep_the_released_key_order(built, setting, keys):
+    bench, _, _ = built
+    for path in sorted(bench.glob(f"*_{setting}*.jsonl")):
+        assert {tuple(json.loads(line)) for line in path.read_text().splitlines()} == {tuple(keys)}, path.name
+
+
+def test_hf_export_of_a_gt_without_scene_ids(built, tmp_path):
+    # the released small-test GT (1,800 rows) has no scene_id: the export writes nulls, not a bare KeyError
+    import shutil
+
+    from unograsp.bench import export
+
+    bench, _, _ = built
+    copy = tmp_path / "bench"
+    shutil.copytree(bench, copy, ignore=shutil.ignore_patterns("hf"))
+    rows = json.loads((copy / "test_GT.json").read_text())
+    for r in rows:
+        r.pop("scene_id")
+    (copy / "test_GT.json").write_text(json.dumps(rows))
+    out = export.export(copy, tmp_path / "hf")
+    gt = export.load(out, "gt", cache_dir=str(tmp_path / "cache"))
+    assert [r["scene_id"] for r in gt["test"]] == [None] * len(rows)
+    assert [r["image_id"] for r in gt["test"]] == [r["image_id"] for r in rows]
+
+
 def test_hf_export_round_trips(built, tmp_path):
     from unograsp.bench import export
 
@@ -194,8 +223,11 @@ def test_hf_export_round_trips(built, tmp_path):
     out = export.export(bench, tmp_path / "hf")
     som = export.load(out, "som", cache_dir=str(tmp_path / "cache"))
     assert set(som) == set(SPLITS)
+    nlp = export.load(out, "nlp", cache_dir=str(tmp_path / "cache"))
     for split in SPLITS:
-        assert export.to_records(som[split]) == _jsonl(bench / f"{split}_som.jsonl")
+        for setting, ds in (("som", som), ("nlp", nlp)):
+            back = export.to_records(ds[split])
+            assert [list(r.items()) for r in back] == [list(r.items()) for r in _jsonl(bench / f"{split}_{setting}.jsonl")]
     gt = export.load(out, "gt", cache_dir=str(tmp_path / "cache"))
     assert [dict(r) for r in gt["test"]] == json.loads((bench / "test_GT.json").read_text())
     first = som["train"][0]
@@ -320,7 +352,9 @@ def test_layout_matches_spec_field_for_field(built):
             recs = _jsonl(bench / name)
             assert [(r["image_id"], r["query_object"]) for r in recs] == queries, name  # one record per GT row
             for rec in recs:
-                assert list(rec) == ["image", "image_id", "query_object", "conversations"]
+                # the released key order: NLP records put the turns second
+                assert list(rec) == (["image", "image_id", "query_object", "conversations"] if folder == "images_som"
+                                     else ["image", "conversations", "image_id", "query_object"]), name
                 assert rec["image"] == [f"{folder}/image_{rec['image_id']:06d}.png"]
                 turns = rec["conversations"]
                 assert [c["from"] for c in turns] == ["system", "human"] + ([] if split == "test" else ["gpt"])

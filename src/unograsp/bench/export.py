@@ -34,7 +34,8 @@ def _columns(bench: UnoBench, config: str, split: str, keys: list[str]) -> dict[
         if not (bench.root / layout.gt_name(split)).is_file():
             return None
         rows = bench.gt(split)
-        return {k: [r[k] for r in rows] for k in keys}
+        # The released small-test GT has no scene_id (nor view_id): a missing field is exported as null.
+        return {k: [r.get(k) for r in rows] for k in keys}
     if not (bench.root / layout.records_name(split, config)).is_file():
         return None
     recs = bench.records(split, config)
@@ -104,10 +105,17 @@ def load(path: str | Path, config: str = "som", cache_dir: str | None = None):
                                  cache_dir=cache_dir)
 
 
-def to_records(rows) -> list[dict[str, Any]]:
-    """Rows of a loaded som/nlp split -> the VQA records exactly as in the jsonl files."""
+def to_records(rows, setting: str | None = None) -> list[dict[str, Any]]:
+    """Rows of a loaded som/nlp split -> the VQA records exactly as in the jsonl files (their key order too).
+
+    ``setting`` picks the key order; by default it follows each image's folder (``images_som/`` is SoM).
+    """
+    from unograsp.unobench.records import KEY_ORDER
+
     out = []
     for r in rows.select_columns(["image_path", "image_id", "query_object", "conversations"]):
-        out.append({"image": [r["image_path"]], "image_id": r["image_id"], "query_object": r["query_object"],
-                    "conversations": [{"from": c["from"], "value": c["value"]} for c in r["conversations"]]})
+        d = {"image": [r["image_path"]], "image_id": r["image_id"], "query_object": r["query_object"],
+             "conversations": [{"from": c["from"], "value": c["value"]} for c in r["conversations"]]}
+        s = setting or ("som" if r["image_path"].startswith(layout.IMAGES_SOM + "/") else "nlp")
+        out.append({k: d[k] for k in KEY_ORDER[s]})
     return out

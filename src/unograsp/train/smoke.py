@@ -75,7 +75,7 @@ def write_tiny_bench(root: str | Path) -> Path:
             ):
                 rec = Record(layout.image_file(layout.record_folder(setting), image_id), image_id, target, system,
                              traces.question(target_text, k), gpt)
-                records.setdefault(split, {}).setdefault(setting, []).append(rec.to_dict())
+                records.setdefault(split, {}).setdefault(setting, []).append(rec.to_dict(setting))
     for split, by_setting in records.items():
         for setting, recs in by_setting.items():
             writer.records(layout.records_name(split, setting), recs)

@@ -1,8 +1,9 @@
 """The VQA record of a UNOBench folder (spec §3-4): its type, and how the builder writes one.
 
-On disk a record is a dict in the released key order (``image``, ``image_id``,
-``query_object``, ``conversations``) whose human turn is ``<image>\\n`` plus
-the question. :class:`Record` is the same record with the turns taken apart:
+On disk a record is a dict in the released key order of its setting (SoM:
+``image``, ``image_id``, ``query_object``, ``conversations``; NLP: ``image``,
+``conversations``, ``image_id``, ``query_object``, as the released files
+have them) whose human turn is ``<image>\\n`` plus the question. :class:`Record` is the same record with the turns taken apart:
 the question without ``<image>`` and the answer (the ``gpt`` turn) or None.
 Train and val records carry the answer; test records never do, because
 nothing a reasoner reads may hold it.
@@ -18,6 +19,11 @@ from typing import Any
 from unograsp.traces import (NLP_SYSTEM_PROMPT, QUESTION_TEMPLATES, add_image_token, question, som_system_prompt,
                              strip_image_token, write_nlp, write_som)
 from unograsp.unobench.layout import image_file, record_folder
+
+
+#: Key order of a record line per setting, as in the released files.
+KEY_ORDER = {"som": ("image", "image_id", "query_object", "conversations"),
+             "nlp": ("image", "conversations", "image_id", "query_object")}
 
 
 @dataclass(frozen=True)
@@ -45,13 +51,14 @@ class Record:
         """The human turn as stored: ``<image>\\n`` + question."""
         return add_image_token(self.question)
 
-    def to_dict(self) -> dict[str, Any]:
-        """The record as written to a ``.jsonl`` file."""
+    def to_dict(self, setting: str = "som") -> dict[str, Any]:
+        """The record as written to a ``.jsonl`` file, in the released key order of ``setting``."""
         conv = [{"from": "system", "value": self.system}, {"from": "human", "value": self.human}]
         if self.answer is not None:
             conv.append({"from": "gpt", "value": self.answer})
-        return {"image": [self.image], "image_id": self.image_id, "query_object": self.query_object,
-                "conversations": conv}
+        d = {"image": [self.image], "image_id": self.image_id, "query_object": self.query_object,
+             "conversations": conv}
+        return {k: d[k] for k in KEY_ORDER[setting]}
 
     @classmethod
     def from_dict(cls, rec: Mapping[str, Any]) -> "Record":
@@ -92,4 +99,4 @@ def nlp_record(image_id: int, query, template: int, relations: Mapping,
     """One NLP record (as written): the target is named, objects are referred to by name and label point."""
     gpt = write_nlp(query.paths, relations, names, think=think) if with_answer else None
     return Record(image_file(record_folder("nlp"), image_id), image_id, query.target, NLP_SYSTEM_PROMPT,
-                  question(names[query.target][0], template), gpt).to_dict()
+                  question(names[query.target][0], template), gpt).to_dict("nlp")

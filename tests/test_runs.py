@@ -313,3 +313,81 @@ def test_generate_on_a_full_disk_is_one_line_exit_1_and_leaves_no_part(tmp_path)
     from unograsp.scene import is_complete
 
     assert all(is_complete(d) for d in out.glob("scene_*"))  # no half-written scene folder is left
+
+
+# ------------------------------------------------------------------ a newcomer's first hour
+
+def test_demo_prints_commands_that_paste_back(tmp_path, monkeypatch):
+    import io
+    import shlex
+
+    from rich.console import Console
+
+    from unograsp import demo
+
+    argv = ["build", "--scenes", str(tmp_path / "a folder with spaces" / "[and brackets]" / ("x" * 90)),
+            "--out", str(tmp_path / "bench")]
+    out = io.StringIO()
+    console = Console(file=out, width=40, force_terminal=False)
+    monkeypatch.setattr("unograsp.cli.main", lambda a: 0)
+    demo._step(console, argv)
+    line = next(x for x in out.getvalue().splitlines() if x.startswith("$ "))
+    words = shlex.split(line[2:])
+    assert words[-len(argv):] == argv  # the whole command on one line, each argument intact
+
+
+@pytest.mark.parametrize("dev, steps", [(False, 4), (True, 5)])
+def test_setup_prints_a_line_per_step(tmp_path, dev, steps):
+    # setup.sh in a copy of scripts/ with stand-ins for dpkg, python3 and the venv's python (nothing installed)
+    import shutil
+
+    root = tmp_path / "repo"
+    shutil.copytree(Path(__file__).resolve().parents[1] / "scripts", root / "scripts")
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    for name in ("dpkg", "python3"):
+        (fake / name).write_text("#!/bin/sh\nexit 0\n")
+        (fake / name).chmod(0o755)
+    (root / ".venv" / "bin").mkdir(parents=True)
+    (root / ".venv" / "bin" / "python").write_text('#!/bin/sh\n[ "$1" = -c ] && echo 0.0\nexit 0\n')
+    (root / ".venv" / "bin" / "python").chmod(0o755)
+    proc = subprocess.run(["bash", "scripts/setup.sh", *(["--dev"] if dev else [])], cwd=root, capture_output=True,
+                          text=True, timeout=60, env=dict(os.environ, PATH=f"{fake}:{os.environ['PATH']}"))
+    assert proc.returncode == 0, proc.stderr
+    numbered = [x for x in proc.stdout.splitlines() if x.startswith("[")]
+    assert [x.split("]")[0] for x in numbered] == [f"[{k}/{steps}" for k in range(1, steps + 1)]
+    assert "source .venv/bin/activate" in proc.stdout
+
+
+@pytest.mark.parametrize("tty", [False, True])  # the plain writer and rich
+def test_eval_prints_no_relation_metrics_of_no_occ_as_a_dash(bench, tmp_path, capsys, monkeypatch, tty):
+    pred = tmp_path / "p.jsonl"
+    assert cli.main(["infer", "--bench", str(bench), "--setting", "som", "--no-progress", "--out", str(pred)]) == 0
+    capsys.readouterr()
+    if tty:
+        monkeypatch.setenv("COLUMNS", "200")  # sends the table through rich
+    assert cli.main(["eval", "--gt", str(bench / "test_GT.json"), "--pred", str(pred), "--setting", "som"]) == 0
+    out = capsys.readouterr().out
+    head = next(x for x in out.splitlines() if "difficulty" in x)
+    row = next(x for x in out.splitlines() if "No-Occ" in x)
+    cols = [c.strip() for c in head.strip("┃│ ").replace("┃", "│").split("│")]
+    cells = dict(zip(cols, (c.strip() for c in row.strip("┃│ ").replace("┃", "│").split("│"))))
+    assert [cells[m] for m in ("OP", "OR", "F1_rel")] == ["–"] * 3
+    assert cells["SR-F1"] != "–" and float(cells["SR-F1"]) >= 0
+
+
+@pytest.mark.parametrize("command", sorted(cli.COMMANDS))
+def test_every_help_option_has_a_text(command):
+    import argparse
+
+    def undocumented(parser, path):
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    yield from undocumented(sub, f"{path} {name}")
+            elif not isinstance(action, argparse._HelpAction) and not action.help:
+                yield f"{path} {'/'.join(action.option_strings) or action.dest}"
+
+    parser = cli.build_parser(only=command)
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert list(undocumented(sub.choices[command], command)) == []

@@ -35,10 +35,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="generator asset sources, e.g. primitives (default: every installed source)")
 
 
+def command_line(argv: list[str]) -> str:
+    """The shell line that reruns a step: ``unograsp`` when it is on PATH, else this Python's ``-m unograsp.cli``."""
+    import shutil
+    import sys
+
+    prog = "unograsp" if shutil.which("unograsp") else f"{shlex.quote(sys.executable)} -m unograsp.cli"
+    return f"{prog} {' '.join(shlex.quote(a) for a in argv)}"
+
+
 def _step(console, argv: list[str]) -> None:
     from unograsp import cli
 
-    console.print(f"\n[bold cyan]$ unograsp {' '.join(shlex.quote(a) for a in argv)}[/]")
+    console.print()
+    # One line, never wrapped inside an argument, no markup read into it: it pastes back into a shell.
+    console.print(f"$ {command_line(argv)}", style="bold cyan", soft_wrap=True, markup=False, highlight=False)
     code = cli.main(argv)
     if code != 0:
         raise UsageError(f"step failed with exit code {code}: unograsp {' '.join(argv)}")

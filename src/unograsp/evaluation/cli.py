@@ -218,13 +218,22 @@ def _pct(value: float | None) -> str:
     return "—" if value is None else f"{100 * value:.1f}"
 
 
+# A No-Occ query has no obstruction relation to get right: the released tools print nothing for these.
+NO_RELATIONS = ("OP", "OR", "F1_rel")
+
+
+def _cell(group: str, metric: str, value: float | None) -> str:
+    """One table cell in percent; '–' where the metric has nothing to measure (relations of No-Occ)."""
+    return "–" if group == "No-Occ" and metric in NO_RELATIONS else _pct(value)
+
+
 def _blocks(results: list[dict[str, Any]], examples: list[str], args: argparse.Namespace) -> list[tuple]:
     """What ``unograsp eval`` prints: ``("table", title, header, rows)``, ``("line", text)`` and ``("blank",)``."""
     out: list[tuple] = []
     say = lambda text: out.append(("line", text))  # noqa: E731
     for res in results:
         title = f"{res['setting'].upper()} · {res['protocol']} protocol · {args.pred}"
-        rows = [[g, str(res["groups"][g]["n"]), *(_pct(res["groups"][g][m]) for m in METRICS)] for g in GROUPS]
+        rows = [[g, str(res["groups"][g]["n"]), *(_cell(g, m, res["groups"][g][m]) for m in METRICS)] for g in GROUPS]
         out.append(("table", title, ["difficulty", "n", *METRICS], rows))
         cov = res["coverage"]
         say(f"Balanced SR-F1: {_pct(res['balanced_sr_f1'])}   "
@@ -280,7 +289,7 @@ def _print(results: list[dict[str, Any]], examples: list[str], args: argparse.Na
 
 
 # Characters whose width is one cell and that rich prints as they are.
-_PLAIN_CHARS = frozenset(chr(c) for c in range(32, 127)) | {"·", "—"}
+_PLAIN_CHARS = frozenset(chr(c) for c in range(32, 127)) | {"·", "—", "–"}
 _EMOJI_CODE = None  # rich replaces ":name:" codes; such text goes through rich
 
 

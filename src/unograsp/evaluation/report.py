@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError
-from unograsp.evaluation.cli import _pct
+from unograsp.evaluation.cli import NO_RELATIONS, _pct
 from unograsp.evaluation.evaluate import GROUPS
 from unograsp.evaluation.evaluate import METRICS as _SHOWN
 
@@ -163,7 +163,8 @@ def table_rows(run: Run) -> list[list[str]]:
         res = run.results[proto]
         for g in GROUPS:
             cell = res["groups"][g]
-            rows.append([proto, g, str(cell["n"]), *(_pct(cell[m]) for m in _SHOWN)])
+            rows.append([proto, g, str(cell["n"]), *("–" if g == "No-Occ" and m in NO_RELATIONS else _pct(cell[m])
+                                                     for m in _SHOWN)])
         cov = res["coverage"]
         rows.append([proto, "Balanced SR-F1", f"{cov['scored']}/{cov['gt']}", "", "", _pct(res["balanced_sr_f1"]),
                      "", "", "", f"parse failures {res['parse_failures']}"])

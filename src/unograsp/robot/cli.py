@@ -32,8 +32,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r = sub.add_parser("run", help="run the step-wise protocol for one or more reasoners")
     r.add_argument("--suite", required=True, help="suite JSON from `unograsp robot scenarios`")
     r.add_argument("--reasoner", action="append", required=True, help="an `infer` reasoner; repeatable")
-    r.add_argument("--mode", choices=("paper", "closed"), default="paper")
-    r.add_argument("--executor", choices=("lift", "grasp"), default="lift")
+    r.add_argument("--mode", choices=("paper", "closed"), default="paper",
+                   help="paper: the bin is put back after every try; closed: no reset (default paper)")
+    r.add_argument("--executor", choices=("lift", "grasp"), default="lift",
+                   help="lift: the object is welded and raised 25 cm (no grasp can fail); grasp: a parallel jaw grasps "
+                        "and lifts it (default lift)")
     r.add_argument("--arm", choices=("none", "ur5e"), default="none",
                    help="grasp executor: the floating jaw (none) or the jaw on a UR5e (needs mink, the robot extra)")
     r.add_argument("--out", required=True, help="output folder")

@@ -66,7 +66,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start", type=int, default=0, help="index of the first scene (to split a run across machines)")
     p.add_argument("--seed", type=int, default=0, help="run seed; scene k depends on (seed, k) only")
     p.add_argument("--workers", type=int, default=1, help="worker processes (local) or CPUs (local Ray)")
-    p.add_argument("--executor", choices=("local", "ray"), default="local")
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="where scenes are made: local worker processes or a Ray cluster (default local)")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (default: start Ray locally)")
     p.add_argument("--objects", default="5-25", help="objects per scene, MIN-MAX (default 5-25)")
     p.add_argument("--views", default="top,tilt", help="cameras, from top,tilt (view ids 0 and 1)")

@@ -156,6 +156,12 @@ CASES = [
     Case("infer record image an absolute path", ("infer", "--bench", "{d}/bench-abs", "--setting", "som",
                                                  "--no-progress", "--out", "{d}/p-abs.jsonl"),
          err_has="absolute", absent="{d}/p-abs.jsonl"),
+    Case("infer --icl example image ../../../../etc/passwd", ("infer", "--bench", "{d}/bench-icl-up", "--setting",
+                                                              "som", "--no-progress", "--reasoner", "openai",
+                                                              "--model", "m", "--base-url", UNREACHABLE + "/v1",
+                                                              "--api-key-env", "DUMMY_KEY", "--icl",
+                                                              "--out", "{d}/p-icl-up.jsonl"),
+         env={"DUMMY_KEY": "not-a-key"}, err_has="leads outside", absent="{d}/p-icl-up.jsonl"),
     Case("build scene.json files.rgb ../../secret", ("build", "--scenes", "{d}/scenes-up", "--out", "{d}/bench-up2"),
          err_has="files.rgb", absent="{d}/bench-up2"),
     Case("robot run scene ../ outside the scenes", ("robot", "run", "--suite", "{d}/suites/scene-up.json",
@@ -317,15 +323,17 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     """Inputs of the issue-17 cases: escaping paths and ids, runs to resume wrongly, broken suites."""
     from unograsp import cli
 
-    def records_with_image(folder: str, image: str) -> None:
+    def records_with_image(folder: str, image: str, split: str = "test") -> None:
         b = d / folder
         shutil.copytree(bench, b)
-        recs = [json.loads(x) for x in (b / "test_som.jsonl").read_text().splitlines()]
-        recs[1]["image"] = [image]
-        (b / "test_som.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+        recs = [json.loads(x) for x in (b / f"{split}_som.jsonl").read_text().splitlines()]
+        for r in recs[1:]:  # the ICL examples may come from any record but the first
+            r["image"] = [image]
+        (b / f"{split}_som.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
 
     records_with_image("bench-up", "../../../../etc/passwd")
     records_with_image("bench-abs", "/etc/passwd")
+    records_with_image("bench-icl-up", "../../../../etc/passwd", split="train")
     shutil.copytree(d / "scenes", d / "scenes-up")
     first = sorted((d / "scenes-up").iterdir())[0] / "scene.json"
     _edit_json(first, first, lambda m: m["views"][0]["files"].update(rgb="../../secret/private.png"))

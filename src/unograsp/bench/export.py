@@ -41,10 +41,13 @@ def _columns(bench: UnoBench, config: str, split: str, keys: list[str]) -> dict[
     recs = bench.records(split, config)
     cache: dict[str, bytes] = {}
     images = []
-    for r in recs:
+    from unograsp.runs import inside
+
+    for n, r in enumerate(recs, 1):
         rel = r["image"][0]
         if rel not in cache:
-            f = bench.root / rel
+            # its bytes enter the exported dataset: a file outside the bench is refused, naming its record
+            f = inside(bench.root, rel, f"HF export: {layout.records_name(split, config)}, record {n}: image")
             if not f.is_file():
                 raise UsageError(f"HF export: missing image {f} (built with --no-images?)")
             cache[rel] = f.read_bytes()

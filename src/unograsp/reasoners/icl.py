@@ -55,11 +55,15 @@ def select_examples(bench: str | Path, setting: str, split: str = "train", seed:
     data = UnoBench(root)
     gt = data.gt_index(split)
     by_kind: dict[str, list[Example]] = {k: [] for k in KINDS}
-    for rec in data.examples(split, setting):
+    from unograsp.runs import inside
+
+    for n, rec in enumerate(data.examples(split, setting), 1):
         row = gt.get((rec.image_id, rec.query_object))
         if rec.answer is None or row is None:
             continue
-        by_kind[_kind(row)].append(Example(str(root / rec.image), rec.question, rec.answer, _kind(row)))
+        # Example images are sent to model servers: one outside the bench is refused, naming its record.
+        image = inside(root, rec.image, f"--icl: {rec_name}, record {n}: image")
+        by_kind[_kind(row)].append(Example(str(image), rec.question, rec.answer, _kind(row)))
     missing = [k for k, v in by_kind.items() if not v]
     if missing:
         raise UsageError(f"--icl: split {split!r} of {root} has no example with {', '.join(missing)}")

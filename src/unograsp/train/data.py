@@ -107,7 +107,9 @@ def example_rows(bench: str | Path, split: str, setting: str, style: str | None 
         key = (image_id, target)
         if key not in gt:
             raise UsageError(f"{where}: image {image_id} object {target} is not in {layout.gt_name(split)}")
-        image_path = bench.root / rec.image
+        from unograsp.runs import inside
+
+        image_path = inside(bench.root, rec.image, f"{where}: image")  # a record's image stays in its bench
         if not image_path.is_file():
             raise UsageError(f"{where}: image file missing: {image_path}")
         with Image.open(image_path) as im:

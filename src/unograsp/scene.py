@@ -215,8 +215,47 @@ def _write_png(path: Path, array: np.ndarray) -> None:
     data = encode_png(array)
     try:
         path.write_bytes(data)
-    except OSError:
-        raise OSError(f"could not write {path}") from None
+    except OSError as exc:
+        err = OSError(f"could not write {path}")
+        err.errno, err.filename = exc.errno, str(path)  # a full disk stays recognisable as one
+        raise err from None
+
+
+# The most pixels an image file may declare before it is decoded (8K UHD is 33 M): a small file that
+# declares 20000x20000 (a decompression bomb) would take gigabytes and many seconds to decode.
+MAX_IMAGE_PIXELS = 40_000_000
+
+
+def image_header_size(path: str | os.PathLike) -> tuple[int, int] | None:
+    """(width, height) an image file declares, read from its header without decoding; None if unknown.
+
+    PNG is read by hand (its IHDR chunk comes first); other formats through
+    Pillow, which also reads only the header on open.
+    """
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(24)
+        if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+            return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+        from PIL import Image
+
+        Image.MAX_IMAGE_PIXELS = None  # the limit is ours, checked by the caller; no warning for big files
+        with Image.open(path) as im:
+            return im.size
+    except Exception:  # noqa: BLE001 - an unknown or unreadable format: the decoder says what is wrong
+        return None
+
+
+def check_image_size(path: str | os.PathLike, what: str, limit: int = MAX_IMAGE_PIXELS) -> None:
+    """Refuse an image that declares more than ``limit`` pixels, before decoding it.
+
+    Raises:
+        SceneFormatError: naming the file, its declared size and the limit.
+    """
+    size = image_header_size(path)
+    if size is not None and size[0] * size[1] > limit:
+        raise SceneFormatError(f"{what}: declares {size[0]}x{size[1]} pixels, more than the {limit:,} "
+                               "an image may have here (unograsp.scene.MAX_IMAGE_PIXELS); not decoded")
 
 
 def _read_png(path: Path, color: bool) -> np.ndarray:
@@ -224,6 +263,7 @@ def _read_png(path: Path, color: bool) -> np.ndarray:
 
     if not path.is_file():
         raise SceneFormatError(f"missing file {path}")
+    check_image_size(path, str(path))
     arr = cv2.imread(str(path), cv2.IMREAD_COLOR if color else cv2.IMREAD_UNCHANGED)
     if arr is None:
         raise SceneFormatError(f"unreadable image {path}")
@@ -403,14 +443,27 @@ def load_scene(directory: str | os.PathLike, with_rgb: bool = True) -> Scene:
         raise SceneFormatError(f"{meta_path}: malformed metadata ({type(exc).__name__}: {exc})") from None
 
 
+def _scene_files(d: Path, files: Any) -> dict[str, Path]:
+    """A view's ``files`` as paths, each of which must lie inside the scene folder (no ``..``, no absolute path)."""
+    from unograsp.errors import UsageError
+    from unograsp.runs import inside
+
+    if not isinstance(files, dict):
+        raise SceneFormatError(f"{d / 'scene.json'}: a view's files is not an object")
+    try:
+        return {k: inside(d, v, f"{d / 'scene.json'}: files.{k}") for k, v in files.items()}
+    except UsageError as exc:
+        raise SceneFormatError(str(exc)) from None
+
+
 def _load_views(d: Path, meta: dict, with_rgb: bool) -> Scene:
     views = []
     for vm in meta["views"]:
-        files = vm["files"]
-        inst = _read_png(d / files["instances"], color=False).astype(np.int32)
-        rgb = _read_png(d / files["rgb"], color=True) if with_rgb and "rgb" in files else None
-        depth = depth_from_uint16(_read_png(d / files["depth"], color=False)) if "depth" in files else None
-        npz_path = d / files["objects"]
+        files = _scene_files(d, vm["files"])
+        inst = _read_png(files["instances"], color=False).astype(np.int32)
+        rgb = _read_png(files["rgb"], color=True) if with_rgb and "rgb" in files else None
+        depth = depth_from_uint16(_read_png(files["depth"], color=False)) if "depth" in files else None
+        npz_path = files["objects"]
         if not npz_path.is_file():
             raise SceneFormatError(f"missing file {npz_path}")
         try:
@@ -421,7 +474,7 @@ def _load_views(d: Path, meta: dict, with_rgb: bool) -> Scene:
         shape = (int(vm["height"]), int(vm["width"]))
         for name, arr in (("instances", inst), ("rgb", rgb), ("depth", depth)):
             if arr is not None and arr.shape[:2] != shape:
-                raise SceneFormatError(f"{d / files[name]}: size {arr.shape[1]}x{arr.shape[0]}, "
+                raise SceneFormatError(f"{files[name]}: size {arr.shape[1]}x{arr.shape[0]}, "
                                        f"scene.json says {shape[1]}x{shape[0]}")
         for oid, (bbox, _, _) in packed.items():
             if bbox is not None and not (0 <= bbox[0] < bbox[2] <= shape[1] and 0 <= bbox[1] < bbox[3] <= shape[0]):

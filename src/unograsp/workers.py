@@ -30,7 +30,8 @@ def sigint_blocked() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    # SIGHUP too: a closed terminal hangs up the whole group, and the parent alone stops the run (exit 129).
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGHUP})
     try:
         yield
     finally:
@@ -48,9 +49,13 @@ class WorkerPool:
     def __init__(self, max_workers: int, mp_context: Any = None, initializer: Any = None,
                  initargs: tuple = ()) -> None:
         from concurrent.futures import ProcessPoolExecutor
+        from multiprocessing import resource_tracker
 
-        self._pool = ProcessPoolExecutor(max_workers=max_workers, mp_context=mp_context,
-                                         initializer=initializer, initargs=initargs)
+        # The pool's locks start multiprocessing's resource tracker: it must not die of a hang-up either.
+        with sigint_blocked():
+            resource_tracker.ensure_running()
+            self._pool = ProcessPoolExecutor(max_workers=max_workers, mp_context=mp_context,
+                                             initializer=initializer, initargs=initargs)
 
     def submit(self, fn, *args, **kwargs):
         # Workers start inside submit (all at once with fork, one by one with spawn).
@@ -75,8 +80,32 @@ class WorkerPool:
         """Cancel queued tasks and end every worker now (terminate, then kill after a grace period)."""
         # CPython keeps the pool's processes in ``_processes``; nothing public lists them.
         procs = list((getattr(self._pool, "_processes", None) or {}).values())
+        _quiet_cancelled_race()
         self._pool.shutdown(wait=False, cancel_futures=True)
         stop_processes(procs)
+
+
+def _quiet_cancelled_race() -> None:
+    """Keep the pool's manager thread from printing a traceback when workers end while futures are cancelled.
+
+    CPython 3.11's ``terminate_broken`` sets BrokenProcessPool on every
+    pending future, also one that ``shutdown(cancel_futures=True)`` has just
+    cancelled: that raises InvalidStateError in the manager thread, whose
+    traceback would land on the user's terminal after a clean stop.
+    """
+    from concurrent.futures import InvalidStateError
+
+    if getattr(threading.excepthook, "_unograsp", False):
+        return
+    previous = threading.excepthook
+
+    def hook(args) -> None:
+        if isinstance(args.exc_value, InvalidStateError):
+            return
+        previous(args)
+
+    hook._unograsp = True
+    threading.excepthook = hook
 
 
 def stop_processes(procs: list) -> None:

@@ -1,8 +1,11 @@
 """Whole-process speed of `unograsp eval` against the released evaluators, side by side.
 
-Builds a 640x480 case (default 20,000 queries over 4,000 images, made by
-``bench_eval.make_bench``: well-formed traces, a share of them perturbed),
-then runs, as separate processes with start-up included, the released
+Builds a realistic messy case with :func:`unograsp.testing.messy.make_case`
+(default 4,000 images of 640x480 with 5 objects each, every object queried:
+20,000 GT queries and about 19,000 predictions, with one to three paths per
+answer, mangled tags, case and spacing variants, degree words, repeated and
+non-linking relations, junk parts, points off the objects, duplicates and
+unknown keys; ``safe``, so that the released scripts read every line), then runs, as separate processes with start-up included, the released
 ``evaluate_som.py`` / ``evaluate_nlp.py`` and ``unograsp eval`` with
 ``--protocol official`` and with ``--protocol both`` (official and strict in
 one process) on the same files, alternating the tools, and prints per
@@ -16,8 +19,8 @@ editdistance.
 On a shared machine the CPU ratio is the steadier figure; both tools run in
 the same session, one after the other, so they see the same load.
 
-Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_eval_vs_released.py [--queries 20000] [--images 4000]
-     [--repeat 3] [--case DIR]   (--case keeps the generated case in DIR and reuses it when it is there)
+Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_eval_vs_released.py [--images 4000] [--objects 5]
+     [--seed 2026] [--repeat 3] [--case DIR]   (--case keeps the generated case in DIR and reuses it when it is there)
 """
 
 from __future__ import annotations
@@ -32,11 +35,7 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from bench_eval import make_bench  # noqa: E402
-
-from unograsp.testing import released  # noqa: E402
+from unograsp.testing import messy, released
 
 
 def _timed(cmd: list[str]) -> tuple[float, float, str]:
@@ -54,8 +53,9 @@ def _timed(cmd: list[str]) -> tuple[float, float, str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--queries", type=int, default=20_000)
     ap.add_argument("--images", type=int, default=4_000)
+    ap.add_argument("--objects", type=int, default=5, help="objects per image, each queried once (default 5)")
+    ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--repeat", type=int, default=3, help="runs of each tool; the best is kept (default 3)")
     ap.add_argument("--case", default=None, help="folder for the case: made there if absent, else reused")
     ap.add_argument("--settings", default="som,nlp", help="comma-separated: som, nlp (default both)")
@@ -67,18 +67,21 @@ def main() -> None:
         folder = released.find_scripts(Path(tmp) / "released")
         if folder is None:
             raise SystemExit("the released evaluators were not found (set UNOGRASP_RELEASED_EVAL to their folder)")
-        if not (root / "test_GT.json").is_file():
+        gt = root / "GT.json"
+        if not gt.is_file():
             root.mkdir(parents=True, exist_ok=True)
             t = time.perf_counter()
-            make_bench(root, args.queries, args.images, dtype="uint8")
-            print(f"case: {args.queries} queries over {args.images} 640x480 maps, written in "
-                  f"{time.perf_counter() - t:.0f} s")
+            case = messy.make_case(args.seed, args.images, n_obj=args.objects, size=(640, 480), dtype="uint8")
+            case.write(root)
+            print(f"case: {len(case.gt)} GT queries, {len(case.som)} predictions a setting, {args.images} 640x480 "
+                  f"maps ({len(case.missing_maps)} left out), written in {time.perf_counter() - t:.0f} s")
+            del case
         print(f"case: {root}; load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
               f"on {os.cpu_count()} CPUs")
-        ours_cmd = [sys.executable, "-m", "unograsp.cli", "eval", "--gt", str(root / "test_GT.json")]
+        ours_cmd = [sys.executable, "-m", "unograsp.cli", "eval", "--gt", str(gt)]
         for setting in args.settings.split(","):
-            pred = root / f"test_{setting}_pred.jsonl"
-            tools = {"released": released.command(folder, setting, pred, root / "test_GT.json", root / "annotations")}
+            pred = root / f"{setting}.jsonl"
+            tools = {"released": released.command(folder, setting, pred, gt, root / "annotations")}
             for protocol in ("official", "both"):
                 tools[f"unograsp {protocol}"] = ours_cmd + [
                     "--pred", str(pred), "--setting", setting, "--masks", str(root / "annotations"),

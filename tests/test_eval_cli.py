@@ -288,10 +288,3 @@ def test_help_imports_nothing_heavy():
             "print(sorted(m for m in ('numpy', 'scipy', 'scipy.optimize', 'rich') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip().splitlines()[-1] == "[]"
-
-
-def test_cli_group_and_metric_names_mirror_the_evaluator():
-    from unograsp.evaluation import cli as eval_cli
-    from unograsp.evaluation import evaluate as ev
-
-    assert (eval_cli.GROUPS, eval_cli.METRICS) == (ev.GROUPS, ev.METRICS)

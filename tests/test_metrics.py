@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from unograsp.evaluation.metrics import _mp_ned_hungarian, mp_ned, ned, pairs_of_paths, set_prf
+from unograsp.evaluation.metrics import mp_ned, ned, pairs_of_paths, set_prf
 
 E = 1e-8
 
@@ -129,12 +129,58 @@ def test_mp_ned(pred, gt, expected):
     assert mp_ned(pred, gt) == pytest.approx(expected, abs=1e-15)
 
 
+def _scipy_mp_ned(pred, gt):
+    """The released tools' MP_NED: a padded square matrix, scipy's assignment, numpy's sum of its picks."""
+    import numpy as np
+    from scipy.optimize import linear_sum_assignment
+
+    size = max(len(pred), len(gt))
+    cost = np.ones((size, size))
+    for i, p in enumerate(pred):
+        for j, g in enumerate(gt):
+            cost[i, j] = ned(p, g)
+    rows, cols = linear_sum_assignment(cost)
+    return float(cost[rows, cols].sum() / size)
+
+
 _path = st.lists(st.integers(1, 6), min_size=1, max_size=5)
 
 
 @settings(max_examples=1000, deadline=None)
 @given(st.lists(_path, max_size=4), st.lists(_path, min_size=1, max_size=4))
-def test_mp_ned_fast_paths_equal_hungarian(pred, gt):
-    # The shortcuts for up to three paths a side must return the Hungarian value to the bit.
+def test_mp_ned_equals_scipys_assignment(pred, gt):
+    # the exact hand solver must return scipy's value to the bit
     if pred:
-        assert mp_ned(pred, gt) == _mp_ned_hungarian(pred, gt)
+        assert mp_ned(pred, gt) == _scipy_mp_ned(pred, gt)
+
+
+# Path sets where many assignments tie, some of them only in exact arithmetic, and sizes past the hand solver.
+TIE_CASES = [
+    # every pair at 1/3 or 2/3: totals that tie exactly but may round apart
+    ([[1, 2, 3], [4, 5, 6], [7, 8, 9]], [[1, 2, 0], [0, 5, 6], [7, 0, 0]]),
+    # 1/3 + 1/6 against 1/2: equal in exact arithmetic
+    ([[1, 2, 3], [1, 2, 3, 4, 5, 6]], [[1, 2, 9], [1, 2, 3, 4, 5, 9]]),
+    # seven paths, the largest the hand solver takes
+    ([[k, 9] for k in range(7)], [[k + 1, 9] for k in range(7)]),
+    # eight paths: scipy decides
+    ([[k, 9] for k in range(8)], [[k, 9] for k in range(1, 9)]),
+    # padding rows that tie with each other (all cost 1)
+    ([[1]], [[2], [3], [4], [5]]),
+]
+
+
+@pytest.mark.parametrize("pred, gt", TIE_CASES)
+def test_mp_ned_ties_and_large_cases_equal_scipy(pred, gt):
+    assert mp_ned(pred, gt) == _scipy_mp_ned(pred, gt)
+
+
+def test_mp_ned_equals_scipy_on_many_random_ties():
+    # short paths over few ids make costs of 0, 1/3, 1/2, 2/3 and 1 that tie often
+    import random
+
+    rng = random.Random(5)
+    for _ in range(3000):
+        size = rng.randint(2, 7)
+        pred = [[rng.randint(1, 3) for _ in range(rng.randint(1, 3))] for _ in range(rng.randint(1, size))]
+        gt = [[rng.randint(1, 3) for _ in range(rng.randint(1, 3))] for _ in range(rng.randint(1, size))]
+        assert mp_ned(pred, gt) == _scipy_mp_ned(pred, gt), (pred, gt)

@@ -17,31 +17,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterable, Mapping
 
+from unograsp.difficulty import LEVELS as DIFFICULTIES, NO_OCC, difficulty  # noqa: F401 (re-exported)
 from unograsp.obstruction import ObstructionGraph, find_cycle
 
-DIFFICULTIES = ("No-Occ", "Easy", "Medium", "Hard")
 DEFAULT_MAX_PATHS = 10_000
-
-
-def difficulty(k_min: int, num_paths: int) -> str:
-    """The paper's difficulty level (Sec. 3.1) of a query.
-
-    Args:
-        k_min: edges on the shortest path (0 for an unobstructed target).
-        num_paths: number of paths (1 for an unobstructed target).
-
-    Raises:
-        ValueError: k_min < 0 or num_paths < 1.
-    """
-    if k_min < 0 or num_paths < 1:
-        raise ValueError(f"need k_min >= 0 and num_paths >= 1, got {k_min}, {num_paths}")
-    if k_min == 0:
-        return "No-Occ"
-    if k_min == 1:
-        return "Easy" if num_paths == 1 else "Medium"
-    if k_min == 2:
-        return "Medium" if num_paths <= 2 else "Hard"
-    return "Hard"
 
 
 @dataclass(frozen=True)
@@ -121,7 +100,7 @@ def target_query(obstructed_by: Mapping[int, Iterable[int]] | ObstructionGraph, 
     if cycle is not None:
         raise ValueError(f"target {target}: obstruction cycle {cycle}")
     if not sub_adj[target]:
-        return TargetQuery(target, (), (target,), ((target,),), (), 0, 0, 1, "No-Occ", False)
+        return TargetQuery(target, (), (target,), ((target,),), (), 0, 0, 1, NO_OCC, False)
 
     # Per node: fewest and most edges to a top, and the number of paths to tops,
     # filled sinks first (a reverse topological order of the DAG).
@@ -241,7 +220,7 @@ class ViewQueries:
         self._check(target)
         direct = adj.get(target, ())
         if not direct:
-            q = TargetQuery(target, (), (target,), ((target,),), (), 0, 0, 1, "No-Occ", False)
+            q = TargetQuery(target, (), (target,), ((target,),), (), 0, 0, 1, NO_OCC, False)
         else:
             self._fill(target)
             k_min, num = self._shortest[target], self._count[target]

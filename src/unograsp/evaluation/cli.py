@@ -8,7 +8,8 @@ what could not be used (broken lines, unknown ids, duplicates, missing masks).
 its extra key ``"strict"``. ``--per-query OUT.jsonl`` writes one record per
 scored query (docs/INTERFACES.md).
 
-Nothing heavy is imported before the options are parsed, so ``--help`` is fast.
+Nothing heavy is imported before the options are parsed, so ``--help`` is fast
+(the names of groups and metrics come from modules that import nothing).
 """
 
 from __future__ import annotations
@@ -18,12 +19,9 @@ import json
 from pathlib import Path
 from typing import Any
 
+from unograsp.difficulty import LEVELS as GROUPS
 from unograsp.errors import UsageError
-
-# Mirrors evaluate.GROUPS / METRICS (checked by the tests) so that --help does not import the evaluator
-# (its regexes cost about 16 ms to compile).
-GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
-METRICS = ("SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED")
+from unograsp.evaluation.metrics import METRICS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -70,14 +68,13 @@ def _setting(args: argparse.Namespace) -> str:
 
 
 def _masks(args: argparse.Namespace):
-    # Pixels read straight from the .npy files: no numpy to import (odd files go to MaskLoader).
-    from unograsp.evaluation.pixels import PixelMaps
+    from unograsp.unobench.masks import MaskLoader
 
     root = Path(args.masks) if args.masks else Path(args.gt).resolve().parent / "annotations"
     if not root.is_dir():
         how = "--masks" if args.masks else "default --masks (the 'annotations' folder beside the GT file)"
         raise UsageError(f"instance-map folder not found: {root} ({how}); the nlp setting needs it")
-    return PixelMaps(root)
+    return MaskLoader(root, max_cached=4)  # queries are visited image by image: each map is loaded once
 
 
 def _out_path(value: str | None, flag: str) -> Path | None:
@@ -138,11 +135,9 @@ def _run(args: argparse.Namespace) -> int:
     loaded = load_submission(args.pred) if args.challenge else load_predictions(args.pred)
     loader = _masks(args) if setting == "nlp" else None
     names = ("official", "strict") if args.protocol == "both" else (args.protocol,)
-    cache = {} if len(names) > 1 else None  # each text's protocol-free reading, shared by the two
     results = [
         evaluate(gt_rows, loaded.records, setting, name, instance_map_loader=loader, real_crop=real_crop,
-                 challenge=args.challenge, malformed_lines=loaded.malformed, per_query=per_query is not None,
-                 parse_cache=cache)
+                 challenge=args.challenge, malformed_lines=loaded.malformed, per_query=per_query is not None)
         for name in names
     ]
     why = _nothing_scored(results, loaded.records, args)
@@ -206,18 +201,11 @@ def _blocks(results: list[dict[str, Any]], examples: list[str], args: argparse.N
 
 
 def _print(results: list[dict[str, Any]], examples: list[str], args: argparse.Namespace) -> None:
-    import sys
-
-    blocks = _blocks(results, examples, args)
-    text = _plain(blocks, sys.stdout)
-    if text is not None:
-        sys.stdout.write(text)
-        return
     from rich.console import Console
     from rich.table import Table
 
     console = Console(highlight=False)
-    for block in blocks:
+    for block in _blocks(results, examples, args):
         if block[0] == "table":
             _, title, header, rows = block
             table = Table(title=title, title_justify="left")
@@ -230,55 +218,3 @@ def _print(results: list[dict[str, Any]], examples: list[str], args: argparse.Na
             console.print(block[1], soft_wrap=True, markup=False)  # paths stay unbroken
         else:
             console.print()
-
-
-# Characters whose width is one cell and that rich prints as they are.
-_PLAIN_CHARS = frozenset(chr(c) for c in range(32, 127)) | {"·", "—"}
-_EMOJI_CODE = None  # rich replaces ":name:" codes; such text goes through rich
-
-
-def _plain(blocks: list[tuple], stream) -> str | None:
-    """The text rich prints for ``blocks`` to a stream that is not a terminal, or None to let rich print.
-
-    Importing rich costs a tenth of the whole run, so the common case (output to a
-    file or pipe, ASCII text, a table that fits 80 columns, no environment variable
-    that changes rich's output) is written here, character for character as rich
-    writes it (the tests compare the two); anything else goes to rich.
-    """
-    import os
-    import re
-
-    global _EMOJI_CODE
-    isatty = getattr(stream, "isatty", None)
-    if isatty is None or isatty() or any(
-            os.environ.get(v) for v in ("FORCE_COLOR", "TTY_COMPATIBLE", "TTY_INTERACTIVE", "COLUMNS", "LINES",
-                                        "JUPYTER_COLUMNS", "JUPYTER_LINES", "TERM_PROGRAM", "CLICOLOR_FORCE")):
-        return None
-    if _EMOJI_CODE is None:
-        _EMOJI_CODE = re.compile(r":\S*?:")
-    lines = []
-    for block in blocks:
-        if block[0] == "blank":
-            lines.append("")
-            continue
-        texts = [block[1]] if block[0] == "line" else [block[1], *block[2], *(c for r in block[3] for c in r)]
-        if any(not _PLAIN_CHARS.issuperset(t) or _EMOJI_CODE.search(t) for t in texts):
-            return None
-        if block[0] == "line":
-            lines.append(block[1])
-            continue
-        _, title, header, rows = block
-        widths = [max(len(header[k]), *(len(r[k]) for r in rows)) for k in range(len(header))]
-        width = sum(widths) + 3 * len(widths) + 1
-        if width > 80 or len(title) > width:
-            return None  # rich would wrap or shrink
-        cells = lambda row: [c.ljust(w) if k == 0 else c.rjust(w)  # noqa: E731
-                             for k, (c, w) in enumerate(zip(row, widths))]
-        rule = lambda a, b, c, fill: a + b.join(fill * (w + 2) for w in widths) + c  # noqa: E731
-        lines.append(title.ljust(width))
-        lines.append(rule("┏", "┳", "┓", "━"))
-        lines.append("┃ " + " ┃ ".join(cells(header)) + " ┃")
-        lines.append(rule("┡", "╇", "┩", "━"))
-        lines.extend("│ " + " │ ".join(cells(r)) + " │" for r in rows)
-        lines.append(rule("└", "┴", "┘", "─"))
-    return "".join(line + "\n" for line in lines)

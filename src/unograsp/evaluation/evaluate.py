@@ -31,42 +31,33 @@ records is the table's figure. NLP results also count the coordinates read
 (``points``: parsed, hits, misses), as the released tool prints them.
 
 All text parsing goes through :mod:`unograsp.traces`; nothing here imports
-scipy (MP_NED loads it only for more than three paths a side).
+scipy (MP_NED solves its small assignments exactly and loads it only for
+more than seven paths a side or a tie that rounding breaks).
 """
 
 from __future__ import annotations
 
+import functools
 import gc
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 from unograsp import traces
-from unograsp.evaluation.metrics import OFFICIAL_EPS, mean, mp_ned, pairs_of_paths, set_prf
+from unograsp.difficulty import LEVELS as GROUPS
+from unograsp.difficulty import NO_OCC
+from unograsp.evaluation.metrics import METRICS, OFFICIAL_EPS, PATH_METRICS, mp_ned, pairs_of_paths, set_prf  # noqa: F401
 from unograsp.evaluation.readers import as_int, check_gt_row, image_id_of
-from unograsp.traces.parse import som_canonical
 
-GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
-METRICS = ("SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED")
-PATH_METRICS = ("OP", "OR", "F1_rel", "MP_NED")
 REAL_CROP_OFFSET = (372, 0)  # (1944 - 1200) / 2: real images are centre-cropped to 1200x1200
 
 
-class _NoMap:
-    """A 1x1 instance map of background, standing in for a missing one (every point is a miss).
+@functools.cache
+def _miss_map():
+    """A 1x1 map of background for a missing map: every point on it is a miss."""
+    import numpy as np
 
-    It is a pixel map as :func:`traces.parse_nlp` reads one (``shape``, ``item``), so no numpy is needed.
-    """
-
-    is_pixel_map = True
-    shape = (1, 1)
-
-    @staticmethod
-    def item(y: int, x: int) -> int:
-        return 0
-
-
-_MISS_MAP = _NoMap()
+    return np.zeros((1, 1), dtype=np.uint8)
 
 
 @dataclass(frozen=True)
@@ -135,7 +126,7 @@ def prepare_gt(rows: Sequence[Any], setting: str, protocol: Protocol) -> tuple[l
         fast = _well_formed(row)
         image_id, target, paths, tops, difficulty = fast or check_gt_row(row, number)
         if recount and all(len(p) == 1 for p in paths):
-            difficulty = "No-Occ"
+            difficulty = NO_OCC
         q = GTQuery(image_id, target, tops, paths, pairs_of_paths(paths), difficulty)
         key = (image_id, target)
         k = index.get(key)
@@ -241,7 +232,6 @@ def evaluate(
     challenge: bool = False,
     malformed_lines: int = 0,
     per_query: bool = True,
-    parse_cache: dict | None = None,
 ) -> dict[str, Any]:
     """Score predictions against GT rows.
 
@@ -259,8 +249,6 @@ def evaluate(
         malformed_lines: lines the reader could not parse, reported as they are.
         per_query: build the per-query records (False: ``queries`` is left empty,
             for callers that only want the aggregates).
-        parse_cache: a dict to pass to every call on the same predictions (one
-            per protocol): the protocol-free part of reading each text is then done once.
 
     Returns:
         The ``--json`` schema of DESIGN.md plus the counters named in the module
@@ -276,14 +264,14 @@ def evaluate(
     gc.disable()
     try:
         return _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
-                         malformed_lines, per_query, parse_cache)
+                         malformed_lines, per_query)
     finally:
         if was_enabled:
             gc.enable()
 
 
 def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
-              malformed_lines, per_query, parse_cache) -> dict[str, Any]:
+              malformed_lines, per_query) -> dict[str, Any]:
     proto = PROTOCOLS[protocol] if isinstance(protocol, str) else protocol
     if setting not in ("som", "nlp"):
         raise ValueError(f"setting must be 'som' or 'nlp', got {setting!r}")
@@ -333,7 +321,7 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
         if nlp:
             imap = instance_map_loader(gt.image_id)
             mask_failures += imap is None
-        p = _parse(records[chosen[qi]], gt.target, setting, proto, imap, offset, challenge, parse_cache)
+        p = _parse(records[chosen[qi]], gt.target, setting, proto, imap, offset, challenge)
         parse_failures += p.error is not None
         points += p.points
         hits += p.hits
@@ -345,7 +333,7 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
         scores[qi] = _score(gt, p.answer, p.paths, proto.eps)
     if nlp and not challenge:
         for pos, image_id in unused:
-            p = _parse(records[pos], 0, setting, proto, instance_map_loader(image_id), offset, False, parse_cache)
+            p = _parse(records[pos], 0, setting, proto, instance_map_loader(image_id), offset, False)
             points += p.points
             hits += p.hits
 
@@ -420,7 +408,7 @@ def _join(rec: Any, index: dict, of_row: list, challenge: bool, proto: Protocol,
     return qi, image_id
 
 
-def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge, cache=None) -> _Parsed:
+def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge) -> _Parsed:
     """The answer, paths (``None`` for challenge records), error and point counts of one prediction."""
     if challenge:
         out = _challenge_output(rec.get("output"), setting)
@@ -428,27 +416,23 @@ def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge, 
             return _Parsed([], None, "malformed challenge output")
         if setting == "som":
             return _Parsed(out, None, None)
-        return _Parsed(point_ids(out, _MISS_MAP if imap is None else imap, offset), None, None)
+        return _Parsed(point_ids(out, _miss_map() if imap is None else imap, offset), None, None)
     text = rec.get("model_output")
     if not isinstance(text, str):
         text = ""  # null or missing: the released tools read "" (another type stops them)
     if setting == "som":
-        fast = som_canonical(text, proto.name, cache)  # parse_som's answer, paths and error for the common text
-        if fast is not None:
-            if fast[2] is not None and proto.failure_is_empty:
-                return _Parsed([], [], fast[2])
-            return _Parsed(*fast)
         p = traces.parse_som(text, target, protocol=proto.name)
     else:
         # A missing map reads every point as background, as the released tool does.
-        p = traces.parse_nlp(text, target, _MISS_MAP if imap is None else imap, offset=offset, protocol=proto.name,
-                             cache=cache)
+        p = traces.parse_nlp(text, target, _miss_map() if imap is None else imap, offset=offset, protocol=proto.name)
     if not p.ok and proto.failure_is_empty:
         return _Parsed([], [], p.error, p.points, p.hits)
     return _Parsed(p.answer, p.paths, p.error, p.points, p.hits)
 
 
 def _aggregate(queries: list[GTQuery], scores: list[tuple | None], proto: Protocol, setting: str) -> dict[str, Any]:
+    import numpy as np  # np.mean, as the released tools average: the official numbers match to the bit
+
     per_group: dict[str, list[tuple]] = {g: [] for g in GROUPS}
     ungrouped = 0
     for gt, s in zip(queries, scores):
@@ -465,8 +449,7 @@ def _aggregate(queries: list[GTQuery], scores: list[tuple | None], proto: Protoc
         entry: dict[str, Any] = {"n": len(rows)}
         cols = list(zip(*rows)) if rows else [()] * len(METRICS)
         for name, col in zip(METRICS, cols):
-            # np.mean's summation order, as the released tools use it, so the official numbers match to the bit.
-            entry[name] = mean(col) if col and col[0] is not None else None
+            entry[name] = float(np.mean(col)) if col and col[0] is not None else None
         groups[g] = entry
     balanced = 0.25 * sum(groups[g]["SR-F1"] or 0.0 for g in GROUPS)
     return {"protocol": proto.name, "setting": setting, "groups": groups, "balanced_sr_f1": balanced,

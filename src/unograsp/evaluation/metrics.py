@@ -2,60 +2,21 @@
 
 Nothing here knows about files, protocols or difficulty groups; the official
 and strict protocols differ only in the ``eps`` passed to :func:`set_prf`.
-The small-case path of :func:`mp_ned` returns bit-for-bit what the general
-Hungarian path returns (the tests check this on random inputs); it only
-skips numpy and scipy for the common cases of up to three paths.
+:func:`mp_ned` solves its small assignments exactly by hand and returns
+bit for bit what scipy's ``linear_sum_assignment`` gives (the tests compare
+the two on random inputs, ties included); importing scipy.optimize costs half
+a second, more than scoring 20,000 queries.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from itertools import permutations
+from math import lcm
 
 OFFICIAL_EPS = 1e-8
+METRICS = ("SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED")  # the order of every table and record
+PATH_METRICS = ("OP", "OR", "F1_rel", "MP_NED")  # need predicted paths (a challenge answer has none)
 _levenshtein = None  # rapidfuzz's Levenshtein.distance, imported on the first NED of two unequal paths
-
-
-def mean(values: Sequence[float]) -> float:
-    """``float(np.mean(values))`` to the bit, without numpy, for a non-empty list of floats.
-
-    numpy sums a contiguous float64 array pairwise (blocks of up to 128
-    values summed in eight interleaved partial sums, longer runs split in
-    halves rounded down to a multiple of 8) and divides by the count; this
-    is the same order of additions, so the rounding is the same (the tests
-    compare the two on random lists of many lengths). Importing numpy only
-    for this costs a tenth of a second of start-up.
-    """
-    values = values if isinstance(values, list) else list(values)
-    # The reduction starts from add's identity 0.0 (so -0.0 sums to 0.0).
-    return (0.0 + _pairwise_sum(values, 0, len(values))) / len(values)
-
-
-def _pairwise_sum(a: list[float], lo: int, n: int) -> float:
-    if n < 8:
-        s = -0.0  # numpy's start value of a short block
-        for i in range(lo, lo + n):
-            s += a[i]
-        return s
-    if n <= 128:
-        r0, r1, r2, r3, r4, r5, r6, r7 = a[lo:lo + 8]
-        stop = lo + n - n % 8
-        for j in range(lo + 8, stop, 8):
-            r0 += a[j]
-            r1 += a[j + 1]
-            r2 += a[j + 2]
-            r3 += a[j + 3]
-            r4 += a[j + 4]
-            r5 += a[j + 5]
-            r6 += a[j + 6]
-            r7 += a[j + 7]
-        s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        for j in range(stop, lo + n):
-            s += a[j]
-        return s
-    half = n // 2
-    half -= half % 8
-    return _pairwise_sum(a, lo, half) + _pairwise_sum(a, lo + half, n - half)
 
 
 def set_prf(pred: Iterable, gt: Iterable, eps: float = OFFICIAL_EPS) -> tuple[float, float, float]:
@@ -102,6 +63,15 @@ def pairs_of_paths(paths: Iterable[Sequence[int]]) -> set[tuple[int, int]]:
     return pairs
 
 
+def _distance(p: Sequence[int], g: Sequence[int]) -> int:
+    global _levenshtein
+    if _levenshtein is None:
+        from rapidfuzz.distance import Levenshtein
+
+        _levenshtein = Levenshtein.distance
+    return _levenshtein(p, g)
+
+
 def ned(p: Sequence[int], g: Sequence[int]) -> float:
     """Normalised edit distance ``Levenshtein(p, g) / max(|p|, |g|)`` of two id lists.
 
@@ -113,34 +83,22 @@ def ned(p: Sequence[int], g: Sequence[int]) -> float:
     size = max(len(p), len(g))
     if size == 0:
         return 0.0
-    global _levenshtein
-    if _levenshtein is None:
-        from rapidfuzz.distance import Levenshtein
-
-        _levenshtein = Levenshtein.distance
-    return _levenshtein(p, g) / size
+    return _distance(p, g) / size
 
 
-def _mp_ned_hungarian(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]]) -> float:
-    """The general MP_NED: padded square cost matrix and the Hungarian assignment."""
-    # Imported here: scipy.optimize costs half a second of start-up, and most
-    # queries never get here (up to three paths a side are solved by hand).
+def _mp_ned_scipy(cost: list[list[float]]) -> float:
+    """The assignment of a square cost matrix by scipy's Hungarian solver, as the released tools take it."""
     import numpy as np
     from scipy.optimize import linear_sum_assignment
 
-    m, n = len(pred_paths), len(gt_paths)
-    size = max(m, n)
-    # Padding rows/columns cost 1: an unmatched path is wholly wrong.
-    cost = np.ones((size, size))
-    for i, p in enumerate(pred_paths):
-        for j, g in enumerate(gt_paths):
-            cost[i, j] = ned(p, g)
-    rows, cols = linear_sum_assignment(cost)
-    return float(cost[rows, cols].sum() / size)
+    matrix = np.array(cost, dtype=float)
+    rows, cols = linear_sum_assignment(matrix)
+    return float(matrix[rows, cols].sum() / len(cost))
 
 
-# Every assignment of a small square matrix; 3! = 6 is cheaper than one scipy call.
-_PERMUTATIONS = {k: tuple(permutations(range(k))) for k in (2, 3)}
+# Up to this size numpy sums the picked costs one after the other in row order (a pairwise
+# sum only starts at 8 values), which is what the hand solver below does.
+_EXACT_MAX = 7
 
 
 def mp_ned(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]]) -> float:
@@ -148,9 +106,16 @@ def mp_ned(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]
 
     The cost matrix is square of size ``max(m, n)``; a path left without a
     partner costs 1. Two empty path lists score 0, one empty list scores 1.
-    Up to three paths a side the best matching is found by trying all of
-    them, summing each in row order as numpy sums the Hungarian picks, so
-    the value is the same to the bit; larger cases call scipy.
+
+    Up to seven paths a side the optimum is found exactly: each NED is the
+    ratio of two small integers, so on a common denominator every cost is an
+    integer and the minimum total is found by dynamic programming over sets
+    of columns with no rounding at all. scipy's optimum is one of the
+    assignments of that minimal total (any other is worse by at least one
+    unit of the denominator, far beyond float rounding); the value returned is
+    the float sum of the picked costs in row order, as numpy sums scipy's
+    picks. Only when two optimal assignments differ in that float sum (a tie
+    that rounding breaks) does scipy decide, as for larger matrices.
 
     Args:
         pred_paths: predicted paths (top first).
@@ -163,29 +128,47 @@ def mp_ned(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]
     if m == 0 or n == 0:
         return 0.0 if m == n else 1.0
     if pred_paths == gt_paths:
-        # The identity matching costs nothing. (Equal paths in containers of other
-        # types get 0.0 below as well: every NED of equal paths is 0.)
-        return 0.0
+        return 0.0  # the identity matching costs nothing
     size = max(m, n)
     if size == 1:
         return ned(pred_paths[0], gt_paths[0])
-    if size > 3:
-        return _mp_ned_hungarian(pred_paths, gt_paths)
-    cost = [[ned(p, g) for g in gt_paths] + [1.0] * (size - n) for p in pred_paths]
-    cost += [[1.0] * size] * (size - m)
-    if size == 2:
-        sums = (cost[0][0] + cost[1][1], cost[0][1] + cost[1][0])
-    else:
-        sums = tuple(cost[0][a] + cost[1][b] + cost[2][c] for a, b, c in _PERMUTATIONS[3])
-    best = min(sums)
-    # Two assignments equal in exact arithmetic may differ in the last bit
-    # once summed in floats; which one scipy picks is its business, so a
-    # near-tie is left to scipy itself.
-    if any(s != best and s - best < _TIE for s in sums):
-        return _mp_ned_hungarian(pred_paths, gt_paths)
-    return best / size
+    # (distance, length) of every pair; a padding cell is 1 / 1.
+    cells = [[(0, 1) if p == g else (_distance(p, g), max(len(p), len(g))) for g in gt_paths] + [(1, 1)] * (size - n)
+             for p in pred_paths]
+    cells += [[(1, 1)] * size] * (size - m)
+    cost = [[d / k for d, k in row] for row in cells]
+    if size > _EXACT_MAX:
+        return _mp_ned_scipy(cost)
+    denominator = lcm(*{k for row in cells for _, k in row})
+    exact = [[d * (denominator // k) for d, k in row] for row in cells]
+    sums = _optimal_sums(exact, cost)
+    if len(sums) > 1:
+        return _mp_ned_scipy(cost)
+    return sums.pop() / size
 
 
-# Far below any real gap between assignments (NEDs are ratios of small
-# integers), far above float rounding of a sum of three.
-_TIE = 1e-9
+def _optimal_sums(exact: list[list[int]], cost: list[list[float]]) -> set[float]:
+    """The row-order float sums of ``cost`` over every assignment of minimal total in ``exact``."""
+    size = len(exact)
+    full = (1 << size) - 1
+    # rest[mask]: the least exact cost of rows popcount(mask).. over the columns not in mask.
+    rest = {full: 0}
+    for mask in sorted(range(full), key=lambda x: -x.bit_count()):
+        row = exact[mask.bit_count()]
+        rest[mask] = min(row[j] + rest[mask | 1 << j] for j in range(size) if not mask >> j & 1)
+    sums: set[float] = set()
+
+    def walk(mask: int, row: int, left: int, total: float) -> None:
+        # left: the exact cost still to be spent on rows row.. for the assignment to stay optimal
+        if row == size:
+            sums.add(total)
+            return
+        for j in range(size):
+            bit = 1 << j
+            if not mask & bit and exact[row][j] + rest[mask | bit] == left:
+                walk(mask | bit, row + 1, left - exact[row][j], cost[row][j] if row == 0 else total + cost[row][j])
+            if len(sums) > 1:
+                return  # a tie that rounding breaks: the caller asks scipy
+
+    walk(0, 0, rest[0], 0.0)
+    return sums

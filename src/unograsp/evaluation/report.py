@@ -299,13 +299,11 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
     for k, run in enumerate(runs_in):
         gt = bench.gt(run.split)
         loaded = load_predictions(run.path)
-        cache: dict = {}  # each text's protocol-free reading, shared by the two protocols (as `eval --protocol both`)
         for proto in ("official", "strict"):
             # Only the official per-query records are shown.
             run.results[proto] = evaluate(gt, loaded.records, run.setting, proto,
                                           instance_map_loader=masks if run.setting == "nlp" else None,
-                                          malformed_lines=loaded.malformed, per_query=proto == "official",
-                                          parse_cache=cache)
+                                          malformed_lines=loaded.malformed, per_query=proto == "official")
         if not run.results["official"]["coverage"]["predicted"]:
             raise UsageError(f"--pred {run.path}: none of its {len(loaded.records)} records matches a GT query of "
                              f"split {run.split} in --bench {bench_dir}; wrong bench, split or file?")

@@ -55,9 +55,9 @@ class Case:
 class _Scene:
     """An instance map of vertical bands, one per object, with background gaps."""
 
-    def __init__(self, rng: random.Random, n_obj: int, w: int, h: int) -> None:
+    def __init__(self, rng: random.Random, n_obj: int, w: int, h: int, dtype: str = "int32") -> None:
         self.w, self.h = w, h
-        self.map = np.zeros((h, w), dtype=np.int32)
+        self.map = np.zeros((h, w), dtype=dtype)
         band = w // (n_obj + 1)
         self.centre = {}
         for k in range(1, n_obj + 1):
@@ -214,7 +214,7 @@ def _pred_paths(rng: random.Random, paths: list[list[int]], target: int, n_obj: 
 
 
 def make_case(seed: int, n_images: int, n_obj: int = 8, size: tuple[int, int] = (64, 48),
-              safe: bool = True, messy: float = 1.0) -> Case:
+              safe: bool = True, messy: float = 1.0, dtype: str = "int32") -> Case:
     """A seeded messy case; ``messy=0`` gives only well-formed outputs of the (perturbed) paths.
 
     Args:
@@ -223,12 +223,13 @@ def make_case(seed: int, n_images: int, n_obj: int = 8, size: tuple[int, int] = 
         size: instance map ``(width, height)``.
         safe: leave out what stops the released scripts with an exception.
         messy: probability that an output is mangled.
+        dtype: of the instance maps (``"uint8"`` keeps 4,000 maps of 640x480 at 1.2 GB).
     """
     rng = random.Random(seed)
     case = Case()
     w, h = size
     for iid in range(1, n_images + 1):
-        scene = _Scene(rng, n_obj, w, h)
+        scene = _Scene(rng, n_obj, w, h, dtype)
         case.maps[iid] = scene.map
         if rng.random() < 0.05:
             case.missing_maps.add(iid)

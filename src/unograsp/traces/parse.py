@@ -339,110 +339,7 @@ def parse_som(text: Any, target: int, protocol: str = "official") -> ParsedOutpu
     return _parse(text, protocol, _SOM_READ, target)
 
 
-# The SoM text as write_som writes it (every style but degree_only), which is also the
-# released models' form: one think block of Path parts, each relation sentences then one
-# "Object N is not occluded.", then the answer list. In such a text both protocols read
-# the same things (see _som_canonical), so it is read by two regex passes instead of the
-# general parser; anything else, down to one extra space, takes the general parser.
-_ID = r"[0-9]{1,9}"
-_XY = r"\(-?[0-9]{1,9}, -?[0-9]{1,9}\)"
-_PCT = r"-?[0-9]{1,9}"
-_SOM_REL = (rf"Object {_ID} is occluded by object {_ID}"
-            rf"(?:(?: at the contact point {_XY})?(?: with the occlusion ratio of {_PCT}%)?"
-            rf"|(?: with {_PCT}% occlusion)?(?: at {_XY})?)\.")
-_SOM_PART = rf"(?:{_SOM_REL} )*Object {_ID} is not occluded\."
-_ANSWER_ID = r"(?:0|[1-9][0-9]{0,8})"
-_SOM_CANONICAL = re.compile(
-    rf"[ \n]*<think>((?:{_SOM_PART})|Path[0-9]{{1,9}}: {_SOM_PART}(?: Path[0-9]{{1,9}}: {_SOM_PART})*)</think>"
-    rf"[ \n]*<answer>\[((?:{_ANSWER_ID}, )*{_ANSWER_ID})?\]</answer>[ \n]*"
-)
-_SOM_SENTENCE = re.compile(rf"Object ({_ID}) is (?:occluded by object ({_ID})|not occluded)")
-
-
-def _som_canonical(s: str) -> tuple[list[int], list] | None:
-    """``(answer, parts)`` of a text of the canonical SoM form, else None.
-
-    Each part is its list of ``(child, parent)`` relations, or the id of a
-    part without relation. Why both protocols read exactly this from such a
-    text: it holds each tag once and no newline inside the answer list, so
-    both find that list (ints without leading zeros, as literal_eval reads
-    them) and that think block; "Path" occurs only as the separators, which
-    both split on; within a part, the only "Object N is occluded by object M"
-    (in either case) are the relation sentences and no degree word occurs, so
-    both relation regexes find exactly those, and a part without relation
-    names its target first. The protocols then differ only by the chain
-    checks, which the caller applies.
-    """
-    m = _SOM_CANONICAL.fullmatch(s)
-    if m is None:
-        return None
-    ids = m.group(2)
-    answer = list(dict.fromkeys(map(int, ids.split(", ")))) if ids else []
-    parts: list = []
-    pairs: list[tuple[int, int]] = []
-    # Every part ends with its one "not occluded" sentence.
-    for a, b in _SOM_SENTENCE.findall(m.group(1)):
-        if b:
-            pairs.append((int(a), int(b)))
-        elif pairs:
-            parts.append(pairs)
-            pairs = []
-        else:
-            parts.append(int(a))
-    return answer, parts
-
-
-_UNSEEN = object()
-
-
-def _cached(cache: dict | None, text: str, read):
-    """``read(text)``, kept in ``cache`` (text -> result) when one is given."""
-    if cache is None:
-        return read(text)
-    found = cache.get(text, _UNSEEN)
-    if found is _UNSEEN:
-        found = cache[text] = read(text)
-    return found
-
-
-def som_canonical(text: Any, protocol: str = "official",
-                  cache: dict | None = None) -> tuple[list[int], list[list[int]], str | None] | None:
-    """``(answer, paths, error)`` as :func:`parse_som` reads a text of the canonical form, else None.
-
-    The evaluator's shortcut past :class:`ParsedOutput`: for such a text
-    ``parse_som`` gives these three with ``has_think`` and ``has_answer``
-    true (the tests compare the two); None means "ask parse_som".
-
-    Args:
-        cache: a dict kept by the caller across calls (text -> the protocol-free
-            reading), so that a second protocol does not read the text again.
-    """
-    if type(text) is not str:
-        return None
-    fast = _cached(cache, text, _som_canonical)
-    if fast is None:
-        return None
-    answer, parts = fast
-    answer = list(answer)  # the cached list is shared between protocols
-    strict = _options(protocol).strict_chain
-    paths = []
-    for part in parts:
-        if type(part) is int:
-            paths.append([part])
-            continue
-        chain, err = _chain(part, strict)
-        if err:  # as _think_paths: the first broken part empties the paths
-            return answer, [], err
-        paths.append(chain)
-    return answer, paths, None
-
-
 def _som_read(s: str, opts: _Options, out: ParsedOutput, target: int) -> None:
-    fast = som_canonical(s, opts.name)
-    if fast is not None:
-        out.answer, out.paths, out.error = fast
-        out.has_answer = out.has_think = True
-        return
     _som_answer(s, opts, out)
     relations, mention = _SOM_PARTS[opts.name]
     # Quirk (official SoM): no think block counts as the unobstructed path [[target]].
@@ -502,8 +399,6 @@ def point_id(instance_map: Any, x: str | float, y: str | float, offset=(0, 0)) -
         return 0
     h, w = instance_map.shape[:2]
     if 0 <= xi < w and 0 <= yi < h:
-        if getattr(instance_map, "is_pixel_map", False):
-            return instance_map.item(yi, xi)
         return int(instance_map[yi, xi])
     return 0
 
@@ -559,93 +454,12 @@ def _nlp_answer(text: str, opts: _Options, lookup, out: ParsedOutput) -> None:
         out.error = "no <points x y>name</points> in the answer"
 
 
-# The NLP text as write_nlp writes it, with plain names (ASCII words of letters, digits,
-# _ ' -, at most 6 words of 16 characters, single spaces). In such a text both protocols
-# find the same coordinates in the same roles (see _nlp_canonical), so it is read by two
-# regex passes; anything else takes the general parser.
-_WORD = r"[A-Za-z0-9_'-]{1,16}"
-_NAME = rf"{_WORD}(?: {_WORD}){{0,5}}"
-_NXY = r"\([0-9]{1,9}, [0-9]{1,9}\)"
-_NLP_REL = rf"{_NAME} at {_NXY} is occluded by {_NAME} at {_NXY}(?: with the occlusion ratio of [0-9]{{1,3}}%)?\."
-_NLP_PART = rf"(?:{_NLP_REL} )*{_NAME} at {_NXY} is not occluded\."
-_NLP_POINT = rf"<points [0-9]{{1,9}} [0-9]{{1,9}}>{_NAME}</points>"
-_NLP_CANONICAL = re.compile(
-    rf"[ \n]*<think>((?:{_NLP_PART})|Path[0-9]{{1,9}}: {_NLP_PART}(?: Path[0-9]{{1,9}}: {_NLP_PART})*)</think>"
-    rf"[ \n]*<answer>(\[(?:{_NLP_POINT}(?:, {_NLP_POINT})*)?\])</answer>[ \n]*"
-)
-# In a canonical think text: each relation sentence (its two points; a name holds no
-# parenthesis) or a part's last sentence (its point, then "n" of "not").
-_NLP_SENTENCE = re.compile(r" at \(([0-9]{1,9}), ([0-9]{1,9})\) is (?:occluded by [^()]+ at \(([0-9]{1,9}), "
-                           r"([0-9]{1,9})\)|(n)ot)")
-_NLP_ANSWER_POINT = re.compile(r"<points ([0-9]{1,9}) ([0-9]{1,9})>")
-
-
-def _nlp_canonical(s: str) -> tuple[list[tuple[str, str]], list] | None:
-    """``(answer points, parts)`` of a text of the canonical NLP form, else None.
-
-    Each part is its list of ``(x1, y1, x2, y2, "")`` relations, or the ``(x, y)``
-    of a part without relation (strings, as the regexes give them). Why both
-    protocols find exactly these: each tag occurs once; names hold no
-    parenthesis, colon, angle bracket or newline, so the only ``at (x, y)``
-    are the written points, "Path" occurs only as the separators, and each
-    answer point is one ``<points x y>name</points>``; a relation's anchor
-    ("is occluded by", no degree word) follows only a relation's first point,
-    so the relation regex, from wherever its lazy first name starts, ends
-    each match at the second point of a relation sentence; and every first
-    name, counted from the end of the previous match, is shorter than the
-    strict bound of 200 characters (6 words of 16, plus at most the
-    " with the occlusion ratio of 100%. " before it). A part without
-    relation reads its one point in both.
-    """
-    m = _NLP_CANONICAL.fullmatch(s)
-    if m is None:
-        return None
-    points = _NLP_ANSWER_POINT.findall(m.group(2))
-    parts: list = []
-    rels: list[tuple[str, str, str, str, str]] = []
-    for sentence in _NLP_SENTENCE.findall(m.group(1)):
-        if sentence[4]:  # the part's "... is not occluded."
-            parts.append(rels or sentence[:2])
-            rels = []
-        else:
-            rels.append(sentence)
-    return points, parts
-
-
-def _nlp_read_canonical(fast: tuple, opts: _Options, lookup, out: ParsedOutput) -> None:
-    """Fill ``out`` from :func:`_nlp_canonical`'s result, looking points up as the general reader does."""
-    points, parts = fast
-    out.has_answer = out.has_think = True
-    ids = []
-    for x, y in points:
-        out.answer_points.append((float(x), float(y)))
-        ids.append(lookup(x, y))
-    out.answer = list(dict.fromkeys(i for i in ids if i > 0))
-    paths = []
-    for part in parts:
-        if type(part) is tuple:
-            i = lookup(*part)
-            if i > 0 or not opts.mention_anywhere:
-                paths.append([i])
-            continue
-        chain, err = _chain([(lookup(a, b), lookup(c, d)) for a, b, c, d, _ in part], opts.strict_chain)
-        if err:  # as _think_paths: the first broken part stops the reading and empties the paths
-            out.error = err
-            return
-        paths.append(chain)
-    if opts.strict_chain:
-        paths = [p for p in ([i for i in path if i != 0] for path in paths) if p]
-    out.paths = paths
-
-
 def parse_nlp(
     text: Any,
     target: int,
     instance_map: Any,
     offset: tuple[int, int] = (0, 0),
     protocol: str = "official",
-    *,
-    cache: dict | None = None,
 ) -> ParsedOutput:
     """Read an NLP output: points to ids through the instance map.
 
@@ -653,13 +467,9 @@ def parse_nlp(
         text: the model output.
         target: the query object (unused: an NLP output without think has no paths
             in both protocols; kept so that both parsers take the same arguments).
-        instance_map: H x W instance ids, 0 background: a numpy array, or a pixel map
-            (an object with ``is_pixel_map = True``, ``shape == (H, W)`` and
-            ``item(y, x) -> int``, as the evaluator's numpy-free map reader gives).
+        instance_map: H x W instance ids, 0 background (a numpy array or anything ``np.asarray`` takes).
         offset: added to predicted points before rounding, e.g. (372, 0) for centre-cropped real images.
         protocol: ``"official"`` or ``"strict"``.
-        cache: a dict kept by the caller across calls (text -> the protocol-free
-            reading of a canonical text), as for :func:`som_canonical`.
 
     Returns:
         A ParsedOutput. Official keeps misses (0) inside relation paths, as the
@@ -667,38 +477,24 @@ def parse_nlp(
         ``points``/``hits`` count every coordinate looked up.
     """
     def read(s: str, opts: _Options, out: ParsedOutput) -> None:
-        pixel_map = getattr(instance_map, "is_pixel_map", False)
-        if pixel_map:
-            imap = instance_map
-        else:
-            import numpy as np  # only for array maps: the evaluator passes pixel maps
+        import numpy as np
 
-            imap = np.asarray(instance_map)
-        if pixel_map or (imap.ndim == 2 and imap.dtype.kind in "iu"):
+        imap = np.asarray(instance_map)
+        if imap.ndim == 2 and imap.dtype.kind in "iu":
             # point_id inlined for the common map: item() is the cheapest read of one pixel
             h, w = imap.shape
             item, ox, oy = imap.item, offset[0], offset[1]
-
-            def pixel(x: str, y: str) -> int:
-                try:
-                    xi, yi = round(float(x) + ox), round(float(y) + oy)
-                except (ValueError, OverflowError):
-                    return 0
-                if 0 <= xi < w and 0 <= yi < h:
-                    return item(yi, xi)
-                return 0
-
-            # A pixel map keeps what its coordinate strings read (a chain names each point
-            # twice, and the queries of one image share their objects' points).
-            store = getattr(imap, "text_memo", None)
-            memo = {} if store is None else store.setdefault((ox, oy), {})
-            memo_get = memo.get
+            memo: dict[tuple[str, str], int] = {}  # a chain names each point twice
 
             def lookup(x: str, y: str) -> int:
                 out.points += 1
-                i = memo_get((x, y))
+                i = memo.get((x, y))
                 if i is None:
-                    i = memo[x, y] = pixel(x, y)
+                    try:
+                        xi, yi = round(float(x) + ox), round(float(y) + oy)
+                    except (ValueError, OverflowError):
+                        xi = yi = -1
+                    i = memo[x, y] = item(yi, xi) if 0 <= xi < w and 0 <= yi < h else 0
                 if i > 0:
                     out.hits += 1
                 return i
@@ -709,10 +505,6 @@ def parse_nlp(
                 out.hits += i > 0
                 return i
 
-        fast = _cached(cache, s, _nlp_canonical)
-        if fast is not None:
-            _nlp_read_canonical(fast, opts, lookup, out)
-            return
         _nlp_answer(s, opts, lookup, out)
         finder = opts.nlp_relations
         mention_re = opts.nlp_mention

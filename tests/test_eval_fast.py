@@ -54,7 +54,6 @@ def test_each_instance_map_is_loaded_once(tmp_path):
     res = evaluate(load_gt(tmp_path / "GT.json"), load_predictions(tmp_path / "nlp.jsonl").records, "nlp",
                    instance_map_loader=loader, per_query=False)
     assert res["coverage"]["scored"] > 200
-    # every map present is loaded once, the records that join no query included (one more visit at most each)
-    present = len(case.maps) - len(case.missing_maps)
-    assert present <= loader.loads <= present + len({r["image_id"] for r in case.nlp if "image_id" in r})
+    # every map present is loaded once, also for the records that join no query (visited among their image's)
+    assert loader.loads == len(case.maps) - len(case.missing_maps)
     json.dumps(res)

@@ -314,8 +314,21 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
     parse_failures = mask_failures = points = hits = 0
     nlp = setting == "nlp"
     # Visiting by image keeps each instance map hot: it is loaded once.
-    order = sorted(chosen, key=lambda i: (queries[i].image_id, i)) if nlp else chosen
-    for qi in order:
+    # Records with an image id that are not used only have their points counted (NLP); they
+    # are visited among the queries of their image (as -1 - their position).
+    visits = list(chosen)
+    if nlp:
+        if not challenge:
+            visits += range(-1, -1 - len(unused), -1)
+        image_of = lambda v: queries[v].image_id if v >= 0 else unused[-1 - v][1]  # noqa: E731
+        visits.sort(key=lambda v: (image_of(v), v < 0, abs(v)))
+    for qi in visits:
+        if qi < 0:
+            pos, image_id = unused[-1 - qi]
+            p = _parse(records[pos], 0, setting, proto, instance_map_loader(image_id), offset, False)
+            points += p.points
+            hits += p.hits
+            continue
         gt = queries[qi]
         imap = None
         if nlp:
@@ -331,11 +344,6 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
                 p = p._replace(answer=[], paths=None if challenge else [])
         parsed[qi] = p
         scores[qi] = _score(gt, p.answer, p.paths, proto.eps)
-    if nlp and not challenge:
-        for pos, image_id in unused:
-            p = _parse(records[pos], 0, setting, proto, instance_map_loader(image_id), offset, False)
-            points += p.points
-            hits += p.hits
 
     empty = [] if not challenge else None
     for qi, gt in enumerate(queries):

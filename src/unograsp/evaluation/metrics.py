@@ -141,14 +141,38 @@ def mp_ned(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]
         return _mp_ned_scipy(cost)
     denominator = lcm(*{k for row in cells for _, k in row})
     exact = [[d * (denominator // k) for d, k in row] for row in cells]
-    sums = _optimal_sums(exact, cost)
+    sums = _optimal_sums(exact, cost) if size > 3 else _optimal_sums_small(exact, cost)
     if len(sums) > 1:
         return _mp_ned_scipy(cost)
     return sums.pop() / size
 
 
+# Every assignment of a 2x2 or 3x3 matrix: trying all six is cheaper than the general search.
+_PERMUTATIONS = {2: ((0, 1), (1, 0)), 3: ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))}
+
+
+def _optimal_sums_small(exact: list[list[int]], cost: list[list[float]]) -> set[float]:
+    """:func:`_optimal_sums` for two or three rows, by trying every assignment."""
+    best, sums = None, set()
+    if len(exact) == 2:
+        (e0, e1), (c0, c1) = exact, cost
+        tries = ((e0[a] + e1[b], c0[a] + c1[b]) for a, b in _PERMUTATIONS[2])
+    else:
+        (e0, e1, e2), (c0, c1, c2) = exact, cost
+        tries = ((e0[a] + e1[b] + e2[c], c0[a] + c1[b] + c2[c]) for a, b, c in _PERMUTATIONS[3])
+    for total, value in tries:
+        if best is None or total < best:
+            best, sums = total, {value}
+        elif total == best:
+            sums.add(value)
+    return sums
+
+
 def _optimal_sums(exact: list[list[int]], cost: list[list[float]]) -> set[float]:
-    """The row-order float sums of ``cost`` over every assignment of minimal total in ``exact``."""
+    """The row-order float sums of ``cost`` over every assignment of minimal total in ``exact``.
+
+    Stops early with two sums: then scipy decides.
+    """
     size = len(exact)
     full = (1 << size) - 1
     # rest[mask]: the least exact cost of rows popcount(mask).. over the columns not in mask.

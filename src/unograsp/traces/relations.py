@@ -50,18 +50,26 @@ class RelationFinder:
     def findall(self, text: str) -> list[tuple[str, str, str, str]]:
         """The coordinate groups of every non-overlapping relation, left to right.
 
-        The common text, one line without long whitespace runs (the Path parts
-        of real outputs), is read by one regex that starts at the first "at":
-        there the reference regex's first name always begins at the scan
-        position, so its matches are this regex's, as long as each leaves that
-        name a character (else the general scan below decides). Without a
-        newline or a run of 8 whitespace characters that regex is linear.
+        The common text (the Path parts of real outputs, newlines included)
+        is read by one regex that starts at the first "at": the reference
+        regex's match ends at the same tail, because its first name can
+        always start somewhere after the scan position. On the line of the
+        scan position when no newline lies before the whitespace run ahead
+        of "at"; else just after the last such newline, where a character
+        that is no whitespace follows (the run would begin earlier
+        otherwise). Only a run that reaches back to the scan position leaves
+        that in doubt: there the general scan below decides, as it does for
+        the strict form's bounded names. Without a run of 8 whitespace
+        characters that regex is linear.
         """
-        if self._name_max is None and "\n" not in text and _LONG_SPACE.search(text) is None:
+        if self._name_max is None and _LONG_SPACE.search(text) is None:
             found, pos = [], 0
             for m in self._from_at.finditer(text):
-                if m.start() - 1 <= pos:  # no room for the first name: the general scan decides
-                    break
+                at = run = m.start()
+                while run > pos and text[run - 1].isspace():
+                    run -= 1
+                if at - 1 <= pos or (run <= pos and "\n" in text[pos:at]):
+                    break  # no room for the first name, or a newline may take it: the general scan decides
                 found.append(m.groups())
                 pos = m.end()
             else:

@@ -63,15 +63,6 @@ def pairs_of_paths(paths: Iterable[Sequence[int]]) -> set[tuple[int, int]]:
     return pairs
 
 
-def _distance(p: Sequence[int], g: Sequence[int]) -> int:
-    global _levenshtein
-    if _levenshtein is None:
-        from rapidfuzz.distance import Levenshtein
-
-        _levenshtein = Levenshtein.distance
-    return _levenshtein(p, g)
-
-
 def ned(p: Sequence[int], g: Sequence[int]) -> float:
     """Normalised edit distance ``Levenshtein(p, g) / max(|p|, |g|)`` of two id lists.
 
@@ -83,7 +74,12 @@ def ned(p: Sequence[int], g: Sequence[int]) -> float:
     size = max(len(p), len(g))
     if size == 0:
         return 0.0
-    return _distance(p, g) / size
+    global _levenshtein
+    if _levenshtein is None:
+        from rapidfuzz.distance import Levenshtein
+
+        _levenshtein = Levenshtein.distance
+    return _levenshtein(p, g) / size
 
 
 def _mp_ned_scipy(cost: list[list[float]]) -> float:
@@ -107,15 +103,17 @@ def mp_ned(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]
     The cost matrix is square of size ``max(m, n)``; a path left without a
     partner costs 1. Two empty path lists score 0, one empty list scores 1.
 
-    Up to seven paths a side the optimum is found exactly: each NED is the
-    ratio of two small integers, so on a common denominator every cost is an
-    integer and the minimum total is found by dynamic programming over sets
-    of columns with no rounding at all. scipy's optimum is one of the
-    assignments of that minimal total (any other is worse by at least one
-    unit of the denominator, far beyond float rounding); the value returned is
-    the float sum of the picked costs in row order, as numpy sums scipy's
-    picks. Only when two optimal assignments differ in that float sum (a tie
-    that rounding breaks) does scipy decide, as for larger matrices.
+    Up to seven paths a side the optimum is found exactly, without scipy:
+    each NED is the ratio of two small integers, so on a common denominator
+    every cost is an integer and the least total is found with no rounding at
+    all (by trying every assignment of up to three paths, where one total
+    clearly below the others in floats needs no more; by dynamic programming
+    over sets of columns beyond). scipy's optimum is one of the assignments
+    of that least total (any other is worse by at least one unit of the
+    denominator, far beyond float rounding); the value returned is the float
+    sum of the picked costs in row order, as numpy sums scipy's picks. Only
+    when two optimal assignments differ in that float sum (a tie that
+    rounding breaks) does scipy decide, as for larger matrices.
 
     Args:
         pred_paths: predicted paths (top first).
@@ -132,47 +130,64 @@ def mp_ned(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]
     size = max(m, n)
     if size == 1:
         return ned(pred_paths[0], gt_paths[0])
-    # (distance, length) of every pair; a padding cell is 1 / 1.
-    cells = [[(0, 1) if p == g else (_distance(p, g), max(len(p), len(g))) for g in gt_paths] + [(1, 1)] * (size - n)
-             for p in pred_paths]
-    cells += [[(1, 1)] * size] * (size - m)
-    cost = [[d / k for d, k in row] for row in cells]
+    cost = [[ned(p, g) for g in gt_paths] + [1.0] * (size - n) for p in pred_paths]
+    cost += [[1.0] * size] * (size - m)
     if size > _EXACT_MAX:
         return _mp_ned_scipy(cost)
-    denominator = lcm(*{k for row in cells for _, k in row})
-    exact = [[d * (denominator // k) for d, k in row] for row in cells]
-    sums = _optimal_sums(exact, cost) if size > 3 else _optimal_sums_small(exact, cost)
+    if size <= 3:
+        # Every assignment tried in floats: one clearly below all others is the exact optimum
+        # (rounding moves a sum by far less than _GAP); near-ties are decided exactly below.
+        tries = _float_sums(cost)
+        best = min(tries)
+        near = [k for k, value in enumerate(tries) if value - best <= _GAP]
+        if len(near) == 1:
+            return best / size
+        perms = [_PERMUTATIONS[size][k] for k in near]
+    else:
+        perms = None
+    exact = _exact_costs(pred_paths, gt_paths, cost)
+    sums = _optimal_sums(exact, cost, perms)
     if len(sums) > 1:
         return _mp_ned_scipy(cost)
     return sums.pop() / size
 
 
+# Far above the rounding of a sum of seven costs in [0, 1], far below a real gap between two
+# totals of small ratios; only a sum this close to the least is looked at exactly.
+_GAP = 1e-9
 # Every assignment of a 2x2 or 3x3 matrix: trying all six is cheaper than the general search.
 _PERMUTATIONS = {2: ((0, 1), (1, 0)), 3: ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))}
 
 
-def _optimal_sums_small(exact: list[list[int]], cost: list[list[float]]) -> set[float]:
-    """:func:`_optimal_sums` for two or three rows, by trying every assignment."""
-    best, sums = None, set()
-    if len(exact) == 2:
-        (e0, e1), (c0, c1) = exact, cost
-        tries = ((e0[a] + e1[b], c0[a] + c1[b]) for a, b in _PERMUTATIONS[2])
-    else:
-        (e0, e1, e2), (c0, c1, c2) = exact, cost
-        tries = ((e0[a] + e1[b] + e2[c], c0[a] + c1[b] + c2[c]) for a, b, c in _PERMUTATIONS[3])
-    for total, value in tries:
-        if best is None or total < best:
-            best, sums = total, {value}
-        elif total == best:
-            sums.add(value)
-    return sums
+def _float_sums(cost: list[list[float]]) -> list[float]:
+    """The row-order float sum of each assignment in ``_PERMUTATIONS`` of a 2x2 or 3x3 matrix."""
+    if len(cost) == 2:
+        (c0, c1) = cost
+        return [c0[0] + c1[1], c0[1] + c1[0]]
+    c0, c1, c2 = cost
+    return [c0[a] + c1[b] + c2[c] for a, b, c in _PERMUTATIONS[3]]
 
 
-def _optimal_sums(exact: list[list[int]], cost: list[list[float]]) -> set[float]:
+def _exact_costs(pred_paths, gt_paths, cost: list[list[float]]) -> list[list[int]]:
+    """The cost matrix on a common denominator, as integers: each NED is distance / length exactly."""
+    size = len(cost)
+    lengths = [[max(len(p), len(g)) or 1 for g in gt_paths] + [1] * (size - len(gt_paths)) for p in pred_paths]
+    lengths += [[1] * size] * (size - len(pred_paths))
+    denominator = lcm(*{k for row in lengths for k in row})
+    # cost * length is the edit distance, a small integer that the division rounded by less than half
+    return [[round(c * k) * (denominator // k) for c, k in zip(crow, krow)] for crow, krow in zip(cost, lengths)]
+
+
+def _optimal_sums(exact: list[list[int]], cost: list[list[float]], perms=None) -> set[float]:
     """The row-order float sums of ``cost`` over every assignment of minimal total in ``exact``.
 
-    Stops early with two sums: then scipy decides.
+    ``perms``: the assignments that can be optimal, when known (the small case); else every one is
+    searched by dynamic programming. Stops early with two sums: then scipy decides.
     """
+    if perms is not None:
+        totals = [sum(row[j] for row, j in zip(exact, perm)) for perm in perms]
+        least = min(totals)
+        return {_row_sum(cost, perm) for perm, total in zip(perms, totals) if total == least}
     size = len(exact)
     full = (1 << size) - 1
     # rest[mask]: the least exact cost of rows popcount(mask).. over the columns not in mask.
@@ -196,3 +211,10 @@ def _optimal_sums(exact: list[list[int]], cost: list[list[float]]) -> set[float]
 
     walk(0, 0, rest[0], 0.0)
     return sums
+
+
+def _row_sum(cost: list[list[float]], perm) -> float:
+    total = cost[0][perm[0]]
+    for row, j in zip(cost[1:], perm[1:]):
+        total += row[j]
+    return total

@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scenes", type=int, default=20)
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--executor", choices=("local", "ray"), default="local")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--size", default="640x480")
     p.add_argument("--objects", default="5-25")
     p.add_argument("--views", default="top,tilt")
@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     t0 = time.perf_counter()
     try:
-        if a.executor == "ray":
+        if a.backend == "ray":
             run_ray(cfg, range(a.scenes), out, a.workers, None, rows.append)
         else:
             run_local(cfg, range(a.scenes), out, a.workers, rows.append)
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     objs = sum(r["objects"] for r in ok) / max(1, len(ok))
     load = os.getloadavg()
     print(f"config: {a.size}, views {','.join(cfg.views)}, objects {a.objects} (mean {objs:.1f}), "
-          f"assets {','.join(cfg.sources)}, shadows {cfg.shadows}, workers {a.workers} ({a.executor})")
+          f"assets {','.join(cfg.sources)}, shadows {cfg.shadows}, workers {a.workers} ({a.backend})")
     print(f"scenes {len(ok)}/{a.scenes}, failures {len(rows) - len(ok)}, "
           f"retries {sum(max(0, r['attempts'] - 1) for r in rows)}, wall {wall:.1f} s (incl. worker start-up), "
           f"{3600 * len(ok) / wall:.0f} scenes/hour, steady state {steady:.0f} scenes/hour "

@@ -66,7 +66,7 @@ CASES = [
     Case("infer --bench is a file", ("infer", "--bench", "{d}/afile", "--setting", "som", "--out", "{d}/p-b.jsonl"),
          err_has="is a file"),
     # --- item 3: a Ray address nobody answers on is refused within seconds, naming it
-    Case("generate --ray-address 127.0.0.1:1", ("generate", "--out", "{d}/g-ray", *TINY_GEN, "--executor", "ray",
+    Case("generate --ray-address 127.0.0.1:1", ("generate", "--out", "{d}/g-ray", *TINY_GEN, "--backend", "ray",
                                                 "--ray-address", "127.0.0.1:1"), absent="{d}/g-ray"),
     # --- item 7: wrong-kind or unwritable outputs
     Case("generate --out under a file", ("generate", "--out", "{d}/afile/scenes", *TINY_GEN)),

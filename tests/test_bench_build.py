@@ -205,15 +205,15 @@ def test_hf_export_round_trips(built, tmp_path):
     assert np.array_equal(np.asarray(first["image"].convert("RGB")), png)
 
 
-@pytest.mark.parametrize("executor", [
+@pytest.mark.parametrize("backend", [
     "local",  # two worker processes instead of the fixture's one
     pytest.param("ray", marks=pytest.mark.skipif(importlib.util.find_spec("ray") is None,
-                                                 reason="ray is not installed")),  # the cluster executor
+                                                 reason="ray is not installed")),  # the cluster backend
 ])
-def test_same_seed_same_bytes(built, tmp_path, executor):
+def test_same_seed_same_bytes(built, tmp_path, backend):
     bench, _, _ = built
     scenes = Path(json.loads((bench / "build_config.json").read_text())["config"]["scenes"])
-    build(BuildConfig(scenes=str(scenes), out=str(tmp_path / "again"), seed=3, workers=2, executor=executor))
+    build(BuildConfig(scenes=str(scenes), out=str(tmp_path / "again"), seed=3, workers=2, backend=backend))
     for name in ("train_som.jsonl", "test_nlp.jsonl", "val_GT.json", "meta_data/obs_information.json",
                  "meta_data/name_for_all.json", "stats.json", "images_som/image_000000.png"):
         assert (bench / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name

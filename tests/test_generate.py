@@ -308,10 +308,10 @@ def test_default_assets_include_household_objects_and_say_so(gl, tmp_path):
 
 @pytest.mark.sim
 @pytest.mark.slow
-def test_ray_executor_matches_the_local_one(run_a, tmp_path):
+def test_ray_backend_matches_the_local_one(run_a, tmp_path):
     pytest.importorskip("ray")
     # The command starts a local Ray itself: ray.init(num_cpus=2).
-    proc = _generate(tmp_path / "ray", "--executor", "ray", "--workers", "2")
+    proc = _generate(tmp_path / "ray", "--backend", "ray", "--workers", "2")
     assert proc.returncode == 0, proc.stderr
     assert _scene_files(tmp_path / "ray") == _scene_files(run_a)
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +47,7 @@ class BuildConfig:
     keep_cycles: bool = False
     max_paths: int = 10_000
     images: bool = True
-    executor: str = "local"
+    backend: str = "local"
     workers: int = 1
     hf_export: bool = False
 
@@ -200,38 +201,30 @@ def _run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
 
 
 def _run_all(units, cfg: BuildConfig, progress) -> list[ViewResult]:
-    out: list[ViewResult] = []
-    if cfg.executor == "ray":
-        from unograsp.errors import require
+    """Every unit's results, in unit order whatever order the workers finish in (so the build's bytes are)."""
+    from unograsp.workers import run_units
 
-        ray = require("ray", "ray")
-        # Join a cluster someone else started; one we start is ours to stop, so no global state outlives the build.
-        started = not ray.is_initialized()
-        if started:
-            ray.init(num_cpus=cfg.workers, include_dashboard=False, log_to_driver=False)
-        try:
-            remote = ray.remote(run_unit)
-            pending = [remote.remote(u, cfg) for u in units]
-            for ref in pending:
-                out.extend(ray.get(ref))
-                progress()
-        finally:
-            if started:
-                ray.shutdown()
-        return out
-    if cfg.workers <= 1:
-        for u in units:
-            out.extend(run_unit(u, cfg))
-            progress()
-        return out
-    from unograsp.workers import WorkerPool
+    out: list[list[ViewResult]] = [[] for _ in units]
 
-    # Ctrl-C reaches this process only; it ends the workers at once instead of waiting for them.
-    with WorkerPool(max_workers=cfg.workers) as pool:
-        for res in pool.map(run_unit, units, [cfg] * len(units), chunksize=1):
-            out.extend(res)
-            progress()
-    return out
+    def collect(numbered: tuple[int, tuple[str, Any]], results: list[ViewResult]) -> None:
+        out[numbered[0]] = results
+        progress()
+
+    run_units(partial(_run_numbered, cfg=cfg), enumerate(units), backend=cfg.backend, workers=cfg.workers,
+              on_result=collect, on_crash=_crashed)
+    return [r for results in out for r in results]
+
+
+def _run_numbered(numbered: tuple[int, tuple[str, Any]], cfg: BuildConfig) -> list[ViewResult]:
+    return run_unit(numbered[1], cfg)
+
+
+def _crashed(numbered: tuple[int, tuple[str, Any]]) -> list[ViewResult]:
+    """The one result of a unit that killed its worker process (also when run alone): counted as unreadable."""
+    kind, arg = numbered[1]
+    where = arg if kind == "native" else f"{arg[0]} view {arg[1]}"
+    return [ViewResult(Path(arg if kind == "native" else arg[0]).name, -1, kept=False,
+                       error=f"{where}: the worker process crashed on it (also when run alone)")]
 
 
 # The packages whose versions can change a build's bytes.
@@ -326,7 +319,7 @@ def command_for(cfg: BuildConfig) -> list[str]:
     cmd = ["unograsp", "build", "--scenes", cfg.scenes, "--out", cfg.out, "--source", cfg.source,
            "--style", cfg.style, "--seed", str(cfg.seed), "--split", ":".join(f"{v:g}" for v in cfg.split),
            "--min-edge-ratio", repr(cfg.min_edge_ratio), "--min-visible", repr(cfg.min_visible),
-           "--max-paths", str(cfg.max_paths), "--executor", cfg.executor, "--workers", str(cfg.workers)]
+           "--max-paths", str(cfg.max_paths), "--backend", cfg.backend, "--workers", str(cfg.workers)]
     if cfg.no_occ_test is not None:
         cmd += ["--no-occ-test", str(cfg.no_occ_test)]
     cmd += [flag for flag, on in (("--keep-cycles", cfg.keep_cycles), ("--no-images", not cfg.images),

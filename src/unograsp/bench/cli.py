@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 
 from unograsp.errors import UsageError, check_folder, require, writable_folder
+from unograsp.workers import add_backend_argument, backend_of
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -28,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--keep-cycles", action="store_true", help="keep cyclic views (their cyclic targets are skipped)")
     p.add_argument("--max-paths", type=int, default=10_000, help="cap on enumerated paths per query")
     p.add_argument("--no-images", action="store_true", help="write text files only (graphs, records, GT)")
-    p.add_argument("--executor", default="local", choices=("local", "ray"), help="where workers run")
+    add_backend_argument(p, "where the workers run")
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
     p.add_argument("--hf-export", action="store_true", help="also export a Hugging Face datasets copy (Parquet)")
 
@@ -55,12 +56,13 @@ def config_from_args(args: argparse.Namespace):
     writable_folder(args.out, "--out", create=False)
     if args.hf_export:  # found missing only after the whole bench was written, otherwise
         require("datasets", "datasets")
-    if args.executor == "ray":
+    backend = backend_of(args)
+    if backend == "ray":
         require("ray", "ray")
     return BuildConfig(scenes=args.scenes, out=args.out, source=args.source, style=args.style, seed=args.seed,
                        split=ratio, no_occ_test=args.no_occ_test, min_edge_ratio=args.min_edge_ratio,
                        min_visible=args.min_visible, keep_cycles=args.keep_cycles, max_paths=args.max_paths,
-                       images=not args.no_images, executor=args.executor, workers=args.workers,
+                       images=not args.no_images, backend=backend, workers=args.workers,
                        hf_export=args.hf_export)
 
 

@@ -4,7 +4,7 @@ Objects are dropped into a bin in waves and settled; every view gets RGB,
 metric depth, the instance-id map, and per object an amodal mask and its own
 depth. Scenes go to DIR/scene_{index:06d}/ in the native format, with
 run_config.json and run_summary.json beside them. Scene k depends only on
-(--seed, k): any worker count, executor or --resume gives the same bytes.
+(--seed, k): any worker count, backend or --resume gives the same bytes.
 
 The folder layout is docs/SCENE_FORMAT.md. A failed scene is retried with
 the next sub-seed; one that fails every attempt is counted, named in
@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from unograsp.errors import UsageError, writable_folder
+from unograsp.workers import add_backend_argument, backend_of
 from unograsp.versions import versions
 
 from unograsp.sim.layout import VIEW_NAMES
@@ -65,7 +66,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start", type=int, default=0, help="index of the first scene (to split a run across machines)")
     p.add_argument("--seed", type=int, default=0, help="run seed; scene k depends on (seed, k) only")
     p.add_argument("--workers", type=int, default=1, help="worker processes (local) or CPUs (local Ray)")
-    p.add_argument("--executor", choices=("local", "ray"), default="local")
+    add_backend_argument(p, "where scenes are made")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (default: start Ray locally)")
     p.add_argument("--objects", default="5-25", help="objects per scene, MIN-MAX (default 5-25)")
     p.add_argument("--views", default="top,tilt", help="cameras, from top,tilt (view ids 0 and 1)")
@@ -116,12 +117,13 @@ def _validate(args) -> tuple:
         raise UsageError("--start and --seed must be non-negative")
     if args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
-    if args.ray_address and args.executor != "ray":
-        raise UsageError("--ray-address needs --executor ray")
+    args.backend = backend_of(args)
+    if args.ray_address and args.backend != "ray":
+        raise UsageError("--ray-address needs --backend ray")
     objects, (w, h), views = parse_range(args.objects), parse_size(args.size), parse_views(args.views)
     sources = parse_sources(args.assets)
     faults = parse_faults(args.inject_fault)
-    if any(k == "crash" for _, _, k in faults) and args.executor == "local" and args.workers < 2:
+    if any(k == "crash" for _, _, k in faults) and args.backend == "local" and args.workers < 2:
         raise UsageError("--inject-fault ...:crash needs --workers 2 or more (it would end this very process)")
     cfg = GenConfig(seed=args.seed, objects=objects, views=views, width=w, height=h, sources=tuple(sources),
                     shadows=not args.no_shadows, faults=faults, robot_ready=args.robot_ready)
@@ -129,7 +131,7 @@ def _validate(args) -> tuple:
     from unograsp.sim.cache import check_cache_writable
 
     check_cache_writable()  # workers write prepared meshes and textures there
-    if args.executor == "ray" and args.ray_address:
+    if args.backend == "ray" and args.ray_address:
         check_ray_address(args.ray_address)
     return cfg, out
 
@@ -189,7 +191,7 @@ def run(args) -> int:
     if done:
         _check_same_config(out / scene_id(done[0]), cfg)
     # On a remote Ray cluster the workers render, not this machine; they report GL errors per scene.
-    backend = check_gl() if not (args.executor == "ray" and args.ray_address) else "remote"
+    backend = check_gl() if not (args.backend == "ray" and args.ray_address) else "remote"
     done_set = set(done)
     todo = [i for i in indices if i not in done_set]
     if args.assets is None:
@@ -199,7 +201,7 @@ def run(args) -> int:
         hh = {"loadable": len(household_models()), "skipped": skipped_household()}
     out.mkdir(parents=True, exist_ok=True)
     run_config = {"command": "generate", "config": cfg.to_dict(), "start": args.start, "scenes": args.scenes,
-                  "workers": args.workers, "executor": args.executor, "ray_address": args.ray_address,
+                  "workers": args.workers, "backend": args.backend, "ray_address": args.ray_address,
                   "resume": args.resume, "gl_backend": backend, "household_assets": hh, "versions": versions(_VERSIONED),
                   "args": {k: v for k, v in sorted(vars(args).items()) if not k.startswith("_")}}
     (out / "run_config.json").write_text(json.dumps(run_config, indent=1, sort_keys=True))
@@ -227,7 +229,7 @@ def run(args) -> int:
             advance()
 
         try:
-            if args.executor == "ray":
+            if args.backend == "ray":
                 run_ray(cfg, todo, out, args.workers, args.ray_address, on_result)
             else:
                 run_local(cfg, todo, out, args.workers, on_result)

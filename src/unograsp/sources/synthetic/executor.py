@@ -16,8 +16,8 @@ import resource
 import shutil
 import tempfile
 import time
-from collections import deque
 from collections.abc import Callable, Iterable
+from functools import partial
 from pathlib import Path
 
 from unograsp.scene import DONE_MARKER, save_scene
@@ -26,7 +26,6 @@ from .generate import SceneGenerationError, SceneGenerator, scene_id
 from .plan import GenConfig
 
 _WORKER: dict = {}  # per process: the generator for the current config
-RAY_CONNECT_TRIES = 5  # one a second: how long a --ray-address that does not answer as Ray is tried
 
 
 def _generator(cfg: GenConfig) -> SceneGenerator:
@@ -84,7 +83,7 @@ def _init_worker(threads_per_worker: int) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
-def _pool_task(cfg_dict: dict, index: int, out: str) -> dict:
+def _pool_task(cfg_dict: dict, out: str, index: int) -> dict:
     return run_one(GenConfig.from_dict(cfg_dict), index, out)
 
 
@@ -93,45 +92,16 @@ def _crash_row(index: int) -> dict:
             "error": f"{scene_id(index)}: the worker process crashed on it (also when run alone)"}
 
 
-def _run_pool(cfg: GenConfig, queue: deque, out: str, workers: int, threads: int,
-              on_result: Callable[[dict], None]) -> list[int]:
-    """Run queued scenes on a fresh pool until the queue is empty or a worker dies.
+def _error_row(index: int, exc: BaseException) -> dict:
+    # e.g. a result that cannot be unpickled; run_one itself never raises for a bad scene
+    return {"index": index, "ok": False, "attempts": 0, "failures": [repr(exc)],
+            "error": f"{scene_id(index)}: worker error ({type(exc).__name__}: {exc})"}
 
-    At most ``workers`` scenes are in flight, so when a worker dies only those
-    few are suspects. Returns the suspects (scenes lost to the dead pool);
-    every other scene has gone to ``on_result``.
-    """
-    import multiprocessing as mp
-    from concurrent.futures import ALL_COMPLETED, FIRST_COMPLETED, wait
-    from concurrent.futures.process import BrokenProcessPool
 
-    from unograsp.workers import WorkerPool
-
-    lost: list[int] = []
-    # Ctrl-C reaches the parent only; it then ends the workers at once (finished scenes are on disk).
-    with WorkerPool(max_workers=workers, mp_context=mp.get_context("spawn"),
-                    initializer=_init_worker, initargs=(threads,)) as pool:
-        running: dict = {}
-        cfg_dict = cfg.to_dict()
-        while queue or running:
-            while queue and len(running) < workers and not lost:
-                i = queue.popleft()
-                running[pool.submit(_pool_task, cfg_dict, i, out)] = i
-            if not running:
-                break
-            done, _ = wait(running, return_when=ALL_COMPLETED if lost else FIRST_COMPLETED)
-            for fut in done:
-                i = running.pop(fut)
-                try:
-                    on_result(fut.result())
-                except BrokenProcessPool:
-                    lost.append(i)
-                except Exception as exc:  # noqa: BLE001 - e.g. a result that cannot be unpickled
-                    on_result({"index": i, "ok": False, "attempts": 0, "failures": [repr(exc)],
-                               "error": f"{scene_id(i)}: worker error ({type(exc).__name__}: {exc})"})
-            if lost and not running:
-                break
-    return sorted(lost)
+def _close_generator() -> None:
+    gen = _WORKER.pop("gen", None)
+    if gen is not None:
+        gen.close()
 
 
 def run_local(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, workers: int,
@@ -141,24 +111,14 @@ def run_local(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, wo
     When a worker process dies (a driver segfault, the OOM killer), the scenes
     it and its siblings had in flight are each run again alone: an innocent
     one then succeeds, the culprit is reported as crashed, and the rest of the
-    run continues on a fresh pool. No other scene is lost.
+    run continues on a fresh pool. No other scene is lost (:func:`unograsp.workers.run_units`).
     """
-    indices = list(indices)
-    if workers <= 1:
-        try:
-            for i in indices:
-                on_result(run_one(cfg, i, out))
-        finally:
-            gen = _WORKER.pop("gen", None)
-            if gen is not None:
-                gen.close()
-        return
-    queue = deque(indices)
-    threads = max(1, (os.cpu_count() or 1) // workers)
-    while queue:
-        for i in _run_pool(cfg, queue, str(out), workers, threads, on_result):
-            if _run_pool(cfg, deque([i]), str(out), 1, threads, on_result):
-                on_result(_crash_row(i))
+    from unograsp.workers import run_units
+
+    threads = max(1, (os.cpu_count() or 1) // max(1, workers))
+    run_units(partial(_pool_task, cfg.to_dict(), str(out)), indices, workers=workers,
+              on_result=lambda _, row: on_result(row), on_error=_error_row, on_crash=_crash_row,
+              initializer=partial(_init_worker, threads), cleanup=_close_generator)
 
 
 def _ray_task(cfg_dict: dict, index: int) -> dict:
@@ -186,33 +146,11 @@ def _write_files(out: Path, index: int, files: dict[str, bytes]) -> None:
 def run_ray(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, workers: int,
             address: str | None, on_result: Callable[[dict], None]) -> None:
     """Run the scenes as Ray tasks (``ray.init()`` locally with ``workers`` CPUs, or on ``address``)."""
-    from unograsp.errors import UsageError, require
+    from unograsp.workers import run_units
 
-    ray = require("ray", "ray")
-    if not ray.is_initialized():
-        kwargs = {"address": address} if address else {"num_cpus": workers}
-        if address:
-            # Ray retries a cluster that does not answer for ~20 s (once a second); a few tries tell.
-            os.environ.setdefault("RAY_gcs_server_port_wait_time_s", str(RAY_CONNECT_TRIES))
-        try:
-            ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
-        except (ConnectionError, RuntimeError, TimeoutError, ValueError) as exc:
-            where = f"the Ray cluster at {address}" if address else "a local Ray instance"
-            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
-            raise UsageError(f"--ray-address: cannot connect to {where} ({first})" if address
-                             else f"cannot start {where} ({first})") from None
-    task = ray.remote(num_cpus=1, max_retries=2)(_ray_task)
-    refs = {task.remote(cfg.to_dict(), i): i for i in indices}
     out = Path(out)
-    remaining = list(refs)
-    while remaining:
-        done, remaining = ray.wait(remaining, num_returns=1)
-        index = refs[done[0]]
-        try:
-            row = ray.get(done[0])
-        except Exception as exc:  # noqa: BLE001 - a lost worker costs this scene only
-            row = {"index": index, "ok": False, "attempts": 0, "failures": [f"ray task failed: {type(exc).__name__}"],
-                   "error": f"{scene_id(index)}: ray task failed ({type(exc).__name__})"}
+
+    def land(index: int, row: dict) -> None:
         files = row.pop("files", None)
         if row["ok"] and files is not None:
             try:
@@ -220,3 +158,10 @@ def run_ray(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, work
             except OSError as exc:
                 row.update(ok=False, error=f"{scene_id(index)}: could not write ({exc})")
         on_result(row)
+
+    def failed(index: int, exc: BaseException) -> dict:  # a lost worker costs this scene only
+        return {"index": index, "ok": False, "attempts": 0, "failures": [f"ray task failed: {type(exc).__name__}"],
+                "error": f"{scene_id(index)}: ray task failed ({type(exc).__name__})"}
+
+    run_units(partial(_ray_task, cfg.to_dict()), indices, backend="ray", workers=workers, ray_address=address,
+              on_result=land, on_error=failed, ray_retries=2)

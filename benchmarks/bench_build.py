@@ -41,6 +41,7 @@ class _Clock:
 def core_rate(views, cfg) -> tuple[dict[str, tuple[float, float]], dict[str, float]]:
     """Views per second (by CPU, by wall) of each core stage, and the per-view counts."""
     from unograsp.bench import naming
+    from unograsp.unobench.marks import label_points
     from unograsp.unobench import records
     from unograsp.bench.build import process_view
     from unograsp.obstruction import compute_graph
@@ -53,7 +54,7 @@ def core_rate(views, cfg) -> tuple[dict[str, tuple[float, float]], dict[str, flo
     secs["graph"] = (c.cpu, c.wall)
     with _Clock() as c:
         for v in views:
-            pts = naming.label_points(v.instance_map, v.object_ids)
+            pts = label_points(v.instance_map, v.object_ids)
             naming.assign_names({i: (o.category, o.colour, o.shape) for i, o in v.objects.items()}, pts)
     secs["label points + names"] = (c.cpu, c.wall)
     n_queries = n_paths = 0

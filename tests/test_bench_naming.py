@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from unograsp.bench import naming
+from unograsp.unobench.marks import label_points
 from unograsp.bench.som import draw_marks
 
 
@@ -28,20 +29,20 @@ def _map(shape, boxes):
     ({2: (0, 20, 40, 25)}, {2: (19, 22)}),
 ])
 def test_label_points_hand_checked(boxes, expected):
-    assert naming.label_points(_map((40, 40), boxes)) == expected
+    assert label_points(_map((40, 40), boxes)) == expected
 
 
 def test_label_point_lies_deep_inside_an_l_shape():
     m = np.zeros((50, 50), np.int32)
     m[5:45, 5:15] = 1   # vertical arm
     m[35:45, 5:45] = 1  # foot
-    (x, y), = naming.label_points(m).values()
+    (x, y), = label_points(m).values()
     dist = cv2.distanceTransform(np.pad(m == 1, 1).astype(np.uint8), cv2.DIST_L2, 5)
     assert m[y, x] == 1 and dist[y + 1, x + 1] == pytest.approx(dist.max())
 
 
 def test_objects_without_visible_pixels_get_no_point():
-    assert naming.label_points(_map((20, 20), {2: (1, 1, 5, 5)}), ids=[1, 2, 3]) == {2: (2, 2)}
+    assert label_points(_map((20, 20), {2: (1, 1, 5, 5)}), ids=[1, 2, 3]) == {2: (2, 2)}
 
 
 RED_CAN = ("can", "red", "cylindrical")
@@ -104,7 +105,7 @@ def test_names_on_random_scenes_are_unique_and_true():
 
     for seed in range(15):
         view = random_scene(seed, n_objects=(8, 20)).views[0]
-        points = naming.label_points(view.instance_map, view.object_ids)
+        points = label_points(view.instance_map, view.object_ids)
         words = {i: (o.category, o.colour, o.shape) for i, o in view.objects.items()}
         names = naming.assign_names(words, points)
         assert set(names) == set(points)

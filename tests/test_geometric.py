@@ -13,7 +13,7 @@ from unograsp.query import target_query
 from unograsp.reasoners import make
 from unograsp.reasoners.base import Request
 from unograsp.reasoners.failures import FailedOutput
-from unograsp.bench.naming import label_points
+from unograsp.unobench.marks import label_points
 from unograsp.reasoners.geometric import GeometricParams, analyze
 from unograsp.testing.drawn import Shape, random_scene, stack_two, view_from_shapes
 from unograsp.traces import NLP_SYSTEM_PROMPT, parse_nlp, parse_som, question, som_system_prompt

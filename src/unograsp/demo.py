@@ -15,6 +15,7 @@ import shlex
 import time
 from pathlib import Path
 
+from unograsp.difficulty import LEVELS
 from unograsp.errors import UsageError, writable_folder
 from unograsp.unobench.layout import ANNOTATIONS, SPLITS, gt_name
 
@@ -51,7 +52,7 @@ def _summary_table(results: dict[tuple[str, str, str], dict]) -> str:
         groups = res["groups"]
         # An empty group has no SR-F1 (None): small demo splits often lack Hard queries.
         cells = [("—" if groups[g]["SR-F1"] is None else f"{100 * groups[g]['SR-F1']:.1f}") + f" (n={groups[g]['n']})"
-                 for g in ("No-Occ", "Easy", "Medium", "Hard")]
+                 for g in LEVELS]
         cov = res["coverage"]
         lines.append(f"| {reasoner} | {setting} | {protocol} | " + " | ".join(cells)
                      + f" | {100 * res['balanced_sr_f1']:.1f} | {cov['scored']}/{cov['gt']} |")
@@ -63,7 +64,7 @@ def _rich_table(results: dict[tuple[str, str, str], dict]):
     from rich import box
     from rich.table import Table
 
-    groups = ("No-Occ", "Easy", "Medium", "Hard")
+    groups = LEVELS
     out = Table("reasoner", "setting", "protocol", *groups, "Balanced", "scored", title="SR-F1 %",
                 box=box.SIMPLE_HEAD)
     sizes = {}
@@ -83,7 +84,7 @@ def _plan_images(console, bench: Path, split: str, report: Path, n: int = 3) -> 
     from unograsp.unobench import UnoBench, layout
 
     data = UnoBench(bench)
-    order = {"Hard": 0, "Medium": 1, "Easy": 2, "No-Occ": 3}
+    order = {g: k for k, g in enumerate(reversed(LEVELS))}  # hardest first
     rows = sorted(data.gt(split), key=lambda r: (order.get(r["new_difficulty"], 4), r["image_id"], r["query_object"]))
     seen, written = set(), []
     for row in rows:

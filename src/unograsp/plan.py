@@ -175,7 +175,7 @@ def check_depth(depth: np.ndarray, masks: np.ndarray, target: int, depth_flag: s
 
 def id_points(masks: np.ndarray) -> dict[int, tuple[int, int]]:
     """Where each visible id is drawn and pointed at: its SoM mark, exactly where ``images_som`` puts it."""
-    from unograsp.bench.naming import label_points
+    from unograsp.unobench.marks import label_points
 
     return label_points(masks)
 

@@ -19,12 +19,14 @@ from typing import Any
 
 from unograsp.bench import naming, splits, stats
 from unograsp.bench.som import draw_marks
+from unograsp.difficulty import NO_OCC
 from unograsp.errors import UsageError
 from unograsp.obstruction import compute_graph
 from unograsp.query import DIFFICULTIES, ViewQueries
 from unograsp.scene import SceneFormatError, View, encode_png
 from unograsp.traces import STYLES
 from unograsp.unobench import layout, records
+from unograsp.unobench.marks import label_points
 from unograsp.unobench.writer import BenchWriter, depth_mm, encode_instance_map, write_json
 from unograsp.versions import versions
 
@@ -108,7 +110,7 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
     res.kept, res.graph = True, graph
     points: dict[int, tuple[int, int]] = {}
     if view is not None:
-        points = naming.label_points(view.instance_map, view.object_ids)
+        points = label_points(view.instance_map, view.object_ids)
         words = {i: (o.category, o.colour, o.shape) for i, o in view.objects.items()}
         names = naming.assign_names(words, points)
         res.names = {i: (names[i], points[i]) for i in sorted(names)}
@@ -272,10 +274,10 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
         answer = split != "test"
         items = [(iid, r, q) for iid, r in per_split[split] for q in r.queries]
         if split == "test" and cfg.no_occ_test is not None:
-            no_occ = [(iid, q.target) for iid, _, q in items if q.difficulty == "No-Occ"]
+            no_occ = [(iid, q.target) for iid, _, q in items if q.difficulty == NO_OCC]
             keep = splits.sample_no_occ(no_occ, cfg.no_occ_test, cfg.seed)
             summary["no_occ_test_dropped"] += len(no_occ) - len(keep)
-            items = [it for it in items if it[2].difficulty != "No-Occ" or (it[0], it[2].target) in keep]
+            items = [it for it in items if it[2].difficulty != NO_OCC or (it[0], it[2].target) in keep]
         som, nlp = (lambda style=None: layout.records_name(split, "som", style),
                     lambda style=None: layout.records_name(split, "nlp", style))
         for iid, r, q in items:

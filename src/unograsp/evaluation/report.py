@@ -36,8 +36,9 @@ from typing import Any
 
 from unograsp.errors import UsageError
 from unograsp.evaluation.cli import _pct
-from unograsp.evaluation.evaluate import GROUPS
-from unograsp.evaluation.evaluate import METRICS as _SHOWN
+from unograsp.difficulty import HARD
+from unograsp.difficulty import LEVELS as GROUPS
+from unograsp.evaluation.metrics import METRICS as _SHOWN
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -206,8 +207,8 @@ def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: 
            "Left: ground truth, right: prediction (target red, objects to remove green, arrows point up a path)."
            "</p>"]
     summary = [[r.label, r.setting, r.split, _pct(r.results["official"]["balanced_sr_f1"]),
-                _pct(r.results["strict"]["balanced_sr_f1"]), _pct(r.results["official"]["groups"]["Hard"]["SR-F1"]),
-                _pct(r.results["strict"]["groups"]["Hard"]["SR-F1"])] for r in runs]
+                _pct(r.results["strict"]["balanced_sr_f1"]), _pct(r.results["official"]["groups"][HARD]["SR-F1"]),
+                _pct(r.results["strict"]["groups"][HARD]["SR-F1"])] for r in runs]
     out.append(_html_table(["run", "setting", "split", "Balanced SR-F1 (official)", "Balanced SR-F1 (strict)",
                             "Hard SR-F1 (official)", "Hard SR-F1 (strict)"], summary))
     for k, run in enumerate(runs):

@@ -32,7 +32,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from unograsp.bench.naming import label_points  # the SoM mark rule: plans put ids where the images do
+from unograsp.unobench.marks import label_points  # the SoM mark rule: plans put ids where the images do
 from unograsp.obstruction import find_cycle
 from unograsp.reasoners import register
 from unograsp.reasoners.base import BaseReasoner, Request
@@ -109,7 +109,7 @@ class ImageAnalysis:
 
     @property
     def label_points(self) -> dict[int, tuple[int, int]]:
-        """Per visible object its SoM mark (:func:`unograsp.bench.naming.label_points`); empty without a map."""
+        """Per visible object its SoM mark (:func:`unograsp.unobench.marks.label_points`); empty without a map."""
         if self._points is None:
             self._points = label_points(self.instance_map) if self.instance_map is not None else {}
         return self._points

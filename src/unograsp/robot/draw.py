@@ -10,7 +10,7 @@ import numpy as np
 
 def step_image(obs, predicted: list[int], tr, target: int, title: str) -> np.ndarray:
     """RGB image: true tops outlined green, the target outlined yellow, predicted objects marked red."""
-    from unograsp.bench.naming import label_points
+    from unograsp.unobench.marks import label_points
 
     img = np.ascontiguousarray(obs.rgb, dtype=np.uint8).copy()
     inst = obs.instance_map

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from unograsp.scene import Intrinsics, ObjectInstance, SceneFormatError, View
+from unograsp.scene import Intrinsics, ObjectInstance, SceneFormatError, View, depth_cm_to_m
 
 REAL_WIDTH = 1944
 CROP_SIZE = 1200
@@ -101,12 +101,6 @@ def is_real(scene_dir: Path) -> bool:
         if _read_json(p).get("width") == REAL_WIDTH:
             return True
     return False
-
-
-def depth_cm_to_m(depth_cm: np.ndarray) -> np.ndarray:
-    """MetaGraspNet depth (centimetres, NaN = invalid) as float32 metres, 0 where invalid or <= 0."""
-    m = depth_cm.astype(np.float32) / np.float32(100.0)
-    return np.where(np.isfinite(m) & (m > 0), m, np.float32(0.0)).astype(np.float32)
 
 
 def _read_json(path: Path):

@@ -24,7 +24,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from unograsp.bench.naming import label_points
+from unograsp.unobench.marks import label_points
 from unograsp.scene import Intrinsics, ObjectInstance, Scene, View
 
 #: Colour words and the RGB they are drawn with (no grey: that is the floor).

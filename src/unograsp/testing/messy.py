@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
+from unograsp.difficulty import LEVELS as GROUPS
+
 NAMES = ["red box", "blue can", "café mug", "红色盒子", "toy gun", "Object 7 lid", "cat food", "path: tin",
          "bowl at home", "AT sign", "x", "green\tbottle"]
 JUNK = ["", " ", "\n", "\t", "So:", "…", "→", "ü", "🙂", "Path", "(3, 4)", "[1]", "</think>", "<think>", "<answer>",

@@ -21,6 +21,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from unograsp.difficulty import NO_OCC
+
 SCRIPTS = {"som": "evaluate_som.py", "nlp": "evaluate_nlp.py"}
 _MIRROR = "/work/.mirror/tev-fbk+UnoGrasp/repo"
 _IN_REPO = "unograsp/evaluation/"
@@ -108,7 +110,7 @@ def our_figures(result: dict) -> dict[str, str]:
         if not row["n"]:
             continue  # the released scripts print nothing for an empty group
         figs[f"{g} n"] = str(row["n"])
-        names = ("SR-P", "SR-R", "SR-F1", "MP_NED") + (("OP", "OR", "F1_rel") if g != "No-Occ" else ())
+        names = ("SR-P", "SR-R", "SR-F1", "MP_NED") + (("OP", "OR", "F1_rel") if g != NO_OCC else ())
         for name in names:
             figs[f"{g} {name}"] = f"{row[name]:.4f}"
     figs["Balanced SR-F1"] = f"{result['balanced_sr_f1']:.3f}"

@@ -15,8 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from unograsp.scene import Intrinsics
-from unograsp.sources.metagraspnet import depth_cm_to_m
+from unograsp.scene import Intrinsics, depth_cm_to_m
 from unograsp.unobench import layout
 from unograsp.unobench.gt import read_gt  # noqa: F401 - the one GT reader, also offered here
 from unograsp.unobench.layout import UnoBenchError

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from unograsp.bench.naming import label_points
+from unograsp.unobench.marks import label_points
 from unograsp.scene import Intrinsics, ObjectInstance, Scene, View
 
 from unograsp.sim import builder

@@ -135,12 +135,15 @@ def mp_ned(pred_paths: Sequence[Sequence[int]], gt_paths: Sequence[Sequence[int]
     if size > _EXACT_MAX:
         return _mp_ned_scipy(cost)
     if size <= 3:
-        # Every assignment tried in floats: one clearly below all others is the exact optimum
-        # (rounding moves a sum by far less than _GAP); near-ties are decided exactly below.
+        # Every assignment tried in floats: rounding moves a sum by far less than _GAP, so the
+        # exact optima are among those within _GAP of the least; near-ties of different floats
+        # are decided exactly below.
         tries = _float_sums(cost)
         best = min(tries)
         near = [k for k, value in enumerate(tries) if value - best <= _GAP]
-        if len(near) == 1:
+        if all(tries[k] == best for k in near):
+            # Every optimal assignment is among these, and they all sum to the same float
+            # (padding rows that swap, equal paths): that is scipy's value whichever it picks.
             return best / size
         perms = [_PERMUTATIONS[size][k] for k in near]
     else:

@@ -16,3 +16,82 @@ def test_core_imports_no_heavy_backend():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+# (module, what importing it may bring of unograsp): the modules every layer may use import nothing of ours
+FLOOR_MODULES = [
+    ("unograsp.difficulty", {"unograsp", "unograsp.difficulty"}),  # the four levels and their rule
+    ("unograsp.evaluation.metrics", {"unograsp", "unograsp.evaluation", "unograsp.evaluation.metrics"}),
+]
+
+
+def test_floor_modules_import_nothing_of_the_project():
+    for module, allowed in FLOOR_MODULES:
+        code = (f"import sys, {module}\n"
+                "print(sorted(m for m in sys.modules if m.startswith('unograsp')))\n")
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+        assert set(eval(out)) <= allowed, module
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """Module -> the project modules it imports anywhere in its text (top level or inside functions)."""
+    import ast
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[1] / "src"
+    paths = {".".join(p.relative_to(src).with_suffix("").parts).removesuffix(".__init__"): p
+             for p in (src / "unograsp").rglob("*.py")}
+    graph: dict[str, set[str]] = {m: set() for m in paths}
+    for mod, path in paths.items():
+        pkg = mod if path.name == "__init__.py" else mod.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    parts = pkg.split(".")[:len(pkg.split(".")) - node.level + 1]
+                    base = ".".join(parts + ([node.module] if node.module else []))
+                names = [base, *(f"{base}.{a.name}" for a in node.names)]
+            else:
+                continue
+            graph[mod].update(n for n in names if n in paths and n != mod)
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected parts of more than one node (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            part = []
+            while not part or part[-1] != v:
+                part.append(stack.pop())
+                on.discard(part[-1])
+            if len(part) > 1:
+                out.append(sorted(part))
+
+    for v in list(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_cycle_between_files_or_folders():
+    graph = _import_graph()
+    assert _cycles(graph) == []  # files
+    folder = lambda m: m.split(".")[1] if m.count(".") else m  # noqa: E731 - unograsp.bench.build -> bench
+    folders: dict[str, set[str]] = {}
+    for mod, deps in graph.items():
+        folders.setdefault(folder(mod), set()).update(folder(d) for d in deps if folder(d) != folder(mod))
+    assert _cycles(folders) == []  # e.g. bench -> unobench -> sources -> bench

@@ -5,7 +5,8 @@ Builds a realistic messy case with :func:`unograsp.testing.messy.make_case`
 20,000 GT queries and about 19,000 predictions, with one to three paths per
 answer, mangled tags, case and spacing variants, degree words, repeated and
 non-linking relations, junk parts, points off the objects, duplicates and
-unknown keys; ``safe``, so that the released scripts read every line), then runs, as separate processes with start-up included, the released
+unknown keys; ``safe``, so that the released scripts read every line), then runs,
+as separate processes with start-up included, the released
 ``evaluate_som.py`` / ``evaluate_nlp.py`` and ``unograsp eval`` with
 ``--protocol official`` and with ``--protocol both`` (official and strict in
 one process) on the same files, alternating the tools, and prints per

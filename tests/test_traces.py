@@ -424,7 +424,8 @@ def test_non_text_is_not_ok(value):
 _TOKENS = {
     "answer": ["<answer>", "</answer>", "<ANSWER>", "[", "]", " ", "\n", "1", ",", "x", "\t"],
     "points": ["<points ", "<POINTS ", "<points\n", "1", ".", "2", " ", ",", ">", "</points>", "</Points>", "\n", "a"],
-    "relations": [" at (1, 2)", " AT (3,4)", "at (5, 6)", "\nat (7, 8)", "\n\n", " is occluded by", " is mostly occluded by", "  ", "\n",
+    "relations": [" at (1, 2)", " AT (3,4)", "at (5, 6)", "\nat (7, 8)", "\n\n", " is occluded by",
+                  " is mostly occluded by", "  ", "\n",
                   "x", "y ", "(", ")", ",", "\t", " occluded by", "n" * 97, "m" * 101 + " "],
 }
 

@@ -239,7 +239,7 @@ def depth_to_uint16(depth_m: np.ndarray) -> np.ndarray:
 
 
 def depth_cm_to_m(depth_cm: np.ndarray) -> np.ndarray:
-    """Centimetres (MetaGraspNet's and UNOBench's ``.npz``, NaN = invalid) as float32 metres, 0 where invalid or <= 0."""
+    """Centimetres (MetaGraspNet's and UNOBench's ``.npz``, NaN = invalid) as float32 metres, 0 where invalid."""
     m = depth_cm.astype(np.float32) / np.float32(100.0)
     return np.where(np.isfinite(m) & (m > 0), m, np.float32(0.0)).astype(np.float32)
 

@@ -1,9 +1,9 @@
 """Unique object names for the NLP setting (spec §3).
 
 Every visible object has one label point (:func:`unograsp.unobench.marks.label_points`,
-the rule of the format's ``som_x``/``som_y``). Names are built from the object's colour, category and shape words. When a
-name repeats within an image, spatial words taken from the label points are
-added ("left red can", "top right red can"); each word is only used when it is
+the rule of the format's ``som_x``/``som_y``). Names are built from the object's
+colour, category and shape words. When a name repeats within an image, spatial
+words taken from the label points are added ("left red can", "top right red can"); each word is only used when it is
 strictly true of the points, so "the left red can" is the leftmost red can.
 When spatial words cannot separate a group, ordinal words are used ("second
 red can from the left"), then a longer description, then a number.

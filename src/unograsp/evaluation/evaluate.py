@@ -46,7 +46,8 @@ from typing import Any, NamedTuple
 from unograsp import traces
 from unograsp.difficulty import LEVELS as GROUPS
 from unograsp.difficulty import NO_OCC
-from unograsp.evaluation.metrics import METRICS, OFFICIAL_EPS, PATH_METRICS, mp_ned, pairs_of_paths, set_prf  # noqa: F401
+from unograsp.evaluation.metrics import METRICS, PATH_METRICS  # noqa: F401 - offered here too
+from unograsp.evaluation.metrics import OFFICIAL_EPS, mp_ned, pairs_of_paths, set_prf
 from unograsp.evaluation.readers import as_int, check_gt_row, image_id_of
 
 REAL_CROP_OFFSET = (372, 0)  # (1944 - 1200) / 2: real images are centre-cropped to 1200x1200

@@ -21,6 +21,7 @@ def test_core_imports_no_heavy_backend():
 # (module, what importing it may bring of unograsp): the modules every layer may use import nothing of ours
 FLOOR_MODULES = [
     ("unograsp.difficulty", {"unograsp", "unograsp.difficulty"}),  # the four levels and their rule
+    ("unograsp.degrees", {"unograsp", "unograsp.degrees"}),  # the severity words of one obstruction
     ("unograsp.evaluation.metrics", {"unograsp", "unograsp.evaluation", "unograsp.evaluation.metrics"}),
 ]
 

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from unograsp.scene import View
-from unograsp.traces.write import degree_word  # the one definition; re-exported here
+from unograsp.degrees import degree_word  # the one definition, offered here too
 
 DEFAULT_MIN_EDGE_RATIO = 0.01
 

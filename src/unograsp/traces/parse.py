@@ -17,6 +17,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
+from unograsp.degrees import DEGREES
 from unograsp.traces.relations import RelationFinder
 
 PROTOCOLS = ("official", "strict")
@@ -74,7 +75,7 @@ class _Options(NamedTuple):
 
 
 _NUM = r"([\d\.]+)"
-_DEGREE = r"(?:(?:slightly|partially|mostly|heavily)\s+)?"
+_DEGREE = rf"(?:(?:{'|'.join(DEGREES)})\s+)?"
 
 OFFICIAL = _Options(
     name="official",

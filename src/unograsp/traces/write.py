@@ -12,26 +12,12 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from unograsp.degrees import degree_word  # the one definition, offered here too
 from unograsp.traces.prompts import check_style
 
 # What the writers need per edge: ``(ratio, (x, y))``, either part may be None.
 RelationInfo = tuple[float | None, tuple[int, int] | None]
 Relation = Any  # an obstruction ``Edge`` (``.ratio``, ``.point``) or a RelationInfo
-
-
-def degree_word(ratio: float) -> str:
-    """Severity word of a ratio (spec §1): slightly < 0.10 <= partially < 0.40 <= mostly < 0.70 <= heavily.
-
-    The one definition: ``unograsp.obstruction`` re-exports it (traces imports
-    nothing of the graph modules, so there is no cycle).
-    """
-    if ratio < 0.10:
-        return "slightly"
-    if ratio < 0.40:
-        return "partially"
-    if ratio < 0.70:
-        return "mostly"
-    return "heavily"
 
 
 def _info(relations: Mapping | None, key: tuple[int, int]) -> tuple[float | None, tuple | None]:

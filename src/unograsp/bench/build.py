@@ -13,17 +13,20 @@ from __future__ import annotations
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 from unograsp.bench import naming, splits, stats
 from unograsp.bench.som import draw_marks
+from unograsp.difficulty import NO_OCC
 from unograsp.errors import UsageError
 from unograsp.obstruction import compute_graph
 from unograsp.query import DIFFICULTIES, ViewQueries
 from unograsp.scene import SceneFormatError, View, encode_png
 from unograsp.traces import STYLES
 from unograsp.unobench import layout, records
+from unograsp.unobench.marks import label_points
 from unograsp.unobench.writer import BenchWriter, depth_mm, encode_instance_map, write_json
 from unograsp.versions import versions
 
@@ -46,7 +49,7 @@ class BuildConfig:
     keep_cycles: bool = False
     max_paths: int = 10_000
     images: bool = True
-    executor: str = "local"
+    backend: str = "local"
     workers: int = 1
     hf_export: bool = False
 
@@ -107,7 +110,7 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
     res.kept, res.graph = True, graph
     points: dict[int, tuple[int, int]] = {}
     if view is not None:
-        points = naming.label_points(view.instance_map, view.object_ids)
+        points = label_points(view.instance_map, view.object_ids)
         words = {i: (o.category, o.colour, o.shape) for i, o in view.objects.items()}
         names = naming.assign_names(words, points)
         res.names = {i: (names[i], points[i]) for i in sorted(names)}
@@ -217,38 +220,30 @@ def _run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
 
 
 def _run_all(units, cfg: BuildConfig, progress) -> list[ViewResult]:
-    out: list[ViewResult] = []
-    if cfg.executor == "ray":
-        from unograsp.errors import require
+    """Every unit's results, in unit order whatever order the workers finish in (so the build's bytes are)."""
+    from unograsp.workers import run_units
 
-        ray = require("ray", "ray")
-        # Join a cluster someone else started; one we start is ours to stop, so no global state outlives the build.
-        started = not ray.is_initialized()
-        if started:
-            ray.init(num_cpus=cfg.workers, include_dashboard=False, log_to_driver=False)
-        try:
-            remote = ray.remote(run_unit)
-            pending = [remote.remote(u, cfg) for u in units]
-            for ref in pending:
-                out.extend(ray.get(ref))
-                progress()
-        finally:
-            if started:
-                ray.shutdown()
-        return out
-    if cfg.workers <= 1:
-        for u in units:
-            out.extend(run_unit(u, cfg))
-            progress()
-        return out
-    from unograsp.workers import WorkerPool
+    out: list[list[ViewResult]] = [[] for _ in units]
 
-    # Ctrl-C reaches this process only; it ends the workers at once instead of waiting for them.
-    with WorkerPool(max_workers=cfg.workers) as pool:
-        for res in pool.map(run_unit, units, [cfg] * len(units), chunksize=1):
-            out.extend(res)
-            progress()
-    return out
+    def collect(numbered: tuple[int, tuple[str, Any]], results: list[ViewResult]) -> None:
+        out[numbered[0]] = results
+        progress()
+
+    run_units(partial(_run_numbered, cfg=cfg), enumerate(units), backend=cfg.backend, workers=cfg.workers,
+              on_result=collect, on_crash=_crashed)
+    return [r for results in out for r in results]
+
+
+def _run_numbered(numbered: tuple[int, tuple[str, Any]], cfg: BuildConfig) -> list[ViewResult]:
+    return run_unit(numbered[1], cfg)
+
+
+def _crashed(numbered: tuple[int, tuple[str, Any]]) -> list[ViewResult]:
+    """The one result of a unit that killed its worker process (also when run alone): counted as unreadable."""
+    kind, arg = numbered[1]
+    where = arg if kind == "native" else f"{arg[0]} view {arg[1]}"
+    return [ViewResult(Path(arg if kind == "native" else arg[0]).name, -1, kept=False,
+                       error=f"{where}: the worker process crashed on it (also when run alone)")]
 
 
 # The packages whose versions can change a build's bytes.
@@ -296,10 +291,10 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
         answer = split != "test"
         items = [(iid, r, q) for iid, r in per_split[split] for q in r.queries]
         if split == "test" and cfg.no_occ_test is not None:
-            no_occ = [(iid, q.target) for iid, _, q in items if q.difficulty == "No-Occ"]
+            no_occ = [(iid, q.target) for iid, _, q in items if q.difficulty == NO_OCC]
             keep = splits.sample_no_occ(no_occ, cfg.no_occ_test, cfg.seed)
             summary["no_occ_test_dropped"] += len(no_occ) - len(keep)
-            items = [it for it in items if it[2].difficulty != "No-Occ" or (it[0], it[2].target) in keep]
+            items = [it for it in items if it[2].difficulty != NO_OCC or (it[0], it[2].target) in keep]
         som, nlp = (lambda style=None: layout.records_name(split, "som", style),
                     lambda style=None: layout.records_name(split, "nlp", style))
         for iid, r, q in items:
@@ -343,7 +338,7 @@ def command_for(cfg: BuildConfig) -> list[str]:
     cmd = ["unograsp", "build", "--scenes", cfg.scenes, "--out", cfg.out, "--source", cfg.source,
            "--style", cfg.style, "--seed", str(cfg.seed), "--split", ":".join(f"{v:g}" for v in cfg.split),
            "--min-edge-ratio", repr(cfg.min_edge_ratio), "--min-visible", repr(cfg.min_visible),
-           "--max-paths", str(cfg.max_paths), "--executor", cfg.executor, "--workers", str(cfg.workers)]
+           "--max-paths", str(cfg.max_paths), "--backend", cfg.backend, "--workers", str(cfg.workers)]
     if cfg.no_occ_test is not None:
         cmd += ["--no-occ-test", str(cfg.no_occ_test)]
     cmd += [flag for flag, on in (("--keep-cycles", cfg.keep_cycles), ("--no-images", not cfg.images),

@@ -36,8 +36,9 @@ from typing import Any
 
 from unograsp.errors import UsageError
 from unograsp.evaluation.cli import NO_RELATIONS, _pct
-from unograsp.evaluation.evaluate import GROUPS
-from unograsp.evaluation.evaluate import METRICS as _SHOWN
+from unograsp.difficulty import HARD
+from unograsp.difficulty import LEVELS as GROUPS
+from unograsp.evaluation.metrics import METRICS as _SHOWN
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -217,8 +218,8 @@ def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: 
            "Left: ground truth, right: prediction (target red, objects to remove green, arrows point up a path)."
            "</p>"]
     summary = [[r.label, r.setting, r.split, _pct(r.results["official"]["balanced_sr_f1"]),
-                _pct(r.results["strict"]["balanced_sr_f1"]), _pct(r.results["official"]["groups"]["Hard"]["SR-F1"]),
-                _pct(r.results["strict"]["groups"]["Hard"]["SR-F1"])] for r in runs]
+                _pct(r.results["strict"]["balanced_sr_f1"]), _pct(r.results["official"]["groups"][HARD]["SR-F1"]),
+                _pct(r.results["strict"]["groups"][HARD]["SR-F1"])] for r in runs]
     out.append(_html_table(["run", "setting", "split", "Balanced SR-F1 (official)", "Balanced SR-F1 (strict)",
                             "Hard SR-F1 (official)", "Hard SR-F1 (strict)"], summary))
     for k, run in enumerate(runs):
@@ -310,13 +311,11 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
     for k, run in enumerate(runs_in):
         gt = bench.gt(run.split)
         loaded = load_predictions(run.path)
-        cache: dict = {}  # each text's protocol-free reading, shared by the two protocols (as `eval --protocol both`)
         for proto in ("official", "strict"):
             # Only the official per-query records are shown.
             run.results[proto] = evaluate(gt, loaded.records, run.setting, proto,
                                           instance_map_loader=masks if run.setting == "nlp" else None,
-                                          malformed_lines=loaded.malformed, per_query=proto == "official",
-                                          parse_cache=cache)
+                                          malformed_lines=loaded.malformed, per_query=proto == "official")
         if not run.results["official"]["coverage"]["predicted"]:
             raise UsageError(f"--pred {run.path}: none of its {len(loaded.records)} records matches a GT query of "
                              f"split {run.split} in --bench {bench_dir}; wrong bench, split or file?")

@@ -46,11 +46,12 @@ class Broken:
 
 
 def oracle():
-    return Contestant("oracle", lambda b: reasoners.make("oracle", bench=b, split="test"), per_step=True)
+    # The oracle reads the step's in-memory answers (the operator's graph), handed to it as ``answers``.
+    return Contestant("oracle", lambda answers: reasoners.make("oracle", {"answers": answers}))
 
 
 def fixed(name, text):
-    return Contestant(name, lambda b: Fixed(text))
+    return Contestant(name, lambda answers: Fixed(text))
 
 
 @pytest.mark.parametrize("ids, expect", [
@@ -88,7 +89,7 @@ def test_closed_mode_oracle_removes_exactly_the_two_obstructors(tmp_path):
 @pytest.mark.parametrize("contestant", [
     fixed("junk", "I would rather not say."),             # no answer block at all
     fixed("junk", "<answer>[banana]</answer>"),           # an answer that is no id list
-    Contestant("broken", lambda b: Broken()),             # a reasoner that raises
+    Contestant("broken", lambda answers: Broken()),       # a reasoner that raises
 ])
 def test_junk_is_an_invalid_step_not_a_crash(tmp_path, contestant):
     res = Episode(FakeRobot(STACK), SCENARIO, [contestant], StepLog(tmp_path / "log.jsonl")).run_paper()
@@ -121,7 +122,7 @@ def test_an_extra_removal_is_counted(tmp_path):
         def reason(self, requests):
             return [next(answers)]
 
-    c = Contestant("scripted", lambda b: Scripted(""))
+    c = Contestant("scripted", lambda answers: Scripted(""))
     r = Episode(FakeRobot(shapes), SCENARIO, [c], StepLog(tmp_path / "log.jsonl")).run_closed(c)
     assert r.success and r.extra_removals == 1 and r.valid_steps == 3
 
@@ -133,8 +134,19 @@ def test_logged_steps_are_replayed_not_asked_again(tmp_path):
     # Keep step 0, tear step 1 in half (kill -9 mid-write), drop the rest.
     log_path.write_text(lines[0] + "\n" + lines[1][:20])
     calls = []
-    c = Contestant("oracle", lambda b: calls.append(b) or reasoners.make("oracle", bench=b, split="test"),
-                   per_step=True)
+
+    class Counted:
+        """The oracle, counting the requests it is asked."""
+
+        def __init__(self, answers):
+            self.inner = reasoners.make("oracle", {"answers": answers})
+            self.inputs, self.reads_image_file = self.inner.inputs, False
+
+        def reason(self, requests):
+            calls.extend(requests)
+            return self.inner.reason(requests)
+
+    c = Contestant("oracle", Counted)
     again = Episode(FakeRobot(STACK), SCENARIO, [c], StepLog(log_path)).run_paper()
     assert len(calls) == 2  # steps 1 and 2 asked again, step 0 replayed
     assert again["oracle"].to_dict() | {"seconds_reason": 0} == first["oracle"].to_dict() | {"seconds_reason": 0}

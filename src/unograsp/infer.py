@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from unograsp.errors import UsageError, check_folder, writable_file
+from unograsp.reasoners import spec
 from unograsp.reasoners.base import Request
 from unograsp.reasoners.failures import FailedOutput, RunAborted
 from unograsp.versions import versions
@@ -35,24 +36,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reasoner", default="geometric",
                    help="geometric, oracle (reads the GT), qwen, vllm, openai, gemini (default geometric)")
     p.add_argument("--out", required=True, help="predictions JSONL; PRED.config.json is written beside it")
-    p.add_argument("--model", help="model folder or id (qwen, vllm, openai, gemini)")
-    p.add_argument("--style", help="SoM reasoning style of the answers (geometric, oracle; default: from the prompt)")
     p.add_argument("--batch-size", type=int, default=8, help="requests per reasoner call (default 8)")
     p.add_argument("--limit", type=int, help="only the first N queries of the split")
-    p.add_argument("--icl", action="store_true", help="prepend three train examples (no, one, several paths)")
-    p.add_argument("--icl-split", default="train", help="split the ICL examples come from (default train)")
-    p.add_argument("--base-url", help="server URL (openai: e.g. http://localhost:8000/v1; gemini: endpoint)")
-    p.add_argument("--api-key-env", help="environment variable holding the API key")
-    p.add_argument("--temperature", type=float, help="sampling temperature (models; default 0, gemini 0.1)")
-    p.add_argument("--max-new-tokens", type=int, help="generation budget in new tokens (default 8192: long Hard traces fit)")
-    p.add_argument("--min-pixels", type=int, help="Qwen processor min_pixels")
-    p.add_argument("--max-pixels", type=int, help="Qwen processor max_pixels")
-    p.add_argument("--rpm", type=float, help="API requests per minute (default 60)")
-    p.add_argument("--retries", type=int, help="API retries with exponential backoff (default 5)")
     p.add_argument("--cache", help="API response cache (sqlite; default PRED.cache.sqlite)")
     p.add_argument("--no-cache", action="store_true", help="do not read or write the API cache")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="extra reasoner setting (JSON value or string), repeatable")
+    spec.add_arguments(p)  # the reasoner flags, shared with `robot run`
     p.add_argument("--restart", action="store_true", help="discard existing predictions instead of resuming")
     p.add_argument("--retry-failed", action="store_true", help="on resume, redo records that failed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -187,37 +175,13 @@ def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str]
     return req
 
 
-def _parse_set(items: list[str]) -> dict[str, Any]:
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise UsageError(f"--set {item!r}: expected KEY=VALUE")
-        try:
-            out[key.replace("-", "_")] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key.replace("-", "_")] = value
-    return out
-
-
 def make_reasoner(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:
-    """Build the reasoner from the flags with :func:`unograsp.reasoners.make`; returns it and the given settings."""
-    from unograsp import reasoners
-
-    given = {k: getattr(args, k) for k in ("model", "style", "base_url", "api_key_env", "temperature",
-                                           "max_new_tokens", "min_pixels", "max_pixels", "rpm", "retries")
-             if getattr(args, k, None) is not None}
-    given.update(_parse_set(args.set))
+    """Build the reasoner from the flags (:func:`unograsp.reasoners.spec.from_args`); returns it and the given settings."""
+    rs = spec.from_args(args, args.reasoner, icl_bench=args.bench)
     context: dict[str, Any] = {"bench": args.bench, "split": args.split, "setting": args.setting,
                                "cache_path": None if args.no_cache
                                else args.cache or str(out.with_name(out.stem + ".cache.sqlite"))}
-    if args.icl:
-        if not reasoners.takes(args.reasoner, "examples"):
-            raise UsageError(f"--icl does not apply to the {args.reasoner} reasoner")
-        from unograsp.reasoners.icl import select_examples
-
-        context["examples"] = select_examples(args.bench, args.setting, split=args.icl_split)
-    return reasoners.make(args.reasoner, context, **given), given
+    return rs.build(context), dict(rs.given)
 
 
 # --------------------------------------------------------------------- run
@@ -239,23 +203,10 @@ def _answer_batch(reasoner: Any, batch: list[Request]) -> list[tuple[str, str | 
 
 def check_options(args: argparse.Namespace) -> None:
     """Every option that can be wrong on its own, checked before any work."""
-    import math
-
-    from unograsp.traces import STYLES
-
-    for flag, value, low in (("--batch-size", args.batch_size, 1), ("--limit", args.limit, 1),
-                             ("--retries", args.retries, 0), ("--max-new-tokens", args.max_new_tokens, 1),
-                             ("--min-pixels", args.min_pixels, 1), ("--max-pixels", args.max_pixels, 1)):
+    for flag, value, low in (("--batch-size", args.batch_size, 1), ("--limit", args.limit, 1)):
         if value is not None and value < low:
             raise UsageError(f"{flag} {value}: must be {low} or more")
-    if args.min_pixels and args.max_pixels and args.min_pixels > args.max_pixels:
-        raise UsageError(f"--min-pixels {args.min_pixels} is above --max-pixels {args.max_pixels}")
-    if args.rpm is not None and not (math.isfinite(args.rpm) and args.rpm > 0):
-        raise UsageError(f"--rpm {args.rpm}: must be a positive number of requests per minute")
-    if args.temperature is not None and not (math.isfinite(args.temperature) and args.temperature >= 0):
-        raise UsageError(f"--temperature {args.temperature}: must be 0 or more")
-    if args.style is not None and args.style not in (*STYLES, "auto"):
-        raise UsageError(f"--style {args.style!r}: choose one of {', '.join(STYLES)} or auto")
+    spec.check_flags(args)
     writable_file(args.out, "--out")
     if args.cache and not args.no_cache:
         writable_file(args.cache, "--cache")

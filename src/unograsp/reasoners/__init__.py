@@ -56,16 +56,16 @@ def make(name: str, context: Mapping[str, Any] | None = None, **settings: Any) -
     Raises:
         UsageError: unknown name, a setting that does not apply, or settings the reasoner refuses.
     """
-    factory = _factory(name)
-    accepted, open_kwargs = _accepted(factory)
+    build = factory(name)
+    names, open_kwargs = accepted(build)
     given = {k: v for k, v in settings.items() if v is not None}
-    unknown = sorted(set(given) - accepted)
+    unknown = sorted(set(given) - names)
     if unknown and not open_kwargs:
         raise UsageError(f"{', '.join(unknown)} does not apply to the {name} reasoner "
-                         f"(its settings: {', '.join(sorted(accepted - {'examples'}))})")
-    kwargs = {**given, **{k: v for k, v in (context or {}).items() if k in accepted}}
+                         f"(its settings: {', '.join(sorted(names - {'examples'}))})")
+    kwargs = {**given, **{k: v for k, v in (context or {}).items() if k in names}}
     try:
-        return factory(**kwargs)
+        return build(**kwargs)
     except UsageError:
         raise
     except (TypeError, ValueError, KeyError, AttributeError, IndexError, OverflowError) as exc:
@@ -76,10 +76,10 @@ def make(name: str, context: Mapping[str, Any] | None = None, **settings: Any) -
 
 def takes(name: str, setting: str) -> bool:
     """Whether the reasoner takes ``setting`` (e.g. ``examples`` for ICL)."""
-    return setting in _accepted(_factory(name))[0]
+    return setting in accepted(factory(name))[0]
 
 
-def _accepted(factory: Callable[..., Reasoner]) -> tuple[set[str], bool]:
+def accepted(factory: Callable[..., Reasoner]) -> tuple[set[str], bool]:
     """The setting names a factory takes (parameters and its ``Settings`` fields), and whether any other is
     left to the factory to judge (a ``**kwargs`` without a ``Settings`` dataclass)."""
     params = inspect.signature(factory).parameters
@@ -91,11 +91,17 @@ def _accepted(factory: Callable[..., Reasoner]) -> tuple[set[str], bool]:
     return names, open_kwargs
 
 
-def _factory(name: str) -> Callable[..., Reasoner]:
+def factory(name: str) -> Callable[..., Reasoner]:
+    """The registered class or factory of ``name``.
+
+    Raises:
+        UsageError: unknown name (the message lists the known ones).
+    """
     _load_builtins()
     if name not in REGISTRY:
         raise UsageError(f"unknown reasoner {name!r}; choose one of {', '.join(sorted(REGISTRY))}")
     return REGISTRY[name]
 
 
-__all__ = ["REGISTRY", "BaseReasoner", "Reasoner", "Request", "available", "make", "register", "takes"]
+__all__ = ["REGISTRY", "BaseReasoner", "Reasoner", "Request", "accepted", "available", "factory", "make", "register",
+           "takes"]

@@ -83,11 +83,14 @@ class BaseReasoner:
         inputs: what the runner must load into each request beyond the image path, from
             "rgb", "depth", "instance_map", "intrinsics" and "names".
         reads_answer: True only for the oracle (marks results as not a model's).
+        reads_image_file: whether it opens the file at ``image_path`` (model reasoners); a caller that
+            holds the image in memory (the robot loop) writes that one file only for such a reasoner.
     """
 
     name: ClassVar[str] = "base"
     inputs: ClassVar[frozenset[str]] = frozenset()
     reads_answer: ClassVar[bool] = False
+    reads_image_file: ClassVar[bool] = True
     #: The dataclass of a reasoner's settings (one field per setting, with its default), or None.
     Settings: ClassVar[type | None] = None
     #: What ``model`` must name, for a reasoner that cannot run without one (None: it can).

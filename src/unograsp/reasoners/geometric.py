@@ -386,6 +386,7 @@ class GeometricReasoner(BaseReasoner):
 
     name = "geometric"
     inputs = frozenset({"depth", "instance_map", "names"})
+    reads_image_file = False  # image_path only keys its cache
     Settings = GeometricSettings
 
     def __init__(self, **settings: Any) -> None:

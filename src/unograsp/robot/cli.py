@@ -18,6 +18,7 @@ from pathlib import Path
 
 from unograsp.errors import UsageError
 from unograsp.progress import progress_bar
+from unograsp.reasoners import spec
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -43,18 +44,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--no-images", action="store_true", help="no per-step images")
     r.add_argument("--animate", action="store_true", help="a GIF per scenario (needs imageio)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
-    for flag in ("--model", "--style", "--base-url", "--api-key-env"):
-        r.add_argument(flag, help="as for `unograsp infer`")
-    r.add_argument("--temperature", type=float)
-    r.add_argument("--max-new-tokens", type=int)
-    r.add_argument("--min-pixels", type=int)
-    r.add_argument("--max-pixels", type=int)
-    r.add_argument("--rpm", type=float)
-    r.add_argument("--retries", type=int)
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra reasoner setting")
-    r.add_argument("--icl", action="store_true", help="ICL examples (from --icl-bench)")
-    r.add_argument("--icl-bench", help="benchmark folder the ICL examples come from")
-    r.add_argument("--icl-split", default="train")
+    r.add_argument("--robot", default="sim",
+                   help="the robot: sim (MuJoCo), replay (a recorded episode per scenario), or an installed "
+                        "adapter (entry point group unograsp.robots; docs/ROBOT.md)")
+    r.add_argument("--operator", default="sim",
+                   help="who supplies the truth and the resets: sim (from the amodal masks) or human (at the terminal)")
+    r.add_argument("--record", metavar="DIR",
+                   help="record every scenario as an episode folder under DIR (and DIR/suite.json to replay them)")
+    spec.add_arguments(r, icl_bench=True)  # the reasoner flags, as for `unograsp infer`
 
 
 def run(args: argparse.Namespace) -> int:
@@ -83,7 +80,7 @@ def _scenarios(args) -> int:
     return 0
 
 
-def _check_run(args, suite: dict) -> None:
+def _check_run(args, suite: dict) -> list:
     from unograsp import reasoners
 
     known = reasoners.available()
@@ -96,10 +93,9 @@ def _check_run(args, suite: dict) -> None:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
     if args.icl and not args.icl_bench:
         raise UsageError("--icl needs --icl-bench (a benchmark whose train split gives the examples)")
-    if args.icl:
-        for name in args.reasoner:
-            if not reasoners.takes(name, "examples"):
-                raise UsageError(f"--icl does not apply to the {name} reasoner")
+    spec.check_flags(args)
+    specs = [spec.from_args(args, name, icl_bench=args.icl_bench) for name in args.reasoner]
+    _check_robot(args)
     if not suite["scenarios"]:
         raise UsageError(f"--suite {args.suite}: holds no scenarios")
     if args.arm != "none":
@@ -116,28 +112,48 @@ def _check_run(args, suite: dict) -> None:
         diff = [k for k in new if old.get(k) != new[k]]
         if diff:
             raise UsageError(f"--out {out} holds a run with other settings ({', '.join(diff)}); use another --out")
+    return specs
+
+
+def _check_robot(args) -> None:
+    """The robot, the operator and what they need, checked before any work."""
+    from unograsp.robot import robots
+    from unograsp.robot.operators import OPERATORS
+
+    robots.factory(args.robot)  # an unknown name or an adapter that does not load: one line, exit 2
+    if args.operator not in OPERATORS:
+        raise UsageError(f"unknown operator {args.operator!r}; choose one of {', '.join(OPERATORS)}")
+    if args.operator == "human" and (args.workers != 1 or args.backend != "local"):
+        raise UsageError("--operator human: one person answers at one terminal; use --workers 1 --backend local")
+    if args.record:
+        rec = Path(args.record)
+        if rec.exists() and not rec.is_dir():
+            raise UsageError(f"--record {rec}: exists and is not a folder")
 
 
 def _identity(args) -> dict:
     return {"suite": str(Path(args.suite).resolve()), "reasoners": list(args.reasoner), "mode": args.mode,
             "executor": args.executor, "setting": args.setting, "seed": args.seed, "limit": args.limit,
             "model": args.model, "style": args.style, "icl": args.icl,
-            # Only when set, so that runs from before --arm existed still resume.
-            **({"arm": args.arm} if args.arm != "none" else {})}
+            # Only when set, so that runs from before --arm, --robot and --operator existed still resume.
+            **({"arm": args.arm} if args.arm != "none" else {}),
+            **({"robot": args.robot} if args.robot != "sim" else {}),
+            **({"operator": args.operator} if args.operator != "sim" else {})}
 
 
 def _run(args) -> int:
     from unograsp.robot.results import aggregate, markdown_table, print_table
-    from unograsp.robot.runner import REASONER_FLAGS, run_all
+    from unograsp.robot.runner import run_all
     from unograsp.robot.scenarios import load_suite
 
     suite = load_suite(Path(args.suite))
     if args.limit is not None:
         suite["scenarios"] = suite["scenarios"][: max(0, args.limit)]
-    _check_run(args, suite)
-    from unograsp.sim.gl import check_gl
+    specs = _check_run(args, suite)
+    if args.robot == "sim":
+        from unograsp.sim.gl import check_gl
 
-    check_gl()
+        check_gl()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "run_config.json").write_text(json.dumps({
@@ -146,12 +162,13 @@ def _run(args) -> int:
     opts = {"reasoners": list(args.reasoner), "mode": args.mode, "executor": args.executor, "arm": args.arm,
             "out": str(out),
             "setting": args.setting, "seed": args.seed, "images": not args.no_images, "animate": args.animate,
-            "workers": args.workers, "backend": args.backend, "set": args.set, "icl": args.icl,
-            "icl_bench": args.icl_bench, "icl_split": args.icl_split,
-            **{k: getattr(args, k) for k in REASONER_FLAGS}}
+            "workers": args.workers, "backend": args.backend, "specs": specs, "robot": args.robot,
+            "operator": args.operator, "record": str(Path(args.record).resolve()) if args.record else None}
     rows: list[dict] = []
     t0 = time.perf_counter()
-    with progress_bar(len(suite["scenarios"]), disable=args.quiet, label="robot") as advance:
+    # A person answering at the terminal gets no progress bar between the questions.
+    with progress_bar(len(suite["scenarios"]), disable=args.quiet or args.operator == "human",
+                      label="robot") as advance:
         def on_rows(r: list[dict]) -> None:
             rows.extend(r)
             ok = sum(x["result"]["success"] for x in r)
@@ -164,6 +181,11 @@ def _run(args) -> int:
     (out / "results.json").write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
     (out / "episodes.jsonl").write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
     (out / "results.md").write_text(markdown_table(results))
+    if args.record:
+        from unograsp.robot.scenarios import write_replay_suite
+
+        print(f"recorded {len(suite['scenarios'])} episode(s): replay with --robot replay --suite "
+              f"{write_replay_suite(suite, Path(args.record))}", file=sys.stderr)
     print_table(results)
     print(f"{len(suite['scenarios'])} scenarios, {len(args.reasoner)} reasoner(s), "
           f"{time.perf_counter() - t0:.1f} s -> {out / 'results.json'}", file=sys.stderr)

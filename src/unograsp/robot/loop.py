@@ -8,6 +8,10 @@ obstructor. ``closed`` mode has no reset: each reasoner's own removals make
 its next state, and an episode ends when the target is lifted, after
 k_max + 3 steps, or after 2 failed grasps in a row.
 
+Each step's request is made in memory by the builder's functions
+(:mod:`unograsp.robot.step`); the operator (:mod:`unograsp.robot.operators`)
+supplies the truth, judges each prediction and resets the bin.
+
 Every step is appended to the scenario's JSONL log (flushed and fsynced).
 A rerun replays a logged step with the logged reasoner output instead of
 asking again; the rest (physics included) is deterministic, so a killed
@@ -24,7 +28,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from unograsp.robot.observe import current_graph, predicted_ids, request_for, truth, view_of, write_bench
+from unograsp.robot.observe import predicted_ids, view_of
+from unograsp.robot.step import StepAnswers, StepBench
 
 FAILS_IN_A_ROW = 2  # VGN/GIGA's clutter-removal rule
 EXTRA_STEPS = 3  # closed mode's budget beyond k_max
@@ -50,34 +55,39 @@ class Scenario:
 
 @dataclass
 class Contestant:
-    """A reasoner in a run; ``make(bench_dir)`` builds it (once, or per step when it reads the bench)."""
+    """A reasoner in a run; ``make(answers)`` builds it once.
+
+    ``answers`` (:class:`~unograsp.robot.step.StepAnswers`) is the current
+    step's ground truth, for the oracle alone (``reasoners.make`` hands it
+    only to a reasoner that takes ``answers``).
+    """
 
     name: str
-    make: Callable[[str], Any]
-    per_step: bool = False
-    inputs: frozenset = frozenset()
+    make: Callable[[StepAnswers], Any]
+    answers: StepAnswers = field(default_factory=StepAnswers)
     _built: Any = None
 
-    def answer(self, bench_dir: Path, target: int, setting: str) -> str:
+    def answer(self, step: StepBench, target: int, setting: str) -> str:
         from unograsp.reasoners.failures import FailedOutput
 
-        if self.per_step or self._built is None:
-            reasoner = self.make(str(bench_dir))
-            if not self.per_step:
-                self._built = reasoner
-        else:
-            reasoner = self._built
-        req = request_for(bench_dir, target, setting, frozenset(getattr(reasoner, "inputs", self.inputs)))
+        if self._built is None:
+            self._built = self.make(self.answers)
+        reasoner = self._built
+        req = step.request(target, setting, reasoner)
         if req is None:
             return ""
+        self.answers.step = step
         try:
             out = reasoner.reason([req])[0]
         except Exception as exc:  # noqa: BLE001 - a reasoner that breaks is an invalid step, not a crash
             return f"[reasoner error: {type(exc).__name__}: {exc}]"
         finally:
-            if self.per_step and hasattr(reasoner, "close"):
-                reasoner.close()
+            self.answers.step = None
         return "" if isinstance(out, FailedOutput) else str(out)
+
+    def close(self) -> None:
+        if self._built is not None and hasattr(self._built, "close"):
+            self._built.close()
 
 
 class StepLog:
@@ -163,8 +173,12 @@ class Episode:
 
     def __init__(self, robot, scenario: Scenario, contestants: list[Contestant], log: StepLog, setting: str = "som",
                  seed: int = 0, style: str = "ratio_only", on_step: Callable[[dict], None] | None = None,
-                 images: Path | None = None):
-        self.robot, self.sc, self.contestants, self.log = robot, scenario, contestants, log
+                 images: Path | None = None, operator=None):
+        from unograsp.robot.operators import Bin, SimOperator
+
+        # The operator (default: the simulator's own) supplies the truth and the resets; the loop drives a Bin.
+        self.operator = operator if operator is not None else SimOperator(robot)
+        self.robot, self.sc, self.contestants, self.log = Bin(robot, self.operator), scenario, contestants, log
         self.setting, self.seed, self.style = setting, seed, style
         self.on_step = on_step or (lambda row: None)
         self.images = images
@@ -175,14 +189,21 @@ class Episode:
         obs = self.robot.observe()
         self._t_observe = time.perf_counter() - t  # rendering (simulation) or the camera and segmenter (real)
         view = view_of(obs)
-        graph, cut = current_graph(view)
-        tr = truth(graph, self.sc.target, cut)
-        folder = tmp / f"step{step:02d}"
-        write_bench(view, graph, folder, self.sc.id, self.seed, self.style)
+        tr, graph = self.operator.look(obs, view, self.sc.target)
+        # The builder's one-image benchmark of this view, in memory (a model reasoner's image file alone is written).
+        folder = StepBench(view, graph, tmp / f"step{step:02d}", self.sc.id, self.seed, self.style)
         return obs, view, tr, folder
 
-    def _ask(self, c: Contestant, episode: str, step: int, folder: Path, obs) -> tuple[str, float, dict | None]:
+    def judge(self, ids: list[int], tr, present: list[int], target: int) -> str | None:
+        """Why the prediction just asked for is not a valid next removal, by the operator (None when it is)."""
+        name, old = getattr(self, "_asked", ("", None))
+        if old is not None and self.operator.asks_person:
+            return old["invalid_reason"]  # a person is not asked twice about a logged step
+        return self.operator.judge(ids, tr, present, target, who=name)
+
+    def _ask(self, c: Contestant, episode: str, step: int, folder: StepBench, obs) -> tuple[str, float, dict | None]:
         row = self.log.rows.get((episode, step, c.name))
+        self._asked = (c.name, row)
         if row is not None:
             return row["output"], row["seconds_reason"], row
         t = time.perf_counter()
@@ -221,7 +242,7 @@ class Episode:
                     r = res[c.name]
                     text, t_reason, old = self._ask(c, "paper", step, folder, obs)
                     ids = predicted_ids(text, self.setting, self.sc.target, obs.instance_map)
-                    reason = validate(ids, tr, self.robot.present(), self.sc.target)
+                    reason = self.judge(ids, tr, self.robot.present(), self.sc.target)
                     outcome, t_sim = None, 0.0
                     if reason is None:
                         if old is not None and old.get("outcome") is not None:
@@ -273,7 +294,7 @@ class Episode:
                 text, t_reason, old = self._ask(c, episode, step, folder, obs)
                 ids = predicted_ids(text, self.setting, self.sc.target, obs.instance_map)
                 present = self.robot.present()
-                reason = validate(ids, tr, present, self.sc.target)
+                reason = self.judge(ids, tr, present, self.sc.target)
                 outcome, t_sim = None, 0.0
                 # Beyond the paper: whatever names an object in the bin is executed, valid or not.
                 if ids and ids[0] in present:

@@ -9,7 +9,6 @@ after ``kill -9`` and a rerun are the same bytes as an uninterrupted run.
 
 from __future__ import annotations
 
-import argparse
 import os
 from pathlib import Path
 from typing import Any
@@ -18,33 +17,19 @@ from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
 
 _WORKER: dict = {}
 
-REASONER_FLAGS = ("model", "style", "base_url", "api_key_env", "temperature", "max_new_tokens", "min_pixels",
-                  "max_pixels", "rpm", "retries")
-
-
 def contestants(opts: dict) -> list[Contestant]:
-    """The run's reasoners, built with ``infer``'s own construction (flags and ICL included)."""
+    """The run's reasoners from their specs (:class:`unograsp.reasoners.spec.ReasonerSpec`, as ``infer`` builds them).
+
+    Each is built once; the oracle is given the step's in-memory answers (the operator's graph).
+    """
     from unograsp import reasoners
-    from unograsp.infer import make_reasoner
 
     reasoners.available()  # fills the registry (a fresh worker process starts empty)
-    out = []
-    for name in opts["reasoners"]:
-        # A reasoner that reads the bench (the oracle and its GT) is built on every step's one-image folder.
-        per_step = reasoners.takes(name, "bench")
 
-        def make(bench_dir: str, name=name, per_step=per_step) -> Any:
-            # ICL examples come from --icl-bench; a bench reader (the oracle) reads this step's folder.
-            bench = bench_dir if per_step else (opts.get("icl_bench") or bench_dir)
-            ns = argparse.Namespace(reasoner=name, bench=bench, split="test",
-                                    setting=opts["setting"], set=list(opts.get("set", [])), icl=opts.get("icl", False),
-                                    icl_split=opts.get("icl_split", "train"), no_cache=True, cache=None,
-                                    **{k: opts.get(k) for k in REASONER_FLAGS})
-            reasoner, _ = make_reasoner(ns, Path(bench_dir) / "robot.jsonl")
-            return reasoner
+    def make(spec) -> Any:
+        return lambda answers: spec.build({"setting": opts["setting"], "answers": answers})
 
-        out.append(Contestant(name, make, per_step=per_step))
-    return out
+    return [Contestant(spec.name, make(spec)) for spec in opts["specs"]]
 
 
 def _contestants_cached(opts: dict) -> list[Contestant]:
@@ -56,7 +41,8 @@ def _contestants_cached(opts: dict) -> list[Contestant]:
 
 def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
     """Every episode of one scenario; returns rows {scenario, difficulty, reasoner, result}."""
-    from unograsp.robot.sim import SimRobot
+    from unograsp.robot import robots
+    from unograsp.robot.operators import make_operator
 
     sc = Scenario.from_dict(sc_dict)
     out_dir = Path(opts["out"])
@@ -68,22 +54,42 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
         cs = _contestants_cached(opts)
         todo = [c for c in cs if _episode_key(opts["mode"], c.name) not in log.done]
 
+        recorders = []
+
         def robot():
-            return SimRobot(scene_dir, executor=opts["executor"], camera=sc_dict.get("camera", "top"),
-                            seed=opts["seed"], arm=opts.get("arm", "none"))
+            ctx = robots.RobotContext(scene_dir, dict(sc_dict), executor=opts["executor"], arm=opts.get("arm", "none"),
+                                      seed=opts["seed"], camera=sc_dict.get("camera", "top"))
+            r = robots.make(opts.get("robot", "sim"), ctx)
+            if opts.get("record"):
+                from unograsp.robot.replay import Recorder
+
+                r = Recorder(r, Path(opts["record"]) / sc.id, {"scenario": sc.id, "executor": opts["executor"],
+                                                                "mode": opts["mode"], "seed": opts["seed"]})
+                recorders.append(r)
+            return r
+
+        def episode(cs_: list[Contestant]) -> Episode:
+            r = robot()
+            return Episode(r, sc, cs_, log, setting=opts["setting"], seed=opts["seed"], images=images,
+                           operator=make_operator(opts.get("operator", "sim"), r))
+
+        def recorded() -> None:
+            # Written after each episode, so the next one's recorder adds to it (closed mode: one per reasoner).
+            while recorders:
+                recorders.pop().write()
 
         if opts["mode"] == "paper" and todo:
             # Paper mode shares one state among all reasoners: a partly done episode reruns them all (logged
             # steps are replayed, not asked again).
-            res = Episode(robot(), sc, cs, log, setting=opts["setting"], seed=opts["seed"],
-                          images=images).run_paper()
+            res = episode(cs).run_paper()
+            recorded()
             for c in cs:
                 if _episode_key("paper", c.name) not in log.done:
                     log.append({"episode_done": _episode_key("paper", c.name), "result": res[c.name].to_dict()})
         elif opts["mode"] == "closed":
             for c in todo:
-                res = Episode(robot(), sc, [c], log, setting=opts["setting"], seed=opts["seed"],
-                              images=images).run_closed(c)
+                res = episode([c]).run_closed(c)
+                recorded()
                 log.append({"episode_done": _episode_key("closed", c.name), "result": res.to_dict()})
         for c in cs:
             row = log.done[_episode_key(opts["mode"], c.name)]

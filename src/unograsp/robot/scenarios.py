@@ -111,3 +111,16 @@ def load_suite(path: Path) -> dict:
         if not (d / "scene.json").is_file():
             raise UsageError(f"--suite {path}: scene folder {d} of scenario {s['id']} is missing")
     return suite
+
+
+def write_replay_suite(suite: dict, record_dir: Path) -> Path:
+    """``record_dir/suite.json``: the suite's scenarios with each one's recorded episode folder as its scene.
+
+    ``robot run --robot replay --suite`` that file plays the recording back.
+    """
+    scenarios = [{**s, "scene": s["id"]} for s in suite["scenarios"] if (record_dir / s["id"] / "scene.json").is_file()]
+    out = {**{k: v for k, v in suite.items() if k != "scenarios"}, "scenes": str(record_dir.resolve()),
+           "recorded_from": suite.get("scenes"), "scenarios": scenarios}
+    path = record_dir / "suite.json"
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    return path

@@ -1,0 +1,240 @@
+"""The operator of the step-wise protocol: who knows the truth and who resets the bin.
+
+Two are built in (``robot run --operator``):
+
+* ``sim`` (:class:`SimOperator`): the truth is the obstruction graph of the
+  observed amodal masks under the builder's rules (:mod:`unograsp.robot.observe`),
+  a step is judged by :func:`unograsp.robot.loop.validate`, and the bin is
+  reset by the robot itself (the simulator's saved state; a replayed
+  recording's state). It needs a robot whose observations carry amodal masks.
+* ``human`` (:class:`HumanOperator`): the paper's human in the loop. At each
+  observation the person types the objects that may be removed next (those
+  lying on the target; nothing when the target is free); each prediction
+  that names objects in the bin is judged by them (valid or not); and they
+  say when they have put the bin back or taken an object out by hand. A
+  robot that can reset its bin in software (``sim``, ``replay``) does it
+  itself and the person is only told.
+
+The loop talks to both through :class:`Bin`, which routes observing and
+executing to the robot and the rest to the operator.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, TextIO
+
+from unograsp.errors import UsageError
+from unograsp.robot.observe import Truth, current_graph, truth
+
+OPERATORS = ("sim", "human")
+
+
+class OperatorGone(UsageError):
+    """The person's terminal closed before an answer (end of input)."""
+
+
+def resets_itself(robot) -> bool:
+    """Whether the robot can save, restore and take objects out of its bin in software."""
+    return all(callable(getattr(robot, m, None)) for m in ("save", "restore", "remove", "present"))
+
+
+def mechanical_fault(ids: list[int], present: list[int]) -> str | None:
+    """What is wrong with a prediction before any truth (the first checks of :func:`unograsp.robot.loop.validate`)."""
+    if not ids:
+        return "no object named (unreadable or empty answer)"
+    if 0 in ids:
+        return "names the bin or a point on no object"
+    missing = [i for i in ids if i not in present]
+    if missing:
+        return f"names objects not in the bin: {missing}"
+    return None
+
+
+class SimOperator:
+    """The truth from the robot's amodal masks; resets by the robot's own save/restore/remove.
+
+    Args:
+        robot: a robot whose observations carry a full view with amodal masks and that resets itself.
+    """
+
+    name = "sim"
+    asks_person = False
+
+    def __init__(self, robot):
+        if not resets_itself(robot):
+            raise UsageError(f"--operator sim: the {type(robot).__name__} robot cannot reset its bin "
+                             "(no save/restore/remove/present); use --operator human")
+        self.robot = robot
+
+    def look(self, obs, view, target: int) -> tuple[Truth, Any]:
+        """The target's truth in the observed state and the graph it comes from."""
+        missing = [i for i, o in view.objects.items() if not o.has_amodal]
+        if obs.view is None or missing:
+            raise UsageError("--operator sim: the observation has no amodal masks "
+                             f"(objects {missing[:5]}); the truth needs them: use --operator human")
+        graph, cut = current_graph(view)
+        return truth(graph, target, cut), graph
+
+    def judge(self, ids: list[int], tr: Truth, present: list[int], target: int, who: str = "") -> str | None:
+        from unograsp.robot.loop import validate
+
+        return validate(ids, tr, present, target)
+
+    def save(self) -> Any:
+        return self.robot.save()
+
+    def restore(self, state: Any) -> None:
+        self.robot.restore(state)
+
+    def remove(self, object_id: int) -> None:
+        self.robot.remove(object_id)
+
+    def present(self) -> list[int]:
+        return self.robot.present()
+
+
+class HumanOperator:
+    """A person at the terminal supplies the truth, judges each prediction and resets the bin.
+
+    Args:
+        robot: the robot (its software resets are used when it has them).
+        stdin, stdout: where answers are read and questions written (default the terminal; tests pass pipes).
+    """
+
+    name = "human"
+    asks_person = True
+
+    def __init__(self, robot, stdin: TextIO | None = None, stdout: TextIO | None = None):
+        self.robot = robot
+        self.stdin, self.stdout = stdin or sys.stdin, stdout or sys.stderr
+        self.software = resets_itself(robot)
+        self._seen: list[int] = []
+
+    # ------------------------------------------------------------ the terminal
+    def _say(self, text: str) -> None:
+        self.stdout.write(text + "\n")
+        self.stdout.flush()
+
+    def _ask(self, question: str) -> str:
+        self.stdout.write(question + " ")
+        self.stdout.flush()
+        line = self.stdin.readline()
+        if not line:
+            raise OperatorGone("--operator human: the input ended before an answer "
+                               "(a resumed run asks again for the steps left)")
+        return line.strip()
+
+    def _ids(self, question: str, allowed: set[int]) -> list[int]:
+        while True:
+            text = self._ask(question)
+            try:
+                ids = sorted({int(t) for t in text.replace(",", " ").split()})
+            except ValueError:
+                self._say(f"  (object ids as numbers, e.g. {min(allowed, default=1)}; empty: none)")
+                continue
+            unknown = [i for i in ids if i not in allowed]
+            if unknown:
+                self._say(f"  (not in the bin: {unknown}; the bin holds {sorted(allowed)})")
+                continue
+            return ids
+
+    def _yes(self, question: str) -> bool:
+        while True:
+            text = self._ask(question + " [y/n]").lower()
+            if text in ("y", "yes"):
+                return True
+            if text in ("n", "no"):
+                return False
+            self._say("  (answer y or n)")
+
+    # ------------------------------------------------------------ the operator
+    def look(self, obs, view, target: int) -> tuple[Truth, Any]:
+        """Asks which objects may be removed next; the person's answer is the step's truth (no graph)."""
+        self._seen = sorted(int(i) for i in view.objects)
+        present = set(self.present()) - {target}
+        words = " ".join(w for w in obs.words.get(target, ()) if w)
+        what = f"object {target}" + (f", the {words}" if words else "")
+        tops = self._ids(f"Which objects lie on the target ({what}) and may be removed next? "
+                         "(ids; empty line: the target is free)", present)
+        k = 1 if tops else 0
+        # What a person sees is the top layer: it stands for everything the target depends on.
+        return Truth(tuple(tops), tuple(tops), k, k, "unknown"), None
+
+    def judge(self, ids: list[int], tr: Truth, present: list[int], target: int, who: str = "") -> str | None:
+        """The mechanical faults are found without asking; anything else the person judges."""
+        reason = mechanical_fault(ids, present)
+        if reason is not None:
+            return reason  # nothing named, the bin, or objects not in the bin: no judgement needed
+        # Blind: the person is not told which reasoner answered (``who`` is there for other operators).
+        if self._yes(f"The prediction names object(s) {ids} for target {target}: a valid next removal?"):
+            return None
+        return "judged invalid by the operator"
+
+    def save(self) -> Any:
+        return self.robot.save() if self.software else None
+
+    def restore(self, state: Any) -> None:
+        if self.software:
+            self.robot.restore(state)
+            self._say("(the robot put its bin back itself)")
+        else:
+            self._ask("Put the bin back as it was before this try, then press Enter.")
+
+    def remove(self, object_id: int) -> None:
+        if self.software:
+            self.robot.remove(object_id)
+            self._say(f"(the robot took object {object_id} out itself)")
+        else:
+            self._ask(f"Take object {object_id} out of the bin by hand, then press Enter.")
+            self._seen = [i for i in self._seen if i != object_id]
+
+    def present(self) -> list[int]:
+        """The robot's count when it keeps one, else the objects of the last observation."""
+        if callable(getattr(self.robot, "present", None)):
+            return list(self.robot.present())
+        return list(self._seen)
+
+
+def make_operator(name: str, robot, stdin: TextIO | None = None, stdout: TextIO | None = None):
+    """The operator named on the command line.
+
+    Raises:
+        UsageError: an unknown name, or a robot the operator cannot work with.
+    """
+    if name == "sim":
+        return SimOperator(robot)
+    if name == "human":
+        return HumanOperator(robot, stdin, stdout)
+    raise UsageError(f"unknown operator {name!r}; choose one of {', '.join(OPERATORS)}")
+
+
+class Bin:
+    """What the loop drives: observe and execute go to the robot, the rest to the operator.
+
+    Any other attribute is the robot's, so code that needs the robot itself still reaches it.
+    """
+
+    def __init__(self, robot, operator):
+        self.robot, self.operator = robot, operator
+
+    def observe(self):
+        return self.robot.observe()
+
+    def execute(self, object_id: int, observation):
+        return self.robot.execute(object_id, observation)
+
+    def save(self) -> Any:
+        return self.operator.save()
+
+    def restore(self, state: Any) -> None:
+        self.operator.restore(state)
+
+    def remove(self, object_id: int) -> None:
+        self.operator.remove(object_id)
+
+    def present(self) -> list[int]:
+        return self.operator.present()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.robot, name)

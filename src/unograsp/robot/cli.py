@@ -125,6 +125,8 @@ def _check_robot(args) -> None:
         raise UsageError(f"unknown operator {args.operator!r}; choose one of {', '.join(OPERATORS)}")
     if args.operator == "human" and (args.workers != 1 or args.backend != "local"):
         raise UsageError("--operator human: one person answers at one terminal; use --workers 1 --backend local")
+    if args.operator == "human" and "oracle" in args.reasoner:
+        raise UsageError("--operator human: the oracle reads the operator's graph, and a person gives none")
     if args.record:
         rec = Path(args.record)
         if rec.exists() and not rec.is_dir():
@@ -146,7 +148,8 @@ def _run(args) -> int:
     from unograsp.robot.runner import run_all
     from unograsp.robot.scenarios import load_suite
 
-    suite = load_suite(Path(args.suite))
+    # An adapter's scenarios are physical bins: their folders are the adapter's business.
+    suite = load_suite(Path(args.suite), need_scenes=args.robot in ("sim", "replay"))
     if args.limit is not None:
         suite["scenarios"] = suite["scenarios"][: max(0, args.limit)]
     specs = _check_run(args, suite)

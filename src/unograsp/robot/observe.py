@@ -1,22 +1,15 @@
-"""From an observation to what a reasoner sees, and from its answer back to object ids.
+"""From an observation to its truth, and from a reasoner's answer back to object ids.
 
-The request is made by the benchmark builder itself: the observed view goes
-through :func:`unograsp.bench.build.process_view` and
-:func:`~unograsp.bench.build.assemble` into a one-image UnoBench folder (SoM
-marks at the builder's label points, the builder's names, its question
-template for the scenario), and :func:`unograsp.infer.build_request` reads
-the record from it. So every ``infer`` reasoner, the oracle (which reads that
-folder's GT) and ICL plug in unchanged.
-
-The truth is the current obstruction graph under the builder's rules
-(:func:`unograsp.obstruction.compute_graph`, edges of at least 1 %), and the
-target's top set from :mod:`unograsp.query`.
+What a reasoner sees is made in memory by the builder's own functions
+(:mod:`unograsp.robot.step`). The truth the simulated operator gives
+(:class:`unograsp.robot.operators.SimOperator`) is the current obstruction
+graph under the builder's rules (:func:`unograsp.obstruction.compute_graph`,
+edges of at least 1 %), and the target's top set from :mod:`unograsp.query`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -82,46 +75,6 @@ def truth(graph, target: int, cut: int = 0) -> Truth:
     """The target's top set and chain lengths in an acyclic graph (from :func:`current_graph`)."""
     q = ViewQueries(graph.obstructed_by_map()).query(target)
     return Truth(tuple(q.tops), tuple(q.ancestors), q.k_min, q.k_max, q.difficulty, cyclic=cut > 0)
-
-
-def write_bench(view: View, graph, folder: Path, scenario_id: str, seed: int, style: str = "ratio_only") -> dict:
-    """A one-image UnoBench folder of this view and graph, made by the builder; returns the target names.
-
-    Every target the builder would skip (too hidden, hidden obstructor) is
-    still given a query here, so the robot's target always has a record.
-    """
-    from unograsp.bench.build import BuildConfig, assemble, process_view
-
-    cfg = BuildConfig(scenes="", out=str(folder), style=style, seed=seed, split=(0.0, 0.0, 1.0),
-                      keep_cycles=True, min_visible=0.0)
-    view = View(scene_id=scenario_id, view_id=0, instance_map=view.instance_map, rgb=view.rgb, depth=view.depth,
-                intrinsics=view.intrinsics, camera_pose=view.camera_pose, objects=view.objects, meta=view.meta)
-    res = process_view(view, cfg, graph=graph)
-    if not res.kept:  # unreachable with keep_cycles, kept as a guard
-        raise RuntimeError(f"{scenario_id}: the builder dropped the view")
-    have = {q.target for q in res.queries}
-    vq = ViewQueries(res.graph.obstructed_by_map(), max_paths=cfg.max_paths)
-    for t in sorted(i for i in res.names if i not in have):
-        try:
-            res.queries.append(vq.query(t))
-        except ValueError:
-            continue
-    res.queries.sort(key=lambda q: q.target)
-    folder.mkdir(parents=True, exist_ok=True)
-    assemble([res], cfg, folder)
-    return {i: n for i, (n, _) in res.names.items()}
-
-
-def request_for(folder: Path, target: int, setting: str, inputs: frozenset[str]):
-    """The builder's record for ``target`` in a one-image folder, as an ``infer`` request (None if absent)."""
-    from unograsp.infer import build_request
-    from unograsp.unobench import UnoBench
-
-    bench = UnoBench(folder)
-    for rec in bench.records("test", setting):
-        if int(rec["query_object"]) == int(target):
-            return build_request(bench, rec, setting, inputs)
-    return None
 
 
 def predicted_ids(text: str, setting: str, target: int, instance_map: np.ndarray) -> list[int]:

@@ -92,8 +92,8 @@ def make_suite(scenes: Path, n: int = 30, seed: int = 0) -> dict:
             "counts": counts, "distinct_models": len(models), "scenarios": chosen}
 
 
-def load_suite(path: Path) -> dict:
-    """A suite file, checked: its scene folders must exist.
+def load_suite(path: Path, need_scenes: bool = True) -> dict:
+    """A suite file, checked: its scene folders must exist (unless ``need_scenes`` is False: a real robot's bin).
 
     Raises:
         UsageError: missing or malformed suite, or a missing scene folder.
@@ -106,7 +106,7 @@ def load_suite(path: Path) -> dict:
         root = Path(suite["scenes"])
     except (ValueError, KeyError, TypeError):
         raise UsageError(f"--suite {path}: not a robot suite (make one with `unograsp robot scenarios`)") from None
-    for s in scenarios:
+    for s in scenarios if need_scenes else ():
         d = root / s["scene"]
         if not (d / "scene.json").is_file():
             raise UsageError(f"--suite {path}: scene folder {d} of scenario {s['id']} is missing")

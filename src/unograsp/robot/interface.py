@@ -1,12 +1,15 @@
-"""What a robot offers the step-wise loop: observe the bin, execute a removal.
+"""What a robot offers the step-wise loop, and what its operator does.
 
 A real set-up implements :class:`Robot` with a camera, a segmenter (the
-instance map) and a grasp planner (docs/ROBOT.md); the simulated bin
-(:mod:`unograsp.robot.sim`) and the test fake (:mod:`unograsp.robot.fake`)
-are the two implementations here. The loop also needs an *operator*: someone
-who knows the true obstruction graph, puts the bin back after a reasoner's
-try (paper mode) and removes the correct obstructor. In simulation that is
-:class:`Operator`, implemented by the same objects.
+instance map) and a grasp planner (docs/ROBOT.md sketches a ROS 2 adapter);
+:mod:`unograsp.robot.robots` finds it by name (``--robot``). The simulated
+bin (:mod:`unograsp.robot.sim`), a recorded episode
+(:mod:`unograsp.robot.replay`) and the test fake (:mod:`unograsp.robot.fake`)
+are the implementations here; they can also reset their bin in software
+(:class:`SoftwareBin`). The loop also needs an :class:`Operator`, who knows
+the truth, judges each prediction, puts the bin back after a try (paper
+mode) and removes the correct obstructor: :mod:`unograsp.robot.operators`
+has the simulated one and the person at the terminal.
 """
 
 from __future__ import annotations
@@ -82,8 +85,8 @@ class Robot(Protocol):
 
 
 @runtime_checkable
-class Operator(Protocol):
-    """The person (or simulator) who resets the bin and removes the right object."""
+class SoftwareBin(Protocol):
+    """What a robot whose bin can be reset by software adds (a simulator, a replay)."""
 
     def save(self) -> Any:
         """A handle for the bin as it is now."""
@@ -94,9 +97,25 @@ class Operator(Protocol):
         ...
 
     def remove(self, object_id: int) -> None:
-        """Take one object out of the bin by hand and let the rest settle."""
+        """Take one object out of the bin (the operator's hand) and let the rest settle."""
         ...
 
     def present(self) -> list[int]:
         """The ids still in the bin."""
+        ...
+
+
+@runtime_checkable
+class Operator(SoftwareBin, Protocol):
+    """The person (or simulator) who knows the truth, judges, resets the bin and removes the right object."""
+
+    #: Whether a person answers (the loop then never asks twice about a logged step).
+    asks_person: bool
+
+    def look(self, obs: Observation, view: Any, target: int) -> tuple[Any, Any]:
+        """The target's :class:`~unograsp.robot.observe.Truth` now, and the obstruction graph (None if unknown)."""
+        ...
+
+    def judge(self, ids: list[int], truth: Any, present: list[int], target: int, who: str = "") -> str | None:
+        """Why a prediction is not a valid next removal (None when it is)."""
         ...

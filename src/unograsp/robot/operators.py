@@ -36,7 +36,9 @@ class OperatorGone(UsageError):
 
 def resets_itself(robot) -> bool:
     """Whether the robot can save, restore and take objects out of its bin in software."""
-    return all(callable(getattr(robot, m, None)) for m in ("save", "restore", "remove", "present"))
+    from unograsp.robot.interface import SoftwareBin
+
+    return isinstance(robot, SoftwareBin)
 
 
 def mechanical_fault(ids: list[int], present: list[int]) -> str | None:

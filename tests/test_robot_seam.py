@@ -271,6 +271,18 @@ def test_robot_run_replays_with_a_human_at_the_terminal(tmp_path):
     assert res["Average"]["success"] == 1.0 and res["step_validity"] == 1.0
 
 
+def test_a_replay_run_loads_no_simulator(tmp_path):
+    folder, _ = _record(tmp_path, "closed")
+    suite = _suite(tmp_path, folder.parent)
+    code = ("import sys; from unograsp.cli import main; "
+            f"rc = main(['robot', 'run', '--suite', {str(suite)!r}, '--robot', 'replay', '--mode', 'closed', "
+            f"'--reasoner', 'geometric', '--out', {str(tmp_path / 'out')!r}, '--quiet']); "
+            "print(rc, sorted(m for m in ('mujoco', 'torch') if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.stdout.split("\n")[-2] == "0 []", proc.stdout + proc.stderr
+    assert list((tmp_path / "out" / "images" / "stack").glob("*.png"))  # the step pictures come from the recording
+
+
 ADAPTER = '''
 from unograsp.robot.fake import FakeRobot
 

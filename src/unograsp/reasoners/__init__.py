@@ -48,7 +48,8 @@ def make(name: str, context: Mapping[str, Any] | None = None, **settings: Any) -
     Args:
         name: the registered name.
         context: what the caller offers every reasoner (``bench``, ``split``,
-            ``setting``, ``cache_path``, ``examples``); each value goes only to a
+            ``setting``, ``cache_path``, ``examples``; the robot loop: ``answers``,
+            the step's ground truth for the oracle); each value goes only to a
             reasoner that takes it.
         **settings: the user's settings; None values are left to the reasoner's
             defaults, and one the reasoner does not take is a usage error.

@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from unograsp.errors import UsageError
 from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
 
 _WORKER: dict = {}
@@ -61,7 +62,12 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
                                       seed=opts["seed"], camera=sc_dict.get("camera", "top"))
             r = robots.make(opts.get("robot", "sim"), ctx)
             if opts.get("record"):
+                from unograsp.robot.operators import resets_itself
                 from unograsp.robot.replay import Recorder
+
+                if not resets_itself(r):
+                    raise UsageError(f"--record: the {opts.get('robot')} robot cannot reset its bin in software, "
+                                     "so its states cannot be named; record a simulator or a replay")
 
                 r = Recorder(r, Path(opts["record"]) / sc.id, {"scenario": sc.id, "executor": opts["executor"],
                                                                 "mode": opts["mode"], "seed": opts["seed"]})
@@ -133,6 +139,9 @@ def _init_worker() -> None:
 def _close_worker() -> None:
     from unograsp.robot.sim import close_renderers
 
+    for c in _WORKER.pop("contestants", []):
+        c.close()  # API clients, engines: built once per worker, released at its end
+    _WORKER.pop("key", None)
     close_renderers()
 
 

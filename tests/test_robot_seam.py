@@ -193,6 +193,22 @@ def test_the_person_is_not_asked_about_mechanical_faults_and_input_ending_is_one
         op.judge([3], None, [1, 2, 3, 4], 1)
 
 
+@pytest.mark.parametrize("typed, tops", [
+    (["3"], (3,)),                  # one top object
+    (["3, 4"], (3, 4)),             # commas or spaces between ids
+    ([""], ()),                     # an empty line: the target is free
+    (["9", "1", "x", "3"], (3,)),   # not in the bin, the target itself, not a number: asked again each time
+])
+def test_the_person_names_the_top_objects(typed, tops):
+    robot = FakeRobot(STACK)
+    out = io.StringIO()
+    op = HumanOperator(robot, stdin=io.StringIO("".join(t + "\n" for t in typed)), stdout=out)
+    obs = robot.observe()
+    tr, graph = op.look(obs, view_of(obs), target=1)
+    assert tr.tops == tops and tr.free is (not tops) and graph is None
+    assert out.getvalue().count("may be removed next") == len(typed)
+
+
 # ------------------------------------------------------------------ record, then replay with no simulator
 
 def _record(tmp_path: Path, mode: str) -> tuple[Path, Path]:

@@ -137,7 +137,7 @@ class HumanOperator:
                 continue
             unknown = [i for i in ids if i not in allowed]
             if unknown:
-                self._say(f"  (not in the bin: {unknown}; the bin holds {sorted(allowed)})")
+                self._say(f"  (not among {sorted(allowed)}: {unknown})")
                 continue
             return ids
 
@@ -158,7 +158,7 @@ class HumanOperator:
         words = " ".join(w for w in obs.words.get(target, ()) if w)
         what = f"object {target}" + (f", the {words}" if words else "")
         tops = self._ids(f"Which objects lie on the target ({what}) and may be removed next? "
-                         "(ids; empty line: the target is free)", present)
+                         "(ids; empty line: the target is free)", present)  # re-asked until every id is one
         k = 1 if tops else 0
         # What a person sees is the top layer: it stands for everything the target depends on.
         return Truth(tuple(tops), tuple(tops), k, k, "unknown"), None

@@ -57,8 +57,15 @@ def scripted(*answers):
 
 
 def _rows(path: Path) -> list[dict]:
-    timing = ("seconds_reason", "seconds_sim", "seconds_observe")
-    return [{k: v for k, v in json.loads(x).items() if k not in timing} for x in path.read_text().splitlines()]
+    """The log's lines without their timings (at any depth: episode results carry them too)."""
+    timing = ("seconds_reason", "seconds_sim", "seconds_observe", "seconds")
+
+    def strip(o):
+        if isinstance(o, dict):
+            return {k: strip(v) for k, v in o.items() if k not in timing}
+        return [strip(v) for v in o] if isinstance(o, list) else o
+
+    return [strip(json.loads(x)) for x in path.read_text().splitlines()]
 
 
 # ------------------------------------------------------------------ the step in memory equals the builder's folder
@@ -374,3 +381,28 @@ def test_a_reasoner_spec_is_typed_and_builds_what_make_builds(flags, name, given
     built = rs.build(context)
     assert built.config == rs.settings(context)  # the typed settings are the ones the reasoner runs with
     assert built.settings() == reasoners.make(name, context, **given).settings()
+
+
+# ------------------------------------------------------------------ a simulator's run, recorded and replayed
+
+def test_a_recorded_simulator_run_replays_to_the_same_steps(tmp_path):
+    from support import gl_problem, robot_scenes
+
+    problem = gl_problem()
+    if problem is not None:
+        pytest.skip(f"needs MuJoCo and a headless GL ({problem})")
+    scenes = robot_scenes(tmp_path, n=8, objects="12-18")
+    suite = tmp_path / "suite.json"
+    assert _cli("robot", "scenarios", "--scenes", str(scenes), "--out", str(suite), "--n", "3").returncode == 0
+    # Closed mode: each reasoner's own trajectory is recorded, and replayed state by state.
+    argv = ["--reasoner", "oracle", "--reasoner", "geometric", "--mode", "closed", "--quiet", "--no-images"]
+    sim = _cli("robot", "run", "--suite", str(suite), "--out", str(tmp_path / "sim"),
+               "--record", str(tmp_path / "rec"), *argv)
+    assert sim.returncode == 0, sim.stderr
+    replay = _cli("robot", "run", "--suite", str(tmp_path / "rec" / "suite.json"), "--robot", "replay",
+                  "--out", str(tmp_path / "replay"), *argv)
+    assert replay.returncode == 0, replay.stderr
+    logs = sorted((tmp_path / "sim" / "steps").glob("*.jsonl"))
+    assert logs
+    for log in logs:
+        assert _rows(tmp_path / "replay" / "steps" / log.name) == _rows(log), log.name

@@ -257,6 +257,32 @@ def test_replay_says_what_it_cannot_play(tmp_path):
         robot.observe()
 
 
+def _break_depth_path(folder):
+    meta = json.loads((folder / "scene.json").read_text())
+    meta["views"][0]["meta"]["depth_m"] = "../elsewhere.npy"
+    (folder / "scene.json").write_text(json.dumps(meta))
+
+
+def _break_format(folder):
+    meta = json.loads((folder / "scene.json").read_text())
+    meta["meta"].pop("episode")
+    (folder / "scene.json").write_text(json.dumps(meta))
+
+
+@pytest.mark.parametrize("damage, says", [
+    (_break_depth_path, "is not a file name in the folder"),   # a path that leaves the folder
+    (_break_format, "not a recorded episode"),                  # a plain scene folder
+    (lambda f: (f / "executions.jsonl").write_text("{oops\n"), "not an execution"),  # a broken line
+    (lambda f: (f / "DONE").unlink(), "no DONE marker"),        # cut short while being written
+])
+def test_a_damaged_recording_is_one_usage_error(tmp_path, damage, says):
+    folder, _ = _record(tmp_path, "paper")
+    damage(folder)
+    with pytest.raises(UsageError) as err:
+        ReplayRobot(folder)
+    assert says in str(err.value) and "\n" not in str(err.value)
+
+
 def test_the_sim_operator_needs_amodal_masks(tmp_path):
     folder, _ = _record(tmp_path, "paper")
     robot = ReplayRobot(folder)

@@ -53,7 +53,9 @@ def _exact_depth(folder: Path, view) -> np.ndarray | None:
     """The state's float depth when the recording kept it (``meta.depth_m``), else the view's PNG depth."""
     name = view.meta.get("depth_m")
     if name:
-        path = folder / name
+        path = folder / str(name)
+        if Path(str(name)).name != str(name):  # paths read from an input stay inside its folder
+            raise UsageError(f"--robot replay: {folder}: depth file {name!r} is not a file name in the folder")
         try:
             return np.load(path, allow_pickle=False)
         except (OSError, ValueError) as exc:
@@ -65,11 +67,13 @@ def load_episode(folder: str | Path) -> tuple[Any, dict[tuple, Any], dict[tuple,
     """(scene, views by state, execution outcomes by (state, object)) of a recorded episode folder.
 
     Raises:
-        UsageError: not a recorded episode (no scene.json, another format, a state twice, a bad line).
+        UsageError: not a recorded episode (no scene.json or DONE, another format, a state twice, a bad line).
     """
-    from unograsp.scene import SceneFormatError, load_scene
+    from unograsp.scene import SceneFormatError, is_complete, load_scene
 
     folder = Path(folder)
+    if (folder / "scene.json").is_file() and not is_complete(folder):
+        raise UsageError(f"--robot replay: {folder} has no DONE marker (a recording cut short)")
     try:
         scene = load_scene(folder)
     except SceneFormatError as exc:
@@ -178,7 +182,7 @@ class Recorder:
         self.depths: dict[tuple, np.ndarray] = {}
         self.executions: dict[tuple, dict] = {}
         self.words: dict[int, tuple] = {}
-        if (self.folder / "scene.json").is_file():
+        if (self.folder / "DONE").is_file():  # an earlier episode of this scenario (one cut short starts over)
             scene, states, execs = load_episode(self.folder)
             self.views, self.executions = dict(states), dict(execs)
             self.depths = {k: v.depth for k, v in states.items()}

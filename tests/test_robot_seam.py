@@ -388,6 +388,7 @@ def test_bad_robot_input_is_one_line_and_exit_2(tmp_path, adapter_env, argv, say
     ({}, "geometric", {}),                                                    # nothing given: the defaults
     ({"style": "ratio_point"}, "oracle", {"style": "ratio_point"}),           # a flag that applies
     ({"set": ["cache-size=3"]}, "geometric", {"cache_size": 3}),              # --set, dashes to underscores
+    ({"set": ["style=null"]}, "oracle", {}),                                  # null: left to the default
 ])
 def test_a_reasoner_spec_is_typed_and_builds_what_make_builds(flags, name, given):
     import argparse

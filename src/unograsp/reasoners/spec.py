@@ -160,8 +160,9 @@ def from_args(args: argparse.Namespace, name: str, icl_bench: str | None = None)
 
     given = {k: getattr(args, k) for k in KEYWORDS if getattr(args, k, None) is not None}
     given.update(parse_set(getattr(args, "set", []) or []))
+    given = {k: v for k, v in given.items() if v is not None}  # None (--set K=null): the reasoner's default
     accepted, open_kwargs = reasoners.accepted(reasoners.factory(name))
-    unknown = sorted(k for k, v in given.items() if v is not None and k not in accepted)
+    unknown = sorted(k for k in given if k not in accepted)
     if unknown and not open_kwargs:
         raise UsageError(f"{', '.join(unknown)} does not apply to the {name} reasoner "
                          f"(its settings: {', '.join(sorted(accepted - {'examples'}))})")

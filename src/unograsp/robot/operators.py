@@ -123,8 +123,8 @@ class HumanOperator:
         self.stdout.flush()
         line = self.stdin.readline()
         if not line:
-            raise OperatorGone("--operator human: the input ended before an answer "
-                               "(a resumed run asks again for the steps left)")
+            raise OperatorGone("--operator human: the input ended before an answer; the steps logged so far "
+                               "are kept: rerun the same command to go on")
         return line.strip()
 
     def _ids(self, question: str, allowed: set[int]) -> list[int]:

@@ -154,6 +154,10 @@ class ReplayRobot:
         self._present.discard(int(object_id))
 
     def present(self) -> list[int]:
+        """The recorded state's ``meta.present`` (what left the bin by itself included), else what is left."""
+        v = self.states.get(self.history)
+        if v is not None and "present" in v.meta:
+            return sorted(int(i) for i in v.meta["present"])
         return sorted(self._present)
 
 

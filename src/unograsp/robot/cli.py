@@ -20,6 +20,7 @@ from unograsp.errors import UsageError, writable_file, writable_folder
 from unograsp.progress import progress_bar
 from unograsp.runs import (OutputLock, check_resume, file_digest, fingerprint, folder_digest, read_identity,
                            write_json_atomic, write_text_atomic)
+from unograsp.reasoners import spec
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -50,18 +51,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--restart", action="store_true",
                    help="discard the steps and results already in --out instead of resuming them")
-    for flag in ("--model", "--style", "--base-url", "--api-key-env"):
-        r.add_argument(flag, help="as for `unograsp infer`")
-    r.add_argument("--temperature", type=float, help="as for `unograsp infer`")
-    r.add_argument("--max-new-tokens", type=int, help="as for `unograsp infer`")
-    r.add_argument("--min-pixels", type=int, help="as for `unograsp infer`")
-    r.add_argument("--max-pixels", type=int, help="as for `unograsp infer`")
-    r.add_argument("--rpm", type=float, help="as for `unograsp infer`")
-    r.add_argument("--retries", type=int, help="as for `unograsp infer`")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra reasoner setting")
-    r.add_argument("--icl", action="store_true", help="ICL examples (from --icl-bench)")
-    r.add_argument("--icl-bench", help="benchmark folder the ICL examples come from")
-    r.add_argument("--icl-split", default="train", help="split of --icl-bench the examples come from (default train)")
+    r.add_argument("--robot", default="sim",
+                   help="the robot: sim (MuJoCo), replay (a recorded episode per scenario), or an installed "
+                        "adapter (entry point group unograsp.robots; docs/ROBOT.md)")
+    r.add_argument("--operator", default="sim",
+                   help="who supplies the truth and the resets: sim (from the amodal masks) or human (at the terminal)")
+    r.add_argument("--record", metavar="DIR",
+                   help="record every scenario as an episode folder under DIR (and DIR/suite.json to replay them)")
+    spec.add_arguments(r, icl_bench=True)  # the reasoner flags, as for `unograsp infer`
 
 
 def run(args: argparse.Namespace) -> int:
@@ -89,7 +86,7 @@ def _scenarios(args) -> int:
     return 0
 
 
-def _check_run(args, suite: dict) -> None:
+def _check_run(args, suite: dict) -> list:
     from unograsp import reasoners
 
     known = reasoners.available()
@@ -102,10 +99,9 @@ def _check_run(args, suite: dict) -> None:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
     if args.icl and not args.icl_bench:
         raise UsageError("--icl needs --icl-bench (a benchmark whose train split gives the examples)")
-    if args.icl:
-        for name in args.reasoner:
-            if not reasoners.takes(name, "examples"):
-                raise UsageError(f"--icl does not apply to the {name} reasoner")
+    spec.check_flags(args)
+    specs = [spec.from_args(args, name, icl_bench=args.icl_bench) for name in args.reasoner]
+    _check_robot(args)
     if not suite["scenarios"]:
         raise UsageError(f"--suite {args.suite}: holds no scenarios")
     if args.arm != "none":
@@ -114,20 +110,37 @@ def _check_run(args, suite: dict) -> None:
         from unograsp.robot.arm import require_mink
 
         require_mink()
+    return specs
+
+
+def _check_robot(args) -> None:
+    """The robot, the operator and what they need, checked before any work."""
+    from unograsp.robot import robots
+    from unograsp.robot.operators import OPERATORS
+
+    robots.factory(args.robot)  # an unknown name or an adapter that does not load: one line, exit 2
+    if args.operator not in OPERATORS:
+        raise UsageError(f"unknown operator {args.operator!r}; choose one of {', '.join(OPERATORS)}")
+    if args.operator == "human" and (args.workers != 1 or args.backend != "local"):
+        raise UsageError("--operator human: one person answers at one terminal; use --workers 1 --backend local")
+    if args.operator == "human" and "oracle" in args.reasoner:
+        raise UsageError("--operator human: the oracle reads the operator's graph, and a person gives none")
+    if args.record:
+        rec = Path(args.record)
+        if rec.exists() and not rec.is_dir():
+            raise UsageError(f"--record {rec}: exists and is not a folder")
 
 
 # Reasoner flags that change how answers are fetched, not what they are.
 _NOT_IN_IDENTITY = ("api_key_env", "rpm", "retries")
 
 
-def _identity(args, suite_path: Path, root: str, scene_names: list[str]) -> dict:
+def _identity(args, specs: list, suite_path: Path, root: str, scene_names: list[str]) -> dict:
     """What this run's results depend on: the suite's and its scenes' content, the options, the reasoners.
 
     ``--limit``, ``--workers`` and ``--backend`` are left out: a scenario's
     result does not depend on them, so a longer run may continue a shorter one.
     """
-    from unograsp.robot.runner import REASONER_FLAGS
-
     scenes = {name: folder_digest(Path(root) / name) for name in scene_names}
     icl = None
     if args.icl:
@@ -135,9 +148,10 @@ def _identity(args, suite_path: Path, root: str, scene_names: list[str]) -> dict
         icl = {"split": args.icl_split, "files": {p.name: file_digest(p) for p in sorted(bench.glob(f"{args.icl_split}_*"))
                                                   if p.is_file()}}
     return fingerprint(command="robot run", suite=file_digest(suite_path), scenes=scenes,
-                       reasoners=list(args.reasoner), mode=args.mode, executor=args.executor, arm=args.arm,
-                       setting=args.setting, seed=args.seed, images=not args.no_images, icl=icl,
-                       set=list(args.set), **{k: getattr(args, k) for k in REASONER_FLAGS if k not in _NOT_IN_IDENTITY})
+                       reasoners=[{"name": s.name, "settings": {k: v for k, v in sorted(s.given.items())
+                                                                if k not in _NOT_IN_IDENTITY}} for s in specs],
+                       mode=args.mode, executor=args.executor, arm=args.arm, robot=args.robot, operator=args.operator,
+                       setting=args.setting, seed=args.seed, images=not args.no_images, icl=icl)
 
 
 def _start(args, out: Path, identity: dict) -> None:
@@ -165,33 +179,39 @@ def _run(args) -> int:
 
     if args.limit is not None and args.limit < 1:
         raise UsageError(f"--limit {args.limit}: must be 1 or more")
-    suite = load_suite(Path(args.suite))
+    # An adapter's scenarios are physical bins: their folders are the adapter's business.
+    real_bin = args.robot not in ("sim", "replay")
+    suite = load_suite(Path(args.suite), need_scenes=not real_bin)
     scenes = sorted({s["scene"] for s in suite["scenarios"]})  # of the whole suite: --limit keeps the identity
     if args.limit is not None:
         suite["scenarios"] = suite["scenarios"][: args.limit]
-    _check_run(args, suite)
-    validate_against_scenes(suite, Path(args.suite))
+    specs = _check_run(args, suite)
+    if args.robot == "sim":
+        validate_against_scenes(suite, Path(args.suite))
     out = writable_folder(args.out, "--out")
     with OutputLock(out):  # one writer per run folder
-        _start(args, out, _identity(args, Path(args.suite), suite["scenes"], scenes))
-        return _run_locked(args, out, suite)
+        _start(args, out, _identity(args, specs, Path(args.suite), suite["scenes"], [] if real_bin else scenes))
+        return _run_locked(args, out, suite, specs)
 
 
-def _run_locked(args, out: Path, suite: dict) -> int:
+def _run_locked(args, out: Path, suite: dict, specs: list) -> int:
     from unograsp.robot.results import aggregate, markdown_table, print_table
-    from unograsp.robot.runner import REASONER_FLAGS, run_all
-    from unograsp.sim.gl import check_gl
+    from unograsp.robot.runner import run_all
 
-    check_gl()
+    if args.robot == "sim":
+        from unograsp.sim.gl import check_gl
+
+        check_gl()
     opts = {"reasoners": list(args.reasoner), "mode": args.mode, "executor": args.executor, "arm": args.arm,
             "out": str(out),
             "setting": args.setting, "seed": args.seed, "images": not args.no_images, "animate": args.animate,
-            "workers": args.workers, "backend": args.backend, "set": args.set, "icl": args.icl,
-            "icl_bench": args.icl_bench, "icl_split": args.icl_split,
-            **{k: getattr(args, k) for k in REASONER_FLAGS}}
+            "workers": args.workers, "backend": args.backend, "specs": specs, "robot": args.robot,
+            "operator": args.operator, "record": str(Path(args.record).resolve()) if args.record else None}
     rows: list[dict] = []
     t0 = time.perf_counter()
-    with progress_bar(len(suite["scenarios"]), disable=args.quiet, label="robot") as advance:
+    # A person answering at the terminal gets no progress bar between the questions.
+    with progress_bar(len(suite["scenarios"]), disable=args.quiet or args.operator == "human",
+                      label="robot") as advance:
         def on_rows(r: list[dict]) -> None:
             rows.extend(r)
             ok = sum(x["result"]["success"] for x in r)
@@ -204,6 +224,11 @@ def _run_locked(args, out: Path, suite: dict) -> int:
     write_json_atomic(out / "results.json", results, sort_keys=True)
     write_text_atomic(out / "episodes.jsonl", "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
     write_text_atomic(out / "results.md", markdown_table(results))
+    if args.record:
+        from unograsp.robot.scenarios import write_replay_suite
+
+        print(f"recorded {len(suite['scenarios'])} episode(s): replay with --robot replay --suite "
+              f"{write_replay_suite(suite, Path(args.record))}", file=sys.stderr)
     print_table(results)
     print(f"{len(suite['scenarios'])} scenarios, {len(args.reasoner)} reasoner(s), "
           f"{time.perf_counter() - t0:.1f} s -> {out / 'results.json'}", file=sys.stderr)

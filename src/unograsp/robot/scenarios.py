@@ -96,8 +96,10 @@ MAX_POSITION_M = 5.0  # no object of a bin lies farther than this from the world
 RECOMPUTED = ("difficulty", "k_min", "k_max", "num_objects")  # what a scene says of its target
 
 
-def load_suite(path: Path) -> dict:
+def load_suite(path: Path, need_scenes: bool = True) -> dict:
     """A suite file, checked on its own: its shape, safe unique ids, scene folders inside its scenes root.
+
+    With ``need_scenes`` False (a robot adapter's real bin) the scene folders are not looked for.
 
     Raises:
         UsageError: missing or malformed suite, an id that cannot be a file
@@ -117,7 +119,7 @@ def load_suite(path: Path) -> dict:
             or not all(isinstance(s, dict) for s in suite["scenarios"])):
         raise UsageError(f"--suite {path}: not a robot suite (make one with `unograsp robot scenarios`)")
     root = Path(suite["scenes"])
-    if not root.is_dir():
+    if need_scenes and not root.is_dir():
         raise UsageError(f"--suite {path}: its scenes folder {root} is missing")
     seen: set[str] = set()
     for n, s in enumerate(suite["scenarios"]):
@@ -128,7 +130,7 @@ def load_suite(path: Path) -> dict:
         seen.add(sid)
         where = f"--suite {path}: scenario {sid}"
         d = inside(root, safe_name(s.get("scene"), f"{where}: scene"), f"{where}: scene")
-        if not (d / "scene.json").is_file():
+        if need_scenes and not (d / "scene.json").is_file():
             raise UsageError(f"{where}: scene folder {d} is missing")
         target = s.get("target")
         if isinstance(target, bool) or not isinstance(target, int):
@@ -203,3 +205,16 @@ def validate_against_scenes(suite: dict, path: Path) -> None:
             if key in s and s[key] != row[key]:
                 raise UsageError(f"{where}: {key} {s[key]!r} differs from the scene's {row[key]!r}")
             s[key] = row[key]
+
+
+def write_replay_suite(suite: dict, record_dir: Path) -> Path:
+    """``record_dir/suite.json``: the suite's scenarios with each one's recorded episode folder as its scene.
+
+    ``robot run --robot replay --suite`` that file plays the recording back.
+    """
+    scenarios = [{**s, "scene": s["id"]} for s in suite["scenarios"] if (record_dir / s["id"] / "scene.json").is_file()]
+    out = {**{k: v for k, v in suite.items() if k != "scenarios"}, "scenes": str(record_dir.resolve()),
+           "recorded_from": suite.get("scenes"), "scenarios": scenarios}
+    path = record_dir / "suite.json"
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    return path

@@ -97,12 +97,14 @@ def test_input_formats_agree(files, capsys, depth, masks):
 
 
 def test_image_is_drawn(files, capsys):
-    # --image writes the RGB with the plan over it: same size, changed pixels, path recorded
+    # --image writes the RGB with the plan over it, a legend strip below: changed pixels, path recorded
     out = files / "sub" / "plan.png"
     code, plan, _ = _plan(files, capsys, "--target", "1", "--image", str(out))
     assert code == 0 and plan["image"] == str(out)
     drawn, rgb = cv2.imread(str(out)), cv2.imread(str(files / "rgb.png"))
-    assert drawn.shape == rgb.shape and (drawn != rgb).any()
+    assert drawn.shape[1:] == rgb.shape[1:] and drawn.shape[0] > rgb.shape[0]
+    drawn = drawn[:rgb.shape[0]]
+    assert (drawn != rgb).any()
     # the object to remove (3) is outlined in green: some of its boundary pixels are pure-ish green
     assert ((drawn[:, :, 1] > 200) & (drawn[:, :, 0] < 50) & (drawn[:, :, 2] < 50)).any()
 

@@ -71,7 +71,8 @@ def test_report_files_tables_and_images(runs, tmp_path):
     assert len(srcs) == 2 and all((out / s).is_file() for s in srcs)
     h, w = UnoBench(bench).instance_map(int(srcs[0].split("image_")[1][:6])).shape
     img = cv2.imread(str(out / srcs[0]))
-    assert img.shape == (h, 2 * w + 6, 3)  # GT panel, a 6-pixel gap, predicted panel
+    # GT panel, a 6-pixel gap, predicted panel, each with its legend strip below the image
+    assert img.shape[1:] == (2 * w + 6, 3) and img.shape[0] > h
 
 
 def test_worst_failures_rank_a_wrong_answer_first(runs, tmp_path):

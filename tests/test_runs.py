@@ -391,3 +391,53 @@ def test_every_help_option_has_a_text(command):
     parser = cli.build_parser(only=command)
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     assert list(undocumented(sub.choices[command], command)) == []
+
+
+def _colours(img) -> set:
+    import numpy as np
+
+    return {tuple(int(c) for c in px) for px in np.unique(img.reshape(-1, 3), axis=0)}
+
+
+@pytest.mark.parametrize("fill", ["target", "remove next", "grey"])  # objects painted in a scheme colour, or not
+def test_plan_image_has_one_scheme_a_legend_and_a_visible_target(fill):
+    import numpy as np
+
+    from unograsp import drawing
+    from unograsp.plan import render_plan
+
+    h, w = 120, 160
+    masks = np.zeros((h, w), np.int32)
+    masks[20:80, 20:80], masks[30:70, 60:120] = 1, 2  # 2 lies on the target 1
+    paint = drawing.LEGEND.get(fill, (128, 128, 128))
+    rgb = np.zeros((h, w, 3), np.uint8)
+    rgb[masks > 0] = paint
+    img = render_plan(rgb, masks, 1, [2], [[2, 1]])[:, :, ::-1]  # back to RGB
+    assert img.shape[0] > h and img.shape[1] == w  # the legend strip below the image
+    legend = _colours(img[h:])
+    assert {drawing.TARGET, drawing.REMOVE, drawing.ARROW} <= legend
+    view = img[:h]
+    assert {drawing.TARGET, drawing.REMOVE} <= _colours(view)
+    # the target's outline lies on a dark band: it shows even on an object of the outline's own colour
+    ys, xs = np.nonzero(np.all(view == drawing.TARGET, axis=2) & (masks == 1) & (np.abs(
+        np.arange(w)[None, :] - 20) <= 3))
+    assert ys.size, "no target outline on the target's left edge"
+    band = view[ys.min():ys.max() + 1, max(0, xs.min() - 4):xs.max() + 5]
+    assert (np.all(band == drawing.HALO, axis=2)).any()
+
+
+def test_robot_step_image_shares_the_scheme():
+    import types
+
+    import numpy as np
+
+    from unograsp import drawing
+    from unograsp.robot.draw import step_image
+
+    masks = np.zeros((120, 160), np.int32)
+    masks[20:80, 20:80], masks[30:70, 60:120] = 1, 2
+    obs = types.SimpleNamespace(rgb=np.full((120, 160, 3), 128, np.uint8), instance_map=masks)
+    img = step_image(obs, [2], types.SimpleNamespace(tops=(2,)), 1, "step 0")
+    assert img.shape[0] > 120
+    assert {drawing.TARGET, drawing.REMOVE, drawing.PREDICTED} <= _colours(img[:120])
+    assert {drawing.TARGET, drawing.REMOVE, drawing.PREDICTED} <= _colours(img[120:])  # its legend

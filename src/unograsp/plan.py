@@ -3,9 +3,10 @@
 Reads one RGB image, its depth and its visible instance map, asks a reasoner
 (default the embedded geometric one) for the target's obstruction paths, and
 prints the plan as JSON: the target, the objects to remove next (with a
-pixel point each), the paths and the trace. ``--image OUT`` draws it: the
-next objects outlined in green, the target in red, arrows from each object
-to the one lying on it.
+pixel point each), the paths and the trace. ``--image OUT`` draws it in
+the one colour scheme of :mod:`unograsp.drawing` (the report and the robot
+images share it), with a legend: the next objects outlined in green, the
+target in yellow, blue arrows from each object to the one lying on it.
 
 Inputs are checked before they are decoded: an image (or ``.npy``) that
 declares more than ``unograsp.scene.MAX_IMAGE_PIXELS`` (40 million) pixels
@@ -50,7 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reasoner", default="geometric", help="reasoner name (default geometric)")
     p.add_argument("--model", help="model for a model reasoner")
     p.add_argument("--depth-scale", type=float, default=0.001, help="metres per PNG depth unit (default 0.001: mm)")
-    p.add_argument("--image", help="write the plan drawn over the RGB image here (PNG)")
+    p.add_argument("--image", help="write the plan drawn over the RGB image here (PNG), a legend strip below it")
 
 
 # ------------------------------------------------------------------ inputs
@@ -262,35 +263,37 @@ def render_plan(rgb: np.ndarray, masks: np.ndarray, target: int, remove_next: li
                 paths: list[list[int]], title: str | None = None) -> np.ndarray:
     """The plan drawn over the image, as a BGR array (what ``cv2.imwrite`` takes).
 
-    The target is outlined in red, the objects to remove next in green, and an
-    arrow runs from each object to the one lying on it along every path;
-    every object carries its id at its label point.
+    Colours are :mod:`unograsp.drawing`'s scheme, named in a legend strip
+    below the image: the target outlined yellow, the objects to remove next
+    green (each outline over a dark band, visible on an object of its own
+    colour), and a blue arrow from each object to the one lying on it along
+    every path; every object carries its id at its label point.
     """
     import cv2
 
+    from unograsp import drawing
+
     img = np.ascontiguousarray(rgb[:, :, ::-1]).copy()
     pts = id_points(masks)
-
-    def outline(oid: int, colour: tuple[int, int, int], thick: int) -> None:
-        cs, _ = cv2.findContours((masks == oid).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        cv2.drawContours(img, cs, -1, colour, thick)
-
     scale = max(1, round(max(masks.shape) / 400))
     for p in paths:
         for upper, lower in zip(p[:-1], p[1:]):  # paths run top first: arrow from lower up to upper
             if upper in pts and lower in pts:
-                cv2.arrowedLine(img, pts[lower], pts[upper], (255, 200, 0), 2 * scale, tipLength=0.15)
-    outline(target, (0, 0, 255), 2 * scale)
+                cv2.arrowedLine(img, pts[lower], pts[upper], drawing.colour(drawing.ARROW, True), 2 * scale,
+                                tipLength=0.15)
+    drawing.outline(img, masks == target, drawing.TARGET, 2 * scale, bgr=True)
     for oid in remove_next:
-        outline(oid, (0, 220, 0), 3 * scale)
+        drawing.outline(img, masks == oid, drawing.REMOVE, 2 * scale, bgr=True)
     for oid, (x, y) in pts.items():
+        cv2.putText(img, str(oid), (x - 6 * scale, y + 5 * scale), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.5 * scale, (0, 0, 0), scale + 3, cv2.LINE_AA)  # a dark rim: ids read on light objects too
         cv2.putText(img, str(oid), (x - 6 * scale, y + 5 * scale), cv2.FONT_HERSHEY_SIMPLEX,
                     0.5 * scale, (255, 255, 255), scale + 1, cv2.LINE_AA)
     if title:
         cv2.rectangle(img, (0, 0), (img.shape[1], 18 * scale), (0, 0, 0), -1)
         cv2.putText(img, title, (4, 13 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale, (255, 255, 255),
                     scale, cv2.LINE_AA)
-    return img
+    return drawing.with_legend(img, ["target", "remove next", "lies on (arrow)"], bgr=True, scale=scale)
 
 
 def draw_plan(rgb: np.ndarray, masks: np.ndarray, plan: dict[str, Any], out: str) -> None:

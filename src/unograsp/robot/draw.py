@@ -9,22 +9,24 @@ import numpy as np
 
 
 def step_image(obs, predicted: list[int], tr, target: int, title: str) -> np.ndarray:
-    """RGB image: true tops outlined green, the target outlined yellow, predicted objects marked red."""
+    """RGB image in :mod:`unograsp.drawing`'s scheme, with its legend: the true tops (to remove next)
+    outlined green, the target yellow, the predicted objects marked with a red cross."""
+    from unograsp import drawing
     from unograsp.bench.naming import label_points
 
     img = np.ascontiguousarray(obs.rgb, dtype=np.uint8).copy()
     inst = obs.instance_map
-    for ids, colour in ((tr.tops, (40, 220, 40)), ((target,), (240, 220, 30))):
+    for ids, rgb in ((tr.tops, drawing.REMOVE), ((target,), drawing.TARGET)):
         for i in ids:
-            mask = (inst == i).astype(np.uint8)
-            contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-            cv2.drawContours(img, contours, -1, colour, 2)
+            drawing.outline(img, inst == i, rgb, 2, bgr=False)
     points = label_points(inst, [i for i in predicted if i > 0])
     for i, (x, y) in points.items():
-        cv2.drawMarker(img, (int(x), int(y)), (230, 30, 30), cv2.MARKER_TILTED_CROSS, 18, 3)
-        cv2.putText(img, str(i), (int(x) + 8, int(y) - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (230, 30, 30), 2)
+        cv2.drawMarker(img, (int(x), int(y)), drawing.HALO, cv2.MARKER_TILTED_CROSS, 20, 6)
+        cv2.drawMarker(img, (int(x), int(y)), drawing.PREDICTED, cv2.MARKER_TILTED_CROSS, 18, 3)
+        cv2.putText(img, str(i), (int(x) + 8, int(y) - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, drawing.PREDICTED, 2)
+    cv2.putText(img, title, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 4)
     cv2.putText(img, title, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 2)
-    return img
+    return drawing.with_legend(img, ["target", "remove next", "predicted"], bgr=False)
 
 
 def save_step_image(path: Path, obs, predicted: list[int], tr, target: int, title: str) -> None:

@@ -22,7 +22,11 @@ def _strip(frames: list[Path], height: int = 160) -> np.ndarray | None:
     imgs = []
     for f in frames:
         im = cv2.imread(str(f))
-        if im is None:
+        if im is None:  # said, not dropped silently: a resumed `robot run` redraws a frame that is not whole
+            import sys
+
+            print(f"unograsp report: warning: step image {f} is damaged and left out; rerun the same "
+                  "`unograsp robot run` to redraw it", file=sys.stderr)
             continue
         imgs.append(cv2.resize(im, (int(im.shape[1] * height / im.shape[0]), height)))
     return np.concatenate(imgs, axis=1) if imgs else None

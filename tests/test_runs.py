@@ -441,3 +441,47 @@ def test_robot_step_image_shares_the_scheme():
     assert img.shape[0] > 120
     assert {drawing.TARGET, drawing.REMOVE, drawing.PREDICTED} <= _colours(img[:120])
     assert {drawing.TARGET, drawing.REMOVE, drawing.PREDICTED} <= _colours(img[120:])  # its legend
+
+
+# ------------------------------------------------------------------ --restart starts over
+
+needs_gl = pytest.mark.skipif(not __import__("support").gl_ok(), reason="no headless OpenGL for MuJoCo here")
+
+
+def _run(*argv: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(SRC), OMP_NUM_THREADS="1")
+    return subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True, env=env,
+                          timeout=600)
+
+
+@needs_gl
+def test_generate_refuses_another_configuration_and_restart_starts_over(tmp_path):
+    out = tmp_path / "scenes"
+    tiny = ["--size", "64x64", "--objects", "2-3", "--views", "top", "--assets", "primitives", "--quiet"]
+    assert _run("generate", "--out", str(out), "--scenes", "2", *tiny).returncode == 0
+    other = _run("generate", "--out", str(out), "--scenes", "1", "--start", "2", "--seed", "5", *tiny)
+    assert other.returncode == 2 and "seed 0 -> 5" in other.stderr and not (out / "scene_000002").exists()
+    again = _run("generate", "--out", str(out), "--scenes", "1", "--start", "2", "--seed", "5", "--restart", *tiny)
+    assert again.returncode == 0, again.stderr
+    assert sorted(p.name for p in out.glob("scene_*")) == ["scene_000002"]  # the seed-0 scenes are gone
+    assert json.loads((out / "scene_000002" / "scene.json").read_text())["meta"]["config"]["seed"] == 5
+
+
+@needs_gl
+def test_robot_run_refuses_other_settings_and_restart_starts_over(tmp_path):
+    from support import robot_scenes
+
+    scenes = robot_scenes(tmp_path, n=2, objects="8-10", size="240x180")
+    suite = tmp_path / "suite.json"
+    assert _run("robot", "scenarios", "--scenes", str(scenes), "--out", str(suite), "--n", "3").returncode == 0
+    out = tmp_path / "run"
+    base = ["robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--quiet", "--no-images", "--limit", "1",
+            "--out", str(out)]
+    assert _run(*base).returncode == 0
+    first = (out / "results.json").read_text()
+    other = _run(*base, "--mode", "closed")
+    assert other.returncode == 2 and "mode" in other.stderr and (out / "results.json").read_text() == first
+    again = _run(*base, "--mode", "closed", "--restart")
+    assert again.returncode == 0, again.stderr
+    assert json.loads((out / "results.json").read_text())["mode"] == "closed"
+    assert json.loads((out / "run_config.json").read_text())["identity"]["mode"] == "closed"

@@ -182,6 +182,9 @@ CASES = [
                                                "ratio_point"), err_has="reasoner_settings"),
     Case("infer resume on edited bench records", ("infer", "--bench", "{d}/bench-edit", "--setting", "som",
                                                   "--no-progress", "--out", "{d}/p-edit.jsonl"), err_has="bench_files"),
+    Case("infer resume after an instance map was replaced", ("infer", "--bench", "{d}/bench-img", "--setting",
+                                                             "som", "--no-progress", "--out", "{d}/p-img.jsonl"),
+         err_has="per-image files"),
     Case("infer resume with a corrupt PRED.config.json", ("infer", *BENCH, "--out", "{d}/p-badcfg.jsonl"),
          err_has="--restart"),
     Case("robot run resume with another --seed", ("robot", "run", "--suite", "{d}/suites/done.json", *ROBOT,
@@ -351,6 +354,11 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     recs = [json.loads(x) for x in (d / "bench-edit" / "test_som.jsonl").read_text().splitlines()]
     recs[0]["edited"] = True
     (d / "bench-edit" / "test_som.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    shutil.copytree(bench, d / "bench-img")
+    assert cli.main(["infer", "--bench", str(d / "bench-img"), "--setting", "som", *quiet,
+                     "--out", str(d / "p-img.jsonl")]) == 0
+    first_map = sorted((d / "bench-img" / "annotations").iterdir())[0]
+    np.save(first_map, np.load(first_map)[::2])  # an instance map replaced by another after the run
     (d / "deep.json").write_text("[" * 100_000)
     # generated scenes 0-1 (seed 0) for a --start 2 run of another seed
     _cli_ok("generate", "--out", str(d / "g-made"), "--scenes", "2", "--size", "64x64", "--objects", "2-3",

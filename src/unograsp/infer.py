@@ -21,8 +21,8 @@ from typing import Any, Iterable
 from unograsp.errors import UsageError, check_folder, writable_file
 from unograsp.reasoners.base import Request
 from unograsp.reasoners.failures import FailedOutput, RunAborted
-from unograsp.runs import (JsonlLog, OutputLock, check_resume, file_digest, fingerprint, inside, read_identity,
-                           write_json_atomic)
+from unograsp.runs import (JsonlLog, OutputLock, check_resume, file_digest, fingerprint, inside, listing_digest,
+                           read_identity, write_json_atomic)
 from unograsp.versions import versions
 
 _VERSIONED = ("unograsp", "numpy", "opencv-python-headless", "torch", "transformers", "qwen-vl-utils",
@@ -265,9 +265,13 @@ def run_identity(args: argparse.Namespace, settings: dict[str, Any]) -> dict[str
 
     root = Path(args.bench)
     inputs = {}
-    for name in (layout.records_name(args.split, args.setting), layout.gt_name(args.split)):
+    names = [layout.records_name(args.split, args.setting), layout.gt_name(args.split)]
+    names += sorted(f"{layout.META}/{p.name}" for p in (root / layout.META).glob("*.json"))
+    for name in names:
         if (root / name).is_file():
             inputs[name] = file_digest(root / name)
+    # The per-image files are too many to hash at every start: their names and sizes stand for them.
+    inputs["per-image files"] = listing_digest(root, layout.IMAGE_FOLDERS)
     return fingerprint(command="infer", bench_files=inputs, split=args.split, setting=args.setting,
                        reasoner=args.reasoner, icl=args.icl, icl_split=args.icl_split if args.icl else None,
                        reasoner_settings={k: v for k, v in settings.items() if k not in _NOT_IN_IDENTITY})

@@ -112,6 +112,25 @@ def folder_digest(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
+def listing_digest(root: str | os.PathLike, folders: Iterable[str]) -> str:
+    """One SHA-256 over the names and sizes of every file in some folders of ``root`` (contents unread).
+
+    For inputs too large to hash on every start (a benchmark's thousands of
+    images): a file added, removed or rewritten at another size changes it.
+    """
+    base = Path(root)
+    h = hashlib.sha256()
+    for folder in folders:
+        d = base / folder
+        if not d.is_dir():
+            continue
+        with os.scandir(d) as it:
+            entries = sorted((e.name, e.stat().st_size) for e in it if e.is_file())
+        for name, size in entries:
+            h.update(f"{folder}/{name}\0{size}\n".encode("utf-8", "surrogateescape"))
+    return h.hexdigest()
+
+
 def value_digest(value: Any) -> str:
     """The SHA-256 of a JSON value in canonical form (sorted keys)."""
     text = json.dumps(value, sort_keys=True, separators=(",", ":"), default=str)

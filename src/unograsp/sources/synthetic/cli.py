@@ -161,10 +161,15 @@ def check_ray_address(address: str) -> None:
 
 
 def run_identity(cfg) -> dict:
-    """What a scene's bytes depend on: the configuration (injected faults aside) and the package version."""
+    """What a scene's bytes depend on: the configuration (injected faults aside) and the versions that shape them.
+
+    Scene k is promised to depend on (seed, k) only: scenes of one folder
+    made by another MuJoCo or asset version would break that, so a resume
+    under other versions is refused too.
+    """
     config = cfg.to_dict()
     config.pop("faults", None)  # a testing aid: retried scenes come out as they would have
-    return fingerprint(command="generate", config=config)
+    return fingerprint(command="generate", config=config, versions=versions(_VERSIONED))
 
 
 def _check_same_run(out: Path, cfg, args) -> None:

@@ -24,6 +24,16 @@ from unograsp.unobench.masks import MaskLoader
 from unograsp.unobench.records import Record
 
 
+def _check_size(path: Path) -> None:
+    """An image that declares more pixels than an image may have is refused from its header (not decoded)."""
+    from unograsp.scene import SceneFormatError, check_image_size
+
+    try:
+        check_image_size(path, str(path))
+    except SceneFormatError as exc:
+        raise UnoBenchError(str(exc)) from None
+
+
 def read_json(path: Path) -> Any:
     """A JSON file; missing or corrupt raises :class:`UnoBenchError` naming it."""
     try:
@@ -147,6 +157,7 @@ class UnoBench:
         path = self.path(layout.IMAGES_SOM if som else layout.IMAGES, image_id)
         if not path.is_file():
             raise UnoBenchError(f"missing file {path}")
+        _check_size(path)
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None:
             raise UnoBenchError(f"{path}: corrupt image")
@@ -204,6 +215,7 @@ class UnoBench:
             except (OSError, ValueError) as exc:
                 raise UnoBenchError(f"{npz}: corrupt depth ({exc})") from None
             return depth_cm_to_m(cm)
+        _check_size(path)
         mm = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if mm is None or mm.dtype != np.uint16 or mm.ndim != 2:
             raise UnoBenchError(f"{path}: corrupt depth image (expected uint16 millimetres)")

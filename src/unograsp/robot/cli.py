@@ -123,9 +123,8 @@ _NOT_IN_IDENTITY = ("api_key_env", "rpm", "retries")
 def _identity(args, suite_path: Path, root: str, scene_names: list[str]) -> dict:
     """What this run's results depend on: the suite's and its scenes' content, the options, the reasoners.
 
-    ``--limit``, ``--workers``, ``--backend`` and ``--no-images`` are left
-    out: a scenario's result does not depend on them, so a longer run may
-    continue a shorter one (a resumed step draws its image when it has none).
+    ``--limit``, ``--workers`` and ``--backend`` are left out: a scenario's
+    result does not depend on them, so a longer run may continue a shorter one.
     """
     from unograsp.robot.runner import REASONER_FLAGS
 
@@ -137,7 +136,7 @@ def _identity(args, suite_path: Path, root: str, scene_names: list[str]) -> dict
                                                   if p.is_file()}}
     return fingerprint(command="robot run", suite=file_digest(suite_path), scenes=scenes,
                        reasoners=list(args.reasoner), mode=args.mode, executor=args.executor, arm=args.arm,
-                       setting=args.setting, seed=args.seed, icl=icl,
+                       setting=args.setting, seed=args.seed, images=not args.no_images, icl=icl,
                        set=list(args.set), **{k: getattr(args, k) for k in REASONER_FLAGS if k not in _NOT_IN_IDENTITY})
 
 

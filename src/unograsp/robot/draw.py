@@ -7,13 +7,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from unograsp import drawing  # the one colour scheme of drawn plans (imports numpy only)
+
 
 def step_image(obs, predicted: list[int], tr, target: int, title: str) -> np.ndarray:
-    """RGB image in :mod:`unograsp.drawing`'s scheme, with its legend: the true tops (to remove next)
-    outlined green, the target yellow, the predicted objects marked with a red cross."""
-    from unograsp import drawing
+    """RGB image: true tops outlined green, the target outlined yellow, predicted objects marked red."""
     from unograsp.bench.naming import label_points
 
+    # In unograsp.drawing's scheme, with its legend; outlines over a dark band, the crosses too.
     img = np.ascontiguousarray(obs.rgb, dtype=np.uint8).copy()
     inst = obs.instance_map
     for ids, rgb in ((tr.tops, drawing.REMOVE), ((target,), drawing.TARGET)):

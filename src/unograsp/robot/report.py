@@ -93,10 +93,9 @@ def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
             parts.append(f"<p>{html.escape(sid)} · {html.escape(name)}</p><img src='robot/{html.escape(fname)}'>")
     (out / "robot" / "robot.md").write_text("\n".join(md))
     index = out / "index.html"
-    from unograsp.evaluation.report import CSP
-
-    text = (index.read_text() if index.is_file()
-            else f"<!doctype html><html><head><meta charset='utf-8'>{CSP}</head><body></body></html>")
+    if not index.is_file():  # the page `unograsp report` wrote, with its head (and its CSP): only appended to
+        raise UsageError(f"{out}: no index.html to add the robot section to (write the report first)")
+    text = index.read_text()
     index.write_text(text.replace("</body></html>", "\n".join(parts) + "\n</body></html>"))
     with (out / "tables.md").open("a") as fh:
         fh.write("\n" + "\n".join(md))

@@ -246,14 +246,22 @@ STACK = [
 
 
 def test_robot_resume_redraws_a_cut_short_step_image(tmp_path):
-    from unograsp import reasoners
     from unograsp.robot.fake import FakeRobot
     from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
 
     SCENARIO = Scenario("stack", "none", 1, "grasp the red box", "Medium", 2, 2, 3)
 
+    class Fixed:
+        """Always names object 3, the free top: a valid first step, an invalid second one (two images)."""
+
+        name = "fixed"
+        inputs = frozenset()
+
+        def reason(self, requests):
+            return ["<answer>[3]</answer>"] * len(requests)
+
     def oracle():
-        return Contestant("oracle", lambda b: reasoners.make("oracle", bench=b, split="test"), per_step=True)
+        return Contestant("fixed", lambda *_: Fixed())
 
     images, log = tmp_path / "images", tmp_path / "log.jsonl"
     Episode(FakeRobot(STACK), SCENARIO, [oracle()], StepLog(log), images=images).run_paper()

@@ -227,7 +227,8 @@ def test_hf_export_round_trips(built, tmp_path):
     for split in SPLITS:
         for setting, ds in (("som", som), ("nlp", nlp)):
             back = export.to_records(ds[split])
-            assert [list(r.items()) for r in back] == [list(r.items()) for r in _jsonl(bench / f"{split}_{setting}.jsonl")]
+            want = _jsonl(bench / f"{split}_{setting}.jsonl")
+            assert [list(r.items()) for r in back] == [list(r.items()) for r in want]  # the key order too
     gt = export.load(out, "gt", cache_dir=str(tmp_path / "cache"))
     assert [dict(r) for r in gt["test"]] == json.loads((bench / "test_GT.json").read_text())
     first = som["train"][0]

@@ -59,7 +59,8 @@ def write(stats: Mapping, out_dir: Path) -> None:
     from unograsp.runs import write_text_atomic
 
     write_text_atomic(out_dir / "stats.json", json.dumps(stats, indent=1) + "\n")
-    write_text_atomic(out_dir / "stats.md", "# UNOBench statistics (query objects per difficulty)\n\n" + table_markdown(stats))
+    write_text_atomic(out_dir / "stats.md",
+                      "# UNOBench statistics (query objects per difficulty)\n\n" + table_markdown(stats))
 
 
 def print_table(stats: Mapping, console=None) -> None:

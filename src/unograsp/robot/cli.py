@@ -132,8 +132,8 @@ def _identity(args, suite_path: Path, root: str, scene_names: list[str]) -> dict
     icl = None
     if args.icl:
         bench = Path(args.icl_bench)
-        icl = {"split": args.icl_split, "files": {p.name: file_digest(p) for p in sorted(bench.glob(f"{args.icl_split}_*"))
-                                                  if p.is_file()}}
+        files = sorted(p for p in bench.glob(f"{args.icl_split}_*") if p.is_file())
+        icl = {"split": args.icl_split, "files": {p.name: file_digest(p) for p in files}}
     return fingerprint(command="robot run", suite=file_digest(suite_path), scenes=scenes,
                        reasoners=list(args.reasoner), mode=args.mode, executor=args.executor, arm=args.arm,
                        setting=args.setting, seed=args.seed, images=not args.no_images, icl=icl,

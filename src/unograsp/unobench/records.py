@@ -3,8 +3,9 @@
 On disk a record is a dict in the released key order of its setting (SoM:
 ``image``, ``image_id``, ``query_object``, ``conversations``; NLP: ``image``,
 ``conversations``, ``image_id``, ``query_object``, as the released files
-have them) whose human turn is ``<image>\\n`` plus the question. :class:`Record` is the same record with the turns taken apart:
-the question without ``<image>`` and the answer (the ``gpt`` turn) or None.
+have them) whose human turn is ``<image>\\n`` plus the question.
+:class:`Record` is the same record with the turns taken apart: the question
+without ``<image>`` and the answer (the ``gpt`` turn) or None.
 Train and val records carry the answer; test records never do, because
 nothing a reasoner reads may hold it.
 """

@@ -241,8 +241,7 @@ def run(args) -> int:
     if "household" in cfg.sources:
         hh = {"loadable": len(household_models()), "skipped": skipped_household()}
     out.mkdir(parents=True, exist_ok=True)
-    run_config = {"command": "generate", "identity": run_identity(cfg), "config": cfg.to_dict(),
-                  "start": args.start, "scenes": args.scenes,
+    run_config = {"command": "generate", "identity": run_identity(cfg), "config": cfg.to_dict(), "start": args.start, "scenes": args.scenes,
                   "workers": args.workers, "executor": args.executor, "ray_address": args.ray_address,
                   "resume": args.resume, "gl_backend": backend, "household_assets": hh, "versions": versions(_VERSIONED),
                   "args": {k: v for k, v in sorted(vars(args).items()) if not k.startswith("_")}}

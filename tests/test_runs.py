@@ -246,14 +246,22 @@ STACK = [
 
 
 def test_robot_resume_redraws_a_cut_short_step_image(tmp_path):
-    from unograsp import reasoners
     from unograsp.robot.fake import FakeRobot
     from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
 
     SCENARIO = Scenario("stack", "none", 1, "grasp the red box", "Medium", 2, 2, 3)
 
+    class Fixed:
+        """Always names object 3, the free top: a valid first step, an invalid second one (two images)."""
+
+        name = "fixed"
+        inputs = frozenset()
+
+        def reason(self, requests):
+            return ["<answer>[3]</answer>"] * len(requests)
+
     def oracle():
-        return Contestant("oracle", lambda b: reasoners.make("oracle", bench=b, split="test"), per_step=True)
+        return Contestant("fixed", lambda *_: Fixed())
 
     images, log = tmp_path / "images", tmp_path / "log.jsonl"
     Episode(FakeRobot(STACK), SCENARIO, [oracle()], StepLog(log), images=images).run_paper()
@@ -391,3 +399,97 @@ def test_every_help_option_has_a_text(command):
     parser = cli.build_parser(only=command)
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     assert list(undocumented(sub.choices[command], command)) == []
+
+
+def _colours(img) -> set:
+    import numpy as np
+
+    return {tuple(int(c) for c in px) for px in np.unique(img.reshape(-1, 3), axis=0)}
+
+
+@pytest.mark.parametrize("fill", ["target", "remove next", "grey"])  # objects painted in a scheme colour, or not
+def test_plan_image_has_one_scheme_a_legend_and_a_visible_target(fill):
+    import numpy as np
+
+    from unograsp import drawing
+    from unograsp.plan import render_plan
+
+    h, w = 120, 160
+    masks = np.zeros((h, w), np.int32)
+    masks[20:80, 20:80], masks[30:70, 60:120] = 1, 2  # 2 lies on the target 1
+    paint = drawing.LEGEND.get(fill, (128, 128, 128))
+    rgb = np.zeros((h, w, 3), np.uint8)
+    rgb[masks > 0] = paint
+    img = render_plan(rgb, masks, 1, [2], [[2, 1]])[:, :, ::-1]  # back to RGB
+    assert img.shape[0] > h and img.shape[1] == w  # the legend strip below the image
+    legend = _colours(img[h:])
+    assert {drawing.TARGET, drawing.REMOVE, drawing.ARROW} <= legend
+    view = img[:h]
+    assert {drawing.TARGET, drawing.REMOVE} <= _colours(view)
+    # the target's outline lies on a dark band: it shows even on an object of the outline's own colour
+    ys, xs = np.nonzero(np.all(view == drawing.TARGET, axis=2) & (masks == 1) & (np.abs(
+        np.arange(w)[None, :] - 20) <= 3))
+    assert ys.size, "no target outline on the target's left edge"
+    band = view[ys.min():ys.max() + 1, max(0, xs.min() - 4):xs.max() + 5]
+    assert (np.all(band == drawing.HALO, axis=2)).any()
+
+
+def test_robot_step_image_shares_the_scheme():
+    import types
+
+    import numpy as np
+
+    from unograsp import drawing
+    from unograsp.robot.draw import step_image
+
+    masks = np.zeros((120, 160), np.int32)
+    masks[20:80, 20:80], masks[30:70, 60:120] = 1, 2
+    obs = types.SimpleNamespace(rgb=np.full((120, 160, 3), 128, np.uint8), instance_map=masks)
+    img = step_image(obs, [2], types.SimpleNamespace(tops=(2,)), 1, "step 0")
+    assert img.shape[0] > 120
+    assert {drawing.TARGET, drawing.REMOVE, drawing.PREDICTED} <= _colours(img[:120])
+    assert {drawing.TARGET, drawing.REMOVE, drawing.PREDICTED} <= _colours(img[120:])  # its legend
+
+
+# ------------------------------------------------------------------ --restart starts over
+
+needs_gl = pytest.mark.skipif(not __import__("support").gl_ok(), reason="no headless OpenGL for MuJoCo here")
+
+
+def _run(*argv: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(SRC), OMP_NUM_THREADS="1")
+    return subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True, env=env,
+                          timeout=600)
+
+
+@needs_gl
+def test_generate_refuses_another_configuration_and_restart_starts_over(tmp_path):
+    out = tmp_path / "scenes"
+    tiny = ["--size", "64x64", "--objects", "2-3", "--views", "top", "--assets", "primitives", "--quiet"]
+    assert _run("generate", "--out", str(out), "--scenes", "2", *tiny).returncode == 0
+    other = _run("generate", "--out", str(out), "--scenes", "1", "--start", "2", "--seed", "5", *tiny)
+    assert other.returncode == 2 and "seed 0 -> 5" in other.stderr and not (out / "scene_000002").exists()
+    again = _run("generate", "--out", str(out), "--scenes", "1", "--start", "2", "--seed", "5", "--restart", *tiny)
+    assert again.returncode == 0, again.stderr
+    assert sorted(p.name for p in out.glob("scene_*")) == ["scene_000002"]  # the seed-0 scenes are gone
+    assert json.loads((out / "scene_000002" / "scene.json").read_text())["meta"]["config"]["seed"] == 5
+
+
+@needs_gl
+def test_robot_run_refuses_other_settings_and_restart_starts_over(tmp_path):
+    from support import robot_scenes
+
+    scenes = robot_scenes(tmp_path, n=2, objects="8-10", size="240x180")
+    suite = tmp_path / "suite.json"
+    assert _run("robot", "scenarios", "--scenes", str(scenes), "--out", str(suite), "--n", "3").returncode == 0
+    out = tmp_path / "run"
+    base = ["robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--quiet", "--no-images", "--limit", "1",
+            "--out", str(out)]
+    assert _run(*base).returncode == 0
+    first = (out / "results.json").read_text()
+    other = _run(*base, "--mode", "closed")
+    assert other.returncode == 2 and "mode" in other.stderr and (out / "results.json").read_text() == first
+    again = _run(*base, "--mode", "closed", "--restart")
+    assert again.returncode == 0, again.stderr
+    assert json.loads((out / "results.json").read_text())["mode"] == "closed"
+    assert json.loads((out / "run_config.json").read_text())["identity"]["mode"] == "closed"

@@ -145,8 +145,8 @@ def _identity(args, specs: list, suite_path: Path, root: str, scene_names: list[
     icl = None
     if args.icl:
         bench = Path(args.icl_bench)
-        icl = {"split": args.icl_split, "files": {p.name: file_digest(p) for p in sorted(bench.glob(f"{args.icl_split}_*"))
-                                                  if p.is_file()}}
+        files = sorted(p for p in bench.glob(f"{args.icl_split}_*") if p.is_file())
+        icl = {"split": args.icl_split, "files": {p.name: file_digest(p) for p in files}}
     return fingerprint(command="robot run", suite=file_digest(suite_path), scenes=scenes,
                        reasoners=[{"name": s.name, "settings": {k: v for k, v in sorted(s.given.items())
                                                                 if k not in _NOT_IN_IDENTITY}} for s in specs],

@@ -22,7 +22,11 @@ def _strip(frames: list[Path], height: int = 160) -> np.ndarray | None:
     imgs = []
     for f in frames:
         im = cv2.imread(str(f))
-        if im is None:
+        if im is None:  # said, not dropped silently: a resumed `robot run` redraws a frame that is not whole
+            import sys
+
+            print(f"unograsp report: warning: step image {f} is damaged and left out; rerun the same "
+                  "`unograsp robot run` to redraw it", file=sys.stderr)
             continue
         imgs.append(cv2.resize(im, (int(im.shape[1] * height / im.shape[0]), height)))
     return np.concatenate(imgs, axis=1) if imgs else None
@@ -89,10 +93,9 @@ def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
             parts.append(f"<p>{html.escape(sid)} · {html.escape(name)}</p><img src='robot/{html.escape(fname)}'>")
     (out / "robot" / "robot.md").write_text("\n".join(md))
     index = out / "index.html"
-    from unograsp.evaluation.report import CSP
-
-    text = (index.read_text() if index.is_file()
-            else f"<!doctype html><html><head><meta charset='utf-8'>{CSP}</head><body></body></html>")
+    if not index.is_file():  # the page `unograsp report` wrote, with its head (and its CSP): only appended to
+        raise UsageError(f"{out}: no index.html to add the robot section to (write the report first)")
+    text = index.read_text()
     index.write_text(text.replace("</body></html>", "\n".join(parts) + "\n</body></html>"))
     with (out / "tables.md").open("a") as fh:
         fh.write("\n" + "\n".join(md))

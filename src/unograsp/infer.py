@@ -252,7 +252,9 @@ def _check_record(rec: dict, path: str, n: int, root: Any = None) -> None:
 
 
 # Reasoner settings that change how answers are fetched, not what they are.
-_NOT_IN_IDENTITY = frozenset({"rpm", "retries", "concurrency", "timeout", "base_delay", "cache_path", "api_key_env"})
+# (base_url too: a server that comes back at another address serves the same model, which is kept.)
+_NOT_IN_IDENTITY = frozenset({"rpm", "retries", "concurrency", "timeout", "base_delay", "cache_path", "api_key_env",
+                              "base_url"})
 
 
 def run_identity(args: argparse.Namespace, settings: dict[str, Any]) -> dict[str, Any]:

@@ -368,10 +368,7 @@ class JsonlLog:
 
     def append(self, record: dict) -> None:
         """Write one record and make it durable before returning; a failed write leaves no part of it."""
-        if self._fh is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            # A raw descriptor, not a buffered file: a line that failed to go out must not go out later.
-            self._fh = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        self.open()  # a raw descriptor, not a buffered file: a line that failed to go out must not go out later
         data = self._line(record).encode("utf-8", "surrogatepass")
         start = os.lseek(self._fh, 0, os.SEEK_END)
         try:
@@ -398,8 +395,15 @@ class JsonlLog:
             os.close(self._fh)
             self._fh = None
 
-    def __enter__(self) -> "JsonlLog":
+    def open(self) -> "JsonlLog":
+        """Open the log for appending now, creating the file (and its folder) when there is none."""
+        if self._fh is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         return self
+
+    def __enter__(self) -> "JsonlLog":
+        return self.open()  # a run that ends before its first record still leaves its (empty) log
 
     def __exit__(self, *exc) -> bool:
         self.close()

@@ -117,7 +117,7 @@ def _check_run(args, suite: dict) -> None:
 
 
 # Reasoner flags that change how answers are fetched, not what they are.
-_NOT_IN_IDENTITY = ("api_key_env", "rpm", "retries")
+_NOT_IN_IDENTITY = ("api_key_env", "rpm", "retries", "base_url")  # the server's address: the model is kept
 
 
 def _identity(args, suite_path: Path, root: str, scene_names: list[str]) -> dict:

@@ -193,3 +193,55 @@ def test_versions_name_missing_packages():
     got = versions(["numpy", "no-such-package-unograsp"])
     assert got["python"] and got["numpy"] == np.__version__ and got["no-such-package-unograsp"] is None
     assert "no-such-package-unograsp" not in versions(["no-such-package-unograsp"], with_missing=False)
+
+
+_RNG = np.random.default_rng(7)
+_MAP = _RNG.integers(-3, 40, size=(5, 7))
+
+
+@pytest.mark.parametrize("array", [
+    _MAP.astype(np.uint8),  # the common map
+    _MAP.astype(">i4"),  # big-endian, signed: negative ids read as numpy reads them
+    _MAP.astype("<i2"),
+    np.asfortranarray(_MAP.astype(np.int64)),  # Fortran order: element (y, x) sits elsewhere in the file
+    _MAP > 20,  # a boolean map reads as 0/1, as the arrays do
+])
+def test_pixel_maps_read_what_the_arrays_hold(tmp_path, array):
+    from unograsp.unobench import MaskLoader
+
+    np.save(tmp_path / "m.npy", array)
+    whole = MaskLoader().load(tmp_path / "m.npy")
+    view = MaskLoader(by_pixel=True).load(tmp_path / "m.npy")
+    assert type(view).__name__ == "PixelMap" and view.shape == whole.shape and view.dtype == whole.dtype
+    got = [[view.item(y, x) for x in range(7)] for y in range(5)]
+    assert got == whole.tolist() and view[2, 3] == whole[2, 3]
+    assert np.array_equal(np.asarray(view), whole) and np.array_equal(view[1:3], whole[1:3])
+    with pytest.raises(IndexError):
+        view.item(5, 0)
+
+
+@pytest.mark.parametrize("make", [
+    lambda p: p.write_bytes(np.lib.format.magic(1, 0) + b"\x10\x00{'descr': '|u1'"),  # header cut short
+    lambda p: p.write_bytes(open_npy(np.ones((40, 40), np.uint8))[:-100]),  # data cut short
+    lambda p: p.write_bytes(b""),  # empty file
+    lambda p: np.save(p, np.ones((2, 2, 2), np.uint8)),  # not 2-D
+    lambda p: np.save(p, np.ones((2, 2), np.float32)),  # not integers
+    lambda p: np.save(p, np.ones((0, 4), np.uint8)),  # no pixels: the array path returns it
+    lambda p: p.mkdir(),  # a folder
+])
+def test_pixel_maps_refuse_what_the_arrays_refuse(tmp_path, make):
+    from unograsp.unobench import MaskLoader
+
+    make(tmp_path / "m.npy")
+    whole, by_pixel = MaskLoader(), MaskLoader(by_pixel=True)
+    a, b = whole.load(tmp_path / "m.npy"), by_pixel.load(tmp_path / "m.npy")
+    assert whole.missing == by_pixel.missing  # the same words for the same fault
+    assert (a is None) == (b is None) and (a is None or np.array_equal(np.asarray(b), a))
+
+
+def open_npy(array) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, array)
+    return buf.getvalue()

@@ -74,7 +74,8 @@ def _masks(args: argparse.Namespace):
     if not root.is_dir():
         how = "--masks" if args.masks else "default --masks (the 'annotations' folder beside the GT file)"
         raise UsageError(f"instance-map folder not found: {root} ({how}); the nlp setting needs it")
-    return MaskLoader(root, max_cached=4)  # queries are visited image by image: each map is loaded once
+    # Queries are visited image by image: each map is opened once; only the looked-up pixels are read.
+    return MaskLoader(root, max_cached=4, by_pixel=True)
 
 
 def _out_path(value: str | None, flag: str) -> Path | None:

@@ -468,7 +468,8 @@ def parse_nlp(
         text: the model output.
         target: the query object (unused: an NLP output without think has no paths
             in both protocols; kept so that both parsers take the same arguments).
-        instance_map: H x W instance ids, 0 background (a numpy array or anything ``np.asarray`` takes).
+        instance_map: H x W instance ids, 0 background (a numpy array, a
+            :class:`~unograsp.unobench.masks.PixelMap`, or anything ``np.asarray`` takes).
         offset: added to predicted points before rounding, e.g. (372, 0) for centre-cropped real images.
         protocol: ``"official"`` or ``"strict"``.
 
@@ -480,7 +481,9 @@ def parse_nlp(
     def read(s: str, opts: _Options, out: ParsedOutput) -> None:
         import numpy as np
 
-        imap = np.asarray(instance_map)
+        # An array, or a view that reads pixels on demand (unobench.masks.PixelMap), is used as
+        # it is; anything else (nested lists...) becomes an array.
+        imap = instance_map if all(hasattr(instance_map, a) for a in _MAP_ATTRS) else np.asarray(instance_map)
         if imap.ndim == 2 and imap.dtype.kind in "iu":
             # point_id inlined for the common map: item() is the cheapest read of one pixel
             h, w = imap.shape
@@ -532,6 +535,9 @@ def parse_nlp(
             out.paths = [p for p in ([i for i in path if i != 0] for path in out.paths) if p]
 
     return _parse(text, protocol, read)
+
+
+_MAP_ATTRS = ("shape", "ndim", "dtype", "item")
 
 
 def format_ok(text: Any) -> bool:

@@ -5,10 +5,17 @@ memory and a lookup reads only the pages it touches), through ``mmap`` and
 ``np.frombuffer`` with each distinct ``.npy`` header parsed once, which costs
 a fifth of ``np.load(mmap_mode="r")`` per file. The reader, the evaluator, the report and the
 training rewards all load maps through :class:`MaskLoader`.
+
+A caller that only looks up a few points per map (``unograsp eval``: about 20 per
+640x480 map) asks for ``by_pixel=True`` and gets :class:`PixelMap` views, which read
+each looked-up pixel with one ``os.pread``: measured on 3,785 maps with 14 points
+each, 0.05 s of CPU against 0.22 s for mapping the files, whose every first touch
+of a page is a page fault.
 """
 
 from __future__ import annotations
 
+import os
 from collections import OrderedDict
 from pathlib import Path
 
@@ -41,6 +48,85 @@ def _npy_header(fh) -> tuple[tuple, bool, np.dtype, int]:
         read = npy.read_array_header_1_0 if version == (1, 0) else npy.read_array_header_2_0
         known = _HEADERS[raw] = read(buf)
     return (*known, len(raw))
+
+
+def _as_map(arr: np.ndarray) -> np.ndarray:
+    """A map as lookups see it: a boolean map reads as 0/1 ints, as the released tool's ``astype(int)``."""
+    return arr.astype(np.uint8) if arr.dtype.kind == "b" else arr
+
+
+class PixelMap:
+    """A 2-D ``.npy`` integer map on disk whose pixels are read one by one (``os.pread``).
+
+    It offers what point lookups use (``shape``, ``ndim``, ``dtype``, ``item(y, x)``
+    and ``[y, x]`` with in-bound ints) and is the whole array wherever numpy takes
+    it (``np.asarray``), read then through :func:`_map_npy`. A boolean map reads as
+    ``uint8`` 0/1, as :class:`MaskLoader`'s arrays do. The file stays open while
+    the view lives.
+    """
+
+    __slots__ = ("path", "shape", "ndim", "dtype", "_fd", "_offset", "_size", "_steps", "_order", "_signed",
+                 "_bool", "_array")
+
+    def __init__(self, path: Path, fd: int, shape: tuple, fortran: bool, dtype: np.dtype, offset: int) -> None:
+        self.path, self.shape, self.ndim, self._fd, self._offset = path, shape, 2, fd, offset
+        self._bool = dtype.kind == "b"
+        self.dtype = np.dtype(np.uint8) if self._bool else dtype
+        self._size = dtype.itemsize
+        self._steps = (1, shape[0]) if fortran else (shape[1], 1)  # elements per row, per column
+        self._order = "big" if dtype.byteorder == ">" else "little"  # "|" (one byte) reads either way
+        self._signed = dtype.kind == "i"
+        self._array = None
+
+    def item(self, y: int, x: int) -> int:
+        """The id at row ``y``, column ``x``; both must be in bounds (lookups check that first)."""
+        if not (0 <= y < self.shape[0] and 0 <= x < self.shape[1]):
+            raise IndexError(f"pixel ({y}, {x}) outside a map of shape {self.shape}")
+        raw = os.pread(self._fd, self._size, self._offset + (y * self._steps[0] + x * self._steps[1]) * self._size)
+        if self._bool:
+            return int(raw != b"\0")
+        return int.from_bytes(raw, self._order, signed=self._signed)
+
+    def __getitem__(self, key):
+        if type(key) is tuple and len(key) == 2 and all(type(k) is int and k >= 0 for k in key):
+            return self.item(*key)
+        return np.asarray(self)[key]
+
+    def __array__(self, dtype=None, copy=None):
+        if self._array is None:
+            self._array = _as_map(_map_npy(self.path))
+        return self._array if dtype is None else self._array.astype(dtype)
+
+    def __del__(self) -> None:
+        fd, self._fd = getattr(self, "_fd", -1), -1
+        if fd >= 0:
+            os.close(fd)
+
+
+def _pixel_map(path: Path) -> PixelMap | np.ndarray:
+    """``path`` as a :class:`PixelMap` when it is a whole 2-D integer map; else what :func:`_map_npy` gives or raises.
+
+    A file the pixel reader does not take (unopenable, too short, empty, of objects,
+    not 2-D) goes through :func:`_map_npy`, so that it is refused or returned exactly as there.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return _map_npy(path)
+    try:
+        with open(fd, "rb", closefd=False) as fh:
+            shape, fortran, dtype, offset = _npy_header(fh)
+        count = shape[0] * shape[1] if len(shape) == 2 else 0
+        if (count and not dtype.hasobject and dtype.kind in "iub"
+                and os.fstat(fd).st_size >= offset + count * dtype.itemsize):
+            view, fd = PixelMap(path, fd, shape, fortran, dtype, offset), -1  # the view owns the file now
+            return view
+    except (OSError, ValueError, EOFError):
+        pass  # _map_npy below says what is wrong, in its words
+    finally:
+        if fd >= 0:
+            os.close(fd)
+    return _map_npy(path)
 
 
 def _map_npy(path: Path) -> np.ndarray:
@@ -77,11 +163,15 @@ class MaskLoader:
         root: the folder of ``image_{id:06d}.npy`` maps (needed for lookups by id).
         max_cached: how many maps to keep; callers visit queries grouped by
             image, so a small cache already loads each map once.
+        by_pixel: give :class:`PixelMap` views (pixels read one by one; each keeps its
+            file open while it lives) instead of mapped arrays, for callers that look up
+            a few points per map.
     """
 
-    def __init__(self, root: str | Path | None = None, max_cached: int = 256) -> None:
+    def __init__(self, root: str | Path | None = None, max_cached: int = 256, by_pixel: bool = False) -> None:
         self.root = Path(root) if root is not None else None
         self.max_cached = max_cached
+        self._read = _pixel_map if by_pixel else _map_npy
         self.missing: dict[int | str, str] = {}
         self.loads = 0
         self._cache: OrderedDict[int | str, np.ndarray] = OrderedDict()
@@ -109,7 +199,7 @@ class MaskLoader:
             return None
         path = where()
         try:
-            arr = _map_npy(path)
+            arr = self._read(path)
         except FileNotFoundError:
             self.missing[key] = f"{path} (missing)"
             return None
@@ -119,8 +209,7 @@ class MaskLoader:
         if arr.ndim != 2 or arr.dtype.kind not in "iub":
             self.missing[key] = f"{path} (not a 2-D integer map: shape {arr.shape}, dtype {arr.dtype})"
             return None
-        if arr.dtype.kind == "b":
-            arr = arr.astype(np.uint8)  # lookups then give ints, as the released tool's astype(int)
+        arr = _as_map(arr)
         self.loads += 1
         self._cache[key] = arr
         if len(self._cache) > self.max_cached:

@@ -22,6 +22,7 @@ the same session, one after the other, so they see the same load.
 
 Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_eval_vs_released.py [--images 4000] [--objects 5]
      [--seed 2026] [--repeat 3] [--case DIR]   (--case keeps the generated case in DIR and reuses it when it is there)
+     [--baseline-src DIR]   (also times another tree's sources, e.g. ``git archive COMMIT src | tar -x -C DIR/..``)
 """
 
 from __future__ import annotations
@@ -39,11 +40,14 @@ from pathlib import Path
 from unograsp.testing import messy, released
 
 
-def _timed(cmd: list[str]) -> tuple[float, float, str]:
-    """Wall and CPU seconds of one child process, and its stdout."""
+def _timed(cmd: list[str], src: str | None = None) -> tuple[float, float, str]:
+    """Wall and CPU seconds of one child process, and its stdout; ``src``: the unograsp sources it runs."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    if src:
+        env["PYTHONPATH"] = src
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode:
@@ -60,6 +64,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="runs of each tool; the best is kept (default 3)")
     ap.add_argument("--case", default=None, help="folder for the case: made there if absent, else reused")
     ap.add_argument("--settings", default="som,nlp", help="comma-separated: som, nlp (default both)")
+    ap.add_argument("--baseline-src", default=None, metavar="DIR",
+                    help="also time `unograsp eval --protocol official` from the sources in DIR (a 'src' folder of "
+                         "another tree, e.g. from git archive), in the same alternation: before/after in one run")
     args = ap.parse_args()
     if released.why_not_runnable():
         raise SystemExit(released.why_not_runnable())
@@ -87,24 +94,36 @@ def main() -> None:
                 tools[f"unograsp {protocol}"] = ours_cmd + [
                     "--pred", str(pred), "--setting", setting, "--masks", str(root / "annotations"),
                     "--protocol", protocol, "--json", str(root / f"{setting}_{protocol}.json")]
+            if args.baseline_src:
+                tools["baseline official"] = tools["unograsp official"][:-1] + [str(root / f"{setting}_baseline.json")]
             best = {name: [float("inf")] * 2 for name in tools}
+            printed: dict[str, str] = {}
             for _ in range(args.repeat):
                 for name, cmd in tools.items():  # alternating, so that all see the same load
-                    wall, cpu, out = _timed(cmd)
+                    wall, cpu, out = _timed(cmd, args.baseline_src if name == "baseline official" else None)
                     best[name] = [min(best[name][0], wall), min(best[name][1], cpu)]
                     if name == "released":
                         figures = released.released_figures(out)
+                    printed[name] = out
             rw, rc = best["released"]
             print(f"[{setting}] released: wall {rw:6.2f} s, CPU {rc:6.2f} s")
-            for protocol in ("official", "both"):
-                ow, oc = best[f"unograsp {protocol}"]
+            for protocol in ("official", "both", "baseline"):
+                if protocol == "baseline" and not args.baseline_src:
+                    continue
+                ow, oc = best["baseline official" if protocol == "baseline" else f"unograsp {protocol}"]
                 mine = released.our_figures(json.loads((root / f"{setting}_{protocol}.json").read_text()))
                 diff = released.differences(mine, figures)
-                print(f"[{setting}] unograsp eval --protocol {protocol:8s}: wall {ow:6.2f} s, CPU {oc:6.2f} s | "
+                label = "baseline --protocol official" if protocol == "baseline" else f"--protocol {protocol:8s}"
+                print(f"[{setting}] unograsp eval {label}: wall {ow:6.2f} s, CPU {oc:6.2f} s | "
                       f"ratio wall {rw / ow:5.1f}x, CPU {rc / oc:5.1f}x | official figures equal: "
                       f"{len(figures) - len(diff)}/{len(figures)}")
                 for line in diff:
                     print("   differs:", line)
+            if args.baseline_src:
+                same = printed["baseline official"] == printed["unograsp official"]
+                js = [json.loads((root / f"{setting}_{n}.json").read_text()) for n in ("official", "baseline")]
+                print(f"[{setting}] --protocol official against the baseline: printed output identical: {same}, "
+                      f"--json identical: {js[0] == js[1]}")
         print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

@@ -323,10 +323,11 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
             visits += range(-1, -1 - len(unused), -1)
         image_of = lambda v: queries[v].image_id if v >= 0 else unused[-1 - v][1]  # noqa: E731
         visits.sort(key=lambda v: (image_of(v), v < 0, abs(v)))
+    read_on = _ReaderOfMap(offset, proto.name) if nlp and not challenge else None
     for qi in visits:
         if qi < 0:
             pos, image_id = unused[-1 - qi]
-            p = _parse(records[pos], 0, setting, proto, instance_map_loader(image_id), offset, False)
+            p = _parse(records[pos], 0, setting, proto, instance_map_loader(image_id), offset, False, read_on)
             points += p.points
             hits += p.hits
             continue
@@ -335,7 +336,7 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
         if nlp:
             imap = instance_map_loader(gt.image_id)
             mask_failures += imap is None
-        p = _parse(records[chosen[qi]], gt.target, setting, proto, imap, offset, challenge)
+        p = _parse(records[chosen[qi]], gt.target, setting, proto, imap, offset, challenge, read_on)
         parse_failures += p.error is not None
         points += p.points
         hits += p.hits
@@ -417,8 +418,24 @@ def _join(rec: Any, index: dict, of_row: list, challenge: bool, proto: Protocol,
     return qi, image_id
 
 
-def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge) -> _Parsed:
-    """The answer, paths (``None`` for challenge records), error and point counts of one prediction."""
+class _ReaderOfMap:
+    """The NLP reader (:func:`traces.nlp_reader`) of the map being visited, made anew when the map changes."""
+
+    def __init__(self, offset, protocol: str) -> None:
+        self.offset, self.protocol = offset, protocol
+        self.map = self.reader = None
+
+    def __call__(self, imap):
+        if imap is not self.map:
+            self.map, self.reader = imap, traces.nlp_reader(imap, self.offset, self.protocol)
+        return self.reader
+
+
+def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge, read_on=None) -> _Parsed:
+    """The answer, paths (``None`` for challenge records), error and point counts of one prediction.
+
+    ``read_on``: map -> NLP reader (a :class:`_ReaderOfMap`), for the outputs of one image in a row.
+    """
     if challenge:
         out = _challenge_output(rec.get("output"), setting)
         if out is None:
@@ -433,7 +450,7 @@ def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge) 
         p = traces.parse_som(text, target, protocol=proto.name)
     else:
         # A missing map reads every point as background, as the released tool does.
-        p = traces.parse_nlp(text, target, _miss_map() if imap is None else imap, offset=offset, protocol=proto.name)
+        p = read_on(_miss_map() if imap is None else imap)(text)
     if not p.ok and proto.failure_is_empty:
         return _Parsed([], [], p.error, p.points, p.hits)
     return _Parsed(p.answer, p.paths, p.error, p.points, p.hits)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ast
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -478,63 +479,95 @@ def parse_nlp(
         released tool does; strict drops them. Answers never hold 0.
         ``points``/``hits`` count every coordinate looked up.
     """
-    def read(s: str, opts: _Options, out: ParsedOutput) -> None:
-        import numpy as np
+    return nlp_reader(instance_map, offset, protocol)(text)
 
-        # An array, or a view that reads pixels on demand (unobench.masks.PixelMap), is used as
-        # it is; anything else (nested lists...) becomes an array.
-        imap = instance_map if all(hasattr(instance_map, a) for a in _MAP_ATTRS) else np.asarray(instance_map)
-        if imap.ndim == 2 and imap.dtype.kind in "iu":
-            # point_id inlined for the common map: item() is the cheapest read of one pixel
-            h, w = imap.shape
-            item, ox, oy = imap.item, offset[0], offset[1]
-            memo: dict[tuple[str, str], int] = {}  # a chain names each point twice
 
-            def lookup(x: str, y: str) -> int:
-                out.points += 1
-                i = memo.get((x, y))
-                if i is None:
-                    try:
-                        xi, yi = round(float(x) + ox), round(float(y) + oy)
-                    except (ValueError, OverflowError):
-                        xi = yi = -1
-                    i = memo[x, y] = item(yi, xi) if 0 <= xi < w and 0 <= yi < h else 0
-                if i > 0:
-                    out.hits += 1
-                return i
+def nlp_reader(instance_map: Any, offset: tuple[int, int] = (0, 0),
+               protocol: str = "official") -> Callable[[Any], ParsedOutput]:
+    """:func:`parse_nlp` of many texts on one map: ``text -> ParsedOutput``, the map made ready once.
+
+    The evaluator reads an image's outputs through one reader; the points the
+    outputs name are looked up once per reader. A map that cannot be read as
+    one makes every output ``ok=False`` ("unreadable output"), as it did alone.
+
+    Raises:
+        ValueError: an unknown protocol.
+    """
+    opts = _options(protocol)
+    current: list[Any] = [None]  # the output being filled: the lookups count its points
+    failure = None
+    try:
+        lookup = _map_lookup(instance_map, offset, current)
+    except Exception as exc:  # a map np.asarray cannot take: each output says so (in _parse), none stops an eval
+        failure = exc
+    finder = opts.nlp_relations
+    mention_re = opts.nlp_mention
+
+    def relations(part: str) -> list[tuple[int, int]]:
+        return [(lookup(bx, by), lookup(ox, oy)) for bx, by, ox, oy in finder.findall(part)]
+
+    def mention(part: str) -> int | None:
+        # A part with no relation names one object by its first point.
+        if opts.mention_anywhere:
+            m = mention_re.search(part)
+            xy = m.groups() if m else None
         else:
-            def lookup(x: str, y: str) -> int:
-                i = point_id(imap, x, y, offset)
-                out.points += 1
-                out.hits += i > 0
-                return i
+            xy = finder.first_coords(part)
+        if xy is None:
+            return None
+        i = lookup(*xy)
+        # Official: only a hit makes a path (a miss gives nothing, not [0]).
+        return i if i > 0 or not opts.mention_anywhere else None
 
+    def read(s: str, opts: _Options, out: ParsedOutput) -> None:
+        if failure is not None:
+            raise failure
+        current[0] = out
         _nlp_answer(s, opts, lookup, out)
-        finder = opts.nlp_relations
-        mention_re = opts.nlp_mention
-
-        def relations(part: str) -> list[tuple[int, int]]:
-            return [(lookup(bx, by), lookup(ox, oy)) for bx, by, ox, oy in finder.findall(part)]
-
-        def mention(part: str) -> int | None:
-            # A part with no relation names one object by its first point.
-            if opts.mention_anywhere:
-                m = mention_re.search(part)
-                xy = m.groups() if m else None
-            else:
-                xy = finder.first_coords(part)
-            if xy is None:
-                return None
-            i = lookup(*xy)
-            # Official: only a hit makes a path (a miss gives nothing, not [0]).
-            return i if i > 0 or not opts.mention_anywhere else None
-
         # No think block, or an empty one, gives no paths in both protocols.
         _think_paths(s, [], opts, relations, mention, out)
         if opts.strict_chain:
             out.paths = [p for p in ([i for i in path if i != 0] for path in out.paths) if p]
 
-    return _parse(text, protocol, read)
+    return lambda text: _parse(text, protocol, read)
+
+
+def _map_lookup(instance_map: Any, offset: tuple[int, int], current: list[ParsedOutput]) -> Callable[[str, str], int]:
+    """``(x, y) -> id`` on one map, counting points and hits into ``current[0]``; raises if it is no map."""
+    import numpy as np
+
+    # An array, or a view that reads pixels on demand (unobench.masks.PixelMap), is used as
+    # it is; anything else (nested lists...) becomes an array.
+    imap = instance_map if all(hasattr(instance_map, a) for a in _MAP_ATTRS) else np.asarray(instance_map)
+    if not (imap.ndim == 2 and imap.dtype.kind in "iu"):
+        def lookup(x: str, y: str) -> int:
+            out = current[0]
+            i = point_id(imap, x, y, offset)
+            out.points += 1
+            out.hits += i > 0
+            return i
+
+        return lookup
+    # point_id inlined for the common map: item() is the cheapest read of one pixel
+    h, w = imap.shape
+    item, ox, oy = imap.item, offset[0], offset[1]
+    memo: dict[tuple[str, str], int] = {}  # a chain names each point twice, an image's outputs the same objects
+
+    def lookup(x: str, y: str) -> int:
+        out = current[0]
+        out.points += 1
+        i = memo.get((x, y))
+        if i is None:
+            try:
+                xi, yi = round(float(x) + ox), round(float(y) + oy)
+            except (ValueError, OverflowError):
+                xi = yi = -1
+            i = memo[x, y] = item(yi, xi) if 0 <= xi < w and 0 <= yi < h else 0
+        if i > 0:
+            out.hits += 1
+        return i
+
+    return lookup
 
 
 _MAP_ATTRS = ("shape", "ndim", "dtype", "item")

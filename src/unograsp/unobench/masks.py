@@ -15,6 +15,7 @@ of a page is a page fault.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections import OrderedDict
 from pathlib import Path
@@ -27,19 +28,19 @@ from unograsp.unobench.layout import ANNOTATIONS, IMAGE_FOLDERS, image_stem
 _HEADERS: dict[bytes, tuple] = {}  # raw .npy header -> (shape, fortran, dtype); maps of a bench share one
 
 
-def _npy_header(fh) -> tuple[tuple, bool, np.dtype, int]:
-    """``(shape, fortran_order, dtype, data offset)`` of an open ``.npy`` file."""
+def _npy_header(read) -> tuple[tuple, bool, np.dtype, int]:
+    """``(shape, fortran_order, dtype, data offset)`` of a ``.npy`` file read from its start by ``read(n)``."""
     import io
 
     from numpy.lib import format as npy
 
-    head = fh.read(12)
+    head = read(12)
     major = head[6:7]
     size = 2 if major == b"\x01" else 4
     if len(head) < 8 + size or head[:6] != b"\x93NUMPY":
         raise ValueError("not a .npy file")
     header_len = int.from_bytes(head[8:8 + size], "little")
-    raw = head + fh.read(8 + size + header_len - len(head))
+    raw = head + read(8 + size + header_len - len(head))
     known = _HEADERS.get(raw)
     if known is None:
         # numpy's own reader (a safe literal parse of the header), once per distinct header
@@ -65,27 +66,34 @@ class PixelMap:
     the view lives.
     """
 
-    __slots__ = ("path", "shape", "ndim", "dtype", "_fd", "_offset", "_size", "_steps", "_order", "_signed",
-                 "_bool", "_array")
+    __slots__ = ("path", "shape", "ndim", "dtype", "_fd", "_offset", "_size", "_steps", "_decode", "_array",
+                 "_seen")
 
     def __init__(self, path: Path, fd: int, shape: tuple, fortran: bool, dtype: np.dtype, offset: int) -> None:
         self.path, self.shape, self.ndim, self._fd, self._offset = path, shape, 2, fd, offset
-        self._bool = dtype.kind == "b"
-        self.dtype = np.dtype(np.uint8) if self._bool else dtype
+        self.dtype = np.dtype(np.uint8) if dtype.kind == "b" else dtype
         self._size = dtype.itemsize
         self._steps = (1, shape[0]) if fortran else (shape[1], 1)  # elements per row, per column
-        self._order = "big" if dtype.byteorder == ">" else "little"  # "|" (one byte) reads either way
-        self._signed = dtype.kind == "i"
+        if dtype.kind == "b":
+            self._decode = lambda raw: int(raw != b"\0")
+        elif dtype.itemsize == 1 and dtype.kind == "u":
+            self._decode = lambda raw: raw[0]  # the common uint8 map, without from_bytes
+        else:
+            self._decode = functools.partial(int.from_bytes, byteorder="big" if dtype.byteorder == ">" else "little",
+                                             signed=dtype.kind == "i")  # "|" (one byte) reads either way
         self._array = None
+        self._seen: dict[int, int] = {}  # element index -> id: an image's queries name the same objects' points
 
     def item(self, y: int, x: int) -> int:
         """The id at row ``y``, column ``x``; both must be in bounds (lookups check that first)."""
-        if not (0 <= y < self.shape[0] and 0 <= x < self.shape[1]):
+        h, w = self.shape
+        if not (0 <= y < h and 0 <= x < w):
             raise IndexError(f"pixel ({y}, {x}) outside a map of shape {self.shape}")
-        raw = os.pread(self._fd, self._size, self._offset + (y * self._steps[0] + x * self._steps[1]) * self._size)
-        if self._bool:
-            return int(raw != b"\0")
-        return int.from_bytes(raw, self._order, signed=self._signed)
+        at = y * self._steps[0] + x * self._steps[1]
+        value = self._seen.get(at)
+        if value is None:
+            value = self._seen[at] = self._decode(os.pread(self._fd, self._size, self._offset + at * self._size))
+        return value
 
     def __getitem__(self, key):
         if type(key) is tuple and len(key) == 2 and all(type(k) is int and k >= 0 for k in key):
@@ -114,8 +122,7 @@ def _pixel_map(path: Path) -> PixelMap | np.ndarray:
     except OSError:
         return _map_npy(path)
     try:
-        with open(fd, "rb", closefd=False) as fh:
-            shape, fortran, dtype, offset = _npy_header(fh)
+        shape, fortran, dtype, offset = _npy_header(functools.partial(os.read, fd))
         count = shape[0] * shape[1] if len(shape) == 2 else 0
         if (count and not dtype.hasobject and dtype.kind in "iub"
                 and os.fstat(fd).st_size >= offset + count * dtype.itemsize):
@@ -139,7 +146,7 @@ def _map_npy(path: Path) -> np.ndarray:
     import mmap
 
     with open(path, "rb") as fh:
-        shape, fortran, dtype, offset = _npy_header(fh)
+        shape, fortran, dtype, offset = _npy_header(fh.read)
         if dtype.hasobject:
             raise ValueError("object arrays are not instance maps")
         count = 1

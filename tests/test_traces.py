@@ -16,6 +16,7 @@ from unograsp.traces import (
     STYLES,
     format_ok,
     human_turn,
+    nlp_reader,
     parse_nlp,
     parse_som,
     question,
@@ -290,6 +291,24 @@ NLP_POINT_COUNTS = [
 def test_nlp_point_counts(text, counts):
     out = parse_nlp(text, 1, _strip_map())
     assert (out.points, out.hits) == counts
+
+
+@pytest.mark.parametrize("imap, protocol", [
+    (_strip_map(), "official"),  # the common int map, points memoised across the reader's texts
+    (_strip_map(), "strict"),
+    (_strip_map().astype(np.float32), "official"),  # not an int map: the point_id path
+    ([[0, 1], [2]], "official"),  # no map at all (ragged): every output says it could not be read
+])
+def test_one_reader_reads_many_texts_as_each_alone(imap, protocol):
+    texts = [text for text, _ in NLP_POINT_COUNTS] + [text for text, *_ in NLP_QUIRKS] + [None, b"<answer></answer>"]
+    shared = nlp_reader(imap, protocol=protocol)
+    got = [shared(text) for text in texts + texts]  # the second round reads points the memo has seen
+    alone = [nlp_reader(imap, protocol=protocol)(text) for text in texts + texts]
+    assert got == alone
+    if isinstance(imap, list):
+        assert all(not out.ok for out in got) and "unreadable output" in got[0].error
+    with pytest.raises(ValueError):
+        nlp_reader(imap, protocol="lenient")
 
 
 def test_epsilon_f1_of_a_perfect_match():

@@ -319,22 +319,24 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
     # are visited among the queries of their image (as -1 - their position).
     visits = list(chosen)
     if nlp:
-        if not challenge:
-            visits += range(-1, -1 - len(unused), -1)
-        image_of = lambda v: queries[v].image_id if v >= 0 else unused[-1 - v][1]  # noqa: E731
-        visits.sort(key=lambda v: (image_of(v), v < 0, abs(v)))
+        unused_visits = range(-1, -1 - len(unused), -1) if not challenge else ()
+        keys = [(queries[v].image_id, False, v) for v in visits] + [(unused[-1 - v][1], True, -v) for v in unused_visits]
+        visits = [v if not late else -v for _, late, v in sorted(keys)]
     read_on = _ReaderOfMap(offset, proto.name) if nlp and not challenge else None
+    imap = map_image = None  # the map of the image being visited: the loader is asked once per image
     for qi in visits:
         if qi < 0:
             pos, image_id = unused[-1 - qi]
-            p = _parse(records[pos], 0, setting, proto, instance_map_loader(image_id), offset, False, read_on)
+            if image_id != map_image or map_image is None:
+                map_image, imap = image_id, instance_map_loader(image_id)
+            p = _parse(records[pos], 0, setting, proto, imap, offset, False, read_on)
             points += p.points
             hits += p.hits
             continue
         gt = queries[qi]
-        imap = None
         if nlp:
-            imap = instance_map_loader(gt.image_id)
+            if gt.image_id != map_image or map_image is None:
+                map_image, imap = gt.image_id, instance_map_loader(gt.image_id)
             mask_failures += imap is None
         p = _parse(records[chosen[qi]], gt.target, setting, proto, imap, offset, challenge, read_on)
         parse_failures += p.error is not None

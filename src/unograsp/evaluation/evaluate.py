@@ -126,7 +126,7 @@ def prepare_gt(rows: Sequence[Any], setting: str, protocol: Protocol) -> tuple[l
     for number, row in enumerate(rows, 1):
         fast = _well_formed(row)
         image_id, target, paths, tops, difficulty = fast or check_gt_row(row, number)
-        if recount and all(len(p) == 1 for p in paths):
+        if recount and max(map(len, paths)) == 1:  # every path is the target alone (none is empty)
             difficulty = NO_OCC
         q = GTQuery(image_id, target, tops, paths, pairs_of_paths(paths), difficulty)
         key = (image_id, target)

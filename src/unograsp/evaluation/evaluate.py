@@ -319,9 +319,11 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
     # are visited among the queries of their image (as -1 - their position).
     visits = list(chosen)
     if nlp:
-        unused_visits = range(-1, -1 - len(unused), -1) if not challenge else ()
-        keys = [(queries[v].image_id, False, v) for v in visits] + [(unused[-1 - v][1], True, -v) for v in unused_visits]
-        visits = [v if not late else -v for _, late, v in sorted(keys)]
+        # Sorted by (image, queries before unused records, position); unused record k sorts as k + 1.
+        keys = [(queries[v].image_id, False, v) for v in visits]
+        if not challenge:
+            keys += [(image_id, True, k + 1) for k, (_, image_id) in enumerate(unused)]
+        visits = [-v if late else v for _, late, v in sorted(keys)]
     read_on = _ReaderOfMap(offset, proto.name) if nlp and not challenge else None
     imap = map_image = None  # the map of the image being visited: the loader is asked once per image
     for qi in visits:

@@ -329,7 +329,7 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
     for qi in visits:
         if qi < 0:
             pos, image_id = unused[-1 - qi]
-            if image_id != map_image or map_image is None:
+            if image_id != map_image:
                 map_image, imap = image_id, instance_map_loader(image_id)
             p = _parse(records[pos], 0, setting, proto, imap, offset, False, read_on)
             points += p.points
@@ -337,7 +337,7 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
             continue
         gt = queries[qi]
         if nlp:
-            if gt.image_id != map_image or map_image is None:
+            if gt.image_id != map_image:
                 map_image, imap = gt.image_id, instance_map_loader(gt.image_id)
             mask_failures += imap is None
         p = _parse(records[chosen[qi]], gt.target, setting, proto, imap, offset, challenge, read_on)
@@ -435,10 +435,10 @@ class _ReaderOfMap:
         return self.reader
 
 
-def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge, read_on=None) -> _Parsed:
+def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge, read_on) -> _Parsed:
     """The answer, paths (``None`` for challenge records), error and point counts of one prediction.
 
-    ``read_on``: map -> NLP reader (a :class:`_ReaderOfMap`), for the outputs of one image in a row.
+    ``read_on``: map -> NLP reader (a :class:`_ReaderOfMap`; None for SoM and challenge records).
     """
     if challenge:
         out = _challenge_output(rec.get("output"), setting)

@@ -9,8 +9,8 @@ training rewards all load maps through :class:`MaskLoader`.
 A caller that only looks up a few points per map (``unograsp eval``: about 20 per
 640x480 map) asks for ``by_pixel=True`` and gets :class:`PixelMap` views, which read
 each looked-up pixel with one ``os.pread``: measured on 3,785 maps with 14 points
-each, 0.05 s of CPU against 0.22 s for mapping the files, whose every first touch
-of a page is a page fault.
+each, 0.09-0.12 s of CPU against 0.20-0.41 s for mapping the files, whose every
+first touch of a page is a page fault.
 """
 
 from __future__ import annotations

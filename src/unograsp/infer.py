@@ -234,7 +234,7 @@ def _answer_batch(reasoner: Any, batch: list[Request]) -> list[tuple[str, str | 
         if len(batch) == 1:
             return [("", f"{type(exc).__name__}: {exc}")]
         return [r for req in batch for r in _answer_batch(reasoner, [req])]
-    return [("", o.error) if isinstance(o, FailedOutput) else (str(o), None) for o in outs]
+    return [("", o.error) if isinstance(o, FailedOutput) else (o, None) for o in outs]
 
 
 def check_options(args: argparse.Namespace) -> None:
@@ -349,7 +349,9 @@ def run(args: argparse.Namespace) -> int:
                 for (i, rec), req, (text, error) in zip(chunk, batch, _answer_batch(reasoner, batch)):
                     record = {"index": i, "image": rec.get("image"), "image_id": int(rec["image_id"]),
                               "query_object": rec.get("query_object"), "human": req.human,
-                              "model_output": text}
+                              "model_output": str(text)}
+                    if hasattr(text, "fields"):  # a ScoredOutput: its confidence and edge probabilities
+                        record.update(text.fields())
                     if error is not None:
                         record["error"] = error
                         failures += 1

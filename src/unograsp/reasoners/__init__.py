@@ -18,7 +18,7 @@ from unograsp.reasoners.base import BaseReasoner, Reasoner, Request
 
 REGISTRY: dict[str, Callable[..., Reasoner]] = {}
 
-_BUILTIN_MODULES = ("geometric", "oracle", "qwen_hf", "vllm", "openai_compat", "gemini")
+_BUILTIN_MODULES = ("geometric", "learned", "oracle", "qwen_hf", "vllm", "openai_compat", "gemini")
 
 
 def register(name: str) -> Callable[[Callable[..., Reasoner]], Callable[..., Reasoner]]:

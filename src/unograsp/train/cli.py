@@ -1,4 +1,5 @@
-"""Train Qwen2.5-VL with SFT or GRPO from a recipe: ``unograsp train sft|grpo --config YAML [--key value ...]``.
+"""Train Qwen2.5-VL with SFT or GRPO from a recipe: ``unograsp train sft|grpo --config YAML [--key value ...]``;
+``unograsp train learned --bench BENCH --out MODEL`` trains the learned CPU reasoner (:mod:`unograsp.train.learned`).
 
 Any recipe key or TRL ``SFTConfig``/``GRPOConfig`` field can be overridden as
 ``--key value`` (typed like the recipe's value); an unknown key exits with
@@ -20,7 +21,8 @@ from unograsp.train import config as cfgmod
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("mode", choices=cfgmod.MODES, help="sft or grpo")
+    parser.add_argument("mode", choices=(*cfgmod.MODES, "learned"),
+                        help="sft or grpo; learned: the learned CPU reasoner (train learned --help)")
     parser.add_argument("--config", help="recipe YAML (a path, or the name of a shipped recipe)")
     parser.add_argument("--resume", nargs="?", const="latest", default=None,
                         help="resume from the latest checkpoint in output_dir, or from PATH")
@@ -84,6 +86,10 @@ def resolved_config(args: argparse.Namespace) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.mode == "learned":  # its own options, none of the recipe machinery
+        from unograsp.train.learned import run as learned
+
+        return learned([*(["--config", args.config] if args.config else []), *(args.overrides or [])])
     if _wants_help(args):
         rest = [a for a in args.overrides if a not in ("-h", "--help")]
         config, _ = _pull(rest, "--config")

@@ -1,0 +1,194 @@
+"""Per-pair features of one view, from depth and the visible instance map only.
+
+A candidate is an ordered pair ``(b, a)``: "is B obstructed by A?". Pairs
+whose visible masks touch (boundary crossings a few pixels apart, the
+geometric reasoner's votes) and pairs where one shows inside the other's
+convex hull (a third object may cover their shared boundary) are candidates
+in both directions; every other pair is taken as "no edge". The features
+describe the depth step across the shared boundary (vote shares at several
+gaps, gap quantiles), how much of A lies inside B's hull and how near it
+is there, the sizes and heights of both objects and how much of each
+one's outline the other takes. All of them are ratios or logs, so they
+carry over between image sizes and camera heights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from unograsp.reasoners.geometric import _crossings, _hull_mask, object_boxes
+
+#: Crossing step (pixels) and the gaps (metres) at which "A is nearer" is counted.
+STEP = 2
+GAPS = (0.002, 0.004, 0.01, 0.02)
+_CLIP = 0.1  # metres: a gap beyond this is "far behind", whatever the distance
+
+FEATURES = (
+    "log_crossings", "near_2mm", "near_4mm", "near_10mm", "near_20mm", "far_4mm", "far_10mm", "consistency",
+    "gap_p25", "gap_median", "gap_p75", "gap_mean",
+    "a_in_hull_b", "log_a_in_hull_b", "b_in_hull_a", "log_b_in_hull_a", "hull_gap", "has_hull_gap",
+    "log_area_a", "log_area_b", "log_area_ratio", "median_depth_gap", "top_gap", "height_a", "height_b",
+    "share_of_b_contacts", "share_of_a_contacts", "crossings_per_side_b", "neighbours_b", "neighbours_a",
+    "centroid_distance", "est_ratio",
+)
+
+
+@dataclass
+class PairFeatures:
+    """The candidates of one view and their feature rows.
+
+    Attributes:
+        nodes: the visible ids, ascending.
+        pairs: ``(k, 2)`` int array of ``(b, a)`` (B obstructed by A?).
+        x: ``(k, len(FEATURES))`` float32 feature rows, one per pair.
+        area: per id its visible pixel count.
+        hidden: per pair the estimated pixels of B hidden by A (the ratio the traces print starts here).
+        instance_map: the map (not copied), for the points of the edges an answer prints.
+    """
+
+    nodes: list[int]
+    pairs: np.ndarray
+    x: np.ndarray
+    area: dict[int, int]
+    hidden: np.ndarray
+    instance_map: np.ndarray | None = field(default=None, repr=False)
+    boxes: dict[int, tuple[int, int, int, int]] = field(default_factory=dict, repr=False)
+
+
+def _group_stats(code: np.ndarray, gap: np.ndarray, n_codes: int) -> dict[str, np.ndarray]:
+    """Per code: count, counts at each gap threshold, and gap quantiles (one sort over all crossings)."""
+    order = np.lexsort((gap, code))
+    code, gap = code[order], gap[order]
+    count = np.bincount(code, minlength=n_codes)
+    out = {"count": count}
+    for g in GAPS:
+        out[f"near_{g}"] = np.bincount(code[gap >= g], minlength=n_codes)
+    for g in (0.004, 0.01):
+        out[f"far_{g}"] = np.bincount(code[gap <= -g], minlength=n_codes)
+    clipped = np.clip(gap, -_CLIP, _CLIP)
+    out["sum"] = np.bincount(code, weights=clipped, minlength=n_codes)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    for name, q in (("p25", 0.25), ("p50", 0.5), ("p75", 0.75)):
+        idx = np.minimum(start + (count * q).astype(np.int64), max(len(gap) - 1, 0))
+        out[name] = np.where(count > 0, clipped[idx] if len(gap) else 0.0, 0.0)
+    return out
+
+
+def _object_depths(inst: np.ndarray, depth: np.ndarray, boxes: dict) -> dict[int, tuple[float, float]]:
+    """Per id the median and 5th-percentile (nearest part) of its valid depth."""
+    out = {}
+    for k, (x0, y0, x1, y1) in boxes.items():
+        d = depth[y0:y1, x0:x1][(inst[y0:y1, x0:x1] == k)]
+        d = d[d > 0]
+        out[k] = (float(np.median(d)), float(np.percentile(d, 5))) if d.size else (0.0, 0.0)
+    return out
+
+
+def _hull_contents(inst, depth, boxes, nodes, n):
+    """Per B: pixels of each other id inside B's hull, and the median depth of each such id there."""
+    inside: dict[int, np.ndarray] = {}
+    inside_depth: dict[tuple[int, int], float] = {}
+    for b in nodes:
+        x0, y0, x1, y1 = boxes[b]
+        hull = _hull_mask(inst, b, boxes[b])
+        crop = inst[y0:y1, x0:x1][hull]
+        dcrop = depth[y0:y1, x0:x1][hull]
+        other = (crop != b) & (crop > 0)
+        labels, d = crop[other], dcrop[other]
+        inside[b] = np.bincount(labels, minlength=n)
+        ok = d > 0
+        labels, d = labels[ok], d[ok]
+        if labels.size:
+            order = np.lexsort((d, labels))
+            labels, d = labels[order], d[order]
+            ids, start, cnt = np.unique(labels, return_index=True, return_counts=True)
+            for i, s, c in zip(ids.tolist(), start.tolist(), cnt.tolist()):
+                inside_depth[(b, i)] = float(d[s + c // 2])
+    return inside, inside_depth
+
+
+def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5) -> PairFeatures:
+    """Candidates and their features for one view.
+
+    Args:
+        depth: HxW metres, 0 (or non-finite) invalid.
+        inst: HxW visible instance ids, 0 background.
+        min_hull_pixels: pixels of one object inside the other's hull that make a non-touching pair a candidate.
+    """
+    inst = np.ascontiguousarray(inst, dtype=np.int32)
+    if inst.size and inst.min() < 0:
+        raise ValueError("instance ids must be >= 0 (0 = background)")
+    depth = np.asarray(depth, dtype=np.float32)
+    if not np.isfinite(depth).all():
+        depth = np.where(np.isfinite(depth), depth, 0).astype(np.float32)
+    counts = np.bincount(inst.ravel())
+    nodes = [int(i) for i in np.nonzero(counts)[0] if i > 0]
+    area = {k: int(counts[k]) for k in nodes}
+    empty = PairFeatures(nodes, np.zeros((0, 2), np.int64), np.zeros((0, len(FEATURES)), np.float32), area,
+                         np.zeros(0), inst, {})
+    if len(nodes) < 2:
+        return empty
+    n = len(counts)
+    boxes = object_boxes(inst)
+    la, lb, diff, _, _ = _crossings(inst, depth, STEP)
+    # Each crossing says something about (b=lb, a=la) with gap diff (a nearer when > 0), and the reverse.
+    code = np.concatenate([lb * n + la, la * n + lb])
+    gap = np.concatenate([diff, -diff]).astype(np.float64)
+    st = _group_stats(code, gap, n * n)
+    inside, inside_depth = _hull_contents(inst, depth, boxes, nodes, n)
+
+    touching = st["count"].reshape(n, n)
+    cand = touching > 0
+    for b in nodes:
+        hits = np.nonzero(inside[b] >= min_hull_pixels)[0]
+        cand[b, hits] = True
+        cand[hits, b] = True
+    np.fill_diagonal(cand, False)
+    bs, as_ = np.nonzero(cand)
+    if len(bs) == 0:
+        return empty
+    codes = bs * n + as_
+    depths = _object_depths(inst, depth, boxes)
+    bg = depth[::4, ::4][(inst[::4, ::4] == 0) & (depth[::4, ::4] > 0)]
+    floor = float(np.median(bg)) if bg.size else max(d[0] for d in depths.values())
+    contacts = touching.sum(axis=1)  # crossings of each id with any other id (both orders counted once each)
+    neighbours = cand.sum(axis=1)
+    cy = {k: (boxes[k][1] + boxes[k][3]) / 2 for k in nodes}
+    cx = {k: (boxes[k][0] + boxes[k][2]) / 2 for k in nodes}
+
+    t = st["count"][codes].astype(np.float64)
+    safe_t = np.maximum(t, 1)
+    near = {g: st[f"near_{g}"][codes] / safe_t for g in GAPS}
+    far4, far10 = st["far_0.004"][codes] / safe_t, st["far_0.01"][codes] / safe_t
+    n4, f4 = st["near_0.004"][codes], st["far_0.004"][codes]
+    consistency = np.where(n4 + f4 > 0, n4 / np.maximum(n4 + f4, 1), 0.5)
+    a_in_b = np.array([inside[b][a] for b, a in zip(bs.tolist(), as_.tolist())], dtype=np.float64)
+    b_in_a = np.array([inside[a][b] for b, a in zip(bs.tolist(), as_.tolist())], dtype=np.float64)
+    area_b = np.array([area[b] for b in bs.tolist()], dtype=np.float64)
+    area_a = np.array([area[a] for a in as_.tolist()], dtype=np.float64)
+    med_b = np.array([depths[b][0] for b in bs.tolist()])
+    med_a = np.array([depths[a][0] for a in as_.tolist()])
+    top_b = np.array([depths[b][1] for b in bs.tolist()])
+    top_a = np.array([depths[a][1] for a in as_.tolist()])
+    hull_d = np.array([inside_depth.get((b, a), np.nan) for b, a in zip(bs.tolist(), as_.tolist())])
+    has_hull = np.isfinite(hull_d)
+    hull_gap = np.where(has_hull, np.clip(med_b - np.nan_to_num(hull_d), -_CLIP, _CLIP), 0.0)
+    cdist = np.array([np.hypot(cy[b] - cy[a], cx[b] - cx[a]) for b, a in zip(bs.tolist(), as_.tolist())])
+    boundary = t / 4
+    hidden = np.maximum(a_in_b, 2.0 * boundary * near[0.004])
+    cols = [
+        np.log1p(boundary), near[0.002], near[0.004], near[0.01], near[0.02], far4, far10, consistency,
+        st["p25"][codes], st["p50"][codes], st["p75"][codes], st["sum"][codes] / safe_t,
+        a_in_b / area_b, np.log1p(a_in_b), b_in_a / area_a, np.log1p(b_in_a), hull_gap, has_hull.astype(float),
+        np.log(area_a), np.log(area_b), np.log(area_a / area_b),
+        np.clip(med_b - med_a, -_CLIP, _CLIP), np.clip(top_b - top_a, -_CLIP, _CLIP),
+        np.clip(floor - top_a, -1, 1), np.clip(floor - top_b, -1, 1),
+        t / np.maximum(contacts[bs], 1), t / np.maximum(contacts[as_], 1), boundary / np.sqrt(area_b),
+        neighbours[bs].astype(float), neighbours[as_].astype(float),
+        cdist / np.sqrt(area_b + area_a), hidden / (area_b + hidden),
+    ]
+    x = np.stack(cols, axis=1).astype(np.float32)
+    pairs = np.stack([bs, as_], axis=1).astype(np.int64)
+    return PairFeatures(nodes, pairs, x, area, hidden, inst, boxes)

@@ -1,0 +1,291 @@
+"""``unograsp train learned --bench BENCH --out MODEL``: fit, calibrate and set thresholds of the learned reasoner.
+
+1. Fit: every candidate pair of the train split's views (features from depth
+   and the visible map, :mod:`unograsp.reasoners.learned.features`), labelled
+   by the bench's edge table, trains scikit-learn's
+   ``GradientBoostingClassifier`` (seeded; subsampled rows make the seed matter).
+2. Calibrate edges on the val split: Platt scaling and isotonic regression of
+   the raw score, each fitted on one half of val's views and scored (NLL) on
+   the other, both ways; the better one is refitted on all of val.
+3. Threshold: the edge probability at which an edge enters the answer graph,
+   chosen on val by Balanced SR-F1 of the answers (grid 0.20-0.80).
+4. Answer calibration: per val query the share of sampled graphs agreeing with
+   the answer, mapped by isotonic regression to how often such answers were right.
+
+The model file records the command, the bench, the seeds of the scenes it was
+built from, the sizes and the val figures (:mod:`unograsp.reasoners.learned.model`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from unograsp.errors import UsageError
+
+THRESHOLDS = tuple(round(0.2 + 0.05 * i, 2) for i in range(13))
+_P_CLIP = (1e-4, 1 - 1e-4)  # calibrated probabilities never claim certainty
+_ANSWER_CLIP = (0.005, 0.995)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="unograsp train learned",
+                                description="Train the learned reasoner's model on a bench (train split fits, "
+                                            "val calibrates and sets the threshold).")
+    p.add_argument("--bench", required=True, help="benchmark folder built by unograsp build")
+    p.add_argument("--out", required=True, help="model file to write (JSON)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the tree fitting and the graph draws (default 0)")
+    p.add_argument("--train-split", default="train", help="split the trees are fitted on (default train)")
+    p.add_argument("--val-split", default="val", help="split for calibration and thresholds (default val)")
+    p.add_argument("--trees", type=int, default=200, help="boosting rounds (default 200)")
+    p.add_argument("--depth", type=int, default=4, help="tree depth (default 4)")
+    p.add_argument("--rate", type=float, default=0.1, help="learning rate (default 0.1)")
+    p.add_argument("--max-views", type=int, default=None, help="use at most this many views of each split")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def split_views(bench: Any, split: str) -> tuple[list[int], list[dict]]:
+    """The image ids with queries in ``split`` (ascending) and the split's GT rows."""
+    rows = bench.gt(split)
+    return sorted({int(r["image_id"]) for r in rows}), rows
+
+
+def view_data(bench: Any, image_ids: list[int]) -> list[tuple[int, Any, np.ndarray]]:
+    """Per view (image id, its pair features, 0/1 labels: the pair is an edge of the bench's table)."""
+    from unograsp.reasoners.learned.features import pair_features
+
+    out = []
+    for i in image_ids:
+        depth = bench.depth(i)
+        if depth is None:
+            raise UsageError(f"image {i} of the bench has no depth; the learned reasoner needs depth")
+        feats = pair_features(depth, bench.instance_map(i))
+        edges = {(int(r["obj2"]), int(r["obj1"])) for r in bench.edges(i)}
+        y = np.array([(int(b), int(a)) in edges for b, a in feats.pairs.tolist()], dtype=np.int8)
+        out.append((i, feats, y))
+    return out
+
+
+def _stack(views) -> tuple[np.ndarray, np.ndarray]:
+    from unograsp.reasoners.learned.features import FEATURES
+
+    xs = [f.x for _, f, _ in views if len(f.x)]
+    ys = [y for _, f, y in views if len(f.x)]
+    if not xs:
+        return np.zeros((0, len(FEATURES)), np.float32), np.zeros(0, np.int8)
+    return np.concatenate(xs), np.concatenate(ys)
+
+
+def fit_calibration(raw: np.ndarray, y: np.ndarray, kind: str):
+    """A :class:`Calibration` of ``kind`` fitted on raw scores and outcomes."""
+    from sklearn.isotonic import IsotonicRegression
+    from sklearn.linear_model import LogisticRegression
+
+    from unograsp.reasoners.learned.model import Calibration
+
+    if kind == "isotonic":
+        iso = IsotonicRegression(y_min=_P_CLIP[0], y_max=_P_CLIP[1], out_of_bounds="clip").fit(raw, y)
+        return Calibration("isotonic", x=[float(v) for v in iso.X_thresholds_],
+                           y=[float(v) for v in iso.y_thresholds_])
+    if len(set(y.tolist())) < 2:  # one class only: the prior, as a constant
+        prior = float(np.clip(y.mean() if len(y) else 0.5, *_P_CLIP))
+        return Calibration("platt", a=0.0, b=float(np.log(prior / (1 - prior))))
+    lr = LogisticRegression(C=1e6).fit(raw.reshape(-1, 1), y)
+    return Calibration("platt", a=float(lr.coef_[0, 0]), b=float(lr.intercept_[0]))
+
+
+def choose_calibration(raw: np.ndarray, y: np.ndarray, view_of_row: np.ndarray) -> tuple[Any, dict[str, float]]:
+    """Platt or isotonic, whichever has the lower NLL on held-out halves of the views; refitted on all."""
+    from unograsp.evaluation.confidence import nll
+
+    half = (view_of_row % 2) == 0
+    held: dict[str, float] = {}
+    for kind in ("platt", "isotonic"):
+        losses = []
+        for fit_on in (half, ~half):
+            if fit_on.sum() == 0 or (~fit_on).sum() == 0:
+                continue
+            cal = fit_calibration(raw[fit_on], y[fit_on], kind)
+            losses.append(nll(np.clip(cal(raw[~fit_on]), *_P_CLIP), y[~fit_on]))
+        held[kind] = float(np.mean(losses)) if losses else None
+    # Platt unless isotonic is measurably better (and always Platt when there was nothing to hold out).
+    kind = "isotonic" if held["isotonic"] is not None and held["isotonic"] < held["platt"] else "platt"
+    return fit_calibration(raw, y, kind), held
+
+
+def _answers(views, probs_of, rows, threshold: float):
+    """Per GT row of the given views: (answer tops, GT tops, group, graph sampler's agreement)."""
+    from unograsp.query import target_query
+    from unograsp.reasoners.confidence import GraphSampler, acyclic_graph
+
+    by_image: dict[int, list[dict]] = {}
+    for r in rows:
+        by_image.setdefault(int(r["image_id"]), []).append(r)
+    out = []
+    for i, feats, _ in views:
+        probs = probs_of[i]
+        kept = acyclic_graph(probs, threshold)
+        by: dict[int, list[int]] = {n: [] for n in feats.nodes}
+        for b, a in kept:
+            by[b].append(a)
+        sampler = GraphSampler(feats.nodes, probs) if threshold is not None else None
+        for r in by_image.get(i, []):
+            t = int(r["query_object"])
+            by.setdefault(t, [])
+            tops = list(target_query(by, t, max_paths=1).tops)
+            out.append((tops, [int(v) for v in r["top_objects"]], r.get("new_difficulty"),
+                        sampler.agreement(t, tops)))
+    return out
+
+
+def balanced_sr_f1(answers) -> float:
+    """Balanced SR-F1 (official epsilon F1 per query, mean per group, mean of the four groups)."""
+    from unograsp.evaluation.metrics import set_prf
+    from unograsp.query import DIFFICULTIES
+
+    per: dict[str, list[float]] = {g: [] for g in DIFFICULTIES}
+    for tops, gt, group, _ in answers:
+        if group in per:
+            per[group].append(set_prf(tops, gt)[2])
+    return float(np.mean([np.mean(v) if v else 0.0 for v in per.values()]))
+
+
+def _provenance(bench_root: Path, argv: list[str], args, **extra) -> dict[str, Any]:
+    """The training command, the bench, and the seeds of the scenes the bench was built from."""
+    from unograsp.versions import versions
+
+    prov: dict[str, Any] = {"command": " ".join(["unograsp", "train", "learned", *argv]),
+                            "bench": str(bench_root.resolve()), "seed": args.seed}
+    try:
+        build = json.loads((bench_root / "build_config.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        build = {}
+    conf = build.get("config") if isinstance(build.get("config"), dict) else {}
+    prov["build_seed"] = conf.get("seed")
+    scenes = conf.get("scenes")
+    data_seed = None
+    if isinstance(scenes, str):
+        try:
+            data_seed = json.loads((Path(scenes) / "run_config.json").read_text(encoding="utf-8")).get("seed")
+        except (OSError, ValueError, AttributeError):
+            data_seed = None
+    prov["data_seed"] = data_seed
+    prov["versions"] = versions(("unograsp", "numpy", "scikit-learn"))
+    prov.update(extra)
+    return prov
+
+
+def train(args: argparse.Namespace, argv: list[str]) -> dict[str, Any]:
+    """Fit, calibrate, set thresholds and write the model; returns the summary printed."""
+    try:
+        from sklearn.ensemble import GradientBoostingClassifier
+    except ImportError:
+        raise UsageError("training the learned reasoner needs scikit-learn: pip install 'unograsp[learned]'") from None
+    from unograsp.evaluation.confidence import scores
+    from unograsp.reasoners.learned.features import FEATURES
+    from unograsp.reasoners.learned.model import Calibration, LearnedModel, Trees
+    from unograsp.unobench import UnoBench
+
+    t0 = time.perf_counter()
+    root = Path(args.bench)
+    bench = UnoBench(root)
+    for s in (args.train_split, args.val_split):
+        if s not in bench.splits:
+            raise UsageError(f"--bench {root}: no {s} split (it has {', '.join(bench.splits) or 'none'})")
+
+    def say(msg: str) -> None:
+        if not args.quiet:
+            sys.stderr.write(f"train learned: {msg} ({time.perf_counter() - t0:.1f} s)\n")
+
+    tr_ids, _ = split_views(bench, args.train_split)
+    va_ids, va_rows = split_views(bench, args.val_split)
+    if args.max_views:
+        tr_ids, va_ids = tr_ids[: args.max_views], va_ids[: args.max_views]
+        va_rows = [r for r in va_rows if int(r["image_id"]) in set(va_ids)]
+    tr, va = view_data(bench, tr_ids), view_data(bench, va_ids)
+    x, y = _stack(tr)
+    say(f"{len(tr)} train views, {len(x)} pairs ({int(y.sum())} edges); {len(va)} val views")
+    if len(set(y.tolist())) < 2:
+        raise UsageError(f"--bench {root}: the {args.train_split} split needs pairs with and without edges")
+    gb = GradientBoostingClassifier(n_estimators=args.trees, max_depth=args.depth, learning_rate=args.rate,
+                                    subsample=0.8, min_samples_leaf=5, random_state=args.seed)
+    gb.fit(x, y)
+    trees = Trees.from_sklearn(gb)
+    say(f"fitted {args.trees} trees of depth {args.depth}")
+
+    xv, yv = _stack(va)
+    view_of_row = np.concatenate([np.full(len(f.x), k) for k, (_, f, _) in enumerate(va)]) if va else np.zeros(0)
+    raw_v = trees.raw(xv)
+    before = scores(np.clip(1 / (1 + np.exp(-raw_v)), 0, 1), yv) if len(yv) else None
+    if len(yv):
+        edge_cal, held = choose_calibration(raw_v, yv.astype(float), view_of_row)
+    else:
+        edge_cal, held = Calibration("platt"), {}
+    pv = np.clip(edge_cal(raw_v), *_P_CLIP)
+    probs_of: dict[int, dict] = {}
+    row = 0
+    for i, f, _ in va:
+        k = len(f.x)
+        probs_of[i] = {(int(b), int(a)): float(p) for (b, a), p in zip(f.pairs.tolist(), pv[row:row + k])}
+        row += k
+    grid = {t: balanced_sr_f1(_answers(va, probs_of, va_rows, t)) for t in THRESHOLDS}
+    best = max(grid.values()) if grid else 0.0
+    threshold = min((t for t in grid if grid[t] >= best - 1e-12), key=lambda t: (abs(t - 0.5), t), default=0.5)
+    say(f"calibration {edge_cal.kind} (held-out NLL {held}); threshold {threshold} (val Balanced SR-F1 {best:.4f})")
+
+    ans = _answers(va, probs_of, va_rows, threshold)
+    agree = np.array([a[3] for a in ans])
+    right = np.array([float(set(a[0]) == set(a[1])) for a in ans])
+    if len(ans) and len(set(right.tolist())) == 2:
+        from sklearn.isotonic import IsotonicRegression
+
+        iso = IsotonicRegression(y_min=_ANSWER_CLIP[0], y_max=_ANSWER_CLIP[1], out_of_bounds="clip").fit(agree, right)
+        answer_cal = Calibration("isotonic", x=[float(v) for v in iso.X_thresholds_],
+                                 y=[float(v) for v in iso.y_thresholds_])
+    else:  # too little val data to learn the map: the raw agreement, clipped
+        answer_cal = Calibration("isotonic", x=[0.0, 1.0], y=list(_ANSWER_CLIP))
+    model = LearnedModel(list(FEATURES), trees, edge_cal, answer_cal, float(threshold), 0.5)
+    summary = {
+        "train_views": len(tr), "train_pairs": int(len(x)), "train_edges": int(y.sum()),
+        "val_views": len(va), "val_pairs": int(len(xv)), "val_queries": len(ans),
+        "val_edges_uncalibrated": before, "val_edges_calibrated": scores(pv, yv) if len(yv) else None,
+        "calibration": edge_cal.kind, "calibration_heldout_nll": held,
+        "threshold_grid": {str(k): round(v, 4) for k, v in grid.items()}, "edge_threshold": threshold,
+        "val_balanced_sr_f1": best,
+        "val_answers": scores(answer_cal(agree), right) if len(ans) else None,
+        "trees": args.trees, "depth": args.depth, "rate": args.rate,
+    }
+    model.provenance = _provenance(root, argv, args, **summary, seconds=round(time.perf_counter() - t0, 1))
+    model.save(args.out)
+    say(f"wrote {args.out}")
+    return summary
+
+
+def run(argv: list[str]) -> int:
+    """Entry of ``unograsp train learned ARGS``."""
+    from unograsp.errors import writable_file
+
+    p = parser()
+    args = p.parse_args(argv)
+    for flag, value in (("--trees", args.trees), ("--depth", args.depth)):
+        if value < 1:
+            raise UsageError(f"{flag} {value}: must be 1 or more")
+    if not (0 < args.rate <= 1):
+        raise UsageError(f"--rate {args.rate}: must be in (0, 1]")
+    if args.max_views is not None and args.max_views < 1:
+        raise UsageError(f"--max-views {args.max_views}: must be 1 or more")
+    from unograsp.errors import check_folder
+
+    check_folder(args.bench, "--bench")
+    writable_file(args.out, "--out")
+    summary = train(args, argv)
+    print(json.dumps({k: summary[k] for k in ("train_pairs", "val_pairs", "calibration", "edge_threshold",
+                                              "val_balanced_sr_f1", "val_edges_calibrated")}, default=str))
+    return 0

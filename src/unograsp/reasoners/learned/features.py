@@ -16,12 +16,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
-from unograsp.reasoners.geometric import _crossings, _hull_mask, object_boxes
+from unograsp.reasoners.geometric import _crossings, object_boxes
 
 #: Crossing step (pixels) and the gaps (metres) at which "A is nearer" is counted.
 STEP = 2
+FAR_STEP = 6
 GAPS = (0.002, 0.004, 0.01, 0.02)
 _CLIP = 0.1  # metres: a gap beyond this is "far behind", whatever the distance
 
@@ -31,7 +33,8 @@ FEATURES = (
     "a_in_hull_b", "log_a_in_hull_b", "b_in_hull_a", "log_b_in_hull_a", "hull_gap", "has_hull_gap",
     "log_area_a", "log_area_b", "log_area_ratio", "median_depth_gap", "top_gap", "height_a", "height_b",
     "share_of_b_contacts", "share_of_a_contacts", "crossings_per_side_b", "neighbours_b", "neighbours_a",
-    "centroid_distance", "est_ratio",
+    "centroid_distance", "est_ratio", "a_in_rect_b", "b_in_rect_a", "a_edge_rise", "b_edge_rise",
+    "log_far_crossings", "far_near_4mm", "far_far_4mm", "bend_a", "bend_b",
 )
 
 
@@ -86,27 +89,53 @@ def _object_depths(inst: np.ndarray, depth: np.ndarray, boxes: dict) -> dict[int
     return out
 
 
-def _hull_contents(inst, depth, boxes, nodes, n):
-    """Per B: pixels of each other id inside B's hull, and the median depth of each such id there."""
-    inside: dict[int, np.ndarray] = {}
-    inside_depth: dict[tuple[int, int], float] = {}
+def _outlines(inst, boxes, nodes) -> dict[int, np.ndarray]:
+    """Per id the convex hull of its visible mask, as points in image coordinates."""
+    out = {}
     for b in nodes:
         x0, y0, x1, y1 = boxes[b]
-        hull = _hull_mask(inst, b, boxes[b])
-        crop = inst[y0:y1, x0:x1][hull]
-        dcrop = depth[y0:y1, x0:x1][hull]
-        other = (crop != b) & (crop > 0)
-        labels, d = crop[other], dcrop[other]
-        inside[b] = np.bincount(labels, minlength=n)
-        ok = d > 0
+        mb = (inst[y0:y1, x0:x1] == b).astype(np.uint8)
+        contours, _ = cv2.findContours(mb, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        out[b] = cv2.convexHull(np.concatenate(contours)).reshape(-1, 2) + np.int32([x0, y0])
+    return out
+
+
+def _inside(inst, depth, poly: np.ndarray, n: int, want_depth: bool):
+    """Pixel counts per id inside a convex polygon, and (optionally) per id its median depth there."""
+    h, w = inst.shape
+    x0, y0 = np.maximum(np.floor(poly.min(axis=0)).astype(int), 0)
+    x1, y1 = np.minimum(np.ceil(poly.max(axis=0)).astype(int) + 1, (w, h))
+    mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.fillConvexPoly(mask, np.round(poly - np.float32([x0, y0])).astype(np.int32), 1)
+    mask = mask.astype(bool)
+    labels = inst[y0:y1, x0:x1][mask]
+    counts = np.bincount(labels, minlength=n)
+    med: dict[int, float] = {}
+    if want_depth:
+        d = depth[y0:y1, x0:x1][mask]
+        ok = (labels > 0) & (d > 0)
         labels, d = labels[ok], d[ok]
         if labels.size:
             order = np.lexsort((d, labels))
             labels, d = labels[order], d[order]
             ids, start, cnt = np.unique(labels, return_index=True, return_counts=True)
-            for i, s, c in zip(ids.tolist(), start.tolist(), cnt.tolist()):
-                inside_depth[(b, i)] = float(d[s + c // 2])
-    return inside, inside_depth
+            med = {i: float(d[s + c // 2]) for i, s, c in zip(ids.tolist(), start.tolist(), cnt.tolist())}
+    return counts, med
+
+
+def _hull_contents(inst, depth, boxes, nodes, n):
+    """Per B: pixels of each id inside B's convex hull and inside its minimum-area rectangle (where a
+    box-like B would continue), and per (B, A) the median depth of A inside B's hull."""
+    inside: dict[int, np.ndarray] = {}
+    rects: dict[int, np.ndarray] = {}
+    inside_depth: dict[tuple[int, int], float] = {}
+    for b, hull in _outlines(inst, boxes, nodes).items():
+        inside[b], med = _inside(inst, depth, hull.astype(np.float32), n, True)
+        inside_depth.update({(b, a): v for a, v in med.items() if a != b})
+        rects[b], _ = _inside(inst, depth, cv2.boxPoints(cv2.minAreaRect(hull)), n, False)
+        for counts in (inside[b], rects[b]):
+            counts[0] = counts[b] = 0  # only the other objects count
+    return inside, rects, inside_depth
 
 
 def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5) -> PairFeatures:
@@ -132,15 +161,28 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
         return empty
     n = len(counts)
     boxes = object_boxes(inst)
-    la, lb, diff, _, _ = _crossings(inst, depth, STEP)
+    la, lb, diff, ia, ib = _crossings(inst, depth, STEP)
     # Each crossing says something about (b=lb, a=la) with gap diff (a nearer when > 0), and the reverse.
     code = np.concatenate([lb * n + la, la * n + lb])
     gap = np.concatenate([diff, -diff]).astype(np.float64)
     st = _group_stats(code, gap, n * n)
-    inside, inside_depth = _hull_contents(inst, depth, boxes, nodes, n)
+    flat = depth.ravel()
+    # Depth on each side of the shared boundary, to compare with each object's median (a raised or sunk rim).
+    a_side = np.bincount(code, weights=np.concatenate([flat[ia], flat[ib]]).astype(np.float64), minlength=n * n)
+    b_side = np.bincount(code, weights=np.concatenate([flat[ib], flat[ia]]).astype(np.float64), minlength=n * n)
+    # The same at a wider step: how depth bends on each side a few pixels from the boundary.
+    la6, lb6, diff6, ia6, ib6 = _crossings(inst, depth, FAR_STEP)
+    code6 = np.concatenate([lb6 * n + la6, la6 * n + lb6])
+    gap6 = np.concatenate([diff6, -diff6])
+    count6 = np.bincount(code6, minlength=n * n)
+    near6 = np.bincount(code6[gap6 >= 0.004], minlength=n * n)
+    far6 = np.bincount(code6[gap6 <= -0.004], minlength=n * n)
+    a_side6 = np.bincount(code6, weights=np.concatenate([flat[ia6], flat[ib6]]).astype(np.float64), minlength=n * n)
+    b_side6 = np.bincount(code6, weights=np.concatenate([flat[ib6], flat[ia6]]).astype(np.float64), minlength=n * n)
+    inside, rects, inside_depth = _hull_contents(inst, depth, boxes, nodes, n)
 
     touching = st["count"].reshape(n, n)
-    cand = touching > 0
+    cand = (touching > 0) | (count6.reshape(n, n) > 0)
     for b in nodes:
         hits = np.nonzero(inside[b] >= min_hull_pixels)[0]
         cand[b, hits] = True
@@ -177,6 +219,14 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     hull_gap = np.where(has_hull, np.clip(med_b - np.nan_to_num(hull_d), -_CLIP, _CLIP), 0.0)
     cdist = np.array([np.hypot(cy[b] - cy[a], cx[b] - cx[a]) for b, a in zip(bs.tolist(), as_.tolist())])
     boundary = t / 4
+    a_in_rect = np.array([rects[b][a] for b, a in zip(bs.tolist(), as_.tolist())], dtype=np.float64)
+    b_in_rect = np.array([rects[a][b] for b, a in zip(bs.tolist(), as_.tolist())], dtype=np.float64)
+    a_rise = np.where(t > 0, np.clip(med_a - a_side[codes] / safe_t, -_CLIP, _CLIP), 0.0)
+    t6 = count6[codes].astype(np.float64)
+    both = (t > 0) & (t6 > 0)
+    bend_a = np.where(both, np.clip(a_side6[codes] / np.maximum(t6, 1) - a_side[codes] / safe_t, -_CLIP, _CLIP), 0.0)
+    bend_b = np.where(both, np.clip(b_side6[codes] / np.maximum(t6, 1) - b_side[codes] / safe_t, -_CLIP, _CLIP), 0.0)
+    b_rise = np.where(t > 0, np.clip(med_b - b_side[codes] / safe_t, -_CLIP, _CLIP), 0.0)
     hidden = np.maximum(a_in_b, 2.0 * boundary * near[0.004])
     cols = [
         np.log1p(boundary), near[0.002], near[0.004], near[0.01], near[0.02], far4, far10, consistency,
@@ -188,6 +238,8 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
         t / np.maximum(contacts[bs], 1), t / np.maximum(contacts[as_], 1), boundary / np.sqrt(area_b),
         neighbours[bs].astype(float), neighbours[as_].astype(float),
         cdist / np.sqrt(area_b + area_a), hidden / (area_b + hidden),
+        a_in_rect / area_b, b_in_rect / area_a, a_rise, b_rise,
+        np.log1p(t6 / 4), near6[codes] / np.maximum(t6, 1), far6[codes] / np.maximum(t6, 1), bend_a, bend_b,
     ]
     x = np.stack(cols, axis=1).astype(np.float32)
     pairs = np.stack([bs, as_], axis=1).astype(np.int64)

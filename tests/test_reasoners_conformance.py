@@ -48,6 +48,8 @@ def _tiny_qwen(tmp_path_factory) -> str:
 ROWS = {
     # perception only: thresholds and style are its settings
     "geometric": (lambda tpf, url: {"min_votes": 5, "style": "ratio_point", "cache_size": 8}, None, True, True),
+    # perception only, the shipped model: graph draws, style and cache are its settings
+    "learned": (lambda tpf, url: {"samples": 32, "style": "ratio_point", "cache_size": 8}, None, True, True),
     # reads the GT: its bench comes from the context
     "oracle": (lambda tpf, url: {"style": "ratio_point"}, None, True, True),
     # the tiny offline Qwen2.5-VL: random text, so only that it answers

@@ -3,7 +3,10 @@
 Reads one RGB image, its depth and its visible instance map, asks a reasoner
 (default the embedded geometric one) for the target's obstruction paths, and
 prints the plan as JSON: the target, the objects to remove next (with a
-pixel point each), the paths and the trace. ``--image OUT`` draws it: the
+pixel point each), the paths and the trace, and, from a reasoner that knows
+how sure it is (``learned``, ``geometric``), the answer's confidence and
+whether it would rather ask a person (confidence under ``--ask-below``,
+default the reasoner's own). ``--image OUT`` draws it: the
 next objects outlined in green, the target in red, arrows from each object
 to the one lying on it.
 """
@@ -42,6 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", help="model for a model reasoner")
     p.add_argument("--depth-scale", type=float, default=0.001, help="metres per PNG depth unit (default 0.001: mm)")
     p.add_argument("--image", help="write the plan drawn over the RGB image here (PNG)")
+    p.add_argument("--ask-below", type=float, default=None,
+                   help="say the plan would rather ask a person when its confidence is under this "
+                        "(default: the reasoner's own, 0.5 for learned)")
 
 
 # ------------------------------------------------------------------ inputs
@@ -181,7 +187,8 @@ def id_points(masks: np.ndarray) -> dict[int, tuple[int, int]]:
 
 
 def make_plan(rgb: np.ndarray, depth: np.ndarray, masks: np.ndarray, target: int, names: dict[int, str],
-              reasoner: str = "geometric", model: str | None = None, rgb_path: str | None = None) -> dict[str, Any]:
+              reasoner: str = "geometric", model: str | None = None, rgb_path: str | None = None,
+              ask_below: float | None = None) -> dict[str, Any]:
     """The plan as a JSON-ready dict."""
     from unograsp.reasoners import make
     from unograsp.reasoners.base import Request
@@ -200,6 +207,8 @@ def make_plan(rgb: np.ndarray, depth: np.ndarray, masks: np.ndarray, target: int
                   target_text=target_text, setting=setting,
                   system_prompt=NLP_SYSTEM_PROMPT if setting == "nlp" else som_system_prompt("ratio_point"),
                   rgb=rgb, depth=depth, instance_map=masks, names=table, query_object=target)
+    if ask_below is None:
+        ask_below = getattr(r, "ask_below", None)
     try:
         trace = r.reason([req])[0]
     except UsageError:
@@ -216,6 +225,11 @@ def make_plan(rgb: np.ndarray, depth: np.ndarray, masks: np.ndarray, target: int
     paths = [[int(n) for n in p] for p in parsed.paths] or [[target]]
     tops = sorted(int(t) for t in parsed.answer if t in table)
     nxt = [t for t in tops if t != target]
+    confidence = getattr(trace, "confidence", None)
+    sure = {} if confidence is None else {
+        "confidence": round(float(confidence), 4),
+        "would_rather_ask": bool(ask_below is not None and confidence < ask_below),
+        "ask_below": ask_below}
     return {
         "target": {"id": target, "name": table[target][0], "point": list(table[target][1])},
         "unobstructed": not nxt,
@@ -227,6 +241,7 @@ def make_plan(rgb: np.ndarray, depth: np.ndarray, masks: np.ndarray, target: int
         "setting": setting,
         **({"error": error} if error else {}),
         "parse_ok": bool(parsed.ok),
+        **sure,
     }
 
 
@@ -290,6 +305,8 @@ def check_options(args: argparse.Namespace) -> None:
     if args.reasoner not in reasoners.available():
         raise UsageError(f"unknown reasoner {args.reasoner!r}; choose one of "
                          f"{', '.join(r for r in reasoners.available() if r not in BENCH_ONLY_REASONERS)}")
+    if args.ask_below is not None and not (math.isfinite(args.ask_below) and 0 <= args.ask_below <= 1):
+        raise UsageError(f"--ask-below {args.ask_below}: must be a probability in [0, 1]")
     if not (math.isfinite(args.depth_scale) and args.depth_scale > 0):
         raise UsageError(f"--depth-scale {args.depth_scale}: must be a positive number of metres per PNG unit")
     if args.image:
@@ -307,7 +324,7 @@ def run(args: argparse.Namespace) -> int:
     names = load_names(args.names, ids)
     target = resolve_target(args.query, args.target, names, ids)
     check_depth(depth, masks, target)
-    plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb)
+    plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb, args.ask_below)
     if plan.get("error") or not plan["parse_ok"]:
         # No answer is not "unobstructed": say so, and print no plan a robot could act on.
         why = plan.get("error") or "its output has no parsable answer"
@@ -317,4 +334,8 @@ def run(args: argparse.Namespace) -> int:
         draw_plan(rgb, masks, plan, args.image)
         plan["image"] = args.image
     sys.stdout.write(json.dumps(plan, indent=1) + "\n")
+    if "confidence" in plan:
+        note = (f"it would rather ask a person (below {plan['ask_below']:.2f})" if plan["would_rather_ask"]
+                else "it would act")
+        sys.stderr.write(f"unograsp plan: confidence {plan['confidence']:.2f}: {note}\n")
     return 0

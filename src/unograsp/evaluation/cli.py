@@ -139,17 +139,27 @@ def _run(args: argparse.Namespace) -> int:
     loader = _masks(args) if setting == "nlp" else None
     names = ("official", "strict") if args.protocol == "both" else (args.protocol,)
     cache = {} if len(names) > 1 else None  # each text's protocol-free reading, shared by the two
+    # Records with confidences (unograsp.reasoners.confidence) get their calibration scored too.
+    scored = not args.challenge and any(isinstance(r, dict) and ("confidence" in r or "edge_probs" in r)
+                                        for r in loaded.records)
     results = [
         evaluate(gt_rows, loaded.records, setting, name, instance_map_loader=loader, real_crop=real_crop,
-                 challenge=args.challenge, malformed_lines=loaded.malformed, per_query=per_query is not None,
-                 parse_cache=cache)
-        for name in names
+                 challenge=args.challenge, malformed_lines=loaded.malformed,
+                 per_query=per_query is not None or (scored and k == 0), parse_cache=cache)
+        for k, name in enumerate(names)
     ]
     why = _nothing_scored(results, loaded.records, args)
     if why:
         raise UsageError(why)
     records = [res.pop("queries") for res in results]
     _print(results, loaded.examples, args)
+    if scored:
+        from unograsp.evaluation.confidence import confidence_report, format_report
+
+        calib = confidence_report(gt_rows, loaded.records, records[0])
+        if calib:
+            print(format_report(calib))
+            results[0]["confidence"] = calib
     if out is not None:
         payload = dict(results[0])
         if len(results) == 2:

@@ -8,7 +8,9 @@ Pure functions over numbers, plus :func:`confidence_report`, which pairs the
 - an edge ``B>A`` is judged only where the GT says everything about B: B is
   the target or one of its ancestors, so every obstructor of B is in the
   target's graph and the edge is true exactly when it is on a GT path. A GT
-  edge there that the record does not list counts as probability 0. Each
+  edge there that the record does not list counts at the record's
+  ``edge_prob_other`` (the reasoner's probability for pairs it did not
+  consider; 0 when absent); unlisted non-edges are not counted. Each
   (image, B, A) is counted once, however many queries list it.
 """
 
@@ -123,6 +125,8 @@ def confidence_report(gt_rows: Sequence[dict], predictions: Iterable[dict],
         if not isinstance(probs, dict):
             continue
         nodes, edges = _gt_graph(row)
+        other = rec.get("edge_prob_other", 0.0)
+        other = min(max(float(other), 0.0), 1.0) if isinstance(other, (int, float)) and math.isfinite(other) else 0.0
         listed: dict[tuple[int, int], float] = {}
         for k, v in probs.items():
             pair = parse_edge_key(k)
@@ -133,7 +137,7 @@ def confidence_report(gt_rows: Sequence[dict], predictions: Iterable[dict],
             if b not in nodes or (key[0], b, a) in seen_pairs:
                 continue
             seen_pairs.add((key[0], b, a))
-            ep.append(listed.get(pair, 0.0))
+            ep.append(listed.get(pair, other))
             ey.append(float(pair in edges))
     if not conf and not ep:
         return None
@@ -152,7 +156,7 @@ def format_report(rep: dict[str, Any]) -> str:
     for what in ("answer", "edges"):
         s = rep.get(what)
         if s:
-            lines.append(f"confidence of {what}s: n {s['n']}, ECE {s['ece']:.4f}, NLL {s['nll']:.4f}, "
+            lines.append(f"confidence of {'answers' if what == 'answer' else 'edges'}: n {s['n']}, ECE {s['ece']:.4f}, NLL {s['nll']:.4f}, "
                          f"Brier {s['brier']:.4f}" + (f", accuracy {100 * s['accuracy']:.1f}%" if what == "answer" else ""))
     curve = (rep.get("answer") or {}).get("curve")
     if curve:

@@ -28,22 +28,25 @@ class ScoredOutput(str):
 
     Attributes:
         confidence: P(the named objects are the correct next removals), or None when unknown.
-        edges: ``"B>A"`` (B obstructed by A) -> probability, for every pair the reasoner considered;
-            a pair not listed has probability 0 as far as the reasoner can tell.
+        edges: ``"B>A"`` (B obstructed by A) -> probability, for every pair the reasoner considered.
+        other: the probability of an edge between a pair not listed (measured on held-out views).
     """
 
     confidence: float | None
     edges: dict[str, float]
+    other: float
 
-    def __new__(cls, text: str, confidence: float | None, edges: Mapping[tuple[int, int], float]) -> "ScoredOutput":
+    def __new__(cls, text: str, confidence: float | None, edges: Mapping[tuple[int, int], float],
+                other: float = 0.0) -> "ScoredOutput":
         obj = super().__new__(cls, text)
+        obj.other = float(other)
         obj.confidence = None if confidence is None else float(confidence)
         obj.edges = {f"{b}>{a}": round(float(p), 4) for (b, a), p in sorted(edges.items())}
         return obj
 
     def fields(self) -> dict:
         """What a prediction record carries beside the text."""
-        out: dict = {"edge_probs": self.edges}
+        out: dict = {"edge_probs": self.edges, "edge_prob_other": round(self.other, 6)}
         if self.confidence is not None:
             out["confidence"] = round(self.confidence, 4)
         return out

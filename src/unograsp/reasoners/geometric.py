@@ -83,13 +83,15 @@ class GeometricParams:
 
 @dataclass
 class Relation:
-    """One inferred edge ``obstructed -> obstructor``."""
+    """One inferred edge ``obstructed -> obstructor``; ``share`` is the share of its votes that agree (its
+    raw, uncalibrated probability: decided crossings, or hull pixels clearly nearer)."""
 
     obstructed: int
     obstructor: int
     ratio: float
     point: tuple[int, int]
     strength: float
+    share: float = 1.0
 
 
 @dataclass
@@ -106,6 +108,15 @@ class ImageAnalysis:
     dropped_for_cycles: list[tuple[int, int]] = field(default_factory=list)
     instance_map: np.ndarray | None = field(default=None, repr=False)
     _points: dict[int, tuple[int, int]] | None = field(default=None, repr=False)
+    _sampler: Any = field(default=None, repr=False)
+
+    def sampler(self):
+        """Graphs drawn from the kept edges' vote shares (:class:`~unograsp.reasoners.confidence.GraphSampler`)."""
+        if self._sampler is None:
+            from unograsp.reasoners.confidence import GraphSampler
+
+            self._sampler = GraphSampler(self.nodes, {k: r.share for k, r in self.relations.items()})
+        return self._sampler
 
     @property
     def label_points(self) -> dict[int, tuple[int, int]]:
@@ -247,7 +258,8 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
         hidden_area = max(hidden.shape[1], params.boundary_band * boundary_len)
         lo_i, hi_i = np.searchsorted(sorted_code, [c, c + 1])
         idx = near_idx[order[lo_i:hi_i]]
-        edges[(b, a)] = Relation(b, a, float(hidden_area), (0, 0), float(consistency * boundary_len))
+        edges[(b, a)] = Relation(b, a, float(hidden_area), (0, 0), float(consistency * boundary_len),
+                                 float(consistency))
         if with_points:
             if hidden.shape[1] >= 1:
                 pt = _nearest_to_centroid(hidden[0], hidden[1])
@@ -309,7 +321,8 @@ def _hull_relations(inst, depth, counts, boxes, hull, edges, params: GeometricPa
             if sel.sum() < params.hull_min_pixels or float(np.median(dcrop[sel])) > d_b - params.hull_min_gap:
                 continue
             ys, xs = np.nonzero(sel)
-            rel = Relation(b, a, float(len(ys)), (0, 0), 0.05 * float(len(ys)) ** 0.5)
+            nearer = float(np.mean(dcrop[sel] <= d_b - params.hull_min_gap))
+            rel = Relation(b, a, float(len(ys)), (0, 0), 0.05 * float(len(ys)) ** 0.5, nearer)
             if with_points:
                 rel.point = _nearest_to_centroid(ys + y0, xs + x0)
             edges[(b, a)] = rel
@@ -414,12 +427,25 @@ class GeometricReasoner(BaseReasoner):
             if target is None:
                 return FailedOutput(f"no 'object N' in the target {req.target_text!r}")
             style = style_from_prompt(req.system_prompt) if self.config.style == "auto" else self.config.style
-            return answer(analysis, target, "som", style=style)
+            return _scored(analysis, target, answer(analysis, target, "som", style=style))
         names = req.names or {}
         target = _resolve_name(req.target_text, names)
         if target is None:
             return FailedOutput(f"target {req.target_text!r} matches no name of image {req.image_id}")
-        return answer(analysis, target, "nlp", names=names)
+        return _scored(analysis, target, answer(analysis, target, "nlp", names=names))
 
     def reason(self, requests: list[Request]) -> list[str]:
         return [self._one(r) for r in requests]
+
+
+def _scored(analysis: ImageAnalysis, target: int, text: str) -> str:
+    """The text with raw confidences: each kept edge's vote share, and the share of graphs drawn from
+    those that give the same objects to remove (uncalibrated: the learned reasoner calibrates its own)."""
+    from unograsp.query import target_query
+    from unograsp.reasoners.confidence import ScoredOutput
+
+    by = analysis.obstructed_by()
+    by.setdefault(target, [])
+    tops = target_query(by, target, max_paths=1).tops
+    probs = {k: r.share for k, r in analysis.relations.items()}
+    return ScoredOutput(text, analysis.sampler().agreement(target, tops), probs)

@@ -58,7 +58,10 @@ def split_views(bench: Any, split: str) -> tuple[list[int], list[dict]]:
 
 
 def view_data(bench: Any, image_ids: list[int]) -> list[tuple[int, Any, np.ndarray]]:
-    """Per view (image id, its pair features, 0/1 labels: the pair is an edge of the bench's table)."""
+    """Per view (image id, its pair features, 0/1 labels: the pair is an edge of the bench's table).
+
+    Each features object also gets ``missed``: the view's edges between visible objects that are no candidate.
+    """
     from unograsp.reasoners.learned.features import pair_features
 
     out = []
@@ -69,6 +72,8 @@ def view_data(bench: Any, image_ids: list[int]) -> list[tuple[int, Any, np.ndarr
         feats = pair_features(depth, bench.instance_map(i))
         edges = {(int(r["obj2"]), int(r["obj1"])) for r in bench.edges(i)}
         y = np.array([(int(b), int(a)) in edges for b, a in feats.pairs.tolist()], dtype=np.int8)
+        visible = set(feats.nodes)
+        feats.missed = len({e for e in edges if e[0] in visible and e[1] in visible} - set(map(tuple, feats.pairs.tolist())))
         out.append((i, feats, y))
     return out
 
@@ -251,12 +256,16 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict[str, Any]:
                                  y=[float(v) for v in iso.y_thresholds_])
     else:  # too little val data to learn the map: the raw agreement, clipped
         answer_cal = Calibration("isotonic", x=[0.0, 1.0], y=list(_ANSWER_CLIP))
-    model = LearnedModel(list(FEATURES), trees, edge_cal, answer_cal, float(threshold), 0.5)
+    # Pairs that are no candidate: how often the bench has an edge there anyway (edges the features cannot see).
+    missed = sum(f.missed for _, f, _ in va)
+    others = sum(len(f.nodes) * (len(f.nodes) - 1) - len(f.pairs) for _, f, _ in va)
+    other_p = float(missed / others) if others else 0.0
+    model = LearnedModel(list(FEATURES), trees, edge_cal, answer_cal, float(threshold), 0.5, other_p)
     summary = {
         "train_views": len(tr), "train_pairs": int(len(x)), "train_edges": int(y.sum()),
         "val_views": len(va), "val_pairs": int(len(xv)), "val_queries": len(ans),
         "val_edges_uncalibrated": before, "val_edges_calibrated": scores(pv, yv) if len(yv) else None,
-        "calibration": edge_cal.kind, "calibration_heldout_nll": held,
+        "val_missed_edges": int(missed), "other_probability": other_p, "calibration": edge_cal.kind, "calibration_heldout_nll": held,
         "threshold_grid": {str(k): round(v, 4) for k, v in grid.items()}, "edge_threshold": threshold,
         "val_balanced_sr_f1": best,
         "val_answers": scores(answer_cal(agree), right) if len(ans) else None,

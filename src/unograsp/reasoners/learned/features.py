@@ -19,11 +19,13 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from unograsp.reasoners.geometric import _crossings, object_boxes
+from unograsp.reasoners.geometric import object_boxes
 
 #: Crossing step (pixels) and the gaps (metres) at which "A is nearer" is counted.
 STEP = 2
 FAR_STEP = 6
+_NEAR_DIRECTIONS = ((0, 1), (1, 0), (1, 1), (1, -1))  # both axes and both diagonals
+_FAR_DIRECTIONS = ((0, 1), (1, 0))  # the wide step only along the axes: half the cost, as telling
 GAPS = (0.002, 0.004, 0.01, 0.02)
 _CLIP = 0.1  # metres: a gap beyond this is "far behind", whatever the distance
 
@@ -33,7 +35,7 @@ FEATURES = (
     "a_in_hull_b", "log_a_in_hull_b", "b_in_hull_a", "log_b_in_hull_a", "hull_gap", "has_hull_gap",
     "log_area_a", "log_area_b", "log_area_ratio", "median_depth_gap", "top_gap", "height_a", "height_b",
     "share_of_b_contacts", "share_of_a_contacts", "crossings_per_side_b", "neighbours_b", "neighbours_a",
-    "centroid_distance", "est_ratio", "a_in_rect_b", "b_in_rect_a", "a_edge_rise", "b_edge_rise",
+    "centroid_distance", "est_ratio", "a_edge_rise", "b_edge_rise",
     "log_far_crossings", "far_near_4mm", "far_far_4mm", "bend_a", "bend_b",
 )
 
@@ -58,12 +60,47 @@ class PairFeatures:
     hidden: np.ndarray
     instance_map: np.ndarray | None = field(default=None, repr=False)
     boxes: dict[int, tuple[int, int, int, int]] = field(default_factory=dict, repr=False)
+    missed: int = 0  # training only: the bench's edges between visible objects that are no candidate
+
+
+def _crossings(lab: np.ndarray, depth: np.ndarray, step: int, directions) -> tuple[np.ndarray, ...]:
+    """Pixel pairs ``step`` apart that join two different objects, both with valid depth.
+
+    Returns (first labels, second labels, depth second - depth first, flat index of first, of second).
+    ``lab`` is the instance map as uint8 (a quarter of the memory traffic of int32).
+    """
+    h, w = lab.shape
+    flat_d = depth.ravel()
+    parts = []
+    for dy, dx in directions:
+        oy, ox = dy * step, dx * step
+        fx0, fx1 = (0, w - ox) if ox >= 0 else (-ox, w)
+        a = lab[0:h - oy, fx0:fx1]
+        b = lab[oy:h, fx0 + ox:fx1 + ox]
+        m = a != b
+        m &= a > 0
+        m &= b > 0
+        ys, xs = np.nonzero(m)
+        if not len(ys):
+            continue
+        i1 = ys * w + (xs + fx0)
+        i2 = i1 + (oy * w + ox)
+        d1, d2 = flat_d[i1], flat_d[i2]
+        ok = (d1 > 0) & (d2 > 0)
+        i1, i2 = i1[ok], i2[ok]
+        parts.append((lab.ravel()[i1].astype(np.int64), lab.ravel()[i2].astype(np.int64), (d2 - d1)[ok], i1, i2))
+    if not parts:
+        e = np.zeros(0, dtype=np.int64)
+        return e, e, np.zeros(0, dtype=np.float32), e, e
+    return tuple(np.concatenate(p) for p in zip(*parts))
 
 
 def _group_stats(code: np.ndarray, gap: np.ndarray, n_codes: int) -> dict[str, np.ndarray]:
     """Per code: count, counts at each gap threshold, and gap quantiles (one sort over all crossings)."""
-    order = np.lexsort((gap, code))
-    code, gap = code[order], gap[order]
+    # One float sort orders by code, then gap: the clipped gap is scaled into [0, 1) and added to the code.
+    key = np.sort(code + (np.clip(gap, -_CLIP, _CLIP) + _CLIP) / (2 * _CLIP + 1e-9))
+    code = key.astype(np.int64)
+    gap = (key - code) * (2 * _CLIP + 1e-9) - _CLIP
     count = np.bincount(code, minlength=n_codes)
     out = {"count": count}
     for g in GAPS:
@@ -80,11 +117,14 @@ def _group_stats(code: np.ndarray, gap: np.ndarray, n_codes: int) -> dict[str, n
 
 
 def _object_depths(inst: np.ndarray, depth: np.ndarray, boxes: dict) -> dict[int, tuple[float, float]]:
-    """Per id the median and 5th-percentile (nearest part) of its valid depth."""
+    """Per id the median and 5th-percentile (nearest part) of its valid depth (every other row and column)."""
     out = {}
     for k, (x0, y0, x1, y1) in boxes.items():
-        d = depth[y0:y1, x0:x1][(inst[y0:y1, x0:x1] == k)]
+        d = depth[y0:y1:2, x0:x1:2][(inst[y0:y1:2, x0:x1:2] == k)]
         d = d[d > 0]
+        if not d.size:  # a sliver the half grid misses
+            d = depth[y0:y1, x0:x1][(inst[y0:y1, x0:x1] == k)]
+            d = d[d > 0]
         out[k] = (float(np.median(d)), float(np.percentile(d, 5))) if d.size else (0.0, 0.0)
     return out
 
@@ -101,41 +141,34 @@ def _outlines(inst, boxes, nodes) -> dict[int, np.ndarray]:
 
 
 def _inside(inst, depth, poly: np.ndarray, n: int, want_depth: bool):
-    """Pixel counts per id inside a convex polygon, and (optionally) per id its median depth there."""
+    """Pixel counts per id inside a convex polygon, and (optionally) per id its mean depth there."""
     h, w = inst.shape
     x0, y0 = np.maximum(np.floor(poly.min(axis=0)).astype(int), 0)
     x1, y1 = np.minimum(np.ceil(poly.max(axis=0)).astype(int) + 1, (w, h))
     mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
     cv2.fillConvexPoly(mask, np.round(poly - np.float32([x0, y0])).astype(np.int32), 1)
-    mask = mask.astype(bool)
+    mask = mask.view(bool)
     labels = inst[y0:y1, x0:x1][mask]
     counts = np.bincount(labels, minlength=n)
     med: dict[int, float] = {}
     if want_depth:
         d = depth[y0:y1, x0:x1][mask]
-        ok = (labels > 0) & (d > 0)
-        labels, d = labels[ok], d[ok]
-        if labels.size:
-            order = np.lexsort((d, labels))
-            labels, d = labels[order], d[order]
-            ids, start, cnt = np.unique(labels, return_index=True, return_counts=True)
-            med = {i: float(d[s + c // 2]) for i, s, c in zip(ids.tolist(), start.tolist(), cnt.tolist())}
+        ok = d > 0
+        valid = np.bincount(labels[ok], minlength=n)
+        total = np.bincount(labels[ok], weights=d[ok], minlength=n)
+        med = {int(i): float(total[i] / valid[i]) for i in np.nonzero(valid)[0] if i > 0}
     return counts, med
 
 
 def _hull_contents(inst, depth, boxes, nodes, n):
-    """Per B: pixels of each id inside B's convex hull and inside its minimum-area rectangle (where a
-    box-like B would continue), and per (B, A) the median depth of A inside B's hull."""
+    """Per B: pixels of each id inside B's convex hull, and per (B, A) the mean depth of A there."""
     inside: dict[int, np.ndarray] = {}
-    rects: dict[int, np.ndarray] = {}
     inside_depth: dict[tuple[int, int], float] = {}
     for b, hull in _outlines(inst, boxes, nodes).items():
         inside[b], med = _inside(inst, depth, hull.astype(np.float32), n, True)
         inside_depth.update({(b, a): v for a, v in med.items() if a != b})
-        rects[b], _ = _inside(inst, depth, cv2.boxPoints(cv2.minAreaRect(hull)), n, False)
-        for counts in (inside[b], rects[b]):
-            counts[0] = counts[b] = 0  # only the other objects count
-    return inside, rects, inside_depth
+        inside[b][0] = inside[b][b] = 0  # only the other objects count
+    return inside, inside_depth
 
 
 def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5) -> PairFeatures:
@@ -146,9 +179,11 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
         inst: HxW visible instance ids, 0 background.
         min_hull_pixels: pixels of one object inside the other's hull that make a non-touching pair a candidate.
     """
-    inst = np.ascontiguousarray(inst, dtype=np.int32)
-    if inst.size and inst.min() < 0:
-        raise ValueError("instance ids must be >= 0 (0 = background)")
+    inst = np.asarray(inst)
+    if inst.dtype.kind not in "ui" or (inst.size and inst.min() < 0):
+        raise ValueError("instance ids must be integers >= 0 (0 = background)")
+    # uint8 when the ids allow: a quarter of the memory traffic of int32 in every full-image pass.
+    inst = inst.astype(np.uint8 if inst.size == 0 or inst.max() < 256 else np.int32, copy=False)
     depth = np.asarray(depth, dtype=np.float32)
     if not np.isfinite(depth).all():
         depth = np.where(np.isfinite(depth), depth, 0).astype(np.float32)
@@ -161,7 +196,8 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
         return empty
     n = len(counts)
     boxes = object_boxes(inst)
-    la, lb, diff, ia, ib = _crossings(inst, depth, STEP)
+    lab = inst
+    la, lb, diff, ia, ib = _crossings(lab, depth, STEP, _NEAR_DIRECTIONS)
     # Each crossing says something about (b=lb, a=la) with gap diff (a nearer when > 0), and the reverse.
     code = np.concatenate([lb * n + la, la * n + lb])
     gap = np.concatenate([diff, -diff]).astype(np.float64)
@@ -171,7 +207,7 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     a_side = np.bincount(code, weights=np.concatenate([flat[ia], flat[ib]]).astype(np.float64), minlength=n * n)
     b_side = np.bincount(code, weights=np.concatenate([flat[ib], flat[ia]]).astype(np.float64), minlength=n * n)
     # The same at a wider step: how depth bends on each side a few pixels from the boundary.
-    la6, lb6, diff6, ia6, ib6 = _crossings(inst, depth, FAR_STEP)
+    la6, lb6, diff6, ia6, ib6 = _crossings(lab, depth, FAR_STEP, _FAR_DIRECTIONS)
     code6 = np.concatenate([lb6 * n + la6, la6 * n + lb6])
     gap6 = np.concatenate([diff6, -diff6])
     count6 = np.bincount(code6, minlength=n * n)
@@ -179,7 +215,7 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     far6 = np.bincount(code6[gap6 <= -0.004], minlength=n * n)
     a_side6 = np.bincount(code6, weights=np.concatenate([flat[ia6], flat[ib6]]).astype(np.float64), minlength=n * n)
     b_side6 = np.bincount(code6, weights=np.concatenate([flat[ib6], flat[ia6]]).astype(np.float64), minlength=n * n)
-    inside, rects, inside_depth = _hull_contents(inst, depth, boxes, nodes, n)
+    inside, inside_depth = _hull_contents(inst, depth, boxes, nodes, n)
 
     touching = st["count"].reshape(n, n)
     cand = (touching > 0) | (count6.reshape(n, n) > 0)
@@ -219,8 +255,6 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     hull_gap = np.where(has_hull, np.clip(med_b - np.nan_to_num(hull_d), -_CLIP, _CLIP), 0.0)
     cdist = np.array([np.hypot(cy[b] - cy[a], cx[b] - cx[a]) for b, a in zip(bs.tolist(), as_.tolist())])
     boundary = t / 4
-    a_in_rect = np.array([rects[b][a] for b, a in zip(bs.tolist(), as_.tolist())], dtype=np.float64)
-    b_in_rect = np.array([rects[a][b] for b, a in zip(bs.tolist(), as_.tolist())], dtype=np.float64)
     a_rise = np.where(t > 0, np.clip(med_a - a_side[codes] / safe_t, -_CLIP, _CLIP), 0.0)
     t6 = count6[codes].astype(np.float64)
     both = (t > 0) & (t6 > 0)
@@ -238,7 +272,7 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
         t / np.maximum(contacts[bs], 1), t / np.maximum(contacts[as_], 1), boundary / np.sqrt(area_b),
         neighbours[bs].astype(float), neighbours[as_].astype(float),
         cdist / np.sqrt(area_b + area_a), hidden / (area_b + hidden),
-        a_in_rect / area_b, b_in_rect / area_a, a_rise, b_rise,
+        a_rise, b_rise,
         np.log1p(t6 / 4), near6[codes] / np.maximum(t6, 1), far6[codes] / np.maximum(t6, 1), bend_a, bend_b,
     ]
     x = np.stack(cols, axis=1).astype(np.float32)

@@ -147,6 +147,7 @@ class LearnedModel:
         answer_calibration: sampled agreement of the answer -> P(answer correct), on the logit scale.
         edge_threshold: an edge is in the answer's graph when its probability is at least this.
         ask_below: an answer confidence under which ``plan`` says it would rather ask.
+        other_probability: P(edge) of a pair that is no candidate (measured on val).
         provenance: how the model was made (command, data seed, bench, sizes, validation figures).
     """
 
@@ -156,6 +157,7 @@ class LearnedModel:
     answer_calibration: Calibration
     edge_threshold: float = 0.5
     ask_below: float = 0.5
+    other_probability: float = 0.0
     provenance: dict[str, Any] = field(default_factory=dict)
 
     def edge_probability(self, x: np.ndarray) -> np.ndarray:
@@ -165,7 +167,8 @@ class LearnedModel:
         body = {"format": FORMAT, "features": list(self.features), "trees": self.trees.to_json(),
                 "edge_calibration": self.edge_calibration.to_json(),
                 "answer_calibration": self.answer_calibration.to_json(),
-                "edge_threshold": self.edge_threshold, "ask_below": self.ask_below, "provenance": self.provenance}
+                "edge_threshold": self.edge_threshold, "ask_below": self.ask_below,
+                "other_probability": self.other_probability, "provenance": self.provenance}
         return {**body, "sha256": _digest(body)}
 
     def save(self, path: str | Path) -> None:
@@ -199,7 +202,8 @@ def load_model(path: str | Path | None = None) -> LearnedModel:
     try:
         return LearnedModel(list(d["features"]), Trees.from_json(d["trees"]),
                             Calibration.from_json(d["edge_calibration"]), Calibration.from_json(d["answer_calibration"]),
-                            float(d["edge_threshold"]), float(d["ask_below"]), dict(d.get("provenance") or {}))
+                            float(d["edge_threshold"]), float(d["ask_below"]), float(d.get("other_probability", 0.0)),
+                            dict(d.get("provenance") or {}))
     except (KeyError, TypeError, ValueError) as exc:
         if isinstance(exc, ModelFileError):
             raise

@@ -13,7 +13,7 @@ remove, mapped to a probability by the model's answer calibration.
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -38,11 +38,21 @@ class LearnedAnalysis:
         graph: the answer graph as the geometric reasoner's analysis (relations with ratios and points).
         probs: ``(b, a)`` -> calibrated P(B obstructed by A), every candidate pair.
         sampler: graphs drawn from ``probs`` (the answer confidence).
+        feats: the view's pair features (the points of edges are found from them when a trace prints one).
     """
 
     graph: ImageAnalysis
     probs: dict[tuple[int, int], float]
     sampler: GraphSampler
+    feats: PairFeatures
+    pointed: set = field(default_factory=set)
+
+    def with_points(self, edges) -> None:
+        """Give each of ``edges`` its point (once): only answers in a point style print them."""
+        for key in edges:
+            if key not in self.pointed:
+                self.graph.relations[key].point = _point(self.feats, *key)
+                self.pointed.add(key)
 
 
 def _point(feats: PairFeatures, b: int, a: int) -> tuple[int, int]:
@@ -57,8 +67,7 @@ def _point(feats: PairFeatures, b: int, a: int) -> tuple[int, int]:
     return _nearest_to_centroid(ys + ay0, xs + ax0)
 
 
-def analyse(depth: np.ndarray, inst: np.ndarray, model: LearnedModel, samples: int = 256,
-            with_points: bool = True) -> LearnedAnalysis:
+def analyse(depth: np.ndarray, inst: np.ndarray, model: LearnedModel, samples: int = 256) -> LearnedAnalysis:
     """Edge probabilities, the answer graph and the graph sampler of one view."""
     feats = pair_features(depth, inst)
     p = model.edge_probability(feats.x) if len(feats.pairs) else np.zeros(0)
@@ -71,10 +80,14 @@ def analyse(depth: np.ndarray, inst: np.ndarray, model: LearnedModel, samples: i
     relations = {}
     for (b, a), q in kept.items():
         ratio = hidden[(b, a)] / max(feats.area[b] + total[b], 1.0)
-        point = _point(feats, b, a) if with_points else (0, 0)
-        relations[(b, a)] = Relation(b, a, float(ratio), point, q)
+        relations[(b, a)] = Relation(b, a, float(ratio), (0, 0), q, q)
     graph = ImageAnalysis(nodes=feats.nodes, relations=relations, instance_map=feats.instance_map)
-    return LearnedAnalysis(graph, probs, GraphSampler(feats.nodes, probs, samples=samples))
+    return LearnedAnalysis(graph, probs, GraphSampler(feats.nodes, probs, samples=samples), feats)
+
+
+def _by(result: LearnedAnalysis) -> dict[int, list[int]]:
+    """Each node's obstructors in the answer graph (``target_query``'s input)."""
+    return result.graph.obstructed_by()
 
 
 @dataclass(frozen=True)
@@ -115,6 +128,7 @@ class LearnedReasoner(BaseReasoner):
         except ModelFileError as exc:
             raise UsageError(f"--model: {exc}") from None
         self._cache: OrderedDict[Any, LearnedAnalysis] = OrderedDict()
+        self.ask_below = self.model.ask_below  # plan: under this confidence it would rather ask
 
     def recorded(self) -> dict[str, Any]:
         prov = self.model.provenance
@@ -149,6 +163,9 @@ class LearnedReasoner(BaseReasoner):
             if target is None:
                 return FailedOutput(f"no 'object N' in the target {req.target_text!r}")
             style = style_from_prompt(req.system_prompt) if self.config.style == "auto" else self.config.style
+            if "point" in style:
+                above = set(target_query(_by(result), target, max_paths=1).ancestors) | {target}
+                result.with_points([k for k in result.graph.relations if k[0] in above])
             text = answer(result.graph, target, "som", style=style)
         else:
             names = req.names or {}
@@ -156,10 +173,8 @@ class LearnedReasoner(BaseReasoner):
             if target is None:
                 return FailedOutput(f"target {req.target_text!r} matches no name of image {req.image_id}")
             text = answer(result.graph, target, "nlp", names=names)
-        by = result.graph.obstructed_by()
-        by.setdefault(target, [])
-        tops = list(target_query(by, target, max_paths=1).tops)
-        return ScoredOutput(text, self.confidence(result, target, tops), result.probs)
+        tops = list(target_query(_by(result), target, max_paths=1).tops)
+        return ScoredOutput(text, self.confidence(result, target, tops), result.probs, self.model.other_probability)
 
     def reason(self, requests: list[Request]) -> list[str]:
         return [self._one(r) for r in requests]

@@ -31,8 +31,8 @@ $pip install -q --upgrade pip
 if [ "$dev" = 1 ]; then
   # torch first and pinned, so that nothing pulls a multi-GB build from the index.
   $pip install -q $pins "torch==2.14.1" "torchvision==0.29.1"
-  $pip install -q $pins -e ".[sim,robot,ray,train,datasets,openai,gemini,test]"
+  $pip install -q $pins -e ".[sim,robot,learned,ray,train,datasets,openai,gemini,test]"
 else
-  $pip install -q $pins -e ".[sim,robot]"
+  $pip install -q $pins -e ".[sim,robot,learned]"
 fi
 echo "unograsp is set up in .venv ($(.venv/bin/python -c 'import unograsp; print(unograsp.__version__)'))"

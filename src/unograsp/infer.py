@@ -1,7 +1,9 @@
 """Run a reasoner over a benchmark split and write predictions, resumably.
 
 Each finished query is appended to PRED.jsonl as one released-form record
-(``index, image, image_id, query_object, human, model_output``), flushed and
+(``index, image, image_id, query_object, human, model_output``, plus
+``confidence``, ``edge_probs`` and ``edge_prob_other`` from a reasoner that
+gives them, :class:`~unograsp.reasoners.confidence.ScoredOutput`), flushed and
 fsynced, so a restart of the same command (even after ``kill -9``) skips
 what is done, drops a torn last line, and never duplicates a record. A
 request its reasoner cannot answer becomes a record with an empty output and
@@ -33,9 +35,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--split", default="test", help="split name: reads {split}_{setting}.jsonl (default test)")
     p.add_argument("--setting", choices=("som", "nlp"), required=True, help="SoM (ids) or NLP (names)")
     p.add_argument("--reasoner", default="geometric",
-                   help="geometric, oracle (reads the GT), qwen, vllm, openai, gemini (default geometric)")
+                   help="geometric, learned, oracle (reads the GT), qwen, vllm, openai, gemini (default geometric)")
     p.add_argument("--out", required=True, help="predictions JSONL; PRED.config.json is written beside it")
-    p.add_argument("--model", help="model folder or id (qwen, vllm, openai, gemini)")
+    p.add_argument("--model", help="model folder or id (qwen, vllm, openai, gemini); learned: a model file "
+                                   "(default: the shipped one)")
     p.add_argument("--style", help="SoM reasoning style of the answers (geometric, oracle; default: from the prompt)")
     p.add_argument("--batch-size", type=int, default=8, help="requests per reasoner call (default 8)")
     p.add_argument("--limit", type=int, help="only the first N queries of the split")

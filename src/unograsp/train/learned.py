@@ -47,6 +47,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--depth", type=int, default=4, help="tree depth (default 4)")
     p.add_argument("--rate", type=float, default=0.1, help="learning rate (default 0.1)")
     p.add_argument("--max-views", type=int, default=None, help="use at most this many views of each split")
+    p.add_argument("--note", default=None, help="free text recorded in the model file (e.g. how the scenes were made)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -177,12 +178,16 @@ def _provenance(bench_root: Path, argv: list[str], args, **extra) -> dict[str, A
     scenes = conf.get("scenes")
     data_seed = None
     if isinstance(scenes, str):
-        try:
-            data_seed = json.loads((Path(scenes) / "run_config.json").read_text(encoding="utf-8")).get("seed")
+        try:  # unograsp generate records its arguments there
+            run = json.loads((Path(scenes) / "run_config.json").read_text(encoding="utf-8"))
+            gen = run.get("args", run) if isinstance(run, dict) else {}
+            data_seed = gen.get("seed")
         except (OSError, ValueError, AttributeError):
             data_seed = None
     prov["data_seed"] = data_seed
     prov["versions"] = versions(("unograsp", "numpy", "scikit-learn"))
+    if args.note:
+        prov["note"] = args.note
     prov.update(extra)
     return prov
 

@@ -1,15 +1,17 @@
 """Per-pair features of one view, from depth and the visible instance map only.
 
 A candidate is an ordered pair ``(b, a)``: "is B obstructed by A?". Pairs
-whose visible masks touch (boundary crossings a few pixels apart, the
-geometric reasoner's votes) and pairs where one shows inside the other's
-convex hull (a third object may cover their shared boundary) are candidates
-in both directions; every other pair is taken as "no edge". The features
-describe the depth step across the shared boundary (vote shares at several
-gaps, gap quantiles), how much of A lies inside B's hull and how near it
-is there, the sizes and heights of both objects and how much of each
-one's outline the other takes. All of them are ratios or logs, so they
-carry over between image sizes and camera heights.
+whose visible masks touch (boundary crossings 2 px apart, the geometric
+reasoner's votes), come within 6 px (a thin object between them), or where
+one shows inside the other's convex hull (a third object may cover their
+shared boundary) are candidates in both directions; every other pair is
+taken as "no edge". The features describe the depth step across the shared
+boundary (vote shares at several gaps, gap quantiles, the same 6 px out and
+how depth bends on each side), how much of A lies inside B's hull and how
+near it is there, the sizes and heights of both objects and how much of
+each one's outline the other takes. All of them are ratios or logs, so
+they carry over between image sizes and camera heights. docs/LEARNED.md
+says which were measured to help.
 """
 
 from __future__ import annotations
@@ -24,8 +26,8 @@ from unograsp.reasoners.geometric import object_boxes
 #: Crossing step (pixels) and the gaps (metres) at which "A is nearer" is counted.
 STEP = 2
 FAR_STEP = 6
-_NEAR_DIRECTIONS = ((0, 1), (1, 0), (1, 1), (1, -1))  # both axes and both diagonals
-_FAR_DIRECTIONS = ((0, 1), (1, 0))  # the wide step only along the axes: half the cost, as telling
+# Both axes and both diagonals, at either step (axes only at the wide step: val NLL 0.090 instead of 0.087).
+_DIRECTIONS = ((0, 1), (1, 0), (1, 1), (1, -1))
 GAPS = (0.002, 0.004, 0.01, 0.02)
 _CLIP = 0.1  # metres: a gap beyond this is "far behind", whatever the distance
 
@@ -197,7 +199,7 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     n = len(counts)
     boxes = object_boxes(inst)
     lab = inst
-    la, lb, diff, ia, ib = _crossings(lab, depth, STEP, _NEAR_DIRECTIONS)
+    la, lb, diff, ia, ib = _crossings(lab, depth, STEP, _DIRECTIONS)
     # Each crossing says something about (b=lb, a=la) with gap diff (a nearer when > 0), and the reverse.
     code = np.concatenate([lb * n + la, la * n + lb])
     gap = np.concatenate([diff, -diff]).astype(np.float64)
@@ -207,7 +209,7 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     a_side = np.bincount(code, weights=np.concatenate([flat[ia], flat[ib]]).astype(np.float64), minlength=n * n)
     b_side = np.bincount(code, weights=np.concatenate([flat[ib], flat[ia]]).astype(np.float64), minlength=n * n)
     # The same at a wider step: how depth bends on each side a few pixels from the boundary.
-    la6, lb6, diff6, ia6, ib6 = _crossings(lab, depth, FAR_STEP, _FAR_DIRECTIONS)
+    la6, lb6, diff6, ia6, ib6 = _crossings(lab, depth, FAR_STEP, _DIRECTIONS)
     code6 = np.concatenate([lb6 * n + la6, la6 * n + lb6])
     gap6 = np.concatenate([diff6, -diff6])
     count6 = np.bincount(code6, minlength=n * n)

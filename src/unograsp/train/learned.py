@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -167,7 +168,7 @@ def _provenance(bench_root: Path, argv: list[str], args, **extra) -> dict[str, A
     """The training command, the bench, and the seeds of the scenes the bench was built from."""
     from unograsp.versions import versions
 
-    prov: dict[str, Any] = {"command": " ".join(["unograsp", "train", "learned", *argv]),
+    prov: dict[str, Any] = {"command": shlex.join(["unograsp", "train", "learned", *argv]),
                             "bench": str(bench_root.resolve()), "seed": args.seed}
     try:
         build = json.loads((bench_root / "build_config.json").read_text(encoding="utf-8"))

@@ -296,3 +296,15 @@ def test_plan_prints_the_confidence(tmp_path, capsys):
         plan = json.loads(out.out)
         assert code == 0 and 0 <= plan["confidence"] <= 1 and plan["would_rather_ask"] is rather
         assert "confidence" in out.err and ("rather ask" in out.err) is rather
+
+
+def test_geometric_gives_raw_confidences():
+    from unograsp.reasoners.base import Request
+    from unograsp.reasoners.geometric import GeometricReasoner
+
+    view = stack_two()
+    req = Request(image_id=0, image_path="", question="", target_text="object 1", setting="som", system_prompt="",
+                  depth=view.depth, instance_map=view.instance_map)
+    (out,) = GeometricReasoner().reason([req])
+    # every crossing agrees that 2 lies on 1: the edge's vote share is 1, and so is the answer's agreement
+    assert out.edges == {"1>2": 1.0} and out.confidence == 1.0

@@ -266,6 +266,9 @@ def test_train_infer_eval_cli(tiny, tmp_path):
     (["train", "learned", "--bench", "/nonexistent/bench", "--out", "m.json"], "--bench"),
     # a number of trees that cannot be
     (["train", "learned", "--bench", ".", "--out", "m.json", "--trees", "0"], "--trees"),
+    # a required option missing, and one that does not exist
+    (["train", "learned", "--bench", "."], "--out"),
+    (["train", "learned", "--bench", ".", "--out", "m.json", "--bogus", "1"], "--bogus"),
 ])
 def test_train_bad_input_is_one_line_exit_2(argv, needle, tmp_path):
     proc = run_cli(*argv)

@@ -35,8 +35,13 @@ _P_CLIP = (1e-4, 1 - 1e-4)  # calibrated probabilities never claim certainty
 _ANSWER_CLIP = (0.005, 0.995)
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, as every unograsp command
+        raise UsageError(message)
+
+
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="unograsp train learned",
+    p = _Parser(prog="unograsp train learned",
                                 description="Train the learned reasoner's model on a bench (train split fits, "
                                             "val calibrates and sets the threshold).")
     p.add_argument("--bench", required=True, help="benchmark folder built by unograsp build")

@@ -147,7 +147,7 @@ def _answers(views, probs_of, rows, threshold: float):
         by: dict[int, list[int]] = {n: [] for n in feats.nodes}
         for b, a in kept:
             by[b].append(a)
-        sampler = GraphSampler(feats.nodes, probs) if threshold is not None else None
+        sampler = GraphSampler(feats.nodes, probs)
         for r in by_image.get(i, []):
             t = int(r["query_object"])
             by.setdefault(t, [])

@@ -41,10 +41,10 @@ if [ "$dev" = 1 ]; then
   step "installing torch and torchvision (a large download: minutes)"
   $pip install -q $pins "torch==2.14.1" "torchvision==0.29.1"
   step "installing unograsp with every extra the tests use (minutes)"
-  $pip install -q $pins -e ".[sim,robot,ray,train,datasets,openai,gemini,test]"
+  $pip install -q $pins -e ".[sim,robot,learned,ray,train,datasets,openai,gemini,test]"
 else
-  step "installing unograsp with the simulation and robot extras (minutes)"
-  $pip install -q $pins -e ".[sim,robot]"
+  step "installing unograsp with the simulation, robot and learned extras (minutes)"
+  $pip install -q $pins -e ".[sim,robot,learned]"
 fi
 echo "unograsp is set up in .venv ($(.venv/bin/python -c 'import unograsp; print(unograsp.__version__)'))"
 echo "run it as .venv/bin/unograsp, or once per shell: source .venv/bin/activate (then plain unograsp)"

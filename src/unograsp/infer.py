@@ -1,7 +1,9 @@
 """Run a reasoner over a benchmark split and write predictions, resumably.
 
 Each finished query is appended to PRED.jsonl as one released-form record
-(``index, image, image_id, query_object, human, model_output``), flushed and
+(``index, image, image_id, query_object, human, model_output``, plus
+``confidence``, ``edge_probs`` and ``edge_prob_other`` from a reasoner that
+gives them, :class:`~unograsp.reasoners.confidence.ScoredOutput`), flushed and
 fsynced, so a restart of the same command (even after ``kill -9``) skips
 what is done, drops a torn last line, and never duplicates a record. A
 request its reasoner cannot answer becomes a record with an empty output and
@@ -35,7 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--split", default="test", help="split name: reads {split}_{setting}.jsonl (default test)")
     p.add_argument("--setting", choices=("som", "nlp"), required=True, help="SoM (ids) or NLP (names)")
     p.add_argument("--reasoner", default="geometric",
-                   help="geometric, oracle (reads the GT), qwen, vllm, openai, gemini (default geometric)")
+                   help="geometric, learned, oracle (reads the GT), qwen, vllm, openai, gemini (default geometric)")
     p.add_argument("--out", required=True, help="predictions JSONL; PRED.config.json is written beside it")
     p.add_argument("--batch-size", type=int, default=8, help="requests per reasoner call (default 8)")
     p.add_argument("--limit", type=int, help="only the first N queries of the split")
@@ -166,7 +168,7 @@ def _answer_batch(reasoner: Any, batch: list[Request]) -> list[tuple[str, str | 
         if len(batch) == 1:
             return [("", f"{type(exc).__name__}: {exc}")]
         return [r for req in batch for r in _answer_batch(reasoner, [req])]
-    return [("", o.error) if isinstance(o, FailedOutput) else (str(o), None) for o in outs]
+    return [("", o.error) if isinstance(o, FailedOutput) else (o, None) for o in outs]
 
 
 def check_options(args: argparse.Namespace) -> None:
@@ -296,7 +298,9 @@ def _run_locked(args, out: Path, bench, records: list[dict], reasoner, settings:
                 for (i, rec), req, (text, error) in zip(chunk, batch, _answer_batch(reasoner, batch)):
                     record = {"index": i, "image": rec.get("image"), "image_id": int(rec["image_id"]),
                               "query_object": rec.get("query_object"), "human": req.human,
-                              "model_output": text}
+                              "model_output": str(text)}
+                    if hasattr(text, "fields"):  # a ScoredOutput: its confidence and edge probabilities
+                        record.update(text.fields())
                     if error is not None:
                         record["error"] = error
                         failures += 1

@@ -23,8 +23,9 @@ from unograsp.errors import UsageError
 
 #: The flags every reasoner may read, as (flag, keyword, type, help); None values are left to the reasoner.
 FLAGS = (
-    ("--model", "model", str, "model folder or id (qwen, vllm, openai, gemini)"),
-    ("--style", "style", str, "SoM reasoning style of the answers (geometric, oracle; default: from the prompt)"),
+    ("--model", "model", str,
+     "model folder or id (qwen, vllm, openai, gemini); learned: a model file (default: the shipped one)"),
+    ("--style", "style", str, "SoM reasoning style of the answers (geometric, learned, oracle; default: from the prompt)"),
     ("--base-url", "base_url", str, "server URL (openai: e.g. http://localhost:8000/v1; gemini: endpoint)"),
     ("--api-key-env", "api_key_env", str, "environment variable holding the API key"),
     ("--temperature", "temperature", float, "sampling temperature (models; default 0, gemini 0.1)"),

@@ -37,6 +37,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--out", required=True, help="output folder")
     r.add_argument("--setting", choices=("som", "nlp"), default="som", help="SoM ids or NLP names (default som)")
     r.add_argument("--seed", type=int, default=0, help="seeds the grasp sampler and question templates")
+    r.add_argument("--seeds", type=int, default=1, metavar="K",
+                   help="run seeds SEED..SEED+K-1 (each in OUT/seedS/) and give means with 95%% intervals")
+    r.add_argument("--truth", choices=("image", "physics"), default="image",
+                   help="what validates a step: the image graph (the paper's) or the simulator's support graph; "
+                        "both are logged")
+    r.add_argument("--min-overlap", type=float, default=0.01,
+                   help="image truth: the least amodal overlap that makes an edge (default 0.01, the spec's)")
     r.add_argument("--limit", type=int, help="only the first N scenarios")
     r.add_argument("--workers", type=int, default=1, help="worker processes (or Ray CPUs)")
     r.add_argument("--backend", choices=("local", "ray"), default="local", help="where scenarios run")
@@ -92,6 +99,10 @@ def _check_run(args, suite: dict) -> None:
             raise UsageError(f"unknown reasoner {name!r}; choose one of {', '.join(known)}")
     if len(set(args.reasoner)) != len(args.reasoner):
         raise UsageError("--reasoner: each reasoner once")
+    if args.seeds < 1:
+        raise UsageError(f"--seeds {args.seeds}: must be at least 1")
+    if not 0.0 < args.min_overlap < 1.0:
+        raise UsageError(f"--min-overlap {args.min_overlap}: must be between 0 and 1")
     if args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
     if args.icl and not args.icl_bench:
@@ -122,12 +133,15 @@ def _identity(args) -> dict:
     return {"suite": str(Path(args.suite).resolve()), "reasoners": list(args.reasoner), "mode": args.mode,
             "executor": args.executor, "setting": args.setting, "seed": args.seed, "limit": args.limit,
             "model": args.model, "style": args.style, "icl": args.icl,
-            # Only when set, so that runs from before --arm existed still resume.
-            **({"arm": args.arm} if args.arm != "none" else {})}
+            # Only when set, so that runs from before --arm, --truth, --min-overlap and --seeds existed resume.
+            **({"arm": args.arm} if args.arm != "none" else {}),
+            **({"truth": args.truth} if args.truth != "image" else {}),
+            **({"min_overlap": args.min_overlap} if args.min_overlap != 0.01 else {}),
+            **({"seeds": args.seeds} if args.seeds != 1 else {})}
 
 
 def _run(args) -> int:
-    from unograsp.robot.results import aggregate, markdown_table, print_table
+    from unograsp.robot.results import aggregate, combine_seeds, print_table
     from unograsp.robot.runner import REASONER_FLAGS, run_all
     from unograsp.robot.scenarios import load_suite
 
@@ -144,27 +158,47 @@ def _run(args) -> int:
         "command": "robot run", "identity": _identity(args), "argv": sys.argv,
         "args": {k: v for k, v in sorted(vars(args).items()) if not k.startswith("_")}}, indent=1, default=str))
     opts = {"reasoners": list(args.reasoner), "mode": args.mode, "executor": args.executor, "arm": args.arm,
-            "out": str(out),
+            "out": str(out), "truth": args.truth, "min_overlap": args.min_overlap,
             "setting": args.setting, "seed": args.seed, "images": not args.no_images, "animate": args.animate,
             "workers": args.workers, "backend": args.backend, "set": args.set, "icl": args.icl,
             "icl_bench": args.icl_bench, "icl_split": args.icl_split,
             **{k: getattr(args, k) for k in REASONER_FLAGS}}
-    rows: list[dict] = []
-    t0 = time.perf_counter()
-    with progress_bar(len(suite["scenarios"]), disable=args.quiet, label="robot") as advance:
-        def on_rows(r: list[dict]) -> None:
-            rows.extend(r)
-            ok = sum(x["result"]["success"] for x in r)
-            advance(note=f"{r[0]['scenario'] if r else ''}: {ok}/{len(r)} succeeded")
-
-        run_all(suite, opts, on_rows)
+    meta = {"robot": "sim", "arm": args.arm, "truth": args.truth, "min_overlap": args.min_overlap,
+            "setting": args.setting}
+    seeds = [args.seed + k for k in range(args.seeds)]
     order = {s["id"]: k for k, s in enumerate(suite["scenarios"])}
-    rows.sort(key=lambda r: (order[r["scenario"]], r["reasoner"]))
-    results = aggregate(rows, args.mode, args.executor, args.seed, len(suite["scenarios"]))
-    (out / "results.json").write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
-    (out / "episodes.jsonl").write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
-    (out / "results.md").write_text(markdown_table(results))
+    t0 = time.perf_counter()
+    per_seed = []
+    for seed in seeds:
+        sub = out if len(seeds) == 1 else out / f"seed{seed}"
+        rows: list[dict] = []
+        label = "robot" if len(seeds) == 1 else f"robot seed {seed}"
+        with progress_bar(len(suite["scenarios"]), disable=args.quiet, label=label) as advance:
+            def on_rows(r: list[dict]) -> None:
+                rows.extend(r)
+                ok = sum(x["result"]["success"] for x in r)
+                advance(note=f"{r[0]['scenario'] if r else ''}: {ok}/{len(r)} succeeded")
+
+            run_all(suite, opts | {"seed": seed, "out": str(sub)}, on_rows)
+        rows.sort(key=lambda r: (order[r["scenario"]], r["reasoner"]))
+        results = aggregate(rows, args.mode, args.executor, seed, len(suite["scenarios"]), **meta)
+        _write(sub, results, rows)
+        per_seed.append(results)
+    results = per_seed[0]
+    if len(seeds) > 1:
+        results = dict(results, over_seeds=combine_seeds(per_seed), per_seed=[f"seed{s}" for s in seeds])
+        _write(out, results, None)
     print_table(results)
-    print(f"{len(suite['scenarios'])} scenarios, {len(args.reasoner)} reasoner(s), "
+    print(f"{len(suite['scenarios'])} scenarios, {len(args.reasoner)} reasoner(s), {len(seeds)} seed(s), "
           f"{time.perf_counter() - t0:.1f} s -> {out / 'results.json'}", file=sys.stderr)
     return 0
+
+
+def _write(out: Path, results: dict, rows: list[dict] | None) -> None:
+    from unograsp.robot.results import markdown_table
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
+    if rows is not None:
+        (out / "episodes.jsonl").write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+    (out / "results.md").write_text(markdown_table(results))

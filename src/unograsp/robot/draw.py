@@ -43,5 +43,9 @@ def save_animation(frames: list[Path], out: Path, fps: float = 1.0) -> bool:
     images = [imageio.imread(f) for f in frames]
     if not images:
         return False
-    imageio.mimsave(out, images, duration=1.0 / fps) if out.suffix == ".gif" else imageio.mimsave(out, images, fps=fps)
+    if out.suffix == ".gif":
+        # imageio's GIF writer (pillow) reads duration in milliseconds: 1.0 / fps would store 0 ms frames.
+        imageio.mimsave(out, images, duration=1000.0 / fps, loop=0)
+    else:
+        imageio.mimsave(out, images, fps=fps)
     return True

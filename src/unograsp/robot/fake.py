@@ -20,13 +20,15 @@ class FakeRobot:
         shapes: :class:`unograsp.testing.drawn.Shape` objects or dicts of their fields.
         shape_hw: image (height, width).
         fail: ids whose grasp always fails (to test the failure rules).
+        no_candidate: ids for which no grasp is found (closed mode then tries the next named object).
     """
 
     def __init__(self, shapes: Iterable[Mapping[str, Any]], shape_hw: tuple[int, int] = (80, 100),
-                 fail: Iterable[int] = ()):
+                 fail: Iterable[int] = (), no_candidate: Iterable[int] = ()):
         self.shapes = [dict(s) for s in shapes]
         self.hw = shape_hw
         self.fail = set(fail)
+        self.no_candidate = set(no_candidate)
         self._present = {int(s["id"]) for s in self.shapes}
         self.executed: list[int] = []
 
@@ -38,10 +40,12 @@ class FakeRobot:
                            intrinsics=view.intrinsics.to_dict(),
                            words={i: (o.category, o.colour, o.shape) for i, o in view.objects.items()}, view=view)
 
-    def execute(self, object_id: int, observation: Observation) -> Outcome:
+    def execute(self, object_id: int, observation: Observation, key: tuple = ()) -> Outcome:
         self.executed.append(object_id)
+        if object_id in self.no_candidate:
+            return Outcome(False, object_id, reason="no grasp candidate (fake)", attempts=0, stage="no_candidate")
         if object_id in self.fail:
-            return Outcome(False, object_id, reason="slipped (fake)")
+            return Outcome(False, object_id, reason="slipped (fake)", stage="slipped")
         self._present.discard(object_id)
         return Outcome(True, object_id, removed=[object_id])
 

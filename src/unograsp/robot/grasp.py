@@ -351,12 +351,16 @@ def _attempt(world, jaw: _Jaw, oid: int, c: Candidate, on_chunk) -> tuple[bool, 
     return False, f"rose {risen * 1000:.0f} mm, {'held' if held else 'not held'} between the jaws"
 
 
-def grasp(world, oid: int, observation, rng: np.random.Generator, observe=None, hand=None) -> Outcome:
+def grasp(world, oid: int, observation, rng, observe=None, hand=None) -> Outcome:
     """Plan on the observation, grasp and lift; retry (re-planned on ``observe()``) up to 2 times.
 
-    ``hand`` is the jaw that does it: the floating one by default, or an arm's
-    (:class:`unograsp.robot.arm.ArmHand`).
+    ``rng``: a generator for every attempt, or ``rng(attempt)`` giving each attempt its own (the simulated
+    robot seeds each from the execution's key and the attempt number). ``hand`` is the jaw that does it:
+    the floating one by default, or an arm's (:class:`unograsp.robot.arm.ArmHand`).
+    An object that leaves the bin without being held (the target thrown out included) is taken out of the
+    world and listed in ``dropped``.
     """
+    rng_for = rng if callable(rng) else (lambda attempt: rng)
     from unograsp.robot.lift import drop_escaped, positions_array
 
     others = [i for i in sorted(world.present) if i != oid]
@@ -373,7 +377,7 @@ def grasp(world, oid: int, observation, rng: np.random.Generator, observe=None, 
     obs, attempts, reason = observation, 0, "no grasp candidate (too wide, or no free space for the fingers)"
     ok = False
     for attempt in range(1 + RETRIES):
-        cands = candidates(obs, oid, (world.bin_spec.half_x, world.bin_spec.half_y), rng)
+        cands = candidates(obs, oid, (world.bin_spec.half_x, world.bin_spec.half_y), rng_for(attempt))
         if not cands:
             break
         attempts += 1
@@ -393,9 +397,13 @@ def grasp(world, oid: int, observation, rng: np.random.Generator, observe=None, 
     for _ in range(int(1.0 / (5 * world.model.opt.timestep))):
         world.mujoco.mj_step(world.model, world.data, nstep=5)
         on_chunk()
-    dragged = drop_escaped(world, keep=set() if ok else {oid})
+    # Whatever left the bin is gone, the grasped object's own failed try included (a thin box thrown out).
+    dragged = drop_escaped(world, keep=set())
     gap = np.linalg.norm(positions_array(world, [i for i in others if i in world.present])
                          - base.xpos[[world.objs.body[i] for i in others if i in world.present]], axis=1)
     settled = float(gap.max()) * 1000.0 if len(gap) else 0.0
+    stage = None if ok else ("no_candidate" if attempts == 0 else
+                             "unplannable" if reason in ("unreachable", "arm collides with the bin") else "slipped")
     return Outcome(ok, oid, removed=([oid] if ok else []) + dragged, disturbance_max_mm=max(worst[0], settled),
-                   disturbance_settled_mm=settled, attempts=attempts, reason=None if ok else reason)
+                   disturbance_settled_mm=settled, attempts=attempts, reason=None if ok else reason, stage=stage,
+                   dropped=dragged)

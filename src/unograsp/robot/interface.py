@@ -49,6 +49,10 @@ class Outcome:
         disturbance_max_mm: the largest displacement of any other object during the motion.
         disturbance_settled_mm: the largest displacement of any other object after settling.
         attempts: grasp attempts made (1 for lift). reason: why it failed, when it did.
+        stage: what failed, when it did: ``no_candidate`` (no grasp found), ``slipped`` (tried, not held),
+            ``pinned`` (others rest on it or move with it, lift), ``unplannable`` (the arm cannot execute).
+        dropped: objects that left the bin without being held (thrown or dragged out), the object itself
+            included when a failed grasp threw it out: they are no longer present.
         seconds: wall time of the execution.
     """
 
@@ -60,12 +64,14 @@ class Outcome:
     attempts: int = 1
     reason: str | None = None
     seconds: float = 0.0
+    stage: str | None = None
+    dropped: list[int] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return {"success": self.success, "object_id": self.object_id, "removed": list(self.removed),
                 "disturbance_max_mm": round(self.disturbance_max_mm, 3),
                 "disturbance_settled_mm": round(self.disturbance_settled_mm, 3),
-                "attempts": self.attempts, "reason": self.reason}
+                "attempts": self.attempts, "reason": self.reason, "stage": self.stage, "dropped": list(self.dropped)}
 
 
 @runtime_checkable
@@ -76,8 +82,14 @@ class Robot(Protocol):
         """One frame of the bin as it is now (arm out of view)."""
         ...
 
-    def execute(self, object_id: int, observation: Observation) -> Outcome:
-        """Take the object out of the bin (grasp or lift), using the observation it was chosen on."""
+    def execute(self, object_id: int, observation: Observation, key: tuple = ()) -> Outcome:
+        """Take the object out of the bin (grasp or lift), using the observation it was chosen on.
+
+        ``key`` names the execution independently of who asked for it (suite seed, scenario, episode kind,
+        step, object id): a simulated robot seeds its randomness from it (and the attempt number), so the
+        same execution from the same state gives the same outcome whatever reasoners run; a real one may
+        ignore it.
+        """
         ...
 
 

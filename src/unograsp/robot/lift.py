@@ -88,11 +88,24 @@ def _rollout(world, oid: int, others: list[int], act: bool, height: float, secon
 def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_SECONDS) -> Outcome:
     """Weld-lift ``oid`` and take it out of the bin; the others' displacement is measured against doing nothing.
 
+    A pinned object does not come up: when others rest on it, or lifting it
+    alone a few cm moves another beyond :data:`unograsp.robot.physical.MOVE_MM`
+    (:mod:`unograsp.robot.physical`), the lift fails ("pinned") and the bin
+    stays as it was (a weld would otherwise pull anything out from under a pile).
+
     Piles of primitives still creep after settling, so a plain before/after
     difference would blame the lift for motion that happens anyway: the same
     schedule is first run without the weld, and each object's displacement is
     its distance from where it would have been.
     """
+    from unograsp.robot.physical import Prober, rests_on
+
+    on_it = sorted({u for (u, lo) in rests_on(world) if lo == oid})
+    moved = {} if on_it else Prober(world).moves_with(oid)
+    if on_it or moved:
+        what = (f"{', '.join(map(str, on_it))} rest on it" if on_it
+                else f"lifting it moves {', '.join(f'{a} ({mm:.0f} mm)' for a, mm in sorted(moved.items()))}")
+        return Outcome(False, oid, reason=f"pinned: {what}", stage="pinned")
     others = [i for i in sorted(world.present) if i != oid]
     saved = world.state()
     baseline, _ = _rollout(world, oid, others, False, height, seconds)
@@ -101,6 +114,6 @@ def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_S
     gaps = [np.linalg.norm(a - b, axis=1).max() * 1000.0 if len(others) else 0.0 for a, b in zip(traj, baseline)]
     dragged = drop_escaped(world, keep=set())
     ok = risen >= 0.10
-    return Outcome(ok, oid, removed=[oid] + dragged, disturbance_max_mm=float(max(gaps, default=0.0)),
+    return Outcome(ok, oid, removed=[oid] + dragged, dropped=dragged, disturbance_max_mm=float(max(gaps, default=0.0)),
                    disturbance_settled_mm=float(gaps[-1]) if gaps else 0.0,
-                   reason=None if ok else f"rose only {risen * 1000:.0f} mm")
+                   reason=None if ok else f"rose only {risen * 1000:.0f} mm", stage=None if ok else "slipped")

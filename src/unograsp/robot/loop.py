@@ -3,15 +3,24 @@
 ``paper`` mode is the paper's: at each step every reasoner still in sees the
 same state; a prediction that is not a top-level obstructor of the target
 (or names the bin, or nothing) puts that reasoner out; a valid one is
-executed and the bin is put back; then the operator removes the correct
-obstructor. ``closed`` mode has no reset: each reasoner's own removals make
-its next state, and an episode ends when the target is lifted, after
-k_max + 3 steps, or after 2 failed grasps in a row.
+executed from the saved state (restored before *every* execution, the
+solver's warm start included) and the bin is put back; then the operator
+removes the correct obstructor. ``closed`` mode has no reset: each
+reasoner's own removals make its next state, and an episode ends when the
+target is lifted, when the steps its obstructors need (plus 3 for failed
+tries) are spent, or after 2 failed grasps in a row.
+
+Both truths (image and physics) are logged at every step; ``truth`` picks
+the one that validates. Executions are keyed by what they are (scenario,
+episode kind, the executions that made the state, step, object), never by
+who asked: an execution that another reasoner already made from the same
+state is shared, not repeated, and seeds never depend on a counter.
 
 Every step is appended to the scenario's JSONL log (flushed and fsynced).
 A rerun replays a logged step with the logged reasoner output instead of
-asking again; the rest (physics included) is deterministic, so a killed
-run resumes to the same results.
+asking again; the rest (physics included) is deterministic and the world
+after a replayed step is the world after the step, so a killed run resumes
+to the same results.
 """
 
 from __future__ import annotations
@@ -24,10 +33,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from unograsp.robot.observe import current_graph, predicted_ids, request_for, truth, view_of, write_bench
+from unograsp.robot.interface import Outcome
+from unograsp.robot.observe import (MIN_EDGE_RATIO, current_graph, physics_truth, predicted_ids, removal_level,
+                                    request_for, truth, truth_dict, view_of, write_bench)
 
 FAILS_IN_A_ROW = 2  # VGN/GIGA's clutter-removal rule
-EXTRA_STEPS = 3  # closed mode's budget beyond k_max
+EXTRA_STEPS = 3  # closed mode's budget beyond the removals the target needs (failed tries)
+TIMES = ("build", "render", "truth", "reason", "execute", "reset", "settle")
+# Why an episode failed, by stage (results.json's "failures").
+FAILURE_OF_STAGE = {"no_candidate": "no grasp candidate", "slipped": "grasp slipped", "pinned": "pinned",
+                    "unplannable": "arm cannot execute"}
 
 
 @dataclass
@@ -140,167 +155,329 @@ def validate(ids: list[int], tr, present: list[int], target: int) -> str | None:
 class EpisodeResult:
     success: bool = False
     status: str = "running"
+    failure: str | None = None  # the stage that failed the episode (FAILURE_OF_STAGE, "invalid reasoning", ...)
+    level: str | None = None  # by the removals the target needed at the start, under the validating truth
+    removals_needed: int = 0
     steps: int = 0
     valid_steps: int = 0
     grasps: int = 0
     grasp_successes: int = 0
     fails_in_row: int = 0
     extra_removals: int = 0
+    out_of_order: int = 0
+    dropped: int = 0
+    cleared: float | None = None  # closed mode: share of the target and its first obstructors taken out
     disturbance_mm: list = field(default_factory=list)
-    seconds_reason: float = 0.0
-    seconds_sim: float = 0.0
+    seconds: dict = field(default_factory=lambda: dict.fromkeys(TIMES, 0.0))
+
+    def fail(self, failure: str, status: str) -> None:
+        self.success, self.failure, self.status = False, failure, status
 
     def to_dict(self) -> dict:
-        return {"success": self.success, "status": self.status, "steps": self.steps,
+        return {"success": self.success, "status": self.status, "failure": self.failure, "level": self.level,
+                "removals_needed": self.removals_needed, "steps": self.steps,
                 "valid_steps": self.valid_steps, "grasps": self.grasps, "grasp_successes": self.grasp_successes,
-                "extra_removals": self.extra_removals,
+                "extra_removals": self.extra_removals, "out_of_order": self.out_of_order, "dropped": self.dropped,
+                "cleared": None if self.cleared is None else round(self.cleared, 4),
                 "disturbance_mm": [round(x, 3) for x in self.disturbance_mm],
-                "seconds_reason": round(self.seconds_reason, 4), "seconds_sim": round(self.seconds_sim, 4)}
+                "seconds": {k: round(v, 4) for k, v in self.seconds.items()}}
+
+
+@dataclass
+class Look:
+    """One observation with both truths and the step's bench folder."""
+
+    obs: Any
+    image: Any
+    physics: Any
+    folder: Path
+    seconds_render: float
+    seconds_truth: float
 
 
 class Episode:
-    """Runs one scenario in one mode for a set of contestants, logging every step."""
+    """Runs one scenario in one mode for a set of contestants, logging every step.
+
+    Args:
+        truth: ``image`` (the paper's: amodal overlap of at least ``min_overlap``) or ``physics`` (the
+            simulator's support graph, :mod:`unograsp.robot.physical`) validates the steps; both are logged.
+    """
 
     def __init__(self, robot, scenario: Scenario, contestants: list[Contestant], log: StepLog, setting: str = "som",
                  seed: int = 0, style: str = "ratio_only", on_step: Callable[[dict], None] | None = None,
-                 images: Path | None = None):
+                 images: Path | None = None, truth: str = "image", min_overlap: float = MIN_EDGE_RATIO):
+        if truth not in ("image", "physics"):
+            raise ValueError(f"truth must be image or physics, not {truth!r}")
+        if truth == "physics" and not hasattr(robot, "physics_obstructions"):
+            raise ValueError("--truth physics needs a robot that knows its physics (the simulated one)")
         self.robot, self.sc, self.contestants, self.log = robot, scenario, contestants, log
         self.setting, self.seed, self.style = setting, seed, style
+        self.truth, self.min_overlap = truth, min_overlap
         self.on_step = on_step or (lambda row: None)
         self.images = images
+        self._tmp = tempfile.TemporaryDirectory(prefix="unograsp-robot-")
+        self._initial = robot.save()
+        self._looks: dict[tuple, Look] = {}  # by the executions that made the state (closed mode shares them)
+        self._done: dict[tuple, tuple] = {}  # execution key -> (outcome dict, state after, seconds)
+        self.seconds_build = 0.0  # the runner's world building, shared by the episodes run here
+
+    def close(self) -> None:
+        self._tmp.cleanup()
 
     # ------------------------------------------------------------ one observation, one answer
-    def _look(self, tmp: Path, step: int):
+    def _look(self, step: int, history: tuple = ()) -> Look:
+        hit = self._looks.get(history)
+        if hit is not None:
+            return Look(hit.obs, hit.image, hit.physics, hit.folder, 0.0, 0.0)  # seen already: costs nothing
         t = time.perf_counter()
         obs = self.robot.observe()
-        self._t_observe = time.perf_counter() - t  # rendering (simulation) or the camera and segmenter (real)
+        t_render = time.perf_counter() - t  # rendering (simulation) or the camera and segmenter (real)
+        t = time.perf_counter()
         view = view_of(obs)
-        graph, cut = current_graph(view)
-        tr = truth(graph, self.sc.target, cut)
-        folder = tmp / f"step{step:02d}"
+        graph, cut = current_graph(view, self.min_overlap)
+        tr_image = truth(graph, self.sc.target, cut)
+        tr_phys = None
+        if hasattr(self.robot, "physics_obstructions"):
+            tr_phys = physics_truth(self.robot.physics_obstructions(self.sc.target), self.sc.target)
+        t_truth = time.perf_counter() - t
+        folder = Path(self._tmp.name) / f"look{len(self._looks):03d}"
         write_bench(view, graph, folder, self.sc.id, self.seed, self.style)
-        return obs, view, tr, folder
+        look = Look(obs, tr_image, tr_phys, folder, t_render, t_truth)
+        self._looks[history] = look
+        return look
+
+    def _chosen(self, look: Look):
+        return look.physics if self.truth == "physics" else look.image
 
     def _ask(self, c: Contestant, episode: str, step: int, folder: Path, obs) -> tuple[str, float, dict | None]:
         row = self.log.rows.get((episode, step, c.name))
         if row is not None:
-            return row["output"], row["seconds_reason"], row
+            return row["output"], row["seconds"]["reason"] if "seconds" in row else row["seconds_reason"], row
         t = time.perf_counter()
         text = c.answer(folder, self.sc.target, self.setting)
         return text, time.perf_counter() - t, None
 
-    def _record(self, episode: str, step: int, c: Contestant, text: str, ids, reason, tr, outcome, t_reason,
-                t_sim, old: dict | None, obs) -> dict:
+    def _execute(self, key: tuple, oid: int, obs, start=None) -> tuple[Outcome, float, float]:
+        """The execution ``key`` (made once, then shared): (outcome, seconds executing, seconds restoring).
+
+        ``start``: the state to restore first (paper mode restores the step's state before every execution).
+        The world is left as the execution left it.
+        """
+        hit = self._done.get(key)
+        t = time.perf_counter()
+        if hit is not None:
+            out, after, _ = hit
+            self.robot.restore(after)
+            return Outcome(**out), 0.0, time.perf_counter() - t
+        if start is not None:
+            self.robot.restore(start)
+        t_reset = time.perf_counter() - t
+        t = time.perf_counter()
+        outcome = self.robot.execute(oid, obs, key=(self.sc.id, *key))
+        t_exec = time.perf_counter() - t
+        self._done[key] = (outcome.to_dict(), self.robot.save(), t_exec)
+        return outcome, t_exec, t_reset
+
+    def _record(self, episode: str, step: int, c: Contestant, text: str, ids, reason, look: Look, outcome,
+                seconds: dict, old: dict | None, extra: dict | None = None) -> dict:
         row = {"scenario": self.sc.id, "episode": episode, "step": step, "reasoner": c.name, "output": text,
-               "predicted": ids, "valid": reason is None, "invalid_reason": reason,
-               "truth": {"tops": list(tr.tops), "ancestors": list(tr.ancestors), "free": tr.free,
-                         "cyclic": tr.cyclic},
+               "predicted": ids, "valid": reason is None, "invalid_reason": reason, "truth_used": self.truth,
+               "truth": truth_dict(self._chosen(look)),
+               "truths": {"image": truth_dict(look.image),
+                          "physics": None if look.physics is None else truth_dict(look.physics)},
                "executed": outcome is not None, "outcome": outcome.to_dict() if outcome is not None else None,
-               "seconds_reason": round(t_reason, 4), "seconds_sim": round(t_sim, 4),
-               "seconds_observe": round(getattr(self, "_t_observe", 0.0), 4)}
+               "seconds": {k: round(v, 4) for k, v in seconds.items()}, **(extra or {})}
         if old is None:
             self.log.append(row)
             if self.images is not None:
                 from unograsp.robot.draw import save_step_image
 
-                save_step_image(self.images / self.sc.id / f"{episode}_{step:02d}_{c.name}.png", obs, ids, tr,
+                # No ':' in file names (closed episodes are "closed:NAME" in the log).
+                fname = f"{episode.replace(':', '-')}_{step:02d}_{c.name}.png"
+                save_step_image(self.images / self.sc.id / fname, look.obs, ids, self._chosen(look),
                                 self.sc.target, f"{c.name} step {step}: {'valid' if reason is None else 'INVALID'}")
+        else:
+            row = old
         self.on_step(row)
         return row
+
+    def _start(self, r: EpisodeResult, tr) -> None:
+        r.removals_needed = len(tr.ancestors)
+        r.level = removal_level(len(tr.ancestors))
+
+    def _remove(self, oid: int) -> tuple[float, float]:
+        """The operator takes ``oid`` out and the rest settles: (seconds removing, seconds settling)."""
+        t = time.perf_counter()
+        self.robot.remove(oid)
+        total = time.perf_counter() - t
+        settle = min(total, float(getattr(self.robot, "last_settle_seconds", 0.0)))
+        return total - settle, settle
 
     # ------------------------------------------------------------ paper mode
     def run_paper(self) -> dict[str, EpisodeResult]:
         res = {c.name: EpisodeResult() for c in self.contestants}
+        for r in res.values():
+            r.seconds["build"] = self.seconds_build / max(1, len(res))
         active = list(self.contestants)
         budget = self.sc.num_objects + 1
-        with tempfile.TemporaryDirectory(prefix="unograsp-robot-") as tmp:
-            for step in range(budget):
-                obs, view, tr, folder = self._look(Path(tmp), step)
-                saved = self.robot.save()
-                for c in active:
-                    r = res[c.name]
-                    text, t_reason, old = self._ask(c, "paper", step, folder, obs)
-                    ids = predicted_ids(text, self.setting, self.sc.target, obs.instance_map)
-                    reason = validate(ids, tr, self.robot.present(), self.sc.target)
-                    outcome, t_sim = None, 0.0
-                    if reason is None:
-                        if old is not None and old.get("outcome") is not None:
-                            from unograsp.robot.interface import Outcome
-
-                            outcome = Outcome(**old["outcome"])
-                            t_sim = old["seconds_sim"]
-                        else:
-                            t = time.perf_counter()
-                            outcome = self.robot.execute(ids[0], obs)
-                            t_sim = time.perf_counter() - t
-                            self.robot.restore(saved)
-                    self._record("paper", step, c, text, ids, reason, tr, outcome, t_reason, t_sim, old, obs)
-                    r.steps += 1
-                    r.seconds_reason += t_reason
-                    r.seconds_sim += t_sim
-                    if reason is not None:
-                        r.status = f"invalid at step {step}: {reason}"
-                        continue
-                    r.valid_steps += 1
-                    r.grasps += 1
-                    r.grasp_successes += int(outcome.success)
+        for step in range(budget):
+            look = self._look(step, ("paper", step))
+            tr = self._chosen(look)
+            share = 1.0 / len(active)
+            for c in active:
+                res[c.name].seconds["render"] += look.seconds_render * share
+                res[c.name].seconds["truth"] += look.seconds_truth * share
+                if step == 0:
+                    self._start(res[c.name], tr)
+            saved = self.robot.save()
+            present = self.robot.present()  # the step's bin, whatever the executions below do to the live one
+            for c in active:
+                r = res[c.name]
+                text, t_reason, old = self._ask(c, "paper", step, look.folder, look.obs)
+                ids = predicted_ids(text, self.setting, self.sc.target, look.obs.instance_map)
+                reason = validate(ids, tr, present, self.sc.target)
+                outcome, t_exec, t_reset = None, 0.0, 0.0
+                if reason is None:
+                    key = ("paper", step, ids[0])
+                    if old is not None and old.get("outcome") is not None and key not in self._done:
+                        # Replayed: the logged outcome; the world is restored below as after any execution.
+                        outcome = Outcome(**old["outcome"])
+                        self._done[key] = (old["outcome"], saved, 0.0)
+                    else:
+                        outcome, t_exec, t_reset = self._execute(key, ids[0], look.obs, start=saved)
+                secs = {"reason": t_reason, "execute": t_exec, "reset": t_reset}
+                self._record("paper", step, c, text, ids, reason, look, outcome, secs, old)
+                for k, v in secs.items():
+                    r.seconds[k] += v
+                r.steps += 1
+                if reason is not None:
+                    r.fail("invalid reasoning", f"invalid at step {step}: {reason}")
+                    continue
+                r.valid_steps += 1
+                r.grasps += 1
+                r.grasp_successes += int(outcome.success)
+                r.dropped += len(outcome.dropped)
+                if outcome.attempts or outcome.success:
                     r.disturbance_mm.append(outcome.disturbance_settled_mm)
-                    # A failed grasp of an obstructor is physical, not reasoning: it is counted (grasp success)
-                    # and the operator's removal goes on; only the target's grasp decides the episode.
-                    if ids[0] == self.sc.target:
-                        r.success = outcome.success
-                        r.status = ("target grasped" if outcome.success
-                                    else f"target grasp failed (physical): {outcome.reason}")
-                active = [c for c in active if res[c.name].status == "running"]
-                if not active or tr.free:
-                    break
-                self.robot.remove(sorted(tr.tops)[0])  # the operator takes the correct obstructor
+                # A failed grasp of an obstructor is physical, not reasoning: it is counted (grasp success)
+                # and the operator's removal goes on; only the target's grasp decides the episode.
+                if ids[0] == self.sc.target:
+                    if outcome.success:
+                        r.success, r.status = True, "target grasped"
+                    else:
+                        stage = outcome.stage or "slipped"
+                        r.fail(FAILURE_OF_STAGE.get(stage, stage),
+                               f"target grasp failed (physical): {outcome.reason}")
+            # The bin as it was at the step's start, whatever was executed (replayed steps included).
+            t = time.perf_counter()
+            self.robot.restore(saved)
+            t_restore = time.perf_counter() - t
+            active_now = [c for c in active if res[c.name].status == "running"]
+            if active_now and not tr.free:
+                t_remove, t_settle = self._remove(sorted(tr.tops)[0])  # the operator takes the correct obstructor
+            else:
+                t_remove = t_settle = 0.0
+            for c in active:
+                res[c.name].seconds["reset"] += (t_restore + t_remove) * share
+                res[c.name].seconds["settle"] += t_settle * share
+            active = active_now
+            if not active or tr.free:
+                break
         for r in res.values():
             if r.status == "running":
-                r.status = "step budget exhausted"
+                r.fail("step budget", "step budget exhausted")
         return res
 
     # ------------------------------------------------------------ closed mode
     def run_closed(self, c: Contestant) -> EpisodeResult:
+        """One reasoner's own episode from the scenario's first state (restored: episodes share one world)."""
         r = EpisodeResult()
+        r.seconds["build"] = self.seconds_build / max(1, len(self.contestants))
         episode = f"closed:{c.name}"
-        with tempfile.TemporaryDirectory(prefix="unograsp-robot-") as tmp:
-            for step in range(self.sc.k_max + EXTRA_STEPS):
-                if self.sc.target not in self.robot.present():
-                    r.status = "the target left the bin with another object"
+        t = time.perf_counter()
+        self.robot.restore(self._initial)
+        r.seconds["reset"] += time.perf_counter() - t
+        history: tuple = ()  # the executions (step, object) that made the current state
+        first: set[int] = set()
+        needed: set[int] = set()  # every obstructor the target had at some step
+        step = 0
+        while True:
+            if self.sc.target not in self.robot.present():
+                r.fail("dropped", "the target left the bin")
+                break
+            look = self._look(step, ("closed", history))
+            tr = self._chosen(look)
+            r.seconds["render"] += look.seconds_render
+            r.seconds["truth"] += look.seconds_truth
+            if step == 0:
+                self._start(r, tr)
+                first = set(tr.ancestors) | {self.sc.target}
+            needed |= set(tr.ancestors)
+            if step >= len(needed) + 1 + EXTRA_STEPS:
+                r.fail("step budget", f"step budget exhausted ({len(needed)} obstructors + target + "
+                                      f"{EXTRA_STEPS} failed tries)")
+                break
+            text, t_reason, old = self._ask(c, episode, step, look.folder, look.obs)
+            ids = predicted_ids(text, self.setting, self.sc.target, look.obs.instance_map)
+            present = self.robot.present()
+            reason = validate(ids, tr, present, self.sc.target)
+            secs = {"reason": t_reason, "execute": 0.0, "reset": 0.0}
+            outcome, tried = None, []
+            # Beyond the paper: whatever names an object in the bin is executed, valid or not; when the
+            # first named object has no grasp candidate, the next named one is tried.
+            for oid in [i for i in ids if i in present]:
+                key = ("closed", history, step, oid)
+                outcome, t_exec, t_reset = self._execute(key, oid, look.obs)
+                secs["execute"] += t_exec
+                secs["reset"] += t_reset
+                history = (*history, (step, oid))
+                tried.append(oid)
+                if outcome.stage != "no_candidate":
                     break
-                obs, view, tr, folder = self._look(Path(tmp), step)
-                text, t_reason, old = self._ask(c, episode, step, folder, obs)
-                ids = predicted_ids(text, self.setting, self.sc.target, obs.instance_map)
-                present = self.robot.present()
-                reason = validate(ids, tr, present, self.sc.target)
-                outcome, t_sim = None, 0.0
-                # Beyond the paper: whatever names an object in the bin is executed, valid or not.
-                if ids and ids[0] in present:
-                    t = time.perf_counter()
-                    outcome = self.robot.execute(ids[0], obs)
-                    t_sim = time.perf_counter() - t
-                self._record(episode, step, c, text, ids, reason, tr, outcome, t_reason, t_sim, old, obs)
-                r.steps += 1
-                r.valid_steps += int(reason is None)
-                r.seconds_reason += t_reason
-                r.seconds_sim += t_sim
-                if outcome is None:
-                    r.fails_in_row += 1
+            ooo = None
+            if outcome is not None and outcome.success:
+                oid = outcome.object_id
+                if oid == self.sc.target:
+                    ooo = not tr.free
                 else:
-                    r.grasps += 1
-                    r.grasp_successes += int(outcome.success)
-                    r.fails_in_row = 0 if outcome.success else r.fails_in_row + 1
+                    ooo = oid in tr.ancestors and oid not in tr.tops
+            extra = {"skipped_no_candidate": tried[:-1], "out_of_order": ooo}
+            self._record(episode, step, c, text, ids, reason, look, outcome, secs, old, extra)
+            for k, v in secs.items():
+                r.seconds[k] += v
+            r.steps += 1
+            r.valid_steps += int(reason is None)
+            step += 1
+            if outcome is None:
+                r.fails_in_row += 1
+            else:
+                r.grasps += 1
+                r.grasp_successes += int(outcome.success)
+                r.fails_in_row = 0 if outcome.success else r.fails_in_row + 1
+                r.dropped += len(outcome.dropped)
+                if outcome.attempts or outcome.success:
                     r.disturbance_mm.append(outcome.disturbance_settled_mm)
-                    if outcome.success and ids[0] != self.sc.target and ids[0] not in tr.ancestors:
-                        r.extra_removals += 1
-                    if outcome.success and ids[0] == self.sc.target:
-                        r.success = tr.free
-                        r.status = "target lifted" if tr.free else "target pulled out while still obstructed"
-                        break
-                if r.fails_in_row >= FAILS_IN_A_ROW:
-                    r.status = f"{FAILS_IN_A_ROW} failed grasps in a row"
+                oid = outcome.object_id
+                if outcome.success and oid != self.sc.target and oid not in tr.ancestors:
+                    r.extra_removals += 1
+                if ooo:
+                    r.out_of_order += 1  # each removal of an object that something still held down or hid
+                if outcome.success and oid == self.sc.target:
+                    if tr.free:
+                        r.success, r.status = True, "target lifted"
+                    else:
+                        r.fail("out of order", "target pulled out while still obstructed")
                     break
-        if r.status == "running":
-            r.status = "step budget exhausted"
+                if self.sc.target in outcome.dropped:
+                    r.fail("dropped", f"the target left the bin (executing {oid})")
+                    break
+            if r.fails_in_row >= FAILS_IN_A_ROW:
+                if outcome is None:
+                    r.fail("invalid reasoning", f"{FAILS_IN_A_ROW} failed grasps in a row (no object named)")
+                else:
+                    stage = outcome.stage or "slipped"
+                    r.fail(FAILURE_OF_STAGE.get(stage, stage), f"{FAILS_IN_A_ROW} failed grasps in a row")
+                break
+        gone = set(first) - set(self.robot.present())
+        r.cleared = len(gone) / len(first) if first else None
         return r

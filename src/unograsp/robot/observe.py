@@ -8,9 +8,10 @@ template for the scenario), and :func:`unograsp.infer.build_request` reads
 the record from it. So every ``infer`` reasoner, the oracle (which reads that
 folder's GT) and ICL plug in unchanged.
 
-The truth is the current obstruction graph under the builder's rules
-(:func:`unograsp.obstruction.compute_graph`, edges of at least 1 %), and the
-target's top set from :mod:`unograsp.query`.
+The image truth is the current obstruction graph under the builder's rules
+(:func:`unograsp.obstruction.compute_graph`, edges of at least ``--min-overlap``,
+1 % by default), and the target's top set from :mod:`unograsp.query`; the
+physics truth (:func:`physics_truth`) reads the simulator's support graph.
 """
 
 from __future__ import annotations
@@ -61,7 +62,17 @@ def view_of(obs, scene_id: str = "robot", view_id: int = 0) -> View:
                 intrinsics=Intrinsics.from_dict(obs.intrinsics), objects=objects)
 
 
-def current_graph(view: View):
+def removal_level(removals: int) -> str:
+    """The level of a target by the removals it actually needs: 0 No-Occ, 1 Easy, 2 Medium, 3 or more Hard.
+
+    The builder's level (spec §2) reads k_min and the number of paths; a robot
+    pays for every obstructor it must take out, so the robot tables group
+    episodes by this count under the truth that validates.
+    """
+    return ("No-Occ", "Easy", "Medium")[removals] if removals < 3 else "Hard"
+
+
+def current_graph(view: View, min_overlap: float = MIN_EDGE_RATIO):
     """The obstruction graph under the builder's rules, made acyclic; (graph, edges cut).
 
     The builder drops a view with a cycle; a robot cannot drop the bin in front
@@ -69,7 +80,7 @@ def current_graph(view: View):
     at its lightest edge, again until none is left, so that the truth, the
     oracle's GT and the validation always agree on one answer.
     """
-    graph = compute_graph(view, min_edge_ratio=MIN_EDGE_RATIO)
+    graph = compute_graph(view, min_edge_ratio=min_overlap)
     cut = 0
     while (cycle := graph.find_cycle()) is not None:
         keys = [(cycle[k], cycle[(k + 1) % len(cycle)]) for k in range(len(cycle))]
@@ -82,6 +93,32 @@ def truth(graph, target: int, cut: int = 0) -> Truth:
     """The target's top set and chain lengths in an acyclic graph (from :func:`current_graph`)."""
     q = ViewQueries(graph.obstructed_by_map()).query(target)
     return Truth(tuple(q.tops), tuple(q.ancestors), q.k_min, q.k_max, q.difficulty, cyclic=cut > 0)
+
+
+def physics_truth(obstructions: dict[int, dict[int, dict]], target: int) -> Truth:
+    """The target's truth from the simulator's graph (B -> {A: why}, :mod:`unograsp.robot.physical`).
+
+    A cycle (two objects pressing on each other) is broken at its weakest edge, as for the image graph.
+    """
+    from unograsp.obstruction import find_cycle
+    from unograsp.robot.physical import weight
+
+    adj = {b: dict(w) for b, w in obstructions.items()}
+    cut = 0
+    while (cycle := find_cycle({b: list(w) for b, w in adj.items()})) is not None:
+        keys = [(cycle[k], cycle[(k + 1) % len(cycle)]) for k in range(len(cycle))]
+        # find_cycle walks node -> successors, here B -> its obstructors: the edge (b, a) is adj[b][a].
+        b, a = min(keys, key=lambda k: (weight(adj[k[0]][k[1]]), k))
+        del adj[b][a]
+        cut += 1
+    q = ViewQueries({b: list(w) for b, w in adj.items()}).query(target)
+    return Truth(tuple(q.tops), tuple(q.ancestors), q.k_min, q.k_max, q.difficulty, cyclic=cut > 0)
+
+
+def truth_dict(tr: Truth) -> dict:
+    """A truth as logged in a step row."""
+    return {"tops": list(tr.tops), "ancestors": list(tr.ancestors), "free": tr.free, "cyclic": tr.cyclic,
+            "removals": len(tr.ancestors), "level": removal_level(len(tr.ancestors))}
 
 
 def write_bench(view: View, graph, folder: Path, scenario_id: str, seed: int, style: str = "ratio_only") -> dict:

@@ -63,7 +63,7 @@ def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
         for sid, name in _episodes_to_show(d, n_first):
             frames = sorted((d / "images" / sid).glob(f"*_{name}.png"))
             if results["mode"] == "closed":
-                frames = [f for f in frames if f.name.startswith(f"closed:{name}")]
+                frames = [f for f in frames if f.name.startswith(f"closed-{name}")]
             strip = _strip(frames)
             if strip is None:
                 continue

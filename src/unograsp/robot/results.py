@@ -1,47 +1,121 @@
-"""Episode results -> results.json and the paper's table (reasoner x Easy/Medium/Hard/Average success).
+"""Episode results -> results.json and the paper's table (reasoner x level success), with the peers' metrics.
 
-Success figures are fractions. Beside them: per-step validity, grasp success
-rate, extra removals per episode, disturbance of the other objects (mean and
-p90, mm, over executed steps) and seconds per step (the only timing key).
+Success figures are fractions. Levels come from the removals the target
+actually needed at the start under the truth that validated (``level`` of
+each episode, :func:`unograsp.robot.observe.removal_level`); the suite's own
+(the builder's) levels are kept beside them as ``suite_levels``. Beside the
+levels: per-step validity, grasp success rate, percent cleared (closed
+mode), extra and out-of-order removals and drops per episode, disturbance
+of the other objects (mean and p90, mm, over executions that moved
+something), what failed each failed episode (``failures``), and the time
+per step split into build, render, truth, reason (the planning time),
+execute, reset and settle. ``--seeds K`` runs combine with
+:func:`combine_seeds`: the mean over seeds and a 95 % interval (Student t).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 LEVELS = ("Easy", "Medium", "Hard")
+ALL_LEVELS = ("No-Occ", *LEVELS)
+TIMES = ("build", "render", "truth", "reason", "execute", "reset", "settle")
+# Two-sided 95 % Student t quantiles for 1..10 degrees of freedom (then the normal's 1.96 is within 5 %).
+_T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
 
 
 def _frac(a: float, b: float) -> float | None:
     return round(a / b, 4) if b else None
 
 
-def aggregate(episodes: list[dict], mode: str, executor: str, seed: int, n_scenarios: int) -> dict:
-    """``episodes``: rows {"scenario", "difficulty", "reasoner", "result": EpisodeResult.to_dict()}."""
+def _levels(rows: list[dict], level_of) -> dict:
+    entry, fracs = {}, []
+    for lvl in ALL_LEVELS:
+        sel = [e for e in rows if level_of(e) == lvl]
+        s = _frac(sum(e["result"]["success"] for e in sel), len(sel))
+        if lvl == "No-Occ" and not sel:
+            continue  # a column only when the truth found free targets
+        entry[lvl] = {"n": len(sel), "success": s}
+        if s is not None:
+            fracs.append(s)
+    entry["Average"] = {"n": len(rows), "success": round(float(np.mean(fracs)), 4) if fracs else None}
+    return entry
+
+
+def aggregate(episodes: list[dict], mode: str, executor: str, seed: int, n_scenarios: int, **meta) -> dict:
+    """``episodes``: rows {"scenario", "difficulty", "reasoner", "result": EpisodeResult.to_dict()}.
+
+    ``meta`` (robot, arm, truth, min_overlap, ...) is recorded as given.
+    """
     names = sorted({e["reasoner"] for e in episodes})
-    out = {"mode": mode, "executor": executor, "seed": seed, "scenarios": n_scenarios, "reasoners": {}}
+    out = {"mode": mode, "executor": executor, "seed": seed, "scenarios": n_scenarios, **meta, "reasoners": {}}
     for name in names:
         rows = [e for e in episodes if e["reasoner"] == name]
-        entry: dict = {}
-        fracs = []
-        for lvl in LEVELS:
-            sel = [e for e in rows if e["difficulty"] == lvl]
-            s = _frac(sum(e["result"]["success"] for e in sel), len(sel))
-            entry[lvl] = {"n": len(sel), "success": s}
-            if s is not None:
-                fracs.append(s)
-        entry["Average"] = {"n": len(rows), "success": round(float(np.mean(fracs)), 4) if fracs else None}
-        steps = sum(e["result"]["steps"] for e in rows)
-        grasps = sum(e["result"]["grasps"] for e in rows)
-        dist = [d for e in rows for d in e["result"]["disturbance_mm"]]
-        entry["step_validity"] = _frac(sum(e["result"]["valid_steps"] for e in rows), steps)
-        entry["grasp_success"] = _frac(sum(e["result"]["grasp_successes"] for e in rows), grasps)
-        entry["extra_removals"] = _frac(sum(e["result"]["extra_removals"] for e in rows), len(rows))
+        res = [e["result"] for e in rows]
+        entry = _levels(rows, lambda e: e["result"].get("level") or e["difficulty"])
+        entry["suite_levels"] = _levels(rows, lambda e: e["difficulty"])
+        steps = sum(r["steps"] for r in res)
+        grasps = sum(r["grasps"] for r in res)
+        dist = [d for r in res for d in r["disturbance_mm"]]
+        entry["step_validity"] = _frac(sum(r["valid_steps"] for r in res), steps)
+        entry["grasp_success"] = _frac(sum(r["grasp_successes"] for r in res), grasps)
+        cleared = [r["cleared"] for r in res if r.get("cleared") is not None]
+        entry["cleared"] = round(float(np.mean(cleared)), 4) if cleared else None
+        for k in ("extra_removals", "out_of_order", "dropped"):
+            entry[k] = _frac(sum(r.get(k, 0) for r in res), len(rows))
+        fails: dict[str, int] = {}
+        for r in res:
+            if not r["success"]:
+                key = r.get("failure") or "other"
+                fails[key] = fails.get(key, 0) + 1
+        entry["failures"] = dict(sorted(fails.items()))
         entry["disturbance_mm"] = {"mean": round(float(np.mean(dist)), 3) if dist else None,
                                    "p90": round(float(np.percentile(dist, 90)), 3) if dist else None}
-        secs = sum(e["result"]["seconds_reason"] + e["result"]["seconds_sim"] for e in rows)
-        entry["seconds_per_step"] = round(secs / steps, 4) if steps else None
+        split = {k: sum(r.get("seconds", {}).get(k, 0.0) for r in res) for k in TIMES}
+        entry["seconds_per_step"] = ({k: round(v / steps, 4) for k, v in split.items()}
+                                     | {"total": round(sum(split.values()) / steps, 4)}) if steps else None
         out["reasoners"][name] = entry
+    return out
+
+
+# The figures combined over seeds: (path in a reasoner's entry).
+SEED_FIGURES = {"Average": ("Average", "success"), "Easy": ("Easy", "success"), "Medium": ("Medium", "success"),
+                "Hard": ("Hard", "success"), "step_validity": ("step_validity",),
+                "grasp_success": ("grasp_success",), "cleared": ("cleared",),
+                "disturbance_mean_mm": ("disturbance_mm", "mean")}
+
+
+def interval(values: list[float]) -> dict:
+    """Mean and the half-width of its two-sided 95 % Student t interval (None for fewer than 2 values)."""
+    v = [float(x) for x in values if x is not None]
+    if not v:
+        return {"mean": None, "ci95": None, "n": 0}
+    mean = float(np.mean(v))
+    if len(v) < 2:
+        return {"mean": round(mean, 4), "ci95": None, "n": len(v)}
+    t = _T95[len(v) - 2] if len(v) - 1 <= len(_T95) else 1.96
+    return {"mean": round(mean, 4), "ci95": round(t * float(np.std(v, ddof=1)) / math.sqrt(len(v)), 4), "n": len(v)}
+
+
+def combine_seeds(per_seed: list[dict]) -> dict:
+    """The results of one run per seed -> {"seeds": [...], "reasoners": {name: {figure: interval}}}."""
+    first = per_seed[0]
+    out = {k: v for k, v in first.items() if k not in ("reasoners", "seed")}
+    out["seeds"] = [r["seed"] for r in per_seed]
+    out["reasoners"] = {}
+    for name in first["reasoners"]:
+        fig = {}
+        for label, path in SEED_FIGURES.items():
+            vals = []
+            for r in per_seed:
+                x = r["reasoners"].get(name)
+                for p in path:
+                    x = x.get(p) if isinstance(x, dict) else None
+                vals.append(x)
+            fig[label] = interval(vals)
+        out["reasoners"][name] = fig
     return out
 
 
@@ -49,26 +123,65 @@ def _pct(x) -> str:
     return "-" if x is None else f"{100 * x:.0f}"
 
 
+def _num(x, fmt: str = "{:.2f}") -> str:
+    return "-" if x is None else fmt.format(x)
+
+
+def _fails(f: dict) -> str:
+    return ", ".join(f"{k} {v}" for k, v in f.items()) or "-"
+
+
 def table_rows(results: dict) -> tuple[list[str], list[list[str]]]:
     """Header and rows of the paper's table plus the extra columns."""
-    head = ["reasoner", "Easy", "Medium", "Hard", "Average", "step valid %", "grasp %", "extra removals",
-            "disturb. mean mm", "disturb. p90 mm", "s/step"]
+    levels = [lvl for lvl in ALL_LEVELS if any(lvl in e for e in results["reasoners"].values())]
+    head = ["reasoner", *levels, "Average", "step valid %", "grasp %", "cleared %", "extra", "out of order",
+            "dropped", "disturb. mean / p90 mm", "s/step (reason)", "failures"]
     rows = []
     for name, e in results["reasoners"].items():
         d = e["disturbance_mm"]
-        rows.append([name, *(_pct(e[lvl]["success"]) for lvl in (*LEVELS, "Average")), _pct(e["step_validity"]),
-                     _pct(e["grasp_success"]), "-" if e["extra_removals"] is None else f"{e['extra_removals']:.2f}",
-                     "-" if d["mean"] is None else f"{d['mean']:.1f}", "-" if d["p90"] is None else f"{d['p90']:.1f}",
-                     "-" if e["seconds_per_step"] is None else f"{e['seconds_per_step']:.2f}"])
+        t = e["seconds_per_step"] or {}
+        rows.append([name, *(_pct(e[lvl]["success"]) if lvl in e else "-" for lvl in (*levels, "Average")),
+                     _pct(e["step_validity"]), _pct(e["grasp_success"]), _pct(e.get("cleared")),
+                     _num(e["extra_removals"]), _num(e.get("out_of_order")), _num(e.get("dropped")),
+                     f"{_num(d['mean'], '{:.1f}')} / {_num(d['p90'], '{:.1f}')}",
+                     f"{_num(t.get('total'))} ({_num(t.get('reason'))})", _fails(e.get("failures", {}))])
     return head, rows
+
+
+def seed_rows(combined: dict) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the over-seeds table: mean ± 95 % half-width, in %."""
+    head = ["reasoner", *SEED_FIGURES]
+    rows = []
+    for name, fig in combined["reasoners"].items():
+        cells = []
+        for label, v in fig.items():
+            scale = 1.0 if label.endswith("_mm") else 100.0
+            if v["mean"] is None:
+                cells.append("-")
+            elif v["ci95"] is None:
+                cells.append(f"{scale * v['mean']:.1f}")
+            else:
+                cells.append(f"{scale * v['mean']:.1f} ± {scale * v['ci95']:.1f}")
+        rows.append([name, *cells])
+    return head, rows
+
+
+def _title(results: dict) -> str:
+    extra = ", ".join(f"{k} {results[k]}" for k in ("robot", "arm", "truth", "min_overlap") if k in results)
+    return (f"Robot, {results['mode']} mode, {results['executor']} executor, {results['scenarios']} scenarios"
+            + (f" ({extra})" if extra else ""))
 
 
 def markdown_table(results: dict) -> str:
     head, rows = table_rows(results)
-    lines = [f"Robot, {results['mode']} mode, {results['executor']} executor, {results['scenarios']} scenarios "
-             f"(success %, Easy/Medium/Hard/Average)", "", "| " + " | ".join(head) + " |",
+    lines = [_title(results) + "; success % by removals needed", "", "| " + " | ".join(head) + " |",
              "|" + "---|" * len(head)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
+    if "over_seeds" in results:
+        head, rows = seed_rows(results["over_seeds"])
+        lines += ["", f"Over seeds {results['over_seeds']['seeds']} (mean ± 95 % interval, %; disturbance mm)", "",
+                  "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -77,9 +190,9 @@ def print_table(results: dict) -> None:
     from rich.table import Table
 
     head, rows = table_rows(results)
-    t = Table(title=f"robot: {results['mode']} mode, {results['executor']}, {results['scenarios']} scenarios (%)")
+    t = Table(title=_title(results) + " (%)")
     for h in head:
-        t.add_column(h, justify="left" if h == "reasoner" else "right")
+        t.add_column(h, justify="left" if h in ("reasoner", "failures") else "right")
     for r in rows:
         t.add_row(*r)
-    Console(stderr=True, width=150).print(t)
+    Console(stderr=True, width=200).print(t)

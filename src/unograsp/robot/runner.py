@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import argparse
 import os
+import time
 from pathlib import Path
 from typing import Any
 
 from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
+from unograsp.robot.observe import MIN_EDGE_RATIO
 
 _WORKER: dict = {}
 
@@ -67,24 +69,30 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
     try:
         cs = _contestants_cached(opts)
         todo = [c for c in cs if _episode_key(opts["mode"], c.name) not in log.done]
-
-        def robot():
-            return SimRobot(scene_dir, executor=opts["executor"], camera=sc_dict.get("camera", "top"),
-                            seed=opts["seed"], arm=opts.get("arm", "none"))
-
-        if opts["mode"] == "paper" and todo:
-            # Paper mode shares one state among all reasoners: a partly done episode reruns them all (logged
-            # steps are replayed, not asked again).
-            res = Episode(robot(), sc, cs, log, setting=opts["setting"], seed=opts["seed"],
-                          images=images).run_paper()
-            for c in cs:
-                if _episode_key("paper", c.name) not in log.done:
-                    log.append({"episode_done": _episode_key("paper", c.name), "result": res[c.name].to_dict()})
-        elif opts["mode"] == "closed":
-            for c in todo:
-                res = Episode(robot(), sc, [c], log, setting=opts["setting"], seed=opts["seed"],
-                              images=images).run_closed(c)
-                log.append({"episode_done": _episode_key("closed", c.name), "result": res.to_dict()})
+        if todo:
+            t = time.perf_counter()
+            robot = SimRobot(scene_dir, executor=opts["executor"], camera=sc_dict.get("camera", "top"),
+                             seed=opts["seed"], arm=opts.get("arm", "none"))
+            # One world per scenario: closed episodes start from its first state, restored exactly.
+            ep = Episode(robot, sc, cs if opts["mode"] == "paper" else todo, log, setting=opts["setting"],
+                         seed=opts["seed"], images=images, truth=opts.get("truth", "image"),
+                         min_overlap=opts.get("min_overlap", MIN_EDGE_RATIO))
+            ep.seconds_build = time.perf_counter() - t
+            try:
+                if opts["mode"] == "paper":
+                    # Paper mode shares one state among all reasoners: a partly done episode reruns them all
+                    # (logged steps are replayed, not asked again).
+                    res = ep.run_paper()
+                    for c in cs:
+                        if _episode_key("paper", c.name) not in log.done:
+                            log.append({"episode_done": _episode_key("paper", c.name),
+                                        "result": res[c.name].to_dict()})
+                else:
+                    for c in todo:
+                        log.append({"episode_done": _episode_key("closed", c.name),
+                                    "result": ep.run_closed(c).to_dict()})
+            finally:
+                ep.close()
         for c in cs:
             row = log.done[_episode_key(opts["mode"], c.name)]
             rows.append({"scenario": sc.id, "difficulty": sc.difficulty, "reasoner": c.name, "result": row["result"],

@@ -32,6 +32,13 @@ def renderer_for(width: int, height: int, shadows: bool):
     return _RENDERERS[key]
 
 
+def _seed_word(x) -> int:
+    """A key part as a 32-bit seed word (strings by CRC32: stable across processes, unlike hash())."""
+    import zlib
+
+    return int(x) & 0xFFFFFFFF if isinstance(x, (int, np.integer)) else zlib.crc32(str(x).encode())
+
+
 def close_renderers() -> None:
     for r in _RENDERERS.values():
         r.close()
@@ -45,7 +52,7 @@ class SimRobot:
         scene_dir: a native scene folder (scene.json with assets and poses).
         executor: ``lift`` (mocap weld) or ``grasp`` (the parallel jaw).
         camera: the view observed (``top``).
-        seed: seeds the grasp sampler.
+        seed: seeds the grasp sampler (with each execution's key, :meth:`execute`).
         arm: ``none`` or None (the floating jaw) or ``ur5e`` (the jaw on a UR5e, :mod:`unograsp.robot.arm`).
     """
 
@@ -73,7 +80,6 @@ class SimRobot:
         ids = sorted(int(r["id"]) for r in meta["objects"])  # the world's object order (plans_from_rows sorts by id)
         self.world = World.from_scene_dir(scene_dir, extras=extras)
         self.words = {int(r["id"]): (r.get("category"), r.get("colour"), r.get("shape")) for r in meta["objects"]}
-        self.steps = 0
         # No settling here: the first observation is the stored view itself, so the scenario's difficulty holds.
         # Piles still creep a little; the executors measure disturbance against a do-nothing baseline.
         self.hand = ur5e.ArmHand(self.world) if executor == "grasp" and arm == "ur5e" else None
@@ -106,20 +112,34 @@ class SimRobot:
                            camera_pose=cam.pose_opencv(), words={i: self.words[i] for i in sorted(visible)},
                            view=view)
 
-    def execute(self, object_id: int, observation: Observation) -> Outcome:
+    def execute(self, object_id: int, observation: Observation, key: tuple = ()) -> Outcome:
+        """Lift or grasp; every grasp attempt's sampler is seeded from (robot seed, ``key``, attempt).
+
+        ``key`` (the loop's: scenario, episode kind, step, object id) never holds a counter of this robot's
+        own, so a replayed step on resume, or another reasoner's execution before this one, changes nothing.
+        """
         from unograsp.robot import grasp, lift
 
         t = time.perf_counter()
         if object_id not in self.world.present:
-            return Outcome(False, object_id, reason="not in the bin", attempts=0)
+            return Outcome(False, object_id, reason="not in the bin", attempts=0, stage="no_candidate")
         if self.executor == "lift":
             out = lift.lift(self.world, object_id)
         else:
-            rng = np.random.default_rng(np.random.SeedSequence([self.seed, self.steps, object_id]))
+            words = [self.seed, *(_seed_word(k) for k in (key or ("", object_id)))]
+
+            def rng(attempt: int) -> np.random.Generator:
+                return np.random.default_rng(np.random.SeedSequence([*words, attempt]))
+
             out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe, hand=self.hand)
-        self.steps += 1
         out.seconds = time.perf_counter() - t
         return out
+
+    def physics_obstructions(self, target: int | None = None) -> dict[int, dict[int, dict]]:
+        """B -> {A: why} from the simulator (:func:`unograsp.robot.physical.obstructions`); the bin is unchanged."""
+        from unograsp.robot.physical import obstructions
+
+        return obstructions(self.world, target)
 
     # ------------------------------------------------------------ operator
     def save(self):
@@ -130,7 +150,9 @@ class SimRobot:
 
     def remove(self, object_id: int) -> None:
         self.world.remove(object_id)
+        t = time.perf_counter()
         self.world.settle(max_time=1.5)
+        self.last_settle_seconds = time.perf_counter() - t  # the loop's time split: settling apart
 
     def present(self) -> list[int]:
         return sorted(self.world.present)

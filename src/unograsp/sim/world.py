@@ -70,16 +70,17 @@ def camera_from_view(view: dict) -> CameraSpec:
 
 @dataclass
 class WorldState:
-    """Everything a reset restores: joint state, mocap poses, who is parked, weld switches."""
+    """Everything a reset restores: MuJoCo's full integration state and who is parked.
 
-    qpos: np.ndarray
-    qvel: np.ndarray
-    mocap_pos: np.ndarray
-    mocap_quat: np.ndarray
-    ctrl: np.ndarray
-    eq_active: np.ndarray
+    ``integration`` is ``mj_getState(..., mjSTATE_INTEGRATION)``: positions,
+    velocities, actuator state, controls, mocap poses, weld switches, time and
+    the solver's warm start (``qacc_warmstart``). Without the warm start a
+    restored bin is not the bin it was: the first solver iterations differ,
+    and a grasp from a "restored" state can end otherwise than from the live one.
+    """
+
+    integration: np.ndarray
     present: frozenset[int]
-    time: float
 
 
 class World:
@@ -145,20 +146,20 @@ class World:
         self.mujoco.mj_forward(self.model, self.data)
 
     def state(self) -> WorldState:
-        d = self.data
-        return WorldState(d.qpos.copy(), d.qvel.copy(), d.mocap_pos.copy(), d.mocap_quat.copy(), d.ctrl.copy(),
-                          d.eq_active.copy(), frozenset(self.present), float(d.time))
+        mj = self.mujoco
+        spec = mj.mjtState.mjSTATE_INTEGRATION
+        buf = np.empty(mj.mj_stateSize(self.model, spec))
+        mj.mj_getState(self.model, self.data, buf, spec)
+        return WorldState(buf, frozenset(self.present))
 
     def restore(self, s: WorldState) -> None:
-        """Back to a saved state exactly (the paper's operator putting everything back)."""
-        d = self.data
-        self.mujoco.mj_resetData(self.model, d)
-        d.qpos[:], d.qvel[:], d.mocap_pos[:], d.mocap_quat[:] = s.qpos, s.qvel, s.mocap_pos, s.mocap_quat
-        d.ctrl[:], d.eq_active[:], d.time = s.ctrl, s.eq_active, s.time
+        """Back to a saved state exactly (the paper's operator putting everything back), warm start included."""
+        mj, d = self.mujoco, self.data
+        mj.mj_setState(self.model, d, s.integration, mj.mjtState.mjSTATE_INTEGRATION)
         self.present = set(s.present)
         for i in self.ids:
             self.model.body_gravcomp[self.objs.body[i]] = 0.0 if i in self.present else 1.0
-        self.mujoco.mj_forward(self.model, d)
+        mj.mj_forward(self.model, d)
 
     def settle(self, max_time: float = 2.0, cfg: SettleConfig = SettleConfig()) -> tuple[float, bool]:
         """Run physics until the objects in the bin rest (or ``max_time``); (sim seconds, at rest).

@@ -27,6 +27,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--out", required=True, help="suite JSON to write")
     s.add_argument("--n", type=int, default=30, help="scenarios, split evenly over Easy/Medium/Hard (default 30)")
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--min-overlap", type=float, default=0.01,
+                   help="image truth's least amodal overlap, for the image/physics agreement (default 0.01)")
+    s.add_argument("--no-physics", action="store_true",
+                   help="skip the image/physics agreement (which rebuilds every chosen scene in MuJoCo)")
     r = sub.add_parser("run", help="run the step-wise protocol for one or more reasoners")
     r.add_argument("--suite", required=True, help="suite JSON from `unograsp robot scenarios`")
     r.add_argument("--reasoner", action="append", required=True, help="an `infer` reasoner; repeatable")
@@ -77,17 +81,31 @@ def _scenarios(args) -> int:
 
     if args.n < 1:
         raise UsageError(f"--n {args.n}: must be at least 1")
-    suite = make_suite(Path(args.scenes), args.n, args.seed)
+    if not 0.0 < args.min_overlap < 1.0:
+        raise UsageError(f"--min-overlap {args.min_overlap}: must be between 0 and 1")
+    suite = make_suite(Path(args.scenes), args.n, args.seed, physics=not args.no_physics,
+                       min_overlap=args.min_overlap)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(suite, indent=1) + "\n")
     c = suite["counts"]
     print(f"{len(suite['scenarios'])} scenarios (Easy {c['Easy']}, Medium {c['Medium']}, Hard {c['Hard']}; "
           f"{suite['distinct_models']} object models) -> {out}")
+    a = suite.get("agreement")
+    if a:
+        print(f"image vs physics on {a['scenes']} scenes: {a['image_edges_unconfirmed']} of {a['image_edges']} "
+              f"image edges (overlap >= {a['min_overlap']}) not confirmed by physics; {a['supports_missed']} of "
+              f"{a['supports']} supports missed by the image; levels by removals differ in "
+              f"{a['levels_differ']} of {len(suite['scenarios'])} scenarios (image {_lv(a['levels']['image'])}; "
+              f"physics {_lv(a['levels']['physics'])}); {a['removals_over_k_max']} need more removals than k_max")
     if len(suite["scenarios"]) < args.n:
         print(f"fewer than the {args.n} asked for: the scenes hold too few targets of some level; "
               "generate more scenes", file=sys.stderr)
     return 0
+
+
+def _lv(counts: dict) -> str:
+    return ", ".join(f"{k} {v}" for k, v in counts.items())
 
 
 def _check_run(args, suite: dict) -> None:

@@ -50,7 +50,8 @@ def candidates(scene_dir: Path, seed: int) -> list[dict]:
     return out
 
 
-def make_suite(scenes: Path, n: int = 30, seed: int = 0) -> dict:
+def make_suite(scenes: Path, n: int = 30, seed: int = 0, physics: bool = True,
+               min_overlap: float = 0.01) -> dict:
     """The suite: about n/3 scenarios per level (fewer when the scenes hold fewer), drawn with the seed.
 
     Raises:
@@ -88,8 +89,54 @@ def make_suite(scenes: Path, n: int = 30, seed: int = 0) -> dict:
         row["id"] = f"{k:03d}_{row['difficulty'].lower()}_{row['scene']}_t{row['target']}"
         row.pop("models")
     counts = {lvl: sum(r["difficulty"] == lvl for r in chosen) for lvl in LEVELS}
-    return {"format": SUITE_FORMAT, "seed": seed, "scenes": str(scenes.resolve()), "requested": n,
-            "counts": counts, "distinct_models": len(models), "scenarios": chosen}
+    suite = {"format": SUITE_FORMAT, "seed": seed, "scenes": str(scenes.resolve()), "requested": n,
+             "counts": counts, "distinct_models": len(models), "scenarios": chosen}
+    if physics and chosen:
+        suite["agreement"] = agreement(scenes, chosen, min_overlap)
+    return suite
+
+
+def agreement(scenes: Path, chosen: list[dict], min_overlap: float) -> dict:
+    """Image truth against physics truth on the suite's scenes (their first state); fills each row's ``removals``.
+
+    Per suite: image edges (A hides at least ``min_overlap`` of B) that physics does not confirm (A neither
+    rests on B nor moves when B is lifted alone), and supports (A rests on B) that the image misses; per
+    scenario: the removals the target needs under each truth and the levels they give.
+    """
+    from unograsp.robot.observe import current_graph, physics_truth, removal_level, truth
+    from unograsp.robot.sim import SimRobot
+    from unograsp.scene import load_scene
+
+    tot = {"scenes": 0, "image_edges": 0, "image_edges_unconfirmed": 0, "supports": 0, "supports_missed": 0,
+           "physics_edges": 0}
+    per_scene: dict[str, tuple] = {}
+    for row in chosen:
+        name = row["scene"]
+        if name not in per_scene:
+            d = scenes / name
+            graph, cut = current_graph(_top_view(load_scene(d)), min_overlap)
+            phys = SimRobot(d, executor="lift").physics_obstructions()
+            image_edges = set(graph.edges)  # (B, A): B is obstructed by A, as the graph keys them
+            phys_edges = {(b, a) for b, why in phys.items() for a in why}
+            supports = {(b, a) for b, why in phys.items() for a, w in why.items() if "rests" in w}
+            tot["scenes"] += 1
+            tot["image_edges"] += len(image_edges)
+            tot["image_edges_unconfirmed"] += len(image_edges - phys_edges)
+            tot["supports"] += len(supports)
+            tot["supports_missed"] += len(supports - image_edges)
+            tot["physics_edges"] += len(phys_edges)
+            per_scene[name] = (graph, cut, phys)
+        graph, cut, phys = per_scene[name]
+        t_img = truth(graph, row["target"], cut)
+        t_phys = physics_truth(phys, row["target"])
+        row["removals"] = {"image": len(t_img.ancestors), "physics": len(t_phys.ancestors)}
+        row["levels"] = {k: removal_level(v) for k, v in row["removals"].items()}
+    tot["min_overlap"] = min_overlap
+    tot["levels"] = {k: {lvl: sum(r["levels"][k] == lvl for r in chosen) for lvl in ("No-Occ", *LEVELS)}
+                     for k in ("image", "physics")}
+    tot["levels_differ"] = sum(r["levels"]["image"] != r["levels"]["physics"] for r in chosen)
+    tot["removals_over_k_max"] = sum(r["removals"]["image"] > r["k_max"] for r in chosen)
+    return tot
 
 
 def load_suite(path: Path) -> dict:

@@ -137,19 +137,109 @@ def test_logged_steps_are_replayed_not_asked_again(tmp_path):
                    per_step=True)
     again = Episode(FakeRobot(STACK), SCENARIO, [c], StepLog(log_path)).run_paper()
     assert len(calls) == 2  # steps 1 and 2 asked again, step 0 replayed
-    assert again["oracle"].to_dict() | {"seconds_reason": 0} == first["oracle"].to_dict() | {"seconds_reason": 0}
+    assert again["oracle"].to_dict() | {"seconds": 0} == first["oracle"].to_dict() | {"seconds": 0}
     assert [json.loads(x)["step"] for x in log_path.read_text().splitlines()] == [0, 1, 2]
 
 
+def scripted(name, texts):
+    """A reasoner that gives ``texts`` in turn."""
+    answers = iter(texts)
+
+    class Scripted(Fixed):
+        def reason(self, requests):
+            return [next(answers)]
+
+    return Contestant(name, lambda b: Scripted(""))
+
+
+# Objects 4..9 lie apart from the stack: removing them is legal in closed mode but never progress.
+APART = [{"id": i, "box": (2 + 11 * (i - 4), 65, 10 + 11 * (i - 4), 78), "depth": 0.8, "colour": "yellow",
+          "category": "box"} for i in range(4, 10)]
+
+
+def test_closed_mode_tries_the_next_named_object_when_the_first_has_no_grasp(tmp_path):
+    robot = FakeRobot(STACK, no_candidate=[3])
+    c = scripted("s", ["<answer>[3, 2]</answer>", "<answer>[3]</answer>"])
+    r = Episode(robot, SCENARIO, [c], StepLog(tmp_path / "log.jsonl")).run_closed(c)
+    # Step 0: 3 has no grasp, so 2 is tried (and taken: out of order, 3 still hid it); step 1: 3 again, no grasp.
+    assert robot.executed == [3, 2, 3]
+    rows = [json.loads(x) for x in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert rows[0]["skipped_no_candidate"] == [3] and rows[0]["outcome"]["object_id"] == 2
+    assert rows[0]["out_of_order"] is True and r.out_of_order == 1
+
+
+def test_closed_mode_budget_is_the_obstructors_plus_target_plus_three(tmp_path):
+    # The target needs 2 removals (3, then 2): 2 + 1 + 3 = 6 steps, however many extra objects get removed.
+    c = scripted("s", [f"<answer>[{i}]</answer>" for i in range(4, 10)] + ["<answer>[3]</answer>"])
+    r = Episode(FakeRobot(STACK + APART), SCENARIO, [c], StepLog(tmp_path / "log.jsonl")).run_closed(c)
+    assert r.steps == 6 and r.failure == "step budget" and r.extra_removals == 6
+    assert r.level == "Medium" and r.removals_needed == 2 and r.cleared == 0.0
+
+
+def test_a_thrown_out_target_is_gone_and_the_episode_failed(tmp_path):
+    # Executing 3 throws the target (1) out of the bin: it is no longer present, the episode is over.
+    robot = FakeRobot(STACK, throws={3: [1]})
+    r = Episode(robot, SCENARIO, [oracle()], StepLog(tmp_path / "log.jsonl")).run_closed(oracle())
+    assert 1 not in robot.present() and r.failure == "dropped" and r.dropped == 1 and not r.success
+
+
+def test_closed_mode_target_pulled_out_while_obstructed_is_out_of_order(tmp_path):
+    # Closed mode, the target named at once: lifted while obstructed counts as out of order, not success.
+    c = scripted("s", ["<answer>[1]</answer>"])
+    r = Episode(FakeRobot(STACK), SCENARIO, [c], StepLog(tmp_path / "log.jsonl")).run_closed(c)
+    assert not r.success and r.failure == "out of order" and r.out_of_order == 1 and r.cleared == 1 / 3
+
+
 def test_aggregate_by_hand():
-    def ep(level, ok, steps, valid, dist):
-        return {"scenario": "s", "difficulty": level, "reasoner": "r",
+    def ep(level, ok, steps, valid, dist, failure=None):
+        return {"scenario": "s", "difficulty": "Easy", "reasoner": "r",
                 "result": {"success": ok, "steps": steps, "valid_steps": valid, "grasps": valid,
-                           "grasp_successes": valid, "extra_removals": 0, "disturbance_mm": dist,
-                           "seconds_reason": 0.5, "seconds_sim": 0.5, "status": ""}}
-    rows = [ep("Easy", True, 2, 2, [1.0, 3.0]), ep("Easy", False, 1, 0, []), ep("Hard", True, 4, 4, [2.0] * 4)]
-    r = aggregate(rows, "paper", "lift", 0, 3)["reasoners"]["r"]
+                           "grasp_successes": valid, "extra_removals": 0, "out_of_order": 0, "dropped": 0,
+                           "disturbance_mm": dist, "failure": failure, "level": level, "cleared": None,
+                           "seconds": {"render": 0.25, "reason": 0.5, "execute": 0.25}, "status": ""}}
+    rows = [ep("Easy", True, 2, 2, [1.0, 3.0]), ep("Easy", False, 1, 0, [], "invalid reasoning"),
+            ep("Hard", True, 4, 4, [2.0] * 4)]
+    r = aggregate(rows, "paper", "lift", 0, 3, truth="physics")
+    assert r["truth"] == "physics"
+    r = r["reasoners"]["r"]
+    # Levels are the episodes' own (removals under the truth), the suite's kept apart (all Easy here).
     assert r["Easy"] == {"n": 2, "success": 0.5} and r["Medium"] == {"n": 0, "success": None}
     assert r["Average"] == {"n": 3, "success": 0.75}  # mean of the levels that have scenarios: (0.5 + 1) / 2
+    assert r["suite_levels"]["Easy"] == {"n": 3, "success": round(2 / 3, 4)}
     assert r["step_validity"] == round(6 / 7, 4) and r["grasp_success"] == 1.0
-    assert r["disturbance_mm"]["mean"] == 2.0 and r["seconds_per_step"] == round(3.0 / 7, 4)
+    assert r["failures"] == {"invalid reasoning": 1}
+    assert r["disturbance_mm"]["mean"] == 2.0
+    assert r["seconds_per_step"]["total"] == round(3.0 / 7, 4) and r["seconds_per_step"]["reason"] == round(1.5 / 7, 4)
+
+
+@pytest.mark.parametrize("values, mean, ci", [
+    ([0.5, 0.7, 0.6], 0.6, round(4.303 * 0.1 / 3 ** 0.5, 4)),  # t(2) = 4.303, sd 0.1
+    ([0.8, 0.8], 0.8, 0.0),                                     # equal seeds: no spread
+    ([0.4], 0.4, None),                                          # one seed: no interval
+    ([None, 0.3, 0.5], 0.4, round(12.706 * 0.1414214 / 2 ** 0.5, 4)),  # a seed without the figure is left out
+])
+def test_interval_by_hand(values, mean, ci):
+    from unograsp.robot.results import interval
+
+    got = interval(values)
+    assert got["mean"] == pytest.approx(mean) and (got["ci95"] == ci if ci is None else got["ci95"] == pytest.approx(ci, abs=1e-4))
+
+
+def test_gif_frames_last_what_they_say(tmp_path):
+    imageio = pytest.importorskip("imageio")
+    from PIL import Image
+
+    from unograsp.robot.draw import save_animation
+
+    frames = []
+    for k in range(3):
+        f = tmp_path / f"f{k}.png"
+        imageio.imwrite(f, (k * 60 + 40) * __import__("numpy").ones((8, 8, 3), "uint8"))
+        frames.append(f)
+    assert save_animation(frames, tmp_path / "a.gif", fps=2.0)
+    with Image.open(tmp_path / "a.gif") as im:
+        durations = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            durations.append(im.info["duration"])
+    assert durations == [500] * 3  # milliseconds: 2 frames a second

@@ -66,30 +66,108 @@ def test_rerendered_view_equals_the_stored_one(scenes):
         assert float(depth_err) < 1e-3  # depth within 1 mm (the PNG stores 0.1 mm steps)
 
 
-def test_lifting_a_supporter_moves_what_it_holds_and_a_free_lift_does_not():
-    # Hand-built: box 2 (4 x 4 x 2 cm) lies on box 1 (6 x 6 x 3 cm); box 3 stands apart.
-    proc = _py("""
-        from unograsp.robot.lift import add_lift_rig, lift
-        from unograsp.sim.assets import primitive_assets
-        from unograsp.sim.builder import ObjectPlan
-        from unograsp.sim.layout import BinSpec, CameraSpec
-        from unograsp.sim.world import World
-        box = next(a for a in primitive_assets() if a.key == "primitive:box")
-        plans = [ObjectPlan(1, box, "red", (0.03, 0.03, 0.015), 0.2), ObjectPlan(2, box, "blue", (0.02, 0.02, 0.01), 0.1),
-                 ObjectPlan(3, box, "green", (0.02, 0.02, 0.02), 0.1)]
-        cams = [CameraSpec("top", (0, 0, 0.8), (0, 0.001, 0), 30.0)]
-        poses = {1: ((0, 0, 0.015), (1, 0, 0, 0)), 2: ((0, 0, 0.0405), (1, 0, 0, 0)), 3: ((0.12, 0.08, 0.02), (1, 0, 0, 0))}
-        for oid in (1, 3):
-            w = World(plans, BinSpec(), cams, 64, 48, extras=lambda s, m: add_lift_rig(s, m, [1, 2, 3]))
-            w.set_poses(poses)
-            w.settle(1.0)
-            out = lift(w, oid)
-            print(oid, out.success, out.disturbance_max_mm, out.disturbance_settled_mm)
-        """)
+# Hand-built: box 2 (4 x 4 x 2 cm) lies on box 1 (6 x 6 x 3 cm); box 3 stands apart.
+STACKED = """
+    import json
+    import numpy as np
+    from unograsp.robot.grasp import add_jaw, grasp, park_jaw
+    from unograsp.robot.lift import add_lift_rig, lift
+    from unograsp.robot.observe import physics_truth
+    from unograsp.robot.physical import obstructions, rests_on
+    from unograsp.sim.assets import primitive_assets
+    from unograsp.sim.builder import ObjectPlan
+    from unograsp.sim.layout import BinSpec, CameraSpec
+    from unograsp.sim.world import World
+    box = next(a for a in primitive_assets() if a.key == "primitive:box")
+    plans = [ObjectPlan(1, box, "red", (0.03, 0.03, 0.015), 0.2), ObjectPlan(2, box, "blue", (0.02, 0.02, 0.01), 0.1),
+             ObjectPlan(3, box, "green", (0.02, 0.02, 0.02), 0.1)]
+    cams = [CameraSpec("top", (0, 0, 0.8), (0, 0.001, 0), 30.0)]
+    poses = {1: ((0, 0, 0.015), (1, 0, 0, 0)), 2: ((0, 0, 0.0405), (1, 0, 0, 0)), 3: ((0.12, 0.08, 0.02), (1, 0, 0, 0))}
+
+    def world(jaw=False):
+        w = World(plans, BinSpec(), cams, 64, 48,
+                  extras=lambda s, m: (add_lift_rig(s, m, [1, 2, 3]), jaw and add_jaw(s, m, [1, 2, 3])))
+        w.set_poses(poses)
+        if jaw:
+            park_jaw(w)
+        w.settle(1.0)
+        return w
+"""
+
+
+def _stacked(code: str) -> dict:
+    proc = _py(textwrap.dedent(STACKED) + textwrap.dedent(code))
     assert proc.returncode == 0, proc.stderr
-    rows = {int(r.split()[0]): r.split()[1:] for r in proc.stdout.splitlines()}
-    assert rows[1][0] == "True" and float(rows[1][1]) > 30.0  # box 2 rides up with its support
-    assert rows[3][0] == "True" and float(rows[3][1]) < 10.0  # nothing rests on box 3
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_a_buried_object_is_pinned_and_a_free_lift_comes_up():
+    out = _stacked("""
+        res = {}
+        for oid in (1, 2, 3):
+            w = world()
+            before = w.data.qpos.copy()
+            o = lift(w, oid)
+            res[oid] = [o.success, o.stage, o.reason, float(np.abs(w.data.qpos - before).max()), sorted(w.present)]
+        print(json.dumps(res))
+        """)
+    # Box 2 rests on box 1: lifting 1 fails as pinned, and the bin is left exactly as it was.
+    ok, stage, reason, moved, present = out["1"]
+    assert not ok and stage == "pinned" and "2 rest on it" in reason and moved == 0.0 and present == [1, 2, 3]
+    # The top box and the free one come up and leave the bin.
+    assert out["2"][0] and out["2"][4] == [1, 3]
+    assert out["3"][0] and out["3"][4] == [1, 2]
+
+
+def test_physics_truth_sees_the_support_and_leaves_the_bin_unchanged():
+    out = _stacked("""
+        w = world()
+        before = w.state().integration.copy()
+        rest = {f"{u}>{lo}": f for (u, lo), f in rests_on(w).items()}
+        graph = obstructions(w)
+        tr = physics_truth(obstructions(w, target=1), 1)
+        print(json.dumps({"rest": rest, "graph": {str(b): sorted(a) for b, a in graph.items()},
+                          "tops": list(tr.tops), "same": bool((w.state().integration == before).all())}))
+        """)
+    assert list(out["rest"]) == ["2>1"] and out["rest"]["2>1"] > 0.8  # box 1 carries (about) all of box 2
+    assert out["graph"] == {"1": [2], "2": [], "3": []}
+    assert out["tops"] == [2] and out["same"]
+
+
+def test_restore_is_exact_warm_start_included():
+    # From a moving pile (the warm start matters mid-motion): the live run and the restored run agree to the bit.
+    out = _stacked("""
+        w = world()
+        w.data.qvel[w.objs.vadr[2]] = 0.3  # push box 2 sideways
+        saved = w.state()
+        w.mujoco.mj_step(w.model, w.data, nstep=200)
+        live = w.data.qpos.copy()
+        w.mujoco.mj_step(w.model, w.data, nstep=50)  # somewhere else
+        w.restore(saved)
+        w.mujoco.mj_step(w.model, w.data, nstep=200)
+        print(json.dumps({"diff": float(np.abs(w.data.qpos - live).max())}))
+        """)
+    assert out["diff"] == 0.0
+
+
+def test_an_object_thrown_out_of_the_bin_is_gone():
+    # Box 3 sits on the floor outside the bin's wall (where a failed grasp threw it): a grasp of it fails, and
+    # it is no longer present but dropped.
+    out = _stacked("""
+        from unograsp.robot.interface import Observation
+        from unograsp.sim.render import Renderer
+        w = world(jaw=True)
+        w.set_poses({3: ((0.45, 0.0, 0.02), (1, 0, 0, 0))})
+        w.settle(0.5)
+        with Renderer(64, 48) as r:
+            rv = w.render(r, "top")
+        fx, fy, cx, cy = cams[0].intrinsics(64, 48)
+        obs = Observation(rv.rgb, rv.depth, rv.instance_map, dict(fx=fx, fy=fy, cx=cx, cy=cy, width=64, height=48),
+                          cams[0].pose_opencv())
+        o = grasp(w, 3, obs, np.random.default_rng(0))
+        print(json.dumps({"ok": o.success, "stage": o.stage, "dropped": o.dropped, "present": sorted(w.present)}))
+        """)
+    assert out == {"ok": False, "stage": "no_candidate", "dropped": [3], "present": [1, 2]}
 
 
 def _results(out: Path) -> dict:
@@ -123,9 +201,53 @@ def test_ray_backend_gives_the_local_results(tmp_path, suite):
     assert _results(tmp_path / "ray") == _results(tmp_path / "local")
 
 
-def test_kill_and_resume_give_the_same_results(tmp_path, suite):
-    argv = ["robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--reasoner", "geometric",
-            "--mode", "closed", "--quiet", "--no-images"]
+@pytest.fixture(scope="module")
+def suite2(tmp_path_factory):
+    """Two scenarios (an Easy and a deeper one) on fuller primitive bins, for fairness and resume."""
+    root = tmp_path_factory.mktemp("robot2")
+    scenes = robot_scenes(root, n=6, seed=0, objects="12-16")
+    out = root / "suite.json"
+    proc = _cli("robot", "scenarios", "--scenes", str(scenes), "--out", str(out), "--n", "3", "--seed", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert len(json.loads(out.read_text())["scenarios"]) >= 2, "the fixture scenes gave too few scenarios"
+    return out
+
+
+def _steps(out: Path, reasoner: str | None = None) -> list[dict]:
+    """Every logged row (steps and episode ends), timings dropped, in log order; one reasoner's when given."""
+    rows = []
+    for f in sorted((out / "steps").glob("*.jsonl")):
+        for line in f.read_text().splitlines():
+            r = json.loads(line)
+            r.pop("seconds", None)
+            if "result" in r:
+                r["result"].pop("seconds", None)
+            who = r.get("reasoner") or r["episode_done"].split(":", 1)[1]
+            if reasoner is None or who == reasoner:
+                rows.append(r)
+    return rows
+
+
+@pytest.mark.parametrize("executor", ["lift", "grasp"])
+def test_a_reasoners_results_do_not_depend_on_who_runs_beside_it(tmp_path, suite2, executor):
+    # Paper mode shares the state: geometric alone, after the oracle, and before it must see and do the same.
+    runs = {}
+    for label, names in (("alone", ["geometric"]), ("after", ["oracle", "geometric"]),
+                         ("before", ["geometric", "oracle"])):
+        out = tmp_path / label
+        proc = _cli("robot", "run", "--suite", str(suite2), *[x for n in names for x in ("--reasoner", n)],
+                    "--mode", "paper", "--executor", executor, "--out", str(out), "--quiet", "--no-images")
+        assert proc.returncode == 0, proc.stderr
+        runs[label] = (_steps(out, "geometric"), _results(out)["reasoners"]["geometric"])
+    assert any(r.get("executed") for r in runs["alone"][0]), "geometric executed nothing: the test proves nothing"
+    assert runs["after"] == runs["alone"] and runs["before"] == runs["alone"]
+
+
+@pytest.mark.parametrize("mode, executor", [("paper", "lift"), ("paper", "grasp"), ("closed", "lift"),
+                                            ("closed", "grasp")])
+def test_kill_and_resume_give_the_same_results(tmp_path, suite2, mode, executor):
+    argv = ["robot", "run", "--suite", str(suite2), "--reasoner", "oracle", "--reasoner", "geometric",
+            "--mode", mode, "--executor", executor, "--quiet", "--no-images"]
     whole = tmp_path / "whole"
     assert _cli(*argv, "--out", str(whole)).returncode == 0
     cut = tmp_path / "cut"
@@ -133,14 +255,51 @@ def test_kill_and_resume_give_the_same_results(tmp_path, suite):
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and not any((cut / "steps").glob("*.jsonl")):
-        time.sleep(0.05)
+        time.sleep(0.01)
     while time.time() < deadline and not any(p.stat().st_size for p in (cut / "steps").glob("*.jsonl")):
-        time.sleep(0.02)
+        time.sleep(0.01)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (cut / "results.json").exists(), "the run finished before it could be killed"
     assert _cli(*argv, "--out", str(cut)).returncode == 0
     assert _results(cut) == _results(whole)
+    assert _steps(cut) == _steps(whole)
+
+
+@pytest.mark.parametrize("keep", [1, 2, 3])  # logged lines kept per scenario (then a torn one), as kill -9 leaves
+def test_resume_after_any_step_replays_to_the_uninterrupted_world(tmp_path, suite2, keep):
+    argv = ["robot", "run", "--suite", str(suite2), "--reasoner", "oracle", "--reasoner", "geometric",
+            "--mode", "paper", "--executor", "grasp", "--quiet", "--no-images"]
+    whole = tmp_path / "whole"
+    assert _cli(*argv, "--out", str(whole)).returncode == 0
+    import shutil
+
+    cut = tmp_path / "cut"
+    shutil.copytree(whole, cut)
+    (cut / "results.json").unlink()
+    for f in (cut / "steps").glob("*.jsonl"):
+        lines = f.read_text().splitlines(keepends=True)
+        f.write_text("".join(lines[:keep]) + lines[keep][:25])
+    assert _cli(*argv, "--out", str(cut)).returncode == 0
+    assert _results(cut) == _results(whole)
+    assert _steps(cut) == _steps(whole)
+
+
+def test_physics_truth_seeds_and_what_results_record(tmp_path, suite2):
+    out = tmp_path / "run"
+    proc = _cli("robot", "run", "--suite", str(suite2), "--reasoner", "oracle", "--truth", "physics",
+                "--min-overlap", "0.03", "--seeds", "2", "--out", str(out), "--quiet", "--no-images")
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads((out / "results.json").read_text())
+    assert (r["robot"], r["arm"], r["truth"], r["min_overlap"]) == ("sim", "none", "physics", 0.03)
+    assert r["over_seeds"]["seeds"] == [0, 1] and set(r["over_seeds"]["reasoners"]["oracle"]) >= {"Average"}
+    assert (out / "seed0" / "results.json").is_file() and (out / "seed1" / "results.json").is_file()
+    rows = _steps(out / "seed0", "oracle")
+    steps = [x for x in rows if "step" in x]
+    # Every step logs both truths and validates with the chosen one.
+    assert steps and all(x["truth_used"] == "physics" and x["truth"] == x["truths"]["physics"] for x in steps)
+    assert all(x["truths"]["image"] is not None for x in steps)
+    assert not list((out / "seed0").rglob("*:*"))  # no ':' in any file name
 
 
 @pytest.mark.parametrize("argv, says", [

@@ -21,14 +21,17 @@ class FakeRobot:
         shape_hw: image (height, width).
         fail: ids whose grasp always fails (to test the failure rules).
         no_candidate: ids for which no grasp is found (closed mode then tries the next named object).
+        throws: {id: [ids]}: executing id (successfully) throws those out of the bin.
     """
 
     def __init__(self, shapes: Iterable[Mapping[str, Any]], shape_hw: tuple[int, int] = (80, 100),
-                 fail: Iterable[int] = (), no_candidate: Iterable[int] = ()):
+                 fail: Iterable[int] = (), no_candidate: Iterable[int] = (),
+                 throws: Mapping[int, Iterable[int]] | None = None):
         self.shapes = [dict(s) for s in shapes]
         self.hw = shape_hw
         self.fail = set(fail)
         self.no_candidate = set(no_candidate)
+        self.throws = {int(k): [int(i) for i in v] for k, v in (throws or {}).items()}
         self._present = {int(s["id"]) for s in self.shapes}
         self.executed: list[int] = []
 
@@ -47,7 +50,9 @@ class FakeRobot:
         if object_id in self.fail:
             return Outcome(False, object_id, reason="slipped (fake)", stage="slipped")
         self._present.discard(object_id)
-        return Outcome(True, object_id, removed=[object_id])
+        thrown = [i for i in self.throws.get(object_id, []) if i in self._present]
+        self._present -= set(thrown)
+        return Outcome(True, object_id, removed=[object_id, *thrown], dropped=thrown)
 
     def save(self) -> frozenset[int]:
         return frozenset(self._present)

@@ -17,7 +17,8 @@ MOCAP = "lift_mocap"
 LIFT_HEIGHT_M = 0.25
 LIFT_SECONDS = 1.0
 HOLD_SECONDS = 0.3
-SETTLE_SECONDS = 1.5
+SETTLE_SECONDS = 1.5  # at most; settling ends once the bin is at rest
+MIN_SETTLE_SECONDS = 0.3
 CHUNK = 5  # physics steps between mocap updates and displacement samples
 _WELD_DATA = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1]  # anchor, relative pose (identity), torque scale
 
@@ -51,38 +52,63 @@ def drop_escaped(world, keep: set[int]) -> list[int]:
     return out
 
 
-def _rollout(world, oid: int, others: list[int], act: bool, height: float, seconds: float) -> tuple[list, float]:
-    """The lift schedule with the weld on (``act``) or off (the do-nothing baseline).
+def _speeds_at_rest(world, data, ids: list[int]) -> bool:
+    """Whether every listed object moves slower than the settle thresholds (linear, angular)."""
+    from unograsp.sim.physics import SettleConfig
 
-    Returns the other objects' positions after each chunk and how far ``oid`` rose.
+    if not ids:
+        return True
+    cfg = SettleConfig()
+    v = np.stack([data.qvel[world.objs.vadr[i]:world.objs.vadr[i] + 6] for i in ids])
+    return bool(np.linalg.norm(v[:, :3], axis=1).max() < cfg.rest_lin and np.linalg.norm(v[:, 3:], axis=1).max()
+                < cfg.rest_ang)
+
+
+def _lockstep(world, oid: int, others: list[int], height: float, seconds: float) -> tuple[list[float], float]:
+    """The lift and a do-nothing copy of the bin stepped side by side; (largest gap after each chunk, rise).
+
+    The settling phase ends when the lifted bin is at rest (after ``MIN_SETTLE_SECONDS``), or after
+    ``SETTLE_SECONDS``: the copy runs exactly as many steps, so the gap is always measured at equal time.
     """
     mujoco, m, d = world.mujoco, world.model, world.data
     _, mid = _ids(world)
     eq = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"lift_weld{oid}")
     body = world.objs.body[oid]
+    base = mujoco.MjData(m)
+    mujoco.mj_copyData(base, m, d)  # the warm start too: the copy is the bin as it is
     z0 = float(d.xpos[body][2])
-    if act:
-        d.mocap_pos[mid] = d.xpos[body]
-        d.mocap_quat[mid] = d.xquat[body]
-        m.eq_data[eq, :11] = _WELD_DATA
-        d.eq_active[eq] = 1
-    base = d.mocap_pos[mid].copy()
+    d.mocap_pos[mid] = d.xpos[body]
+    d.mocap_quat[mid] = d.xquat[body]
+    m.eq_data[eq, :11] = _WELD_DATA
+    d.eq_active[eq] = 1
+    start = d.mocap_pos[mid].copy()
     dt = m.opt.timestep
     n_lift = max(1, int(round(seconds / dt)))
     n_hold = int(round(HOLD_SECONDS / dt))
     n_settle = int(round(SETTLE_SECONDS / dt))
-    traj, risen = [], 0.0
+    n_min = n_lift + n_hold + int(round(MIN_SETTLE_SECONDS / dt))
+    bodies = [world.objs.body[i] for i in others]
+    gaps, risen, removed = [], 0.0, False
     for k in range(0, n_lift + n_hold + n_settle, CHUNK):
-        if act and k < n_lift:
-            d.mocap_pos[mid] = base + (0.0, 0.0, height * min(1.0, (k + CHUNK) / n_lift))
-        if act and n_lift + n_hold <= k < n_lift + n_hold + CHUNK:  # done holding: take it out of the bin
+        if k < n_lift:
+            d.mocap_pos[mid] = start + (0.0, 0.0, height * min(1.0, (k + CHUNK) / n_lift))
+        if n_lift + n_hold <= k and not removed:  # done holding: take it out of the bin
             risen = float(d.xpos[body][2]) - z0
             d.eq_active[eq] = 0
             d.mocap_pos[mid] = (0.0, 0.0, 3.0)
             world.remove(oid)
+            removed = True
         mujoco.mj_step(m, d, nstep=CHUNK)
-        traj.append(positions_array(world, others))
-    return traj, risen
+        # The model is shared: the copy's object is still in the bin, with its weight.
+        g = m.body_gravcomp[body]
+        m.body_gravcomp[body] = 0.0
+        mujoco.mj_step(m, base, nstep=CHUNK)
+        m.body_gravcomp[body] = g
+        gaps.append(float(np.linalg.norm(d.xpos[bodies] - base.xpos[bodies], axis=1).max()) * 1000.0
+                    if bodies else 0.0)
+        if k + CHUNK >= n_min and _speeds_at_rest(world, d, [i for i in others if i in world.present]):
+            break
+    return gaps, risen
 
 
 def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_SECONDS) -> Outcome:
@@ -94,24 +120,22 @@ def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_S
     stays as it was (a weld would otherwise pull anything out from under a pile).
 
     Piles of primitives still creep after settling, so a plain before/after
-    difference would blame the lift for motion that happens anyway: the same
-    schedule is first run without the weld, and each object's displacement is
-    its distance from where it would have been.
+    difference would blame the lift for motion that happens anyway: a copy
+    of the bin runs beside the lift without the weld, and each object's
+    displacement is its distance from where it would be; settling stops once
+    the bin is at rest (0.3 to 1.5 s).
     """
-    from unograsp.robot.physical import Prober, rests_on
+    from unograsp.robot.physical import at_state
 
-    on_it = sorted({u for (u, lo) in rests_on(world) if lo == oid})
-    moved = {} if on_it else Prober(world).moves_with(oid)
+    rest, prober = at_state(world)
+    on_it = sorted({u for (u, lo) in rest if lo == oid})
+    moved = {} if on_it else prober.moves_with(oid)
     if on_it or moved:
         what = (f"{', '.join(map(str, on_it))} rest on it" if on_it
                 else f"lifting it moves {', '.join(f'{a} ({mm:.0f} mm)' for a, mm in sorted(moved.items()))}")
         return Outcome(False, oid, reason=f"pinned: {what}", stage="pinned")
     others = [i for i in sorted(world.present) if i != oid]
-    saved = world.state()
-    baseline, _ = _rollout(world, oid, others, False, height, seconds)
-    world.restore(saved)
-    traj, risen = _rollout(world, oid, others, True, height, seconds)
-    gaps = [np.linalg.norm(a - b, axis=1).max() * 1000.0 if len(others) else 0.0 for a, b in zip(traj, baseline)]
+    gaps, risen = _lockstep(world, oid, others, height, seconds)
     dragged = drop_escaped(world, keep=set())
     ok = risen >= 0.10
     return Outcome(ok, oid, removed=[oid] + dragged, dropped=dragged, disturbance_max_mm=float(max(gaps, default=0.0)),

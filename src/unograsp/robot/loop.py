@@ -241,7 +241,9 @@ class Episode:
             tr_phys = physics_truth(self.robot.physics_obstructions(self.sc.target), self.sc.target)
         t_truth = time.perf_counter() - t
         folder = Path(self._tmp.name) / f"look{len(self._looks):03d}"
+        t = time.perf_counter()
         write_bench(view, graph, folder, self.sc.id, self.seed, self.style)
+        t_render += time.perf_counter() - t  # the request's images and record: part of observing
         look = Look(obs, tr_image, tr_phys, folder, t_render, t_truth)
         self._looks[history] = look
         return look

@@ -104,14 +104,28 @@ class Prober:
         return out
 
 
+def at_state(world) -> tuple[dict, Prober]:
+    """The contact supports and a prober of the world's current state, reused while the state is unchanged.
+
+    The truth of a step and the lift executor's pinned test ask the same
+    questions of the same state: the second asks nothing new.
+    """
+    key = (world.state().integration.tobytes(), frozenset(world.present))
+    hit = getattr(world, "_physical_cache", None)
+    if hit is not None and hit[0] == key:
+        return hit[1], hit[2]
+    rest, prober = rests_on(world), Prober(world)
+    world._physical_cache = (key, rest, prober)
+    return rest, prober
+
+
 def obstructions(world, target: int | None = None) -> dict[int, dict[int, dict]]:
     """B -> {A: why} for every A that obstructs B physically (``why``: {"rests": frac} and/or {"moves_mm": mm}).
 
     With ``target`` only the target and its physical ancestors are probed
     (a lift probe per object on the way up); without it every object in the bin.
     """
-    rest = rests_on(world)
-    prober = Prober(world)
+    rest, prober = at_state(world)
     graph: dict[int, dict[int, dict]] = {}
 
     def fill(b: int) -> None:

@@ -1,30 +1,42 @@
-"""Robot suite tables and timings: oracle and geometric, lift and grasp, paper and closed mode.
+"""Robot suite tables and timings: oracle and geometric, lift and grasp, paper and closed mode, both truths.
 
-    python benchmarks/bench_robot.py [--scenes DIR] [--out DIR] [--n 30] [--workers 2]
+    python benchmarks/bench_robot.py [--scenes DIR] [--out DIR] [--n 30] [--workers 2] [--seeds 3]
+                                     [--truths image,physics] [--md OUT.md]
 
 Makes robot-ready scenes when DIR holds none (60 scenes, seed 1, primitives
-and household, 10-22 objects, top view at 640x480), a suite of --n scenarios,
-then runs the four (mode, executor) pairs with `unograsp robot run` in a
-fresh process each and prints, per pair: the paper's table with the extra
-columns, wall time, seconds per step, simulation seconds per execution and
-per grasp attempt, and the peak RSS of a worker. Figures go to
-benchmarks/RESULTS.md by hand, with the machine's load.
+and household, 10-22 objects, top view at 640x480), a suite of --n scenarios
+(with the image/physics agreement), then runs every (mode, executor) pair
+under each truth with `unograsp robot run --seeds K` in a fresh process each
+and prints, per run: the paper's table with the extra columns and the
+over-seeds table, wall and CPU time (the children's user + system) with the
+load average before and after, and the per-step time split. ``--md`` writes
+the same as the markdown section of benchmarks/RESULTS.md.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
+import resource
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 
 def _cli(*argv: str) -> None:
     subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], check=True)
+
+
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _load() -> str:
+    return "/".join(f"{x:.1f}" for x in os.getloadavg())
 
 
 def main() -> None:
@@ -33,39 +45,69 @@ def main() -> None:
     ap.add_argument("--out", default="/tmp/unograsp-bench-robot")
     ap.add_argument("--n", type=int, default=30)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--reasoners", default="oracle,geometric")
     ap.add_argument("--pairs", default="paper:lift,closed:lift,paper:grasp,closed:grasp")
+    ap.add_argument("--truths", default="image,physics")
+    ap.add_argument("--md", help="write the markdown section here")
     args = ap.parse_args()
     scenes, out = Path(args.scenes), Path(args.out)
     if not any(scenes.glob("scene_*/DONE")):
         _cli("generate", "--out", str(scenes), "--scenes", "60", "--seed", "1", "--robot-ready", "--assets",
              "primitives,household", "--objects", "10-22", "--views", "top", "--workers", str(args.workers), "--quiet")
     suite = out / "suite.json"
+    t0, c0, l0 = time.perf_counter(), _cpu(), _load()
     _cli("robot", "scenarios", "--scenes", str(scenes), "--out", str(suite), "--n", str(args.n))
+    agreement = json.loads(suite.read_text()).get("agreement", {})
+    md = [f"Suite: {args.n} scenarios from {scenes} (`robot scenarios`: {time.perf_counter() - t0:.1f} s wall, "
+          f"{_cpu() - c0:.1f} s CPU, load {l0}).", "",
+          "Image against physics on the suite's first states: "
+          f"{agreement.get('image_edges_unconfirmed')} of {agreement.get('image_edges')} image edges "
+          f"(overlap >= {agreement.get('min_overlap')}) not confirmed by physics; "
+          f"{agreement.get('supports_missed')} of {agreement.get('supports')} supports missed by the image; "
+          f"levels by removals: image {agreement.get('levels', {}).get('image')}, "
+          f"physics {agreement.get('levels', {}).get('physics')} ({agreement.get('levels_differ')} differ); "
+          f"{agreement.get('removals_over_k_max')} targets need more removals than their k_max.", ""]
     from unograsp.robot.results import markdown_table
 
-    for pair in args.pairs.split(","):
-        mode, executor = pair.split(":")
-        run = out / f"{mode}_{executor}"
-        t0 = time.perf_counter()
-        _cli("robot", "run", "--suite", str(suite), *[x for r in args.reasoners.split(",") for x in ("--reasoner", r)],
-             "--mode", mode, "--executor", executor, "--out", str(run), "--workers", str(args.workers), "--quiet",
-             "--no-images")
-        wall = time.perf_counter() - t0
-        results = json.loads((run / "results.json").read_text())
-        steps = [json.loads(x) for f in sorted((run / "steps").glob("*.jsonl")) for x in f.read_text().splitlines()]
-        steps = [s for s in steps if "step" in s]
-        sim = [s["seconds_sim"] for s in steps if s["executed"]]
-        attempts = sum(max(1, s["outcome"]["attempts"]) for s in steps if s["executed"])
-        # One observation per (episode, step), shared by the reasoners of a paper-mode step.
-        observe = {(s["scenario"], s["episode"], s["step"]): s.get("seconds_observe", 0.0) for s in steps}
-        rss = max(json.loads(x)["worker_peak_rss_mb"] for x in (run / "episodes.jsonl").read_text().splitlines())
-        print(markdown_table(results))
-        print(f"{mode}/{executor}: wall {wall:.1f} s for {results['scenarios']} scenarios on {args.workers} workers; "
-              f"{len(steps)} reasoner steps, {wall * args.workers / max(1, len(steps)):.2f} worker-s per step; "
-              f"simulation per execution mean {np.mean(sim) if sim else 0:.2f} s (max {max(sim, default=0):.2f}), "
-              f"per attempt {sum(sim) / max(1, attempts):.2f} s; rendering per observation "
-              f"{np.mean(list(observe.values())):.3f} s; peak worker RSS {rss:.0f} MB\n", flush=True)
+    timing = ["| run | wall s | CPU s | load before / after | reasoner steps | CPU s per step | "
+              "split per step (render / truth / reason / execute / reset / settle / build) |",
+              "|---|---|---|---|---|---|---|"]
+    for truth in args.truths.split(","):
+        for pair in args.pairs.split(","):
+            mode, executor = pair.split(":")
+            run = out / f"{mode}_{executor}_{truth}"
+            t0, c0, l0 = time.perf_counter(), _cpu(), _load()
+            _cli("robot", "run", "--suite", str(suite),
+                 *[x for r in args.reasoners.split(",") for x in ("--reasoner", r)], "--mode", mode,
+                 "--executor", executor, "--truth", truth, "--seeds", str(args.seeds), "--out", str(run),
+                 "--workers", str(args.workers), "--quiet", "--no-images")
+            wall, cpu, l1 = time.perf_counter() - t0, _cpu() - c0, _load()
+            results = json.loads((run / "results.json").read_text())
+            table = markdown_table(results)
+            print(table, flush=True)
+            md += [f"#### {mode} / {executor}, truth {truth}", "", table]
+            subs = [run / p for p in results.get("per_seed", [])] or [run]
+            steps = 0
+            split: dict[str, float] = {}
+            for sub in subs:
+                for line in (sub / "episodes.jsonl").read_text().splitlines():
+                    res = json.loads(line)["result"]
+                    steps += res["steps"]
+                    for k, v in res["seconds"].items():
+                        split[k] = split.get(k, 0.0) + v
+            per = {k: v / max(1, steps) for k, v in split.items()}
+            line = (f"| {mode} / {executor} / {truth} ({len(subs)} seeds) | {wall:.1f} | {cpu:.1f} | {l0} / {l1} | "
+                    f"{steps} | {cpu / max(1, steps):.2f} | "
+                    + " / ".join(f"{per.get(k, 0):.3f}" for k in ("render", "truth", "reason", "execute", "reset",
+                                                                  "settle", "build")) + " |")
+            print(line, flush=True)
+            timing.append(line)
+    md += ["#### Time", "", f"{platform.node()}: {os.cpu_count()} cores, {args.workers} workers; wall and CPU are "
+           "for the whole command (every seed); the split is the loop's own per-step accounting (mean over "
+           "reasoner steps, shared work split between those sharing it).", "", *timing, ""]
+    if args.md:
+        Path(args.md).write_text("\n".join(md) + "\n")
 
 
 if __name__ == "__main__":

@@ -65,7 +65,7 @@ def main() -> None:
         results = json.loads((run / "results.json").read_text())
         steps = [json.loads(x) for f in sorted((run / "steps").glob("*.jsonl")) for x in f.read_text().splitlines()]
         done = [s for s in steps if "step" in s and s["executed"]]
-        sim = [s["seconds_sim"] for s in done]
+        sim = [s["seconds"]["execute"] if "seconds" in s else s["seconds_sim"] for s in done]
         attempts = sum(max(1, s["outcome"]["attempts"]) for s in done)
         # Physical misses ("rose 3 mm, not held ...") are counted together; planning failures by their words.
         reasons = collections.Counter("slipped or missed" if (s["outcome"]["reason"] or "").startswith("rose")

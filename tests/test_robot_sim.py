@@ -288,7 +288,7 @@ def test_resume_after_any_step_replays_to_the_uninterrupted_world(tmp_path, suit
 def test_physics_truth_seeds_and_what_results_record(tmp_path, suite2):
     out = tmp_path / "run"
     proc = _cli("robot", "run", "--suite", str(suite2), "--reasoner", "oracle", "--truth", "physics",
-                "--min-overlap", "0.03", "--seeds", "2", "--out", str(out), "--quiet", "--no-images")
+                "--min-overlap", "0.03", "--seeds", "2", "--out", str(out), "--quiet")
     assert proc.returncode == 0, proc.stderr
     r = json.loads((out / "results.json").read_text())
     assert (r["robot"], r["arm"], r["truth"], r["min_overlap"]) == ("sim", "none", "physics", 0.03)
@@ -299,7 +299,8 @@ def test_physics_truth_seeds_and_what_results_record(tmp_path, suite2):
     # Every step logs both truths and validates with the chosen one.
     assert steps and all(x["truth_used"] == "physics" and x["truth"] == x["truths"]["physics"] for x in steps)
     assert all(x["truths"]["image"] is not None for x in steps)
-    assert not list((out / "seed0").rglob("*:*"))  # no ':' in any file name
+    pictures = list((out / "seed0" / "images").rglob("*.png"))
+    assert pictures and not list(out.rglob("*:*"))  # step pictures, and no ':' in any file name
 
 
 @pytest.mark.parametrize("argv, says", [
@@ -322,6 +323,28 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, suite, argv, says):
     proc = _cli("robot", "run", "--suite", suite_path, "--reasoner", reasoner, "--out", str(tmp_path / "o"))
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and says in proc.stderr
+
+
+@pytest.mark.parametrize("extra, says", [
+    (["--min-overlap", "1.5"], "--min-overlap 1.5: must be between 0 and 1"),  # an overlap beyond the mask
+    (["--min-overlap", "0"], "--min-overlap 0.0: must be between 0 and 1"),    # every touch an edge
+    (["--seeds", "0"], "--seeds 0: must be at least 1"),                       # no seed at all
+])
+def test_bad_truth_and_seed_flags_are_one_line_and_exit_2(tmp_path, suite, extra, says):
+    proc = _cli("robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--out", str(tmp_path / "o"), *extra)
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and says in proc.stderr
+
+
+def test_scenarios_report_image_against_physics(suite2):
+    data = json.loads(suite2.read_text())
+    a = data["agreement"]
+    # Counts are parts of wholes, and every scenario has its removals and levels under both truths.
+    assert 0 <= a["image_edges_unconfirmed"] <= a["image_edges"] and 0 <= a["supports_missed"] <= a["supports"]
+    assert a["supports"] <= a["physics_edges"] and a["scenes"] == len({s["scene"] for s in data["scenarios"]})
+    for s in data["scenarios"]:
+        assert set(s["removals"]) == {"image", "physics"} and set(s["levels"]) == {"image", "physics"}
+    assert sum(a["levels"]["image"].values()) == len(data["scenarios"])
 
 
 def test_sampler_refuses_a_wide_object_and_the_jaw_lifts_a_5cm_box():

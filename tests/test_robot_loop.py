@@ -243,3 +243,21 @@ def test_gif_frames_last_what_they_say(tmp_path):
             im.seek(k)
             durations.append(im.info["duration"])
     assert durations == [500] * 3  # milliseconds: 2 frames a second
+
+
+def test_over_seeds_table_survives_the_json_round_trip():
+    # results.json stores keys sorted: the table must still put each figure under its own header.
+    from unograsp.robot.results import combine_seeds, seed_rows
+
+    def res(seed, avg, valid):
+        e = {"Average": {"success": avg}, "Easy": {"success": 1.0}, "Medium": {"success": 0.5},
+             "Hard": {"success": 0.25}, "step_validity": valid, "grasp_success": 0.9, "cleared": None,
+             "disturbance_mm": {"mean": 3.0}}
+        return {"mode": "paper", "seed": seed, "reasoners": {"r": e}}
+
+    combined = json.loads(json.dumps(combine_seeds([res(0, 0.6, 0.8), res(1, 0.8, 0.8)]), sort_keys=True))
+    head, rows = seed_rows(combined)
+    cell = dict(zip(head, rows[0]))
+    assert cell["Average"] == f"70.0 ± {100 * 12.706 * 0.1414214 / 2 ** 0.5:.1f}"
+    assert cell["Medium"] == "50.0 ± 0.0" and cell["Hard"] == "25.0 ± 0.0" and cell["cleared"] == "-"
+    assert cell["step_validity"] == "80.0 ± 0.0" and cell["disturbance_mean_mm"] == "3.0 ± 0.0"

@@ -154,7 +154,8 @@ def seed_rows(combined: dict) -> tuple[list[str], list[list[str]]]:
     rows = []
     for name, fig in combined["reasoners"].items():
         cells = []
-        for label, v in fig.items():
+        for label in SEED_FIGURES:  # in the header's order (results.json stores its keys sorted)
+            v = fig[label]
             scale = 1.0 if label.endswith("_mm") else 100.0
             if v["mean"] is None:
                 cells.append("-")

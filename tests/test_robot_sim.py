@@ -228,15 +228,16 @@ def _steps(out: Path, reasoner: str | None = None) -> list[dict]:
     return rows
 
 
-@pytest.mark.parametrize("executor", ["lift", "grasp"])
-def test_a_reasoners_results_do_not_depend_on_who_runs_beside_it(tmp_path, suite2, executor):
-    # Paper mode shares the state: geometric alone, after the oracle, and before it must see and do the same.
+@pytest.mark.parametrize("mode, executor", [("paper", "lift"), ("paper", "grasp"), ("closed", "grasp")])
+def test_a_reasoners_results_do_not_depend_on_who_runs_beside_it(tmp_path, suite2, mode, executor):
+    # Paper mode shares the state, closed mode the world and shared executions: geometric alone, after the
+    # oracle, and before it must see and do the same.
     runs = {}
     for label, names in (("alone", ["geometric"]), ("after", ["oracle", "geometric"]),
                          ("before", ["geometric", "oracle"])):
         out = tmp_path / label
         proc = _cli("robot", "run", "--suite", str(suite2), *[x for n in names for x in ("--reasoner", n)],
-                    "--mode", "paper", "--executor", executor, "--out", str(out), "--quiet", "--no-images")
+                    "--mode", mode, "--executor", executor, "--out", str(out), "--quiet", "--no-images")
         assert proc.returncode == 0, proc.stderr
         runs[label] = (_steps(out, "geometric"), _results(out)["reasoners"]["geometric"])
     assert any(r.get("executed") for r in runs["alone"][0]), "geometric executed nothing: the test proves nothing"

@@ -39,6 +39,10 @@ def _load() -> str:
     return "/".join(f"{x:.1f}" for x in os.getloadavg())
 
 
+def _lv(counts: dict | None) -> str:
+    return " / ".join(f"{k} {v}" for k, v in (counts or {}).items())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenes", default="/tmp/unograsp-bench-robot/scenes")
@@ -65,8 +69,8 @@ def main() -> None:
           f"{agreement.get('image_edges_unconfirmed')} of {agreement.get('image_edges')} image edges "
           f"(overlap >= {agreement.get('min_overlap')}) not confirmed by physics; "
           f"{agreement.get('supports_missed')} of {agreement.get('supports')} supports missed by the image; "
-          f"levels by removals: image {agreement.get('levels', {}).get('image')}, "
-          f"physics {agreement.get('levels', {}).get('physics')} ({agreement.get('levels_differ')} differ); "
+          f"levels by removals: image {_lv(agreement.get('levels', {}).get('image'))}, "
+          f"physics {_lv(agreement.get('levels', {}).get('physics'))} ({agreement.get('levels_differ')} differ); "
           f"{agreement.get('removals_over_k_max')} targets need more removals than their k_max.", ""]
     from unograsp.robot.results import markdown_table
 

@@ -222,7 +222,8 @@ def test_interval_by_hand(values, mean, ci):
     from unograsp.robot.results import interval
 
     got = interval(values)
-    assert got["mean"] == pytest.approx(mean) and (got["ci95"] == ci if ci is None else got["ci95"] == pytest.approx(ci, abs=1e-4))
+    assert got["mean"] == pytest.approx(mean)
+    assert got["ci95"] is None if ci is None else got["ci95"] == pytest.approx(ci, abs=1e-4)
 
 
 def test_gif_frames_last_what_they_say(tmp_path):

@@ -126,7 +126,7 @@ class SimRobot:
         if self.executor == "lift":
             out = lift.lift(self.world, object_id)
         else:
-            words = [self.seed, *(_seed_word(k) for k in (key or ("", object_id)))]
+            words = [_seed_word(self.seed), *(_seed_word(k) for k in (key or ("", object_id)))]
 
             def rng(attempt: int) -> np.random.Generator:
                 return np.random.default_rng(np.random.SeedSequence([*words, attempt]))

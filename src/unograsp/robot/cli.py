@@ -30,6 +30,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--out", required=True, help="suite JSON to write")
     s.add_argument("--n", type=int, default=30, help="scenarios, split evenly over Easy/Medium/Hard (default 30)")
     s.add_argument("--seed", type=int, default=0, help="seeds the draw of scenarios (default 0)")
+    s.add_argument("--min-overlap", type=float, default=0.01,
+                   help="image truth's least amodal overlap, for the image/physics agreement (default 0.01)")
+    s.add_argument("--no-physics", action="store_true",
+                   help="skip the image/physics agreement (which rebuilds every chosen scene in MuJoCo)")
     r = sub.add_parser("run", help="run the step-wise protocol for one or more reasoners")
     r.add_argument("--suite", required=True, help="suite JSON from `unograsp robot scenarios`")
     r.add_argument("--reasoner", action="append", required=True, help="an `infer` reasoner; repeatable")
@@ -43,6 +47,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--out", required=True, help="output folder")
     r.add_argument("--setting", choices=("som", "nlp"), default="som", help="SoM ids or NLP names (default som)")
     r.add_argument("--seed", type=int, default=0, help="seeds the grasp sampler and question templates")
+    r.add_argument("--seeds", type=int, default=1, metavar="K",
+                   help="run seeds SEED..SEED+K-1 (each in OUT/seedS/) and give means with 95%% intervals")
+    r.add_argument("--truth", choices=("image", "physics"), default="image",
+                   help="what validates a step: the image graph (the paper's) or the simulator's support graph; "
+                        "both are logged")
+    r.add_argument("--min-overlap", type=float, default=0.01,
+                   help="image truth: the least amodal overlap that makes an edge (default 0.01, the spec's)")
     r.add_argument("--limit", type=int, help="only the first N scenarios")
     r.add_argument("--workers", type=int, default=1, help="worker processes (or Ray CPUs)")
     r.add_argument("--backend", choices=("local", "ray"), default="local", help="where scenarios run")
@@ -74,16 +85,30 @@ def _scenarios(args) -> int:
 
     if args.n < 1:
         raise UsageError(f"--n {args.n}: must be at least 1")
+    if not 0.0 < args.min_overlap < 1.0:
+        raise UsageError(f"--min-overlap {args.min_overlap}: must be between 0 and 1")
     out = writable_file(args.out, "--out")
-    suite = make_suite(Path(args.scenes), args.n, args.seed)
+    suite = make_suite(Path(args.scenes), args.n, args.seed, physics=not args.no_physics,
+                       min_overlap=args.min_overlap)
     write_json_atomic(out, suite)
     c = suite["counts"]
     print(f"{len(suite['scenarios'])} scenarios (Easy {c['Easy']}, Medium {c['Medium']}, Hard {c['Hard']}; "
           f"{suite['distinct_models']} object models) -> {out}")
+    a = suite.get("agreement")
+    if a:
+        print(f"image vs physics on {a['scenes']} scenes: {a['image_edges_unconfirmed']} of {a['image_edges']} "
+              f"image edges (overlap >= {a['min_overlap']}) not confirmed by physics; {a['supports_missed']} of "
+              f"{a['supports']} supports missed by the image; levels by removals differ in "
+              f"{a['levels_differ']} of {len(suite['scenarios'])} scenarios (image {_lv(a['levels']['image'])}; "
+              f"physics {_lv(a['levels']['physics'])}); {a['removals_over_k_max']} need more removals than k_max")
     if len(suite["scenarios"]) < args.n:
         print(f"fewer than the {args.n} asked for: the scenes hold too few targets of some level; "
               "generate more scenes", file=sys.stderr)
     return 0
+
+
+def _lv(counts: dict) -> str:
+    return ", ".join(f"{k} {v}" for k, v in counts.items())
 
 
 def _check_run(args, suite: dict) -> list:
@@ -95,6 +120,10 @@ def _check_run(args, suite: dict) -> list:
             raise UsageError(f"unknown reasoner {name!r}; choose one of {', '.join(known)}")
     if len(set(args.reasoner)) != len(args.reasoner):
         raise UsageError("--reasoner: each reasoner once")
+    if args.seeds < 1:
+        raise UsageError(f"--seeds {args.seeds}: must be at least 1")
+    if not 0.0 < args.min_overlap < 1.0:
+        raise UsageError(f"--min-overlap {args.min_overlap}: must be between 0 and 1")
     if args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
     if args.icl and not args.icl_bench:
@@ -129,6 +158,12 @@ def _check_robot(args) -> None:
         rec = Path(args.record)
         if rec.exists() and not rec.is_dir():
             raise UsageError(f"--record {rec}: exists and is not a folder")
+        if args.seeds != 1:
+            raise UsageError("--record: one seed per recording (an episode folder holds one seed's outcomes); "
+                             "drop --seeds")
+    if args.truth == "physics" and args.operator != "sim":
+        raise UsageError(f"--truth physics: the {args.operator} operator gives no physics truth (it needs the "
+                         "simulator's support graph); use --operator sim")
 
 
 # Reasoner flags that change how answers are fetched, not what they are.
@@ -151,7 +186,8 @@ def _identity(args, specs: list, suite_path: Path, root: str, scene_names: list[
                        reasoners=[{"name": s.name, "settings": {k: v for k, v in sorted(s.given.items())
                                                                 if k not in _NOT_IN_IDENTITY}} for s in specs],
                        mode=args.mode, executor=args.executor, arm=args.arm, robot=args.robot, operator=args.operator,
-                       setting=args.setting, seed=args.seed, images=not args.no_images, icl=icl)
+                       setting=args.setting, seed=args.seed, images=not args.no_images, icl=icl,
+                       truth=args.truth, min_overlap=args.min_overlap, seeds=args.seeds)
 
 
 def _start(args, out: Path, identity: dict) -> None:
@@ -162,9 +198,12 @@ def _start(args, out: Path, identity: dict) -> None:
     if args.restart:
         for name in ("steps", "images"):
             shutil.rmtree(out / name, ignore_errors=True)
+        for seed_dir in out.glob("seed*"):  # --seeds K: one folder per seed
+            if seed_dir.is_dir():
+                shutil.rmtree(seed_dir, ignore_errors=True)
         for name in ("run_config.json", "results.json", "results.md", "episodes.jsonl"):
             (out / name).unlink(missing_ok=True)
-    elif cfg.exists() or (out / "steps").is_dir():
+    elif cfg.exists() or (out / "steps").is_dir() or any(p.is_dir() for p in out.glob("seed*/steps")):
         stored = read_identity(cfg)
         if stored is None:
             raise UsageError(f"--out {out}: holds step logs without their run_config.json, so a resume "
@@ -195,7 +234,7 @@ def _run(args) -> int:
 
 
 def _run_locked(args, out: Path, suite: dict, specs: list) -> int:
-    from unograsp.robot.results import aggregate, markdown_table, print_table
+    from unograsp.robot.results import aggregate, combine_seeds, print_table
     from unograsp.robot.runner import run_all
 
     if args.robot == "sim":
@@ -203,33 +242,54 @@ def _run_locked(args, out: Path, suite: dict, specs: list) -> int:
 
         check_gl()
     opts = {"reasoners": list(args.reasoner), "mode": args.mode, "executor": args.executor, "arm": args.arm,
-            "out": str(out),
+            "out": str(out), "truth": args.truth, "min_overlap": args.min_overlap,
             "setting": args.setting, "seed": args.seed, "images": not args.no_images, "animate": args.animate,
             "workers": args.workers, "backend": args.backend, "specs": specs, "robot": args.robot,
             "operator": args.operator, "record": str(Path(args.record).resolve()) if args.record else None}
-    rows: list[dict] = []
-    t0 = time.perf_counter()
-    # A person answering at the terminal gets no progress bar between the questions.
-    with progress_bar(len(suite["scenarios"]), disable=args.quiet or args.operator == "human",
-                      label="robot") as advance:
-        def on_rows(r: list[dict]) -> None:
-            rows.extend(r)
-            ok = sum(x["result"]["success"] for x in r)
-            advance(note=f"{r[0]['scenario'] if r else ''}: {ok}/{len(r)} succeeded")
-
-        run_all(suite, opts, on_rows)
+    meta = {"robot": args.robot, "operator": args.operator, "arm": args.arm, "truth": args.truth,
+            "min_overlap": args.min_overlap, "setting": args.setting}
+    seeds = [args.seed + k for k in range(args.seeds)]
     order = {s["id"]: k for k, s in enumerate(suite["scenarios"])}
-    rows.sort(key=lambda r: (order[r["scenario"]], r["reasoner"]))
-    results = aggregate(rows, args.mode, args.executor, args.seed, len(suite["scenarios"]))
-    write_json_atomic(out / "results.json", results, sort_keys=True)
-    write_text_atomic(out / "episodes.jsonl", "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
-    write_text_atomic(out / "results.md", markdown_table(results))
+    t0 = time.perf_counter()
+    per_seed = []
+    for seed in seeds:
+        sub = out if len(seeds) == 1 else out / f"seed{seed}"
+        rows: list[dict] = []
+        label = "robot" if len(seeds) == 1 else f"robot seed {seed}"
+        # A person answering at the terminal gets no progress bar between the questions.
+        with progress_bar(len(suite["scenarios"]), disable=args.quiet or args.operator == "human",
+                          label=label) as advance:
+            def on_rows(r: list[dict]) -> None:
+                rows.extend(r)
+                ok = sum(x["result"]["success"] for x in r)
+                advance(note=f"{r[0]['scenario'] if r else ''}: {ok}/{len(r)} succeeded")
+
+            run_all(suite, opts | {"seed": seed, "out": str(sub)}, on_rows)
+        rows.sort(key=lambda r: (order[r["scenario"]], r["reasoner"]))
+        results = aggregate(rows, args.mode, args.executor, seed, len(suite["scenarios"]), **meta)
+        _write(sub, results, rows)
+        per_seed.append(results)
+    results = per_seed[0]
+    if len(seeds) > 1:
+        results = dict(results, over_seeds=combine_seeds(per_seed), per_seed=[f"seed{s}" for s in seeds])
+        _write(out, results, None)
     if args.record:
         from unograsp.robot.scenarios import write_replay_suite
 
         print(f"recorded {len(suite['scenarios'])} episode(s): replay with --robot replay --suite "
               f"{write_replay_suite(suite, Path(args.record))}", file=sys.stderr)
     print_table(results)
-    print(f"{len(suite['scenarios'])} scenarios, {len(args.reasoner)} reasoner(s), "
+    print(f"{len(suite['scenarios'])} scenarios, {len(args.reasoner)} reasoner(s), {len(seeds)} seed(s), "
           f"{time.perf_counter() - t0:.1f} s -> {out / 'results.json'}", file=sys.stderr)
     return 0
+
+
+def _write(out: Path, results: dict, rows: list[dict] | None) -> None:
+    """results.json, results.md and (one seed's folder) episodes.jsonl, each written atomically."""
+    from unograsp.robot.results import markdown_table
+
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "results.json", results, sort_keys=True)
+    if rows is not None:
+        write_text_atomic(out / "episodes.jsonl", "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+    write_text_atomic(out / "results.md", markdown_table(results))

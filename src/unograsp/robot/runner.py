@@ -10,13 +10,16 @@ after ``kill -9`` and a rerun are the same bytes as an uninterrupted run.
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import Any
 
 from unograsp.errors import UsageError
 from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
+from unograsp.robot.observe import MIN_EDGE_RATIO
 
 _WORKER: dict = {}
+
 
 def contestants(opts: dict) -> list[Contestant]:
     """The run's reasoners from their specs (:class:`unograsp.reasoners.spec.ReasonerSpec`, as ``infer`` builds them).
@@ -44,7 +47,6 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
     """Every episode of one scenario; returns rows {scenario, difficulty, reasoner, result}."""
     from unograsp.robot import robots
     from unograsp.robot.operators import make_operator
-
     from unograsp.runs import safe_name
 
     sc = Scenario.from_dict(sc_dict)
@@ -56,49 +58,48 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
     try:
         cs = _contestants_cached(opts)
         todo = [c for c in cs if _episode_key(opts["mode"], c.name) not in log.done]
-
-        recorders = []
-
-        def robot():
+        if todo:
+            t = time.perf_counter()
             ctx = robots.RobotContext(scene_dir, dict(sc_dict), executor=opts["executor"], arm=opts.get("arm", "none"),
                                       seed=opts["seed"], camera=sc_dict.get("camera", "top"))
-            r = robots.make(opts.get("robot", "sim"), ctx)
+            robot = robots.make(opts.get("robot", "sim"), ctx)
+            recorder = None
             if opts.get("record"):
                 from unograsp.robot.operators import resets_itself
                 from unograsp.robot.replay import Recorder
 
-                if not resets_itself(r):
+                if not resets_itself(robot):
                     raise UsageError(f"--record: the {opts.get('robot')} robot cannot reset its bin in software, "
                                      "so its states cannot be named; record a simulator or a replay")
-
-                r = Recorder(r, Path(opts["record"]) / sc.id, {"scenario": sc.id, "executor": opts["executor"],
-                                                                "mode": opts["mode"], "seed": opts["seed"]})
-                recorders.append(r)
-            return r
-
-        def episode(cs_: list[Contestant]) -> Episode:
-            r = robot()
-            return Episode(r, sc, cs_, log, setting=opts["setting"], seed=opts["seed"], images=images,
-                           operator=make_operator(opts.get("operator", "sim"), r))
-
-        def recorded() -> None:
-            # Written after each episode, so the next one's recorder adds to it (closed mode: one per reasoner).
-            while recorders:
-                recorders.pop().write()
-
-        if opts["mode"] == "paper" and todo:
-            # Paper mode shares one state among all reasoners: a partly done episode reruns them all (logged
-            # steps are replayed, not asked again).
-            res = episode(cs).run_paper()
-            recorded()
-            for c in cs:
-                if _episode_key("paper", c.name) not in log.done:
-                    log.append({"episode_done": _episode_key("paper", c.name), "result": res[c.name].to_dict()})
-        elif opts["mode"] == "closed":
-            for c in todo:
-                res = episode([c]).run_closed(c)
-                recorded()
-                log.append({"episode_done": _episode_key("closed", c.name), "result": res.to_dict()})
+                robot = recorder = Recorder(robot, Path(opts["record"]) / sc.id,
+                                            {"scenario": sc.id, "executor": opts["executor"], "mode": opts["mode"],
+                                             "seed": opts["seed"]})
+            # One world per scenario: closed episodes start from its first state, restored exactly.
+            ep = Episode(robot, sc, cs if opts["mode"] == "paper" else todo, log, setting=opts["setting"],
+                         seed=opts["seed"], images=images, operator=make_operator(opts.get("operator", "sim"), robot,
+                                                                                  min_overlap=opts.get(
+                                                                                      "min_overlap", MIN_EDGE_RATIO)),
+                         truth=opts.get("truth", "image"))
+            ep.seconds_build = time.perf_counter() - t
+            try:
+                if opts["mode"] == "paper":
+                    # Paper mode shares one state among all reasoners: a partly done episode reruns them all
+                    # (logged steps are replayed, not asked again).
+                    res = ep.run_paper()
+                    if recorder is not None:
+                        recorder.write()
+                    for c in cs:
+                        if _episode_key("paper", c.name) not in log.done:
+                            log.append({"episode_done": _episode_key("paper", c.name),
+                                        "result": res[c.name].to_dict()})
+                else:
+                    for c in todo:
+                        result = ep.run_closed(c)
+                        if recorder is not None:
+                            recorder.write()  # after each episode: a killed run keeps the finished ones
+                        log.append({"episode_done": _episode_key("closed", c.name), "result": result.to_dict()})
+            finally:
+                ep.close()
         for c in cs:
             row = log.done[_episode_key(opts["mode"], c.name)]
             rows.append({"scenario": sc.id, "difficulty": sc.difficulty, "reasoner": c.name, "result": row["result"],

@@ -433,3 +433,82 @@ def test_a_recorded_simulator_run_replays_to_the_same_steps(tmp_path):
     assert logs
     for log in logs:
         assert _rows(tmp_path / "replay" / "steps" / log.name) == _rows(log), log.name
+
+
+# ------------------------------------------------------------------ the physics truth through the operator
+
+class PhysicsFake(FakeRobot):
+    """The drawn stack with a physics of its own: 2 rests on the target 1; 3 only hides 2 (presses nothing)."""
+
+    def physics_obstructions(self, target=None):
+        here = set(self.present())
+        return {b: ({2: {"rests": 0.5}} if b == 1 and 2 in here else {}) for b in sorted(here)}
+
+
+def test_the_physics_truth_validates_and_a_recording_replays_it(tmp_path):
+    folder, log, replay_log = tmp_path / "episode", tmp_path / "sim.jsonl", tmp_path / "replay.jsonl"
+    rec = Recorder(PhysicsFake(STACK), folder, {"scenario": "stack"})
+    Episode(rec, SCENARIO, [geometric()], StepLog(log), truth="physics").run_paper()
+    rec.write()
+    first = _rows(log)[0]
+    # Both truths logged; the physics one (2 holds the target down) validates, so the image's top 3 is invalid.
+    assert first["truths"]["image"]["tops"] == [3] and first["truths"]["physics"]["tops"] == [2]
+    assert first["truth_used"] == "physics" and first["predicted"] == [3] and not first["valid"]
+    # The recording keeps each state's physics truth: the replay robot gives it back, step for step.
+    Episode(ReplayRobot(folder), SCENARIO, [geometric()], StepLog(replay_log), truth="physics").run_paper()
+    assert _rows(replay_log) == _rows(log)
+
+
+@pytest.mark.parametrize("make", [
+    lambda tmp: (FakeRobot(STACK), None),                                   # a robot with no physics at all
+    lambda tmp: (ReplayRobot(_record(tmp, "paper")[0]), None),              # a recording made without physics
+    lambda tmp: (PhysicsFake(STACK), HumanOperator(PhysicsFake(STACK), stdin=io.StringIO(""),
+                                                   stdout=io.StringIO())),  # a person gives no physics truth
+])
+def test_truth_physics_without_a_physics_truth_is_one_usage_error(tmp_path, make):
+    robot, op = make(tmp_path)
+    with pytest.raises(UsageError) as err:
+        Episode(robot, SCENARIO, [oracle()], StepLog(tmp_path / "log.jsonl"), operator=op, truth="physics")
+    assert "gives no physics truth" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_bin_put_back_by_hand_shares_no_execution(tmp_path):
+    # Two reasoners name the same object from the same state: a simulator shares the execution, a bin put
+    # back by hand makes both for real (and asks the person to put it back between them, not before the first).
+    counts = {}
+    for kind in ("software", "hands"):
+        robot = FakeRobot(STACK) if kind == "software" else HandBin()
+        inner = robot if kind == "software" else robot.fake
+        made = []
+        real = inner.execute
+        inner.execute = lambda oid, obs, key=(), _real=real: made.append(oid) or _real(oid, obs)
+        out = io.StringIO()
+        op = HumanOperator(robot, stdin=io.StringIO("3\ny\ny\n\n\n\n" * 3), stdout=out)
+        cs = [scripted(3), Contestant("again", scripted(3).make)]
+        Episode(robot, SCENARIO, cs, StepLog(tmp_path / f"{kind}.jsonl"), operator=op).run_paper()
+        counts[kind] = (made, out.getvalue().count("Put the bin back"))
+    assert counts["software"] == ([3], 0)
+    assert counts["hands"][0] == [3, 3] and counts["hands"][1] == 2  # between the two tries, and after the step
+
+
+def test_every_look_of_a_bin_put_back_by_hand_writes_its_own_image_file(tmp_path):
+    # Looks of a bin put back by hand are not cached: each step's image file must be that step's, not a
+    # file left by an earlier look (the bin loses an object per step, so the three images differ).
+    import hashlib
+
+    seen, left = [], [3, 2, 1]
+
+    class ReadsFile:
+        inputs, reads_image_file = frozenset(), True
+
+        def reason(self, requests):
+            seen.append((requests[0].image_path, hashlib.sha256(Path(requests[0].image_path).read_bytes()).digest()))
+            return [f"<answer>[{left.pop(0)}]</answer>"]
+
+    bin_ = HandBin()
+    person = Person(["3", "y", "", "", "2", "y", "", "", "", "y", ""], bin_)
+    op = HumanOperator(bin_, stdin=person, stdout=person.out)
+    res = Episode(bin_, SCENARIO, [Contestant("reads", lambda a: ReadsFile())], StepLog(tmp_path / "log.jsonl"),
+                  operator=op).run_paper()
+    assert res["reads"].success and len(seen) == 3
+    assert len({p for p, _ in seen}) == 3 and len({h for _, h in seen}) == 3

@@ -330,6 +330,8 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, suite, argv, says):
     (["--min-overlap", "1.5"], "--min-overlap 1.5: must be between 0 and 1"),  # an overlap beyond the mask
     (["--min-overlap", "0"], "--min-overlap 0.0: must be between 0 and 1"),    # every touch an edge
     (["--seeds", "0"], "--seeds 0: must be at least 1"),                       # no seed at all
+    (["--truth", "physics", "--operator", "human"], "the human operator gives no physics truth"),  # a person
+    (["--record", "rec", "--seeds", "2"], "--record: one seed per recording"),  # one episode folder, two seeds
 ])
 def test_bad_truth_and_seed_flags_are_one_line_and_exit_2(tmp_path, suite, extra, says):
     proc = _cli("robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--out", str(tmp_path / "o"), *extra)

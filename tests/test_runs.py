@@ -493,3 +493,26 @@ def test_robot_run_refuses_other_settings_and_restart_starts_over(tmp_path):
     assert again.returncode == 0, again.stderr
     assert json.loads((out / "results.json").read_text())["mode"] == "closed"
     assert json.loads((out / "run_config.json").read_text())["identity"]["mode"] == "closed"
+
+
+@needs_gl
+def test_robot_run_identity_holds_truth_overlap_and_seeds_and_restart_clears_seed_folders(tmp_path):
+    from support import robot_scenes
+
+    scenes = robot_scenes(tmp_path, n=2, objects="8-10", size="240x180")
+    suite = tmp_path / "suite.json"
+    assert _run("robot", "scenarios", "--scenes", str(scenes), "--out", str(suite), "--n", "3",
+                "--no-physics").returncode == 0
+    out = tmp_path / "run"
+    base = ["robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--quiet", "--no-images", "--limit", "1",
+            "--out", str(out)]
+    assert _run(*base, "--seeds", "2").returncode == 0
+    assert (out / "seed1" / "steps").is_dir() and "over_seeds" in json.loads((out / "results.json").read_text())
+    for extra, name in ((["--seeds", "2", "--truth", "physics"], "truth"),       # another validating truth
+                        (["--seeds", "2", "--min-overlap", "0.05"], "min_overlap"),  # another image truth
+                        ([], "seeds")):                                          # one seed where there were two
+        other = _run(*base, *extra)
+        assert other.returncode == 2 and name in other.stderr, (extra, other.stderr)
+    again = _run(*base, "--restart")
+    assert again.returncode == 0, again.stderr
+    assert not list(out.glob("seed*")) and "over_seeds" not in json.loads((out / "results.json").read_text())

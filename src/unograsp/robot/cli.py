@@ -150,6 +150,9 @@ def _check_robot(args) -> None:
     robots.factory(args.robot)  # an unknown name or an adapter that does not load: one line, exit 2
     if args.operator not in OPERATORS:
         raise UsageError(f"unknown operator {args.operator!r}; choose one of {', '.join(OPERATORS)}")
+    if args.truth == "physics" and args.operator != "sim":
+        raise UsageError(f"--truth physics: the {args.operator} operator gives no physics truth (it needs the "
+                         "simulator's support graph); use --operator sim")
     if args.operator == "human" and (args.workers != 1 or args.backend != "local"):
         raise UsageError("--operator human: one person answers at one terminal; use --workers 1 --backend local")
     if args.operator == "human" and "oracle" in args.reasoner:
@@ -161,9 +164,6 @@ def _check_robot(args) -> None:
         if args.seeds != 1:
             raise UsageError("--record: one seed per recording (an episode folder holds one seed's outcomes); "
                              "drop --seeds")
-    if args.truth == "physics" and args.operator != "sim":
-        raise UsageError(f"--truth physics: the {args.operator} operator gives no physics truth (it needs the "
-                         "simulator's support graph); use --operator sim")
 
 
 # Reasoner flags that change how answers are fetched, not what they are.

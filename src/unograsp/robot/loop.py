@@ -242,6 +242,7 @@ class Episode:
         self.images = images
         self._tmp = tempfile.TemporaryDirectory(prefix="unograsp-robot-")
         self._initial = self.robot.save()
+        self._n_looks = 0
         self._looks: dict[tuple, Look] = {}  # by the executions that made the state (closed mode shares them)
         self._done: dict[tuple, tuple] = {}  # execution key -> (outcome dict, state after, seconds)
         self.seconds_build = 0.0  # the runner's world building, shared by the episodes run here
@@ -265,7 +266,8 @@ class Episode:
         t = time.perf_counter()
         # The builder's one-image benchmark of this view, in memory (a model reasoner's image file alone is
         # written, once per look: reasoners that share the look share the file).
-        folder = StepBench(view, graph, Path(self._tmp.name) / f"look{len(self._looks):03d}", self.sc.id,
+        self._n_looks += 1  # each look its own folder: a look that is not cached never reuses another's image
+        folder = StepBench(view, graph, Path(self._tmp.name) / f"look{self._n_looks:03d}", self.sc.id,
                            self.seed, self.style)
         t_render += time.perf_counter() - t  # the request's marks and names: part of observing
         look = Look(obs, tr_image, tr_phys, folder, t_render, t_truth)

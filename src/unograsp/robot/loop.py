@@ -288,11 +288,15 @@ class Episode:
     def _ask(self, c: Contestant, episode: str, step: int, folder: StepBench, obs) -> tuple[str, float, dict | None]:
         row = self.log.rows.get((episode, step, c.name))
         self._asked = (c.name, row)
+        self.seconds_image = 0.0
         if row is not None:
             return row["output"], row["seconds"]["reason"] if "seconds" in row else row["seconds_reason"], row
+        written = folder.seconds_written
         t = time.perf_counter()
         text = c.answer(folder, self.sc.target, self.setting)
-        return text, time.perf_counter() - t, None
+        # The step's image file (written once, by the first reasoner that opens one) is part of observing.
+        self.seconds_image = folder.seconds_written - written
+        return text, time.perf_counter() - t - self.seconds_image, None
 
     def _execute(self, key: tuple, oid: int, obs, start=None) -> tuple[Outcome, float, float]:
         """The execution ``key`` (made once, then shared): (outcome, seconds executing, seconds restoring).
@@ -384,6 +388,7 @@ class Episode:
             for c in active:
                 r = res[c.name]
                 text, t_reason, old = self._ask(c, "paper", step, look.folder, look.obs)
+                r.seconds["render"] += self.seconds_image
                 ids = predicted_ids(text, self.setting, self.sc.target, look.obs.instance_map)
                 reason = self.judge(ids, tr, present, self.sc.target)
                 outcome, t_exec, t_reset = None, 0.0, 0.0
@@ -468,6 +473,7 @@ class Episode:
                                       f"{EXTRA_STEPS} failed tries)")
                 break
             text, t_reason, old = self._ask(c, episode, step, look.folder, look.obs)
+            r.seconds["render"] += self.seconds_image
             ids = predicted_ids(text, self.setting, self.sc.target, look.obs.instance_map)
             present = self.robot.present()
             reason = self.judge(ids, tr, present, self.sc.target)

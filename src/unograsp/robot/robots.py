@@ -1,7 +1,7 @@
 """The robot registry (``robot run --robot NAME``): ``sim`` and ``replay`` built in, adapters by entry point.
 
 A robot factory takes a :class:`RobotContext` and returns an object with
-``observe()`` and ``execute(object_id, observation)``
+``observe()`` and ``execute(object_id, observation, key=())``
 (:class:`unograsp.robot.interface.Robot`); one whose bin can be reset in
 software also has ``save``, ``restore``, ``remove`` and ``present``. A
 third-party package offers its own under the entry point group

@@ -54,6 +54,7 @@ class StepBench:
         from unograsp.unobench.marks import label_points
 
         self.view, self.graph, self.root = view, graph, Path(root)
+        self.seconds_written = 0.0  # writing the image file a model reasoner opens (once per step)
         self.scenario_id, self.seed, self.style = scenario_id, seed, style
         self.points = label_points(view.instance_map, view.object_ids)
         words = {i: (o.category, o.colour, o.shape) for i, o in view.objects.items()}
@@ -81,12 +82,16 @@ class StepBench:
         """The record's image file under ``root`` (the builder's PNG bytes), written once."""
         from unograsp.scene import encode_png
 
+        import time
+
         rel = record["image"][0]
         path = self.root / rel
         if not path.is_file():
+            t = time.perf_counter()
             path.parent.mkdir(parents=True, exist_ok=True)
             som = rel.startswith("images_som")
             path.write_bytes(encode_png(self.image(IMAGE_ID, som=som)))
+            self.seconds_written += time.perf_counter() - t  # the loop counts it as observing, not reasoning
         return path
 
     # ------------------------------------------------------------ what UnoBench offers build_request

@@ -2,9 +2,11 @@
 
 - :mod:`.interface`: the :class:`Robot` and :class:`Operator` protocols, observations and outcomes;
 - :mod:`.sim`: the simulated bin (a scene folder rebuilt on :mod:`unograsp.sim`), :mod:`.fake`: drawn shapes;
-- :mod:`.lift` and :mod:`.grasp`: the two executors;
-- :mod:`.observe`: observation -> the builder's request, answer -> ids, the current truths;
+- :mod:`.robots`: the registry (``sim``, ``replay``, adapters by entry point); :mod:`.replay`: recordings;
+- :mod:`.lift` and :mod:`.grasp`: the two executors (:mod:`.rig`: the lift rig they and the probes share);
+- :mod:`.observe`: the current truths, answer -> ids; :mod:`.step`: a step's request, made in memory;
 - :mod:`.physical`: the physics truth (who rests on whom, who moves when an object is lifted alone);
+- :mod:`.operators`: who gives the truths, judges and resets (``sim``, ``human``);
 - :mod:`.loop`: paper and closed episodes with resumable step logs; :mod:`.runner`: suites on workers;
 - :mod:`.scenarios`, :mod:`.results`, :mod:`.draw`, :mod:`.cli`: suites, tables, pictures, the command.
 

@@ -361,7 +361,8 @@ def grasp(world, oid: int, observation, rng, observe=None, hand=None) -> Outcome
     world and listed in ``dropped``.
     """
     rng_for = rng if callable(rng) else (lambda attempt: rng)
-    from unograsp.robot.lift import drop_escaped, positions_array
+    from unograsp.robot.lift import drop_escaped
+    from unograsp.robot.rig import positions_array
 
     others = [i for i in sorted(world.present) if i != oid]
     base = world.mujoco.MjData(world.model)  # the do-nothing baseline runs beside the grasp

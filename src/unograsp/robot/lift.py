@@ -12,15 +12,16 @@ from __future__ import annotations
 import numpy as np
 
 from unograsp.robot.interface import Outcome
+from unograsp.robot.rig import MOCAP
+from unograsp.robot.rig import WELD_DATA as _WELD_DATA
+from unograsp.robot.rig import mocap_ids as _ids
 
-MOCAP = "lift_mocap"
 LIFT_HEIGHT_M = 0.25
 LIFT_SECONDS = 1.0
 HOLD_SECONDS = 0.3
 SETTLE_SECONDS = 1.5  # at most; settling ends once the bin is at rest
 MIN_SETTLE_SECONDS = 0.3
 CHUNK = 5  # physics steps between mocap updates and displacement samples
-_WELD_DATA = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1]  # anchor, relative pose (identity), torque scale
 
 
 def add_lift_rig(spec, mujoco, ids: list[int]) -> None:
@@ -31,17 +32,6 @@ def add_lift_rig(spec, mujoco, ids: list[int]) -> None:
         eq = spec.add_equality(name=f"lift_weld{i}", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
                                name1=MOCAP, name2=f"obj{i}", active=False)
         eq.data[:11] = _WELD_DATA
-
-
-def _ids(world) -> tuple[int, int]:
-    mujoco = world.mujoco
-    b = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_BODY, MOCAP)
-    return b, int(world.model.body_mocapid[b])
-
-
-def positions_array(world, ids: list[int]) -> np.ndarray:
-    b = [world.objs.body[i] for i in ids]
-    return world.data.xpos[b].copy() if b else np.zeros((0, 3))
 
 
 def drop_escaped(world, keep: set[int]) -> list[int]:

@@ -41,6 +41,8 @@ from typing import Any, Callable
 from unograsp.errors import UsageError
 from unograsp.robot.interface import Outcome
 from unograsp.robot.observe import MIN_EDGE_RATIO, predicted_ids, removal_level, truth_dict, view_of
+# validate: the protocol's rule, kept importable from here (the operators' home avoids an import cycle).
+from unograsp.robot.operators import Bin, SimOperator, resets_itself, validate  # noqa: F401
 from unograsp.robot.step import StepAnswers, StepBench
 
 FAILS_IN_A_ROW = 2  # VGN/GIGA's clutter-removal rule
@@ -144,23 +146,6 @@ def _step_row(row: dict) -> dict | None:
     return row if ok else None
 
 
-def validate(ids: list[int], tr, present: list[int], target: int) -> str | None:
-    """Why a prediction is not a valid next removal (None when it is)."""
-    if not ids:
-        return "no object named (unreadable or empty answer)"
-    if 0 in ids:
-        return "names the bin or a point on no object"
-    missing = [i for i in ids if i not in present]
-    if missing:
-        return f"names objects not in the bin: {missing}"
-    if target in ids and not tr.free:
-        return "names the target while it is still obstructed"
-    wrong = [i for i in ids if i not in tr.tops]
-    if wrong:
-        return f"not top-level obstructors of the target: {wrong}"
-    return None
-
-
 @dataclass
 class EpisodeResult:
     success: bool = False
@@ -222,8 +207,6 @@ class Episode:
                  seed: int = 0, style: str = "ratio_only", on_step: Callable[[dict], None] | None = None,
                  images: Path | None = None, operator=None, truth: str = "image",
                  min_overlap: float = MIN_EDGE_RATIO):
-        from unograsp.robot.operators import Bin, SimOperator, resets_itself
-
         if truth not in ("image", "physics"):
             raise UsageError(f"--truth {truth}: choose image or physics")
         # The operator (default: the simulator's own) supplies the truths and the resets; the loop drives a Bin.

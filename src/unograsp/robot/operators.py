@@ -6,7 +6,7 @@ Two are built in (``robot run --operator``):
   the observed amodal masks under the builder's rules (:mod:`unograsp.robot.observe`,
   edges of at least ``--min-overlap``); the physics truth is the simulator's
   support graph (:mod:`unograsp.robot.physical`) when the robot offers
-  ``physics_obstructions``; a step is judged by :func:`unograsp.robot.loop.validate`
+  ``physics_obstructions``; a step is judged by :func:`validate`
   under the truth the run chose, and the bin is reset by the robot itself (the
   simulator's saved state; a replayed recording's state). It needs a robot
   whose observations carry amodal masks.
@@ -45,7 +45,7 @@ def resets_itself(robot) -> bool:
 
 
 def mechanical_fault(ids: list[int], present: list[int]) -> str | None:
-    """What is wrong with a prediction before any truth (the first checks of :func:`unograsp.robot.loop.validate`)."""
+    """What is wrong with a prediction before any truth (the first checks of :func:`validate`)."""
     if not ids:
         return "no object named (unreadable or empty answer)"
     if 0 in ids:
@@ -53,6 +53,19 @@ def mechanical_fault(ids: list[int], present: list[int]) -> str | None:
     missing = [i for i in ids if i not in present]
     if missing:
         return f"names objects not in the bin: {missing}"
+    return None
+
+
+def validate(ids: list[int], tr: Truth, present: list[int], target: int) -> str | None:
+    """Why a prediction is not a valid next removal under the truth ``tr`` (None when it is): the protocol's rule."""
+    reason = mechanical_fault(ids, present)
+    if reason is not None:
+        return reason
+    if target in ids and not tr.free:
+        return "names the target while it is still obstructed"
+    wrong = [i for i in ids if i not in tr.tops]
+    if wrong:
+        return f"not top-level obstructors of the target: {wrong}"
     return None
 
 
@@ -101,8 +114,6 @@ class SimOperator:
         return physics_truth(self.robot.physics_obstructions(target), target)
 
     def judge(self, ids: list[int], tr: Truth, present: list[int], target: int, who: str = "") -> str | None:
-        from unograsp.robot.loop import validate
-
         return validate(ids, tr, present, target)
 
     def save(self) -> Any:

@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from unograsp.robot.lift import _WELD_DATA, _ids, positions_array
+from unograsp.robot.rig import WELD_DATA as _WELD_DATA
+from unograsp.robot.rig import mocap_ids as _ids
+from unograsp.robot.rig import positions_array
 
 REST_FRACTION = 0.2  # of the upper object's weight, carried by the lower one
 MOVE_MM = 10.0  # displacement beyond the do-nothing run that counts as "moves with it"

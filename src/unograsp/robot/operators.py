@@ -2,18 +2,21 @@
 
 Two are built in (``robot run --operator``):
 
-* ``sim`` (:class:`SimOperator`): the truth is the obstruction graph of the
-  observed amodal masks under the builder's rules (:mod:`unograsp.robot.observe`),
-  a step is judged by :func:`unograsp.robot.loop.validate`, and the bin is
-  reset by the robot itself (the simulator's saved state; a replayed
-  recording's state). It needs a robot whose observations carry amodal masks.
+* ``sim`` (:class:`SimOperator`): the image truth is the obstruction graph of
+  the observed amodal masks under the builder's rules (:mod:`unograsp.robot.observe`,
+  edges of at least ``--min-overlap``); the physics truth is the simulator's
+  support graph (:mod:`unograsp.robot.physical`) when the robot offers
+  ``physics_obstructions``; a step is judged by :func:`validate`
+  under the truth the run chose, and the bin is reset by the robot itself (the
+  simulator's saved state; a replayed recording's state). It needs a robot
+  whose observations carry amodal masks.
 * ``human`` (:class:`HumanOperator`): the paper's human in the loop. At each
   observation the person types the objects that may be removed next (those
   lying on the target; nothing when the target is free); each prediction
   that names objects in the bin is judged by them (valid or not); and they
   say when they have put the bin back or taken an object out by hand. A
   robot that can reset its bin in software (``sim``, ``replay``) does it
-  itself and the person is only told.
+  itself and the person is only told. A person gives no physics truth.
 
 The loop talks to both through :class:`Bin`, which routes observing and
 executing to the robot and the rest to the operator.
@@ -25,7 +28,7 @@ import sys
 from typing import Any, TextIO
 
 from unograsp.errors import UsageError
-from unograsp.robot.observe import Truth, current_graph, truth
+from unograsp.robot.observe import MIN_EDGE_RATIO, Truth, current_graph, physics_truth, truth
 
 OPERATORS = ("sim", "human")
 
@@ -42,7 +45,7 @@ def resets_itself(robot) -> bool:
 
 
 def mechanical_fault(ids: list[int], present: list[int]) -> str | None:
-    """What is wrong with a prediction before any truth (the first checks of :func:`unograsp.robot.loop.validate`)."""
+    """What is wrong with a prediction before any truth (the first checks of :func:`validate`)."""
     if not ids:
         return "no object named (unreadable or empty answer)"
     if 0 in ids:
@@ -53,21 +56,47 @@ def mechanical_fault(ids: list[int], present: list[int]) -> str | None:
     return None
 
 
+def validate(ids: list[int], tr: Truth, present: list[int], target: int) -> str | None:
+    """Why a prediction is not a valid next removal under the truth ``tr`` (None when it is): the protocol's rule."""
+    reason = mechanical_fault(ids, present)
+    if reason is not None:
+        return reason
+    if target in ids and not tr.free:
+        return "names the target while it is still obstructed"
+    wrong = [i for i in ids if i not in tr.tops]
+    if wrong:
+        return f"not top-level obstructors of the target: {wrong}"
+    return None
+
+
+def knows_physics(robot) -> bool:
+    """Whether the robot gives the physics truth: its ``knows_physics`` when it says, else whether it has
+    ``physics_obstructions`` (the simulator; a recording of it)."""
+    flag = getattr(robot, "knows_physics", None)
+    return bool(flag) if flag is not None else callable(getattr(robot, "physics_obstructions", None))
+
+
 class SimOperator:
     """The truth from the robot's amodal masks; resets by the robot's own save/restore/remove.
 
     Args:
         robot: a robot whose observations carry a full view with amodal masks and that resets itself.
+        min_overlap: the image truth's least amodal overlap that makes an edge (``--min-overlap``).
     """
 
     name = "sim"
     asks_person = False
 
-    def __init__(self, robot):
+    def __init__(self, robot, min_overlap: float = MIN_EDGE_RATIO):
         if not resets_itself(robot):
             raise UsageError(f"--operator sim: the {type(robot).__name__} robot cannot reset its bin "
                              "(no save/restore/remove/present); use --operator human")
-        self.robot = robot
+        self.robot, self.min_overlap = robot, min_overlap
+
+    @property
+    def gives_physics(self) -> bool:
+        """Whether :meth:`physics` has a truth to give (the robot knows its physics: the simulator)."""
+        return knows_physics(self.robot)
 
     def look(self, obs, view, target: int) -> tuple[Truth, Any]:
         """The target's truth in the observed state and the graph it comes from."""
@@ -75,12 +104,16 @@ class SimOperator:
         if obs.view is None or missing:
             raise UsageError("--operator sim: the observation has no amodal masks "
                              f"(objects {missing[:5]}); the truth needs them: use --operator human")
-        graph, cut = current_graph(view)
+        graph, cut = current_graph(view, self.min_overlap)
         return truth(graph, target, cut), graph
 
-    def judge(self, ids: list[int], tr: Truth, present: list[int], target: int, who: str = "") -> str | None:
-        from unograsp.robot.loop import validate
+    def physics(self, target: int) -> Truth | None:
+        """The target's truth from the simulator's support graph in the current state (None: no physics)."""
+        if not self.gives_physics:
+            return None
+        return physics_truth(self.robot.physics_obstructions(target), target)
 
+    def judge(self, ids: list[int], tr: Truth, present: list[int], target: int, who: str = "") -> str | None:
         return validate(ids, tr, present, target)
 
     def save(self) -> Any:
@@ -106,6 +139,7 @@ class HumanOperator:
 
     name = "human"
     asks_person = True
+    gives_physics = False  # the person's answer is the truth; a run validates by it
 
     def __init__(self, robot, stdin: TextIO | None = None, stdout: TextIO | None = None):
         self.robot = robot
@@ -163,6 +197,10 @@ class HumanOperator:
         # What a person sees is the top layer: it stands for everything the target depends on.
         return Truth(tuple(tops), tuple(tops), k, k, "unknown"), None
 
+    def physics(self, target: int) -> None:
+        """No physics truth: the person's is the one truth."""
+        return None
+
     def judge(self, ids: list[int], tr: Truth, present: list[int], target: int, who: str = "") -> str | None:
         """The mechanical faults are found without asking; anything else the person judges."""
         reason = mechanical_fault(ids, present)
@@ -198,14 +236,15 @@ class HumanOperator:
         return list(self._seen)
 
 
-def make_operator(name: str, robot, stdin: TextIO | None = None, stdout: TextIO | None = None):
-    """The operator named on the command line.
+def make_operator(name: str, robot, stdin: TextIO | None = None, stdout: TextIO | None = None,
+                  min_overlap: float = MIN_EDGE_RATIO):
+    """The operator named on the command line (``min_overlap``: the sim operator's image truth).
 
     Raises:
         UsageError: an unknown name, or a robot the operator cannot work with.
     """
     if name == "sim":
-        return SimOperator(robot)
+        return SimOperator(robot, min_overlap)
     if name == "human":
         return HumanOperator(robot, stdin, stdout)
     raise UsageError(f"unknown operator {name!r}; choose one of {', '.join(OPERATORS)}")
@@ -219,11 +258,16 @@ class Bin:
 
     def __init__(self, robot, operator):
         self.robot, self.operator = robot, operator
+        self._takes_key = _takes_key(robot.execute)
 
     def observe(self):
         return self.robot.observe()
 
-    def execute(self, object_id: int, observation):
+    def execute(self, object_id: int, observation, key: tuple = ()):
+        """The robot's execution; ``key`` reaches it when its ``execute`` takes one (an adapter written
+        before the key existed still runs: nothing of its own is seeded from the key then)."""
+        if self._takes_key:
+            return self.robot.execute(object_id, observation, key=key)
         return self.robot.execute(object_id, observation)
 
     def save(self) -> Any:
@@ -240,3 +284,14 @@ class Bin:
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.robot, name)
+
+
+def _takes_key(execute) -> bool:
+    """Whether ``execute`` accepts a ``key`` keyword (or any keyword)."""
+    import inspect
+
+    try:
+        params = inspect.signature(execute).parameters.values()
+    except (TypeError, ValueError):  # a builtin without a signature: assume today's protocol
+        return True
+    return any(p.name == "key" or p.kind is inspect.Parameter.VAR_KEYWORD for p in params)

@@ -9,7 +9,10 @@ named by what happened to the bin since the start, in order (its view's
 operator took object 3 out by hand) and ``"execute 5"`` (the robot executed
 a removal of object 5, whatever came of it)); ``meta.present`` lists the
 objects in the bin. Each line of ``executions.jsonl`` is one execution:
-``{"state": [...], "object": 5, "outcome": {...}}``. Amodal masks are
+``{"state": [...], "object": 5, "outcome": {...}}``. A recording of the
+simulator also keeps each state's physics truth (``meta.physics``: target
+-> the support graph of :mod:`unograsp.robot.physical`), so ``--truth
+physics`` replays too; a recording without it gives no physics truth. Amodal masks are
 optional: with them ``--operator sim`` computes the truth as in simulation;
 without them (real data) ``--operator human`` supplies it.
 
@@ -132,15 +135,33 @@ class ReplayRobot:
                            intrinsics=v.intrinsics.to_dict() if v.intrinsics is not None else {},
                            camera_pose=v.camera_pose, words=dict(sorted(words.items())), view=v)
 
-    def execute(self, object_id: int, observation: Observation) -> Outcome:
+    def execute(self, object_id: int, observation: Observation, key: tuple = ()) -> Outcome:
+        """The recorded outcome of ``object_id`` in this state (``key`` is not needed: nothing is drawn)."""
         rec = self.executions.get((self.history, int(object_id)))
         if rec is None:
             return Outcome(False, int(object_id), attempts=0,
                            reason=f"replay: no recorded execution of object {object_id} in this state")
         out = _outcome(rec)
         self.history = self.history + (f"execute {int(object_id)}",)
-        self._present -= {int(i) for i in out.removed}
+        self._present -= {int(i) for i in (*out.removed, *out.dropped)}  # dropped objects left the bin too
         return out
+
+    @property
+    def knows_physics(self) -> bool:
+        """Whether the recording kept the simulator's physics truth (a recorded sim run does)."""
+        return any("physics" in v.meta for v in self.states.values())
+
+    def physics_obstructions(self, target: int | None = None) -> dict[int, dict[int, dict]]:
+        """The recorded physics graph of ``target`` in this state (B -> {A: why}, :mod:`unograsp.robot.physical`)."""
+        rec = self._view().meta.get("physics", {}).get(str(target))
+        if not isinstance(rec, dict):
+            raise ReplayGap(f"--robot replay: {self.folder} holds no physics truth of object {target} after "
+                            f"{list(self.history)}; --truth physics needs a recording made with it")
+        try:
+            return {int(b): {int(a): dict(w) for a, w in ws.items()} for b, ws in rec.items()}
+        except (AttributeError, TypeError, ValueError):
+            raise UsageError(f"--robot replay: {self.folder}: a damaged physics truth after "
+                             f"{list(self.history)}") from None
 
     def save(self) -> tuple:
         return self.history, frozenset(self._present)
@@ -205,11 +226,27 @@ class Recorder:
             view.meta = {**view.meta, "state": list(self.history), "present": self.robot.present()}
         return obs
 
-    def execute(self, object_id: int, observation: Observation) -> Outcome:
-        out = self.robot.execute(object_id, observation)
+    def execute(self, object_id: int, observation: Observation, key: tuple = ()) -> Outcome:
+        out = self.robot.execute(object_id, observation, key=key)
         self.executions.setdefault((self.history, int(object_id)), _outcome_dict(out))
         self.history = self.history + (f"execute {int(object_id)}",)
         return out
+
+    @property
+    def knows_physics(self) -> bool:
+        from unograsp.robot.operators import knows_physics
+
+        return knows_physics(self.robot)
+
+    def physics_obstructions(self, target: int | None = None) -> dict[int, dict[int, dict]]:
+        """The recorded robot's physics graph, kept with the current state (its view's ``meta.physics``)."""
+        graph = self.robot.physics_obstructions(target)
+        view = self.views.get(self.history)
+        if view is not None:
+            phys = {**view.meta.get("physics", {}),
+                    str(target): {str(b): {str(a): dict(w) for a, w in ws.items()} for b, ws in graph.items()}}
+            view.meta = {**view.meta, "physics": phys}
+        return graph
 
     def save(self) -> tuple:
         return self.robot.save(), self.history
@@ -224,6 +261,12 @@ class Recorder:
 
     def present(self) -> list[int]:
         return self.robot.present()
+
+    def __getattr__(self, name: str) -> Any:
+        # What else the recorded robot offers (its physics truth, its settle time) is the robot's own.
+        if name in ("robot", "__setstate__"):
+            raise AttributeError(name)
+        return getattr(self.robot, name)
 
     def write(self) -> Path:
         """The episode folder: scene.json (one view per state), the exact depths, executions.jsonl."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import json
 import os
 import subprocess
 import sys
@@ -95,3 +96,57 @@ class LocalServer:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class FakeServer(LocalServer):
+    """A JSON-over-HTTP server: records every request, answers from ``reply(path, body)``.
+
+    ``fail_first`` holds status codes to answer before any success (e.g. [429, 500]).
+    """
+
+    def __init__(self, reply, fail_first=()):
+        self.requests: list[tuple[str, dict]] = []
+        self.fail_first = list(fail_first)
+        self.reply = reply
+        server = self
+
+        class Handler(QuietHandler):
+            def do_POST(self):
+                body = json.loads(self.rfile.read(int(self.headers["Content-Length"])) or b"{}")
+                server.requests.append((self.path, body))
+                if server.fail_first:
+                    code = server.fail_first.pop(0)
+                    self._send(code, {"error": {"code": code, "message": "try again", "status": "UNAVAILABLE"}})
+                    return
+                self._send(200, server.reply(self.path, body))
+
+            def _send(self, code, payload):
+                data = json.dumps(payload).encode()
+                self.send_response(code)
+                self.send_header("Content-Type", "application/json")
+                self.send_header("Content-Length", str(len(data)))
+                self.end_headers()
+                self.wfile.write(data)
+
+        self.serve(Handler)
+
+
+#: A well-formed SoM answer the fake model servers give.
+SOM_ANSWER = "<think>Object 1 is not occluded.</think>\n<answer>[1]</answer>"
+
+
+def openai_reply(text):
+    """A reply function for :class:`FakeServer`: an OpenAI chat completion whose content is ``text``."""
+    def reply(path, body):
+        return {"id": "c1", "object": "chat.completion", "created": 0, "model": body["model"],
+                "choices": [{"index": 0, "finish_reason": "stop",
+                             "message": {"role": "assistant", "content": text}}],
+                "usage": {"prompt_tokens": 1, "completion_tokens": 1, "total_tokens": 2}}
+    return reply
+
+
+def gemini_reply(text):
+    """A reply function for :class:`FakeServer`: a Gemini generateContent answer whose text is ``text``."""
+    def reply(path, body):
+        return {"candidates": [{"content": {"role": "model", "parts": [{"text": text}]}, "finishReason": "STOP"}]}
+    return reply

@@ -4,7 +4,7 @@ Golden values: ``tests/golden/generate_seed7.json`` holds what ``_CMD`` wrote
 (4 scenes, seed 7, primitives, 160x120, 3-8 objects, MuJoCo 4.0.1, Mesa
 llvmpipe). Regenerate it on purpose, saying why in the commit, with
 
-    .venv/bin/python tests/test_sim_move.py --regenerate
+    .venv/bin/python tests/sim/test_generate_golden_output.py --regenerate
 
 What is exact and why:
 - RGB, depth, instance and per-object npz files are compared by SHA-256. They

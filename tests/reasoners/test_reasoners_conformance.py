@@ -20,7 +20,7 @@ from unograsp.traces import format_ok
 from unograsp.unobench import UnoBench
 
 from support import drawn_bench
-from test_reasoners_api import SOM_ANSWER, FakeServer, _gemini_reply, _openai_reply
+from support import SOM_ANSWER, FakeServer, gemini_reply, openai_reply
 
 HAS_HF = all(importlib.util.find_spec(m) for m in ("torch", "transformers", "torchvision"))
 
@@ -60,11 +60,11 @@ ROWS = {
                                "gpu_memory_utilization": 0.3}, None, False, HAS_VLLM),
     # any OpenAI-compatible server: a fake one here
     "openai": (lambda tpf, url: {"model": "fake-vlm", "base_url": url + "/v1", "base_delay": 0.01, "retries": 1,
-                                 "concurrency": 1}, _openai_reply(SOM_ANSWER), True,
+                                 "concurrency": 1}, openai_reply(SOM_ANSWER), True,
                importlib.util.find_spec("openai") is not None),
     # Gemini through google-genai, against a fake endpoint
     "gemini": (lambda tpf, url: {"model": "gemini-er-test", "base_url": url, "base_delay": 0.01, "rpm": 6000.0},
-               _gemini_reply(SOM_ANSWER), True, importlib.util.find_spec("google.genai") is not None),
+               gemini_reply(SOM_ANSWER), True, importlib.util.find_spec("google.genai") is not None),
 }
 
 

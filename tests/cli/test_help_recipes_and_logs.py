@@ -17,7 +17,7 @@ from unograsp import cli
 
 from support import drawn_bench
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "src"
 
 

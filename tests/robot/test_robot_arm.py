@@ -1,6 +1,6 @@
 """``--arm ur5e``: the UR5e built from its DH table, mink IK, reachability, the parked arm, a grasp with it.
 
-MuJoCo work runs in child processes, as in tests/test_robot_sim.py
+MuJoCo work runs in child processes, as in tests/robot/test_robot_sim.py
 (tests/conftest.py explains why). Hand-built bins: primitives only.
 """
 

@@ -2,7 +2,7 @@
 
 One row per case (issue 12). Every case runs `unograsp` in a subprocess, as
 a user would: the generator cases would load GL otherwise, and the same
-table measures another checkout (`python tests/test_bad_input.py --src
+table measures another checkout (`python tests/cli/test_bad_input.py --src
 OTHER/src` prints each case's exit code, to compare before and after a
 change). Cases that must be refused before any work also check that the
 output they name was not created.
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]  # tests/, where support.py lives
 SRC = TESTS.parent / "src"
 
 

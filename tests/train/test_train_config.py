@@ -14,7 +14,7 @@ from unograsp.errors import UsageError
 
 _HAVE_TRL = importlib.util.find_spec("trl") is not None
 needs_trl = pytest.mark.skipif(not _HAVE_TRL, reason="needs trl (pip install 'unograsp[train]')")
-TRAIN_DIR = Path(__file__).resolve().parents[1] / "src" / "unograsp" / "train"
+TRAIN_DIR = Path(__file__).resolve().parents[2] / "src" / "unograsp" / "train"
 REQUIRED = {"model_name_or_path": "m", "bench": "b", "output_dir": "o"}
 
 

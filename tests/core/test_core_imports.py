@@ -39,7 +39,7 @@ def _import_graph() -> dict[str, set[str]]:
     import ast
     from pathlib import Path
 
-    src = Path(__file__).resolve().parents[1] / "src"
+    src = Path(__file__).resolve().parents[2] / "src"
     paths = {".".join(p.relative_to(src).with_suffix("").parts).removesuffix(".__init__"): p
              for p in (src / "unograsp").rglob("*.py")}
     graph: dict[str, set[str]] = {m: set() for m in paths}

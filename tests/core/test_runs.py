@@ -25,7 +25,7 @@ from unograsp.runs import (JsonlLog, OutputLock, check_resume, differences, fing
 
 from support import drawn_bench
 
-SRC = Path(__file__).resolve().parents[1] / "src"
+SRC = Path(__file__).resolve().parents[2] / "src"
 
 
 @pytest.mark.parametrize("name, ok", [
@@ -350,7 +350,7 @@ def test_setup_prints_a_line_per_step(tmp_path, dev, steps):
     import shutil
 
     root = tmp_path / "repo"
-    shutil.copytree(Path(__file__).resolve().parents[1] / "scripts", root / "scripts")
+    shutil.copytree(Path(__file__).resolve().parents[2] / "scripts", root / "scripts")
     fake = tmp_path / "bin"
     fake.mkdir()
     for name in ("dpkg", "python3"):

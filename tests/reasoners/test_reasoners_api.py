@@ -16,63 +16,12 @@ import pytest
 
 from unograsp import cli
 
-from support import LocalServer, QuietHandler, drawn_bench
-
-
-class FakeServer(LocalServer):
-    """A JSON-over-HTTP server: records every request, answers from ``reply(path, body)``.
-
-    ``fail_first`` holds status codes to answer before any success (e.g. [429, 500]).
-    """
-
-    def __init__(self, reply, fail_first=()):
-        self.requests: list[tuple[str, dict]] = []
-        self.fail_first = list(fail_first)
-        self.reply = reply
-        server = self
-
-        class Handler(QuietHandler):
-            def do_POST(self):
-                body = json.loads(self.rfile.read(int(self.headers["Content-Length"])) or b"{}")
-                server.requests.append((self.path, body))
-                if server.fail_first:
-                    code = server.fail_first.pop(0)
-                    self._send(code, {"error": {"code": code, "message": "try again", "status": "UNAVAILABLE"}})
-                    return
-                self._send(200, server.reply(self.path, body))
-
-            def _send(self, code, payload):
-                data = json.dumps(payload).encode()
-                self.send_response(code)
-                self.send_header("Content-Type", "application/json")
-                self.send_header("Content-Length", str(len(data)))
-                self.end_headers()
-                self.wfile.write(data)
-
-        self.serve(Handler)
+from support import SOM_ANSWER, FakeServer, drawn_bench, gemini_reply, openai_reply
 
 
 @pytest.fixture(scope="module")
 def bench(tmp_path_factory):
     return drawn_bench(tmp_path_factory.mktemp("apibench"), 6, (3, 6), (120, 160))
-
-
-SOM_ANSWER = "<think>Object 1 is not occluded.</think>\n<answer>[1]</answer>"
-
-
-def _openai_reply(text):
-    def reply(path, body):
-        return {"id": "c1", "object": "chat.completion", "created": 0, "model": body["model"],
-                "choices": [{"index": 0, "finish_reason": "stop",
-                             "message": {"role": "assistant", "content": text}}],
-                "usage": {"prompt_tokens": 1, "completion_tokens": 1, "total_tokens": 2}}
-    return reply
-
-
-def _gemini_reply(text):
-    def reply(path, body):
-        return {"candidates": [{"content": {"role": "model", "parts": [{"text": text}]}, "finishReason": "STOP"}]}
-    return reply
 
 
 def _field(d, camel):
@@ -91,7 +40,7 @@ def _records(path):
 
 
 def test_openai_request_shape_cache_and_retries(bench, tmp_path):
-    with FakeServer(_openai_reply(SOM_ANSWER), fail_first=[429, 500]) as srv:
+    with FakeServer(openai_reply(SOM_ANSWER), fail_first=[429, 500]) as srv:
         args = ["--setting", "som", "--reasoner", "openai", "--model", "fake-vlm", "--base-url", srv.url + "/v1",
                 "--temperature", "0"]
         assert _infer(bench, tmp_path / "p.jsonl", *args) == 0
@@ -124,7 +73,7 @@ def test_openai_request_shape_cache_and_retries(bench, tmp_path):
 def test_openai_gives_up_after_retries_and_records_a_failure(bench, tmp_path):
     # a server that keeps failing: each query becomes a counted failure, nothing crashes, and a run
     # where every record failed exits 1 (it answered nothing)
-    with FakeServer(_openai_reply(SOM_ANSWER), fail_first=[500] * 100) as srv:
+    with FakeServer(openai_reply(SOM_ANSWER), fail_first=[500] * 100) as srv:
         assert _infer(bench, tmp_path / "p.jsonl", "--setting", "som", "--reasoner", "openai", "--model", "m",
                       "--base-url", srv.url + "/v1", "--retries", "1", "--limit", "2") == 1
     recs = _records(tmp_path / "p.jsonl")
@@ -134,7 +83,7 @@ def test_openai_gives_up_after_retries_and_records_a_failure(bench, tmp_path):
 def test_gemini_request_shape_and_point_mapping(bench, tmp_path):
     # Gemini answers in normalised [y, x]; the record holds original pixels (160 x 120 images)
     answer = "<think>a at (500, 250) is not occluded.</think>\n<answer>[<points 500 250>a</points>]</answer>"
-    with FakeServer(_gemini_reply(answer), fail_first=[429]) as srv:
+    with FakeServer(gemini_reply(answer), fail_first=[429]) as srv:
         assert _infer(bench, tmp_path / "g.jsonl", "--setting", "nlp", "--reasoner", "gemini",
                       "--model", "gemini-er-test", "--base-url", srv.url, "--rpm", "6000") == 0
         path, body = srv.requests[-1]
@@ -158,7 +107,7 @@ def test_gemini_request_shape_and_point_mapping(bench, tmp_path):
 
 
 def test_gemini_icl_sends_three_examples_in_its_frame(bench, tmp_path):
-    with FakeServer(_gemini_reply(SOM_ANSWER)) as srv:
+    with FakeServer(gemini_reply(SOM_ANSWER)) as srv:
         assert _infer(bench, tmp_path / "g.jsonl", "--setting", "nlp", "--reasoner", "gemini", "--icl",
                       "--base-url", srv.url, "--rpm", "6000", "--limit", "1") == 0
         _, body = srv.requests[-1]

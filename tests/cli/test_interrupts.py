@@ -19,7 +19,7 @@ import pytest
 
 from support import LocalServer, QuietHandler, drawn_bench, gl_ok, robot_scenes, run_cli
 
-SRC = Path(__file__).resolve().parents[1] / "src"
+SRC = Path(__file__).resolve().parents[2] / "src"
 EXIT_S = 10.0  # a prompt exit: seconds from the last Ctrl-C to the process being gone
 
 

@@ -40,10 +40,10 @@ class _Clock:
 
 def core_rate(views, cfg) -> tuple[dict[str, tuple[float, float]], dict[str, float]]:
     """Views per second (by CPU, by wall) of each core stage, and the per-view counts."""
-    from unograsp.bench import naming
+    from unograsp.builder import naming
     from unograsp.unobench.marks import label_points
     from unograsp.unobench import records
-    from unograsp.bench.build import process_view
+    from unograsp.builder.build import process_view
     from unograsp.obstruction import compute_graph
     from unograsp.traces import STYLES
 
@@ -153,7 +153,7 @@ def _generated_set(args, scene_root: Path):
 
 def run_set(name: str, make, args, tmp: Path) -> None:
     """Print the core and full-build rates of one set of views."""
-    from unograsp.bench.build import BuildConfig, build
+    from unograsp.builder.build import BuildConfig, build
 
     cfg = BuildConfig(scenes="", out="", images=False, max_paths=args.max_paths)
     scene_root = tmp / name / "scenes"

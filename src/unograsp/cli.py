@@ -23,7 +23,7 @@ import threading
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "generate": ("unograsp.sources.synthetic.cli", "generate synthetic cluttered-bin scenes with MuJoCo"),
-    "build": ("unograsp.bench.cli", "build a UNOBench-layout benchmark from scenes"),
+    "build": ("unograsp.builder.cli", "build a UNOBench-layout benchmark from scenes"),
     "infer": ("unograsp.infer", "run a reasoner over a benchmark split, resumable"),
     "eval": ("unograsp.evaluation.cli", "evaluate predictions against ground truth"),
     "plan": ("unograsp.plan", "plan which objects to remove to grasp a target in one image"),

@@ -11,8 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
-from unograsp.bench import naming
-from unograsp.bench.build import BuildConfig, build
+from unograsp.builder import naming
+from unograsp.builder.build import BuildConfig, build
 from unograsp.obstruction import compute_graph
 from unograsp.query import DIFFICULTIES, target_query
 from unograsp.scene import load_scene, save_scene
@@ -201,7 +201,7 @@ def test_hf_export_of_a_gt_without_scene_ids(built, tmp_path):
     # the released small-test GT (1,800 rows) has no scene_id: the export writes nulls, not a bare KeyError
     import shutil
 
-    from unograsp.bench import export
+    from unograsp.builder import export
 
     bench, _, _ = built
     copy = tmp_path / "bench"
@@ -217,7 +217,7 @@ def test_hf_export_of_a_gt_without_scene_ids(built, tmp_path):
 
 
 def test_hf_export_round_trips(built, tmp_path):
-    from unograsp.bench import export
+    from unograsp.builder import export
 
     bench, _, _ = built
     out = export.export(bench, tmp_path / "hf")

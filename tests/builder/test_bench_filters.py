@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from unograsp.bench.build import BuildConfig, build
+from unograsp.builder.build import BuildConfig, build
 from unograsp.cli import main
 from unograsp.scene import ObjectInstance, Scene, View, save_scene
 

@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from unograsp.bench import naming
+from unograsp.builder import naming
 from unograsp.unobench.marks import label_points
-from unograsp.bench.som import draw_marks
+from unograsp.builder.som import draw_marks
 
 
 def _map(shape, boxes):

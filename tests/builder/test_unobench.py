@@ -8,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 
-from unograsp.bench.build import BuildConfig, build
+from unograsp.builder.build import BuildConfig, build
 from unograsp.scene import save_scene
 from unograsp.unobench import Record, UnoBench, UnoBenchError, layout
 

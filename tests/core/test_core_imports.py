@@ -91,8 +91,8 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 def test_no_import_cycle_between_files_or_folders():
     graph = _import_graph()
     assert _cycles(graph) == []  # files
-    folder = lambda m: m.split(".")[1] if m.count(".") else m  # noqa: E731 - unograsp.bench.build -> bench
+    folder = lambda m: m.split(".")[1] if m.count(".") else m  # noqa: E731 - unograsp.builder.build -> builder
     folders: dict[str, set[str]] = {}
     for mod, deps in graph.items():
         folders.setdefault(folder(mod), set()).update(folder(d) for d in deps if folder(d) != folder(mod))
-    assert _cycles(folders) == []  # e.g. bench -> unobench -> sources -> bench
+    assert _cycles(folders) == []  # e.g. builder -> unobench -> sources -> builder

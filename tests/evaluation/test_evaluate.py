@@ -61,7 +61,7 @@ def test_schema_keys_and_fractions():
     assert set(res["groups"]) == {"No-Occ", "Easy", "Medium", "Hard"}
     assert set(res["coverage"]) == {"gt", "predicted", "scored"}
     for g in res["groups"].values():
-        # exactly DESIGN.md's per-group keys
+        # exactly the per-group keys of the --json schema (docs/INTERFACES.md)
         assert set(g) == {"n", "SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED"}
         assert all(v is None or 0.0 <= v <= 1.0 for k, v in g.items() if k != "n")
     assert res["protocol"] == "official" and res["setting"] == "som"

@@ -72,7 +72,7 @@ def _rows(path: Path) -> list[dict]:
 
 def _builder_folder(view, graph, folder: Path, scenario_id: str, seed: int):
     """What robot steps wrote before: a one-image bench made by process_view + assemble, every name given a query."""
-    from unograsp.bench.build import BuildConfig, assemble, process_view
+    from unograsp.builder.build import BuildConfig, assemble, process_view
     from unograsp.query import ViewQueries
     from unograsp.scene import View
 

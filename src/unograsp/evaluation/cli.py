@@ -3,7 +3,7 @@
 Prints one table per protocol (per difficulty: n, SR-P, SR-R, SR-F1, OP, OR,
 F1_rel, MP_NED as percentages; Balanced SR-F1; coverage; parse failures) and
 what could not be used (broken lines, unknown ids, duplicates, missing masks).
-``--json OUT`` writes the DESIGN.md schema with fractions in [0, 1]; with
+``--json OUT`` writes the schema of docs/INTERFACES.md with fractions in [0, 1]; with
 ``--protocol both`` the official object is written with the strict one under
 its extra key ``"strict"``. ``--per-query OUT.jsonl`` writes one record per
 scored query (docs/INTERFACES.md).

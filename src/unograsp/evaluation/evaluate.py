@@ -252,7 +252,7 @@ def evaluate(
             for callers that only want the aggregates).
 
     Returns:
-        The ``--json`` schema of DESIGN.md plus the counters named in the module
+        The ``--json`` schema of docs/INTERFACES.md plus the counters named in the module
         docstring, ``empty_groups`` (groups without a scored query, which count 0
         in Balanced SR-F1) and ``queries`` (the per-query records).
 

@@ -19,7 +19,7 @@ written with :mod:`unograsp.traces`, the writer the data uses.
 
 Thresholds were tuned on the train split of a generated bench with
 ``benchmarks/bench_geometric.py --tune``; quality and latency figures are in
-``benchmarks/results_reason.md``.
+``benchmarks/RESULTS.md`` (its "Reasoners" appendix).
 """
 
 from __future__ import annotations

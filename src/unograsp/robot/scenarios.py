@@ -2,7 +2,7 @@
 
 The default is a suite like the paper's: 30 scenarios, 10 each Easy, Medium
 and Hard, from the top camera. Targets and their difficulty come from the
-builder itself (:func:`unograsp.bench.build.process_view`, the benchmark's
+builder itself (:func:`unograsp.builder.build.process_view`, the benchmark's
 filters included), and the prompt uses the builder's name of the target:
 "grasp the red box". Each scene gives at most one scenario per level, so a
 suite spreads over scenes.
@@ -30,7 +30,7 @@ def _top_view(scene):
 
 def candidates(scene_dir: Path, seed: int) -> list[dict]:
     """Every Easy/Medium/Hard target of one scene's top view, as scenario rows."""
-    from unograsp.bench.build import BuildConfig, process_view
+    from unograsp.builder.build import BuildConfig, process_view
     from unograsp.scene import load_scene
 
     scene = load_scene(scene_dir)

@@ -3,8 +3,8 @@
 :class:`StepBench` makes, with the builder's own functions and nothing
 written, what ``unograsp build`` would write for the observed view (spec
 §1-4): the SoM marks at the builder's label points
-(:func:`unograsp.unobench.marks.label_points`, :func:`unograsp.bench.som.draw_marks`),
-the builder's names (:func:`~unograsp.bench.naming.assign_names`), the VQA
+(:func:`unograsp.unobench.marks.label_points`, :func:`unograsp.builder.som.draw_marks`),
+the builder's names (:func:`~unograsp.builder.naming.assign_names`), the VQA
 records of the target (:func:`unograsp.unobench.records.som_record` /
 :func:`~unograsp.unobench.records.nlp_record`, the template drawn by
 :func:`~unograsp.unobench.records.template_index` for the scenario), and the
@@ -50,7 +50,7 @@ class StepBench:
     """
 
     def __init__(self, view: View, graph, root: Path, scenario_id: str, seed: int = 0, style: str = "ratio_only"):
-        from unograsp.bench import naming
+        from unograsp.builder import naming
         from unograsp.unobench.marks import label_points
 
         self.view, self.graph, self.root = view, graph, Path(root)
@@ -104,7 +104,7 @@ class StepBench:
 
     @cached_property
     def _som(self) -> np.ndarray:
-        from unograsp.bench.som import draw_marks
+        from unograsp.builder.som import draw_marks
 
         return draw_marks(self.view.rgb, self.points)
 

@@ -14,7 +14,7 @@ SFT computes the loss on the completion only; GRPO drops the completion and
 hands every other column to the reward functions as keyword arguments.
 
 Coordinates: NLP traces hold pixels of the original image, while Qwen2.5-VL
-speaks in pixels of the processor-resized image (STACK.md). With
+speaks in pixels of the processor-resized image (sides multiples of 28). With
 ``point_frame="resized"`` (the default) the targets are rewritten into the
 resized frame with the same min/max pixels the reasoner uses at inference, and
 ``point_scale`` (original / resized, per axis) lets the reward map the model's

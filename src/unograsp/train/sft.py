@@ -4,7 +4,7 @@ Loss on the completion only (prompt-completion data, ``completion_only_loss``),
 vision tower frozen, images at the inference min/max pixels. ``max_length``
 (the paper's 8192) truncates the joined prompt + completion from the right,
 so image placeholders in the prompt survive whenever the prompt is shorter;
-``max_length: null`` (STACK.md's advice) turns truncation off altogether.
+``max_length: null`` turns truncation off altogether (images are thousands of tokens).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Instance-id maps (``annotations/image_{id:06d}.npy``): the one loader and its cache.
 
-Maps are memory-mapped (as STACK.md measures: a cached map costs little
+Maps are memory-mapped (measured: a cached map costs little
 memory and a lookup reads only the pages it touches), through ``mmap`` and
 ``np.frombuffer`` with each distinct ``.npy`` header parsed once, which costs
 a fifth of ``np.load(mmap_mode="r")`` per file. The reader, the evaluator, the report and the

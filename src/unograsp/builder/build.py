@@ -17,8 +17,8 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from unograsp.bench import naming, splits, stats
-from unograsp.bench.som import draw_marks
+from unograsp.builder import naming, splits, stats
+from unograsp.builder.som import draw_marks
 from unograsp.difficulty import NO_OCC
 from unograsp.errors import UsageError
 from unograsp.obstruction import compute_graph
@@ -400,7 +400,7 @@ def _build(cfg: BuildConfig, console, out: Path) -> dict[str, Any]:
               "summary": done["summary"]}
     write_json(out / "build_config.json", config)
     if cfg.hf_export:
-        from unograsp.bench import export
+        from unograsp.builder import export
 
         export.export(out)
     return done

@@ -36,8 +36,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace):
     """Validate the flags into a BuildConfig; bad values raise UsageError."""
-    from unograsp.bench.build import BuildConfig
-    from unograsp.bench.splits import parse_ratio
+    from unograsp.builder.build import BuildConfig
+    from unograsp.builder.splits import parse_ratio
 
     try:
         ratio = parse_ratio(args.split)
@@ -69,7 +69,7 @@ def config_from_args(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from unograsp.bench import build, stats
+    from unograsp.builder import build, stats
 
     cfg = config_from_args(args)
     console = Console(stderr=True)

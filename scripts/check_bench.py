@@ -1,7 +1,7 @@
 """Check a built benchmark against the core on the scenes it was built from, and print its distribution.
 
 Usage:
-    python benchmarks/check_bench.py BENCH SCENES
+    python scripts/check_bench.py BENCH SCENES
 
 For every GT row: equal to the core's target query on the view's graph. For
 every train/val SoM and NLP record: the target text parses back (official and
@@ -44,7 +44,7 @@ def _check_records(bench: Path, split: str, rows: dict, by_id: dict, bad: Counte
 
 
 def _check_names(bench: Path, by_id: dict, bad: Counter) -> None:
-    from unograsp.bench import naming
+    from unograsp.builder import naming
 
     table = json.loads((bench / "meta_data/name_for_all.json").read_text())
     for view in by_id.values():

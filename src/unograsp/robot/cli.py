@@ -54,6 +54,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "both are logged")
     r.add_argument("--min-overlap", type=float, default=0.01,
                    help="image truth: the least amodal overlap that makes an edge (default 0.01, the spec's)")
+    r.add_argument("--defer-below", type=float, default=0.0, metavar="P",
+                   help="a reasoner whose answer confidence is below P defers the step to the operator, who "
+                        "answers it; counted apart from invalid steps. Reasoners that give no confidence never "
+                        "defer (default 0: never; docs/ROBOT.md)")
     r.add_argument("--limit", type=int, help="only the first N scenarios")
     r.add_argument("--workers", type=int, default=1, help="worker processes (or Ray CPUs)")
     r.add_argument("--backend", choices=("local", "ray"), default="local", help="where scenarios run")
@@ -126,6 +130,8 @@ def _check_run(args, suite: dict) -> list:
         raise UsageError(f"--min-overlap {args.min_overlap}: must be between 0 and 1")
     if args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
+    if not 0.0 <= args.defer_below <= 1.0:  # NaN fails too
+        raise UsageError(f"--defer-below {args.defer_below}: must be between 0 and 1")
     if args.icl and not args.icl_bench:
         raise UsageError("--icl needs --icl-bench (a benchmark whose train split gives the examples)")
     spec.check_flags(args)
@@ -187,7 +193,7 @@ def _identity(args, specs: list, suite_path: Path, root: str, scene_names: list[
                                                                 if k not in _NOT_IN_IDENTITY}} for s in specs],
                        mode=args.mode, executor=args.executor, arm=args.arm, robot=args.robot, operator=args.operator,
                        setting=args.setting, seed=args.seed, images=not args.no_images, icl=icl,
-                       truth=args.truth, min_overlap=args.min_overlap, seeds=args.seeds)
+                       truth=args.truth, min_overlap=args.min_overlap, seeds=args.seeds, defer_below=args.defer_below)
 
 
 def _start(args, out: Path, identity: dict) -> None:
@@ -245,9 +251,9 @@ def _run_locked(args, out: Path, suite: dict, specs: list) -> int:
             "out": str(out), "truth": args.truth, "min_overlap": args.min_overlap,
             "setting": args.setting, "seed": args.seed, "images": not args.no_images, "animate": args.animate,
             "workers": args.workers, "backend": args.backend, "specs": specs, "robot": args.robot,
-            "operator": args.operator, "record": str(Path(args.record).resolve()) if args.record else None}
+            "operator": args.operator, "defer_below": args.defer_below, "record": str(Path(args.record).resolve()) if args.record else None}
     meta = {"robot": args.robot, "operator": args.operator, "arm": args.arm, "truth": args.truth,
-            "min_overlap": args.min_overlap, "setting": args.setting}
+            "min_overlap": args.min_overlap, "setting": args.setting, "defer_below": args.defer_below}
     seeds = [args.seed + k for k in range(args.seeds)]
     order = {s["id"]: k for k, s in enumerate(suite["scenarios"])}
     t0 = time.perf_counter()

@@ -10,6 +10,19 @@ reasoner's own removals make its next state, and an episode ends when the
 target is lifted, when the steps its obstructors need (plus 3 for failed
 tries) are spent, or after 2 failed grasps in a row.
 
+``defer_below`` P (``robot run --defer-below``): a reasoner whose answer
+confidence (a :class:`~unograsp.reasoners.confidence.ScoredOutput`'s) is
+below P defers the step instead of acting, and the operator answers it.
+A deferral is neither a valid nor an invalid step: it costs a person's
+time, not the scene. In paper mode the deferring reasoner stays in; when
+the target is obstructed nothing is executed for it (the operator's
+removal of the correct obstructor follows, as after every step), and when
+the target is free the operator names the target, which is executed and
+decides the episode as the reasoner's own grasp would. In closed mode the
+operator names the correct next removal (the first free obstructor, or the
+target when it is free), which is executed in the reasoner's episode. A
+reasoner that gives no confidence (None) never defers; P = 0 never defers.
+
 Both truths (image and physics) are logged at every step; ``truth`` picks
 the one that validates. Executions are keyed by what they are (scenario,
 episode kind, the executions that made the state, step, object), never by
@@ -85,7 +98,8 @@ class Contestant:
     answers: StepAnswers = field(default_factory=StepAnswers)
     _built: Any = None
 
-    def answer(self, step: StepBench, target: int, setting: str) -> str:
+    def answer(self, step: StepBench, target: int, setting: str) -> tuple[str, float | None]:
+        """The reasoner's text for ``target`` at ``step`` and its answer confidence (None when it gives none)."""
         from unograsp.reasoners.failures import FailedOutput
 
         if self._built is None:
@@ -93,15 +107,18 @@ class Contestant:
         reasoner = self._built
         req = step.request(target, setting, reasoner)
         if req is None:
-            return ""
+            return "", None
         self.answers.step = step
         try:
             out = reasoner.reason([req])[0]
         except Exception as exc:  # noqa: BLE001 - a reasoner that breaks is an invalid step, not a crash
-            return f"[reasoner error: {type(exc).__name__}: {exc}]"
+            return f"[reasoner error: {type(exc).__name__}: {exc}]", None
         finally:
             self.answers.step = None
-        return "" if isinstance(out, FailedOutput) else str(out)
+        if isinstance(out, FailedOutput):
+            return "", None
+        conf = getattr(out, "confidence", None)  # a ScoredOutput's; any other text has none
+        return str(out), None if conf is None else float(conf)
 
     def close(self) -> None:
         if self._built is not None and hasattr(self._built, "close"):
@@ -155,6 +172,8 @@ class EpisodeResult:
     removals_needed: int = 0
     steps: int = 0
     valid_steps: int = 0
+    deferrals: int = 0  # steps the reasoner deferred to the operator (--defer-below)
+    confident_steps: int = 0  # steps whose answer came with a confidence
     grasps: int = 0
     grasp_successes: int = 0
     fails_in_row: int = 0
@@ -171,7 +190,8 @@ class EpisodeResult:
     def to_dict(self) -> dict:
         return {"success": self.success, "status": self.status, "failure": self.failure, "level": self.level,
                 "removals_needed": self.removals_needed, "steps": self.steps,
-                "valid_steps": self.valid_steps, "grasps": self.grasps, "grasp_successes": self.grasp_successes,
+                "valid_steps": self.valid_steps, "deferrals": self.deferrals,
+                "confident_steps": self.confident_steps, "grasps": self.grasps, "grasp_successes": self.grasp_successes,
                 "extra_removals": self.extra_removals, "out_of_order": self.out_of_order, "dropped": self.dropped,
                 "cleared": None if self.cleared is None else round(self.cleared, 4),
                 "disturbance_mm": [round(x, 3) for x in self.disturbance_mm],
@@ -206,9 +226,12 @@ class Episode:
     def __init__(self, robot, scenario: Scenario, contestants: list[Contestant], log: StepLog, setting: str = "som",
                  seed: int = 0, style: str = "ratio_only", on_step: Callable[[dict], None] | None = None,
                  images: Path | None = None, operator=None, truth: str = "image",
-                 min_overlap: float = MIN_EDGE_RATIO):
+                 min_overlap: float = MIN_EDGE_RATIO, defer_below: float = 0.0):
         if truth not in ("image", "physics"):
             raise UsageError(f"--truth {truth}: choose image or physics")
+        if not 0.0 <= defer_below <= 1.0:
+            raise UsageError(f"--defer-below {defer_below}: must be between 0 and 1")
+        self.defer_below = float(defer_below)
         # The operator (default: the simulator's own) supplies the truths and the resets; the loop drives a Bin.
         self.operator = operator if operator is not None else SimOperator(robot, min_overlap)
         if truth == "physics" and not getattr(self.operator, "gives_physics", False):
@@ -268,18 +291,36 @@ class Episode:
             return old["invalid_reason"]  # a person is not asked twice about a logged step
         return self.operator.judge(ids, tr, present, target, who=name)
 
-    def _ask(self, c: Contestant, episode: str, step: int, folder: StepBench, obs) -> tuple[str, float, dict | None]:
+    def _ask(self, c: Contestant, episode: str, step: int, folder: StepBench,
+             obs) -> tuple[str, float, dict | None, float | None]:
+        """(text, seconds reasoning, the logged row when replayed, confidence): a logged step is not asked again."""
         row = self.log.rows.get((episode, step, c.name))
         self._asked = (c.name, row)
         self.seconds_image = 0.0
         if row is not None:
-            return row["output"], row["seconds"]["reason"] if "seconds" in row else row["seconds_reason"], row
+            secs = row["seconds"]["reason"] if "seconds" in row else row["seconds_reason"]
+            return row["output"], secs, row, row.get("confidence")  # the logged confidence: deferrals replay exactly
         written = folder.seconds_written
         t = time.perf_counter()
-        text = c.answer(folder, self.sc.target, self.setting)
+        text, conf = c.answer(folder, self.sc.target, self.setting)
         # The step's image file (written once, by the first reasoner that opens one) is part of observing.
         self.seconds_image = folder.seconds_written - written
-        return text, time.perf_counter() - t - self.seconds_image, None
+        return text, time.perf_counter() - t - self.seconds_image, None, conf
+
+    def defers(self, conf: float | None) -> bool:
+        """Whether an answer of confidence ``conf`` is deferred (never without a confidence, never at P = 0)."""
+        return conf is not None and conf < self.defer_below
+
+    def _judge_deferred(self, ids, tr, present) -> str | None:
+        """What the deferred prediction would have been judged (logged only; a person is not asked about it)."""
+        if self.operator.asks_person:
+            return None
+        return self.operator.judge(ids, tr, present, self.sc.target, who="")
+
+    @staticmethod
+    def _operator_pick(tr, target: int) -> int:
+        """The operator's answer to a deferred step: the correct next removal."""
+        return target if tr.free else sorted(tr.tops)[0]
 
     def _execute(self, key: tuple, oid: int, obs, start=None) -> tuple[Outcome, float, float]:
         """The execution ``key`` (made once, then shared): (outcome, seconds executing, seconds restoring).
@@ -370,28 +411,45 @@ class Episode:
             present = self.robot.present()  # the step's bin, whatever the executions below do to the live one
             for c in active:
                 r = res[c.name]
-                text, t_reason, old = self._ask(c, "paper", step, look.folder, look.obs)
+                text, t_reason, old, conf = self._ask(c, "paper", step, look.folder, look.obs)
                 r.seconds["render"] += self.seconds_image
                 ids = predicted_ids(text, self.setting, self.sc.target, look.obs.instance_map)
-                reason = self.judge(ids, tr, present, self.sc.target)
+                deferred = self.defers(conf)
+                extra = {"confidence": conf, "deferred": deferred}
+                if deferred:
+                    # The operator answers: nothing of the reasoner's is executed; a free target is named
+                    # by the operator and executed (it decides the episode), else the operator's removal follows.
+                    reason = None
+                    extra["would_be_invalid"] = self._judge_deferred(ids, tr, present)
+                    act = [self.sc.target] if tr.free else []
+                    extra["operator_named"] = self._operator_pick(tr, self.sc.target)
+                else:
+                    reason = self.judge(ids, tr, present, self.sc.target)
+                    act = ids[:1] if reason is None else []
                 outcome, t_exec, t_reset = None, 0.0, 0.0
-                if reason is None:
-                    key = ("paper", step, ids[0])
+                if act:
+                    key = ("paper", step, act[0])
                     if old is not None and old.get("outcome") is not None and key not in self._done:
                         # Replayed: the logged outcome; the world is restored below as after any execution.
                         outcome = Outcome(**old["outcome"])
                         self._done[key] = (old["outcome"], saved, 0.0)
                     else:
-                        outcome, t_exec, t_reset = self._execute(key, ids[0], look.obs, start=saved)
+                        outcome, t_exec, t_reset = self._execute(key, act[0], look.obs, start=saved)
                 secs = {"reason": t_reason, "execute": t_exec, "reset": t_reset}
-                self._record("paper", step, c, text, ids, reason, look, outcome, secs, old)
+                self._record("paper", step, c, text, ids, reason, look, outcome, secs, old, extra)
                 for k, v in secs.items():
                     r.seconds[k] += v
                 r.steps += 1
+                r.confident_steps += int(conf is not None)
                 if reason is not None:
                     r.fail("invalid reasoning", f"invalid at step {step}: {reason}")
                     continue
-                r.valid_steps += 1
+                if deferred:
+                    r.deferrals += 1
+                else:
+                    r.valid_steps += 1
+                if outcome is None:
+                    continue  # deferred while the target is obstructed: the operator's removal follows
                 r.grasps += 1
                 r.grasp_successes += int(outcome.success)
                 r.dropped += len(outcome.dropped)
@@ -399,7 +457,7 @@ class Episode:
                     r.disturbance_mm.append(outcome.disturbance_settled_mm)
                 # A failed grasp of an obstructor is physical, not reasoning: it is counted (grasp success)
                 # and the operator's removal goes on; only the target's grasp decides the episode.
-                if ids[0] == self.sc.target:
+                if act[0] == self.sc.target:
                     if outcome.success:
                         r.success, r.status = True, "target grasped"
                     else:
@@ -455,16 +513,23 @@ class Episode:
                 r.fail("step budget", f"step budget exhausted ({len(needed)} obstructors + target + "
                                       f"{EXTRA_STEPS} failed tries)")
                 break
-            text, t_reason, old = self._ask(c, episode, step, look.folder, look.obs)
+            text, t_reason, old, conf = self._ask(c, episode, step, look.folder, look.obs)
             r.seconds["render"] += self.seconds_image
             ids = predicted_ids(text, self.setting, self.sc.target, look.obs.instance_map)
             present = self.robot.present()
-            reason = self.judge(ids, tr, present, self.sc.target)
+            deferred = self.defers(conf)
+            named = ids
+            if deferred:  # the operator names the correct next removal, executed in this episode
+                reason = None
+                named = [self._operator_pick(tr, self.sc.target)]
+                would = self._judge_deferred(ids, tr, present)
+            else:
+                reason = self.judge(ids, tr, present, self.sc.target)
             secs = {"reason": t_reason, "execute": 0.0, "reset": 0.0}
             outcome, tried = None, []
             # Beyond the paper: whatever names an object in the bin is executed, valid or not; when the
             # first named object has no grasp candidate, the next named one is tried.
-            for oid in [i for i in ids if i in present]:
+            for oid in [i for i in named if i in present]:
                 key = ("closed", history, step, oid)
                 outcome, t_exec, t_reset = self._execute(key, oid, look.obs)
                 secs["execute"] += t_exec
@@ -480,12 +545,17 @@ class Episode:
                     ooo = not tr.free
                 else:
                     ooo = oid in tr.ancestors and oid not in tr.tops
-            extra = {"skipped_no_candidate": tried[:-1], "out_of_order": ooo}
+            extra = {"skipped_no_candidate": tried[:-1], "out_of_order": ooo, "confidence": conf,
+                     "deferred": deferred}
+            if deferred:
+                extra |= {"would_be_invalid": would, "operator_named": named[0]}
             self._record(episode, step, c, text, ids, reason, look, outcome, secs, old, extra)
             for k, v in secs.items():
                 r.seconds[k] += v
             r.steps += 1
-            r.valid_steps += int(reason is None)
+            r.confident_steps += int(conf is not None)
+            r.deferrals += int(deferred)
+            r.valid_steps += int(reason is None and not deferred)
             step += 1
             if outcome is None:
                 r.fails_in_row += 1

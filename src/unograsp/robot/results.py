@@ -9,7 +9,14 @@ mode), extra and out-of-order removals and drops per episode, disturbance
 of the other objects (mean and p90, mm, over executions that moved
 something), what failed each failed episode (``failures``), and the time
 per step split into build, render, truth, reason (the planning time),
-execute, reset and settle. ``--seeds K`` runs combine with
+execute, reset and settle. With ``--defer-below`` (``defer_below`` in
+results.json): each reasoner's deferrals (count, share of its steps,
+episodes with one) and, beside the success with the operator's help
+(the level figures), ``unaided``: the same levels with every episode that
+deferred a step counted as failed; ``gives_confidence`` false says a
+reasoner gave no confidence and so never deferred. Step validity is over
+the steps the reasoner answered itself (deferred ones are neither valid nor
+invalid). ``--seeds K`` runs combine with
 :func:`combine_seeds`: the mean over seeds and a 95 % interval (Student t).
 """
 
@@ -30,11 +37,20 @@ def _frac(a: float, b: float) -> float | None:
     return round(a / b, 4) if b else None
 
 
-def _levels(rows: list[dict], level_of) -> dict:
+def _succeeded(e: dict) -> bool:
+    return bool(e["result"]["success"])
+
+
+def _unaided(e: dict) -> bool:
+    """Succeeded without deferring a step to the operator."""
+    return bool(e["result"]["success"]) and not e["result"].get("deferrals", 0)
+
+
+def _levels(rows: list[dict], level_of, won=_succeeded) -> dict:
     entry, fracs = {}, []
     for lvl in ALL_LEVELS:
         sel = [e for e in rows if level_of(e) == lvl]
-        s = _frac(sum(e["result"]["success"] for e in sel), len(sel))
+        s = _frac(sum(won(e) for e in sel), len(sel))
         if lvl == "No-Occ" and not sel:
             continue  # a column only when the truth found free targets
         entry[lvl] = {"n": len(sel), "success": s}
@@ -59,7 +75,13 @@ def aggregate(episodes: list[dict], mode: str, executor: str, seed: int, n_scena
         steps = sum(r["steps"] for r in res)
         grasps = sum(r["grasps"] for r in res)
         dist = [d for r in res for d in r["disturbance_mm"]]
-        entry["step_validity"] = _frac(sum(r["valid_steps"] for r in res), steps)
+        deferred = sum(r.get("deferrals", 0) for r in res)
+        entry["step_validity"] = _frac(sum(r["valid_steps"] for r in res), steps - deferred)
+        if "defer_below" in meta:
+            entry["unaided"] = _levels(rows, lambda e: e["result"].get("level") or e["difficulty"], won=_unaided)
+            entry["deferrals"] = {"count": deferred, "per_step": _frac(deferred, steps),
+                                  "episodes": sum(bool(r.get("deferrals", 0)) for r in res),
+                                  "gives_confidence": any(r.get("confident_steps", 0) for r in res)}
         entry["grasp_success"] = _frac(sum(r["grasp_successes"] for r in res), grasps)
         cleared = [r["cleared"] for r in res if r.get("cleared") is not None]
         entry["cleared"] = round(float(np.mean(cleared)), 4) if cleared else None
@@ -134,13 +156,21 @@ def _fails(f: dict) -> str:
 def table_rows(results: dict) -> tuple[list[str], list[list[str]]]:
     """Header and rows of the paper's table plus the extra columns."""
     levels = [lvl for lvl in ALL_LEVELS if any(lvl in e for e in results["reasoners"].values())]
-    head = ["reasoner", *levels, "Average", "step valid %", "grasp %", "cleared %", "extra", "out of order",
+    defer = bool(results.get("defer_below"))  # the deferral columns only where a run could defer
+    head = ["reasoner", *levels, "Average", *(("Average unaided", "deferred steps %") if defer else ()),
+            "step valid %", "grasp %", "cleared %", "extra", "out of order",
             "dropped", "disturb. mean / p90 mm", "s/step (reason)", "failures"]
     rows = []
     for name, e in results["reasoners"].items():
         d = e["disturbance_mm"]
         t = e["seconds_per_step"] or {}
-        rows.append([name, *(_pct(e[lvl]["success"]) if lvl in e else "-" for lvl in (*levels, "Average")),
+        cells = []
+        if defer:
+            f = e.get("deferrals") or {}
+            cells = [_pct((e.get("unaided") or {}).get("Average", {}).get("success")),
+                     f"{_pct(f.get('per_step'))} ({f.get('count', 0)})" if f.get("gives_confidence")
+                     else "never (no confidence)"]
+        rows.append([name, *(_pct(e[lvl]["success"]) if lvl in e else "-" for lvl in (*levels, "Average")), *cells,
                      _pct(e["step_validity"]), _pct(e["grasp_success"]), _pct(e.get("cleared")),
                      _num(e["extra_removals"]), _num(e.get("out_of_order")), _num(e.get("dropped")),
                      f"{_num(d['mean'], '{:.1f}')} / {_num(d['p90'], '{:.1f}')}",
@@ -169,6 +199,9 @@ def seed_rows(combined: dict) -> tuple[list[str], list[list[str]]]:
 
 def _title(results: dict) -> str:
     extra = ", ".join(f"{k} {results[k]}" for k in ("robot", "arm", "truth", "min_overlap") if k in results)
+    if results.get("defer_below"):
+        extra += f", defer below {results['defer_below']} (success with the operator's help; unaided: an episode " \
+                 "that deferred counts as failed)"
     return (f"Robot, {results['mode']} mode, {results['executor']} executor, {results['scenarios']} scenarios"
             + (f" ({extra})" if extra else ""))
 

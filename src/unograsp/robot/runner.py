@@ -79,7 +79,7 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
                          seed=opts["seed"], images=images, operator=make_operator(opts.get("operator", "sim"), robot,
                                                                                   min_overlap=opts.get(
                                                                                       "min_overlap", MIN_EDGE_RATIO)),
-                         truth=opts.get("truth", "image"))
+                         truth=opts.get("truth", "image"), defer_below=opts.get("defer_below", 0.0))
             ep.seconds_build = time.perf_counter() - t
             try:
                 if opts["mode"] == "paper":

@@ -190,3 +190,19 @@ def test_cli_records_defer_below_and_a_resume_with_another_p_is_refused(tmp_path
                                                        "gives_confidence": False}  # the oracle gives none
     again = _cli(tmp_path, "--defer-below", "0.25")  # part of the run's identity: not resumed under another P
     assert again.returncode == 2 and "defer_below" in again.stderr, again.stderr
+
+
+@pytest.mark.parametrize("p, columns", [
+    (0.5, True),   # a run that could defer: the over-seeds table gives unaided success and the deferral rate
+    (0.0, False),  # P = 0: the over-seeds table as without --defer-below
+])
+def test_over_seeds_table_gives_the_deferral_figures_when_p_is_set(p, columns):
+    from unograsp.robot.results import combine_seeds, seed_rows
+
+    rows = [_ep("learned", True, 2, 1, 1, 2), _ep("learned", True, 2, 2, 0, 2)]
+    per_seed = [dict(aggregate(rows, "paper", "lift", s, 2, defer_below=p), seed=s) for s in (0, 1)]
+    head, table = seed_rows(json.loads(json.dumps(combine_seeds(per_seed), sort_keys=True)))
+    cell = dict(zip(head, table[0]))
+    assert ("Average_unaided" in cell) is columns and ("deferred_per_step" in cell) is columns
+    if columns:
+        assert cell["Average_unaided"] == "50.0 ± 0.0" and cell["deferred_per_step"] == "25.0 ± 0.0"

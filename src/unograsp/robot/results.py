@@ -107,6 +107,12 @@ SEED_FIGURES = {"Average": ("Average", "success"), "Easy": ("Easy", "success"), 
                 "Hard": ("Hard", "success"), "step_validity": ("step_validity",),
                 "grasp_success": ("grasp_success",), "cleared": ("cleared",),
                 "disturbance_mean_mm": ("disturbance_mm", "mean")}
+# Beside them when the run could defer (defer_below > 0).
+DEFER_FIGURES = {"Average_unaided": ("unaided", "Average", "success"), "deferred_per_step": ("deferrals", "per_step")}
+
+
+def _figures(results: dict) -> dict:
+    return SEED_FIGURES | DEFER_FIGURES if results.get("defer_below") else SEED_FIGURES
 
 
 def interval(values: list[float]) -> dict:
@@ -129,7 +135,7 @@ def combine_seeds(per_seed: list[dict]) -> dict:
     out["reasoners"] = {}
     for name in first["reasoners"]:
         fig = {}
-        for label, path in SEED_FIGURES.items():
+        for label, path in _figures(first).items():
             vals = []
             for r in per_seed:
                 x = r["reasoners"].get(name)
@@ -180,11 +186,12 @@ def table_rows(results: dict) -> tuple[list[str], list[list[str]]]:
 
 def seed_rows(combined: dict) -> tuple[list[str], list[list[str]]]:
     """Header and rows of the over-seeds table: mean ± 95 % half-width, in %."""
-    head = ["reasoner", *SEED_FIGURES]
+    figures = list(_figures(combined))
+    head = ["reasoner", *figures]
     rows = []
     for name, fig in combined["reasoners"].items():
         cells = []
-        for label in SEED_FIGURES:  # in the header's order (results.json stores its keys sorted)
+        for label in figures:  # in the header's order (results.json stores its keys sorted)
             v = fig[label]
             scale = 1.0 if label.endswith("_mm") else 100.0
             if v["mean"] is None:

@@ -1,7 +1,7 @@
 """Robot suite tables and timings: oracle and geometric, lift and grasp, paper and closed mode, both truths.
 
     python benchmarks/bench_robot.py [--scenes DIR] [--out DIR] [--n 30] [--workers 2] [--seeds 3]
-                                     [--truths image,physics] [--md OUT.md]
+                                     [--truths image,physics] [--md OUT.md] [--defer-below P]
 
 Makes robot-ready scenes when DIR holds none (60 scenes, seed 1, primitives
 and household, 10-22 objects, top view at 640x480), a suite of --n scenarios
@@ -10,7 +10,8 @@ under each truth with `unograsp robot run --seeds K` in a fresh process each
 and prints, per run: the paper's table with the extra columns and the
 over-seeds table, wall and CPU time (the children's user + system) with the
 load average before and after, and the per-step time split. ``--md`` writes
-the same as the markdown section of benchmarks/RESULTS.md.
+the same as the markdown section of benchmarks/RESULTS.md. ``--defer-below P``
+is passed to every run (docs/ROBOT.md, "Deferring").
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ def main() -> None:
     ap.add_argument("--pairs", default="paper:lift,closed:lift,paper:grasp,closed:grasp")
     ap.add_argument("--truths", default="image,physics")
     ap.add_argument("--md", help="write the markdown section here")
+    ap.add_argument("--defer-below", default="0", help="robot run --defer-below P for every run (default 0: never)")
     args = ap.parse_args()
     scenes, out = Path(args.scenes), Path(args.out)
     if not any(scenes.glob("scene_*/DONE")):
@@ -85,7 +87,7 @@ def main() -> None:
             _cli("robot", "run", "--suite", str(suite),
                  *[x for r in args.reasoners.split(",") for x in ("--reasoner", r)], "--mode", mode,
                  "--executor", executor, "--truth", truth, "--seeds", str(args.seeds), "--out", str(run),
-                 "--workers", str(args.workers), "--quiet", "--no-images")
+                 "--workers", str(args.workers), "--quiet", "--no-images", "--defer-below", args.defer_below)
             wall, cpu, l1 = time.perf_counter() - t0, _cpu() - c0, _load()
             results = json.loads((run / "results.json").read_text())
             table = markdown_table(results)

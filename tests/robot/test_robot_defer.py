@@ -85,7 +85,8 @@ def test_a_deferred_step_logs_what_its_answer_would_have_been_judged(tmp_path):
     # Steps 0 and 1: the target named while obstructed (would be invalid); step 2: the target is free (would be valid).
     assert ["still obstructed" in (row["would_be_invalid"] or "") for row in rows] == [True, True, False]
     assert [row["operator_named"] for row in rows] == [3, 2, 1]
-    assert all(row["valid"] and row["deferred"] and row["confidence"] == 0.2 for row in rows)
+    # neither valid nor invalid: the operator answered
+    assert all(row["valid"] is None and row["deferred"] and row["confidence"] == 0.2 for row in rows)
 
 
 @pytest.mark.parametrize("script, p, executed, deferrals, valid", [

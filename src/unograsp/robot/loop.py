@@ -362,6 +362,9 @@ class Episode:
                           "physics": None if look.physics is None else truth_dict(look.physics)},
                "executed": outcome is not None, "outcome": outcome.to_dict() if outcome is not None else None,
                "seconds": {k: round(v, 4) for k, v in seconds.items()}, **(extra or {})}
+        deferred = bool((extra or {}).get("deferred"))
+        if deferred:
+            row["valid"] = None  # neither valid nor invalid: the operator answered
         if old is None:
             self.log.append(row)
         if self.images is not None:
@@ -372,7 +375,8 @@ class Episode:
             image = self.images / self.sc.id / f"{episode.replace(':', '-')}_{step:02d}_{c.name}.png"
             if old is None or not png_ok(image):  # a resumed step's image is redrawn when it is not whole
                 save_step_image(image, look.obs, ids, self._chosen(look), self.sc.target,
-                                f"{c.name} step {step}: {'valid' if reason is None else 'INVALID'}")
+                                f"{c.name} step {step}: "
+                                + ("DEFERRED" if deferred else "valid" if reason is None else "INVALID"))
         if old is not None:
             row = old
         self.on_step(row)

@@ -251,7 +251,8 @@ def _run_locked(args, out: Path, suite: dict, specs: list) -> int:
             "out": str(out), "truth": args.truth, "min_overlap": args.min_overlap,
             "setting": args.setting, "seed": args.seed, "images": not args.no_images, "animate": args.animate,
             "workers": args.workers, "backend": args.backend, "specs": specs, "robot": args.robot,
-            "operator": args.operator, "defer_below": args.defer_below, "record": str(Path(args.record).resolve()) if args.record else None}
+            "operator": args.operator, "defer_below": args.defer_below,
+            "record": str(Path(args.record).resolve()) if args.record else None}
     meta = {"robot": args.robot, "operator": args.operator, "arm": args.arm, "truth": args.truth,
             "min_overlap": args.min_overlap, "setting": args.setting, "defer_below": args.defer_below}
     seeds = [args.seed + k for k in range(args.seeds)]

@@ -1,9 +1,7 @@
 """The one way to run units of work: in this process, on a local process pool, or as Ray tasks.
 
-:func:`run_units` is what ``generate`` and ``build`` call (and what ``robot
-run`` is shaped to: ``run_units(partial(run_scenario, root=..., opts=...),
-scenarios, backend=..., workers=..., on_result=lambda s, rows: on_rows(rows),
-initializer=..., cleanup=...)``): the same function per unit whatever the
+:func:`run_units` is what ``generate``, ``build`` and ``robot run`` call
+(one scene, one scene's views, one scenario a unit): the same function per unit whatever the
 backend (``--backend local|ray``), at most ``workers`` units in flight on a
 pool, results handed over in the order they complete, and a worker process
 that dies costs only the unit that killed it (its siblings in flight are
@@ -11,8 +9,8 @@ rerun alone on a fresh pool, and the one that kills that one too is
 reported as crashed).
 
 Pools stop at once on Ctrl-C and leave no process behind. A terminal sends
-Ctrl-C (SIGINT) to every process of the foreground group, workers included: each would print its own KeyboardInterrupt traceback,
-and a pool whose workers died that way can hang the parent's exit join. So
+Ctrl-C (SIGINT) to every process of the foreground group, workers included:
+each would print its own KeyboardInterrupt traceback, and a pool whose workers died that way can hang the parent's exit join. So
 workers are started with SIGINT blocked (the signal mask survives fork and
 exec), only the parent handles it, and on any exception the parent
 terminates its workers instead of waiting for their running tasks.

@@ -149,42 +149,18 @@ def _close_worker() -> None:
 
 
 def run_all(suite: dict, opts: dict, on_rows) -> None:
-    """Run every scenario (``opts['workers']`` processes, or Ray); ``on_rows`` gets each scenario's rows."""
-    scs, root, workers = suite["scenarios"], suite["scenes"], int(opts.get("workers", 1))
-    if opts.get("backend") == "ray":
-        from unograsp.errors import require
+    """Run every scenario (``opts['workers']`` processes, or Ray); ``on_rows`` gets each scenario's rows.
 
-        ray = require("ray", "ray")
-        started = not ray.is_initialized()
-        if started:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-        try:
-            task = ray.remote(num_cpus=1)(run_scenario)
-            refs = [task.remote(s, root, opts) for s in scs]
-            pending = list(refs)
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                on_rows(ray.get(done[0]))
-        finally:
-            if started:
-                ray.shutdown()
-        return
-    if workers <= 1:
-        try:
-            for s in scs:
-                on_rows(run_scenario(s, root, opts))
-        finally:
-            _close_worker()
-        return
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, wait
+    Through :func:`unograsp.workers.run_units`, the one runner of generate, build
+    and robot run: in this process with one worker, else a pool of spawned
+    processes (Ctrl-C ends it at once; what is logged stays and a rerun resumes)
+    or Ray tasks. Rows come in completion order; the caller sorts them.
+    """
+    from functools import partial
 
-    from unograsp.workers import WorkerPool
+    from unograsp.workers import run_units
 
-    # Ctrl-C or a broken worker ends the pool at once (WorkerPool); what is logged stays, and a rerun resumes.
-    with WorkerPool(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
-        futs = {pool.submit(run_scenario, s, root, opts) for s in scs}
-        while futs:
-            done, futs = wait(futs, return_when=FIRST_COMPLETED)
-            for f in done:
-                on_rows(f.result())
+    run_units(partial(run_scenario, scenes_root=suite["scenes"], opts=opts), suite["scenarios"],
+              backend=opts.get("backend") or "local", workers=int(opts.get("workers", 1)),
+              ray_address=opts.get("ray_address"), on_result=lambda _scenario, rows: on_rows(rows),
+              initializer=_init_worker, cleanup=_close_worker)

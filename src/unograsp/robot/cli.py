@@ -62,7 +62,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--workers", type=int, default=1, help="worker processes (or Ray CPUs)")
     r.add_argument("--backend", choices=("local", "ray"), default="local", help="where scenarios run")
     r.add_argument("--no-images", action="store_true", help="no per-step images")
-    r.add_argument("--animate", action="store_true", help="a GIF per scenario (needs imageio)")
+    r.add_argument("--animate", action="store_true", help="GIFs (needs imageio): one per scenario of its step images, and one per "
+                        "executed removal, the hand or arm acting seen from an oblique camera, 320x240, frames "
+                        "every 60 ms of simulated time (OUT/images/SCENARIO/EPISODE_stepN_OBJECT.gif)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--restart", action="store_true",
                    help="discard the steps and results already in --out instead of resuming them")

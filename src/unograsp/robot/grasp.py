@@ -351,14 +351,14 @@ def _attempt(world, jaw: _Jaw, oid: int, c: Candidate, on_chunk) -> tuple[bool, 
     return False, f"rose {risen * 1000:.0f} mm, {'held' if held else 'not held'} between the jaws"
 
 
-def grasp(world, oid: int, observation, rng, observe=None, hand=None) -> Outcome:
+def grasp(world, oid: int, observation, rng, observe=None, hand=None, frames=None) -> Outcome:
     """Plan on the observation, grasp and lift; retry (re-planned on ``observe()``) up to 2 times.
 
     ``rng``: a generator for every attempt, or ``rng(attempt)`` giving each attempt its own (the simulated
     robot seeds each from the execution's key and the attempt number). ``hand`` is the jaw that does it:
     the floating one by default, or an arm's (:class:`unograsp.robot.arm.ArmHand`).
     An object that leaves the bin without being held (the target thrown out included) is taken out of the
-    world and listed in ``dropped``.
+    world and listed in ``dropped``. ``frames``: called after every chunk (``robot run --animate``).
     """
     rng_for = rng if callable(rng) else (lambda attempt: rng)
     from unograsp.robot.lift import drop_escaped
@@ -374,6 +374,8 @@ def grasp(world, oid: int, observation, rng, observe=None, hand=None) -> Outcome
         world.mujoco.mj_step(world.model, base, nstep=5)
         gap = np.linalg.norm(positions_array(world, others) - base.xpos[[world.objs.body[i] for i in others]], axis=1)
         worst[0] = max(worst[0], float(gap.max()) * 1000.0 if len(gap) else 0.0)
+        if frames is not None:
+            frames()  # reads the state between chunks (robot.film), never steps
 
     obs, attempts, reason = observation, 0, "no grasp candidate (too wide, or no free space for the fingers)"
     ok = False

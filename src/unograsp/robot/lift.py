@@ -54,7 +54,8 @@ def _speeds_at_rest(world, data, ids: list[int]) -> bool:
                 < cfg.rest_ang)
 
 
-def _lockstep(world, oid: int, others: list[int], height: float, seconds: float) -> tuple[list[float], float]:
+def _lockstep(world, oid: int, others: list[int], height: float, seconds: float,
+              frames=None) -> tuple[list[float], float]:
     """The lift and a do-nothing copy of the bin stepped side by side; (largest gap after each chunk, rise).
 
     The settling phase ends when the lifted bin is at rest (after ``MIN_SETTLE_SECONDS``), or after
@@ -94,6 +95,8 @@ def _lockstep(world, oid: int, others: list[int], height: float, seconds: float)
         m.body_gravcomp[body] = 0.0
         mujoco.mj_step(m, base, nstep=CHUNK)
         m.body_gravcomp[body] = g
+        if frames is not None:
+            frames()  # reads the state between chunks (robot.film), never steps
         gaps.append(float(np.linalg.norm(d.xpos[bodies] - base.xpos[bodies], axis=1).max()) * 1000.0
                     if bodies else 0.0)
         if k + CHUNK >= n_min and _speeds_at_rest(world, d, [i for i in others if i in world.present]):
@@ -101,7 +104,7 @@ def _lockstep(world, oid: int, others: list[int], height: float, seconds: float)
     return gaps, risen
 
 
-def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_SECONDS) -> Outcome:
+def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_SECONDS, frames=None) -> Outcome:
     """Weld-lift ``oid`` and take it out of the bin; the others' displacement is measured against doing nothing.
 
     A pinned object does not come up: when others rest on it, or lifting it
@@ -113,7 +116,7 @@ def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_S
     difference would blame the lift for motion that happens anyway: a copy
     of the bin runs beside the lift without the weld, and each object's
     displacement is its distance from where it would be; settling stops once
-    the bin is at rest (0.3 to 1.5 s).
+    the bin is at rest (0.3 to 1.5 s). ``frames``: called after every chunk (``robot run --animate``).
     """
     from unograsp.robot.physical import at_state
 
@@ -125,7 +128,7 @@ def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_S
                 else f"lifting it moves {', '.join(f'{a} ({mm:.0f} mm)' for a, mm in sorted(moved.items()))}")
         return Outcome(False, oid, reason=f"pinned: {what}", stage="pinned")
     others = [i for i in sorted(world.present) if i != oid]
-    gaps, risen = _lockstep(world, oid, others, height, seconds)
+    gaps, risen = _lockstep(world, oid, others, height, seconds, frames)
     dragged = drop_escaped(world, keep=set())
     ok = risen >= 0.10
     return Outcome(ok, oid, removed=[oid] + dragged, dropped=dragged, disturbance_max_mm=float(max(gaps, default=0.0)),

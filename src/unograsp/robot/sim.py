@@ -62,6 +62,7 @@ class SimRobot:
         from unograsp.sim.world import World
 
         self.executor, self.camera, self.seed = executor, camera, seed
+        self.films: Path | None = None  # robot run --animate: a GIF per execution under this folder (robot.film)
         if arm == "ur5e":
             from unograsp.robot import arm as ur5e
 
@@ -123,16 +124,29 @@ class SimRobot:
         t = time.perf_counter()
         if object_id not in self.world.present:
             return Outcome(False, object_id, reason="not in the bin", attempts=0, stage="no_candidate")
+        film = None
+        if self.films is not None and key:
+            from unograsp.robot.film import Film
+
+            w = self.world
+            film = Film(w, renderer_for(w.width, w.height, w.shadows), arm=self.hand is not None)
+            film()  # the bin before the execution
         if self.executor == "lift":
-            out = lift.lift(self.world, object_id)
+            out = lift.lift(self.world, object_id, frames=film)
         else:
             words = [_seed_word(self.seed), *(_seed_word(k) for k in (key or ("", object_id)))]
 
             def rng(attempt: int) -> np.random.Generator:
                 return np.random.default_rng(np.random.SeedSequence([*words, attempt]))
 
-            out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe, hand=self.hand)
+            out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe, hand=self.hand,
+                              frames=film)
         out.seconds = time.perf_counter() - t
+        if film is not None:
+            from unograsp.robot.film import film_name
+            from unograsp.runs import safe_name
+
+            film.save(self.films / safe_name(str(key[0]), "scenario id") / film_name(key))
         return out
 
     def physics_obstructions(self, target: int | None = None) -> dict[int, dict[int, dict]]:

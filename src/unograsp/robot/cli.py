@@ -11,6 +11,7 @@ per-step images under OUT/images/.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import sys
 import time
@@ -62,9 +63,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--workers", type=int, default=1, help="worker processes (or Ray CPUs)")
     r.add_argument("--backend", choices=("local", "ray"), default="local", help="where scenarios run")
     r.add_argument("--no-images", action="store_true", help="no per-step images")
-    r.add_argument("--animate", action="store_true", help="GIFs (needs imageio): one per scenario of its step images, and one per "
-                        "executed removal, the hand or arm acting seen from an oblique camera, 320x240, frames "
-                        "every 60 ms of simulated time (OUT/images/SCENARIO/EPISODE_stepN_OBJECT.gif)")
+    r.add_argument("--animate", action="store_true",
+                   help="GIFs (needs imageio): one per scenario of its step images, and one per executed removal, "
+                        "the hand or arm acting seen from an oblique camera, 320x240, frames every 60 ms "
+                        "of simulated time (OUT/images/SCENARIO/EPISODE_stepNN_OBJECT.gif)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--restart", action="store_true",
                    help="discard the steps and results already in --out instead of resuming them")
@@ -147,6 +149,8 @@ def _check_run(args, suite: dict) -> list:
         from unograsp.robot.arm import require_mink
 
         require_mink()
+    if args.animate and importlib.util.find_spec("imageio") is None:
+        raise UsageError("--animate needs imageio; install the robot extra: pip install -e '.[robot]'")
     return specs
 
 

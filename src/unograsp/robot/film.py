@@ -35,8 +35,8 @@ class Film:
         b = world.bin_spec
         span = max(b.half_x, b.half_y)
         # Oblique, from the side facing the arm's base (it stands at -y), so the arm is seen reaching in.
-        self.cam.lookat[:] = (0.0, -0.15 if arm else 0.0, 0.2 if arm else 0.08)
-        self.cam.distance = max(1.6, 6.0 * span) if arm else max(0.6, 4.0 * span)
+        self.cam.lookat[:] = (0.0, -0.12 if arm else 0.0, 0.15 if arm else 0.05)
+        self.cam.distance = max(1.1, 4.5 * span) if arm else max(0.5, 3.4 * span)
         self.cam.azimuth, self.cam.elevation = 45.0 if arm else 60.0, -50.0  # steep enough to see over the walls
         self.opt = mj.MjvOption()  # the default groups (0-2): bin, objects, jaw and arm geoms; sites hidden
         self.width = min(SIZE[0], world.width)

@@ -18,6 +18,7 @@ from unograsp.robot.interface import Observation, Outcome
 from unograsp.scene import Intrinsics, ObjectInstance, View
 
 _RENDERERS: dict[tuple, object] = {}  # one GL context per process and image size
+STILL = ("pinned", "no_candidate", "unplannable")  # outcomes of a hand that never moved: no film (--animate)
 
 
 def renderer_for(width: int, height: int, shadows: bool):
@@ -142,7 +143,7 @@ class SimRobot:
             out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe, hand=self.hand,
                               frames=film)
         out.seconds = time.perf_counter() - t
-        if film is not None:
+        if film is not None and out.stage not in STILL:
             from unograsp.robot.film import film_name
             from unograsp.runs import safe_name
 

@@ -34,7 +34,7 @@ class Film:
         self.cam.type = mj.mjtCamera.mjCAMERA_FREE
         b = world.bin_spec
         span = max(b.half_x, b.half_y)
-        # Oblique, from the side facing the arm's base (it stands at -y), so the arm is seen reaching in.
+        # Oblique over the bin; with the arm wider and shifted toward its base (at -y): the whole arm in frame.
         self.cam.lookat[:] = (0.0, -0.12 if arm else 0.0, 0.15 if arm else 0.05)
         self.cam.distance = max(1.1, 4.5 * span) if arm else max(0.5, 3.4 * span)
         self.cam.azimuth, self.cam.elevation = 45.0 if arm else 60.0, -50.0  # steep enough to see over the walls
@@ -50,14 +50,10 @@ class Film:
         self.images.append(self._render())
 
     def _render(self) -> np.ndarray:
-        r, mj, w = self.renderer, self.mj, self.world
+        r, w = self.renderer, self.world
         if getattr(r, "_model", None) is not w.model:
             r.set_model(w.model)
-        # updateScene reads model and data only; segmentation off, as the observation's RGB pass leaves it.
-        mj.mjv_updateScene(w.model, w.data, self.opt, None, self.cam, mj.mjtCatBit.mjCAT_ALL, r.scn)
-        r._segment(False)
-        rgb, _ = r._read(self.width, self.height, rgb=True, depth=False)
-        return np.ascontiguousarray(rgb)
+        return r.render_rgb(w.data, self.cam, self.width, self.height, self.opt)
 
     def durations_ms(self) -> list[float]:
         """Each frame's simulated duration in milliseconds (the last one held :data:`LAST_HOLD_MS`)."""
@@ -66,7 +62,10 @@ class Film:
         return [g if g > 0 else FRAME_SECONDS * 1000.0 for g in gaps] + [LAST_HOLD_MS] * bool(self.times)
 
     def save(self, out: Path) -> bool:
-        """Write the animated GIF (imageio; durations in ms, as imageio 2.28+ reads them); False if no frames."""
+        """Write the animated GIF; False when it has no frames.
+
+        Durations go in milliseconds, as imageio 2.38's pillow plugin reads them.
+        """
         import imageio.v3 as iio
 
         from unograsp.runs import write_bytes_atomic

@@ -149,6 +149,18 @@ class Renderer:
         _, raw = self._read(x1 - x0, y1 - y0, rgb=False, depth=True)
         return raw
 
+    def render_rgb(self, data, camera, width: int, height: int, opt=None) -> np.ndarray:
+        """A shaded RGB image of the state from any ``MjvCamera`` (a free one too), at most the buffer's size.
+
+        It reads model and data only (``robot run --animate`` films executions with it between physics steps).
+        """
+        mujoco = self.mujoco
+        mujoco.mjv_updateScene(self._model, data, opt or self.opt, None, camera, mujoco.mjtCatBit.mjCAT_ALL,
+                               self.scn)
+        self._segment(False)
+        rgb, _ = self._read(min(width, self.width), min(height, self.height), rgb=True, depth=False)
+        return np.ascontiguousarray(rgb)
+
     def render(self, data, cam_id: int, cam: CameraSpec, geom_inst: np.ndarray,
                object_geoms: dict[int, np.ndarray]) -> RenderedView:
         """Render one view of the current state."""

@@ -60,7 +60,7 @@ class QwenPrompter:
         return map_points(text, from_resized(image_size(path), resized or self.resized(path)))
 
 
-def _load_images(paths: list[str]):
+def load_images(paths: list[str]):
     from PIL import Image
 
     out = []
@@ -155,7 +155,7 @@ class QwenHFReasoner(BaseReasoner):
         for req in requests:
             msgs, paths = self.prompter.conversation(req)
             texts.append(self.processor.apply_chat_template(msgs, tokenize=False, add_generation_prompt=True))
-            images.extend(_load_images(paths))
+            images.extend(load_images(paths))
             last_image.append(len(images) - 1)
         inputs = self.processor(text=texts, images=images, padding=True, return_tensors="pt",
                                 size={"shortest_edge": self.min_pixels, "longest_edge": self.max_pixels})

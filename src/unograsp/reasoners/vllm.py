@@ -17,7 +17,7 @@ from unograsp.reasoners import register
 from unograsp.reasoners.base import DEFAULT_MAX_NEW_TOKENS, BaseReasoner, Request
 from unograsp.reasoners.icl import Example
 from unograsp.reasoners.frames import QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
-from unograsp.reasoners.qwen_hf import QwenPrompter, _load_images
+from unograsp.reasoners.qwen_hf import QwenPrompter, load_images
 
 
 def vllm_inputs(processor: Any, prompter: QwenPrompter, requests: list[Request]) -> list[dict]:
@@ -26,7 +26,7 @@ def vllm_inputs(processor: Any, prompter: QwenPrompter, requests: list[Request])
     for req in requests:
         msgs, paths = prompter.conversation(req)
         text = processor.apply_chat_template(msgs, tokenize=False, add_generation_prompt=True)
-        out.append({"prompt": text, "multi_modal_data": {"image": _load_images(paths)}})
+        out.append({"prompt": text, "multi_modal_data": {"image": load_images(paths)}})
     return out
 
 

@@ -135,7 +135,10 @@ def _init_worker() -> None:
 
     # Ctrl-C is the parent's to handle: it stops the workers itself, so they print no tracebacks of their own.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    os.environ.setdefault("LP_NUM_THREADS", "1")
+    # "0": llvmpipe rasterizes in the calling thread. With "1" every frame is handed to a helper thread and
+    # waited for; the robot renders dozens of small frames per step, and on a busy machine that hand-off
+    # cost about 70 ms of wall time per observation for the same CPU (same pixels either way).
+    os.environ.setdefault("LP_NUM_THREADS", "0")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 

@@ -43,6 +43,24 @@ def _contestants_cached(opts: dict) -> list[Contestant]:
     return _WORKER["contestants"]
 
 
+def needs_rgb(opts: dict) -> bool:
+    """Whether anything in the run reads an observation's RGB frame (a simulator may skip rendering it).
+
+    Step images, animations and recordings do, and so does any reasoner that takes ``rgb`` or opens its
+    image file (an unknown factory without these class attributes is assumed to).
+    """
+    from unograsp import reasoners
+
+    if opts.get("images", True) or opts.get("animate") or opts.get("record"):
+        return True
+    reasoners.available()
+    for spec in opts["specs"]:
+        f = reasoners.factory(spec.name)
+        if "rgb" in getattr(f, "inputs", {"rgb"}) or getattr(f, "reads_image_file", True):
+            return True
+    return False
+
+
 def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
     """Every episode of one scenario; returns rows {scenario, difficulty, reasoner, result}."""
     from unograsp.robot import robots
@@ -63,6 +81,8 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
             ctx = robots.RobotContext(scene_dir, dict(sc_dict), executor=opts["executor"], arm=opts.get("arm", "none"),
                                       seed=opts["seed"], camera=sc_dict.get("camera", "top"))
             robot = robots.make(opts.get("robot", "sim"), ctx)
+            if hasattr(robot, "render_rgb"):
+                robot.render_rgb = needs_rgb(opts)
             recorder = None
             if opts.get("record"):
                 from unograsp.robot.operators import resets_itself

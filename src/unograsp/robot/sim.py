@@ -62,6 +62,10 @@ class SimRobot:
         from unograsp.sim.world import World
 
         self.executor, self.camera, self.seed = executor, camera, seed
+        # Whether observations carry the shaded RGB frame. The runner turns it off when nothing of the run
+        # reads it (no step images, no recording, reasoners that take only depth, instances and names): its
+        # shadow pass is most of a view's rendering, and the truth and the reasoners' inputs are unchanged.
+        self.render_rgb = True
         if arm == "ur5e":
             from unograsp.robot import arm as ur5e
 
@@ -96,7 +100,7 @@ class SimRobot:
     # ------------------------------------------------------------ robot
     def observe(self) -> Observation:
         w = self.world
-        rv = w.render(renderer_for(w.width, w.height, w.shadows), self.camera)
+        rv = w.render(renderer_for(w.width, w.height, w.shadows), self.camera, rgb=self.render_rgb)
         cam = w.cams[self.camera]
         fx, fy, cx, cy = cam.intrinsics(w.width, w.height)
         intr = Intrinsics(fx, fy, cx, cy, w.width, w.height)

@@ -25,7 +25,7 @@ HIDDEN = 5  # the group every other geom goes to for an object's own render
 
 @dataclass
 class RenderedView:
-    rgb: np.ndarray  # HxWx3 uint8
+    rgb: np.ndarray | None  # HxWx3 uint8 (None when not asked for)
     depth: np.ndarray  # HxW float32 metres, 0 = background / beyond far
     instance_map: np.ndarray  # HxW int32, 0 = background or bin
     amodal: dict[int, tuple[tuple[int, int, int, int], np.ndarray, np.ndarray]]  # id -> (bbox, mask, depth)
@@ -150,14 +150,20 @@ class Renderer:
         return raw
 
     def render(self, data, cam_id: int, cam: CameraSpec, geom_inst: np.ndarray,
-               object_geoms: dict[int, np.ndarray]) -> RenderedView:
-        """Render one view of the current state."""
+               object_geoms: dict[int, np.ndarray], rgb: bool = True) -> RenderedView:
+        """Render one view of the current state.
+
+        ``rgb=False`` skips the shaded frame (its shadow pass is most of a view's cost) for a caller
+        that reads only depth, instances and amodal masks; those are the same pixels either way.
+        """
         model = self._model
         extent = float(model.stat.extent)
         w, h = self.width, self.height
         self._update(data, cam_id)
-        self._segment(False)
-        rgb, _ = self._read(w, h, rgb=True, depth=False)
+        colour = None
+        if rgb:
+            self._segment(False)
+            colour, _ = self._read(w, h, rgb=True, depth=False)
         self._segment(True)
         seg, raw = self._read(w, h, rgb=True, depth=True)
         code = seg[:, :, 0].astype(np.int32) | (seg[:, :, 1].astype(np.int32) << 8) | (seg[:, :, 2].astype(np.int32) << 16)
@@ -198,5 +204,5 @@ class Renderer:
         finally:
             model.geom_group[:] = saved
         self._segment(False)
-        return RenderedView(rgb=np.ascontiguousarray(rgb), depth=depth, instance_map=instance_map, amodal=amodal,
-                            fixed_pixels=fixed)
+        colour = None if colour is None else np.ascontiguousarray(colour)
+        return RenderedView(rgb=colour, depth=depth, instance_map=instance_map, amodal=amodal, fixed_pixels=fixed)

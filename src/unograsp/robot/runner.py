@@ -171,6 +171,12 @@ def _close_worker() -> None:
     close_renderers()
 
 
+def _expected_cost(sc: dict) -> tuple:
+    """A scenario's likely run time, for ordering: the removals it needs, then how many objects it holds."""
+    return (int(sc.get("k_max") or 0), int(sc.get("num_objects") or 0), {"Hard": 2, "Medium": 1}.get(
+        sc.get("difficulty"), 0))
+
+
 def run_all(suite: dict, opts: dict, on_rows) -> None:
     """Run every scenario (``opts['workers']`` processes, or Ray); ``on_rows`` gets each scenario's rows."""
     scs, root, workers = suite["scenarios"], suite["scenes"], int(opts.get("workers", 1))
@@ -206,7 +212,9 @@ def run_all(suite: dict, opts: dict, on_rows) -> None:
 
     # Ctrl-C or a broken worker ends the pool at once (WorkerPool); what is logged stays, and a rerun resumes.
     with WorkerPool(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
-        futs = {pool.submit(run_scenario, s, root, opts) for s in scs}
+        # Longest first (Hard, many objects): a long scenario started last would leave the other workers idle
+        # at the end. Results do not depend on the order (rows are gathered as workers finish anyway).
+        futs = {pool.submit(run_scenario, s, root, opts) for s in sorted(scs, key=_expected_cost, reverse=True)}
         while futs:
             done, futs = wait(futs, return_when=FIRST_COMPLETED)
             for f in done:

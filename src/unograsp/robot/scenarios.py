@@ -33,9 +33,10 @@ def candidates(scene_dir: Path, seed: int) -> list[dict]:
     from unograsp.bench.build import BuildConfig, process_view
     from unograsp.scene import load_scene
 
-    scene = load_scene(scene_dir)
+    # No RGB and no image files: the targets and levels come from the masks and depth alone.
+    scene = load_scene(scene_dir, with_rgb=False)
     view = _top_view(scene)
-    res = process_view(view, BuildConfig(scenes="", out="", seed=seed))
+    res = process_view(view, BuildConfig(scenes="", out="", seed=seed, images=False))
     if not res.kept:
         return []
     assets = {int(o["id"]): o["asset"] for o in scene.objects}

@@ -98,9 +98,10 @@ class SimRobot:
             grasp.park_jaw(self.world)
 
     # ------------------------------------------------------------ robot
-    def observe(self) -> Observation:
+    def observe(self, amodal: bool = True) -> Observation:
+        """The camera's frame; ``amodal=False``: without the amodal masks (a grasp's re-planning reads none)."""
         w = self.world
-        rv = w.render(renderer_for(w.width, w.height, w.shadows), self.camera, rgb=self.render_rgb)
+        rv = w.render(renderer_for(w.width, w.height, w.shadows), self.camera, rgb=self.render_rgb, amodal=amodal)
         cam = w.cams[self.camera]
         fx, fy, cx, cy = cam.intrinsics(w.width, w.height)
         intr = Intrinsics(fx, fy, cx, cy, w.width, w.height)
@@ -135,7 +136,9 @@ class SimRobot:
             def rng(attempt: int) -> np.random.Generator:
                 return np.random.default_rng(np.random.SeedSequence([*words, attempt]))
 
-            out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe, hand=self.hand)
+            # Re-planning reads depth and the visible instances only: no amodal masks to render for it.
+            out = grasp.grasp(self.world, object_id, observation, rng, observe=lambda: self.observe(amodal=False),
+                              hand=self.hand)
         out.seconds = time.perf_counter() - t
         return out
 

@@ -150,11 +150,12 @@ class Renderer:
         return raw
 
     def render(self, data, cam_id: int, cam: CameraSpec, geom_inst: np.ndarray,
-               object_geoms: dict[int, np.ndarray], rgb: bool = True) -> RenderedView:
+               object_geoms: dict[int, np.ndarray], rgb: bool = True, amodal: bool = True) -> RenderedView:
         """Render one view of the current state.
 
-        ``rgb=False`` skips the shaded frame (its shadow pass is most of a view's cost) for a caller
-        that reads only depth, instances and amodal masks; those are the same pixels either way.
+        ``rgb=False`` skips the shaded frame (its shadow pass is most of a view's cost) and
+        ``amodal=False`` the per-object renders, for a caller that reads only depth and instances;
+        what is rendered is the same pixels either way.
         """
         model = self._model
         extent = float(model.stat.extent)
@@ -171,12 +172,12 @@ class Renderer:
         instance_map = lut[np.clip(code, 0, len(lut) - 1)]
         depth = _metric_depth(raw, extent)
 
-        amodal = {}
+        masks = {}
         fixed = 0
         saved = model.geom_group.copy()
         try:
             model.geom_group[:] = HIDDEN
-            for oid, geoms in object_geoms.items():
+            for oid, geoms in (object_geoms.items() if amodal else ()):
                 box = self._project_box(data, geoms, cam)
                 if box is None:
                     continue
@@ -200,9 +201,9 @@ class Renderer:
                 ty0, ty1, tx0, tx1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
                 m = mask[ty0:ty1, tx0:tx1]
                 d = np.where(m, d_o[ty0:ty1, tx0:tx1], np.inf).astype(np.float32)
-                amodal[oid] = ((x0 + int(tx0), y0 + int(ty0), x0 + int(tx1), y0 + int(ty1)), m, d)
+                masks[oid] = ((x0 + int(tx0), y0 + int(ty0), x0 + int(tx1), y0 + int(ty1)), m, d)
         finally:
             model.geom_group[:] = saved
         self._segment(False)
         colour = None if colour is None else np.ascontiguousarray(colour)
-        return RenderedView(rgb=colour, depth=depth, instance_map=instance_map, amodal=amodal, fixed_pixels=fixed)
+        return RenderedView(rgb=colour, depth=depth, instance_map=instance_map, amodal=masks, fixed_pixels=fixed)

@@ -180,8 +180,9 @@ class World:
         return abs(x) <= b.half_x + 0.01 and abs(y) <= b.half_y + 0.01 and -0.01 <= z <= b.wall_height + 0.25
 
     # ------------------------------------------------------------ rendering
-    def render(self, renderer: Renderer, camera: str = "top", rgb: bool = True) -> RenderedView:
-        """RGB (unless ``rgb`` is False), depth, visible instance map and amodal masks of the objects in the bin."""
+    def render(self, renderer: Renderer, camera: str = "top", rgb: bool = True, amodal: bool = True) -> RenderedView:
+        """RGB, depth, visible instance map and amodal masks of the objects in the bin (``rgb``, ``amodal``:
+        whether to render those; :meth:`Renderer.render`)."""
         mujoco = self.mujoco
         if getattr(renderer, "_model", None) is not self.model:
             renderer.set_model(self.model)
@@ -189,4 +190,4 @@ class World:
         if cam_id < 0:
             raise SceneFailure(f"no camera {camera!r} in this world")
         geoms = {i: g for i, g in self.geoms.items() if i in self.present}
-        return renderer.render(self.data, cam_id, self.cams[camera], self.geom_inst, geoms, rgb=rgb)
+        return renderer.render(self.data, cam_id, self.cams[camera], self.geom_inst, geoms, rgb=rgb, amodal=amodal)

@@ -182,12 +182,16 @@ CELL_M = 0.001  # the height map's cell for the finger footprints
 
 def _height_map(pts: np.ndarray, origin: np.ndarray, n: int) -> np.ndarray:
     """The highest seen point in each ``CELL_M`` cell of an ``n`` x ``n`` grid from ``origin`` (NaN: unseen)."""
-    ij = np.floor((pts[:, :2] - origin) / CELL_M).astype(int)
-    ok = (ij >= 0).all(1) & (ij < n).all(1)
+    v = (pts[:, :2] - origin) / CELL_M
+    ok = (v[:, 0] >= 0) & (v[:, 1] >= 0) & (v[:, 0] < n) & (v[:, 1] < n)  # floor(v) in [0, n) exactly when v is
+    ij = np.floor(v[ok]).astype(int)
     hmap = np.full(n * n, -np.inf)
-    np.maximum.at(hmap, ij[ok, 0] * n + ij[ok, 1], pts[ok, 2])
+    np.maximum.at(hmap, ij[:, 0] * n + ij[:, 1], pts[ok, 2])
     hmap[np.isneginf(hmap)] = np.nan
     return hmap.reshape(n, n)
+
+
+_ACROSS = np.arange(-FINGER_W / 2 + CELL_M / 2, FINGER_W / 2 - CELL_M / 4, CELL_M / 2)  # a footprint's samples
 
 
 def _band_top(hmap: np.ndarray, origin: np.ndarray, centre: np.ndarray, along: np.ndarray, s0: float,
@@ -201,9 +205,8 @@ def _band_top(hmap: np.ndarray, origin: np.ndarray, centre: np.ndarray, along: n
     says it is free.
     """
     # Sample half a cell in from the edges: a cell only partly under the footprint is not under it.
-    ss = np.arange(s0 + CELL_M / 2, s1 - CELL_M / 4, CELL_M / 2)
-    cs = np.arange(-FINGER_W / 2 + CELL_M / 2, FINGER_W / 2 - CELL_M / 4, CELL_M / 2)
-    S, C = np.meshgrid(ss, cs)
+    S = np.arange(s0 + CELL_M / 2, s1 - CELL_M / 4, CELL_M / 2)[None, :]
+    C = _ACROSS[:, None]  # broadcast as np.meshgrid(S, C) would lay them out
     x = centre[0] + S * along[0] - C * along[1]
     y = centre[1] + S * along[1] + C * along[0]
     i = np.floor((x - origin[0]) / CELL_M).astype(int)

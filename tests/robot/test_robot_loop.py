@@ -274,3 +274,17 @@ def test_over_seeds_table_survives_the_json_round_trip():
     assert cell["Average"] == f"70.0 ± {100 * 12.706 * 0.1414214 / 2 ** 0.5:.1f}"
     assert cell["Medium"] == "50.0 ± 0.0" and cell["Hard"] == "25.0 ± 0.0" and cell["cleared"] == "-"
     assert cell["step_validity"] == "80.0 ± 0.0" and cell["disturbance_mean_mm"] == "3.0 ± 0.0"
+
+
+@pytest.mark.parametrize("names, opts, expect", [
+    (["oracle", "geometric"], {"images": False}, False),  # neither reads RGB nor opens an image file
+    (["oracle", "geometric"], {"images": True}, True),  # step images are drawn on the RGB frame
+    (["oracle"], {"images": False, "animate": True}, True),  # the GIF is made of the step images
+    (["oracle"], {"images": False, "record": "/tmp/rec"}, True),  # a recording keeps the RGB
+    (["oracle", "learned"], {"images": False}, True),  # learned may open its image file (the base's default)
+])
+def test_the_simulator_skips_the_rgb_frame_only_when_nothing_reads_it(names, opts, expect):
+    from unograsp.reasoners.spec import ReasonerSpec
+    from unograsp.robot.runner import needs_rgb
+
+    assert needs_rgb({**opts, "specs": [ReasonerSpec(n) for n in names]}) is expect

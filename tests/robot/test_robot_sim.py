@@ -244,6 +244,21 @@ def test_a_reasoners_results_do_not_depend_on_who_runs_beside_it(tmp_path, suite
     assert runs["after"] == runs["alone"] and runs["before"] == runs["alone"]
 
 
+@pytest.mark.parametrize("mode, executor", [("paper", "grasp"), ("closed", "lift")])
+def test_skipping_the_rgb_frame_changes_no_result(tmp_path, suite2, mode, executor):
+    # With step images the simulator renders the shaded RGB frame; with --no-images (and reasoners that read
+    # none) it skips it, and re-planning grasps render no amodal masks: the rows and results must not move.
+    runs = {}
+    for label, extra in (("images", []), ("no_images", ["--no-images"])):
+        out = tmp_path / label
+        proc = _cli("robot", "run", "--suite", str(suite2), "--reasoner", "oracle", "--reasoner", "geometric",
+                    "--mode", mode, "--executor", executor, "--out", str(out), "--quiet", *extra)
+        assert proc.returncode == 0, proc.stderr
+        runs[label] = (_steps(out), _results(out)["reasoners"])
+    assert list((tmp_path / "images" / "images").rglob("*.png")), "no step image: the RGB frame was not rendered"
+    assert runs["no_images"] == runs["images"]
+
+
 @pytest.mark.parametrize("mode, executor", [("paper", "lift"), ("paper", "grasp"), ("closed", "lift"),
                                             ("closed", "grasp")])
 def test_kill_and_resume_give_the_same_results(tmp_path, suite2, mode, executor):

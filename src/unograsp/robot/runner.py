@@ -43,6 +43,24 @@ def _contestants_cached(opts: dict) -> list[Contestant]:
     return _WORKER["contestants"]
 
 
+def needs_rgb(opts: dict) -> bool:
+    """Whether anything in the run reads an observation's RGB frame (a simulator may skip rendering it).
+
+    Step images, animations and recordings do, and so does any reasoner that takes ``rgb`` or opens its
+    image file (an unknown factory without these class attributes is assumed to).
+    """
+    from unograsp import reasoners
+
+    if opts.get("images", True) or opts.get("animate") or opts.get("record"):
+        return True
+    reasoners.available()
+    for spec in opts["specs"]:
+        f = reasoners.factory(spec.name)
+        if "rgb" in getattr(f, "inputs", {"rgb"}) or getattr(f, "reads_image_file", True):
+            return True
+    return False
+
+
 def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
     """Every episode of one scenario; returns rows {scenario, difficulty, reasoner, result}."""
     from unograsp.robot import robots
@@ -65,6 +83,8 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
             robot = robots.make(opts.get("robot", "sim"), ctx)
             if opts.get("animate") and hasattr(robot, "films"):  # a simulator: a GIF per execution too
                 robot.films = out_dir / "images"
+            if hasattr(robot, "render_rgb"):
+                robot.render_rgb = needs_rgb(opts)
             recorder = None
             if opts.get("record"):
                 from unograsp.robot.operators import resets_itself
@@ -137,7 +157,10 @@ def _init_worker() -> None:
 
     # Ctrl-C is the parent's to handle: it stops the workers itself, so they print no tracebacks of their own.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    os.environ.setdefault("LP_NUM_THREADS", "1")
+    # "0": llvmpipe rasterizes in the calling thread. With "1" every frame is handed to a helper thread and
+    # waited for; the robot renders dozens of small frames per step, and on a busy machine that hand-off
+    # cost about 70 ms of wall time per observation for the same CPU (same pixels either way).
+    os.environ.setdefault("LP_NUM_THREADS", "0")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
@@ -148,6 +171,12 @@ def _close_worker() -> None:
         c.close()  # API clients, engines: built once per worker, released at its end
     _WORKER.pop("key", None)
     close_renderers()
+
+
+def _expected_cost(sc: dict) -> tuple:
+    """A scenario's likely run time, for ordering: the removals it needs, then how many objects it holds."""
+    return (int(sc.get("k_max") or 0), int(sc.get("num_objects") or 0), {"Hard": 2, "Medium": 1}.get(
+        sc.get("difficulty"), 0))
 
 
 def run_all(suite: dict, opts: dict, on_rows) -> None:
@@ -162,7 +191,11 @@ def run_all(suite: dict, opts: dict, on_rows) -> None:
 
     from unograsp.workers import run_units
 
-    run_units(partial(run_scenario, scenes_root=suite["scenes"], opts=opts), suite["scenarios"],
-              backend=opts.get("backend") or "local", workers=int(opts.get("workers", 1)),
+    workers = int(opts.get("workers", 1))
+    scenarios = suite["scenarios"]
+    if workers > 1:  # longest first: a long scenario started last would leave the other workers idle at the end
+        scenarios = sorted(scenarios, key=_expected_cost, reverse=True)  # results do not depend on the order
+    run_units(partial(run_scenario, scenes_root=suite["scenes"], opts=opts), scenarios,
+              backend=opts.get("backend") or "local", workers=workers,
               ray_address=opts.get("ray_address"), on_result=lambda _scenario, rows: on_rows(rows),
               initializer=_init_worker, cleanup=_close_worker)

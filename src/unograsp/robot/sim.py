@@ -64,6 +64,10 @@ class SimRobot:
 
         self.executor, self.camera, self.seed = executor, camera, seed
         self.films: Path | None = None  # robot run --animate: a GIF per execution under this folder (robot.film)
+        # Whether observations carry the shaded RGB frame. The runner turns it off when nothing of the run
+        # reads it (no step images, no recording, reasoners that take only depth, instances and names): its
+        # shadow pass is most of a view's rendering, and the truth and the reasoners' inputs are unchanged.
+        self.render_rgb = True
         if arm == "ur5e":
             from unograsp.robot import arm as ur5e
 
@@ -96,9 +100,10 @@ class SimRobot:
             grasp.park_jaw(self.world)
 
     # ------------------------------------------------------------ robot
-    def observe(self) -> Observation:
+    def observe(self, amodal: bool = True) -> Observation:
+        """The camera's frame; ``amodal=False``: without the amodal masks (a grasp's re-planning reads none)."""
         w = self.world
-        rv = w.render(renderer_for(w.width, w.height, w.shadows), self.camera)
+        rv = w.render(renderer_for(w.width, w.height, w.shadows), self.camera, rgb=self.render_rgb, amodal=amodal)
         cam = w.cams[self.camera]
         fx, fy, cx, cy = cam.intrinsics(w.width, w.height)
         intr = Intrinsics(fx, fy, cx, cy, w.width, w.height)
@@ -140,8 +145,9 @@ class SimRobot:
             def rng(attempt: int) -> np.random.Generator:
                 return np.random.default_rng(np.random.SeedSequence([*words, attempt]))
 
-            out = grasp.grasp(self.world, object_id, observation, rng, observe=self.observe, hand=self.hand,
-                              frames=film)
+            # Re-planning reads depth and the visible instances only: no amodal masks to render for it.
+            out = grasp.grasp(self.world, object_id, observation, rng, observe=lambda: self.observe(amodal=False),
+                              hand=self.hand, frames=film)
         out.seconds = time.perf_counter() - t
         if film is not None and out.stage not in STILL:
             from unograsp.robot.film import film_name

@@ -25,7 +25,7 @@ HIDDEN = 5  # the group every other geom goes to for an object's own render
 
 @dataclass
 class RenderedView:
-    rgb: np.ndarray  # HxWx3 uint8
+    rgb: np.ndarray | None  # HxWx3 uint8 (None when not asked for)
     depth: np.ndarray  # HxW float32 metres, 0 = background / beyond far
     instance_map: np.ndarray  # HxW int32, 0 = background or bin
     amodal: dict[int, tuple[tuple[int, int, int, int], np.ndarray, np.ndarray]]  # id -> (bbox, mask, depth)
@@ -162,14 +162,21 @@ class Renderer:
         return np.ascontiguousarray(rgb)
 
     def render(self, data, cam_id: int, cam: CameraSpec, geom_inst: np.ndarray,
-               object_geoms: dict[int, np.ndarray]) -> RenderedView:
-        """Render one view of the current state."""
+               object_geoms: dict[int, np.ndarray], rgb: bool = True, amodal: bool = True) -> RenderedView:
+        """Render one view of the current state.
+
+        ``rgb=False`` skips the shaded frame (its shadow pass is most of a view's cost) and
+        ``amodal=False`` the per-object renders, for a caller that reads only depth and instances;
+        what is rendered is the same pixels either way.
+        """
         model = self._model
         extent = float(model.stat.extent)
         w, h = self.width, self.height
         self._update(data, cam_id)
-        self._segment(False)
-        rgb, _ = self._read(w, h, rgb=True, depth=False)
+        colour = None
+        if rgb:
+            self._segment(False)
+            colour, _ = self._read(w, h, rgb=True, depth=False)
         self._segment(True)
         seg, raw = self._read(w, h, rgb=True, depth=True)
         code = seg[:, :, 0].astype(np.int32) | (seg[:, :, 1].astype(np.int32) << 8) | (seg[:, :, 2].astype(np.int32) << 16)
@@ -177,12 +184,12 @@ class Renderer:
         instance_map = lut[np.clip(code, 0, len(lut) - 1)]
         depth = _metric_depth(raw, extent)
 
-        amodal = {}
+        masks = {}
         fixed = 0
         saved = model.geom_group.copy()
         try:
             model.geom_group[:] = HIDDEN
-            for oid, geoms in object_geoms.items():
+            for oid, geoms in (object_geoms.items() if amodal else ()):
                 box = self._project_box(data, geoms, cam)
                 if box is None:
                     continue
@@ -206,9 +213,9 @@ class Renderer:
                 ty0, ty1, tx0, tx1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
                 m = mask[ty0:ty1, tx0:tx1]
                 d = np.where(m, d_o[ty0:ty1, tx0:tx1], np.inf).astype(np.float32)
-                amodal[oid] = ((x0 + int(tx0), y0 + int(ty0), x0 + int(tx1), y0 + int(ty1)), m, d)
+                masks[oid] = ((x0 + int(tx0), y0 + int(ty0), x0 + int(tx1), y0 + int(ty1)), m, d)
         finally:
             model.geom_group[:] = saved
         self._segment(False)
-        return RenderedView(rgb=np.ascontiguousarray(rgb), depth=depth, instance_map=instance_map, amodal=amodal,
-                            fixed_pixels=fixed)
+        colour = None if colour is None else np.ascontiguousarray(colour)
+        return RenderedView(rgb=colour, depth=depth, instance_map=instance_map, amodal=masks, fixed_pixels=fixed)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from unograsp.difficulty import LEVELS
 from unograsp.obstruction import compute_graph
 from unograsp.query import ViewQueries
 from unograsp.scene import ObjectInstance, View
@@ -63,7 +64,7 @@ def removal_level(removals: int) -> str:
     pays for every obstructor it must take out, so the robot tables group
     episodes by this count under the truth that validates.
     """
-    return ("No-Occ", "Easy", "Medium")[removals] if removals < 3 else "Hard"
+    return LEVELS[min(removals, 3)]  # No-Occ, Easy, Medium, Hard
 
 
 def current_graph(view: View, min_overlap: float = MIN_EDGE_RATIO):

@@ -26,8 +26,9 @@ import math
 
 import numpy as np
 
-LEVELS = ("Easy", "Medium", "Hard")
-ALL_LEVELS = ("No-Occ", *LEVELS)
+from unograsp.difficulty import LEVELS as ALL_LEVELS
+
+LEVELS = ALL_LEVELS[1:]  # a robot scenario's target is obstructed: Easy, Medium, Hard
 TIMES = ("build", "render", "truth", "reason", "execute", "reset", "settle")
 # Two-sided 95 % Student t quantiles for 1..10 degrees of freedom (then the normal's 1.96 is within 5 %).
 _T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)

@@ -14,10 +14,11 @@ import json
 import random
 from pathlib import Path
 
+from unograsp.difficulty import LEVELS as ALL_LEVELS
 from unograsp.errors import UsageError
 
 SUITE_FORMAT = "unograsp-robot-suite/1"
-LEVELS = ("Easy", "Medium", "Hard")
+LEVELS = ALL_LEVELS[1:]  # a scenario's target is obstructed: Easy, Medium, Hard
 MAX_MODELS = 25  # the paper's 25 objects: at most this many distinct object models in a suite
 
 
@@ -133,7 +134,7 @@ def agreement(scenes: Path, chosen: list[dict], min_overlap: float) -> dict:
         row["removals"] = {"image": len(t_img.ancestors), "physics": len(t_phys.ancestors)}
         row["levels"] = {k: removal_level(v) for k, v in row["removals"].items()}
     tot["min_overlap"] = min_overlap
-    tot["levels"] = {k: {lvl: sum(r["levels"][k] == lvl for r in chosen) for lvl in ("No-Occ", *LEVELS)}
+    tot["levels"] = {k: {lvl: sum(r["levels"][k] == lvl for r in chosen) for lvl in ALL_LEVELS}
                      for k in ("image", "physics")}
     tot["levels_differ"] = sum(r["levels"]["image"] != r["levels"]["physics"] for r in chosen)
     tot["removals_over_k_max"] = sum(r["removals"]["image"] > r["k_max"] for r in chosen)

@@ -117,6 +117,7 @@ class LearnedReasoner(BaseReasoner):
 
     name = "learned"
     inputs = frozenset({"depth", "instance_map", "names"})
+    reads_image_file = False  # image_path only keys its cache
     Settings = LearnedSettings
 
     def __init__(self, **settings: Any) -> None:

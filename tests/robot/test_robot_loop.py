@@ -281,7 +281,8 @@ def test_over_seeds_table_survives_the_json_round_trip():
     (["oracle", "geometric"], {"images": True}, True),  # step images are drawn on the RGB frame
     (["oracle"], {"images": False, "animate": True}, True),  # the GIF is made of the step images
     (["oracle"], {"images": False, "record": "/tmp/rec"}, True),  # a recording keeps the RGB
-    (["oracle", "learned"], {"images": False}, True),  # learned may open its image file (the base's default)
+    (["oracle", "learned"], {"images": False}, False),  # learned reads depth, instances and names only
+    (["oracle", "openai"], {"images": False}, True),  # a model reasoner sends its image file
 ])
 def test_the_simulator_skips_the_rgb_frame_only_when_nothing_reads_it(names, opts, expect):
     from unograsp.reasoners.spec import ReasonerSpec

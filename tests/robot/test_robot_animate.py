@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from support import gl_problem, robot_scenes, run_cli
+from support import gl_problem, robot_scenes, robot_suite, run_cli
 
 pytestmark = pytest.mark.skipif(gl_problem() is not None, reason=f"needs MuJoCo and a headless GL ({gl_problem()})")
 Image = pytest.importorskip("PIL.Image")
@@ -22,13 +22,7 @@ NAME = re.compile(r"^(paper|closed(-after(-\d+)+)?)_step\d{2}_\d+\.gif$")
 
 @pytest.fixture(scope="module")
 def suite(tmp_path_factory):
-    root = tmp_path_factory.mktemp("animate")
-    scenes = robot_scenes(root, n=3, seed=2, objects="6-8")
-    out = root / "suite.json"
-    proc = run_cli("robot", "scenarios", "--scenes", str(scenes), "--out", str(out), "--n", "1", "--seed", "1")
-    assert proc.returncode == 0, proc.stderr
-    assert json.loads(out.read_text())["scenarios"], "the fixture scenes gave no scenario"
-    return out
+    return robot_suite(robot_scenes(tmp_path_factory.mktemp("animate"), n=3, seed=2, objects="6-8"), n=1)
 
 
 def _untimed(out: Path) -> tuple[dict, list[dict]]:

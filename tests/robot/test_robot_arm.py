@@ -13,7 +13,7 @@ import textwrap
 
 import pytest
 
-from support import gl_problem, robot_scenes, run_cli
+from support import gl_problem, robot_scenes, robot_suite, run_cli
 
 pytestmark = [
     pytest.mark.skipif(importlib.util.find_spec("mink") is None, reason="needs mink (the robot extra)"),
@@ -173,12 +173,7 @@ def test_the_arm_grasps_a_free_5cm_cube():
 
 @pytest.fixture(scope="module")
 def suite(tmp_path_factory):
-    root = tmp_path_factory.mktemp("arm")
-    robot_scenes(root)
-    out = root / "suite.json"
-    proc = _cli("robot", "scenarios", "--scenes", str(root / "scenes"), "--out", str(out), "--n", "3", "--seed", "1")
-    assert proc.returncode == 0, proc.stderr
-    return out
+    return robot_suite(robot_scenes(tmp_path_factory.mktemp("arm")))
 
 
 @pytest.mark.parametrize("argv, code, says", [

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from support import gl_problem, robot_scenes, run_cli
+from support import gl_problem, robot_scenes, robot_suite, run_cli
 
 pytestmark = pytest.mark.skipif(gl_problem() is not None, reason=f"needs MuJoCo and a headless GL ({gl_problem()})")
 
@@ -37,11 +37,7 @@ def scenes(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def suite(scenes):
-    out = scenes.parent / "suite.json"
-    proc = _cli("robot", "scenarios", "--scenes", str(scenes), "--out", str(out), "--n", "3", "--seed", "1")
-    assert proc.returncode == 0, proc.stderr
-    assert json.loads(out.read_text())["scenarios"], "the fixture scenes gave no scenario"
-    return out
+    return robot_suite(scenes)
 
 
 def test_rerendered_view_equals_the_stored_one(scenes):
@@ -204,13 +200,8 @@ def test_ray_backend_gives_the_local_results(tmp_path, suite):
 @pytest.fixture(scope="module")
 def suite2(tmp_path_factory):
     """Two scenarios (an Easy and a deeper one) on fuller primitive bins, for fairness and resume."""
-    root = tmp_path_factory.mktemp("robot2")
-    scenes = robot_scenes(root, n=6, seed=0, objects="12-16")
-    out = root / "suite.json"
-    proc = _cli("robot", "scenarios", "--scenes", str(scenes), "--out", str(out), "--n", "3", "--seed", "1")
-    assert proc.returncode == 0, proc.stderr
-    assert len(json.loads(out.read_text())["scenarios"]) >= 2, "the fixture scenes gave too few scenarios"
-    return out
+    scenes = robot_scenes(tmp_path_factory.mktemp("robot2"), n=6, seed=0, objects="12-16")
+    return robot_suite(scenes, at_least=2)
 
 
 def _steps(out: Path, reasoner: str | None = None) -> list[dict]:

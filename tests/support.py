@@ -69,8 +69,6 @@ def robot_scenes(root: Path, n: int = 6, seed: int = 2, objects: str = "8-12", s
 
 def robot_suite(scenes: Path, n: int = 3, seed: int = 1, at_least: int = 1) -> Path:
     """``robot scenarios`` over ``scenes`` into scenes/../suite.json (a child process); it must hold ``at_least``."""
-    import json
-
     out = scenes.parent / "suite.json"
     proc = run_cli("robot", "scenarios", "--scenes", str(scenes), "--out", str(out), "--n", str(n), "--seed", str(seed))
     assert proc.returncode == 0, proc.stderr

@@ -21,7 +21,7 @@ import argparse  # noqa: E402
 import gc  # noqa: E402
 
 from unograsp import cli as _cli  # noqa: E402, F401 - the command's own imports, timed
-from unograsp.evaluation import cli as _eval_cli  # noqa: E402, F401
+from unograsp.commands import eval as _eval_cli  # noqa: E402, F401
 from unograsp.evaluation import evaluate as E  # noqa: E402
 from unograsp.evaluation.readers import load_gt, load_predictions  # noqa: E402
 

@@ -26,7 +26,7 @@ from collections import defaultdict
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from unograsp.sim.assets import parse_sources  # noqa: E402
-from unograsp.sources.synthetic.cli import parse_range, parse_size, parse_views  # noqa: E402
+from unograsp.sources.synthetic.runner import parse_range, parse_size, parse_views  # noqa: E402
 from unograsp.sources.synthetic.executor import run_local, run_ray  # noqa: E402
 from unograsp.sim.gl import check_gl  # noqa: E402
 from unograsp.sim.household import household_models  # noqa: E402

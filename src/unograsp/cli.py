@@ -22,16 +22,16 @@ import threading
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "generate": ("unograsp.sources.synthetic.cli", "generate synthetic cluttered-bin scenes with MuJoCo"),
-    "build": ("unograsp.builder.cli", "build a UNOBench-layout benchmark from scenes"),
-    "infer": ("unograsp.infer", "run a reasoner over a benchmark split, resumable"),
-    "eval": ("unograsp.evaluation.cli", "evaluate predictions against ground truth"),
-    "plan": ("unograsp.plan", "plan which objects to remove to grasp a target in one image"),
-    "train": ("unograsp.train.cli", "train Qwen2.5-VL with SFT or GRPO"),
-    "report": ("unograsp.evaluation.report", "write a report folder for a benchmark and predictions"),
-    "demo": ("unograsp.demo", "the whole flow on a small generated bench, CPU only"),
-    "visualize": ("unograsp.sources.synthetic.visualize", "save example views of generated scenes as PNG"),
-    "robot": ("unograsp.robot.cli", "the robot experiment in simulation: scenarios and step-wise runs"),
+    "generate": ("unograsp.commands.generate", "generate synthetic cluttered-bin scenes with MuJoCo"),
+    "build": ("unograsp.commands.build", "build a UNOBench-layout benchmark from scenes"),
+    "infer": ("unograsp.commands.infer", "run a reasoner over a benchmark split, resumable"),
+    "eval": ("unograsp.commands.eval", "evaluate predictions against ground truth"),
+    "plan": ("unograsp.commands.plan", "plan which objects to remove to grasp a target in one image"),
+    "train": ("unograsp.commands.train", "train Qwen2.5-VL with SFT or GRPO"),
+    "report": ("unograsp.commands.report", "write a report folder for a benchmark and predictions"),
+    "demo": ("unograsp.commands.demo", "the whole flow on a small generated bench, CPU only"),
+    "visualize": ("unograsp.commands.visualize", "save example views of generated scenes as PNG"),
+    "robot": ("unograsp.commands.robot", "the robot experiment in simulation: scenarios and step-wise runs"),
 }
 
 

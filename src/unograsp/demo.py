@@ -4,36 +4,20 @@ generate scenes (MuJoCo) -> build a benchmark -> run the geometric reasoner
 (and the oracle as a format check) in both settings -> evaluate with both
 protocols -> print the tables and write a small report folder. Every step is
 the same subcommand a user would run, called in-process, so the demo also
-shows the commands; rerunning the demo resumes where it stopped.
+shows the commands; rerunning the demo resumes where it stopped. The command
+is :mod:`unograsp.commands.demo`; here are its tables and the shell lines it shows.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import shlex
-import time
 from pathlib import Path
 
 from unograsp.difficulty import LEVELS
-from unograsp.errors import UsageError, writable_folder
-from unograsp.unobench.layout import ANNOTATIONS, SPLITS, gt_name
 
 SETTINGS = ("som", "nlp")
 REASONERS = ("geometric", "oracle")
 PROTOCOLS = ("official", "strict")
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("unograsp-demo"),
-                        help="folder for scenes, bench, predictions and report (default: ./unograsp-demo)")
-    parser.add_argument("--scenes", type=int, default=30, help="number of generated scenes (default: 30)")
-    parser.add_argument("--seed", type=int, default=0, help="seed for generation and splits (default: 0)")
-    parser.add_argument("--workers", type=int, default=2, help="generator worker processes (default: 2)")
-    parser.add_argument("--objects", default="5-15", help="objects per scene, MIN-MAX (default: 5-15)")
-    parser.add_argument("--split", default="test", help="split to run the reasoners on (default: test)")
-    parser.add_argument("--assets", default=None,
-                        help="generator asset sources, e.g. primitives (default: every installed source)")
 
 
 def command_line(argv: list[str]) -> str:
@@ -45,18 +29,8 @@ def command_line(argv: list[str]) -> str:
     return f"{prog} {' '.join(shlex.quote(a) for a in argv)}"
 
 
-def _step(console, argv: list[str]) -> None:
-    from unograsp import cli
-
-    console.print()
-    # One line, never wrapped inside an argument, no markup read into it: it pastes back into a shell.
-    console.print(f"$ {command_line(argv)}", style="bold cyan", soft_wrap=True, markup=False, highlight=False)
-    code = cli.main(argv)
-    if code != 0:
-        raise UsageError(f"step failed with exit code {code}: unograsp {' '.join(argv)}")
-
-
-def _summary_table(results: dict[tuple[str, str, str], dict]) -> str:
+def summary_table(results: dict[tuple[str, str, str], dict]) -> str:
+    """The summary as a markdown table: SR-F1 per difficulty (with n), Balanced SR-F1, coverage."""
     lines = ["| reasoner | setting | protocol | No-Occ | Easy | Medium | Hard | Balanced SR-F1 | coverage |",
              "|---|---|---|---|---|---|---|---|---|"]
     for (reasoner, setting, protocol), res in sorted(results.items()):
@@ -70,7 +44,7 @@ def _summary_table(results: dict[tuple[str, str, str], dict]) -> str:
     return "\n".join(lines)
 
 
-def _rich_table(results: dict[tuple[str, str, str], dict]):
+def rich_table(results: dict[tuple[str, str, str], dict]):
     """The summary as a rich table narrow enough for an 80-column log (group sizes in the caption)."""
     from rich import box
     from rich.table import Table
@@ -90,99 +64,28 @@ def _rich_table(results: dict[tuple[str, str, str], dict]):
     return out
 
 
-def _plan_images(console, bench: Path, split: str, report: Path, n: int = 3) -> list[Path]:
-    """Draw the geometric reasoner's plan for a few hard test queries."""
+def plan_steps(bench: Path, split: str, report: Path, n: int = 3) -> list[list[str]]:
+    """The ``plan`` commands that draw the geometric reasoner's plan for a few hard queries, one image each.
+
+    The hardest queries come first, one per image; each command writes
+    ``report/plan_{image}_obj{id}.png`` (its ``--image``).
+    """
     from unograsp.unobench import UnoBench, layout
 
     data = UnoBench(bench)
     order = {g: k for k, g in enumerate(reversed(LEVELS))}  # hardest first
     rows = sorted(data.gt(split), key=lambda r: (order.get(r["new_difficulty"], 4), r["image_id"], r["query_object"]))
-    seen, written = set(), []
+    seen, steps = set(), []
     for row in rows:
         iid = row["image_id"]
         if iid in seen:
             continue
         seen.add(iid)
         out = report / f"plan_{layout.image_stem(iid)}_obj{row['query_object']}.png"
-        _step(console, ["plan", "--rgb", str(data.path(layout.IMAGES, iid)),
-                        "--depth", str(data.path(layout.DEPTH, iid)),
-                        "--masks", str(data.path(layout.ANNOTATIONS, iid)),
-                        "--target", str(row["query_object"]), "--image", str(out)])
-        written.append(out)
-        if len(written) == n:
+        steps.append(["plan", "--rgb", str(data.path(layout.IMAGES, iid)),
+                      "--depth", str(data.path(layout.DEPTH, iid)),
+                      "--masks", str(data.path(layout.ANNOTATIONS, iid)),
+                      "--target", str(row["query_object"]), "--image", str(out)])
+        if len(steps) == n:
             break
-    return written
-
-
-def check_options(args: argparse.Namespace) -> None:
-    """Every option, before generate and build run (a bad one found later would waste minutes)."""
-    from unograsp.sources.synthetic.cli import parse_range
-
-    if args.scenes < 3:
-        raise UsageError("--scenes must be at least 3 (train, val and test need a scene each)")
-    if args.workers < 1:
-        raise UsageError(f"--workers {args.workers}: must be at least 1")
-    if args.seed < 0:
-        raise UsageError(f"--seed {args.seed}: must be 0 or more")
-    if args.split not in SPLITS:
-        raise UsageError(f"--split {args.split!r}: choose one of {', '.join(SPLITS)}")
-    parse_range(args.objects)
-    if args.assets is not None:
-        from unograsp.sim.assets import parse_sources
-
-        parse_sources(args.assets)
-    writable_folder(args.out, "--out", create=False)
-
-
-def run(args: argparse.Namespace) -> int:
-    from rich.console import Console
-
-    console = Console()
-    if not console.is_terminal:  # a log file: rich would assume 80 columns and cut the table's cells
-        console = Console(width=120)
-    check_options(args)
-    out: Path = args.out
-    scenes, bench, preds, report = out / "scenes", out / "bench", out / "predictions", out / "report"
-    for d in (preds, report):
-        d.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-
-    _step(console, ["generate", "--out", str(scenes), "--scenes", str(args.scenes), "--seed", str(args.seed),
-                    "--workers", str(args.workers), "--objects", args.objects, "--resume",
-                    *(["--assets", args.assets] if args.assets else [])])
-    gt_file = bench / gt_name(args.split)
-    if not gt_file.is_file():
-        _step(console, ["build", "--scenes", str(scenes), "--out", str(bench), "--seed", str(args.seed)])
-
-    results: dict[tuple[str, str, str], dict] = {}
-    pred_files: list[Path] = []
-    for setting in SETTINGS:
-        for reasoner in REASONERS:
-            pred = preds / f"{reasoner}_{args.split}_{setting}.jsonl"
-            pred_files.append(pred)
-            _step(console, ["infer", "--bench", str(bench), "--split", args.split, "--setting", setting,
-                            "--reasoner", reasoner, "--out", str(pred)])
-            for protocol in PROTOCOLS:
-                res_path = report / f"eval_{reasoner}_{setting}_{protocol}.json"
-                _step(console, ["eval", "--pred", str(pred), "--gt", str(gt_file),
-                                "--setting", setting, "--masks", str(bench / ANNOTATIONS),
-                                "--protocol", protocol, "--json", str(res_path)])
-                results[(reasoner, setting, protocol)] = json.loads(res_path.read_text())
-
-    _step(console, ["report", "--bench", str(bench), "--out", str(report / "html"),
-                    *[a for p in pred_files for a in ("--pred", str(p))]])
-    images = _plan_images(console, bench, args.split, report)
-    table = _summary_table(results)
-    (report / "summary.md").write_text(
-        f"# unograsp demo\n\n{args.scenes} generated scenes, seed {args.seed}, split `{args.split}`. "
-        "SR-F1 in percent per difficulty group.\n\n" + table + "\n\n"
-        + "".join(f"![plan]({p.name})\n" for p in images)
-        + "\nFull report (both protocols, GT vs predicted plans, worst failures): [html/index.html](html/index.html)\n")
-    console.print("\n[bold]Summary[/] (SR-F1 %, oracle rows are a format check and read the answer)\n")
-    console.print(_rich_table(results))
-    console.print(f"\n[bold green]done in {time.perf_counter() - t0:.0f} s[/]\n"
-                  f"  scenes:      {scenes}\n  benchmark:   {bench}\n  predictions: {preds}\n"
-                  f"  report:      {report} (summary.md, eval_*.json, plan_*.png; "
-                  f"html/index.html with tables, GT-vs-predicted images and the worst failures)",
-                  soft_wrap=True)  # paths stay whole for copy and paste
-    return 0
+    return steps

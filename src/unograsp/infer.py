@@ -8,45 +8,27 @@ fsynced, so a restart of the same command (even after ``kill -9``) skips
 what is done, drops a torn last line, and never duplicates a record. A
 request its reasoner cannot answer becomes a record with an empty output and
 an ``error`` field, counted in the summary. The resolved configuration and
-package versions go to PRED.config.json beside the predictions.
+package versions go to PRED.config.json beside the predictions. The command
+is :mod:`unograsp.commands.infer`; :func:`predict` is its run.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
-from unograsp.errors import UsageError, check_folder, writable_file
-from unograsp.reasoners import spec
+from unograsp.errors import UsageError
+from unograsp.progress import progress_bar
 from unograsp.reasoners.base import Request
 from unograsp.reasoners.failures import FailedOutput, RunAborted
-from unograsp.runs import (JsonlLog, OutputLock, check_resume, file_digest, fingerprint, inside, listing_digest,
-                           read_identity, write_json_atomic)
+from unograsp.runs import (JsonlLog, check_resume, file_digest, fingerprint, inside, listing_digest, read_identity,
+                           write_json_atomic)
 from unograsp.versions import versions
 
 _VERSIONED = ("unograsp", "numpy", "opencv-python-headless", "torch", "transformers", "qwen-vl-utils",
               "vllm", "openai", "google-genai")
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--bench", required=True, help="benchmark folder (spec §4 layout)")
-    p.add_argument("--split", default="test", help="split name: reads {split}_{setting}.jsonl (default test)")
-    p.add_argument("--setting", choices=("som", "nlp"), required=True, help="SoM (ids) or NLP (names)")
-    p.add_argument("--reasoner", default="geometric",
-                   help="geometric, learned, oracle (reads the GT), qwen, vllm, openai, gemini (default geometric)")
-    p.add_argument("--out", required=True, help="predictions JSONL; PRED.config.json is written beside it")
-    p.add_argument("--batch-size", type=int, default=8, help="requests per reasoner call (default 8)")
-    p.add_argument("--limit", type=int, help="only the first N queries of the split")
-    p.add_argument("--cache", help="API response cache (sqlite; default PRED.cache.sqlite)")
-    p.add_argument("--no-cache", action="store_true", help="do not read or write the API cache")
-    spec.add_arguments(p)  # the reasoner flags, shared with `robot run`
-    p.add_argument("--restart", action="store_true", help="discard existing predictions instead of resuming")
-    p.add_argument("--retry-failed", action="store_true", help="on resume, redo records that failed")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 # ----------------------------------------------------------- prediction file
@@ -145,15 +127,6 @@ def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str]
     return req
 
 
-def make_reasoner(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:
-    """Build the reasoner from the flags (:func:`unograsp.reasoners.spec.from_args`); returns it and the given settings."""
-    rs = spec.from_args(args, args.reasoner, icl_bench=args.bench)
-    context: dict[str, Any] = {"bench": args.bench, "split": args.split, "setting": args.setting,
-                               "cache_path": None if args.no_cache
-                               else args.cache or str(out.with_name(out.stem + ".cache.sqlite"))}
-    return rs.build(context), dict(rs.given)
-
-
 # --------------------------------------------------------------------- run
 
 def _answer_batch(reasoner: Any, batch: list[Request]) -> list[tuple[str, str | None]]:
@@ -171,18 +144,7 @@ def _answer_batch(reasoner: Any, batch: list[Request]) -> list[tuple[str, str | 
     return [("", o.error) if isinstance(o, FailedOutput) else (o, None) for o in outs]
 
 
-def check_options(args: argparse.Namespace) -> None:
-    """Every option that can be wrong on its own, checked before any work."""
-    for flag, value, low in (("--batch-size", args.batch_size, 1), ("--limit", args.limit, 1)):
-        if value is not None and value < low:
-            raise UsageError(f"{flag} {value}: must be {low} or more")
-    spec.check_flags(args)
-    writable_file(args.out, "--out")
-    if args.cache and not args.no_cache:
-        writable_file(args.cache, "--cache")
-
-
-def _check_record(rec: dict, path: str, n: int, root: Any = None) -> None:
+def check_record(rec: dict, path: str, n: int, root: Any = None) -> None:
     """A VQA record the runner can turn into a request, or a UsageError naming its line.
 
     Its image must lie inside the bench (``root``): a reasoner may send it to a server.
@@ -210,7 +172,8 @@ _NOT_IN_IDENTITY = frozenset({"rpm", "retries", "concurrency", "timeout", "base_
                               "base_url"})
 
 
-def run_identity(args: argparse.Namespace, settings: dict[str, Any]) -> dict[str, Any]:
+def run_identity(bench: str | Path, split: str, setting: str, reasoner: str, settings: dict[str, Any],
+                 icl: bool = False, icl_split: str = "train") -> dict[str, Any]:
     """What this run's predictions depend on: the records' and GT's content, the options, the reasoner settings.
 
     ``--limit`` is left out: a record's prediction does not depend on how
@@ -218,42 +181,47 @@ def run_identity(args: argparse.Namespace, settings: dict[str, Any]) -> dict[str
     """
     from unograsp.unobench import layout
 
-    root = Path(args.bench)
+    root = Path(bench)
     inputs = {}
-    names = [layout.records_name(args.split, args.setting), layout.gt_name(args.split)]
+    names = [layout.records_name(split, setting), layout.gt_name(split)]
     names += sorted(f"{layout.META}/{p.name}" for p in (root / layout.META).glob("*.json"))
     for name in names:
         if (root / name).is_file():
             inputs[name] = file_digest(root / name)
     # The per-image files are too many to hash at every start: their names and sizes stand for them.
     inputs["per-image files"] = listing_digest(root, layout.IMAGE_FOLDERS)
-    return fingerprint(command="infer", bench_files=inputs, split=args.split, setting=args.setting,
-                       reasoner=args.reasoner, icl=args.icl, icl_split=args.icl_split if args.icl else None,
+    return fingerprint(command="infer", bench_files=inputs, split=split, setting=setting,
+                       reasoner=reasoner, icl=icl, icl_split=icl_split if icl else None,
                        reasoner_settings={k: v for k, v in settings.items() if k not in _NOT_IN_IDENTITY})
 
 
-def run(args: argparse.Namespace) -> int:
-    from unograsp.unobench import UnoBench
+def predict(out: Path, bench: Any, records: list[dict], reasoner: Any, settings: dict, identity: dict, *,
+            setting: str, batch_size: int = 8, restart: bool = False, retry_failed: bool = False,
+            progress: bool = True, options: dict[str, Any] | None = None) -> int:
+    """Answer ``records`` into ``out`` (resuming what is done there), write PRED.config.json; returns the exit code.
 
-    check_options(args)
-    out = Path(args.out)
-    check_folder(args.bench, "--bench")
-    bench = UnoBench(args.bench)
-    records = list(bench.records(args.split, args.setting))  # a missing or non-UTF-8 file: UnoBenchError
-    for n, rec in enumerate(records, 1):
-        _check_record(rec, f"{args.split}_{args.setting}.jsonl", n, bench.root)
-    if args.limit is not None:
-        records = records[: args.limit]
-    with OutputLock(out):  # one writer per prediction file, taken before a model loads
-        reasoner, given = make_reasoner(args, out)
-        settings = reasoner.settings() if hasattr(reasoner, "settings") else given
-        identity = run_identity(args, settings)
-        return _run_locked(args, out, bench, records, reasoner, settings, identity)
+    The caller holds the file's :class:`~unograsp.runs.OutputLock`.
 
+    Args:
+        out: the predictions JSONL.
+        bench: the :class:`~unograsp.unobench.UnoBench` the records come from.
+        records: the VQA records to answer, checked (:func:`check_record`).
+        reasoner: the built reasoner; ``settings`` what it runs with, ``identity`` :func:`run_identity`.
+        setting: ``som`` or ``nlp``.
+        batch_size: requests per reasoner call.
+        restart: discard ``out`` instead of resuming it.
+        retry_failed: on resume, redo records that failed.
+        progress: show a progress bar (:func:`unograsp.progress.progress_bar`).
+        options: the command's options, recorded in the config file.
 
-def _run_locked(args, out: Path, bench, records: list[dict], reasoner, settings: dict, identity: dict) -> int:
+    Returns:
+        0, or 1 when the run was stopped (:class:`RunAborted`) or every record failed.
+
+    Raises:
+        UsageError: ``out`` holds predictions of another run, or without their config file.
+    """
     cfg_file = config_path(out)
-    if args.restart:
+    if restart:
         out.unlink(missing_ok=True)
     elif out.exists() and out.stat().st_size:
         stored = read_identity(cfg_file)
@@ -263,7 +231,7 @@ def _run_locked(args, out: Path, bench, records: list[dict], reasoner, settings:
         check_resume(stored, identity, str(out))
 
     done, _, damaged = read_done(out)
-    if args.retry_failed and any("error" in r for r in done.values()):
+    if retry_failed and any("error" in r for r in done.values()):
         done = {i: r for i, r in done.items() if "error" not in r}
         damaged = True
     log = JsonlLog(out)
@@ -273,7 +241,7 @@ def _run_locked(args, out: Path, bench, records: list[dict], reasoner, settings:
     config = {
         "identity": identity,
         "argv": list(sys.argv),
-        "args": {k: v for k, v in vars(args).items() if not k.startswith("_")},
+        "args": dict(options or {}),
         "reasoner_settings": settings,
         "reads_answer": bool(getattr(reasoner, "reads_answer", False)),
         "queries": len(records),
@@ -289,12 +257,12 @@ def _run_locked(args, out: Path, bench, records: list[dict], reasoner, settings:
     last = _LastImage()
     aborted, last_error = None, None
     try:
-        with log, _progress(args, len(records), len(done)) as advance:
-            for start in range(0, len(pending), args.batch_size):
-                chunk = pending[start:start + args.batch_size]
+        with log, progress_bar(len(records), disable=not progress, label="infer", completed=len(done)) as advance:
+            for start in range(0, len(pending), batch_size):
+                chunk = pending[start:start + batch_size]
                 batch = []
                 for i, rec in chunk:
-                    batch.append(build_request(bench, rec, args.setting, inputs, last))
+                    batch.append(build_request(bench, rec, setting, inputs, last))
                 for (i, rec), req, (text, error) in zip(chunk, batch, _answer_batch(reasoner, batch)):
                     record = {"index": i, "image": rec.get("image"), "image_id": int(rec["image_id"]),
                               "query_object": rec.get("query_object"), "human": req.human,
@@ -325,28 +293,3 @@ def _run_locked(args, out: Path, bench, records: list[dict], reasoner, settings:
         sys.stderr.write(f"unograsp infer: every record failed (first error: {str(first)[:200]})\n")
         return 1
     return 0
-
-
-class _progress:
-    """A rich progress bar (or nothing); ``advance(n)`` moves it."""
-
-    def __init__(self, args: argparse.Namespace, total: int, completed: int) -> None:
-        self.enabled = not args.no_progress and total > 0
-        self.total, self.completed = total, completed
-
-    def __enter__(self):
-        if not self.enabled:
-            return lambda n: None
-        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                                   TimeElapsedColumn, TimeRemainingColumn)
-
-        self._p = Progress(TextColumn("infer"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                           TimeRemainingColumn(), transient=False)
-        self._p.__enter__()
-        task = self._p.add_task("infer", total=self.total, completed=self.completed)
-        return lambda n: self._p.update(task, advance=n)
-
-    def __exit__(self, *exc):
-        if self.enabled:
-            self._p.__exit__(*exc)
-        return False

@@ -15,21 +15,20 @@ with fewer than 16 visible pixels is too small to judge.
 
 From a reasoner that knows how sure it is (``learned``, ``geometric``) the plan
 also gives the answer's confidence and whether it would rather ask a person
-(confidence under ``--ask-below``, default the reasoner's own).
+(confidence under ``--ask-below``, default the reasoner's own). The command is
+:mod:`unograsp.commands.plan`.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import re
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from unograsp.errors import UsageError, check_file, writable_file
+from unograsp.errors import UsageError, check_file
 
 # Share of the target's visible pixels (and of the ring of neighbour pixels around it) that need
 # valid depth: below it the depth cannot say what lies on the target, so no plan is given.
@@ -42,23 +41,6 @@ MIN_VIEW_SIDE = 16
 MIN_TARGET_PIXELS = 16
 # Reasoners that need a benchmark's ground truth cannot plan for a new image.
 BENCH_ONLY_REASONERS = ("oracle",)
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--rgb", required=True, help="RGB image (PNG/JPEG)")
-    p.add_argument("--depth", required=True, help="depth: PNG uint16 (times --depth-scale metres) or .npy metres")
-    p.add_argument("--masks", required=True, help="visible instance-id map: .npy or PNG (0 = background)")
-    target = p.add_mutually_exclusive_group(required=True)
-    target.add_argument("--query", help='what to grasp, e.g. "grasp the red can" or "object 4"')
-    target.add_argument("--target", type=int, help="the target's instance id")
-    p.add_argument("--names", help='JSON file {"id": "name"} naming the objects (matched against --query)')
-    p.add_argument("--reasoner", default="geometric", help="reasoner name (default geometric)")
-    p.add_argument("--model", help="model for a model reasoner")
-    p.add_argument("--depth-scale", type=float, default=0.001, help="metres per PNG depth unit (default 0.001: mm)")
-    p.add_argument("--image", help="write the plan drawn over the RGB image here (PNG), a legend strip below it")
-    p.add_argument("--ask-below", type=float, default=None,
-                   help="say the plan would rather ask a person when its confidence is under this "
-                        "(default: the reasoner's own, 0.5 for learned)")
 
 
 # ------------------------------------------------------------------ inputs
@@ -100,37 +82,43 @@ def _read_array(path: str, what: str, color: bool = False) -> np.ndarray:
     return arr[:, :, ::-1].copy() if color else arr
 
 
-def load_inputs(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(rgb uint8 HxWx3, depth float32 metres, instance map int32), checked for shape and type."""
-    rgb = _read_array(args.rgb, "rgb", color=True)
+def load_inputs(rgb_path: str, depth_path: str, masks_path: str,
+                depth_scale: float = 0.001) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rgb uint8 HxWx3, depth float32 metres, instance map int32), checked for shape and type.
+
+    Args:
+        rgb_path, depth_path, masks_path: the files of ``--rgb``, ``--depth`` and ``--masks``.
+        depth_scale: metres per PNG depth unit (a ``.npy`` depth is in metres already).
+    """
+    rgb = _read_array(rgb_path, "rgb", color=True)
     if rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise UsageError(f"--rgb {args.rgb}: expected a colour image, got shape {rgb.shape}")
-    depth = _read_array(args.depth, "depth")
+        raise UsageError(f"--rgb {rgb_path}: expected a colour image, got shape {rgb.shape}")
+    depth = _read_array(depth_path, "depth")
     if depth.ndim != 2:
-        raise UsageError(f"--depth {args.depth}: expected a 2-D depth map, got shape {depth.shape}")
-    if Path(args.depth).suffix.lower() != ".npy":
+        raise UsageError(f"--depth {depth_path}: expected a 2-D depth map, got shape {depth.shape}")
+    if Path(depth_path).suffix.lower() != ".npy":
         # 8-bit depth has lost the depth (255 levels over the whole range): answers from it are guesses.
         if depth.dtype != np.uint16:
-            raise UsageError(f"--depth {args.depth}: expected a 16-bit depth PNG, got {depth.dtype} "
+            raise UsageError(f"--depth {depth_path}: expected a 16-bit depth PNG, got {depth.dtype} "
                              "(an 8-bit image is not depth)")
-        depth = depth.astype(np.float32) * np.float32(args.depth_scale)
+        depth = depth.astype(np.float32) * np.float32(depth_scale)
     with np.errstate(invalid="ignore", over="ignore"):
         depth = depth.astype(np.float32)
         # Invalid depth is 0 for the reasoners: NaN, infinities and non-positive values alike.
         depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0).astype(np.float32)
-    masks = _read_array(args.masks, "masks")
+    masks = _read_array(masks_path, "masks")
     if masks.ndim == 3:  # a colour PNG of ids: only the first channel carries them
         masks = masks[:, :, 0]
     if masks.ndim != 2 or not np.issubdtype(masks.dtype, np.integer):
-        raise UsageError(f"--masks {args.masks}: expected a 2-D integer id map, got {masks.dtype} {masks.shape}")
+        raise UsageError(f"--masks {masks_path}: expected a 2-D integer id map, got {masks.dtype} {masks.shape}")
     if masks.size and (masks.min() < 0 or masks.max() > np.iinfo(np.int32).max):
-        raise UsageError(f"--masks {args.masks}: ids must be 0 (background) or positive 32-bit integers")
+        raise UsageError(f"--masks {masks_path}: ids must be 0 (background) or positive 32-bit integers")
     if rgb.dtype != np.uint8:
-        raise UsageError(f"--rgb {args.rgb}: expected 8-bit colour, got {rgb.dtype}")
+        raise UsageError(f"--rgb {rgb_path}: expected 8-bit colour, got {rgb.dtype}")
     if not (rgb.shape[:2] == depth.shape == masks.shape):
         raise UsageError(f"shapes differ: rgb {rgb.shape[:2]}, depth {depth.shape}, masks {masks.shape}")
     if min(rgb.shape[:2]) < MIN_VIEW_SIDE:
-        raise UsageError(f"--rgb {args.rgb}: {rgb.shape[1]}x{rgb.shape[0]} pixels is too small to judge what "
+        raise UsageError(f"--rgb {rgb_path}: {rgb.shape[1]}x{rgb.shape[0]} pixels is too small to judge what "
                          f"lies on an object (at least {MIN_VIEW_SIDE} a side)")
     return rgb, depth, masks.astype(np.int32)
 
@@ -323,55 +311,3 @@ def draw_plan(rgb: np.ndarray, masks: np.ndarray, plan: dict[str, Any], out: str
         ok = False
     if not ok:
         raise UsageError(f"--image {out}: could not write (use a .png or .jpg name in a writable folder)")
-
-
-def check_options(args: argparse.Namespace) -> None:
-    """Options that are wrong whatever the files hold, checked before any file is read."""
-    import math
-
-    from unograsp import reasoners
-
-    if args.reasoner in BENCH_ONLY_REASONERS:
-        raise UsageError(f"--reasoner {args.reasoner}: it reads a benchmark's ground truth, which a new image "
-                         "does not have (use `unograsp infer --reasoner oracle` on a bench)")
-    if args.reasoner not in reasoners.available():
-        raise UsageError(f"unknown reasoner {args.reasoner!r}; choose one of "
-                         f"{', '.join(r for r in reasoners.available() if r not in BENCH_ONLY_REASONERS)}")
-    if args.ask_below is not None and not (math.isfinite(args.ask_below) and 0 <= args.ask_below <= 1):
-        raise UsageError(f"--ask-below {args.ask_below}: must be a probability in [0, 1]")
-    if not (math.isfinite(args.depth_scale) and args.depth_scale > 0):
-        raise UsageError(f"--depth-scale {args.depth_scale}: must be a positive number of metres per PNG unit")
-    if args.image:
-        writable_file(args.image, "--image")
-    if args.target is not None and args.target < 1:
-        raise UsageError(f"--target {args.target}: instance ids start at 1 (0 is the background)")
-
-
-def run(args: argparse.Namespace) -> int:
-    check_options(args)
-    rgb, depth, masks = load_inputs(args)
-    ids = [int(i) for i in np.unique(masks) if i > 0]
-    if not ids:
-        raise UsageError(f"--masks {args.masks}: no objects (all background)")
-    names = load_names(args.names, ids)
-    target = resolve_target(args.query, args.target, names, ids)
-    seen = int(np.count_nonzero(masks == target))
-    if seen < MIN_TARGET_PIXELS:
-        raise UsageError(f"target {target}: {seen} visible pixel(s) in --masks is too few to judge what lies on it "
-                         f"(at least {MIN_TARGET_PIXELS})")
-    check_depth(depth, masks, target)
-    plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb, args.ask_below)
-    if plan.get("error") or not plan["parse_ok"]:
-        # No answer is not "unobstructed": say so, and print no plan a robot could act on.
-        why = plan.get("error") or "its output has no parsable answer"
-        sys.stderr.write(f"unograsp plan: no plan: the {args.reasoner} reasoner gave no answer ({why})\n")
-        return 1
-    if args.image:
-        draw_plan(rgb, masks, plan, args.image)
-        plan["image"] = args.image
-    sys.stdout.write(json.dumps(plan, indent=1) + "\n")
-    if "confidence" in plan:
-        note = (f"it would rather ask a person (below {plan['ask_below']:.2f})" if plan["would_rather_ask"]
-                else "it would act")
-        sys.stderr.write(f"unograsp plan: confidence {plan['confidence']:.2f}: {note}\n")
-    return 0

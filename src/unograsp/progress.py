@@ -18,19 +18,21 @@ def log_every(total: int) -> int:
 
 @contextlib.contextmanager
 def progress_bar(total: int, disable: bool = False, label: str = "scenes",
-                 stream=None) -> Iterator[Callable[..., None]]:
+                 stream=None, completed: int = 0) -> Iterator[Callable[..., None]]:
     """Yield ``advance(n=1, note="")``; ``note`` says what the last item did (shown beside the bar).
 
     On a terminal it moves a rich bar; otherwise (output to a log file or a
     pipe) it writes ``label done/total (pct), elapsed, left`` every
     :func:`log_every` items and at the end, so a log shows that a run is alive.
+    ``completed`` items are done already (a resumed run): the bar starts
+    there, and the time left is judged from the items done in this run.
     """
     stream = stream or sys.stderr
     if disable or total == 0:
         yield lambda n=1, note="": None
         return
     if not stream.isatty():
-        every, state, t0 = log_every(total), {"done": 0, "shown": 0}, time.perf_counter()
+        every, state, t0 = log_every(total), {"done": completed, "shown": completed}, time.perf_counter()
 
         def advance(n: int = 1, note: str = "") -> None:
             state["done"] += n
@@ -38,7 +40,7 @@ def progress_bar(total: int, disable: bool = False, label: str = "scenes",
             if done - state["shown"] >= every or done >= total:
                 state["shown"] = done
                 spent = time.perf_counter() - t0
-                left = spent / done * (total - done) if done else 0.0
+                left = spent / (done - completed) * (total - done) if done > completed else 0.0
                 stream.write(f"{label} {done}/{total} ({100 * done / total:.0f}%), {spent:.1f} s elapsed, "
                              f"~{left:.0f} s left" + (f"; {note}" if note else "") + "\n")
                 stream.flush()
@@ -51,5 +53,5 @@ def progress_bar(total: int, disable: bool = False, label: str = "scenes",
     with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
                   TimeElapsedColumn(), TimeRemainingColumn(), TextColumn("{task.fields[note]}"),
                   transient=False) as prog:
-        task = prog.add_task(label, total=total, note="")
+        task = prog.add_task(label, total=total, completed=completed, note="")
         yield lambda n=1, note="": prog.update(task, advance=n, note=note)

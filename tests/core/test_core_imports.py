@@ -96,3 +96,44 @@ def test_no_import_cycle_between_files_or_folders():
     for mod, deps in graph.items():
         folders.setdefault(folder(mod), set()).update(folder(d) for d in deps if folder(d) != folder(mod))
     assert _cycles(folders) == []  # e.g. builder -> unobench -> sources -> builder
+
+
+# ------------------------------------------------------------------ one CLI convention
+
+def _imports_of(path) -> set[str]:
+    """Every module name an ``import`` or ``from`` line in the file names (top level or inside functions)."""
+    import ast
+
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            out.add(node.module)
+    return out
+
+
+def test_only_the_commands_and_the_dispatcher_parse_flags():
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[2] / "src" / "unograsp"
+    top = {src / "cli.py"} | set((src / "commands").rglob("*.py"))
+    library = sorted(p for p in src.rglob("*.py") if p not in top)
+    assert len(library) > 50  # the scan sees the package (a wrong root would pass with nothing)
+    flags = [str(p.relative_to(src)) for p in library if any(m.split(".")[0] == "argparse" for m in _imports_of(p))]
+    assert flags == []  # a library module takes typed values; its flags belong in unograsp/commands/
+    # The commands are the top floor: nothing in the library imports them.
+    up = [str(p.relative_to(src)) for p in library if any(m.startswith("unograsp.commands") for m in _imports_of(p))]
+    assert up == []
+
+
+def test_every_command_is_a_module_of_the_commands_package():
+    import importlib
+
+    from unograsp import cli
+
+    assert len(cli.COMMANDS) == 10
+    for name, (module_name, _) in cli.COMMANDS.items():
+        assert module_name.startswith("unograsp.commands."), name  # one home for every subcommand
+        module = importlib.import_module(module_name)
+        assert callable(getattr(module, "add_arguments", None)) and callable(getattr(module, "run", None)), name

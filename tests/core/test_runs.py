@@ -331,7 +331,7 @@ def test_demo_prints_commands_that_paste_back(tmp_path, monkeypatch):
 
     from rich.console import Console
 
-    from unograsp import demo
+    from unograsp.commands import demo
 
     argv = ["build", "--scenes", str(tmp_path / "a folder with spaces" / "[and brackets]" / ("x" * 90)),
             "--out", str(tmp_path / "bench")]

@@ -13,7 +13,8 @@ import time
 import pytest
 
 from unograsp.errors import UsageError
-from unograsp.workers import WorkerCrashed, add_backend_argument, backend_of, run_units
+from unograsp.commands._backend_flag import add_backend_argument, backend_of
+from unograsp.workers import WorkerCrashed, run_units
 
 CRASH = 13  # the unit that kills its worker process
 FAIL = 7  # the unit whose function raises

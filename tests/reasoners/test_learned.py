@@ -222,8 +222,8 @@ def test_tiny_model_beats_a_constant_and_calibration_helps(noisy, tmp_path):
 
     out = tmp_path / "m.json"
     # few, deep, fast-learning trees: sharp raw scores whose probabilities need the calibration
-    assert learned.run(["--bench", str(noisy), "--out", str(out), "--trees", "30", "--depth", "4", "--rate", "0.8",
-                        "--quiet"]) == 0
+    assert cli.main(["train", "learned", "--bench", str(noisy), "--out", str(out), "--trees", "30", "--depth", "4",
+                     "--rate", "0.8", "--quiet"]) == 0
     model = load_model(out)
     bench = UnoBench(noisy)
     ids, _ = learned.split_views(bench, "test")

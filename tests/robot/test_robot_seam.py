@@ -393,14 +393,14 @@ def test_bad_robot_input_is_one_line_and_exit_2(tmp_path, adapter_env, argv, say
 def test_a_reasoner_spec_is_typed_and_builds_what_make_builds(flags, name, given):
     import argparse
 
-    from unograsp.reasoners import spec
+    from unograsp.commands import _reasoner_flags
 
     p = argparse.ArgumentParser()
-    spec.add_arguments(p)
+    _reasoner_flags.add_arguments(p)
     args = p.parse_args([])
     for k, v in flags.items():
         setattr(args, k, v)
-    rs = spec.from_args(args, name)
+    rs = _reasoner_flags.from_args(args, name)
     assert dict(rs.given) == given
     settings = rs.settings({"answers": None, "bench": "", "split": "test"})
     assert type(settings) is rs.settings_type and all(getattr(settings, k) == v for k, v in given.items())

@@ -158,7 +158,7 @@ def test_deepspeed_configs(name, stage):
 
 
 def test_train_modules_import_without_torch():
-    code = ("import sys; import unograsp.train.cli, unograsp.train.config, unograsp.train.rewards, "
+    code = ("import sys; import unograsp.commands.train, unograsp.train.config, unograsp.train.rewards, "
             "unograsp.train.data, unograsp.train.sft, unograsp.train.grpo, unograsp.train.checkpoints, "
             "unograsp.train.smoke, unograsp.train.runner, unograsp.train.evaluate, unograsp.train.tiny_qwen; "
             "print(sorted(m for m in ('torch', 'transformers', 'trl') if m in sys.modules))")

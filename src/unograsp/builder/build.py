@@ -404,3 +404,18 @@ def _build(cfg: BuildConfig, console, out: Path) -> dict[str, Any]:
 
         export.export(out)
     return done
+
+
+def print_summary(done: dict[str, Any], cfg: BuildConfig, console) -> None:
+    """What ``unograsp build`` says at the end: the counts of :func:`build`'s summary, the table, the folder."""
+    s = done["summary"]
+    console.print(
+        f"views in {s.get('views_in', 0)}, out {s.get('views_out', 0)}; cycles dropped "
+        f"{s.get('views_dropped_cycle', 0)}; edges dropped {s.get('edges_dropped', 0)}; targets skipped "
+        f"{sum(v for k, v in s.items() if k.startswith('targets_skipped'))}; queries {s['queries_per_difficulty']}"
+        f" in {done['seconds']} s")
+    if s["unreadable"]:
+        console.print(f"[bold red]skipped {len(s['unreadable'])} unreadable unit(s)[/], listed in build_config.json; "
+                      f"first: {s['unreadable'][0]}")
+    stats.print_table(done["stats"], console)
+    console.print(f"wrote {cfg.out}")

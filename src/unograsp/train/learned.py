@@ -1,4 +1,4 @@
-"""``unograsp train learned --bench BENCH --out MODEL``: fit, calibrate and set thresholds of the learned reasoner.
+"""Fit, calibrate and set thresholds of the learned reasoner (``unograsp train learned --bench BENCH --out MODEL``).
 
 1. Fit: every candidate pair of the train split's views (features from depth
    and the visible map, :mod:`unograsp.reasoners.learned.features`), labelled
@@ -18,11 +18,11 @@ built from, the sizes and the val figures (:mod:`unograsp.reasoners.learned.mode
 
 from __future__ import annotations
 
-import argparse
 import json
 import shlex
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,27 +35,32 @@ _P_CLIP = (1e-4, 1 - 1e-4)  # calibrated probabilities never claim certainty
 _ANSWER_CLIP = (0.005, 0.995)
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2, as every unograsp command
-        raise UsageError(message)
+@dataclass(frozen=True)
+class TrainOptions:
+    """What one training of the learned reasoner is given (the flags of ``unograsp train learned``).
 
+    Attributes:
+        bench: benchmark folder built by ``unograsp build``.
+        out: model file to write (JSON).
+        seed: seed of the tree fitting and the graph draws.
+        train_split, val_split: the split the trees are fitted on, and the one for calibration and thresholds.
+        trees, depth, rate: boosting rounds, tree depth and learning rate.
+        max_views: use at most this many views of each split (None: all).
+        note: free text recorded in the model file.
+        quiet: no progress lines.
+    """
 
-def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="unograsp train learned",
-                                description="Train the learned reasoner's model on a bench (train split fits, "
-                                            "val calibrates and sets the threshold).")
-    p.add_argument("--bench", required=True, help="benchmark folder built by unograsp build")
-    p.add_argument("--out", required=True, help="model file to write (JSON)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the tree fitting and the graph draws (default 0)")
-    p.add_argument("--train-split", default="train", help="split the trees are fitted on (default train)")
-    p.add_argument("--val-split", default="val", help="split for calibration and thresholds (default val)")
-    p.add_argument("--trees", type=int, default=200, help="boosting rounds (default 200)")
-    p.add_argument("--depth", type=int, default=4, help="tree depth (default 4)")
-    p.add_argument("--rate", type=float, default=0.1, help="learning rate (default 0.1)")
-    p.add_argument("--max-views", type=int, default=None, help="use at most this many views of each split")
-    p.add_argument("--note", default=None, help="free text recorded in the model file (e.g. how the scenes were made)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
-    return p
+    bench: str
+    out: str
+    seed: int = 0
+    train_split: str = "train"
+    val_split: str = "val"
+    trees: int = 200
+    depth: int = 4
+    rate: float = 0.1
+    max_views: int | None = None
+    note: str | None = None
+    quiet: bool = False
 
 
 def split_views(bench: Any, split: str) -> tuple[list[int], list[dict]]:
@@ -169,12 +174,12 @@ def balanced_sr_f1(answers) -> float:
     return float(np.mean([np.mean(v) if v else 0.0 for v in per.values()]))
 
 
-def _provenance(bench_root: Path, argv: list[str], args, **extra) -> dict[str, Any]:
+def _provenance(bench_root: Path, argv: list[str], opts: TrainOptions, **extra) -> dict[str, Any]:
     """The training command, the bench, and the seeds of the scenes the bench was built from."""
     from unograsp.versions import versions
 
     prov: dict[str, Any] = {"command": shlex.join(["unograsp", "train", "learned", *argv]),
-                            "bench": str(bench_root.resolve()), "seed": args.seed}
+                            "bench": str(bench_root.resolve()), "seed": opts.seed}
     try:
         build = json.loads((bench_root / "build_config.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -192,14 +197,19 @@ def _provenance(bench_root: Path, argv: list[str], args, **extra) -> dict[str, A
             data_seed = None
     prov["data_seed"] = data_seed
     prov["versions"] = versions(("unograsp", "numpy", "scikit-learn"))
-    if args.note:
-        prov["note"] = args.note
+    if opts.note:
+        prov["note"] = opts.note
     prov.update(extra)
     return prov
 
 
-def train(args: argparse.Namespace, argv: list[str]) -> dict[str, Any]:
-    """Fit, calibrate, set thresholds and write the model; returns the summary printed."""
+def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
+    """Fit, calibrate, set thresholds and write the model; returns the summary printed.
+
+    Args:
+        opts: what to train on and how.
+        argv: the command's arguments, recorded in the model file's provenance.
+    """
     try:
         from sklearn.ensemble import GradientBoostingClassifier
     except ImportError:
@@ -210,31 +220,31 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict[str, Any]:
     from unograsp.unobench import UnoBench
 
     t0 = time.perf_counter()
-    root = Path(args.bench)
+    root = Path(opts.bench)
     bench = UnoBench(root)
-    for s in (args.train_split, args.val_split):
+    for s in (opts.train_split, opts.val_split):
         if s not in bench.splits:
             raise UsageError(f"--bench {root}: no {s} split (it has {', '.join(bench.splits) or 'none'})")
 
     def say(msg: str) -> None:
-        if not args.quiet:
+        if not opts.quiet:
             sys.stderr.write(f"train learned: {msg} ({time.perf_counter() - t0:.1f} s)\n")
 
-    tr_ids, _ = split_views(bench, args.train_split)
-    va_ids, va_rows = split_views(bench, args.val_split)
-    if args.max_views:
-        tr_ids, va_ids = tr_ids[: args.max_views], va_ids[: args.max_views]
+    tr_ids, _ = split_views(bench, opts.train_split)
+    va_ids, va_rows = split_views(bench, opts.val_split)
+    if opts.max_views:
+        tr_ids, va_ids = tr_ids[: opts.max_views], va_ids[: opts.max_views]
         va_rows = [r for r in va_rows if int(r["image_id"]) in set(va_ids)]
     tr, va = view_data(bench, tr_ids), view_data(bench, va_ids)
     x, y = _stack(tr)
     say(f"{len(tr)} train views, {len(x)} pairs ({int(y.sum())} edges); {len(va)} val views")
     if len(set(y.tolist())) < 2:
-        raise UsageError(f"--bench {root}: the {args.train_split} split needs pairs with and without edges")
-    gb = GradientBoostingClassifier(n_estimators=args.trees, max_depth=args.depth, learning_rate=args.rate,
-                                    subsample=0.8, min_samples_leaf=5, random_state=args.seed)
+        raise UsageError(f"--bench {root}: the {opts.train_split} split needs pairs with and without edges")
+    gb = GradientBoostingClassifier(n_estimators=opts.trees, max_depth=opts.depth, learning_rate=opts.rate,
+                                    subsample=0.8, min_samples_leaf=5, random_state=opts.seed)
     gb.fit(x, y)
     trees = Trees.from_sklearn(gb)
-    say(f"fitted {args.trees} trees of depth {args.depth}")
+    say(f"fitted {opts.trees} trees of depth {opts.depth}")
 
     xv, yv = _stack(va)
     view_of_row = np.concatenate([np.full(len(f.x), k) for k, (_, f, _) in enumerate(va)]) if va else np.zeros(0)
@@ -280,32 +290,9 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict[str, Any]:
         "threshold_grid": {str(k): round(v, 4) for k, v in grid.items()}, "edge_threshold": threshold,
         "val_balanced_sr_f1": best,
         "val_answers": scores(answer_cal(agree), right) if len(ans) else None,
-        "trees": args.trees, "depth": args.depth, "rate": args.rate,
+        "trees": opts.trees, "depth": opts.depth, "rate": opts.rate,
     }
-    model.provenance = _provenance(root, argv, args, **summary, seconds=round(time.perf_counter() - t0, 1))
-    model.save(args.out)
-    say(f"wrote {args.out}")
+    model.provenance = _provenance(root, argv, opts, **summary, seconds=round(time.perf_counter() - t0, 1))
+    model.save(opts.out)
+    say(f"wrote {opts.out}")
     return summary
-
-
-def run(argv: list[str]) -> int:
-    """Entry of ``unograsp train learned ARGS``."""
-    from unograsp.errors import writable_file
-
-    p = parser()
-    args = p.parse_args(argv)
-    for flag, value in (("--trees", args.trees), ("--depth", args.depth)):
-        if value < 1:
-            raise UsageError(f"{flag} {value}: must be 1 or more")
-    if not (0 < args.rate <= 1):
-        raise UsageError(f"--rate {args.rate}: must be in (0, 1]")
-    if args.max_views is not None and args.max_views < 1:
-        raise UsageError(f"--max-views {args.max_views}: must be 1 or more")
-    from unograsp.errors import check_folder
-
-    check_folder(args.bench, "--bench")
-    writable_file(args.out, "--out")
-    summary = train(args, argv)
-    print(json.dumps({k: summary[k] for k in ("train_pairs", "val_pairs", "calibration", "edge_threshold",
-                                              "val_balanced_sr_f1", "val_edges_calibrated")}, default=str))
-    return 0

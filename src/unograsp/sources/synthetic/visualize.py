@@ -12,31 +12,22 @@ eye:
   silhouette outlined. The object is the most hidden one that still shows
   (or ``--object``), so the amodal mask shows more than the visible one.
 
-Only the native scene format, numpy and OpenCV are needed (no MuJoCo).
+Only the native scene format, numpy and OpenCV are needed (no MuJoCo). The
+command is :mod:`unograsp.commands.visualize`.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from unograsp.errors import UsageError
-from unograsp.scene import SceneFormatError, View, is_complete, iter_scene_dirs, load_scene
+from unograsp.scene import SceneFormatError, View, load_scene
 
 VISIBLE_RGB = (40, 220, 60)
 HIDDEN_RGB = (230, 40, 220)
 OUTLINE_RGB = (255, 255, 255)
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenes", required=True, help="folder of generated scenes (as written by unograsp generate)")
-    p.add_argument("--out", required=True, help="folder for the PNG files (created)")
-    p.add_argument("--n", type=int, default=3, help="how many scenes to show, the first by name (default 3)")
-    p.add_argument("--object", type=int, default=None,
-                   help="object id for the amodal image (default: the most hidden object that still shows)")
 
 
 def id_colours(n: int) -> np.ndarray:
@@ -119,24 +110,3 @@ def save_examples(scene_dirs: list[Path], out: Path, object_id: int | None = Non
                 _write(out / name, img)
                 written.append(out / name)
     return written, problems
-
-
-def run(args) -> int:
-    from unograsp.errors import check_folder
-
-    root = check_folder(args.scenes, "--scenes")
-    if args.n < 1:
-        raise UsageError(f"--n {args.n}: must be at least 1")
-    dirs = iter_scene_dirs(root)
-    if not dirs and is_complete(root):
-        dirs = [root]  # one scene folder given directly
-    if not dirs:
-        raise UsageError(f"--scenes {root}: no complete scene folders (made by unograsp generate)")
-    from unograsp.errors import writable_folder
-
-    out = writable_folder(args.out, "--out")
-    written, problems = save_examples(dirs[:args.n], out, args.object)
-    for p in problems:
-        print(f"skipped: {p}", file=sys.stderr)
-    print(f"wrote {len(written)} images of {min(args.n, len(dirs))} scenes to {out}")
-    return 0 if written and not problems else 1

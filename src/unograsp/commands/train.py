@@ -87,9 +87,7 @@ def resolved_config(args: argparse.Namespace) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     if args.mode == "learned":  # its own options, none of the recipe machinery
-        from unograsp.train.learned import run as learned
-
-        return learned([*(["--config", args.config] if args.config else []), *(args.overrides or [])])
+        return run_learned([*(["--config", args.config] if args.config else []), *(args.overrides or [])])
     if _wants_help(args):
         rest = [a for a in args.overrides if a not in ("-h", "--help")]
         config, _ = _pull(rest, "--config")
@@ -110,4 +108,51 @@ def run(args: argparse.Namespace) -> int:
                            **{p: ev[p].get("balanced_sr_f1") for p in ("official", "strict")}}
     if os.environ.get("RANK", "0") == "0":  # one summary per run, not one per launched process
         print(json.dumps(summary, default=str))
+    return 0
+
+
+# ------------------------------------------------------------------ train learned
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, as every unograsp command
+        raise UsageError(message)
+
+
+def learned_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="unograsp train learned",
+                description="Train the learned reasoner's model on a bench (train split fits, "
+                            "val calibrates and sets the threshold).")
+    p.add_argument("--bench", required=True, help="benchmark folder built by unograsp build")
+    p.add_argument("--out", required=True, help="model file to write (JSON)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the tree fitting and the graph draws (default 0)")
+    p.add_argument("--train-split", default="train", help="split the trees are fitted on (default train)")
+    p.add_argument("--val-split", default="val", help="split for calibration and thresholds (default val)")
+    p.add_argument("--trees", type=int, default=200, help="boosting rounds (default 200)")
+    p.add_argument("--depth", type=int, default=4, help="tree depth (default 4)")
+    p.add_argument("--rate", type=float, default=0.1, help="learning rate (default 0.1)")
+    p.add_argument("--max-views", type=int, default=None, help="use at most this many views of each split")
+    p.add_argument("--note", default=None, help="free text recorded in the model file (e.g. how the scenes were made)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def run_learned(argv: list[str]) -> int:
+    """Entry of ``unograsp train learned ARGS``: the learned reasoner's own flags (:func:`learned_parser`)."""
+    from unograsp.errors import check_folder, writable_file
+    from unograsp.train.learned import TrainOptions, train
+
+    p = learned_parser()
+    args = p.parse_args(argv)
+    for flag, value in (("--trees", args.trees), ("--depth", args.depth)):
+        if value < 1:
+            raise UsageError(f"{flag} {value}: must be 1 or more")
+    if not (0 < args.rate <= 1):
+        raise UsageError(f"--rate {args.rate}: must be in (0, 1]")
+    if args.max_views is not None and args.max_views < 1:
+        raise UsageError(f"--max-views {args.max_views}: must be 1 or more")
+    check_folder(args.bench, "--bench")
+    writable_file(args.out, "--out")
+    summary = train(TrainOptions(**vars(args)), argv)
+    print(json.dumps({k: summary[k] for k in ("train_pairs", "val_pairs", "calibration", "edge_threshold",
+                                              "val_balanced_sr_f1", "val_edges_calibrated")}, default=str))
     return 0

@@ -9,7 +9,9 @@ its extra key ``"strict"``. ``--per-query OUT.jsonl`` writes one record per
 scored query (docs/INTERFACES.md).
 
 Nothing heavy is imported before the options are parsed, so ``--help`` is fast
-(the names of groups and metrics come from modules that import nothing).
+(the names of groups and metrics come from modules that import nothing). The
+tables are :mod:`unograsp.evaluation.format`'s, the refusals
+:mod:`unograsp.evaluation.checks`'.
 """
 
 from __future__ import annotations
@@ -17,11 +19,8 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
 
-from unograsp.difficulty import LEVELS as GROUPS
 from unograsp.errors import UsageError
-from unograsp.evaluation.metrics import METRICS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -89,72 +88,6 @@ def _out_path(value: str | None, flag: str) -> Path | None:
     return out
 
 
-_SHAPE_N = 200  # records looked at to tell which setting predictions were made for
-
-
-def _shape_of(record: Any) -> str | None:
-    """The setting a prediction record was made for, from its answer's form or its image folder (None: unclear).
-
-    An empty answer ``[]`` reads as SoM: NLP writes nothing between the tags then, SoM-trained models ``[]``.
-    """
-    import re
-
-    if not isinstance(record, dict):
-        return None
-    if "output" in record and "model_output" not in record:  # a challenge submission
-        out = record["output"]
-        if isinstance(out, list) and out:
-            if all(isinstance(x, int) and not isinstance(x, bool) for x in out):
-                return "som"
-            if all(isinstance(x, list) and len(x) == 2 for x in out):
-                return "nlp"
-        return None
-    text = record.get("model_output")
-    m = re.search(r"<answer>(.*?)</answer>", text, re.S | re.I) if isinstance(text, str) else None
-    if m is not None and re.search(r"<points\s", m.group(1), re.I):
-        return "nlp"
-    if m is not None and re.fullmatch(r"\s*\[[\d\s,]*\]\s*", m.group(1)):
-        return "som"
-    # An answer of another form (or none): the marked image only SoM records point at.
-    image = record.get("image")
-    first = image[0] if isinstance(image, list) and image else image
-    return "som" if isinstance(first, str) and first.startswith("images_som/") else None
-
-
-def check_setting(records: list, setting: str, pred: str) -> None:
-    """Refuse predictions made for the other setting: they would score 0 without a word.
-
-    Raises:
-        UsageError: most recognisable records (of the first few hundred) are of the other setting.
-    """
-    shapes = [sh for sh in (_shape_of(r) for r in records[:_SHAPE_N]) if sh is not None]
-    other = "nlp" if setting == "som" else "som"
-    if shapes and shapes.count(other) > len(shapes) / 2:
-        raise UsageError(f"--pred {pred}: its records are {other.upper()} predictions "
-                         f"({shapes.count(other)} of the {len(shapes)} recognised), but the setting is {setting}; "
-                         f"pass --setting {other}")
-
-
-def _nothing_scored(results: list[dict[str, Any]], records: list, args: argparse.Namespace) -> str | None:
-    """Why nothing could be scored, or None when some prediction matched a GT query."""
-    res = results[0]
-    n = len(records)
-    looks_gt = n and all(isinstance(r, dict) and "occlusion_paths" in r for r in records[:50])
-    if looks_gt or (n and not args.challenge and not any("model_output" in r for r in records)):
-        hint = "it looks like a GT file: are --pred and --gt swapped?" if looks_gt else "is it a prediction file?"
-        return f"no record in --pred {args.pred} has a model_output; {hint}"
-    if res["coverage"]["predicted"]:
-        return None
-    if n == 0:
-        why = f"--pred {args.pred} holds no prediction records"
-    else:
-        why = f"none of the {n} records in --pred {args.pred} matches a GT query of --gt {args.gt}"
-    hint = "; check that both files are of the same split (or --pred and --gt are not swapped)"
-    if res["unknown_predictions"] == 0 and res["invalid_records"]:
-        hint = f"; {res['invalid_records']} records lack an image id or query_object" + hint
-    return why + hint
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``unograsp eval``; returns the exit code."""
     import gc
@@ -171,7 +104,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from unograsp.evaluation.checks import check_setting, nothing_scored
     from unograsp.evaluation.evaluate import evaluate
+    from unograsp.evaluation.format import print_results
     from unograsp.evaluation.readers import load_gt, load_predictions, load_submission
 
     setting = _setting(args)
@@ -192,11 +127,11 @@ def _run(args: argparse.Namespace) -> int:
                  per_query=per_query is not None or (scored and k == 0))
         for k, name in enumerate(names)
     ]
-    why = _nothing_scored(results, loaded.records, args)
+    why = nothing_scored(results, loaded.records, args.pred, args.gt, args.challenge)
     if why:
         raise UsageError(why)
     records = [res.pop("queries") for res in results]
-    _print(results, loaded.examples, args)
+    print_results(results, loaded.examples, args.pred)
     if scored:
         from unograsp.evaluation.confidence import confidence_report, format_report
 
@@ -219,70 +154,3 @@ def _write(path: Path, flag: str, text: str) -> None:
         path.write_text(text, encoding="utf-8")
     except OSError as exc:
         raise UsageError(f"cannot write {flag} {path}: {exc.strerror or exc}") from None
-
-
-def _pct(value: float | None) -> str:
-    return "—" if value is None else f"{100 * value:.1f}"
-
-
-# A No-Occ query has no obstruction relation to get right: the released tools print nothing for these.
-NO_RELATIONS = ("OP", "OR", "F1_rel")
-
-
-def _cell(group: str, metric: str, value: float | None) -> str:
-    """One table cell in percent; '–' where the metric has nothing to measure (relations of No-Occ)."""
-    return "–" if group == "No-Occ" and metric in NO_RELATIONS else _pct(value)
-
-
-def _blocks(results: list[dict[str, Any]], examples: list[str], args: argparse.Namespace) -> list[tuple]:
-    """What ``unograsp eval`` prints: ``("table", title, header, rows)``, ``("line", text)`` and ``("blank",)``."""
-    out: list[tuple] = []
-    say = lambda text: out.append(("line", text))  # noqa: E731
-    for res in results:
-        title = f"{res['setting'].upper()} · {res['protocol']} protocol · {args.pred}"
-        rows = [[g, str(res["groups"][g]["n"]), *(_cell(g, m, res["groups"][g][m]) for m in METRICS)] for g in GROUPS]
-        out.append(("table", title, ["difficulty", "n", *METRICS], rows))
-        cov = res["coverage"]
-        say(f"Balanced SR-F1: {_pct(res['balanced_sr_f1'])}   "
-            f"coverage: {cov['scored']} scored / {cov['predicted']} predicted / {cov['gt']} GT queries   "
-            f"parse failures: {res['parse_failures']}")
-        for g in res.get("empty_groups", []):
-            say(f"{g}: no queries, counted as 0 in Balanced SR-F1")
-        pts = res.get("points")
-        if pts and pts["parsed"]:
-            say(f"coordinates read: {pts['parsed']}, on an object: {pts['hits']}, misses: {pts['misses']} "
-                f"({100 * pts['hits'] / pts['parsed']:.2f}% hits)")
-        if not res["path_metrics"]:
-            say("path metrics (OP, OR, F1_rel, MP_NED): n/a, a challenge submission holds answers only")
-        problems = {k: res.get(k, 0) for k in
-                    ("malformed_lines", "invalid_records", "unknown_predictions", "duplicates",
-                     "ungrouped", "mask_failures")}
-        shown = ", ".join(f"{k.replace('_', ' ')}: {v}" for k, v in problems.items() if v)
-        if shown:
-            say(f"not used or not grouped: {shown}")
-        for path in res.get("missing_masks", []):
-            say(f"instance map unavailable: {path}")
-        out.append(("blank",))
-    for where in examples:
-        say(f"malformed input, {where}")
-    return out
-
-
-def _print(results: list[dict[str, Any]], examples: list[str], args: argparse.Namespace) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
-    console = Console(highlight=False)
-    for block in _blocks(results, examples, args):
-        if block[0] == "table":
-            _, title, header, rows = block
-            table = Table(title=title, title_justify="left")
-            for k, name in enumerate(header):
-                table.add_column(name, justify="left" if k == 0 else "right")
-            for row in rows:
-                table.add_row(*row)
-            console.print(table)
-        elif block[0] == "line":
-            console.print(block[1], soft_wrap=True, markup=False)  # paths stay unbroken
-        else:
-            console.print()

@@ -1,5 +1,7 @@
 """Build a UNOBench-layout benchmark (images, SoM marks, VQA records, GT) from scenes.
 
+The build itself is :func:`unograsp.builder.build.build`.
+
 Example: unograsp build --scenes scenes/ --out bench/ --seed 0 --style ratio_only
 """
 
@@ -8,7 +10,7 @@ from __future__ import annotations
 import argparse
 
 from unograsp.errors import UsageError, check_folder, require, writable_folder
-from unograsp.workers import add_backend_argument, backend_of
+from unograsp.commands._backend_flag import add_backend_argument, backend_of
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -69,20 +71,9 @@ def config_from_args(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from unograsp.builder import build, stats
+    from unograsp.builder import build
 
     cfg = config_from_args(args)
     console = Console(stderr=True)
-    done = build.build(cfg, console=console)
-    s = done["summary"]
-    console.print(
-        f"views in {s.get('views_in', 0)}, out {s.get('views_out', 0)}; cycles dropped "
-        f"{s.get('views_dropped_cycle', 0)}; edges dropped {s.get('edges_dropped', 0)}; targets skipped "
-        f"{sum(v for k, v in s.items() if k.startswith('targets_skipped'))}; queries {s['queries_per_difficulty']}"
-        f" in {done['seconds']} s")
-    if s["unreadable"]:
-        console.print(f"[bold red]skipped {len(s['unreadable'])} unreadable unit(s)[/], listed in build_config.json; "
-                      f"first: {s['unreadable'][0]}")
-    stats.print_table(done["stats"], console)
-    console.print(f"wrote {cfg.out}")
+    build.print_summary(build.build(cfg, console=console), cfg, console)
     return 0

@@ -5,23 +5,19 @@ difficulty; ``run`` plays the step-wise protocol on MuJoCo with real physics
 for one or more reasoners, in ``paper`` mode (reset after every try) or
 ``closed`` mode (no reset), with the ``lift`` or ``grasp`` executor, and
 writes OUT/results.json, OUT/results.md, OUT/steps/*.jsonl (resumable) and
-per-step images under OUT/images/.
+per-step images under OUT/images/. The run's folder, identity and seeds are
+:mod:`unograsp.robot.experiment`.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
-import sys
-import time
 from pathlib import Path
 
+from unograsp.commands import _reasoner_flags as reasoner_flags
 from unograsp.errors import UsageError, writable_file, writable_folder
-from unograsp.progress import progress_bar
-from unograsp.runs import (OutputLock, check_resume, file_digest, fingerprint, folder_digest, read_identity,
-                           write_json_atomic, write_text_atomic)
-from unograsp.reasoners import spec
+from unograsp.runs import OutputLock, write_json_atomic
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -77,7 +73,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="who supplies the truth and the resets: sim (from the amodal masks) or human (at the terminal)")
     r.add_argument("--record", metavar="DIR",
                    help="record every scenario as an episode folder under DIR (and DIR/suite.json to replay them)")
-    spec.add_arguments(r, icl_bench=True)  # the reasoner flags, as for `unograsp infer`
+    reasoner_flags.add_arguments(r, icl_bench=True)  # the reasoner flags, as for `unograsp infer`
 
 
 def run(args: argparse.Namespace) -> int:
@@ -88,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
     raise UsageError("choose a robot command: scenarios or run")
 
 
-def _scenarios(args) -> int:
+def _scenarios(args: argparse.Namespace) -> int:
+    from unograsp.robot.experiment import print_suite
     from unograsp.robot.scenarios import make_suite
 
     if args.n < 1:
@@ -99,27 +96,11 @@ def _scenarios(args) -> int:
     suite = make_suite(Path(args.scenes), args.n, args.seed, physics=not args.no_physics,
                        min_overlap=args.min_overlap)
     write_json_atomic(out, suite)
-    c = suite["counts"]
-    print(f"{len(suite['scenarios'])} scenarios (Easy {c['Easy']}, Medium {c['Medium']}, Hard {c['Hard']}; "
-          f"{suite['distinct_models']} object models) -> {out}")
-    a = suite.get("agreement")
-    if a:
-        print(f"image vs physics on {a['scenes']} scenes: {a['image_edges_unconfirmed']} of {a['image_edges']} "
-              f"image edges (overlap >= {a['min_overlap']}) not confirmed by physics; {a['supports_missed']} of "
-              f"{a['supports']} supports missed by the image; levels by removals differ in "
-              f"{a['levels_differ']} of {len(suite['scenarios'])} scenarios (image {_lv(a['levels']['image'])}; "
-              f"physics {_lv(a['levels']['physics'])}); {a['removals_over_k_max']} need more removals than k_max")
-    if len(suite["scenarios"]) < args.n:
-        print(f"fewer than the {args.n} asked for: the scenes hold too few targets of some level; "
-              "generate more scenes", file=sys.stderr)
+    print_suite(suite, out, args.n)
     return 0
 
 
-def _lv(counts: dict) -> str:
-    return ", ".join(f"{k} {v}" for k, v in counts.items())
-
-
-def _check_run(args, suite: dict) -> list:
+def _check_run(args: argparse.Namespace, suite: dict) -> list:
     from unograsp import reasoners
 
     known = reasoners.available()
@@ -138,8 +119,8 @@ def _check_run(args, suite: dict) -> list:
         raise UsageError(f"--defer-below {args.defer_below}: must be between 0 and 1")
     if args.icl and not args.icl_bench:
         raise UsageError("--icl needs --icl-bench (a benchmark whose train split gives the examples)")
-    spec.check_flags(args)
-    specs = [spec.from_args(args, name, icl_bench=args.icl_bench) for name in args.reasoner]
+    reasoner_flags.check_flags(args)
+    specs = [reasoner_flags.from_args(args, name, icl_bench=args.icl_bench) for name in args.reasoner]
     _check_robot(args)
     if not suite["scenarios"]:
         raise UsageError(f"--suite {args.suite}: holds no scenarios")
@@ -154,7 +135,7 @@ def _check_run(args, suite: dict) -> list:
     return specs
 
 
-def _check_robot(args) -> None:
+def _check_robot(args: argparse.Namespace) -> None:
     """The robot, the operator and what they need, checked before any work."""
     from unograsp.robot import robots
     from unograsp.robot.operators import OPERATORS
@@ -178,54 +159,8 @@ def _check_robot(args) -> None:
                              "drop --seeds")
 
 
-# Reasoner flags that change how answers are fetched, not what they are.
-_NOT_IN_IDENTITY = ("api_key_env", "rpm", "retries", "base_url")  # the server's address: the model is kept
-
-
-def _identity(args, specs: list, suite_path: Path, root: str, scene_names: list[str]) -> dict:
-    """What this run's results depend on: the suite's and its scenes' content, the options, the reasoners.
-
-    ``--limit``, ``--workers`` and ``--backend`` are left out: a scenario's
-    result does not depend on them, so a longer run may continue a shorter one.
-    """
-    scenes = {name: folder_digest(Path(root) / name) for name in scene_names}
-    icl = None
-    if args.icl:
-        bench = Path(args.icl_bench)
-        files = sorted(p for p in bench.glob(f"{args.icl_split}_*") if p.is_file())
-        icl = {"split": args.icl_split, "files": {p.name: file_digest(p) for p in files}}
-    return fingerprint(command="robot run", suite=file_digest(suite_path), scenes=scenes,
-                       reasoners=[{"name": s.name, "settings": {k: v for k, v in sorted(s.given.items())
-                                                                if k not in _NOT_IN_IDENTITY}} for s in specs],
-                       mode=args.mode, executor=args.executor, arm=args.arm, robot=args.robot, operator=args.operator,
-                       setting=args.setting, seed=args.seed, images=not args.no_images, icl=icl,
-                       truth=args.truth, min_overlap=args.min_overlap, seeds=args.seeds, defer_below=args.defer_below)
-
-
-def _start(args, out: Path, identity: dict) -> None:
-    """Resume only what this very run made (else exit 2 naming what differs); ``--restart`` clears OUT first."""
-    import shutil
-
-    cfg = out / "run_config.json"
-    if args.restart:
-        for name in ("steps", "images"):
-            shutil.rmtree(out / name, ignore_errors=True)
-        for seed_dir in out.glob("seed*"):  # --seeds K: one folder per seed
-            if seed_dir.is_dir():
-                shutil.rmtree(seed_dir, ignore_errors=True)
-        for name in ("run_config.json", "results.json", "results.md", "episodes.jsonl"):
-            (out / name).unlink(missing_ok=True)
-    elif cfg.exists() or (out / "steps").is_dir() or any(p.is_dir() for p in out.glob("seed*/steps")):
-        stored = read_identity(cfg)
-        if stored is None:
-            raise UsageError(f"--out {out}: holds step logs without their run_config.json, so a resume "
-                             "cannot be checked; use another --out or --restart")
-        check_resume(stored, identity, f"--out {out}")
-    write_json_atomic(cfg, {"command": "robot run", "identity": identity, "argv": sys.argv,
-                            "args": {k: v for k, v in sorted(vars(args).items()) if not k.startswith("_")}})
-
-
-def _run(args) -> int:
+def _run(args: argparse.Namespace) -> int:
+    from unograsp.robot import experiment
     from unograsp.robot.scenarios import load_suite, validate_against_scenes
 
     if args.limit is not None and args.limit < 1:
@@ -241,68 +176,18 @@ def _run(args) -> int:
         validate_against_scenes(suite, Path(args.suite))
     out = writable_folder(args.out, "--out")
     with OutputLock(out):  # one writer per run folder
-        _start(args, out, _identity(args, specs, Path(args.suite), suite["scenes"], [] if real_bin else scenes))
-        return _run_locked(args, out, suite, specs)
-
-
-def _run_locked(args, out: Path, suite: dict, specs: list) -> int:
-    from unograsp.robot.results import aggregate, combine_seeds, print_table
-    from unograsp.robot.runner import run_all
-
-    if args.robot == "sim":
-        from unograsp.sim.gl import check_gl
-
-        check_gl()
-    opts = {"reasoners": list(args.reasoner), "mode": args.mode, "executor": args.executor, "arm": args.arm,
-            "out": str(out), "truth": args.truth, "min_overlap": args.min_overlap,
-            "setting": args.setting, "seed": args.seed, "images": not args.no_images, "animate": args.animate,
-            "workers": args.workers, "backend": args.backend, "specs": specs, "robot": args.robot,
-            "operator": args.operator, "defer_below": args.defer_below,
-            "record": str(Path(args.record).resolve()) if args.record else None}
-    meta = {"robot": args.robot, "operator": args.operator, "arm": args.arm, "truth": args.truth,
-            "min_overlap": args.min_overlap, "setting": args.setting, "defer_below": args.defer_below}
-    seeds = [args.seed + k for k in range(args.seeds)]
-    order = {s["id"]: k for k, s in enumerate(suite["scenarios"])}
-    t0 = time.perf_counter()
-    per_seed = []
-    for seed in seeds:
-        sub = out if len(seeds) == 1 else out / f"seed{seed}"
-        rows: list[dict] = []
-        label = "robot" if len(seeds) == 1 else f"robot seed {seed}"
-        # A person answering at the terminal gets no progress bar between the questions.
-        with progress_bar(len(suite["scenarios"]), disable=args.quiet or args.operator == "human",
-                          label=label) as advance:
-            def on_rows(r: list[dict]) -> None:
-                rows.extend(r)
-                ok = sum(x["result"]["success"] for x in r)
-                advance(note=f"{r[0]['scenario'] if r else ''}: {ok}/{len(r)} succeeded")
-
-            run_all(suite, opts | {"seed": seed, "out": str(sub)}, on_rows)
-        rows.sort(key=lambda r: (order[r["scenario"]], r["reasoner"]))
-        results = aggregate(rows, args.mode, args.executor, seed, len(suite["scenarios"]), **meta)
-        _write(sub, results, rows)
-        per_seed.append(results)
-    results = per_seed[0]
-    if len(seeds) > 1:
-        results = dict(results, over_seeds=combine_seeds(per_seed), per_seed=[f"seed{s}" for s in seeds])
-        _write(out, results, None)
-    if args.record:
-        from unograsp.robot.scenarios import write_replay_suite
-
-        print(f"recorded {len(suite['scenarios'])} episode(s): replay with --robot replay --suite "
-              f"{write_replay_suite(suite, Path(args.record))}", file=sys.stderr)
-    print_table(results)
-    print(f"{len(suite['scenarios'])} scenarios, {len(args.reasoner)} reasoner(s), {len(seeds)} seed(s), "
-          f"{time.perf_counter() - t0:.1f} s -> {out / 'results.json'}", file=sys.stderr)
-    return 0
-
-
-def _write(out: Path, results: dict, rows: list[dict] | None) -> None:
-    """results.json, results.md and (one seed's folder) episodes.jsonl, each written atomically."""
-    from unograsp.robot.results import markdown_table
-
-    out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "results.json", results, sort_keys=True)
-    if rows is not None:
-        write_text_atomic(out / "episodes.jsonl", "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
-    write_text_atomic(out / "results.md", markdown_table(results))
+        identity = experiment.identity(
+            specs, Path(args.suite), suite["scenes"], [] if real_bin else scenes, mode=args.mode,
+            executor=args.executor, arm=args.arm, robot=args.robot, operator=args.operator, setting=args.setting,
+            seed=args.seed, images=not args.no_images, icl_bench=args.icl_bench if args.icl else None,
+            icl_split=args.icl_split, truth=args.truth, min_overlap=args.min_overlap, seeds=args.seeds,
+            defer_below=args.defer_below)
+        experiment.start(out, identity, restart=args.restart,
+                         options={k: v for k, v in vars(args).items() if not k.startswith("_")})
+        experiment.run_seeds(out, suite, specs, reasoners=list(args.reasoner), mode=args.mode,
+                             executor=args.executor, arm=args.arm, truth=args.truth, min_overlap=args.min_overlap,
+                             setting=args.setting, seed=args.seed, seeds=args.seeds, images=not args.no_images,
+                             animate=args.animate, workers=args.workers, backend=args.backend, robot=args.robot,
+                             operator=args.operator, defer_below=args.defer_below, record=args.record,
+                             quiet=args.quiet)
+        return 0

@@ -1,0 +1,84 @@
+"""Run a reasoner over a benchmark split and write predictions, resumably.
+
+Each finished query is appended to PRED.jsonl as one released-form record
+(``index, image, image_id, query_object, human, model_output``, plus
+``confidence``, ``edge_probs`` and ``edge_prob_other`` from a reasoner that
+gives them, :class:`~unograsp.reasoners.confidence.ScoredOutput`), flushed and
+fsynced, so a restart of the same command (even after ``kill -9``) skips
+what is done, drops a torn last line, and never duplicates a record. A
+request its reasoner cannot answer becomes a record with an empty output and
+an ``error`` field, counted in the summary. The resolved configuration and
+package versions go to PRED.config.json beside the predictions. The run is
+:func:`unograsp.infer.predict`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from unograsp.commands import _reasoner_flags as reasoner_flags
+from unograsp.errors import UsageError, check_folder, writable_file
+from unograsp.runs import OutputLock
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--bench", required=True, help="benchmark folder (spec §4 layout)")
+    p.add_argument("--split", default="test", help="split name: reads {split}_{setting}.jsonl (default test)")
+    p.add_argument("--setting", choices=("som", "nlp"), required=True, help="SoM (ids) or NLP (names)")
+    p.add_argument("--reasoner", default="geometric",
+                   help="geometric, learned, oracle (reads the GT), qwen, vllm, openai, gemini (default geometric)")
+    p.add_argument("--out", required=True, help="predictions JSONL; PRED.config.json is written beside it")
+    p.add_argument("--batch-size", type=int, default=8, help="requests per reasoner call (default 8)")
+    p.add_argument("--limit", type=int, help="only the first N queries of the split")
+    p.add_argument("--cache", help="API response cache (sqlite; default PRED.cache.sqlite)")
+    p.add_argument("--no-cache", action="store_true", help="do not read or write the API cache")
+    reasoner_flags.add_arguments(p)  # the reasoner flags, shared with `robot run`
+    p.add_argument("--restart", action="store_true", help="discard existing predictions instead of resuming")
+    p.add_argument("--retry-failed", action="store_true", help="on resume, redo records that failed")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def make_reasoner(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:
+    """Build the reasoner from the flags (:func:`~unograsp.commands._reasoner_flags.from_args`); returns it and the given settings."""
+    rs = reasoner_flags.from_args(args, args.reasoner, icl_bench=args.bench)
+    context: dict[str, Any] = {"bench": args.bench, "split": args.split, "setting": args.setting,
+                               "cache_path": None if args.no_cache
+                               else args.cache or str(out.with_name(out.stem + ".cache.sqlite"))}
+    return rs.build(context), dict(rs.given)
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """Every option that can be wrong on its own, checked before any work."""
+    for flag, value, low in (("--batch-size", args.batch_size, 1), ("--limit", args.limit, 1)):
+        if value is not None and value < low:
+            raise UsageError(f"{flag} {value}: must be {low} or more")
+    reasoner_flags.check_flags(args)
+    writable_file(args.out, "--out")
+    if args.cache and not args.no_cache:
+        writable_file(args.cache, "--cache")
+
+
+def run(args: argparse.Namespace) -> int:
+    from unograsp.infer import check_record, predict, run_identity
+    from unograsp.unobench import UnoBench
+
+    check_options(args)
+    out = Path(args.out)
+    check_folder(args.bench, "--bench")
+    bench = UnoBench(args.bench)
+    records = list(bench.records(args.split, args.setting))  # a missing or non-UTF-8 file: UnoBenchError
+    for n, rec in enumerate(records, 1):
+        check_record(rec, f"{args.split}_{args.setting}.jsonl", n, bench.root)
+    if args.limit is not None:
+        records = records[: args.limit]
+    with OutputLock(out):  # one writer per prediction file, taken before a model loads
+        reasoner, given = make_reasoner(args, out)
+        settings = reasoner.settings() if hasattr(reasoner, "settings") else given
+        identity = run_identity(args.bench, args.split, args.setting, args.reasoner, settings, icl=args.icl,
+                                icl_split=args.icl_split)
+        return predict(out, bench, records, reasoner, settings, identity, setting=args.setting,
+                       batch_size=args.batch_size, restart=args.restart, retry_failed=args.retry_failed,
+                       progress=not args.no_progress,
+                       options={k: v for k, v in vars(args).items() if not k.startswith("_")})

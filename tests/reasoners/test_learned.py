@@ -238,8 +238,8 @@ def test_tiny_model_beats_a_constant_and_calibration_helps(noisy, tmp_path):
     assert ece(p, y) < ece(uncalibrated, y)
     # the same command gives the same model
     again = tmp_path / "again.json"
-    assert learned.run(["--bench", str(noisy), "--out", str(again), "--trees", "30", "--depth", "4", "--rate", "0.8",
-                        "--quiet"]) == 0
+    assert cli.main(["train", "learned", "--bench", str(noisy), "--out", str(again), "--trees", "30", "--depth", "4",
+                     "--rate", "0.8", "--quiet"]) == 0
     assert json.loads(out.read_text())["trees"] == json.loads(again.read_text())["trees"]
 
 

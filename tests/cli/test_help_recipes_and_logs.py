@@ -85,6 +85,26 @@ def test_progress_lines_every_n_items():
     assert len(lines) == 100 // log_every(100) and lines[-1].startswith("scenes 100/100 (100%)")
 
 
+@pytest.mark.parametrize("completed, lines_wanted", [
+    (0, 20),    # a fresh run: every 5 of 100
+    (60, 8),    # a resumed run starts at 60/100: the 40 left give 8 lines
+    (100, 0),   # nothing left: no line (the bar is already full)
+])
+def test_progress_of_a_resumed_run_starts_where_it_stopped(completed, lines_wanted):
+    import io
+
+    from unograsp.progress import progress_bar
+
+    log = io.StringIO()
+    with progress_bar(100, label="infer", stream=log, completed=completed) as advance:
+        for _ in range(0, 100 - completed, 5):
+            advance(5)  # infer advances by a batch
+    lines = log.getvalue().splitlines()
+    assert len(lines) == lines_wanted
+    if lines:
+        assert lines[0].startswith(f"infer {completed + 5}/100") and lines[-1].startswith("infer 100/100 (100%)")
+
+
 @pytest.fixture(scope="module")
 def bench(tmp_path_factory):
     return drawn_bench(tmp_path_factory.mktemp("misc-bench"), 8, (3, 6), (120, 160))

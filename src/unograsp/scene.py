@@ -196,6 +196,129 @@ class Scene:
     meta: dict[str, Any] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class SceneObject:
+    """One row of scene.json's ``objects``: what rebuilds the object in the simulator, and its words.
+
+    The generator writes one per object (:mod:`unograsp.sources.synthetic.generate`);
+    :mod:`unograsp.sim.world` rebuilds the bin from them and the robot names
+    objects by their words.
+
+    Attributes:
+        id: the instance id (1..N).
+        asset: the asset key; source: its asset source (primitives, household, pybullet).
+        mass: kilograms.
+        position: the settled position (x, y, z) in metres.
+        quaternion: the settled orientation (w, x, y, z).
+        colour, category, shape: the object's words (None where not known).
+        size: the MuJoCo geom size of a primitive, as stored (None for meshes).
+        rests_on_bin: whether it rests on the bin's floor or walls.
+    """
+
+    id: int
+    asset: str
+    source: str
+    mass: float
+    position: tuple[float, float, float]
+    quaternion: tuple[float, float, float, float]
+    colour: str | None = None
+    category: str | None = None
+    shape: str | None = None
+    size: tuple[float, ...] | None = None
+    rests_on_bin: bool = False
+
+    @classmethod
+    def from_row(cls, row: Any, where: str) -> "SceneObject":
+        """The object of one stored row.
+
+        Raises:
+            SceneFormatError: a field is missing or of the wrong type (``where`` names the row).
+        """
+        def numbers(key: str, n: int | None) -> tuple:
+            value = row.get(key)
+            if (not isinstance(value, list) or (n is not None and len(value) != n)
+                    or not all(_is_number(x) for x in value)):
+                raise SceneFormatError(f"{where}: {key} is not {'a list' if n is None else n} of numbers")
+            return tuple(value)
+
+        if not isinstance(row, dict):
+            raise SceneFormatError(f"{where}: not an object")
+        oid = row.get("id")
+        if not isinstance(oid, int) or isinstance(oid, bool):
+            raise SceneFormatError(f"{where}: id is not an integer")
+        for key in ("asset", "source"):
+            if not isinstance(row.get(key), str):
+                raise SceneFormatError(f"{where}: {key} is not a text")
+        for key in ("colour", "category", "shape"):
+            if row.get(key) is not None and not isinstance(row[key], str):
+                raise SceneFormatError(f"{where}: {key} is not a text")
+        if not _is_number(row.get("mass")):
+            raise SceneFormatError(f"{where}: mass is not a number")
+        return cls(id=oid, asset=row["asset"], source=row["source"], mass=float(row["mass"]),
+                   position=tuple(float(x) for x in numbers("position", 3)),
+                   quaternion=tuple(float(q) for q in numbers("quaternion", 4)),
+                   colour=row.get("colour"), category=row.get("category"), shape=row.get("shape"),
+                   size=None if row.get("size") is None else numbers("size", None),
+                   rests_on_bin=bool(row.get("rests_on_bin", False)))
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+@dataclass(frozen=True)
+class SceneInfo:
+    """What a scene folder's scene.json says, without its images: :func:`read_scene_info`.
+
+    Attributes:
+        scene_id: the folder's scene id.
+        objects: the simulator's objects (empty for scenes of other sources), in stored order.
+        views: the stored view rows (``view_id``, ``width``, ``height``, ``intrinsics``,
+            ``camera_pose``, ``files``, ``objects``, ``meta``).
+        meta: the scene's ``meta`` (the generator's ``config``, ``bin``, seeds).
+    """
+
+    scene_id: str
+    objects: tuple[SceneObject, ...]
+    views: list[dict[str, Any]]
+    meta: dict[str, Any]
+
+    @property
+    def config(self) -> dict[str, Any] | None:
+        """The generator configuration the scene was made with (``meta.config``), or None."""
+        return self.meta.get("config")
+
+
+def read_scene_info(directory: str | os.PathLike) -> SceneInfo:
+    """Read a scene folder's scene.json: its objects as :class:`SceneObject`, its views and meta.
+
+    The same checks as :func:`load_scene`: the file exists, is JSON of this
+    format, and every view's files lie inside the folder.
+
+    Raises:
+        SceneFormatError: the file is missing, unreadable, of another format or malformed.
+    """
+    d = Path(directory)
+    meta = _read_scene_json(d)
+    where = d / "scene.json"
+    try:
+        views = meta["views"]
+        if not isinstance(views, list) or not all(isinstance(v, dict) for v in views):
+            raise SceneFormatError(f"{where}: views is not a list of objects")
+        for vm in views:
+            _scene_files(d, vm["files"])
+        rows = meta.get("objects", [])
+        if not isinstance(rows, list):
+            raise SceneFormatError(f"{where}: objects is not a list")
+        objects = tuple(SceneObject.from_row(r, f"{where}: objects[{k}]") for k, r in enumerate(rows))
+        info = meta.get("meta", {})
+        if not isinstance(info, dict):
+            raise SceneFormatError(f"{where}: meta is not an object")
+        return SceneInfo(scene_id=str(meta["scene_id"]), objects=objects, views=views, meta=info)
+    except (KeyError, TypeError) as exc:
+        raise SceneFormatError(f"{where}: malformed metadata ({type(exc).__name__}: {exc})") from None
+
+
 # ---------------------------------------------------------------- native I/O
 
 def encode_png(array: np.ndarray) -> bytes:
@@ -433,6 +556,15 @@ def load_scene(directory: str | os.PathLike, with_rgb: bool = True) -> Scene:
         SceneFormatError: a file is missing, unreadable or inconsistent.
     """
     d = Path(directory)
+    meta = _read_scene_json(d)
+    try:
+        return _load_views(d, meta, with_rgb)
+    except (KeyError, TypeError, IndexError) as exc:
+        raise SceneFormatError(f"{d / 'scene.json'}: malformed metadata ({type(exc).__name__}: {exc})") from None
+
+
+def _read_scene_json(d: Path) -> dict[str, Any]:
+    """The parsed scene.json of folder ``d``, checked to be JSON of this format."""
     meta_path = d / "scene.json"
     if not meta_path.is_file():
         raise SceneFormatError(f"{d}: no scene.json (not a native scene folder)")
@@ -443,10 +575,7 @@ def load_scene(directory: str | os.PathLike, with_rgb: bool = True) -> Scene:
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_VERSION:
         found = meta.get("format") if isinstance(meta, dict) else None
         raise SceneFormatError(f"{meta_path}: unknown format {found!r}")
-    try:
-        return _load_views(d, meta, with_rgb)
-    except (KeyError, TypeError, IndexError) as exc:
-        raise SceneFormatError(f"{meta_path}: malformed metadata ({type(exc).__name__}: {exc})") from None
+    return meta
 
 
 def _scene_files(d: Path, files: Any) -> dict[str, Path]:

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from unograsp.scene import (
-    DEPTH_SCALE_M, Intrinsics, ObjectInstance, Scene, SceneFormatError, View,
-    depth_to_uint16, is_complete, iter_scene_dirs, load_scene, save_scene,
+    DEPTH_SCALE_M, Intrinsics, ObjectInstance, Scene, SceneFormatError, SceneObject, View,
+    depth_to_uint16, is_complete, iter_scene_dirs, load_scene, read_scene_info, save_scene,
 )
 
 
@@ -151,3 +151,62 @@ def test_unfinished_scene_is_not_complete(tmp_path):
     assert iter_scene_dirs(tmp_path) == []
     meta = json.loads((tmp_path / "s" / "scene.json").read_text())
     assert meta["depth_scale_m"] == DEPTH_SCALE_M
+
+
+# ------------------------------------------------------------------ scene.json's objects, read once
+
+# A row as the generator writes it (sources/synthetic/generate.py).
+_ROW = {"id": 2, "asset": "prim:box", "source": "primitives", "category": "box", "colour": "red", "shape": "box",
+        "mass": 0.25, "size": [0.03, 0.02, 0.01], "position": [0.01, -0.02, 0.05],
+        "quaternion": [1, 0, 0, 0], "rests_on_bin": True}
+
+
+def _with_objects(tmp_path, rows, meta=None):
+    save_scene(Scene("scene_000001", [_two_object_view()], objects=rows, meta=meta or {}), tmp_path / "s")
+    return tmp_path / "s"
+
+
+def test_scene_info_reads_the_objects_views_and_config(tmp_path):
+    d = _with_objects(tmp_path, [_ROW, {**_ROW, "id": 1, "size": None, "category": None}],
+                      meta={"config": {"seed": 3}, "bin": {"wall_height": 0.1}})
+    info = read_scene_info(d)
+    assert info.scene_id == "scene_000001" and info.config == {"seed": 3} and info.meta["bin"] == {"wall_height": 0.1}
+    assert [o.id for o in info.objects] == [2, 1]  # stored order: the world sorts by id itself
+    assert info.objects[0] == SceneObject(id=2, asset="prim:box", source="primitives", mass=0.25,
+                                          position=(0.01, -0.02, 0.05), quaternion=(1.0, 0.0, 0.0, 0.0),
+                                          colour="red", category="box", shape="box", size=(0.03, 0.02, 0.01),
+                                          rests_on_bin=True)
+    assert info.objects[1].size is None and info.objects[1].category is None
+    assert [v["view_id"] for v in info.views] == [0]
+    assert load_scene(d).objects[0] == _ROW  # the full scene keeps the stored rows as they are
+
+
+@pytest.mark.parametrize("row, message", [
+    ({**_ROW, "id": "2"}, "id is not an integer"),                 # an id as text
+    ({**_ROW, "id": True}, "id is not an integer"),                # a bool is no id
+    ({k: v for k, v in _ROW.items() if k != "asset"}, "asset"),    # the asset missing
+    ({**_ROW, "mass": "heavy"}, "mass is not a number"),           # a mass that is no number
+    ({**_ROW, "position": [0.0, 0.0]}, "position is not 3"),       # a position of two coordinates
+    ({**_ROW, "quaternion": [1, 0, 0, "x"]}, "quaternion is not 4"),  # a quaternion with a word in it
+    ({**_ROW, "size": "big"}, "size is not a list"),               # a size that is no list
+    ({**_ROW, "colour": 7}, "colour is not a text"),               # a colour that is a number
+    ("box", "not an object"),                                      # a row that is no object
+])
+def test_a_malformed_object_row_is_one_clear_error(tmp_path, row, message):
+    d = _with_objects(tmp_path, [row])
+    with pytest.raises(SceneFormatError, match=rf"objects\[0\]: {message}"):
+        read_scene_info(d)
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda d: (d / "scene.json").unlink(), "no scene.json"),                                 # not a scene folder
+    (lambda d: (d / "scene.json").write_text("{oops"), "invalid JSON"),                       # corrupt metadata
+    (lambda d: _edit_json(d, lambda m: m.update(format="other/1")), "unknown format"),        # another format
+    (lambda d: _edit_json(d, lambda m: m.pop("views")), "malformed metadata"),                # a key missing
+    (lambda d: _edit_json(d, lambda m: m["views"][0]["files"].update(rgb="../x.png")), "leads outside"),  # out
+])
+def test_scene_info_has_the_checks_of_load_scene(tmp_path, damage, message):
+    d = _with_objects(tmp_path, [_ROW])
+    damage(d)
+    with pytest.raises(SceneFormatError, match=message):
+        read_scene_info(d)

@@ -80,12 +80,12 @@ class SimRobot:
             for add in adders:
                 add(spec, mujoco, ids)
 
-        import json
+        from unograsp.scene import read_scene_info
 
-        meta = json.loads((Path(scene_dir) / "scene.json").read_text())
-        ids = sorted(int(r["id"]) for r in meta["objects"])  # the world's object order (plans_from_rows sorts by id)
-        self.world = World.from_scene_dir(scene_dir, extras=extras)
-        self.words = {int(r["id"]): (r.get("category"), r.get("colour"), r.get("shape")) for r in meta["objects"]}
+        info = read_scene_info(scene_dir)
+        ids = sorted(o.id for o in info.objects)  # the world's object order (plans_from_objects sorts by id)
+        self.world = World.from_scene_info(info, extras=extras)
+        self.words = {o.id: (o.category, o.colour, o.shape) for o in info.objects}
         # No settling here: the first observation is the stored view itself, so the scenario's difficulty holds.
         # Piles still creep a little; the executors measure disturbance against a do-nothing baseline.
         self.hand = ur5e.ArmHand(self.world) if executor == "grasp" and arm == "ur5e" else None

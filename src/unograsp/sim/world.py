@@ -10,13 +10,14 @@ cameras again. Removing an object parks it far outside every camera, floating
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+
+from unograsp.scene import SceneInfo, SceneObject, read_scene_info
 
 from .assets import Asset, primitive_assets, pybullet_assets
 from .builder import ObjectPlan, build_spec, object_geoms, park_position
@@ -41,21 +42,20 @@ def asset_index(sources: tuple[str, ...]) -> dict[str, Asset]:
     return out
 
 
-def plans_from_rows(rows: Iterable[dict]) -> list[ObjectPlan]:
-    """Object plans from scene.json's object rows (ordered by id, as the generator built them).
+def plans_from_objects(objects: Iterable[SceneObject]) -> list[ObjectPlan]:
+    """Object plans from scene.json's objects (ordered by id, as the generator built them).
 
     Raises:
         KeyError: an asset that is not installed here.
     """
-    rows = sorted(rows, key=lambda r: int(r["id"]))
-    index = asset_index(tuple(sorted({r["source"] for r in rows})))
+    objects = sorted(objects, key=lambda o: o.id)
+    index = asset_index(tuple(sorted({o.source for o in objects})))
     plans = []
-    for r in rows:
-        if r["asset"] not in index:
-            raise KeyError(f"asset {r['asset']!r} of object {r['id']} is not installed here")
-        plans.append(ObjectPlan(id=int(r["id"]), asset=index[r["asset"]], colour=r["colour"],
-                                size=tuple(r["size"] or ()), mass=float(r["mass"]),
-                                quat=tuple(float(q) for q in r["quaternion"])))
+    for o in objects:
+        if o.asset not in index:
+            raise KeyError(f"asset {o.asset!r} of object {o.id} is not installed here")
+        plans.append(ObjectPlan(id=o.id, asset=index[o.asset], colour=o.colour, size=tuple(o.size or ()),
+                                mass=o.mass, quat=o.quaternion))
     return plans
 
 
@@ -113,17 +113,26 @@ class World:
     @classmethod
     def from_scene_dir(cls, directory: str | Path, extras: Callable | None = None,
                        shadows: bool | None = None) -> "World":
-        """The world of a stored scene, every object at its stored pose."""
-        meta = json.loads((Path(directory) / "scene.json").read_text())
-        cfg = meta["meta"].get("config", {})
-        b = meta["meta"].get("bin", {})
+        """The world of a stored scene, every object at its stored pose.
+
+        Raises:
+            SceneFormatError: the folder's scene.json is missing or malformed (:func:`~unograsp.scene.read_scene_info`).
+        """
+        return cls.from_scene_info(read_scene_info(directory), extras=extras, shadows=shadows)
+
+    @classmethod
+    def from_scene_info(cls, info: SceneInfo, extras: Callable | None = None,
+                        shadows: bool | None = None) -> "World":
+        """The world of a scene already read (:func:`~unograsp.scene.read_scene_info`), every object at its pose."""
+        cfg = info.config or {}
+        b = info.meta.get("bin", {})
         half = b.get("inner_half_size", [BinSpec.half_x, BinSpec.half_y])
         bin_spec = BinSpec(half_x=half[0], half_y=half[1], wall_height=b.get("wall_height", BinSpec.wall_height))
-        cams = [camera_from_view(v) for v in meta["views"]]
-        width, height = int(meta["views"][0]["intrinsics"]["width"]), int(meta["views"][0]["intrinsics"]["height"])
-        world = cls(plans_from_rows(meta["objects"]), bin_spec, cams, width, height,
+        cams = [camera_from_view(v) for v in info.views]
+        width, height = int(info.views[0]["intrinsics"]["width"]), int(info.views[0]["intrinsics"]["height"])
+        world = cls(plans_from_objects(info.objects), bin_spec, cams, width, height,
                     shadows=cfg.get("shadows", True) if shadows is None else shadows, extras=extras)
-        world.set_poses({int(r["id"]): (r["position"], r["quaternion"]) for r in meta["objects"]})
+        world.set_poses({o.id: (o.position, o.quaternion) for o in info.objects})
         return world
 
     # ------------------------------------------------------------ state

@@ -10,7 +10,6 @@ configuration's fields (``5-25``, ``640x480``, ``top,tilt``).
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from pathlib import Path
@@ -135,9 +134,11 @@ def check_same_run(out: Path, cfg, restart: bool = False) -> None:
         return
     if not scenes:
         return
+    from unograsp.scene import SceneFormatError, read_scene_info
+
     try:
-        old = json.loads((scenes[0] / "scene.json").read_text())["meta"]["config"]
-    except (OSError, ValueError, KeyError, TypeError):
+        old = read_scene_info(scenes[0]).config
+    except (OSError, SceneFormatError):
         old = None  # unreadable: the scene will fail to load later with its own clear error
     new = cfg.to_dict()
     if isinstance(old, dict):

@@ -1,7 +1,7 @@
 """The one `unograsp` command.
 
-Each subcommand lives in its own module, which exposes
-``add_arguments(parser)`` and ``run(args) -> int``. Only the chosen
+Each subcommand lives in its own module of :mod:`unograsp.commands`, which
+exposes ``add_arguments(parser)`` and ``run(args) -> int``. Only the chosen
 subcommand's module is imported (none for ``unograsp --help``), so heavy
 backends never load for an unrelated command. A
 :class:`~unograsp.errors.UsageError` anywhere becomes one line on stderr and

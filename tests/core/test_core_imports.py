@@ -117,7 +117,9 @@ def test_only_the_commands_and_the_dispatcher_parse_flags():
     from pathlib import Path
 
     src = Path(__file__).resolve().parents[2] / "src" / "unograsp"
-    top = {src / "cli.py"} | set((src / "commands").rglob("*.py"))
+    # `python -m` scripts are command lines of their own (their argv is their interface): argparse is theirs.
+    scripts = {src / "train" / "smoke.py"}
+    top = {src / "cli.py"} | set((src / "commands").rglob("*.py")) | scripts
     library = sorted(p for p in src.rglob("*.py") if p not in top)
     assert len(library) > 50  # the scan sees the package (a wrong root would pass with nothing)
     flags = [str(p.relative_to(src)) for p in library if any(m.split(".")[0] == "argparse" for m in _imports_of(p))]

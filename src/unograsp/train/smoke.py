@@ -10,6 +10,7 @@ the same bench, so what the docs tell a newcomer to run is what CI runs.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -89,21 +90,13 @@ def commands(model: Path, bench: Path, out: Path) -> list[str]:
             f"unograsp train grpo --config grpo_tiny.yaml {common} --output_dir {out / 'grpo'}"]
 
 
-_USAGE = "usage: python -m unograsp.train.smoke [-h] DIR"
-
-
 def main(argv: list[str] | None = None) -> int:
-    """``python -m unograsp.train.smoke DIR``: one folder argument (the ``unograsp`` commands own argparse)."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in ("-h", "--help"):
-        print(f"{_USAGE}\n\n{__doc__.splitlines()[0]}\n\nDIR: folder to write tiny_qwen/ and bench/ into")
-        return 0
-    if len(argv) != 1 or argv[0].startswith("-"):
-        sys.stderr.write(f"{_USAGE}\npython -m unograsp.train.smoke: error: expected one folder DIR\n")
-        return 2
+    parser = argparse.ArgumentParser(prog="python -m unograsp.train.smoke", description=__doc__.splitlines()[0])
+    parser.add_argument("out", help="folder to write tiny_qwen/ and bench/ into")
+    args = parser.parse_args(argv)
     from unograsp.train.tiny_qwen import build_tiny_qwen
 
-    out = Path(argv[0])
+    out = Path(args.out)
     model = build_tiny_qwen(out / "tiny_qwen")
     bench = write_tiny_bench(out / "bench")
     print("\n".join(commands(model, bench, out / "runs")))

@@ -51,6 +51,24 @@ def test_candidates(shapes, expected):
     assert {tuple(p) for p in f.pairs.tolist()} == expected
 
 
+@pytest.mark.parametrize("shapes,wraps", [
+    # a small disc lying inside a large box: the box's visible part wraps around the disc's convex outline
+    ([Shape(1, (5, 5, 75, 55), depth=0.9), Shape(2, (30, 20, 50, 40), kind="ellipse", depth=0.8)], True),
+    # two boxes side by side along a straight edge: neither wraps the other (both fill about half a window)
+    ([Shape(1, (5, 5, 40, 55), depth=0.9), Shape(2, (40, 5, 75, 55), depth=0.8)], False),
+])
+def test_fill_features_tell_a_wrapped_outline(shapes, wraps):
+    view = view_from_shapes((60, 80), shapes)
+    f = pair_features(view.depth, view.instance_map)
+    row = {tuple(p): r for p, r in zip(f.pairs.tolist(), f.x)}[(1, 2)]  # "is 1 obstructed by 2?"
+    a_fill, b_fill = row[FEATURES.index("a_fill_8px")], row[FEATURES.index("b_fill_8px")]
+    assert row[FEATURES.index("fill_8px_b_minus_a")] == pytest.approx(b_fill - a_fill)
+    if wraps:  # the disc (A) fills well under half of a window at its rim, the box (B) well over half
+        assert a_fill < 0.45 < 0.55 < b_fill
+    else:
+        assert a_fill == pytest.approx(0.5, abs=0.06) and b_fill == pytest.approx(0.5, abs=0.06)
+
+
 def test_features_refuse_negative_ids():
     with pytest.raises(ValueError, match=">= 0"):
         pair_features(np.ones((4, 4), np.float32), -np.ones((4, 4), np.int32))

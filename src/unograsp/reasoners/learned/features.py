@@ -8,7 +8,8 @@ shared boundary) are candidates in both directions; every other pair is
 taken as "no edge". The features describe the depth step across the shared
 boundary (vote shares at several gaps, gap quantiles, the same 6 px out and
 how depth bends on each side), how much of A lies inside B's hull and how
-near it is there, the sizes and heights of both objects and how much of
+near it is there, how much of a small window each object fills on its
+side of the boundary (an occluder's outline is convex there), the sizes and heights of both objects and how much of
 each one's outline the other takes. All of them are ratios or logs, so
 they carry over between image sizes and camera heights. docs/LEARNED.md
 says which were measured to help.
@@ -39,7 +40,10 @@ FEATURES = (
     "share_of_b_contacts", "share_of_a_contacts", "crossings_per_side_b", "neighbours_b", "neighbours_a",
     "centroid_distance", "est_ratio", "a_edge_rise", "b_edge_rise",
     "log_far_crossings", "far_near_4mm", "far_far_4mm", "bend_a", "bend_b",
+    "a_fill_3px", "b_fill_3px", "a_fill_8px", "b_fill_8px", "fill_3px_b_minus_a", "fill_8px_b_minus_a",
 )
+#: Half-widths (pixels) of the windows in which each boundary pixel's own object share is measured.
+FILL_RADII = (3, 8)
 
 
 @dataclass
@@ -115,6 +119,24 @@ def _group_stats(code: np.ndarray, gap: np.ndarray, n_codes: int) -> dict[str, n
     for name, q in (("p25", 0.25), ("p50", 0.5), ("p75", 0.75)):
         idx = np.minimum(start + (count * q).astype(np.int64), max(len(gap) - 1, 0))
         out[name] = np.where(count > 0, clipped[idx] if len(gap) else 0.0, 0.0)
+    return out
+
+
+def _own_fill(inst: np.ndarray, boxes: dict, r: int) -> np.ndarray:
+    """Per pixel, the share of the (2r+1)^2 window around it that its own object fills (0 on the background).
+
+    Where two masks meet, an occluder's outline is convex (its share falls under one half) while the
+    surface it covers wraps around it (above one half); two objects that only stand side by side
+    give about one half each. Box filters over each object's box, so the cost follows the objects' sizes.
+    """
+    h, w = inst.shape
+    out = np.zeros(inst.shape, np.float32)
+    k = 2 * r + 1
+    for lab, (x0, y0, x1, y1) in boxes.items():
+        x0, y0, x1, y1 = max(x0 - r, 0), max(y0 - r, 0), min(x1 + r, w), min(y1 + r, h)
+        m = inst[y0:y1, x0:x1] == lab
+        share = cv2.boxFilter(m.astype(np.float32), -1, (k, k), normalize=True, borderType=cv2.BORDER_CONSTANT)
+        out[y0:y1, x0:x1][m] = share[m]
     return out
 
 
@@ -218,6 +240,11 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     a_side6 = np.bincount(code6, weights=np.concatenate([flat[ia6], flat[ib6]]).astype(np.float64), minlength=n * n)
     b_side6 = np.bincount(code6, weights=np.concatenate([flat[ib6], flat[ia6]]).astype(np.float64), minlength=n * n)
     inside, inside_depth = _hull_contents(inst, depth, boxes, nodes, n)
+    fills = []  # per radius: summed own share on A's side and on B's side of each code's crossings
+    for r in FILL_RADII:
+        own = _own_fill(inst, boxes, r).ravel()
+        fills.append((np.bincount(code, weights=np.concatenate([own[ia], own[ib]]).astype(np.float64), minlength=n * n),
+                      np.bincount(code, weights=np.concatenate([own[ib], own[ia]]).astype(np.float64), minlength=n * n)))
 
     touching = st["count"].reshape(n, n)
     cand = (touching > 0) | (count6.reshape(n, n) > 0)
@@ -264,6 +291,7 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     bend_b = np.where(both, np.clip(b_side6[codes] / np.maximum(t6, 1) - b_side[codes] / safe_t, -_CLIP, _CLIP), 0.0)
     b_rise = np.where(t > 0, np.clip(med_b - b_side[codes] / safe_t, -_CLIP, _CLIP), 0.0)
     hidden = np.maximum(a_in_b, 2.0 * boundary * near[0.004])
+    fill = [np.where(t > 0, side[codes] / safe_t, 0.5) for pair in fills for side in pair]  # a3, b3, a8, b8
     cols = [
         np.log1p(boundary), near[0.002], near[0.004], near[0.01], near[0.02], far4, far10, consistency,
         st["p25"][codes], st["p50"][codes], st["p75"][codes], st["sum"][codes] / safe_t,
@@ -276,6 +304,7 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
         cdist / np.sqrt(area_b + area_a), hidden / (area_b + hidden),
         a_rise, b_rise,
         np.log1p(t6 / 4), near6[codes] / np.maximum(t6, 1), far6[codes] / np.maximum(t6, 1), bend_a, bend_b,
+        *fill, fill[1] - fill[0], fill[3] - fill[2],
     ]
     x = np.stack(cols, axis=1).astype(np.float32)
     pairs = np.stack([bs, as_], axis=1).astype(np.int64)

@@ -150,7 +150,9 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _write(path: Path, flag: str, text: str) -> None:
-    try:
-        path.write_text(text, encoding="utf-8")
+    from unograsp.runs import write_text_atomic
+
+    try:  # whole or not at all: a script reading OUT never sees a part of it
+        write_text_atomic(path, text)
     except OSError as exc:
         raise UsageError(f"cannot write {flag} {path}: {exc.strerror or exc}") from None

@@ -39,6 +39,7 @@ from unograsp.difficulty import LEVELS as GROUPS
 from unograsp.evaluation.format import NO_RELATIONS
 from unograsp.evaluation.format import pct as _pct
 from unograsp.evaluation.metrics import METRICS as _SHOWN
+from unograsp.runs import write_json_atomic, write_text_atomic
 
 
 @dataclass
@@ -311,7 +312,7 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
         failures[key] = worst(run.per_query, n_worst)
         for q in failures[key][:SHOWN_OUTPUTS]:
             if len(q["model_output"]) > PAGE_CHARS:
-                (out / "outputs" / _output_name(key, q)).write_text(q["model_output"], encoding="utf-8")
+                write_text_atomic(out / "outputs" / _output_name(key, q), q["model_output"])
         images[key] = []
         for q in pick_examples(run.per_query, examples):
             name = f"{key}_{run.setting}_{layout.image_stem(q['image_id'])}_obj{q['query_object']}.png"
@@ -322,12 +323,11 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
                "runs": [{"pred": str(r.path), "label": r.label, "setting": r.setting, "split": r.split,
                          "reads_answer": r.reads_answer, "official": r.results["official"],
                          "strict": r.results["strict"]} for r in runs]}
-    (out / "report.json").write_text(json.dumps(summary, indent=1) + "\n")
-    (out / "tables.md").write_text(_markdown(runs))
-    with (out / "failures.jsonl").open("w") as fh:
-        for k, run in enumerate(runs):
-            for q in failures[f"run{k}"]:
-                fh.write(json.dumps({"pred": str(run.path), **q}) + "\n")
-    (out / "index.html").write_text(_html(runs, images, failures))
+    # Each file whole or not at all; index.html last, so a page that opens links to finished files.
+    write_json_atomic(out / "report.json", summary)
+    write_text_atomic(out / "tables.md", _markdown(runs))
+    write_text_atomic(out / "failures.jsonl", "".join(json.dumps({"pred": str(run.path), **q}) + "\n"
+                                                      for k, run in enumerate(runs) for q in failures[f"run{k}"]))
+    write_text_atomic(out / "index.html", _html(runs, images, failures))
     summary["files"] = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     return summary

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from unograsp.errors import UsageError
+from unograsp.runs import write_text_atomic
 
 
 def _strip(frames: list[Path], height: int = 160) -> np.ndarray | None:
@@ -91,12 +92,12 @@ def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
             cv2.imwrite(str(out / "robot" / fname), strip)
             written.append(f"robot/{fname}")
             parts.append(f"<p>{html.escape(sid)} · {html.escape(name)}</p><img src='robot/{html.escape(fname)}'>")
-    (out / "robot" / "robot.md").write_text("\n".join(md))
+    write_text_atomic(out / "robot" / "robot.md", "\n".join(md))
     index = out / "index.html"
     if not index.is_file():  # the page `unograsp report` wrote, with its head (and its CSP): only appended to
         raise UsageError(f"{out}: no index.html to add the robot section to (write the report first)")
     text = index.read_text()
-    index.write_text(text.replace("</body></html>", "\n".join(parts) + "\n</body></html>"))
-    with (out / "tables.md").open("a") as fh:
-        fh.write("\n" + "\n".join(md))
+    write_text_atomic(index, text.replace("</body></html>", "\n".join(parts) + "\n</body></html>"))
+    tables = out / "tables.md"
+    write_text_atomic(tables, (tables.read_text() if tables.is_file() else "") + "\n" + "\n".join(md))
     return written

@@ -59,6 +59,9 @@ SUITE_CASES = [
     ("huge-pose", "an object at 1e30 m", "impossible pose"),
     ("nan-pose", "an object at NaN", "impossible pose"),
     ("no-objects", "a scene of zero objects", "no objects"),
+    ("pose-str", "an object's position a string (the one scene.json reader names the row)",
+     "objects[0]: position is not 3 of numbers"),
+    ("files-up", "a view's file list leads out of the scene folder (now refused by the suite check itself)", "leads outside"),
     ("not-ready", "scenes not made --robot-ready", "--robot-ready"),
     ("camera", "an unknown camera", "camera"),
     ("scenarios-str", "scenarios a string", "not a robot suite"),
@@ -394,6 +397,9 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     suite("huge-pose", scenes=d / "rs-huge", scene_change=lambda m: m["objects"][0].update(position=[1e30, 0, 0]))
     suite("nan-pose", scenes=d / "rs-nan", scene_change=lambda m: m["objects"][0].update(position=[float("nan"), 0, 0]))
     suite("no-objects", scenes=d / "rs-none", scene_change=lambda m: m.update(objects=[]))
+    suite("pose-str", scenes=d / "rs-posestr", scene_change=lambda m: m["objects"][0].update(position="up"))
+    suite("files-up", scenes=d / "rs-filesup",
+          scene_change=lambda m: m["views"][0]["files"].update(rgb="../../../../etc/passwd"))
     suite("not-ready", scenes=d / "rs-notready", scene_change=lambda m: m["meta"]["config"].pop("robot_ready"))
     suite("camera", lambda s, x: x.update(camera="side"))
     suite("scenarios-str", lambda s, x: s.update(scenarios="nope"))

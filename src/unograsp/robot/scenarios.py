@@ -212,16 +212,17 @@ def validate_against_scenes(suite: dict, path: Path) -> None:
         where = f"--suite {path}: scenario {s['id']}"
         d = root / s["scene"]
         if s["scene"] not in metas:
-            try:
-                meta = json.loads((d / "scene.json").read_text(encoding="utf-8"))
-                objs = meta["objects"]
-                views = meta["views"]
-                robot_ready = bool(meta["meta"]["config"].get("robot_ready"))
-                cameras = [v.get("meta", {}).get("camera") for v in views]
-                poses = [(int(o["id"]), [float(x) for x in o["position"]], [float(x) for x in o["quaternion"]])
-                         for o in objs]
-            except (OSError, ValueError, RecursionError, KeyError, TypeError, AttributeError) as exc:
-                raise UsageError(f"{where}: {d / 'scene.json'} is unreadable ({type(exc).__name__})") from None
+            from unograsp.scene import SceneFormatError, read_scene_info
+
+            try:  # the one scene.json reader: its objects, views and config, file paths kept inside
+                scene_info = read_scene_info(d)
+                robot_ready = bool((scene_info.config or {}).get("robot_ready"))
+                cameras = [(v.get("meta") or {}).get("camera") for v in scene_info.views]
+            except SceneFormatError as exc:
+                raise UsageError(f"{where}: {exc}") from None
+            except AttributeError:  # a config or view meta that is no object
+                raise UsageError(f"{where}: {d / 'scene.json'} is unreadable (a config or view meta is no object)") from None
+            poses = [(o.id, list(o.position), list(o.quaternion)) for o in scene_info.objects]
             if not robot_ready:
                 raise UsageError(f"{where}: scene {s['scene']} was not made with `generate --robot-ready`")
             if not poses:

@@ -44,6 +44,10 @@ class SceneFormatError(ValueError):
     """A scene folder or file is missing or malformed."""
 
 
+class SceneFileOutside(SceneFormatError):
+    """A view's file list names a path outside its scene folder (refused before any work, never counted)."""
+
+
 @dataclass
 class Intrinsics:
     """Pinhole intrinsics in pixels."""
@@ -588,7 +592,7 @@ def _scene_files(d: Path, files: Any) -> dict[str, Path]:
     try:
         return {k: inside(d, v, f"{d / 'scene.json'}: files.{k}") for k, v in files.items()}
     except UsageError as exc:
-        raise SceneFormatError(str(exc)) from None
+        raise SceneFileOutside(str(exc)) from None
 
 
 def _load_views(d: Path, meta: dict, with_rgb: bool) -> Scene:

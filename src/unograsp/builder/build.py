@@ -145,17 +145,14 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
 
 def _check_scene_files(d: Path) -> None:
     """Refuse, before any work, a scene.json whose files lead out of its folder (they would enter the bench)."""
-    import json
-
-    from unograsp.runs import inside
+    from unograsp.scene import SceneFileOutside, SceneFormatError, read_scene_info
 
     try:
-        views = json.loads((d / "scene.json").read_text(encoding="utf-8"))["views"]
-        files = [(k, v) for view in views for k, v in view["files"].items()]
-    except (OSError, ValueError, RecursionError, KeyError, TypeError, AttributeError):
+        read_scene_info(d)
+    except SceneFileOutside as exc:
+        raise UsageError(f"--scenes: {exc}") from None
+    except SceneFormatError:
         return  # malformed: the scene's own load reports it, counted like any unreadable scene
-    for key, rel in files:
-        inside(d, rel, f"--scenes: {d / 'scene.json'}: files.{key}")
 
 
 def _load_units(cfg: BuildConfig) -> list[tuple[str, Any]]:

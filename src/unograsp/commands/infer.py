@@ -1,15 +1,7 @@
 """Run a reasoner over a benchmark split and write predictions, resumably.
 
-Each finished query is appended to PRED.jsonl as one released-form record
-(``index, image, image_id, query_object, human, model_output``, plus
-``confidence``, ``edge_probs`` and ``edge_prob_other`` from a reasoner that
-gives them, :class:`~unograsp.reasoners.confidence.ScoredOutput`), flushed and
-fsynced, so a restart of the same command (even after ``kill -9``) skips
-what is done, drops a torn last line, and never duplicates a record. A
-request its reasoner cannot answer becomes a record with an empty output and
-an ``error`` field, counted in the summary. The resolved configuration and
-package versions go to PRED.config.json beside the predictions. The run is
-:func:`unograsp.infer.predict`.
+The flags of ``unograsp infer``; the record format, the resume rules and the
+configuration file are :mod:`unograsp.infer`'s docstring (:func:`unograsp.infer.predict` is the run).
 """
 
 from __future__ import annotations

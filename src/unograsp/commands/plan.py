@@ -1,22 +1,7 @@
 """Plan which objects to remove, in order, to grasp a target in one RGB-D image.
 
-Reads one RGB image, its depth and its visible instance map, asks a reasoner
-(default the embedded geometric one) for the target's obstruction paths, and
-prints the plan as JSON: the target, the objects to remove next (with a
-pixel point each), the paths and the trace. ``--image OUT`` draws it in
-the one colour scheme of :mod:`unograsp.drawing` (the report and the robot
-images share it), with a legend: the next objects outlined in green, the
-target in yellow, blue arrows from each object to the one lying on it.
-
-Inputs are checked before they are decoded: an image (or ``.npy``) that
-declares more than ``unograsp.scene.MAX_IMAGE_PIXELS`` (40 million) pixels
-is refused from its header, and a view under 16 pixels a side or a target
-with fewer than 16 visible pixels is too small to judge.
-
-From a reasoner that knows how sure it is (``learned``, ``geometric``) the plan
-also gives the answer's confidence and whether it would rather ask a person
-(confidence under ``--ask-below``, default the reasoner's own). The plan
-itself is :mod:`unograsp.plan`.
+The flags of ``unograsp plan``; what the plan holds, how inputs are checked and when it would
+rather ask a person is :mod:`unograsp.plan`'s docstring.
 """
 
 from __future__ import annotations

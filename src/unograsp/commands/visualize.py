@@ -1,19 +1,7 @@
 """Save example views of generated scenes as PNG (``unograsp visualize``).
 
-For the first ``--n`` complete scenes under ``--scenes`` and each of their
-views, three images go to ``--out`` so that a person can check the data by
-eye:
-
-- ``{scene}_view{v}_rgb.png``: the RGB image;
-- ``{scene}_view{v}_instances.png``: the instance-id map, one colour per id
-  (background black);
-- ``{scene}_view{v}_amodal_o{id}.png``: one object's amodal mask over the
-  dimmed image: its visible part green, its hidden part magenta, the whole
-  silhouette outlined. The object is the most hidden one that still shows
-  (or ``--object``), so the amodal mask shows more than the visible one.
-
-Only the native scene format, numpy and OpenCV are needed (no MuJoCo). The
-images are :mod:`unograsp.sources.synthetic.visualize`'s.
+The flags of ``unograsp visualize``; which images are written, and why, is
+:mod:`unograsp.sources.synthetic.visualize`'s docstring.
 """
 
 from __future__ import annotations

@@ -10,7 +10,9 @@ from the benchmark it was built with, and says so in its name).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+import zlib
+from collections import OrderedDict
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
@@ -129,3 +131,40 @@ class BaseReasoner:
 
     def close(self) -> None:
         """Release clients, caches or engines."""
+
+
+def _fingerprint(arr: np.ndarray) -> tuple:
+    """A cheap content key of an array: CRC32 of every third row and column.
+
+    Two camera frames differ almost everywhere (depth noise), and two maps that
+    differ in an object differ over more than a 3-pixel grid cell; hashing a
+    ninth of the pixels keeps the key well under a millisecond at 640x480.
+    """
+    arr = np.asarray(arr)
+    return arr.shape, arr.dtype.str, zlib.crc32(np.ascontiguousarray(arr[::3, ::3]).view(np.uint8))
+
+
+class ViewCache:
+    """The last ``size`` per-view analyses of a perception reasoner, least recently used dropped first.
+
+    Keyed by the request's image id and path and by the content of its depth
+    and instance map: a robot loop may send every new frame under the same id
+    and path, and all queries of one view share one analysis.
+    """
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._items: OrderedDict[Any, Any] = OrderedDict()
+
+    def get(self, req: Request, make: Callable[[], Any]) -> Any:
+        """The cached analysis of ``req``'s view, or ``make()``'s, kept for the next query."""
+        key = (req.image_id, req.image_path, _fingerprint(req.depth), _fingerprint(req.instance_map))
+        hit = self._items.get(key)
+        if hit is not None:
+            self._items.move_to_end(key)
+            return hit
+        result = make()
+        self._items[key] = result
+        while len(self._items) > self.size:
+            self._items.popitem(last=False)
+        return result

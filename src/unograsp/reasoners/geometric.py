@@ -24,8 +24,6 @@ Thresholds were tuned on the train split of a generated bench with
 
 from __future__ import annotations
 
-import zlib
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,9 +33,9 @@ import numpy as np
 from unograsp.unobench.marks import label_points  # the SoM mark rule: plans put ids where the images do
 from unograsp.obstruction import find_cycle
 from unograsp.reasoners import register
-from unograsp.reasoners.base import BaseReasoner, Request
+from unograsp.reasoners.base import BaseReasoner, Request, ViewCache
 from unograsp.reasoners.failures import FailedOutput
-from unograsp.reasoners.questions import som_target_id, style_from_prompt
+from unograsp.reasoners.questions import request_target, style_from_prompt
 
 # Offsets between the two compared pixels: both axes and both diagonals.
 _DIRECTIONS = ((0, 1), (1, 0), (1, 1), (1, -1))
@@ -355,23 +353,6 @@ def _hull_relations(inst, depth, counts, boxes, hull, edges, params: GeometricPa
             edges[(b, a)] = rel
 
 
-def _resolve_name(target_text: str, names: dict[int, tuple[str, tuple[int, int]]]) -> int | None:
-    """The id whose name the question uses: exact (case-insensitive), else the closest name."""
-    t = target_text.strip().lower()
-    for oid, (name, _) in names.items():
-        if name.strip().lower() == t:
-            return oid
-    for oid, (name, _) in names.items():
-        if name.strip().lower() in t or t in name.strip().lower():
-            return oid
-    try:
-        from rapidfuzz import fuzz, process
-    except ImportError:
-        return None
-    best = process.extractOne(t, {oid: n.lower() for oid, (n, _) in names.items()}, scorer=fuzz.ratio)
-    return int(best[2]) if best and best[1] >= 60 else None
-
-
 def answer(analysis: ImageAnalysis, target: int, setting: str, style: str = "none",
            names: dict[int, tuple[str, tuple[int, int]]] | None = None, max_paths: int = 10_000) -> str:
     """Write the trace for ``target`` from an analysis, with the data's own writer."""
@@ -389,17 +370,6 @@ def answer(analysis: ImageAnalysis, target: int, setting: str, style: str = "non
         if node not in table:  # unnamed in the table: still give a usable point
             table[node] = (f"object {node}", analysis.label_points.get(node, (0, 0)))
     return write_nlp(q.paths, rel, table)
-
-
-def _fingerprint(arr: np.ndarray) -> tuple:
-    """A cheap content key of an array: CRC32 of every third row and column.
-
-    Two camera frames differ almost everywhere (depth noise), and two maps that
-    differ in an object differ over more than a 3-pixel grid cell; hashing a
-    ninth of the pixels keeps the key well under a millisecond at 640x480.
-    """
-    arr = np.asarray(arr)
-    return arr.shape, arr.dtype.str, zlib.crc32(np.ascontiguousarray(arr[::3, ::3]).view(np.uint8))
 
 
 @dataclass(frozen=True)
@@ -431,36 +401,22 @@ class GeometricReasoner(BaseReasoner):
 
     def __init__(self, **settings: Any) -> None:
         self.params = self.configure(settings)  # the settings are the analysis thresholds too
-        self._cache: OrderedDict[Any, ImageAnalysis] = OrderedDict()
+        self._cache = ViewCache(self.config.cache_size)
 
     def analysis(self, req: Request) -> ImageAnalysis:
         if req.depth is None or req.instance_map is None:
             raise ValueError("geometric needs depth and the instance map in the request")
-        # Keyed by content too: a robot loop may send every new frame under the same id and path.
-        key = (req.image_id, req.image_path, _fingerprint(req.depth), _fingerprint(req.instance_map))
-        hit = self._cache.get(key)
-        if hit is not None:
-            self._cache.move_to_end(key)
-            return hit
-        result = analyze(req.depth, req.instance_map, self.params)
-        self._cache[key] = result
-        while len(self._cache) > self.config.cache_size:
-            self._cache.popitem(last=False)
-        return result
+        return self._cache.get(req, lambda: analyze(req.depth, req.instance_map, self.params))
 
     def _one(self, req: Request) -> str:
         analysis = self.analysis(req)
+        target = request_target(req)
+        if isinstance(target, FailedOutput):
+            return target
         if req.setting == "som":
-            target = som_target_id(req.target_text)
-            if target is None:
-                return FailedOutput(f"no 'object N' in the target {req.target_text!r}")
             style = style_from_prompt(req.system_prompt) if self.config.style == "auto" else self.config.style
             return _scored(analysis, target, answer(analysis, target, "som", style=style))
-        names = req.names or {}
-        target = _resolve_name(req.target_text, names)
-        if target is None:
-            return FailedOutput(f"target {req.target_text!r} matches no name of image {req.image_id}")
-        return _scored(analysis, target, answer(analysis, target, "nlp", names=names))
+        return _scored(analysis, target, answer(analysis, target, "nlp", names=req.names or {}))
 
     def reason(self, requests: list[Request]) -> list[str]:
         return [self._one(r) for r in requests]

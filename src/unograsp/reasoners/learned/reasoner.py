@@ -12,7 +12,6 @@ remove, mapped to a probability by the model's answer calibration.
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,14 +19,13 @@ import numpy as np
 
 from unograsp.errors import UsageError
 from unograsp.reasoners import register
-from unograsp.reasoners.base import BaseReasoner, Request
+from unograsp.reasoners.base import BaseReasoner, Request, ViewCache
 from unograsp.reasoners.confidence import GraphSampler, ScoredOutput, acyclic_graph
 from unograsp.reasoners.failures import FailedOutput
-from unograsp.reasoners.geometric import (ImageAnalysis, Relation, _fingerprint, _nearest_to_centroid,
-                                          _resolve_name, answer)
+from unograsp.reasoners.geometric import ImageAnalysis, Relation, _nearest_to_centroid, answer
 from unograsp.reasoners.learned.features import PairFeatures, pair_features
 from unograsp.reasoners.learned.model import LearnedModel, ModelFileError, load_model
-from unograsp.reasoners.questions import som_target_id, style_from_prompt
+from unograsp.reasoners.questions import request_target, style_from_prompt
 
 
 @dataclass
@@ -128,7 +126,7 @@ class LearnedReasoner(BaseReasoner):
             self.model = load_model(c.model or None)
         except ModelFileError as exc:
             raise UsageError(f"--model: {exc}") from None
-        self._cache: OrderedDict[Any, LearnedAnalysis] = OrderedDict()
+        self._cache = ViewCache(c.cache_size)
         self.ask_below = self.model.ask_below  # plan: under this confidence it would rather ask
 
     def recorded(self) -> dict[str, Any]:
@@ -139,16 +137,8 @@ class LearnedReasoner(BaseReasoner):
     def analysis(self, req: Request) -> LearnedAnalysis:
         if req.depth is None or req.instance_map is None:
             raise ValueError("learned needs depth and the instance map in the request")
-        key = (req.image_id, req.image_path, _fingerprint(req.depth), _fingerprint(req.instance_map))
-        hit = self._cache.get(key)
-        if hit is not None:
-            self._cache.move_to_end(key)
-            return hit
-        result = analyse(req.depth, req.instance_map, self.model, samples=self.config.samples)
-        self._cache[key] = result
-        while len(self._cache) > self.config.cache_size:
-            self._cache.popitem(last=False)
-        return result
+        return self._cache.get(req, lambda: analyse(req.depth, req.instance_map, self.model,
+                                                     samples=self.config.samples))
 
     def confidence(self, result: LearnedAnalysis, target: int, tops: list[int]) -> float:
         """P(``tops`` are the right next removals for ``target``), calibrated."""
@@ -159,21 +149,17 @@ class LearnedReasoner(BaseReasoner):
         from unograsp.query import target_query
 
         result = self.analysis(req)
+        target = request_target(req)
+        if isinstance(target, FailedOutput):
+            return target
         if req.setting == "som":
-            target = som_target_id(req.target_text)
-            if target is None:
-                return FailedOutput(f"no 'object N' in the target {req.target_text!r}")
             style = style_from_prompt(req.system_prompt) if self.config.style == "auto" else self.config.style
             if "point" in style:
                 above = set(target_query(_by(result), target, max_paths=1).ancestors) | {target}
                 result.with_points([k for k in result.graph.relations if k[0] in above])
             text = answer(result.graph, target, "som", style=style)
         else:
-            names = req.names or {}
-            target = _resolve_name(req.target_text, names)
-            if target is None:
-                return FailedOutput(f"target {req.target_text!r} matches no name of image {req.image_id}")
-            text = answer(result.graph, target, "nlp", names=names)
+            text = answer(result.graph, target, "nlp", names=req.names or {})
         tops = list(target_query(_by(result), target, max_paths=1).tops)
         return ScoredOutput(text, self.confidence(result, target, tops), result.probs, self.model.other_probability)
 

@@ -29,28 +29,57 @@ def command_line(argv: list[str]) -> str:
     return f"{prog} {' '.join(shlex.quote(a) for a in argv)}"
 
 
+def _ci(ci: list[float] | None) -> str:
+    return "" if not ci else f" [{100 * ci[0]:.1f}–{100 * ci[1]:.1f}]"
+
+
 def summary_table(results: dict[tuple[str, str, str], dict]) -> str:
-    """The summary as a markdown table: SR-F1 per difficulty (with n), Balanced SR-F1, coverage."""
+    """The summary as markdown: SR-F1 per difficulty with its 95 % interval and n, Balanced SR-F1, coverage.
+
+    A line under the table names the groups with fewer than 30 queries: their figures rest on too
+    few queries to compare with a full bench's (the intervals say how much).
+    """
     lines = ["| reasoner | setting | protocol | No-Occ | Easy | Medium | Hard | Balanced SR-F1 | coverage |",
              "|---|---|---|---|---|---|---|---|---|"]
     for (reasoner, setting, protocol), res in sorted(results.items()):
         groups = res["groups"]
         # An empty group has no SR-F1 (None): small demo splits often lack Hard queries.
-        cells = [("—" if groups[g]["SR-F1"] is None else f"{100 * groups[g]['SR-F1']:.1f}") + f" (n={groups[g]['n']})"
-                 for g in LEVELS]
+        cells = [("—" if groups[g]["SR-F1"] is None else f"{100 * groups[g]['SR-F1']:.1f}")
+                 + _ci(groups[g].get("ci95")) + f" (n={groups[g]['n']})" for g in LEVELS]
         cov = res["coverage"]
         lines.append(f"| {reasoner} | {setting} | {protocol} | " + " | ".join(cells)
-                     + f" | {100 * res['balanced_sr_f1']:.1f} | {cov['scored']}/{cov['gt']} |")
+                     + f" | {100 * res['balanced_sr_f1']:.1f}{_ci(res.get('balanced_sr_f1_ci95'))}"
+                     + f" | {cov['scored']}/{cov['gt']} |")
+    lines.append("")
+    lines.append("Brackets: 95 % bootstrap interval over queries (2,000 resamples, seeded).")
+    note = small_note(results)
+    if note:
+        lines.append(note)
     return "\n".join(lines)
 
 
+def small_note(results: dict[tuple[str, str, str], dict]) -> str:
+    """One sentence naming the groups with fewer than 30 queries (from any result), or '' when none."""
+    from unograsp.evaluation.intervals import SMALL_GROUP
+
+    sizes: dict[str, int] = {}
+    for res in results.values():
+        for g in res.get("small_groups", []):
+            sizes[g] = res["groups"][g]["n"]
+    if not sizes:
+        return ""
+    shown = ", ".join(f"{g} (n={n})" for g, n in sizes.items())
+    return (f"Fewer than {SMALL_GROUP} queries in {shown}: these figures are not comparable with a full bench's; "
+            "read them with their intervals.")
+
+
 def rich_table(results: dict[tuple[str, str, str], dict]):
-    """The summary as a rich table narrow enough for an 80-column log (group sizes in the caption)."""
+    """The summary as a rich table narrow enough for an 80-column log (group sizes and small groups in the caption)."""
     from rich import box
     from rich.table import Table
 
     groups = LEVELS
-    out = Table("reasoner", "setting", "protocol", *groups, "Balanced", "scored", title="SR-F1 %",
+    out = Table("reasoner", "setting", "protocol", *groups, "Balanced", "95% CI", "scored", title="SR-F1 %",
                 box=box.SIMPLE_HEAD)
     sizes = {}
     for (reasoner, setting, protocol), res in sorted(results.items()):
@@ -58,9 +87,13 @@ def rich_table(results: dict[tuple[str, str, str], dict]):
         sizes = {k: g[k]["n"] for k in groups}
         cells = ["—" if g[k]["SR-F1"] is None else f"{100 * g[k]['SR-F1']:.1f}" for k in groups]
         cov = res["coverage"]
+        ci = res.get("balanced_sr_f1_ci95")
         out.add_row(reasoner, setting, protocol, *cells, f"{100 * res['balanced_sr_f1']:.1f}",
-                    f"{cov['scored']}/{cov['gt']}")
+                    "—" if not ci else f"{100 * ci[0]:.0f}–{100 * ci[1]:.0f}", f"{cov['scored']}/{cov['gt']}")
     out.caption = "queries: " + ", ".join(f"{k} {n}" for k, n in sizes.items())
+    note = small_note(results)
+    if note:
+        out.caption += "\n" + note
     return out
 
 

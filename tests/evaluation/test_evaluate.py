@@ -45,7 +45,7 @@ def perfect(row):
 def test_balanced_sr_f1_counts_an_empty_group_as_zero():
     res = evaluate(GT, [perfect(r) for r in GT], "som", STRICT)
     assert res["groups"]["Hard"] == {"n": 0, "SR-P": None, "SR-R": None, "SR-F1": None,
-                                     "OP": None, "OR": None, "F1_rel": None, "MP_NED": None}
+                                     "OP": None, "OR": None, "F1_rel": None, "MP_NED": None, "ci95": None}
     assert res["groups"]["Medium"]["n"] == 2 and res["groups"]["Medium"]["SR-F1"] == 1.0
     # three perfect groups and one empty one: always divided by 4
     assert res["balanced_sr_f1"] == 0.75
@@ -62,8 +62,12 @@ def test_schema_keys_and_fractions():
     assert set(res["coverage"]) == {"gt", "predicted", "scored"}
     for g in res["groups"].values():
         # exactly the per-group keys of the --json schema (docs/INTERFACES.md)
-        assert set(g) == {"n", "SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED"}
-        assert all(v is None or 0.0 <= v <= 1.0 for k, v in g.items() if k != "n")
+        assert set(g) == {"n", "SR-P", "SR-R", "SR-F1", "OP", "OR", "F1_rel", "MP_NED", "ci95"}
+        assert all(v is None or 0.0 <= v <= 1.0 for k, v in g.items() if k not in ("n", "ci95"))
+        # the SR-F1 interval holds the group's SR-F1
+        assert g["ci95"] is None or g["ci95"][0] <= g["SR-F1"] <= g["ci95"][1]
+    lo, hi = res["balanced_sr_f1_ci95"]
+    assert lo <= res["balanced_sr_f1"] <= hi
     assert res["protocol"] == "official" and res["setting"] == "som"
     assert isinstance(res["parse_failures"], int) and 0.0 <= res["balanced_sr_f1"] <= 1.0
     json.dumps(res)  # plain JSON types only
@@ -79,7 +83,7 @@ def test_official_skips_missing_prediction_strict_scores_zero():
     # strict: scored as an empty prediction: SR 0 and MP_NED 1
     assert strict["coverage"] == {"gt": 4, "predicted": 3, "scored": 4}
     assert strict["groups"]["Easy"] == {"n": 1, "SR-P": 0.0, "SR-R": 0.0, "SR-F1": 0.0,
-                                        "OP": 0.0, "OR": 0.0, "F1_rel": 0.0, "MP_NED": 1.0}
+                                        "OP": 0.0, "OR": 0.0, "F1_rel": 0.0, "MP_NED": 1.0, "ci95": [0.0, 0.0]}
     assert strict["balanced_sr_f1"] == 0.5
 
 

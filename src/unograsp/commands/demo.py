@@ -78,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from unograsp.demo import PROTOCOLS, REASONERS, SETTINGS, rich_table, summary_table
+    from unograsp.runs import write_text_atomic
 
     console = Console()
     if not console.is_terminal:  # a log file: rich would assume 80 columns and cut the table's cells
@@ -115,11 +116,11 @@ def run(args: argparse.Namespace) -> int:
                     *[a for p in pred_files for a in ("--pred", str(p))]])
     images = _plan_images(console, bench, args.split, report)
     table = summary_table(results)
-    (report / "summary.md").write_text(
-        f"# unograsp demo\n\n{args.scenes} generated scenes, seed {args.seed}, split `{args.split}`. "
-        "SR-F1 in percent per difficulty group.\n\n" + table + "\n\n"
-        + "".join(f"![plan]({p.name})\n" for p in images)
-        + "\nFull report (both protocols, GT vs predicted plans, worst failures): [html/index.html](html/index.html)\n")
+    summary = (f"# unograsp demo\n\n{args.scenes} generated scenes, seed {args.seed}, split `{args.split}`. "
+               "SR-F1 in percent per difficulty group.\n\n" + table + "\n\n"
+               + "".join(f"![plan]({p.name})\n" for p in images)
+               + "\nFull report (both protocols, GT vs predicted plans, worst failures): [html/index.html](html/index.html)\n")
+    write_text_atomic(report / "summary.md", summary)
     console.print("\n[bold]Summary[/] (SR-F1 %, oracle rows are a format check and read the answer)\n")
     console.print(rich_table(results))
     console.print(f"\n[bold green]done in {time.perf_counter() - t0:.0f} s[/]\n"

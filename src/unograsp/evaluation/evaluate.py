@@ -463,6 +463,8 @@ def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge, 
 def _aggregate(queries: list[GTQuery], scores: list[tuple | None], proto: Protocol, setting: str) -> dict[str, Any]:
     import numpy as np  # np.mean, as the released tools average: the official numbers match to the bit
 
+    from unograsp.evaluation import intervals
+
     per_group: dict[str, list[tuple]] = {g: [] for g in GROUPS}
     ungrouped = 0
     for gt, s in zip(queries, scores):
@@ -482,5 +484,13 @@ def _aggregate(queries: list[GTQuery], scores: list[tuple | None], proto: Protoc
             entry[name] = float(np.mean(col)) if col and col[0] is not None else None
         groups[g] = entry
     balanced = 0.25 * sum(groups[g]["SR-F1"] or 0.0 for g in GROUPS)
+    # SR-F1 is the third score of a row; its spread over queries gives each figure an interval.
+    ci = intervals.group_intervals({g: [s[2] for s in per_group[g]] for g in GROUPS}, GROUPS)
+    for g in GROUPS:
+        groups[g]["ci95"] = ci["groups"][g]
     return {"protocol": proto.name, "setting": setting, "groups": groups, "balanced_sr_f1": balanced,
+            "balanced_sr_f1_ci95": ci["balanced"],
+            "bootstrap": {"resamples": intervals.RESAMPLES, "seed": intervals.SEED, "level": intervals.LEVEL,
+                          "metric": "SR-F1"},
+            "small_groups": intervals.small_groups({g: groups[g]["n"] for g in GROUPS}),
             "ungrouped": ungrouped, "empty_groups": [g for g in GROUPS if not groups[g]["n"]]}

@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from unograsp.difficulty import LEVELS as GROUPS
+from unograsp.evaluation.intervals import SMALL_GROUP
 from unograsp.evaluation.metrics import METRICS
 
 # A No-Occ query has no obstruction relation to get right: the released tools print nothing for these.
@@ -18,6 +19,11 @@ NO_RELATIONS = ("OP", "OR", "F1_rel")
 def pct(value: float | None) -> str:
     """A fraction as a percent cell with one decimal; '—' for no value."""
     return "—" if value is None else f"{100 * value:.1f}"
+
+
+def interval(ci: list[float] | None) -> str:
+    """A ``[lo, hi]`` fraction interval as a percent cell ``lo–hi``; '—' for none."""
+    return "—" if not ci else f"{100 * ci[0]:.1f}–{100 * ci[1]:.1f}"
 
 
 def cell(group: str, metric: str, value: float | None) -> str:
@@ -37,14 +43,23 @@ def blocks(results: list[dict[str, Any]], examples: list[str], pred: str) -> lis
     say = lambda text: out.append(("line", text))  # noqa: E731
     for res in results:
         title = f"{res['setting'].upper()} · {res['protocol']} protocol · {pred}"
-        rows = [[g, str(res["groups"][g]["n"]), *(cell(g, m, res["groups"][g][m]) for m in METRICS)] for g in GROUPS]
-        out.append(("table", title, ["difficulty", "n", *METRICS], rows))
+        rows = [[g, str(res["groups"][g]["n"]), *(cell(g, m, res["groups"][g][m]) for m in METRICS),
+                 interval(res["groups"][g].get("ci95"))] for g in GROUPS]
+        out.append(("table", title, ["difficulty", "n", *METRICS, "SR-F1 95% CI"], rows))
         cov = res["coverage"]
-        say(f"Balanced SR-F1: {pct(res['balanced_sr_f1'])}   "
+        ci = res.get("balanced_sr_f1_ci95")
+        say(f"Balanced SR-F1: {pct(res['balanced_sr_f1'])}" + (f" (95% CI {interval(ci)})" if ci else "") + "   "
             f"coverage: {cov['scored']} scored / {cov['predicted']} predicted / {cov['gt']} GT queries   "
             f"parse failures: {res['parse_failures']}")
         for g in res.get("empty_groups", []):
             say(f"{g}: no queries, counted as 0 in Balanced SR-F1")
+        small = res.get("small_groups", [])
+        if small:
+            sizes = ", ".join(f"{g} n={res['groups'][g]['n']}" for g in small)
+            say(f"fewer than {SMALL_GROUP} queries: {sizes}; read these figures with their intervals")
+        boot = res.get("bootstrap")
+        if boot:
+            say(f"intervals: percentile bootstrap over queries, {boot['resamples']} resamples, seed {boot['seed']}")
         pts = res.get("points")
         if pts and pts["parsed"]:
             say(f"coordinates read: {pts['parsed']}, on an object: {pts['hits']}, misses: {pts['misses']} "

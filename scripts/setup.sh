@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Set up unograsp in ./.venv from scratch (idempotent).
-#   bash scripts/setup.sh          core + simulation: enough for `unograsp demo`
+#   bash scripts/setup.sh          core + simulation, robot, learned, the dataset export and the report's plots:
+#                                  enough for `unograsp demo` and every command of the README
 #   bash scripts/setup.sh --dev    everything the test suite exercises (adds torch, transformers, TRL, Ray, API clients)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -41,10 +42,10 @@ if [ "$dev" = 1 ]; then
   step "installing torch and torchvision (a large download: minutes)"
   $pip install -q $pins "torch==2.14.1" "torchvision==0.29.1"
   step "installing unograsp with every extra the tests use (minutes)"
-  $pip install -q $pins -e ".[sim,robot,learned,ray,train,datasets,openai,gemini,test]"
+  $pip install -q $pins -e ".[sim,robot,learned,ray,train,datasets,plots,openai,gemini,test]"
 else
-  step "installing unograsp with the simulation, robot and learned extras (minutes)"
-  $pip install -q $pins -e ".[sim,robot,learned]"
+  step "installing unograsp with the simulation, robot, learned, datasets and plots extras (minutes)"
+  $pip install -q $pins -e ".[sim,robot,learned,datasets,plots]"
 fi
 echo "unograsp is set up in .venv ($(.venv/bin/python -c 'import unograsp; print(unograsp.__version__)'))"
 echo "run it as .venv/bin/unograsp, or once per shell: source .venv/bin/activate (then plain unograsp)"

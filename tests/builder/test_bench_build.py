@@ -385,3 +385,67 @@ def test_depth_millimetres(metres, mm):
 
     out = depth_mm(np.array([[metres]], np.float32))
     assert out.dtype == np.uint16 and int(out[0, 0]) == mm
+
+
+def _smaller_copy(bench: Path, dest: Path, keep_val: bool) -> Path:
+    """A second, different bench: half the train queries, and val emptied unless ``keep_val``."""
+    import shutil
+
+    shutil.copytree(bench, dest, ignore=shutil.ignore_patterns("hf"))
+    for setting in ("som", "nlp"):
+        path = dest / f"train_{setting}.jsonl"
+        lines = path.read_text().splitlines(keepends=True)
+        path.write_text("".join(lines[: len(lines) // 2]))
+        if not keep_val:
+            (dest / f"val_{setting}.jsonl").write_text("")
+    rows = json.loads((dest / "train_GT.json").read_text())
+    (dest / "train_GT.json").write_text(json.dumps(rows[: len(rows) // 2]))
+    if not keep_val:
+        (dest / "val_GT.json").write_text("[]")
+    return dest
+
+
+def test_two_exports_load_apart_in_one_cache(built, tmp_path):
+    import datasets
+
+    from unograsp.builder import export
+
+    bench, scenes, _ = built
+    # two benches with the same folder name ("bench") but other contents; the second's val is empty
+    a = _smaller_copy(bench, tmp_path / "a" / "bench", keep_val=True)
+    b = _smaller_copy(bench, tmp_path / "b" / "bench", keep_val=False)
+    (b / "train_som.jsonl").write_text("".join((b / "train_som.jsonl").read_text().splitlines(True)[:3]))
+    out_a, out_b = export.export(a), export.export(b)
+    # each export is named by its bench and content: the folders (and so the cache keys) differ
+    assert out_a.parent == a / "hf" and out_a.name.startswith("bench-") and out_a.name != out_b.name
+    cache = str(tmp_path / "cache")
+    for bench_dir, out in ((a, out_a), (b, out_b)):
+        som = datasets.load_dataset(str(out), "som", cache_dir=cache)
+        want = {s: len(_jsonl(bench_dir / f"{s}_som.jsonl")) for s in SPLITS}
+        # each bench loads its own rows; an empty split is left out, not an error
+        assert {s: som[s].num_rows for s in som} == {s: n for s, n in want.items() if n}
+        card = (out / "README.md").read_text()
+        assert out.name in card and f"datasets.load_dataset({str(out.resolve())!r}, 'som')" in card
+        assert "license:" in card
+    assert "val" not in datasets.load_dataset(str(out_b), "gt", cache_dir=cache)
+    assert "split: val" not in (out_b / "README.md").read_text()
+    # depth, instance map and intrinsics come back equal to the bench's
+    som = datasets.load_dataset(str(out_a), "som", cache_dir=cache)
+    from unograsp.unobench import UnoBench
+
+    ub = UnoBench(a)
+    for row in som["test"].select(range(min(4, som["test"].num_rows))):
+        iid = row["image_id"]
+        depth = cv2.imread(str(a / "depth" / f"image_{iid:06d}.png"), cv2.IMREAD_UNCHANGED)
+        assert np.array_equal(np.asarray(row["depth_mm"]), depth)
+        assert np.array_equal(np.asarray(row["instance_map"]), ub.instance_map(iid))
+        cam = ub.camera(iid)
+        assert row["intrinsics"] == (None if cam is None else cam.to_dict())
+    # the amodal masks come back equal to the scenes' own
+    amodal = datasets.load_dataset(str(out_a), "amodal", cache_dir=cache)["test"]
+    views = _views(a, scenes)
+    for row in amodal:
+        view = views[row["image_id"]]
+        assert row["object_ids"] == view.object_ids
+        for k, mask in zip(row["object_ids"], row["amodal_masks"]):
+            assert np.array_equal(np.asarray(mask), view.objects[k].amodal_mask(view.shape))

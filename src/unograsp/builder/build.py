@@ -399,7 +399,7 @@ def _build(cfg: BuildConfig, console, out: Path) -> dict[str, Any]:
     if cfg.hf_export:
         from unograsp.builder import export
 
-        export.export(out)
+        done["hf_export"] = str(export.export(out))
     return done
 
 
@@ -415,4 +415,7 @@ def print_summary(done: dict[str, Any], cfg: BuildConfig, console) -> None:
         console.print(f"[bold red]skipped {len(s['unreadable'])} unreadable unit(s)[/], listed in build_config.json; "
                       f"first: {s['unreadable'][0]}")
     stats.print_table(done["stats"], console)
-    console.print(f"wrote {cfg.out}")
+    console.print(f"wrote {cfg.out}", soft_wrap=True)
+    if done.get("hf_export"):
+        console.print(f"Hugging Face export: {done['hf_export']} (datasets.load_dataset(that folder, 'som'))",
+                      soft_wrap=True, markup=False)

@@ -19,14 +19,18 @@ class MissingExtraError(UsageError):
     """An optional dependency is not installed."""
 
 
+def install_hint(extra: str) -> str:
+    """The one way every message says how to install an extra: the set-up script, or pip with the pins."""
+    return (f"bash scripts/setup.sh --dev (every extra), or pip install -c scripts/constraints.txt "
+            f"-e '.[{extra}]' in the repository")
+
+
 def require(module: str, extra: str) -> ModuleType:
     """Import an optional dependency or raise one clear error naming the extra that installs it."""
     try:
         return importlib.import_module(module)
     except ImportError as exc:
-        raise MissingExtraError(
-            f"{module} is not installed ({exc.msg}); install it with: pip install 'unograsp[{extra}]'"
-        ) from None
+        raise MissingExtraError(f"{module} is not installed ({exc.msg}); install it with: {install_hint(extra)}") from None
 
 
 def check_file(path: str | os.PathLike, flag: str) -> Path:

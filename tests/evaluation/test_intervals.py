@@ -113,3 +113,36 @@ def test_demo_summary_shows_intervals_and_small_groups(n_hard, warned):
     text = summary_table({("geometric", "som", "official"): _result(n_hard)})
     assert "100.0 [100.0–100.0] (n=%d)" % n_hard in text and "92.5 [87.0–96.0]" in text
     assert ("Fewer than 30 queries in Hard (n=%d)" % n_hard in text) == warned
+
+
+@pytest.mark.parametrize("k, n, want", [
+    # 0 of 10: lo 0, hi = z² / (n + z²) = 3.8415 / 13.8415 = 0.2775
+    (0, 10, [0.0, 0.2775]),
+    # 5 of 10: centre 0.5, half = z·sqrt(0.025 + z²/400) / (1 + z²/10) = 1.96 · 0.18601 / 1.38415 = 0.2634
+    (5, 10, [0.2366, 0.7634]),
+    # 10 of 10: mirror of 0 of 10
+    (10, 10, [0.7225, 1.0]),
+])
+def test_wilson_by_hand(k, n, want):
+    from unograsp.evaluation.intervals import wilson
+
+    assert wilson(k, n) == pytest.approx(want, abs=1e-4)
+
+
+def test_wilson_without_trials():
+    from unograsp.evaluation.intervals import wilson
+
+    assert wilson(0, 0) is None
+
+
+@pytest.mark.parametrize("conf, correct, want", [
+    # two bins used of ten: 0.04 and 0.08 in bin 0 (mean 0.06, one right of two), 1.0 in the last bin
+    ([0.04, 0.08, 1.0], [1, 0, 1], [(0.0, 2, 0.06, 0.5), (0.9, 1, 1.0, 1.0)]),
+    # 0.1 lands in bin 1 (0.1 <= p < 0.2)
+    ([0.1], [0], [(0.1, 1, 0.1, 0.0)]),
+])
+def test_reliability_bins_by_hand(conf, correct, want):
+    from unograsp.evaluation.plots import reliability_bins
+
+    got = [(r["lo"], r["n"], r["confidence"], r["accuracy"]) for r in reliability_bins(conf, correct)]
+    assert got == [pytest.approx(w) for w in want]

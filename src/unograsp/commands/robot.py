@@ -16,7 +16,7 @@ import importlib.util
 from pathlib import Path
 
 from unograsp.commands import _reasoner_flags as reasoner_flags
-from unograsp.errors import UsageError, writable_file, writable_folder
+from unograsp.errors import UsageError, install_hint, writable_file, writable_folder
 from unograsp.runs import OutputLock, write_json_atomic
 
 
@@ -131,7 +131,7 @@ def _check_run(args: argparse.Namespace, suite: dict) -> list:
 
         require_mink()
     if args.animate and importlib.util.find_spec("imageio") is None:
-        raise UsageError("--animate needs imageio; install the robot extra: pip install -e '.[robot]'")
+        raise UsageError("--animate needs imageio; install the robot extra: " + install_hint("robot"))
     return specs
 
 

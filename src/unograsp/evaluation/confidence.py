@@ -89,6 +89,36 @@ def _gt_graph(row: dict) -> tuple[set[int], set[tuple[int, int]]]:
     return nodes, edges
 
 
+def _confidence(rec: dict) -> float | None:
+    c = rec.get("confidence")
+    if isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c):
+        return min(max(float(c), 0.0), 1.0)
+    return None
+
+
+def answer_confidences(gt_rows: Sequence[dict], predictions: Iterable[dict],
+                       per_query: Sequence[dict]) -> tuple[list[float], list[float], list[float]]:
+    """``(confidences, correct, SR-F1)`` of the scored records that carry a confidence, in record order.
+
+    ``correct`` is 1 when the answer the evaluator read (``per_query``) is exactly the GT's top set.
+    """
+    gt = {(int(r["image_id"]), int(r["query_object"])): r for r in gt_rows}
+    read = {(int(q["image_id"]), int(q["query_object"])): q for q in per_query}
+    conf, correct, quality = [], [], []
+    for rec in predictions:
+        try:
+            key = (int(rec["image_id"]), int(rec["query_object"]))
+        except (KeyError, TypeError, ValueError):
+            continue
+        row, q, c = gt.get(key), read.get(key), _confidence(rec) if isinstance(rec, dict) else None
+        if row is None or q is None or c is None:
+            continue
+        conf.append(c)
+        correct.append(float({int(v) for v in (q.get("answer") or [])} == {int(v) for v in row.get("top_objects") or []}))
+        quality.append(float(q.get("SR-F1") or 0.0))
+    return conf, correct, quality
+
+
 def confidence_report(gt_rows: Sequence[dict], predictions: Iterable[dict],
                       per_query: Sequence[dict] | None = None) -> dict[str, Any] | None:
     """Answer and edge calibration of the records that carry confidences; None when none does.
@@ -101,9 +131,9 @@ def confidence_report(gt_rows: Sequence[dict], predictions: Iterable[dict],
     """
     from unograsp.reasoners.confidence import parse_edge_key
 
+    predictions = list(predictions)
+    conf, correct, quality = answer_confidences(gt_rows, predictions, per_query or [])
     gt = {(int(r["image_id"]), int(r["query_object"])): r for r in gt_rows}
-    read = {(int(q["image_id"]), int(q["query_object"])): q for q in (per_query or [])}
-    conf, correct, quality = [], [], []
     ep, ey = [], []
     seen_pairs: set[tuple[int, int, int]] = set()
     for rec in predictions:
@@ -114,13 +144,6 @@ def confidence_report(gt_rows: Sequence[dict], predictions: Iterable[dict],
         row = gt.get(key)
         if row is None:
             continue
-        c = rec.get("confidence")
-        q = read.get(key)
-        if isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) and q is not None:
-            conf.append(min(max(float(c), 0.0), 1.0))
-            answer = {int(v) for v in (q.get("answer") or [])}
-            correct.append(float(answer == {int(v) for v in row.get("top_objects") or []}))
-            quality.append(float(q.get("SR-F1") or 0.0))
         probs = rec.get("edge_probs")
         if not isinstance(probs, dict):
             continue

@@ -104,3 +104,20 @@ def group_intervals(scores: Mapping[str, Sequence[float]], groups: Sequence[str]
 def small_groups(counts: Mapping[str, int], threshold: int = SMALL_GROUP) -> list[str]:
     """The groups with at least one but fewer than ``threshold`` queries (their figures are shaky)."""
     return [g for g, n in counts.items() if 0 < n < threshold]
+
+
+def wilson(successes: int, trials: int, z: float = 1.959963984540054) -> list[float] | None:
+    """The Wilson score interval ``[lo, hi]`` of a success rate (95 % by default); None without trials.
+
+    For the few episodes of a robot run, where a bootstrap of 0/1 outcomes
+    collapses to a point at 0 % or 100 %, Wilson's interval stays honest.
+    """
+    import math
+
+    if trials <= 0:
+        return None
+    p = successes / trials
+    denom = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return [max(0.0, centre - half), min(1.0, centre + half)]

@@ -9,6 +9,7 @@ prints) and writes into DIR:
 - ``tables.md``: per-difficulty tables (SR-F1 and the path metrics, percent);
 - ``index.html``: the same tables inline, the drawn examples and the worst
   failures, self-contained apart from the PNGs beside it;
+- ``plots/*.png``, ``plots/*.svg``: the charts;
 - ``examples/*.png``: a few queries with the ground-truth plan (left) and
   the predicted plan (right) drawn over the image;
 - ``failures.jsonl``: per file the worst queries (lowest SR-F1, then highest
@@ -18,8 +19,11 @@ prints) and writes into DIR:
 
 Per-query scores are the official per-query records that
 :func:`~unograsp.evaluation.evaluate.evaluate` returns: nothing is parsed
-again. No plotting library is needed: the images are drawn with OpenCV and
-the tables are plain HTML.
+again. The examples are drawn with OpenCV, the tables are plain HTML and the
+charts (``plots/*.png`` and ``*.svg``: SR-F1 per difficulty with 95 %
+intervals, and for runs whose records carry confidences a reliability
+diagram and a coverage/accuracy curve) come from
+:mod:`unograsp.evaluation.plots` (matplotlib, the ``plots`` extra).
 
 An existing ``--out`` is reused only when it holds an earlier report (whose
 files are removed first) or nothing; the bench folder is never an ``--out``.
@@ -53,6 +57,7 @@ class Run:
     reads_answer: bool = False
     results: dict[str, dict] = field(default_factory=dict)
     per_query: list[dict] = field(default_factory=list)
+    confidences: tuple[list[float], list[float], list[float]] | None = None  # (conf, correct, SR-F1) when carried
 
 
 # ----------------------------------------------------------------- inputs
@@ -160,8 +165,9 @@ def table_rows(run: Run) -> list[list[str]]:
 _HEAD = ["protocol", "difficulty", "n", *_SHOWN]
 
 
-def _markdown(runs: list[Run]) -> str:
+def _markdown(runs: list[Run], charts: list[dict]) -> str:
     parts = ["# unograsp report\n", "Metrics in percent; MP_NED lower is better. Oracle rows read the answer.\n"]
+    parts.extend(f"\n![{c['title']}](plots/{c['png']}) ([SVG](plots/{c['svg']}))\n" for c in charts)
     for run in runs:
         parts.append(f"\n## {run.label} · {run.setting.upper()} · split {run.split}\n\n`{run.path}`\n")
         parts.append("| " + " | ".join(_HEAD) + " |\n|" + "---|" * len(_HEAD))
@@ -194,7 +200,8 @@ def _output_name(key: str, q: dict) -> str:
     return f"{key}_image_{q['image_id']:06d}_obj{q['query_object']}.txt"
 
 
-def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: dict[str, list[dict]]) -> str:
+def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: dict[str, list[dict]],
+          charts: list[dict]) -> str:
     css = ("body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin:1em 0}"
            "td,th{border:1px solid #bbb;padding:2px 8px;text-align:right}img{max-width:100%;margin:.5em 0}"
            "pre{white-space:pre-wrap;background:#f4f4f4;padding:4px;font-size:85%}")
@@ -208,6 +215,7 @@ def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: 
                 _pct(r.results["strict"]["groups"][HARD]["SR-F1"])] for r in runs]
     out.append(_html_table(["run", "setting", "split", "Balanced SR-F1 (official)", "Balanced SR-F1 (strict)",
                             "Hard SR-F1 (official)", "Hard SR-F1 (strict)"], summary))
+    out.append(charts_html(charts, "plots"))
     for k, run in enumerate(runs):
         key = f"run{k}"
         out.append(f"<h2>{_e(run.label)} · {_e(run.setting.upper())}</h2><p><code>{_e(run.path)}"
@@ -242,10 +250,39 @@ def _cut(text: str, n: int) -> str:
 SHOWN_OUTPUTS = 3  # failures per file whose output the page shows
 
 
+# ----------------------------------------------------------------- charts
+
+def write_charts(runs: list[Run], folder: Path) -> list[dict]:
+    """The benchmark charts (per-difficulty SR-F1 with intervals; reliability and coverage of the runs
+    with confidences) as PNG + SVG in ``folder``; returns ``[{"title", "png", "svg"}]``."""
+    from unograsp.evaluation import plots
+
+    labels = [f"{r.label} · {r.setting}" for r in runs]
+    made = [("SR-F1 per difficulty (official protocol, 95 % intervals)",
+             plots.difficulty_chart([(lab, r.results["official"]) for lab, r in zip(labels, runs)], folder))]
+    scored = [(lab, r) for lab, r in zip(labels, runs) if r.confidences]
+    if scored:
+        made.append(("Reliability of answer confidences", plots.reliability_chart(
+            [(lab, r.confidences[0], r.confidences[1]) for lab, r in scored], folder)))
+        from unograsp.evaluation.confidence import coverage_curve
+
+        made.append(("Coverage and accuracy", plots.coverage_chart(
+            [(lab, coverage_curve(*r.confidences)) for lab, r in scored], folder)))
+    return [{"title": t, "png": names[0], "svg": names[1]} for t, names in made]
+
+
+def charts_html(charts: list[dict], folder: str) -> str:
+    """The charts as images, each linking its SVG; every name escaped."""
+    items = "".join(f"<figure><img src='{_e(folder)}/{_e(c['png'])}' alt='{_e(c['title'])}'>"
+                    f"<figcaption>{_e(c['title'])} (<a href='{_e(folder)}/{_e(c['svg'])}'>SVG</a>)</figcaption>"
+                    "</figure>" for c in charts)
+    return f"<h2>Charts</h2><div class='charts'>{items}</div>" if charts else ""
+
+
 # -------------------------------------------------------------------- run
 
 _REPORT_FILES = ("report.json", "tables.md", "failures.jsonl", "index.html")
-_REPORT_DIRS = ("examples", "outputs")
+_REPORT_DIRS = ("examples", "outputs", "plots", "robot", "scenarios")
 
 
 def prepare_out(out: Path, bench_dir: Path) -> None:
@@ -277,11 +314,13 @@ def prepare_out(out: Path, bench_dir: Path) -> None:
                         f.unlink()
     (out / "examples").mkdir(parents=True, exist_ok=True)
     (out / "outputs").mkdir(exist_ok=True)
+    (out / "plots").mkdir(exist_ok=True)
 
 
 def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path, split: str | None = None,
                 setting: str | None = None, examples: int = 4, n_worst: int = 10) -> dict[str, Any]:
     """Write the report folder; returns ``{"runs": [...], "files": [...]}`` (what report.json holds)."""
+    from unograsp.evaluation.confidence import answer_confidences
     from unograsp.evaluation.evaluate import evaluate
     from unograsp.evaluation.readers import MaskLoader, load_predictions
     from unograsp.unobench import UnoBench, layout
@@ -306,6 +345,8 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
             raise UsageError(f"--pred {run.path}: none of its {len(loaded.records)} records matches a GT query of "
                              f"split {run.split} in --bench {bench_dir}; wrong bench, split or file?")
         run.per_query = report_queries(run.results["official"], loaded.records)
+        conf = answer_confidences(gt, loaded.records, run.results["official"]["queries"])
+        run.confidences = conf if conf[0] else None
         for res in run.results.values():
             res.pop("queries")
         key = f"run{k}"
@@ -319,15 +360,16 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
             draw_example(bench, q, out / "examples" / name)
             images[key].append((name, q))
         runs.append(run)
-    summary = {"bench": str(Path(bench_dir).resolve()),
+    charts = write_charts(runs, out / "plots")
+    summary = {"bench": str(Path(bench_dir).resolve()), "charts": charts,
                "runs": [{"pred": str(r.path), "label": r.label, "setting": r.setting, "split": r.split,
                          "reads_answer": r.reads_answer, "official": r.results["official"],
                          "strict": r.results["strict"]} for r in runs]}
     # Each file whole or not at all; index.html last, so a page that opens links to finished files.
     write_json_atomic(out / "report.json", summary)
-    write_text_atomic(out / "tables.md", _markdown(runs))
+    write_text_atomic(out / "tables.md", _markdown(runs, charts))
     write_text_atomic(out / "failures.jsonl", "".join(json.dumps({"pred": str(run.path), **q}) + "\n"
                                                       for k, run in enumerate(runs) for q in failures[f"run{k}"]))
-    write_text_atomic(out / "index.html", _html(runs, images, failures))
+    write_text_atomic(out / "index.html", _html(runs, images, failures, charts))
     summary["files"] = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     return summary

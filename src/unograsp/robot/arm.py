@@ -23,7 +23,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from unograsp.errors import UsageError
+from unograsp.errors import UsageError, install_hint
 from unograsp.robot.grasp import FINGER_L, STROKE_M, _Jaw, _attempt, add_jaw_hand
 
 # UR5e (Universal Robots' published DH table): link lengths a, offsets d (metres), twists alpha.
@@ -63,7 +63,7 @@ def require_mink():
             raise ImportError("qpsolvers has no daqp")
     except ImportError as e:
         raise UsageError(f"--arm ur5e needs mink and qpsolvers[daqp] ({e}); install the robot extra: "
-                         "pip install -e '.[robot]'") from None
+                         + install_hint("robot")) from None
     return mink
 
 

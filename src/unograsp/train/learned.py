@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from unograsp.errors import UsageError
+from unograsp.errors import UsageError, install_hint
 
 THRESHOLDS = tuple(round(0.2 + 0.05 * i, 2) for i in range(13))
 _P_CLIP = (1e-4, 1 - 1e-4)  # calibrated probabilities never claim certainty
@@ -213,7 +213,7 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
     try:
         from sklearn.ensemble import GradientBoostingClassifier
     except ImportError:
-        raise UsageError("training the learned reasoner needs scikit-learn: pip install 'unograsp[learned]'") from None
+        raise UsageError("training the learned reasoner needs scikit-learn: " + install_hint("learned")) from None
     from unograsp.evaluation.confidence import scores
     from unograsp.reasoners.learned.features import FEATURES
     from unograsp.reasoners.learned.model import Calibration, LearnedModel, Trees

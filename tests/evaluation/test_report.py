@@ -67,8 +67,17 @@ def test_report_files_tables_and_images(runs, tmp_path):
     for word in ("official", "strict", "No-Occ", "Easy", "Medium", "Hard", "Balanced SR-F1"):
         assert word in md
     page = (out / "index.html").read_text()
-    srcs = [s.split("'")[0] for s in page.split("<img src='")[1:]]
-    assert len(srcs) == 2 and all((out / s).is_file() for s in srcs)
+    every = [s.split("'")[0] for s in page.split("<img src='")[1:]]
+    assert all((out / s).is_file() for s in every)
+    srcs = [s for s in every if s.startswith("examples/")]
+    assert len(srcs) == 2
+    # the charts: SR-F1 per difficulty for every report; reliability and coverage as the geometric
+    # reasoner's records carry confidences; each as PNG and SVG, linked from the page and the tables
+    charts = sorted(s for s in every if s.startswith("plots/"))
+    assert charts == ["plots/coverage.png", "plots/difficulty.png", "plots/reliability.png"]
+    for c in charts:
+        assert cv2.imread(str(out / c)) is not None and (out / c).with_suffix(".svg").is_file()
+        assert c in md and c.replace(".png", ".svg") in page
     h, w = UnoBench(bench).instance_map(int(srcs[0].split("image_")[1][:6])).shape
     img = cv2.imread(str(out / srcs[0]))
     # GT panel, a 6-pixel gap, predicted panel, each with its legend strip below the image
@@ -192,7 +201,7 @@ def test_long_output_is_cut_in_the_page_with_a_link(runs, tmp_path):
     assert _report(bench, out, path) == 0
     page = (out / "index.html").read_text()
     assert len(page) < 200_000 and "the whole output" in page
-    links = [s.split("'")[0] for s in page.split("<a href='")[1:]]
+    links = [s.split("'")[0] for s in page.split("<a href='")[1:] if s.startswith("outputs/")]
     assert len(links) == 1 and (out / links[0]).read_text() == huge
 
 

@@ -312,6 +312,10 @@ def prepare_out(out: Path, bench_dir: Path) -> None:
                 for f in folder.iterdir():
                     if f.is_file():
                         f.unlink()
+                    elif f.is_dir() and not f.is_symlink():  # a scenario page's media (robot/run0_*/)
+                        import shutil
+
+                        shutil.rmtree(f)
     (out / "examples").mkdir(parents=True, exist_ok=True)
     (out / "outputs").mkdir(exist_ok=True)
     (out / "plots").mkdir(exist_ok=True)

@@ -1,8 +1,9 @@
-"""The robot section of ``unograsp report --robot DIR``: the paper's table per run and episode strips.
+"""The robot section of ``unograsp report --robot DIR``: the paper's table per run, charts, a page per scenario.
 
-A strip is one episode's per-step images side by side (observation, truth in
-green, the target in yellow, the prediction in red), for the first few
-scenarios and each reasoner's first failure.
+Per run: the table of ``results.json``, success by level and by removals
+needed with 95 % intervals (PNG + SVG), and a link to every scenario's page
+(:mod:`unograsp.robot.pages`: each step's image at full size, truth,
+prediction, validity and its reason, execution, outcome and film).
 """
 
 from __future__ import annotations
@@ -11,87 +12,60 @@ import html
 import json
 from pathlib import Path
 
-import numpy as np
-
 from unograsp.errors import UsageError
 from unograsp.runs import write_text_atomic
 
 
-def _strip(frames: list[Path], height: int = 160) -> np.ndarray | None:
-    import cv2
-
-    imgs = []
-    for f in frames:
-        im = cv2.imread(str(f))
-        if im is None:  # said, not dropped silently: a resumed `robot run` redraws a frame that is not whole
-            import sys
-
-            print(f"unograsp report: warning: step image {f} is damaged and left out; rerun the same "
-                  "`unograsp robot run` to redraw it", file=sys.stderr)
-            continue
-        imgs.append(cv2.resize(im, (int(im.shape[1] * height / im.shape[0]), height)))
-    return np.concatenate(imgs, axis=1) if imgs else None
-
-
-def _episodes_to_show(run_dir: Path, n_first: int) -> list[tuple[str, str]]:
-    """(scenario, reasoner) pairs whose frames to show; both are names of files under the run folder."""
-    from unograsp.runs import safe_name
-
-    where = f"--robot {run_dir}: episodes.jsonl"
-    try:
-        rows = [json.loads(x) for x in (run_dir / "episodes.jsonl").read_text(encoding="utf-8").splitlines()
-                if x.strip()]
-        picks = [(r["scenario"], r["reasoner"]) for r in rows[: n_first]]
-        for name in sorted({r["reasoner"] for r in rows}):
-            bad = next((r for r in rows if r["reasoner"] == name and not r["result"]["success"]), None)
-            if bad is not None:
-                picks.append((bad["scenario"], name))
-    except (OSError, ValueError, RecursionError, KeyError, TypeError, AttributeError) as exc:
-        raise UsageError(f"{where} is missing or damaged ({type(exc).__name__}); rerun `unograsp robot run`") from None
-    for sid, name in picks:  # frames are looked up by these: they must not lead out of the run folder
-        safe_name(sid, f"{where}: scenario")
-        safe_name(name, f"{where}: reasoner")
-    return list(dict.fromkeys(picks))
-
-
-def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
-    """Write out/robot/ (strips, robot.md) and append the section to out/index.html and out/tables.md.
+def add_section(out: Path, run_dirs: list[str]) -> list[str]:
+    """Write out/robot/ (charts, a page per scenario, robot.md) and append the section to out/index.html and
+    out/tables.md; returns the files written under out/.
 
     Raises:
-        UsageError: a folder without results.json.
+        UsageError: a folder without results.json, or damaged run files.
     """
-    import cv2
-
+    from unograsp.evaluation.report import CSP, charts_html
+    from unograsp.robot import pages
     from unograsp.robot.results import markdown_table, table_rows
 
     parts, md, written = ["<h1>Robot (simulation)</h1>"], [], []
     (out / "robot").mkdir(parents=True, exist_ok=True)
+    head = (f"<!doctype html><html><head><meta charset='utf-8'>{CSP}<title>unograsp robot scenario</title>"
+            f"<style>{PAGE_CSS}</style></head><body>")
     for k, d in enumerate(Path(x) for x in run_dirs):
         if not (d / "results.json").is_file():
             raise UsageError(f"--robot {d}: no results.json (run `unograsp robot run` first)")
         try:
             results = json.loads((d / "results.json").read_text(encoding="utf-8"))
             md.append(markdown_table(results))
-            head, rows = table_rows(results)
+            thead, rows = table_rows(results)
             mode, executor = str(results["mode"]), str(results["executor"])
         except (ValueError, RecursionError, KeyError, TypeError, AttributeError, IndexError) as exc:
             raise UsageError(f"--robot {d}: results.json is not a robot run's results ({type(exc).__name__}); "
                              "rerun `unograsp robot run`") from None
-        th = "".join(f"<th>{html.escape(str(h))}</th>" for h in head)
+        eps = pages.episodes(d)
+        th = "".join(f"<th>{html.escape(str(h))}</th>" for h in thead)
         body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
         parts.append(f"<h2>{html.escape(mode)} mode, {html.escape(executor)} "
                      f"<code>{html.escape(str(d))}</code></h2><table><tr>{th}</tr>{body}</table>")
-        for sid, name in _episodes_to_show(d, n_first):
-            frames = sorted((d / "images" / sid).glob(f"*_{name}.png"))
-            if results["mode"] == "closed":
-                frames = [f for f in frames if f.name.startswith(f"closed-{name}")]
-            strip = _strip(frames)
-            if strip is None:
-                continue
-            fname = f"run{k}_{sid}_{name}.png".replace(":", "_")
-            cv2.imwrite(str(out / "robot" / fname), strip)
-            written.append(f"robot/{fname}")
-            parts.append(f"<p>{html.escape(sid)} · {html.escape(name)}</p><img src='robot/{html.escape(fname)}'>")
+        charts = pages.write_charts(eps, out / "robot", f"run{k}")
+        written += [f"robot/{c[x]}" for c in charts for x in ("png", "svg")]
+        parts.append(charts_html(charts, "robot").replace("<h2>Charts</h2>", ""))
+        md.extend(f"\n![{c['title']}](robot/{c['png']}) ([SVG](robot/{c['svg']}))" for c in charts)
+        by_scenario: dict[str, list[dict]] = {}
+        for ep in eps:
+            by_scenario.setdefault(str(ep["scenario"]), []).append(ep)
+        links = []
+        for sid, group in by_scenario.items():
+            rel = f"run{k}_{sid}"
+            pages.scenario_page(d, sid, group, out / "robot", rel, head)
+            written.append(f"robot/{rel}.html")
+            outcome = "; ".join(f"{ep['reasoner']}: {'success' if ep['result'].get('success') else 'failure'}"
+                                for ep in group)
+            links.append(f"<li><a href='robot/{html.escape(rel)}.html'>{html.escape(sid)}</a> "
+                         f"({html.escape(str(group[0]['result'].get('level')))}): {html.escape(outcome)}</li>")
+            md.append(f"- [{sid}](robot/{rel}.html): {outcome}")
+        parts.append("<h3>Scenarios (a page each: every step's image, truth, prediction, validity, execution, "
+                     "outcome and film)</h3><ul>" + "".join(links) + "</ul>")
     write_text_atomic(out / "robot" / "robot.md", "\n".join(md))
     index = out / "index.html"
     if not index.is_file():  # the page `unograsp report` wrote, with its head (and its CSP): only appended to
@@ -101,3 +75,11 @@ def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
     tables = out / "tables.md"
     write_text_atomic(tables, (tables.read_text() if tables.is_file() else "") + "\n" + "\n".join(md))
     return written
+
+
+# Step images at their full size (scrolling sideways on a narrow screen rather than shrinking them).
+PAGE_CSS = ("body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin:.5em 0}"
+            "td,th{border:1px solid #bbb;padding:2px 8px;text-align:left;vertical-align:top}"
+            "section{border-top:2px solid #ddd;margin-top:1.5em}.media{overflow-x:auto;white-space:nowrap}"
+            ".media img,.media figure{display:inline-block;vertical-align:top;margin:.5em 1em .5em 0}"
+            "pre{white-space:pre-wrap;background:#f4f4f4;padding:4px;font-size:85%}")

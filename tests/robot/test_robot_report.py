@@ -40,7 +40,7 @@ def robot_run(tmp_path_factory):
     pytest.importorskip("imageio")
     pytest.importorskip("matplotlib")
     root = tmp_path_factory.mktemp("robotreport")
-    suite = robot_suite(robot_scenes(root, n=4, seed=2, objects="6-9"), n=2, at_least=2)
+    suite = robot_suite(robot_scenes(root, n=6, seed=0, objects="12-16"), n=2, at_least=2)
     out = root / "run"
     proc = run_cli("robot", "run", "--suite", str(suite), "--reasoner", "geometric", "--reasoner", "oracle",
                    "--mode", "paper", "--executor", "lift", "--animate", "--quiet", "--out", str(out), timeout=600)

@@ -41,6 +41,7 @@ from unograsp.errors import UsageError
 from unograsp.difficulty import HARD
 from unograsp.difficulty import LEVELS as GROUPS
 from unograsp.evaluation.format import NO_RELATIONS
+from unograsp.evaluation.format import interval
 from unograsp.evaluation.format import pct as _pct
 from unograsp.evaluation.metrics import METRICS as _SHOWN
 from unograsp.runs import write_json_atomic, write_text_atomic
@@ -155,14 +156,27 @@ def table_rows(run: Run) -> list[list[str]]:
         for g in GROUPS:
             cell = res["groups"][g]
             rows.append([proto, g, str(cell["n"]), *("–" if g == "No-Occ" and m in NO_RELATIONS else _pct(cell[m])
-                                                     for m in _SHOWN)])
+                                                     for m in _SHOWN), interval(cell.get("ci95"))])
         cov = res["coverage"]
         rows.append([proto, "Balanced SR-F1", f"{cov['scored']}/{cov['gt']}", "", "", _pct(res["balanced_sr_f1"]),
-                     "", "", "", f"parse failures {res['parse_failures']}"])
+                     "", "", "", f"parse failures {res['parse_failures']}", interval(res.get("balanced_sr_f1_ci95"))])
     return rows
 
 
-_HEAD = ["protocol", "difficulty", "n", *_SHOWN]
+def small_note(run: Run) -> str:
+    """A sentence naming the groups with fewer than 30 queries ('' when none): their figures are shaky."""
+    from unograsp.evaluation.intervals import SMALL_GROUP
+
+    res = run.results["official"]
+    small = res.get("small_groups") or []
+    if not small:
+        return ""
+    sizes = ", ".join(f"{g} (n={res['groups'][g]['n']})" for g in small)
+    return (f"Fewer than {SMALL_GROUP} queries in {sizes}: read these figures with their 95 % intervals; "
+            "they do not compare with a full bench's.")
+
+
+_HEAD = ["protocol", "difficulty", "n", *_SHOWN, "SR-F1 95% CI"]
 
 
 def _markdown(runs: list[Run], charts: list[dict]) -> str:
@@ -174,6 +188,9 @@ def _markdown(runs: list[Run], charts: list[dict]) -> str:
         parts.extend("| " + " | ".join(r) + " |" for r in table_rows(run))
         parts.extend(f"\n{proto}: {g}: no queries, counted as 0 in Balanced SR-F1" for proto in ("official", "strict")
                      for g in run.results[proto].get("empty_groups", []))
+        note = small_note(run)
+        if note:
+            parts.append("\n" + note)
     return "\n".join(parts) + "\n"
 
 
@@ -204,7 +221,8 @@ def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: 
           charts: list[dict]) -> str:
     css = ("body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin:1em 0}"
            "td,th{border:1px solid #bbb;padding:2px 8px;text-align:right}img{max-width:100%;margin:.5em 0}"
-           "pre{white-space:pre-wrap;background:#f4f4f4;padding:4px;font-size:85%}")
+           "pre{white-space:pre-wrap;background:#f4f4f4;padding:4px;font-size:85%}"
+           ".charts{display:flex;flex-wrap:wrap;gap:1em}.charts img{max-width:720px}")
     out = [f"<!doctype html><html><head><meta charset='utf-8'>{CSP}<title>unograsp report</title><style>{css}</style>"
            "</head><body><h1>unograsp report</h1><p>Metrics in percent; MP_NED lower is better. "
            "Left: ground truth, right: prediction (the legend under each image names its colours: target yellow, "
@@ -221,6 +239,9 @@ def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: 
         out.append(f"<h2>{_e(run.label)} · {_e(run.setting.upper())}</h2><p><code>{_e(run.path)}"
                    "</code>" + (" (reads the answer: an upper bound)" if run.reads_answer else "") + "</p>")
         out.append(_html_table(_HEAD, table_rows(run)))
+        note = small_note(run)
+        if note:
+            out.append(f"<p><b>{_e(note)}</b></p>")
         for name, q in images.get(key, []):
             out.append(f"<p>image {_e(q['image_id'])}, target {_e(q['query_object'])} ({_e(q['group'])})</p>"
                        f"<img src='examples/{_e(name)}' alt='plan'>")

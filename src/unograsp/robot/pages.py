@@ -110,7 +110,9 @@ def _copy(src: Path, dest: Path) -> bool:
 
 
 def _ids(value: Any) -> str:
-    return ", ".join(str(v) for v in value) if isinstance(value, list) else "—" if value is None else str(value)
+    if isinstance(value, list):
+        return ", ".join(str(v) for v in value) or "none"
+    return "—" if value is None else str(value)
 
 
 def _step_html(step: dict, image: str | None, film: str | None) -> str:

@@ -82,4 +82,5 @@ PAGE_CSS = ("body{font-family:sans-serif;margin:2em}table{border-collapse:collap
             "td,th{border:1px solid #bbb;padding:2px 8px;text-align:left;vertical-align:top}"
             "section{border-top:2px solid #ddd;margin-top:1.5em}.media{overflow-x:auto;white-space:nowrap}"
             ".media img,.media figure{display:inline-block;vertical-align:top;margin:.5em 1em .5em 0}"
-            "pre{white-space:pre-wrap;background:#f4f4f4;padding:4px;font-size:85%}")
+            "pre{white-space:pre-wrap;background:#f4f4f4;padding:4px;font-size:85%}"
+            ".charts{display:flex;flex-wrap:wrap;gap:1em}.charts img{max-width:720px}")

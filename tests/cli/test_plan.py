@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from unograsp import cli
+from unograsp.errors import UsageError
 from unograsp.plan import resolve_target
+from unograsp.plan_inputs import check_depth_units, title_band, title_lines
 from unograsp.testing.drawn import Shape, view_from_shapes
 
 
@@ -103,7 +105,9 @@ def test_image_is_drawn(files, capsys):
     assert code == 0 and plan["image"] == str(out)
     drawn, rgb = cv2.imread(str(out)), cv2.imread(str(files / "rgb.png"))
     assert drawn.shape[1:] == rgb.shape[1:] and drawn.shape[0] > rgb.shape[0]
-    drawn = drawn[:rgb.shape[0]]
+    top = title_band(title_lines(plan, None), rgb.shape[1], 1).shape[0]  # the title band comes first
+    assert not drawn[:top].any(axis=2).all()  # text on black
+    drawn = drawn[top:top + rgb.shape[0]]
     assert (drawn != rgb).any()
     # the object to remove (3) is outlined in green: some of its boundary pixels are pure-ish green
     assert ((drawn[:, :, 1] > 200) & (drawn[:, :, 0] < 50) & (drawn[:, :, 2] < 50)).any()
@@ -194,3 +198,95 @@ def test_plan_and_report_marks_sit_on_the_som_marks(tmp_path):
         assert tuple(plan["target"]["point"]) == marks[target]
         checked += len(marks)
     assert checked > 20  # enough objects to have caught the old, different rule
+
+
+# ---------------------------------------------------------------- --scene, --bench, depth units, the title band
+
+@pytest.fixture()
+def scene(tmp_path):
+    """The pile as a native scene folder (depth stored in 0.1 mm units, names from its words)."""
+    from unograsp.scene import Scene, save_scene
+
+    view = _pile()
+    save_scene(Scene(scene_id="pile", views=[view]), tmp_path / "scene")
+    return tmp_path / "scene"
+
+
+@pytest.mark.parametrize("query,target,remove", [
+    # the names come from the scene's words: "left red can" / "right red can" / "blue box"
+    ("grasp the left red can", 1, [3]),
+    ("grasp the blue box", 3, []),
+])
+def test_plan_from_a_scene_folder(scene, capsys, query, target, remove):
+    assert cli.main(["plan", "--scene", str(scene), "--view", "0", "--query", query]) == 0
+    plan = json.loads(capsys.readouterr().out)
+    assert plan["target"]["id"] == target and [o["id"] for o in plan["remove_next"]] == remove
+    assert plan["setting"] == "nlp"  # named objects: asked by name
+
+
+def test_plan_from_a_bench(tmp_path, capsys):
+    from support import drawn_bench
+    from unograsp.unobench import UnoBench
+
+    bench = drawn_bench(tmp_path, 3, (3, 5), (80, 100))
+    ub = UnoBench(bench)
+    iid = ub.image_ids[0]
+    names = ub.names(iid)
+    oid, (name, _) = next(iter(sorted(names.items())))
+    assert cli.main(["plan", "--bench", str(bench), "--image-id", str(iid), "--query", f"grasp the {name}"]) == 0
+    assert json.loads(capsys.readouterr().out)["target"] == {"id": oid, "name": name, "point": list(names[oid][1])}
+
+
+@pytest.mark.parametrize("metres,scale,needle", [
+    # the scene's 0.1 mm units read as mm: a bin at 9 m; 0.0001 puts it at 0.9 m
+    (9.0, 0.001, "--depth-scale 0.0001"),
+    # millimetres read as metres: 900 m; millimetres fit
+    (900.0, 1.0, "--depth-scale 0.001"),
+    # a .npy in millimetres (no scale: it should be metres)
+    (900.0, None, "convert the .npy to metres"),
+    # 5 cm away: centimetres read as millimetres (0.5 m with 0.01)
+    (0.05, 0.001, "--depth-scale 0.01"),
+])
+def test_depth_units_are_named(metres, scale, needle):
+    masks = np.ones((4, 4), np.int32)
+    with pytest.raises(UsageError, match=needle.replace(".", r"\.")):
+        check_depth_units(np.full((4, 4), metres, np.float32), masks, scale, "--depth")
+
+
+@pytest.mark.parametrize("metres", [0.1, 0.9, 3.0])  # the range's ends and the middle pass
+def test_plausible_depth_passes(metres):
+    check_depth_units(np.full((4, 4), metres, np.float32), np.ones((4, 4), np.int32), 0.001, "--depth")
+
+
+def test_a_scene_depth_read_in_the_wrong_unit_is_refused(scene, capsys):
+    # the scene's own depth PNG (0.1 mm units) given as --depth with the default millimetres
+    code = cli.main(["plan", "--rgb", str(scene / "view_0_rgb.png"), "--depth", str(scene / "view_0_depth.png"),
+                     "--masks", str(scene / "view_0_instances.png"), "--target", "1"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "units of 0.1 mm" in err and "--depth-scale 0.0001" in err
+
+
+def test_title_band_says_query_answer_and_confidence(scene, capsys, tmp_path):
+    out = tmp_path / "plan.png"
+    assert cli.main(["plan", "--scene", str(scene), "--query", "grasp the left red can", "--image", str(out)]) == 0
+    plan = json.loads(capsys.readouterr().out)
+    lines = title_lines(plan, "grasp the left red can")
+    assert lines[0] == "query: grasp the left red can" and lines[1] == "target: 1 left red can"
+    assert lines[2] == "answer: remove first: 3 blue box"
+    assert lines[3].startswith("reasoner: geometric (nlp), confidence ") and "would" in lines[3]
+    drawn, band = cv2.imread(str(out)), title_band(lines, 100, 1)
+    # the band (white text on black) sits above the 60-row image and its legend
+    assert drawn.shape[0] > band.shape[0] + 60 and np.array_equal(drawn[:band.shape[0]], band)
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--target", "1"], "give one view"),                                            # no view at all
+    (["--scene", "S", "--bench", "B", "--target", "1"], "--scene and --bench"),      # two views
+    (["--bench", "B", "--target", "1"], "--image-id"),                               # a bench without an image
+    (["--rgb", "a", "--target", "1"], "--depth, --masks missing"),                   # an incomplete file set
+    (["--scene", "S", "--depth-scale", "0.001", "--target", "1"], "--depth-scale is for --depth"),
+])
+def test_one_source_of_the_view(capsys, argv, needle):
+    assert cli.main(["plan", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err, err

@@ -74,6 +74,15 @@ def check_options(args: argparse.Namespace) -> None:
     writable_folder(args.out, "--out", create=False)
 
 
+def _chart_lines(html_dir: Path) -> str:
+    """Markdown image lines for the report's charts (PNG, with a link to the SVG), read from its report.json."""
+    try:
+        charts = json.loads((html_dir / "report.json").read_text()).get("charts") or []
+    except (OSError, ValueError):
+        return ""
+    return "".join(f"\n![{c['title']}](html/plots/{c['png']}) ([SVG](html/plots/{c['svg']}))\n" for c in charts)
+
+
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
@@ -119,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
     summary = (f"# unograsp demo\n\n{args.scenes} generated scenes, seed {args.seed}, split `{args.split}`. "
                "SR-F1 in percent per difficulty group.\n\n" + table + "\n\n"
                + "".join(f"![plan]({p.name})\n" for p in images)
+               + _chart_lines(report / "html")
                + "\nFull report (both protocols, GT vs predicted plans, worst failures): [html/index.html](html/index.html)\n")
     write_text_atomic(report / "summary.md", summary)
     console.print("\n[bold]Summary[/] (SR-F1 %, oracle rows are a format check and read the answer)\n")

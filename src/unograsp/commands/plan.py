@@ -16,16 +16,24 @@ from unograsp.errors import UsageError, writable_file
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--rgb", required=True, help="RGB image (PNG/JPEG)")
-    p.add_argument("--depth", required=True, help="depth: PNG uint16 (times --depth-scale metres) or .npy metres")
-    p.add_argument("--masks", required=True, help="visible instance-id map: .npy or PNG (0 = background)")
+    p.add_argument("--scene", metavar="DIR",
+                   help="a native scene folder (docs/SCENE_FORMAT.md): RGB, depth in its own unit, instance map "
+                        "and object names are read from it; with --view")
+    p.add_argument("--view", type=int, default=None, help="view id in --scene (default: its first view)")
+    p.add_argument("--bench", metavar="BENCH", help="a built bench: the view of --image-id, with its names")
+    p.add_argument("--image-id", type=int, default=None, help="image id in --bench")
+    p.add_argument("--rgb", help="RGB image (PNG/JPEG), with --depth and --masks (instead of --scene or --bench)")
+    p.add_argument("--depth", help="depth: PNG uint16 (times --depth-scale metres) or .npy metres")
+    p.add_argument("--masks", help="visible instance-id map: .npy or PNG (0 = background)")
     target = p.add_mutually_exclusive_group(required=True)
     target.add_argument("--query", help='what to grasp, e.g. "grasp the red can" or "object 4"')
     target.add_argument("--target", type=int, help="the target's instance id")
-    p.add_argument("--names", help='JSON file {"id": "name"} naming the objects (matched against --query)')
+    p.add_argument("--names", help='JSON file {"id": "name"} naming the objects (matched against --query); '
+                                   "--scene and --bench name them themselves")
     p.add_argument("--reasoner", default="geometric", help="reasoner name (default geometric)")
     p.add_argument("--model", help="model for a model reasoner")
-    p.add_argument("--depth-scale", type=float, default=0.001, help="metres per PNG depth unit (default 0.001: mm)")
+    p.add_argument("--depth-scale", type=float, default=None,
+                   help="metres per PNG depth unit for --depth (default 0.001: mm); --scene and --bench know theirs")
     p.add_argument("--image", help="write the plan drawn over the RGB image here (PNG), a legend strip below it")
     p.add_argument("--ask-below", type=float, default=None,
                    help="say the plan would rather ask a person when its confidence is under this "
@@ -47,7 +55,8 @@ def check_options(args: argparse.Namespace) -> None:
                          f"{', '.join(r for r in reasoners.available() if r not in BENCH_ONLY_REASONERS)}")
     if args.ask_below is not None and not (math.isfinite(args.ask_below) and 0 <= args.ask_below <= 1):
         raise UsageError(f"--ask-below {args.ask_below}: must be a probability in [0, 1]")
-    if not (math.isfinite(args.depth_scale) and args.depth_scale > 0):
+    _check_source(args)
+    if args.depth_scale is not None and not (math.isfinite(args.depth_scale) and args.depth_scale > 0):
         raise UsageError(f"--depth-scale {args.depth_scale}: must be a positive number of metres per PNG unit")
     if args.image:
         writable_file(args.image, "--image")
@@ -55,22 +64,71 @@ def check_options(args: argparse.Namespace) -> None:
         raise UsageError(f"--target {args.target}: instance ids start at 1 (0 is the background)")
 
 
+def _check_source(args: argparse.Namespace) -> None:
+    """Exactly one source of the view: --scene, --bench with --image-id, or --rgb with --depth and --masks."""
+    files = [f for f in ("rgb", "depth", "masks") if getattr(args, f)]
+    given = [name for name, on in (("--scene", args.scene), ("--bench", args.bench), ("--rgb/--depth/--masks", files))
+             if on]
+    if len(given) != 1:
+        raise UsageError("give one view: --scene DIR [--view V], --bench B --image-id N, or --rgb F --depth F "
+                         "--masks F" + (f" (got {' and '.join(given)})" if given else ""))
+    if files and len(files) != 3:
+        missing = [f"--{f}" for f in ("rgb", "depth", "masks") if not getattr(args, f)]
+        raise UsageError(f"--rgb, --depth and --masks go together: {', '.join(missing)} missing")
+    if args.bench and args.image_id is None:
+        raise UsageError("--bench needs --image-id N (an image id of the bench)")
+    if args.view is not None and not args.scene:
+        raise UsageError("--view goes with --scene")
+    if args.image_id is not None and not args.bench:
+        raise UsageError("--image-id goes with --bench")
+    if args.depth_scale is not None and not files:
+        raise UsageError("--depth-scale is for --depth files; --scene and --bench read their depth's unit themselves")
+
+
+def _view(args: argparse.Namespace):
+    from unograsp.plan import load_inputs
+    from unograsp.plan_inputs import PlanView, bench_view, scene_view
+
+    if args.scene:
+        return scene_view(args.scene, _first_view(args.scene) if args.view is None else args.view), "--scene"
+    if args.bench:
+        return bench_view(args.bench, args.image_id), "--bench"
+    scale = 0.001 if args.depth_scale is None else args.depth_scale
+    rgb, depth, masks = load_inputs(args.rgb, args.depth, args.masks, scale)
+    npy = args.depth.lower().endswith(".npy")
+    return PlanView(rgb, depth, masks, where=args.rgb, depth_scale=None if npy else scale), "--depth"
+
+
+def _first_view(scene: str) -> int:
+    from unograsp.scene import SceneFormatError, read_scene_info
+
+    try:
+        views = read_scene_info(scene).views
+    except SceneFormatError as exc:
+        raise UsageError(f"--scene {scene}: {exc}") from None
+    if not views:
+        raise UsageError(f"--scene {scene}: no views")
+    return int(views[0]["view_id"])
+
+
 def run(args: argparse.Namespace) -> int:
-    from unograsp.plan import (MIN_TARGET_PIXELS, check_depth, draw_plan, load_inputs, load_names, make_plan,
-                               resolve_target)
+    from unograsp.plan import MIN_TARGET_PIXELS, check_depth, load_names, make_plan, resolve_target
+    from unograsp.plan_inputs import check_depth_units, draw_with_title
 
     check_options(args)
-    rgb, depth, masks = load_inputs(args.rgb, args.depth, args.masks, args.depth_scale)
+    view, flag = _view(args)
+    rgb, depth, masks = view.rgb, view.depth, view.masks
     ids = [int(i) for i in np.unique(masks) if i > 0]
     if not ids:
-        raise UsageError(f"--masks {args.masks}: no objects (all background)")
-    names = load_names(args.names, ids)
+        raise UsageError(f"{view.where}: no objects (all background)")
+    check_depth_units(depth, masks, view.depth_scale, flag)
+    names = load_names(args.names, ids) if args.names else {k: v for k, v in view.names.items() if k in ids}
     target = resolve_target(args.query, args.target, names, ids)
     seen = int(np.count_nonzero(masks == target))
     if seen < MIN_TARGET_PIXELS:
         raise UsageError(f"target {target}: {seen} visible pixel(s) in --masks is too few to judge what lies on it "
                          f"(at least {MIN_TARGET_PIXELS})")
-    check_depth(depth, masks, target)
+    check_depth(depth, masks, target, flag)
     plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb, args.ask_below)
     if plan.get("error") or not plan["parse_ok"]:
         # No answer is not "unobstructed": say so, and print no plan a robot could act on.
@@ -78,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"unograsp plan: no plan: the {args.reasoner} reasoner gave no answer ({why})\n")
         return 1
     if args.image:
-        draw_plan(rgb, masks, plan, args.image)
+        draw_with_title(rgb, masks, plan, args.query, args.image)
         plan["image"] = args.image
     sys.stdout.write(json.dumps(plan, indent=1) + "\n")
     if "confidence" in plan:

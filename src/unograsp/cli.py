@@ -27,12 +27,24 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "infer": ("unograsp.commands.infer", "run a reasoner over a benchmark split, resumable"),
     "eval": ("unograsp.commands.eval", "evaluate predictions against ground truth"),
     "plan": ("unograsp.commands.plan", "plan which objects to remove to grasp a target in one image"),
-    "train": ("unograsp.commands.train", "train Qwen2.5-VL with SFT or GRPO"),
+    "train": ("unograsp.commands.train", "train Qwen2.5-VL with SFT or GRPO, or the learned CPU reasoner"),
     "report": ("unograsp.commands.report", "write a report folder for a benchmark and predictions"),
     "demo": ("unograsp.commands.demo", "the whole flow on a small generated bench, CPU only"),
     "visualize": ("unograsp.commands.visualize", "save example views of generated scenes as PNG"),
     "robot": ("unograsp.commands.robot", "the robot experiment in simulation: scenarios and step-wise runs"),
 }
+
+
+# Commands with subcommands of their own: listed by `unograsp --help` without importing their modules.
+SUBCOMMANDS: dict[str, tuple[str, ...]] = {"train": ("sft", "grpo", "learned"), "robot": ("scenarios", "run")}
+
+
+def _epilog() -> str:
+    lines = ["every command and subcommand (each takes --help):"]
+    for name in COMMANDS:
+        subs = SUBCOMMANDS.get(name)
+        lines += [f"  unograsp {name} {s}" for s in subs] if subs else [f"  unograsp {name}"]
+    return "\n".join(lines)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -54,7 +66,8 @@ def _load(name: str):
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     from unograsp import __version__
 
-    parser = _Parser(prog="unograsp", description="Obstruction reasoning for robotic grasping.")
+    parser = _Parser(prog="unograsp", description="Obstruction reasoning for robotic grasping.", epilog=_epilog(),
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"unograsp {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, (_, help_text) in COMMANDS.items():
@@ -175,7 +188,12 @@ def main(argv: list[str] | None = None) -> int:
         # Only the chosen subcommand's module is imported (first positional word).
         chosen = next((a for a in argv if not a.startswith("-")), None)
         parser = build_parser(only=chosen if chosen in COMMANDS else None)
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # said by the subcommand's name, as its own parser says its other errors
+            where = f"unograsp {args.command}" if getattr(args, "command", None) else "unograsp"
+            sys.stderr.write(f"{where}: error: unrecognized arguments: {' '.join(extra)} "
+                             f"(see {where} --help)\n")
+            return 2
         if getattr(args, "command", None) is None or not hasattr(args, "_module"):
             parser.print_help()
             return 0 if not argv else 2

@@ -77,7 +77,8 @@ def test_report_pages_every_scenario_with_its_steps_and_films(robot_run, tmp_pat
         assert f"robot/{page_name}" in index
         page = (out / "robot" / page_name).read_text()
         srcs = re.findall(r"<img src='([^']+)'", page)
-        n_steps = sum(1 for f in steps if f.stem == sid for _ in f.read_text().splitlines())
+        n_steps = sum("step" in json.loads(x) for f in steps if f.stem == sid  # not the episode_done rows
+                      for x in f.read_text().splitlines())
         # one full-size step image per logged step, each copied beside the page
         assert sum(s.endswith(".png") for s in srcs) == n_steps
         assert all((out / "robot" / s).is_file() for s in srcs)

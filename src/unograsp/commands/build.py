@@ -33,7 +33,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-images", action="store_true", help="write text files only (graphs, records, GT)")
     add_backend_argument(p, "where the workers run")
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
-    p.add_argument("--hf-export", action="store_true", help="also export a Hugging Face datasets copy (Parquet)")
+    p.add_argument("--hf-export", action="store_true",
+                   help="also export a Hugging Face datasets copy (Parquet, BENCH/hf/NAME-HASH; needs the datasets extra)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def config_from_args(args: argparse.Namespace):
@@ -75,5 +77,5 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     console = Console(stderr=True)
-    build.print_summary(build.build(cfg, console=console), cfg, console)
+    build.print_summary(build.build(cfg, console=None if args.quiet else console), cfg, console)
     return 0

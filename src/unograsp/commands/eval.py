@@ -53,6 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "Hard: {n, SR-P, SR-R, SR-F1, OP, OR, F1_rel, MP_NED}}, balanced_sr_f1, coverage: {gt, "
                              "predicted, scored}, parse_failures} with fractions in [0, 1], plus the counts of unusable "
                              "input; with --protocol both the strict results sit under the key 'strict'")
+    parser.add_argument("--quiet", action="store_true",
+                        help="print nothing but errors (the results still go to --json and --per-query)")
     parser.add_argument("--per-query", metavar="OUT.jsonl", default=None,
                         help="also write one JSON object a line per scored query: image_id, query_object, group, "
                              "answer, paths, SR-P, SR-R, SR-F1, OP, OR, F1_rel, MP_NED (fractions: a group's mean is "
@@ -131,13 +133,15 @@ def _run(args: argparse.Namespace) -> int:
     if why:
         raise UsageError(why)
     records = [res.pop("queries") for res in results]
-    print_results(results, loaded.examples, args.pred)
+    if not args.quiet:
+        print_results(results, loaded.examples, args.pred)
     if scored:
         from unograsp.evaluation.confidence import confidence_report, format_report
 
         calib = confidence_report(gt_rows, loaded.records, records[0])
         if calib:
-            print(format_report(calib))
+            if not args.quiet:
+                print(format_report(calib))
             results[0]["confidence"] = calib
     if out is not None:
         payload = dict(results[0])

@@ -29,7 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     reasoner_flags.add_arguments(p)  # the reasoner flags, shared with `robot run`
     p.add_argument("--restart", action="store_true", help="discard existing predictions instead of resuming")
     p.add_argument("--retry-failed", action="store_true", help="on resume, redo records that failed")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
+                   help="no progress bar (--no-progress: the same, its older name)")
 
 
 def make_reasoner(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:
@@ -72,5 +73,5 @@ def run(args: argparse.Namespace) -> int:
                                 icl_split=args.icl_split)
         return predict(out, bench, records, reasoner, settings, identity, setting=args.setting,
                        batch_size=args.batch_size, restart=args.restart, retry_failed=args.retry_failed,
-                       progress=not args.no_progress,
+                       progress=not args.quiet,
                        options={k: v for k, v in vars(args).items() if not k.startswith("_")})

@@ -24,6 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="setting of every --pred (default: from PRED.config.json, else the file name)")
     p.add_argument("--examples", type=int, default=4, help="drawn example queries per file (default 4)")
     p.add_argument("--worst", type=int, default=10, help="worst failures listed per file (default 10)")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--robot", action="append", default=[], metavar="RUN_DIR",
                    help="add a robot section from `unograsp robot run --out RUN_DIR` (repeatable)")
 
@@ -42,6 +43,8 @@ def run(args: argparse.Namespace) -> int:
             add_section(Path(args.out), args.robot)
     except OSError as exc:
         raise UsageError(f"--out {args.out}: {exc.strerror or exc}") from None
+    if args.quiet:
+        return 0
     for r in summary["runs"]:
         print(f"{r['label']:<24} {r['setting']}  Balanced SR-F1 official {_pct(r['official']['balanced_sr_f1'])}"
               f"  strict {_pct(r['strict']['balanced_sr_f1'])}")

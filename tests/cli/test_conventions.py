@@ -1,0 +1,64 @@
+"""One convention across commands: --quiet on every long command, errors that name the subcommand, one help."""
+
+from __future__ import annotations
+
+import pytest
+
+from unograsp import cli
+from unograsp.errors import install_hint, require
+
+
+def _help(capsys, *argv: str) -> str:
+    try:
+        code = cli.main([*argv, "--help"])
+    except SystemExit as exc:  # argparse's own --help exits 0
+        code = exc.code
+    assert code in (0, None)
+    return capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv", [
+    ("generate",), ("build",), ("infer",), ("eval",), ("report",),  # the long commands of the flow
+    ("robot", "run"),                                                # the robot experiment
+    ("train", "learned"),                                            # the learned reasoner's training
+])
+def test_every_long_command_takes_quiet(capsys, argv):
+    assert "--quiet" in _help(capsys, *argv)
+
+
+def test_infer_keeps_no_progress_as_an_alias(capsys):
+    # the older name stays in the help, beside --quiet
+    text = _help(capsys, "infer")
+    assert "--quiet" in text and "--no-progress" in text
+
+
+def test_top_help_lists_every_command_and_subcommand(capsys):
+    text = _help(capsys)
+    for line in ("unograsp train learned", "unograsp train sft", "unograsp robot scenarios", "unograsp robot run",
+                 *(f"unograsp {name}" for name in cli.COMMANDS)):
+        assert line in text, line
+
+
+@pytest.mark.parametrize("argv, prog", [
+    # an unknown flag is said by the subcommand that did not take it
+    (["build", "--scenes", "a", "--out", "b", "--bogus"], "unograsp build: error: unrecognized arguments: --bogus"),
+    (["eval", "--pred", "p", "--gt", "g", "--nope"], "unograsp eval: error: unrecognized arguments: --nope"),
+    # a missing required flag: argparse's own message, with the full subcommand
+    (["robot", "run"], "unograsp robot run: error:"),
+])
+def test_argument_errors_name_the_subcommand(capsys, argv, prog):
+    try:
+        code = cli.main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and err.startswith(prog), err
+
+
+def test_one_install_hint():
+    # the set-up script, or pip with the pinned versions: never a bare `pip install 'unograsp[x]'`
+    hint = install_hint("plots")
+    assert "bash scripts/setup.sh --dev" in hint and "-c scripts/constraints.txt" in hint and "'.[plots]'" in hint
+    with pytest.raises(Exception) as exc:
+        require("unograsp_no_such_module_for_the_test", "plots")
+    assert hint in str(exc.value)

@@ -62,3 +62,15 @@ def test_one_install_hint():
     with pytest.raises(Exception) as exc:
         require("unograsp_no_such_module_for_the_test", "plots")
     assert hint in str(exc.value)
+
+
+def test_smoke_script_says_a_missing_extra_in_one_line(tmp_path, capsys, monkeypatch):
+    import sys
+
+    from unograsp.train import smoke
+
+    # tokenizers made unimportable (as where the hf extra is not installed): one line and exit 2, no traceback
+    monkeypatch.setitem(sys.modules, "tokenizers", None)
+    assert smoke.main([str(tmp_path / "smoke")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "tokenizers is not installed" in err and install_hint("hf") in err

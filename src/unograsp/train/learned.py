@@ -247,6 +247,11 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
     say(f"fitted {opts.trees} trees of depth {opts.depth}")
 
     xv, yv = _stack(va)
+    calibrated = bool(len(yv)) and len(set(yv.tolist())) == 2
+    if not calibrated:  # said whatever --quiet says: a model without calibration reads as if it had one
+        sys.stderr.write(f"train learned: warning: the {opts.val_split} split has {len(va)} views and "
+                         f"{int(yv.sum()) if len(yv) else 0} edges: nothing to calibrate on, so the model's "
+                         "probabilities are uncalibrated (recorded as calibrated: false in its provenance)\n")
     view_of_row = np.concatenate([np.full(len(f.x), k) for k, (_, f, _) in enumerate(va)]) if va else np.zeros(0)
     raw_v = trees.raw(xv)
     before = scores(np.clip(1 / (1 + np.exp(-raw_v)), 0, 1), yv) if len(yv) else None
@@ -288,7 +293,7 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
         "val_edges_uncalibrated": before, "val_edges_calibrated": scores(pv, yv) if len(yv) else None,
         "val_missed_edges": int(missed), "other_probability": other_p, "calibration": edge_cal.kind, "calibration_heldout_nll": held,
         "threshold_grid": {str(k): round(v, 4) for k, v in grid.items()}, "edge_threshold": threshold,
-        "val_balanced_sr_f1": best,
+        "val_balanced_sr_f1": best, "calibrated": calibrated,
         "val_answers": scores(answer_cal(agree), right) if len(ans) else None,
         "trees": opts.trees, "depth": opts.depth, "rate": opts.rate,
     }

@@ -94,11 +94,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m unograsp.train.smoke", description=__doc__.splitlines()[0])
     parser.add_argument("out", help="folder to write tiny_qwen/ and bench/ into")
     args = parser.parse_args(argv)
+    from unograsp.errors import UsageError
     from unograsp.train.tiny_qwen import build_tiny_qwen
 
     out = Path(args.out)
-    model = build_tiny_qwen(out / "tiny_qwen")
-    bench = write_tiny_bench(out / "bench")
+    try:
+        model = build_tiny_qwen(out / "tiny_qwen")
+        bench = write_tiny_bench(out / "bench")
+    except UsageError as exc:  # a missing extra (torch, transformers) or a bad folder: one line, exit 2
+        sys.stderr.write(f"{parser.prog}: error: {exc}\n")
+        return 2
     print("\n".join(commands(model, bench, out / "runs")))
     return 0
 

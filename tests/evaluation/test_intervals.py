@@ -146,3 +146,10 @@ def test_reliability_bins_by_hand(conf, correct, want):
 
     got = [(r["lo"], r["n"], r["confidence"], r["accuracy"]) for r in reliability_bins(conf, correct)]
     assert got == [pytest.approx(w) for w in want]
+
+
+def test_interval_of_many_distinct_scores():
+    # 400 distinct scores evenly over [0, 1] (resampled by index, not by counts): sd 0.2887 / 20 = 0.01443,
+    # so the interval is about 0.5 ± 1.96 · 0.01443 = [0.4717, 0.5283]
+    lo, hi = percentile_interval(bootstrap_means(np.linspace(0, 1, 400)))
+    assert lo == pytest.approx(0.4717, abs=0.006) and hi == pytest.approx(0.5283, abs=0.006)

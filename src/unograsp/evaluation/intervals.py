@@ -29,6 +29,7 @@ SMALL_GROUP = 30  # below this many queries a group's figure is flagged as resti
 # Resampled index matrices are drawn in blocks of about this many entries, so 20,000 queries
 # times 2,000 resamples never hold 40 M indexes at once.
 _BLOCK = 4_000_000
+_FEW_VALUES = 256  # up to this many distinct scores a resample is drawn as counts per score
 
 
 def bootstrap_means(values: Sequence[float], resamples: int = RESAMPLES,
@@ -50,6 +51,12 @@ def bootstrap_means(values: Sequence[float], resamples: int = RESAMPLES,
         raise ValueError("bootstrap_means needs a non-empty 1-d sequence of scores")
     rng = np.random.default_rng(SEED) if rng is None else rng
     n = x.size
+    values, counts = np.unique(x, return_counts=True)
+    if values.size <= _FEW_VALUES:
+        # Per-query scores take few distinct values (SR-F1 is mostly 0, 1 or a few fractions): a resample is
+        # then the same as drawing how often each value occurs, one multinomial row, whatever n is.
+        drawn = rng.multinomial(n, counts / n, size=resamples)
+        return drawn @ values / n
     rows = max(1, _BLOCK // n)
     out = np.empty(resamples)
     for start in range(0, resamples, rows):

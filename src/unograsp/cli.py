@@ -193,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
             where = f"unograsp {args.command}" if getattr(args, "command", None) else "unograsp"
             sys.stderr.write(f"{where}: error: unrecognized arguments: {' '.join(extra)} "
                              f"(see {where} --help)\n")
-            return 2
+            raise SystemExit(2)  # as argparse's own errors end
         if getattr(args, "command", None) is None or not hasattr(args, "_module"):
             parser.print_help()
             return 0 if not argv else 2

@@ -153,3 +153,18 @@ def test_interval_of_many_distinct_scores():
     # so the interval is about 0.5 ± 1.96 · 0.01443 = [0.4717, 0.5283]
     lo, hi = percentile_interval(bootstrap_means(np.linspace(0, 1, 400)))
     assert lo == pytest.approx(0.4717, abs=0.006) and hi == pytest.approx(0.5283, abs=0.006)
+
+
+def test_difficulty_chart_of_epsilon_scores(tmp_path):
+    # the official protocol's perfect score is 0.99999998..., whose resampled means can round a hair above
+    # the group's own mean: the chart still draws (error bars are never negative)
+    pytest.importorskip("matplotlib")
+    from unograsp.evaluation.plots import difficulty_chart
+
+    value = 2 * (1 / (1 + 1e-8)) ** 2 / (2 / (1 + 1e-8) + 1e-8)
+    scores = {g: [value] * 7 for g in GROUPS}
+    ci = group_intervals(scores, GROUPS)
+    res = {"groups": {g: {"n": 7, "SR-F1": float(np.mean(scores[g])), "ci95": ci["groups"][g]} for g in GROUPS},
+           "balanced_sr_f1": float(np.mean([np.mean(v) for v in scores.values()])), "balanced_sr_f1_ci95": ci["balanced"]}
+    names = difficulty_chart([("perfect", res)], tmp_path)
+    assert names == ["difficulty.png", "difficulty.svg"] and all((tmp_path / n).stat().st_size > 1000 for n in names)

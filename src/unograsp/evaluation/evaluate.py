@@ -460,6 +460,13 @@ def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge, 
     return _Parsed(p.answer, p.paths, p.error, p.points, p.hits)
 
 
+def _holding(ci: list[float] | None, point: float | None) -> list[float] | None:
+    """``ci`` widened to hold ``point``: resampled means summed in another order can miss it by 1e-16."""
+    if ci is None or point is None:
+        return ci
+    return [min(ci[0], point), max(ci[1], point)]
+
+
 def _aggregate(queries: list[GTQuery], scores: list[tuple | None], proto: Protocol, setting: str) -> dict[str, Any]:
     import numpy as np  # np.mean, as the released tools average: the official numbers match to the bit
 
@@ -487,7 +494,8 @@ def _aggregate(queries: list[GTQuery], scores: list[tuple | None], proto: Protoc
     # SR-F1 is the third score of a row; its spread over queries gives each figure an interval.
     ci = intervals.group_intervals({g: [s[2] for s in per_group[g]] for g in GROUPS}, GROUPS)
     for g in GROUPS:
-        groups[g]["ci95"] = ci["groups"][g]
+        groups[g]["ci95"] = _holding(ci["groups"][g], groups[g]["SR-F1"])
+    ci["balanced"] = _holding(ci["balanced"], balanced)
     return {"protocol": proto.name, "setting": setting, "groups": groups, "balanced_sr_f1": balanced,
             "balanced_sr_f1_ci95": ci["balanced"],
             "bootstrap": {"resamples": intervals.RESAMPLES, "seed": intervals.SEED, "level": intervals.LEVEL,

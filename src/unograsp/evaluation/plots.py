@@ -24,6 +24,11 @@ COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F
 DASHES = ("-", "--", ":", "-.")
 
 
+def _nonnegative(lo: list[float], hi: list[float]) -> list[list[float]]:
+    """Error-bar lengths, never below 0: an interval and its mean, summed in another order, can differ by 1e-16."""
+    return [[max(0.0, v) for v in lo], [max(0.0, v) for v in hi]]
+
+
 def _bar_legend(ax, n: int) -> None:
     """The legend in a band above the bars (headroom from the y limit), never over a bar."""
     ax.set_ylim(0, 100 + 12 * ((n + 2) // 3))
@@ -151,7 +156,7 @@ def difficulty_chart(series: list[tuple[str, dict[str, Any]]], out_dir: Path, st
         vals.append(100 * b)
         lo.append(0 if not bci else 100 * (b - bci[0]))
         hi.append(0 if not bci else 100 * (bci[1] - b))
-        ax.bar(x - 0.4 + width * (k + 0.5), vals, width, yerr=[lo, hi], capsize=3,
+        ax.bar(x - 0.4 + width * (k + 0.5), vals, width, yerr=_nonnegative(lo, hi), capsize=3,
                color=COLOURS[k % len(COLOURS)], label=label, error_kw={"linewidth": 1})
     sizes = series[0][1]["groups"] if series else {}
     ax.set_xticks(x, [f"{g}\nn={sizes[g]['n']}" if g in sizes else g for g in names])
@@ -185,7 +190,7 @@ def rate_chart(series: list[tuple[str, list[tuple[str, int, int]]]], out_dir: Pa
             vals.append(100 * r)
             lo.append(0 if ci is None else 100 * (r - ci[0]))
             hi.append(0 if ci is None else 100 * (ci[1] - r))
-        ax.bar(x - 0.4 + width * (k + 0.5), vals, width, yerr=[lo, hi], capsize=3,
+        ax.bar(x - 0.4 + width * (k + 0.5), vals, width, yerr=_nonnegative(lo, hi), capsize=3,
                color=COLOURS[k % len(COLOURS)], label=label, error_kw={"linewidth": 1})
     trials = series[0][1] if series else []
     ax.set_xticks(x, [f"{c}\nn={n}" for c, _, n in trials])

@@ -226,7 +226,7 @@ def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: 
     out = [f"<!doctype html><html><head><meta charset='utf-8'>{CSP}<title>unograsp report</title><style>{css}</style>"
            "</head><body><h1>unograsp report</h1><p>Metrics in percent; MP_NED lower is better. "
            "Left: ground truth, right: prediction (the legend under each image names its colours: target yellow, "
-           "objects to remove green, blue arrows point up a path)."
+           "objects to remove green, a blue arrow from each object to the one lying on it)."
            "</p>"]
     summary = [[r.label, r.setting, r.split, _pct(r.results["official"]["balanced_sr_f1"]),
                 _pct(r.results["strict"]["balanced_sr_f1"]), _pct(r.results["official"]["groups"][HARD]["SR-F1"]),

@@ -164,17 +164,34 @@ def title_band(lines: list[str], width: int, scale: int) -> np.ndarray:
     import cv2
 
     line_h = 16 * scale
-    band = np.zeros((line_h * len(lines) + 8 * scale, width, 3), np.uint8)
-    for k, text in enumerate(lines):
-        cv2.putText(band, _fit(text, width, scale), (6 * scale, line_h * (k + 1) - 2 * scale),
+    rows = [row for text in lines for row in _wrap(text, width - 12 * scale, scale)]
+    band = np.zeros((line_h * len(rows) + 8 * scale, width, 3), np.uint8)
+    for k, text in enumerate(rows):
+        cv2.putText(band, text, (6 * scale, line_h * (k + 1) - 2 * scale),
                     cv2.FONT_HERSHEY_SIMPLEX, FONT * scale, (255, 255, 255), 1, cv2.LINE_AA)
     return band
 
 
-def _fit(text: str, width: int, scale: int) -> str:
-    """``text`` cut with an ellipsis to fit ``width`` pixels in the band's font."""
+def _wrap(text: str, width: int, scale: int) -> list[str]:
+    """``text`` broken at spaces into rows that fit ``width`` pixels (continuations indented); a word longer
+    than a row is cut with an ellipsis."""
     import cv2
 
-    while len(text) > 4 and cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, FONT * scale, 1)[0][0] > width - 12:
-        text = text[:-4] + "..."
-    return text
+    def fits(s: str) -> bool:
+        return cv2.getTextSize(s, cv2.FONT_HERSHEY_SIMPLEX, FONT * scale, 1)[0][0] <= width
+
+    rows, row = [], ""
+    for word in text.split(" "):
+        trial = f"{row} {word}" if row else word
+        if fits(trial) or not row:
+            row = trial
+        else:
+            rows.append(row)
+            row = "    " + word
+    rows.append(row)
+    out = []
+    for r in rows:
+        while len(r) > 4 and not fits(r):
+            r = r[:-4] + "..."
+        out.append(r)
+    return out

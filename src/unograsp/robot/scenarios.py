@@ -52,6 +52,27 @@ def candidates(scene_dir: Path, seed: int) -> list[dict]:
     return out
 
 
+def check_robot_ready(dirs: list[Path], scenes: Path) -> None:
+    """Refuse scene folders that `robot run` would refuse: every one must be made with ``generate --robot-ready``.
+
+    Raises:
+        UsageError: naming how many are not, and the first one.
+    """
+    from unograsp.scene import SceneFormatError, read_scene_info
+
+    not_ready = []
+    for d in dirs:
+        try:
+            config = read_scene_info(d).config or {}
+        except SceneFormatError as exc:
+            raise UsageError(f"--scenes {scenes}: {exc}") from None
+        if not (isinstance(config, dict) and config.get("robot_ready")):
+            not_ready.append(d.name)
+    if not_ready:
+        raise UsageError(f"--scenes {scenes}: {len(not_ready)} of {len(dirs)} scenes were not made with "
+                         f"`generate --robot-ready` (first: {not_ready[0]}); `robot run` needs graspable scenes")
+
+
 def make_suite(scenes: Path, n: int = 30, seed: int = 0, physics: bool = True,
                min_overlap: float = 0.01) -> dict:
     """The suite: about n/3 scenarios per level (fewer when the scenes hold fewer), drawn with the seed.
@@ -66,6 +87,7 @@ def make_suite(scenes: Path, n: int = 30, seed: int = 0, physics: bool = True,
     dirs = iter_scene_dirs(scenes)
     if not dirs:
         raise UsageError(f"--scenes {scenes}: no complete scene folders (scene.json + DONE)")
+    check_robot_ready(dirs, scenes)
     rng = random.Random(f"robot-suite|{seed}")
     per_level = {lvl: [] for lvl in LEVELS}
     for d in dirs:

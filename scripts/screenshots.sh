@@ -14,12 +14,12 @@ if [ -z "$browser" ]; then
   exit 2
 fi
 mkdir -p "$out"
-shot() {  # shot PAGE PNG HEIGHT: a 1400-pixel-wide window, tall enough for the first screens of the page
+shot() {  # shot PAGE PNG HEIGHT: a 1400-pixel-wide window HEIGHT pixels tall (the page beyond it is cut)
   "$browser" --headless --no-sandbox --disable-gpu --hide-scrollbars --allow-file-access-from-files \
     --window-size="1400,$3" --screenshot="$2" "file://$(realpath "$1")" >/dev/null 2>&1
   echo "wrote $2"
 }
-shot "$report/index.html" "$out/index.png" 4000
+shot "$report/index.html" "$out/index.png" 14000  # tall: the robot section comes last
 page="$(ls "$report"/robot/run*_*.html 2>/dev/null | head -n 1 || true)"
 if [ -n "$page" ]; then
   shot "$page" "$out/scenario.png" 3000

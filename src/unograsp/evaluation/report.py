@@ -222,16 +222,17 @@ def _html(runs: list[Run], images: dict[str, list[tuple[str, dict]]], failures: 
     css = ("body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin:1em 0}"
            "td,th{border:1px solid #bbb;padding:2px 8px;text-align:right}img{max-width:100%;margin:.5em 0}"
            "pre{white-space:pre-wrap;background:#f4f4f4;padding:4px;font-size:85%}"
-           ".charts{display:flex;flex-wrap:wrap;gap:1em}.charts img{max-width:720px}")
+           ".charts{display:flex;flex-wrap:wrap;gap:1em}.charts figure{margin:0}.charts img{max-width:640px}")
     out = [f"<!doctype html><html><head><meta charset='utf-8'>{CSP}<title>unograsp report</title><style>{css}</style>"
            "</head><body><h1>unograsp report</h1><p>Metrics in percent; MP_NED lower is better. "
            "Left: ground truth, right: prediction (the legend under each image names its colours: target yellow, "
            "objects to remove green, a blue arrow from each object to the one lying on it)."
            "</p>"]
     summary = [[r.label, r.setting, r.split, _pct(r.results["official"]["balanced_sr_f1"]),
+                interval(r.results["official"].get("balanced_sr_f1_ci95")),
                 _pct(r.results["strict"]["balanced_sr_f1"]), _pct(r.results["official"]["groups"][HARD]["SR-F1"]),
                 _pct(r.results["strict"]["groups"][HARD]["SR-F1"])] for r in runs]
-    out.append(_html_table(["run", "setting", "split", "Balanced SR-F1 (official)", "Balanced SR-F1 (strict)",
+    out.append(_html_table(["run", "setting", "split", "Balanced SR-F1 (official)", "95% CI", "Balanced SR-F1 (strict)",
                             "Hard SR-F1 (official)", "Hard SR-F1 (strict)"], summary))
     out.append(charts_html(charts, "plots"))
     for k, run in enumerate(runs):

@@ -83,4 +83,4 @@ PAGE_CSS = ("body{font-family:sans-serif;margin:2em}table{border-collapse:collap
             "section{border-top:2px solid #ddd;margin-top:1.5em}.media{overflow-x:auto;white-space:nowrap}"
             ".media img,.media figure{display:inline-block;vertical-align:top;margin:.5em 1em .5em 0}"
             "pre{white-space:pre-wrap;background:#f4f4f4;padding:4px;font-size:85%}"
-            ".charts{display:flex;flex-wrap:wrap;gap:1em}.charts img{max-width:720px}")
+            ".charts{display:flex;flex-wrap:wrap;gap:1em}.charts figure{margin:0}.charts img{max-width:640px}")

@@ -88,3 +88,17 @@ def test_report_pages_every_scenario_with_its_steps_and_films(robot_run, tmp_pat
             assert word in page
     first = (out / "robot" / f"run0_{steps[0].stem}.html").read_text()
     assert "<script>" not in first and "&lt;script&gt;alert(1)&lt;/script&gt;" in first
+
+
+def test_a_step_file_naming_a_path_is_refused(tmp_path):
+    # an episode name from the step file that leads out of the run folder: one UsageError, nothing read
+    from unograsp.errors import UsageError
+    from unograsp.robot.pages import scenario_page
+
+    run = tmp_path / "run"
+    (run / "steps").mkdir(parents=True)
+    (run / "steps" / "s1.jsonl").write_text(json.dumps({"reasoner": "oracle", "episode": "../../../etc/passwd",
+                                                        "step": 0}) + "\n")
+    eps = [{"scenario": "s1", "reasoner": "oracle", "result": {"success": True}}]
+    with pytest.raises(UsageError, match="episode"):
+        scenario_page(run, "s1", eps, tmp_path / "out", "run0_s1", "<html><body>")

@@ -146,7 +146,7 @@ def _step_html(step: dict, image: str | None, film: str | None) -> str:
 def scenario_page(run_dir: Path, sid: str, eps: list[dict], out: Path, rel: str, head: str) -> None:
     """Write ``out/{rel}.html`` for scenario ``sid`` with its media under ``out/{rel}/``."""
     from unograsp.robot.film import film_name
-    from unograsp.runs import write_text_atomic
+    from unograsp.runs import safe_name, write_text_atomic
 
     steps = read_jsonl(run_dir / "steps" / f"{sid}.jsonl", f"--robot {run_dir}: steps/{sid}.jsonl") \
         if (run_dir / "steps" / f"{sid}.jsonl").is_file() else []
@@ -166,6 +166,8 @@ def scenario_page(run_dir: Path, sid: str, eps: list[dict], out: Path, rel: str,
             except (TypeError, ValueError):
                 continue
             image = None
+            # The episode name comes from the step file: it must not lead out of the run folder either.
+            safe_name(f"{episode}_{n:02d}_{name}.png", f"--robot {run_dir}: steps/{sid}.jsonl: episode")
             src = run_dir / "images" / sid / f"{episode}_{n:02d}_{name}.png"
             if _copy(src, media / src.name):
                 image = f"{Path(rel).name}/{src.name}"

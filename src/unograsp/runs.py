@@ -193,8 +193,40 @@ def check_resume(stored: dict[str, Any] | None, identity: dict[str, Any], where:
         return
     diff = differences(stored, identity)
     if diff:
-        raise UsageError(f"{where} holds the results of another run ({', '.join(diff)} differ); "
+        raise UsageError(f"{where} holds the results of another run ({describe_differences(stored, identity, diff)}); "
                          "rerun with the same inputs and options, use another output, or pass --restart")
+
+
+def describe_differences(old: dict[str, Any], new: dict[str, Any], diff: list[str], shown: int = 3) -> str:
+    """The differing keys, the shallowest first with their values (``reasoner 'geometric' -> 'learned'``).
+
+    A user changed an option, not 18 internal settings: the top-level keys say which; deeper ones
+    (the settings a changed reasoner brings along) follow by name only.
+    """
+    def value(d: Any, path: str) -> Any:
+        for part in path.split("."):
+            d = d.get(part, _MISSING) if isinstance(d, dict) else _MISSING
+        return d
+
+    order = sorted(diff, key=lambda p: (p.count("."), diff.index(p)))
+    parts = []
+    for path in order[:shown]:
+        a, b = value(old, path), value(new, path)
+        if a is _MISSING or b is _MISSING:
+            parts.append(f"{path} {'added' if a is _MISSING else 'gone'}")
+        elif all(isinstance(v, (str, int, float, bool, type(None))) for v in (a, b)):
+            parts.append(f"{path} {_short(a)} before, {_short(b)} now")
+        elif isinstance(a, list) and isinstance(b, list) and len(a) + len(b) <= 8:
+            parts.append(f"{path} {_short(a)} before, {_short(b)} now")
+        else:
+            parts.append(path)
+    rest = order[shown:]
+    return "; ".join(parts) + (f"; also {', '.join(rest)}" if rest else "") + (" differ" if len(diff) > 1 else " differs")
+
+
+def _short(v: Any, n: int = 40) -> str:
+    text = json.dumps(v, default=str)
+    return text if len(text) <= n else text[: n - 1] + "…"
 
 
 # ----------------------------------------------------------------- one writer

@@ -74,3 +74,23 @@ def test_smoke_script_says_a_missing_extra_in_one_line(tmp_path, capsys, monkeyp
     assert smoke.main([str(tmp_path / "smoke")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "tokenizers is not installed" in err and install_hint("hf") in err
+
+
+@pytest.mark.parametrize("old, new, want", [
+    # the option a user changed, with both values
+    ({"reasoner": "geometric"}, {"reasoner": "learned"}, 'reasoner "geometric" before, "learned" now differs'),
+    # the top-level change first; the settings it brings along follow by name only
+    ({"seed": 1, "s": {"a": 1, "b": 2, "c": 3, "d": 4}}, {"seed": 2, "s": {"a": 0, "b": 0, "c": 0, "d": 0}},
+     "seed 1 before, 2 now; s.a 1 before, 0 now"),
+    # a key on one side only
+    ({"x": 1}, {"x": 1, "y": 2}, "y added differs"),
+])
+def test_resume_refusals_name_the_option_and_its_values(old, new, want):
+    from unograsp.runs import check_resume
+
+    with pytest.raises(Exception) as exc:
+        check_resume(old, new, "--out X")
+    text = str(exc.value)
+    assert want.split(";")[0] in text and "--restart" in text
+    if len(new.get("s", {})) == 4:
+        assert "also s.c, s.d differ" in text  # beyond three, by name only

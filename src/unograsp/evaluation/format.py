@@ -43,12 +43,15 @@ def blocks(results: list[dict[str, Any]], examples: list[str], pred: str) -> lis
     say = lambda text: out.append(("line", text))  # noqa: E731
     for res in results:
         title = f"{res['setting'].upper()} · {res['protocol']} protocol · {pred}"
-        rows = [[g, str(res["groups"][g]["n"]), *(cell(g, m, res["groups"][g][m]) for m in METRICS),
-                 interval(res["groups"][g].get("ci95"))] for g in GROUPS]
-        out.append(("table", title, ["difficulty", "n", *METRICS, "SR-F1 95% CI"], rows))
+        rows = [[g, str(res["groups"][g]["n"]), *(cell(g, m, res["groups"][g][m]) for m in METRICS)] for g in GROUPS]
+        out.append(("table", title, ["difficulty", "n", *METRICS], rows))
         cov = res["coverage"]
         ci = res.get("balanced_sr_f1_ci95")
-        say(f"Balanced SR-F1: {pct(res['balanced_sr_f1'])}" + (f" (95% CI {interval(ci)})" if ci else "") + "   "
+        # The intervals on a line of their own: one more column would not fit an 80-column terminal.
+        if ci:
+            say("SR-F1 95% CI: " + ", ".join(f"{g} {interval(res['groups'][g].get('ci95'))}" for g in GROUPS)
+                + f", Balanced {interval(ci)}")
+        say(f"Balanced SR-F1: {pct(res['balanced_sr_f1'])}   "
             f"coverage: {cov['scored']} scored / {cov['predicted']} predicted / {cov['gt']} GT queries   "
             f"parse failures: {res['parse_failures']}")
         for g in res.get("empty_groups", []):

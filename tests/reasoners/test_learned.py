@@ -112,9 +112,12 @@ def test_sampler_agreement_tracks_probability():
 def test_scored_output_fields():
     out = ScoredOutput("text", 0.91234, {(3, 1): 0.25, (1, 2): 0.5}, other=0.001)
     assert str(out) == "text" and isinstance(out, str)
-    assert out.fields() == {"edge_probs": {"1>2": 0.5, "3>1": 0.25}, "edge_prob_other": 0.001, "confidence": 0.9123}
+    assert out.fields() == {"edge_probs": {"2 over 1": 0.5, "1 over 3": 0.25}, "edge_prob_other": 0.001,
+                            "confidence": 0.9123}
     # keys written are keys read back; anything else is ignored
-    assert [parse_edge_key(k) for k in ("1>2", "12>3", "x>1", "1-2")] == [(1, 2), (12, 3), None, None]
+    # "A over B" -> (B, A); the older "B>A" keys read the same; anything else is no edge
+    assert [parse_edge_key(k) for k in ("2 over 1", "3 over 12", "1>2", "12>3", "x>1", "1-2", "x over 1")] == [
+        (1, 2), (12, 3), (1, 2), (12, 3), None, None, None]
 
 
 # ------------------------------------------------------------------ calibration metrics
@@ -328,4 +331,4 @@ def test_geometric_gives_raw_confidences():
                   depth=view.depth, instance_map=view.instance_map)
     (out,) = GeometricReasoner().reason([req])
     # every crossing agrees that 2 lies on 1: the edge's vote share is 1, and so is the answer's agreement
-    assert out.edges == {"1>2": 1.0} and out.confidence == 1.0
+    assert out.edges == {"2 over 1": 1.0} and out.confidence == 1.0

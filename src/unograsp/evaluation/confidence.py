@@ -5,7 +5,7 @@ Pure functions over numbers, plus :func:`confidence_report`, which pairs the
 (:class:`unograsp.reasoners.confidence.ScoredOutput`) with the GT rows:
 
 - an answer is correct when its objects are exactly the GT's top set;
-- an edge ``B>A`` is judged only where the GT says everything about B: B is
+- an edge ``A over B`` is judged only where the GT says everything about B: B is
   the target or one of its ancestors, so every obstructor of B is in the
   target's graph and the edge is true exactly when it is on a GT path. A GT
   edge there that the record does not list counts at the record's

@@ -28,7 +28,8 @@ class ScoredOutput(str):
 
     Attributes:
         confidence: P(the named objects are the correct next removals), or None when unknown.
-        edges: ``"B>A"`` (B obstructed by A) -> probability, for every pair the reasoner considered.
+        edges: ``"A over B"`` (A lies over B: B is obstructed by A) -> probability, for every pair the
+            reasoner considered (:func:`edge_key`).
         other: the probability of an edge between a pair not listed (measured on held-out views).
     """
 
@@ -41,7 +42,7 @@ class ScoredOutput(str):
         obj = super().__new__(cls, text)
         obj.other = float(other)
         obj.confidence = None if confidence is None else float(confidence)
-        obj.edges = {f"{b}>{a}": round(float(p), 4) for (b, a), p in sorted(edges.items())}
+        obj.edges = {edge_key(b, a): round(float(p), 4) for (b, a), p in sorted(edges.items())}
         return obj
 
     def fields(self) -> dict:
@@ -52,9 +53,21 @@ class ScoredOutput(str):
         return out
 
 
+def edge_key(b: int, a: int) -> str:
+    """The written name of the edge "B is obstructed by A": ``"A over B"``, in the order of
+    ``obs_information.json`` (``obj1`` over ``obj2``) and of the drawn arrows (from B up to A)."""
+    return f"{int(a)} over {int(b)}"
+
+
 def parse_edge_key(key: str) -> tuple[int, int] | None:
-    """``"B>A"`` -> (B, A), or None for anything else."""
-    b, sep, a = str(key).partition(">")
+    """``"A over B"`` -> (B, A), the internal (obstructed, obstructor) pair; None for anything else.
+
+    The older key ``"B>A"`` (B obstructed by A), written before the one notation, is read too.
+    """
+    text = str(key)
+    a, sep, b = text.partition(" over ")
+    if not sep:
+        b, sep, a = text.partition(">")
     if not sep or not b.strip().isdigit() or not a.strip().isdigit():
         return None
     return int(b), int(a)

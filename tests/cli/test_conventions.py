@@ -64,15 +64,18 @@ def test_one_install_hint():
     assert hint in str(exc.value)
 
 
-def test_smoke_script_says_a_missing_extra_in_one_line(tmp_path, capsys, monkeypatch):
+def test_smoke_script_says_a_missing_extra_in_one_line(tmp_path):
+    import subprocess
     import sys
 
-    from unograsp.train import smoke
-
-    # tokenizers made unimportable (as where the hf extra is not installed): one line and exit 2, no traceback
-    monkeypatch.setitem(sys.modules, "tokenizers", None)
-    assert smoke.main([str(tmp_path / "smoke")]) == 2
-    err = capsys.readouterr().err.strip()
+    # tokenizers made unimportable (as where the hf extra is not installed): one line and exit 2, no traceback.
+    # In a child process: a half-imported transformers would otherwise stay broken for every later test.
+    code = ("import sys; sys.modules['tokenizers'] = None\n"
+            "from unograsp.train import smoke\n"
+            f"sys.exit(smoke.main([{str(tmp_path / 'smoke')!r}]))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    err = proc.stderr.strip()
+    assert proc.returncode == 2, err
     assert len(err.splitlines()) == 1 and "tokenizers is not installed" in err and install_hint("hf") in err
 
 

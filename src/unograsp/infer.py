@@ -91,6 +91,12 @@ class _LastImage:
         return self.arrays[kind]
 
 
+def _observed(bench: Any, kind: str, image_id: int) -> Any:
+    """What the camera and segmenter observed (a bench with observed_* folders), else the ideal file."""
+    reader = getattr(bench, f"observed_{kind}", None) or getattr(bench, kind)
+    return reader(image_id)
+
+
 def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str],
                   last: _LastImage | None = None) -> Request:
     """A request for one VQA record, loading only what the reasoner asks for.
@@ -117,9 +123,9 @@ def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str]
     if "rgb" in inputs:
         req.rgb = last.get(image_id, "rgb", lambda: bench.image(image_id, som=setting == "som"))
     if "depth" in inputs:
-        req.depth = last.get(image_id, "depth", lambda: bench.depth(image_id))
+        req.depth = last.get(image_id, "depth", lambda: _observed(bench, "depth", image_id))
     if "instance_map" in inputs:
-        req.instance_map = last.get(image_id, "instance_map", lambda: bench.instance_map(image_id))
+        req.instance_map = last.get(image_id, "instance_map", lambda: _observed(bench, "instance_map", image_id))
     if "intrinsics" in inputs:
         req.intrinsics = bench.camera(image_id)
     if "names" in inputs:
@@ -190,6 +196,8 @@ def run_identity(bench: str | Path, split: str, setting: str, reasoner: str, set
             inputs[name] = file_digest(root / name)
     # The per-image files are too many to hash at every start: their names and sizes stand for them.
     inputs["per-image files"] = listing_digest(root, layout.IMAGE_FOLDERS)
+    if any((root / f).is_dir() for f in layout.OBSERVED_FOLDERS):  # absent from ideal benches' identity
+        inputs["observed files"] = listing_digest(root, layout.OBSERVED_FOLDERS)
     return fingerprint(command="infer", bench_files=inputs, split=split, setting=setting,
                        reasoner=reasoner, icl=icl, icl_split=icl_split if icl else None,
                        reasoner_settings={k: v for k, v in settings.items() if k not in _NOT_IN_IDENTITY})

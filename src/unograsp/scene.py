@@ -17,6 +17,10 @@ Native format (one folder per scene, written by :func:`save_scene`)::
       view_{v}_instances.png      visible instance ids, uint16, 0 = background
       view_{v}_objects.npz        compressed: ids, bboxes, bit-packed amodal crops,
                                   object depth crops (uint16, same scale, 0 = outside)
+      view_{v}_observed_depth.png      only with a sensor or segmenter model: what the camera
+      view_{v}_observed_instances.png  and segmenter returned (same encodings); the view's meta
+                                  then names the ``perception`` and, unless every segment is
+                                  its own object, the ``segments`` (segment id -> object ids)
       DONE                        written last; a folder without it is unfinished
 
 Conventions: pixel points are (x, y); bounding boxes are (x0, y0, x1, y1)
@@ -155,6 +159,17 @@ class View:
     camera_pose: np.ndarray | None = None
     objects: dict[int, ObjectInstance] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+    # What a modelled camera and segmenter observed (unograsp.sim.perception); None: the ideal
+    # depth and instance_map above are the observation. Labels never read these.
+    observed_depth: np.ndarray | None = None
+    observed_instances: np.ndarray | None = None
+
+    @property
+    def observation(self) -> tuple[np.ndarray | None, np.ndarray]:
+        """(depth, instance map) as a reasoner sees them: the observed ones where stored, else the ideal ones."""
+        depth = self.observed_depth if self.observed_depth is not None else self.depth
+        inst = self.observed_instances if self.observed_instances is not None else self.instance_map
+        return depth, inst
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -507,6 +522,12 @@ def save_scene(scene: Scene, directory: str | os.PathLike) -> Path:
         if view.depth is not None:
             files["depth"] = f"view_{v}_depth.png"
             _write_png(d / files["depth"], depth_to_uint16(view.depth))
+        if view.observed_depth is not None:
+            files["observed_depth"] = f"view_{v}_observed_depth.png"
+            _write_png(d / files["observed_depth"], depth_to_uint16(view.observed_depth))
+        if view.observed_instances is not None:
+            files["observed_instances"] = f"view_{v}_observed_instances.png"
+            _write_png(d / files["observed_instances"], view.observed_instances.astype(np.uint16))
         _write_npz(d / files["objects"], _pack_objects(view))
         per_object = {
             str(oid): {k: getattr(o, k) for k in _OBJECT_WORDS if getattr(o, k) is not None}
@@ -602,6 +623,10 @@ def _load_views(d: Path, meta: dict, with_rgb: bool) -> Scene:
         inst = _read_png(files["instances"], color=False).astype(np.int32)
         rgb = _read_png(files["rgb"], color=True) if with_rgb and "rgb" in files else None
         depth = depth_from_uint16(_read_png(files["depth"], color=False)) if "depth" in files else None
+        obs_depth = (depth_from_uint16(_read_png(files["observed_depth"], color=False))
+                     if "observed_depth" in files else None)
+        obs_inst = (_read_png(files["observed_instances"], color=False).astype(np.int32)
+                    if "observed_instances" in files else None)
         npz_path = files["objects"]
         if not npz_path.is_file():
             raise SceneFormatError(f"missing file {npz_path}")
@@ -611,7 +636,8 @@ def _load_views(d: Path, meta: dict, with_rgb: bool) -> Scene:
         except (OSError, ValueError, IndexError, EOFError, zipfile.BadZipFile) as exc:
             raise SceneFormatError(f"{npz_path}: unreadable ({exc})") from None
         shape = (int(vm["height"]), int(vm["width"]))
-        for name, arr in (("instances", inst), ("rgb", rgb), ("depth", depth)):
+        for name, arr in (("instances", inst), ("rgb", rgb), ("depth", depth), ("observed_depth", obs_depth),
+                          ("observed_instances", obs_inst)):
             if arr is not None and arr.shape[:2] != shape:
                 raise SceneFormatError(f"{files[name]}: size {arr.shape[1]}x{arr.shape[0]}, "
                                        f"scene.json says {shape[1]}x{shape[0]}")
@@ -633,7 +659,7 @@ def _load_views(d: Path, meta: dict, with_rgb: bool) -> Scene:
             scene_id=meta["scene_id"], view_id=int(vm["view_id"]), instance_map=inst, rgb=rgb, depth=depth,
             intrinsics=Intrinsics.from_dict(vm["intrinsics"]) if vm.get("intrinsics") else None,
             camera_pose=np.asarray(vm["camera_pose"], dtype=np.float64) if vm.get("camera_pose") else None,
-            objects=objects, meta=vm.get("meta", {}),
+            objects=objects, meta=vm.get("meta", {}), observed_depth=obs_depth, observed_instances=obs_inst,
         ))
     return Scene(
         scene_id=meta["scene_id"], views=views, objects=meta.get("objects", []),

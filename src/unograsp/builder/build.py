@@ -69,6 +69,7 @@ class ViewResult:
     camera: dict | None = None
     error: str | None = None  # set on the one result of a unit that could not be read
     cycle: list[int] | None = None  # one cycle of the view's graph, when it has one
+    perception: dict | None = None  # {"perception": name[, "segments": {...}]} of an observed view
 
 
 def encode_files(view: View, points: dict[int, tuple[int, int]]) -> dict[str, bytes]:
@@ -80,6 +81,11 @@ def encode_files(view: View, points: dict[int, tuple[int, int]]) -> dict[str, by
     files[layout.ANNOTATIONS] = encode_instance_map(view.instance_map)
     if view.depth is not None:
         files[layout.DEPTH] = encode_png(depth_mm(view.depth))
+    # The observation a reasoner reads (labels above stay ideal): only for views that have one.
+    if getattr(view, "observed_instances", None) is not None:
+        files[layout.OBSERVED_ANNOTATIONS] = encode_instance_map(view.observed_instances)
+    if getattr(view, "observed_depth", None) is not None:
+        files[layout.OBSERVED_DEPTH] = encode_png(depth_mm(view.observed_depth))
     return files
 
 
@@ -108,6 +114,8 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
             res.counts["views_dropped_cycle"] = 1
             return res
     res.kept, res.graph = True, graph
+    if view is not None and "perception" in view.meta:
+        res.perception = {k: view.meta[k] for k in ("perception", "segments") if k in view.meta}
     points: dict[int, tuple[int, int]] = {}
     if view is not None:
         points = label_points(view.instance_map, view.object_ids)
@@ -263,7 +271,7 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
         by_scene.setdefault(r.scene_id, []).append(r)
     split_of = splits.split_scenes(list(by_scene), cfg.split, cfg.seed)
     writer = BenchWriter(out)
-    mapping, cameras, names_all, obs_rows = [], {}, {}, []
+    mapping, cameras, names_all, obs_rows, perceived = [], {}, {}, [], {}
     image_id = 0
     per_split: dict[str, list[tuple[int, ViewResult]]] = {s: [] for s in layout.SPLITS}
     for split in layout.SPLITS:
@@ -274,6 +282,8 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
                 mapping.append({"image_id": image_id, "scene_id": r.scene_id, "view_id": r.view_id})
                 if r.camera is not None:
                     cameras[str(image_id)] = r.camera
+                if r.perception is not None:
+                    perceived[str(image_id)] = r.perception
                 if r.names:
                     names_all[layout.names_key(r.scene_id, r.view_id)] = {
                         str(o): {"name": n, "som_x": int(p[0]), "som_y": int(p[1])} for o, (n, p) in r.names.items()}
@@ -319,6 +329,9 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
     writer.meta(layout.MAPPING_FILE, {"mapping": mapping})
     writer.meta(layout.CAMERAS_FILE, cameras)
     writer.meta(layout.SPLITS_FILE, {s: split_of[s] for s in layout.SPLITS})
+    if perceived:  # only benches built from observed views have the file (infer's identity reads it)
+        writer.meta(layout.PERCEPTION_FILE, {"perception": sorted({p["perception"] for p in perceived.values()}),
+                                             "images": perceived})
     stats.write(all_stats, out)
     result = {k: int(v) for k, v in sorted(summary.items())}
     result["queries_per_difficulty"] = {d: int(queries_per_level[d]) for d in DIFFICULTIES}
@@ -347,7 +360,7 @@ def _clear_previous(out: Path) -> None:
     """Remove the files an earlier build wrote (and nothing else), so no stale image survives."""
     import shutil
 
-    for sub in (*layout.IMAGE_FOLDERS, layout.META, "hf"):
+    for sub in (*layout.IMAGE_FOLDERS, *layout.OBSERVED_FOLDERS, layout.META, "hf"):
         if (out / sub).is_dir():
             shutil.rmtree(out / sub)
     for pattern in ("*_som*.jsonl", "*_nlp*.jsonl", "*_GT.json", "stats.json", "stats.md", "build_config.json"):

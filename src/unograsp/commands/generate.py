@@ -38,6 +38,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot-ready", action="store_true",
                    help="scenes for `unograsp robot`: top camera about 0.8 m up, graspable objects only "
                         "(<= 80 mm across somewhere, <= 1 kg)")
+    p.add_argument("--sensor", default="ideal",
+                   help="depth sensor model whose observation each view also stores: ideal, stereo, "
+                        "structured_light (labels stay from the ideal masks)")
+    p.add_argument("--segmenter", default="ideal",
+                   help="instance segmenter model whose map each view also stores: ideal, ragged, realistic")
     p.add_argument("--resume", action="store_true", help="keep complete scene folders and make only the missing ones")
     p.add_argument("--restart", action="store_true",
                    help="delete the scene folders and run files already in --out, then generate")
@@ -66,8 +71,15 @@ def _validate(args: argparse.Namespace) -> tuple:
     faults = parse_faults(args.inject_fault)
     if any(k == "crash" for _, _, k in faults) and args.backend == "local" and args.workers < 2:
         raise UsageError("--inject-fault ...:crash needs --workers 2 or more (it would end this very process)")
+    from unograsp.sim.perception import Perception
+
+    try:
+        Perception(args.sensor, args.segmenter)
+    except ValueError as exc:
+        raise UsageError(f"--sensor/--segmenter: {exc}") from None
     cfg = GenConfig(seed=args.seed, objects=objects, views=views, width=w, height=h, sources=tuple(sources),
-                    shadows=not args.no_shadows, faults=faults, robot_ready=args.robot_ready)
+                    shadows=not args.no_shadows, faults=faults, robot_ready=args.robot_ready,
+                    sensor=args.sensor, segmenter=args.segmenter)
     out = writable_folder(args.out, "--out", create=False)
     from unograsp.sim.cache import check_cache_writable
 

@@ -128,3 +128,60 @@ def degrade_view(view, perception: Perception, seed: int):
 def is_identity(mapping: dict[int, tuple[int, ...]]) -> bool:
     """Whether every segment covers exactly the object of its own id."""
     return all(ids == (seg,) for seg, ids in mapping.items())
+
+
+def view_seed(scene_id: str, view_id: int) -> int:
+    """The seed of a stored view's observation: the scene id and view id alone.
+
+    The same key in ``generate`` and in an offline degradation of a built
+    bench (which knows its views by scene and view id only) gives the same
+    noise for the same view.
+    """
+    return perception_seed(scene_id, int(view_id))
+
+
+def segments_to_json(mapping: dict[int, tuple[int, ...]]) -> dict[str, list[int]]:
+    """A segment mapping as stored in JSON (string keys, lists)."""
+    return {str(s): list(ids) for s, ids in sorted(mapping.items())}
+
+
+def segments_from_json(data: object, where: str) -> dict[int, tuple[int, ...]]:
+    """A stored segment mapping back as ``{segment id: object ids}``.
+
+    Raises:
+        ValueError: ``data`` is not an object of integer keys to lists of integers (``where`` names it).
+    """
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: segments is not an object")
+    out: dict[int, tuple[int, ...]] = {}
+    for key, ids in data.items():
+        if (not str(key).isdigit() or not isinstance(ids, list)
+                or not all(isinstance(i, int) and not isinstance(i, bool) for i in ids)):
+            raise ValueError(f"{where}: segments[{key!r}] is not a list of object ids")
+        out[int(key)] = tuple(ids)
+    return out
+
+
+def with_observation(view, perception: Perception, seed: int | None = None):
+    """The view with ``observed_depth`` / ``observed_instances`` set from ``perception`` (labels untouched).
+
+    An ideal perception returns ``view`` itself. Otherwise the view's meta gains
+    ``perception`` and, when some segment is not its own object, ``segments``.
+
+    Args:
+        view: a :class:`unograsp.scene.View` with its ideal depth and instance map.
+        perception: the models.
+        seed: default :func:`view_seed` of the view.
+    """
+    if perception.is_ideal:
+        return view
+    seed = view_seed(view.scene_id, view.view_id) if seed is None else seed
+    seen, mapping = degrade_view(view, perception, seed)
+    meta = dict(view.meta)
+    meta["perception"] = perception.name
+    if not is_identity(mapping):
+        meta["segments"] = segments_to_json(mapping)
+    return dataclasses.replace(
+        view, meta=meta,
+        observed_depth=seen.depth if perception.sensor != "ideal" else None,
+        observed_instances=seen.instance_map if perception.segmenter != "ideal" else None)

@@ -20,7 +20,13 @@ ANSWER_ONLY = "answer_only"
 IMAGES, IMAGES_SOM, ANNOTATIONS, DEPTH, META = "images", "images_som", "annotations", "depth", "meta_data"
 #: Per-image folder -> file extension.
 IMAGE_FOLDERS = {IMAGES: "png", IMAGES_SOM: "png", ANNOTATIONS: "npy", DEPTH: "png"}
+#: What a modelled camera and segmenter observed (a bench built from scenes generated with
+#: ``--sensor``/``--segmenter``, or degraded by benchmarks/bench_robustness.py): the reasoner's
+#: depth and instance map where present; annotations/ and depth/ stay the ideal ones, for labels.
+OBSERVED_ANNOTATIONS, OBSERVED_DEPTH = "observed_annotations", "observed_depth"
+OBSERVED_FOLDERS = {OBSERVED_ANNOTATIONS: "npy", OBSERVED_DEPTH: "png"}
 #: meta_data/ files.
+PERCEPTION_FILE = "perception.json"  # per image: the perception's name and a non-identity segment mapping
 MAPPING_FILE = "image_id_scene_view_id_mapping.json"
 NAMES_FILE = "name_for_all.json"
 EDGES_FILE = "obs_information.json"
@@ -47,7 +53,8 @@ def image_stem(image_id: int) -> str:
 
 def image_file(folder: str, image_id: int) -> str:
     """The path of one per-image file relative to the benchmark root: 'images_som/image_000123.png'."""
-    return f"{folder}/{image_stem(image_id)}.{IMAGE_FOLDERS[folder]}"
+    ext = IMAGE_FOLDERS[folder] if folder in IMAGE_FOLDERS else OBSERVED_FOLDERS[folder]
+    return f"{folder}/{image_stem(image_id)}.{ext}"
 
 
 def image_path(root: str | Path, folder: str, image_id: int) -> Path:

@@ -220,6 +220,58 @@ class UnoBench:
             raise UnoBenchError(f"{path}: corrupt depth image (expected uint16 millimetres)")
         return mm.astype(np.float32) / np.float32(1000.0)
 
+    def observed_depth(self, image_id: int) -> np.ndarray | None:
+        """The depth a reasoner sees: observed_depth/ where the bench has that folder, else :meth:`depth`."""
+        if not (self.root / layout.OBSERVED_DEPTH).is_dir():
+            return self.depth(image_id)
+        import cv2
+
+        path = self.path(layout.OBSERVED_DEPTH, image_id)
+        if not path.is_file():
+            raise UnoBenchError(f"missing file {path}")
+        _check_size(path)
+        mm = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if mm is None or mm.dtype != np.uint16 or mm.ndim != 2:
+            raise UnoBenchError(f"{path}: corrupt depth image (expected uint16 millimetres)")
+        return mm.astype(np.float32) / np.float32(1000.0)
+
+    def observed_instance_map(self, image_id: int) -> np.ndarray:
+        """The instance map a reasoner sees: observed_annotations/ where present, else :meth:`instance_map`.
+
+        Its ids are segments: :meth:`segments` says which objects each covers.
+        """
+        if not (self.root / layout.OBSERVED_ANNOTATIONS).is_dir():
+            return self.instance_map(image_id)
+        if "observed_maps" not in self._cache:
+            self._cache["observed_maps"] = MaskLoader(self.root / layout.OBSERVED_ANNOTATIONS)
+        loader = self._cache["observed_maps"]
+        arr = loader(int(image_id))
+        if arr is None:
+            path = self.path(layout.OBSERVED_ANNOTATIONS, image_id)
+            reason = loader.missing[int(image_id)]
+            if reason.endswith("(missing)"):
+                raise UnoBenchError(f"missing file {path}")
+            raise UnoBenchError(f"{path}: corrupt instance map ({reason})")
+        return arr
+
+    @cached_property
+    def perception(self) -> dict[str, Any]:
+        """meta_data/perception.json (``{"perception": [names], "images": {id: {...}}}``), or {} for an ideal bench."""
+        p = self.root / layout.META / layout.PERCEPTION_FILE
+        return read_json(p) if p.is_file() else {}
+
+    def segments(self, image_id: int) -> dict[int, tuple[int, ...]] | None:
+        """{segment id: object ids} of an image's observed map, or None where every segment is its own object."""
+        row = self.perception.get("images", {}).get(str(int(image_id)), {})
+        if "segments" not in row:
+            return None
+        from unograsp.sim.perception import segments_from_json
+
+        try:
+            return segments_from_json(row["segments"], str(self.root / layout.META / layout.PERCEPTION_FILE))
+        except ValueError as exc:
+            raise UnoBenchError(str(exc)) from None
+
     @cached_property
     def _cameras(self) -> dict[str, Any]:
         p = self.root / layout.META / layout.CAMERAS_FILE

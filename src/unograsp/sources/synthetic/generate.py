@@ -180,4 +180,11 @@ class SceneGenerator:
                 "at_rest": settle.at_rest, "final_speed": {"linear": round(settle.max_lin, 6),
                                                            "angular": round(settle.max_ang, 6)},
                 "bin": {"inner_half_size": [bin_spec.half_x, bin_spec.half_y], "wall_height": bin_spec.wall_height}}
+        if cfg.sensor != "ideal" or cfg.segmenter != "ideal":
+            from unograsp.sim.perception import Perception, with_observation
+
+            perception = Perception(cfg.sensor, cfg.segmenter)
+            t = time.perf_counter()
+            views = [with_observation(v, perception) for v in views]
+            t = self._lap("perception", t)
         return Scene(scene_id=sid, views=views, objects=obj_rows, contacts=contacts, supports=supports, meta=meta)

@@ -35,6 +35,9 @@ class GenConfig:
         faults: fault injection for testing the failure handling, as
             ``(index, attempt, kind)`` with kind from :data:`FAULT_KINDS`;
             attempt -1 means every attempt. Empty in real runs.
+        robot_ready: scenes for the robot (see ``--robot-ready``).
+        sensor, segmenter: the perception models whose observation each view also stores
+            (:mod:`unograsp.sim.perception`); labels stay from the ideal masks.
     """
 
     seed: int = 0
@@ -48,6 +51,8 @@ class GenConfig:
     max_attempts: int = 5
     faults: tuple[tuple[int, int, str], ...] = ()
     robot_ready: bool = False
+    sensor: str = "ideal"
+    segmenter: str = "ideal"
 
     def to_dict(self) -> dict:
         d = {"seed": self.seed, "objects": list(self.objects), "views": list(self.views), "width": self.width,
@@ -57,6 +62,9 @@ class GenConfig:
             d["faults"] = [list(f) for f in self.faults]
         if self.robot_ready:  # absent otherwise, so ordinary scene.json bytes stay as they were
             d["robot_ready"] = True
+        for key in ("sensor", "segmenter"):  # absent when ideal, as above
+            if getattr(self, key) != "ideal":
+                d[key] = getattr(self, key)
         return d
 
     @classmethod
@@ -64,7 +72,8 @@ class GenConfig:
         return cls(int(d["seed"]), tuple(d["objects"]), tuple(d["views"]), int(d["width"]), int(d["height"]),
                    tuple(d["sources"]), bool(d["shadows"]), int(d["wave_size"]), int(d["max_attempts"]),
                    tuple((int(i), int(a), str(k)) for i, a, k in d.get("faults", ())),
-                   bool(d.get("robot_ready", False)))
+                   bool(d.get("robot_ready", False)), str(d.get("sensor", "ideal")),
+                   str(d.get("segmenter", "ideal")))
 
     def fault(self, index: int, attempt: int) -> str | None:
         """The fault injected into this attempt of this scene, if any."""

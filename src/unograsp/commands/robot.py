@@ -73,6 +73,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="who supplies the truth and the resets: sim (from the amodal masks) or human (at the terminal)")
     r.add_argument("--record", metavar="DIR",
                    help="record every scenario as an episode folder under DIR (and DIR/suite.json to replay them)")
+    r.add_argument("--sensor", default="ideal", help="depth sensor model for every observation: ideal, stereo, "
+                   "structured_light (the operator's truth stays ideal)")
+    r.add_argument("--segmenter", default="ideal", help="instance segmenter model: ideal, ragged, realistic")
     reasoner_flags.add_arguments(r, icl_bench=True)  # the reasoner flags, as for `unograsp infer`
 
 
@@ -159,6 +162,15 @@ def _check_robot(args: argparse.Namespace) -> None:
                              "drop --seeds")
 
 
+def _perception(args: argparse.Namespace) -> str:
+    from unograsp.sim.perception import Perception
+
+    try:
+        return Perception(args.sensor, args.segmenter).name
+    except ValueError as exc:
+        raise UsageError(f"--sensor/--segmenter: {exc}") from None
+
+
 def _run(args: argparse.Namespace) -> int:
     from unograsp.robot import experiment
     from unograsp.robot.scenarios import load_suite, validate_against_scenes
@@ -181,7 +193,7 @@ def _run(args: argparse.Namespace) -> int:
             executor=args.executor, arm=args.arm, robot=args.robot, operator=args.operator, setting=args.setting,
             seed=args.seed, images=not args.no_images, icl_bench=args.icl_bench if args.icl else None,
             icl_split=args.icl_split, truth=args.truth, min_overlap=args.min_overlap, seeds=args.seeds,
-            defer_below=args.defer_below)
+            defer_below=args.defer_below, perception=_perception(args))
         experiment.start(out, identity, restart=args.restart,
                          options={k: v for k, v in vars(args).items() if not k.startswith("_")})
         experiment.run_seeds(out, suite, specs, reasoners=list(args.reasoner), mode=args.mode,
@@ -189,5 +201,5 @@ def _run(args: argparse.Namespace) -> int:
                              setting=args.setting, seed=args.seed, seeds=args.seeds, images=not args.no_images,
                              animate=args.animate, workers=args.workers, backend=args.backend, robot=args.robot,
                              operator=args.operator, defer_below=args.defer_below, record=args.record,
-                             quiet=args.quiet)
+                             quiet=args.quiet, perception=_perception(args))
         return 0

@@ -47,7 +47,8 @@ _NOT_IN_IDENTITY = ("api_key_env", "rpm", "retries", "base_url")  # the server's
 
 def identity(specs: list, suite_path: Path, root: str, scene_names: list[str], *, mode: str, executor: str, arm: str,
              robot: str, operator: str, setting: str, seed: int, images: bool, icl_bench: str | None,
-             icl_split: str, truth: str, min_overlap: float, seeds: int, defer_below: float) -> dict:
+             icl_split: str, truth: str, min_overlap: float, seeds: int, defer_below: float,
+             perception: str = "ideal") -> dict:
     """What this run's results depend on: the suite's and its scenes' content, the options, the reasoners.
 
     ``--limit``, ``--workers`` and ``--backend`` are left out: a scenario's
@@ -65,7 +66,8 @@ def identity(specs: list, suite_path: Path, root: str, scene_names: list[str], *
                                                                 if k not in _NOT_IN_IDENTITY}} for s in specs],
                        mode=mode, executor=executor, arm=arm, robot=robot, operator=operator,
                        setting=setting, seed=seed, images=images, icl=icl,
-                       truth=truth, min_overlap=min_overlap, seeds=seeds, defer_below=defer_below)
+                       truth=truth, min_overlap=min_overlap, seeds=seeds, defer_below=defer_below,
+                       **({} if perception == "ideal" else {"perception": perception}))
 
 
 def start(out: Path, identity: dict, restart: bool = False, options: dict | None = None) -> None:
@@ -97,7 +99,7 @@ def start(out: Path, identity: dict, restart: bool = False, options: dict | None
 def run_seeds(out: Path, suite: dict, specs: list, *, reasoners: list[str], mode: str, executor: str, arm: str,
               truth: str, min_overlap: float, setting: str, seed: int, seeds: int, images: bool, animate: bool,
               workers: int, backend: str, robot: str, operator: str, defer_below: float, record: str | None,
-              quiet: bool = False) -> dict:
+              quiet: bool = False, perception: str = "ideal") -> dict:
     """Play the suite for every seed ``seed .. seed + seeds - 1``, write the results and print the table.
 
     The caller holds OUT's :class:`~unograsp.runs.OutputLock` and has called
@@ -116,9 +118,11 @@ def run_seeds(out: Path, suite: dict, specs: list, *, reasoners: list[str], mode
             "setting": setting, "seed": seed, "images": images, "animate": animate,
             "workers": workers, "backend": backend, "specs": specs, "robot": robot,
             "operator": operator, "defer_below": defer_below,
-            "record": str(Path(record).resolve()) if record else None}
+            "record": str(Path(record).resolve()) if record else None, "perception": perception}
     meta = {"robot": robot, "operator": operator, "arm": arm, "truth": truth,
             "min_overlap": min_overlap, "setting": setting, "defer_below": defer_below}
+    if perception != "ideal":
+        meta["perception"] = perception
     seed_list = [seed + k for k in range(seeds)]
     order = {s["id"]: k for k, s in enumerate(suite["scenarios"])}
     t0 = time.perf_counter()

@@ -54,6 +54,7 @@ from typing import Any, Callable
 from unograsp.errors import UsageError
 from unograsp.robot.interface import Outcome
 from unograsp.robot.observe import MIN_EDGE_RATIO, predicted_ids, removal_level, truth_dict, view_of
+from unograsp.robot.perceived import object_ids, step_bench
 # validate: the protocol's rule, kept importable from here (the operators' home avoids an import cycle).
 from unograsp.robot.operators import Bin, SimOperator, resets_itself, validate  # noqa: F401
 from unograsp.robot.step import StepAnswers, StepBench
@@ -273,8 +274,9 @@ class Episode:
         # The builder's one-image benchmark of this view, in memory (a model reasoner's image file alone is
         # written, once per look: reasoners that share the look share the file).
         self._n_looks += 1  # each look its own folder: a look that is not cached never reuses another's image
-        folder = StepBench(view, graph, Path(self._tmp.name) / f"look{self._n_looks:03d}", self.sc.id,
-                           self.seed, self.style)
+        # The request sees the observation only (never the simulator's full view): one seam, robot.perceived.
+        folder = step_bench(obs, graph, Path(self._tmp.name) / f"look{self._n_looks:03d}", self.sc.id,
+                            self.seed, self.style)
         t_render += time.perf_counter() - t  # the request's marks and names: part of observing
         look = Look(obs, tr_image, tr_phys, folder, t_render, t_truth)
         if self._software:
@@ -417,7 +419,7 @@ class Episode:
                 r = res[c.name]
                 text, t_reason, old, conf = self._ask(c, "paper", step, look.folder, look.obs)
                 r.seconds["render"] += self.seconds_image
-                ids = predicted_ids(text, self.setting, self.sc.target, look.obs.instance_map)
+                ids = object_ids(predicted_ids(text, self.setting, self.sc.target, look.obs.instance_map), look.obs)
                 deferred = self.defers(conf)
                 extra = {"confidence": conf, "deferred": deferred}
                 if deferred:
@@ -519,7 +521,7 @@ class Episode:
                 break
             text, t_reason, old, conf = self._ask(c, episode, step, look.folder, look.obs)
             r.seconds["render"] += self.seconds_image
-            ids = predicted_ids(text, self.setting, self.sc.target, look.obs.instance_map)
+            ids = object_ids(predicted_ids(text, self.setting, self.sc.target, look.obs.instance_map), look.obs)
             present = self.robot.present()
             deferred = self.defers(conf)
             named = ids

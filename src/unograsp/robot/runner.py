@@ -81,6 +81,10 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
             ctx = robots.RobotContext(scene_dir, dict(sc_dict), executor=opts["executor"], arm=opts.get("arm", "none"),
                                       seed=opts["seed"], camera=sc_dict.get("camera", "top"))
             robot = robots.make(opts.get("robot", "sim"), ctx)
+            if opts.get("perception", "ideal") != "ideal":  # every observation through the models (robot.perceived)
+                from unograsp.robot.perceived import wrap
+
+                robot = wrap(robot, opts["perception"], sc.id)
             if opts.get("animate") and hasattr(robot, "films"):  # a simulator: a GIF per execution too
                 robot.films = out_dir / "images"
             if hasattr(robot, "render_rgb"):

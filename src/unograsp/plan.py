@@ -139,6 +139,41 @@ def load_names(path: str | None, ids: list[int]) -> dict[int, str]:
     return {k: v for k, v in names.items() if k in ids}
 
 
+def load_camera(path: str | None, shape: tuple[int, int]) -> dict[str, float] | None:
+    """The intrinsics of ``--camera`` (a camera JSON: fx, and fy, cx, cy, width, height where known), or None.
+
+    The layout of MetaGraspNet's ``N_camera_params.json``: a missing fy is fx,
+    a missing principal point the image centre, a missing size the image's.
+
+    Raises:
+        UsageError: unreadable, not such an object, or for an image of another size than ``shape`` (H, W).
+    """
+    if not path:
+        return None
+    from unograsp.scene import Intrinsics
+
+    p = check_file(path, "--camera")
+    h, w = int(shape[0]), int(shape[1])
+    try:
+        raw = json.loads(p.read_text(encoding="utf-8"))
+        if not isinstance(raw, dict):
+            raise TypeError("not an object")
+        intr = Intrinsics.from_dict({"width": w, "height": h, **raw})
+        values = (intr.fx, intr.fy, intr.cx, intr.cy)
+        if not all(np.isfinite(v) for v in values) or intr.fx <= 0 or intr.fy <= 0:
+            raise ValueError("focal lengths must be positive numbers")
+    except OSError as exc:
+        raise UsageError(f"--camera {path}: cannot read ({exc.strerror or exc})") from None
+    except (json.JSONDecodeError, ValueError, TypeError, KeyError, RecursionError) as exc:
+        why = "not UTF-8" if isinstance(exc, UnicodeDecodeError) else str(exc)[:120]
+        raise UsageError(f"--camera {path}: expected a JSON object with fx (and fy, cx, cy, width, height) "
+                         f"({why})") from None
+    if (intr.width, intr.height) != (w, h):
+        raise UsageError(f"--camera {path}: for a {intr.width}x{intr.height} image, the images are {w}x{h} "
+                         "(crop the intrinsics with the image)")
+    return intr.to_dict()
+
+
 def resolve_target(query: str | None, target: int | None, names: dict[int, str], ids: list[int]) -> int:
     """The target id: --target, ``object N`` in the query, or the longest name the query contains."""
     if target is None:
@@ -206,8 +241,8 @@ def id_points(masks: np.ndarray) -> dict[int, tuple[int, int]]:
 
 def make_plan(rgb: np.ndarray, depth: np.ndarray, masks: np.ndarray, target: int, names: dict[int, str],
               reasoner: str = "geometric", model: str | None = None, rgb_path: str | None = None,
-              ask_below: float | None = None) -> dict[str, Any]:
-    """The plan as a JSON-ready dict."""
+              ask_below: float | None = None, intrinsics: dict[str, float] | None = None) -> dict[str, Any]:
+    """The plan as a JSON-ready dict (``intrinsics``: the camera of ``--camera``, for reasoners that ask)."""
     from unograsp.reasoners import make
     from unograsp.reasoners.base import Request
     from unograsp.traces import NLP_SYSTEM_PROMPT, parse_nlp, parse_som, question, som_system_prompt
@@ -224,7 +259,7 @@ def make_plan(rgb: np.ndarray, depth: np.ndarray, masks: np.ndarray, target: int
     req = Request(image_id=0, image_path=str(rgb_path or ""), question=question(target_text, 0),
                   target_text=target_text, setting=setting,
                   system_prompt=NLP_SYSTEM_PROMPT if setting == "nlp" else som_system_prompt("ratio_point"),
-                  rgb=rgb, depth=depth, instance_map=masks, names=table, query_object=target)
+                  rgb=rgb, depth=depth, instance_map=masks, names=table, query_object=target, intrinsics=intrinsics)
     if ask_below is None:
         ask_below = getattr(r, "ask_below", None)
     try:

@@ -22,6 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     target = p.add_mutually_exclusive_group(required=True)
     target.add_argument("--query", help='what to grasp, e.g. "grasp the red can" or "object 4"')
     target.add_argument("--target", type=int, help="the target's instance id")
+    p.add_argument("--camera", help="intrinsics JSON: fx, fy, cx, cy, width, height (MetaGraspNet's "
+                   "N_camera_params.json layout)")
     p.add_argument("--names", help='JSON file {"id": "name"} naming the objects (matched against --query)')
     p.add_argument("--reasoner", default="geometric", help="reasoner name (default geometric)")
     p.add_argument("--model", help="model for a model reasoner")
@@ -61,6 +63,9 @@ def run(args: argparse.Namespace) -> int:
 
     check_options(args)
     rgb, depth, masks = load_inputs(args.rgb, args.depth, args.masks, args.depth_scale)
+    from unograsp.plan import load_camera
+
+    camera = load_camera(args.camera, masks.shape)
     ids = [int(i) for i in np.unique(masks) if i > 0]
     if not ids:
         raise UsageError(f"--masks {args.masks}: no objects (all background)")
@@ -71,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"target {target}: {seen} visible pixel(s) in --masks is too few to judge what lies on it "
                          f"(at least {MIN_TARGET_PIXELS})")
     check_depth(depth, masks, target)
-    plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb, args.ask_below)
+    plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb, args.ask_below,
+                     intrinsics=camera)
     if plan.get("error") or not plan["parse_ok"]:
         # No answer is not "unobstructed": say so, and print no plan a robot could act on.
         why = plan.get("error") or "its output has no parsable answer"

@@ -10,6 +10,10 @@ Per view ``N`` a scene folder may hold (see the data NOTICE):
   ``seg_masks_single`` or ``occlusion_objects`` (N x H x W, index i = id i+1);
   real amodal masks are in ``N_amodal.npz`` when present.
 - ``N_rgb.png``, ``N_camera_params.json``, and (real) ``scene_gt.json``.
+- A camera's own files instead of ``N.npz`` (what a real capture gives before
+  any conversion): ``N_depth.png`` (uint16 millimetres, 0 = invalid) and
+  ``N_instances.png`` (uint16 visible ids, 0 = background), beside
+  ``N_rgb.png`` and the intrinsics in ``N_camera_params.json``.
 
 With masks, the builder computes the graph from them (ratios and points);
 without amodal masks the graph comes from the order files, edges then carry
@@ -31,7 +35,7 @@ from unograsp.scene import Intrinsics, ObjectInstance, SceneFormatError, View, d
 REAL_WIDTH = 1944
 CROP_SIZE = 1200
 REAL_X_OFFSET = (REAL_WIDTH - CROP_SIZE) // 2  # 372
-_VIEW_FILE = re.compile(r"^(\d+)(?:_order\.json|_order\.csv|\.npz)$")
+_VIEW_FILE = re.compile(r"^(\d+)(?:_order\.json|_order\.csv|\.npz|_instances\.png)$")
 
 
 @dataclass
@@ -188,13 +192,17 @@ def load_view(scene_dir: str | Path, view_id: int, crop: bool = True) -> MGNView
     order = read_order(scene_dir, view_id)
     npz = scene_dir / f"{view_id}.npz"
     kind = "real" if real else "sim"
-    if not npz.is_file():
+    capture = scene_dir / f"{view_id}_instances.png"
+    if not npz.is_file() and not capture.is_file():
         return MGNView(scene_dir.name, view_id, kind, None, order, REAL_X_OFFSET if real and crop else 0)
-    try:
-        with np.load(npz) as data:
-            arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError) as exc:
-        raise SceneFormatError(f"{npz}: unreadable ({exc})") from None
+    if npz.is_file():
+        try:
+            with np.load(npz) as data:
+                arrays = {k: data[k] for k in data.files}
+        except (OSError, ValueError) as exc:
+            raise SceneFormatError(f"{npz}: unreadable ({exc})") from None
+    else:
+        arrays = read_capture(scene_dir, view_id)
     if "instances_objects" not in arrays:
         raise SceneFormatError(f"{npz}: no instances_objects array")
     inst = arrays["instances_objects"].astype(np.int32)
@@ -242,3 +250,38 @@ def load_view(scene_dir: str | Path, view_id: int, crop: bool = True) -> MGNView
                 intrinsics=_intrinsics(scene_dir, view_id, w2, h2, x0), objects=objects,
                 meta={"source": "metagraspnet", "kind": kind, "x_offset": x0})
     return MGNView(scene_dir.name, view_id, kind, view, order, x0)
+
+
+def read_capture(scene_dir: str | Path, view_id: int) -> dict[str, np.ndarray]:
+    """A view's camera files as the arrays of an ``N.npz``: ``instances_objects`` and ``depth`` (cm, 0 invalid).
+
+    Reads ``N_instances.png`` (uint16 ids) and, when present, ``N_depth.png``
+    (uint16 millimetres, 0 = invalid).
+
+    Raises:
+        SceneFormatError: a file is unreadable, of another type or size.
+    """
+    import cv2
+
+    from unograsp.scene import check_image_size
+
+    scene_dir = Path(scene_dir)
+    out: dict[str, np.ndarray] = {}
+    for key, name, unit in (("instances_objects", f"{view_id}_instances.png", "ids"),
+                            ("depth", f"{view_id}_depth.png", "millimetres")):
+        path = scene_dir / name
+        if not path.is_file():
+            if key == "depth":
+                continue
+            raise SceneFormatError(f"missing file {path}")
+        check_image_size(path, str(path))
+        arr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if arr is None or arr.ndim != 2 or arr.dtype != np.uint16:
+            found = "unreadable" if arr is None else f"{arr.dtype} {arr.shape}"
+            raise SceneFormatError(f"{path}: expected a one-channel uint16 PNG of {unit}, got {found}")
+        # Millimetres to the npz's centimetres; 0 (invalid) stays 0, which depth_cm_to_m reads as invalid.
+        out[key] = arr.astype(np.int32) if key == "instances_objects" else arr.astype(np.float32) / np.float32(10.0)
+    if "depth" in out and out["depth"].shape != out["instances_objects"].shape:
+        raise SceneFormatError(f"{scene_dir / f'{view_id}_depth.png'}: size {out['depth'].shape[::-1]} differs from "
+                               f"the instance map's {out['instances_objects'].shape[::-1]}")
+    return out

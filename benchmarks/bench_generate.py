@@ -5,6 +5,7 @@ Usage (from the repository root):
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_generate.py --scenes 200 --workers 2              # the target: 640x480, 2 views, 5-25 objects, every installed source
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_generate.py --scenes 100 --workers 2 --size 1280x720
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_generate.py --scenes 200 --workers 2 --assets primitives,pybullet   # untextured
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_generate.py --scenes 100 --workers 2 --sensor stereo --segmenter realistic
 
 Writing the scenes (PNG + npz) is included; output goes to a temporary folder
 (deleted afterwards) unless --out is given. Prints the configuration, the
@@ -45,10 +46,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-shadows", action="store_true")
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--out", default=None)
+    p.add_argument("--sensor", default="ideal", help="sensor model whose observation each view also stores")
+    p.add_argument("--segmenter", default="ideal", help="segmenter model whose map each view also stores")
     a = p.parse_args(argv)
     w, h = parse_size(a.size)
     cfg = GenConfig(seed=a.seed, objects=parse_range(a.objects), views=parse_views(a.views), width=w, height=h,
-                    sources=tuple(parse_sources(a.assets)), shadows=not a.no_shadows)
+                    sources=tuple(parse_sources(a.assets)), shadows=not a.no_shadows, sensor=a.sensor,
+                    segmenter=a.segmenter)
     check_gl()
     if "household" in cfg.sources:
         household_models()  # the one-time preparation is not part of the steady state
@@ -75,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     objs = sum(r["objects"] for r in ok) / max(1, len(ok))
     load = os.getloadavg()
     print(f"config: {a.size}, views {','.join(cfg.views)}, objects {a.objects} (mean {objs:.1f}), "
-          f"assets {','.join(cfg.sources)}, shadows {cfg.shadows}, workers {a.workers} ({a.backend})")
+          f"assets {','.join(cfg.sources)}, shadows {cfg.shadows}, workers {a.workers} ({a.backend}), "
+          f"perception {a.sensor}+{a.segmenter}")
     print(f"scenes {len(ok)}/{a.scenes}, failures {len(rows) - len(ok)}, "
           f"retries {sum(max(0, r['attempts'] - 1) for r in rows)}, wall {wall:.1f} s (incl. worker start-up), "
           f"{3600 * len(ok) / wall:.0f} scenes/hour, steady state {steady:.0f} scenes/hour "

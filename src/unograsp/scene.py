@@ -340,21 +340,21 @@ def read_scene_info(directory: str | os.PathLike) -> SceneInfo:
 
 # ---------------------------------------------------------------- native I/O
 
-def encode_png(array: np.ndarray) -> bytes:
-    """PNG bytes of an image (an RGB image is stored as OpenCV's BGR), compression 3."""
+def encode_png(array: np.ndarray, compression: int = 3) -> bytes:
+    """PNG bytes of an image (an RGB image is stored as OpenCV's BGR), compression 3 unless given."""
     import cv2
 
     arr = array
     if arr.ndim == 3:
         arr = arr[:, :, ::-1]  # RGB -> BGR for OpenCV
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(arr), [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(arr), [cv2.IMWRITE_PNG_COMPRESSION, int(compression)])
     if not ok:
         raise OSError("PNG encoding failed")
     return buf.tobytes()
 
 
-def _write_png(path: Path, array: np.ndarray) -> None:
-    data = encode_png(array)
+def _write_png(path: Path, array: np.ndarray, compression: int = 3) -> None:
+    data = encode_png(array, compression)
     try:
         path.write_bytes(data)
     except OSError as exc:
@@ -524,7 +524,8 @@ def save_scene(scene: Scene, directory: str | os.PathLike) -> Path:
             _write_png(d / files["depth"], depth_to_uint16(view.depth))
         if view.observed_depth is not None:
             files["observed_depth"] = f"view_{v}_observed_depth.png"
-            _write_png(d / files["observed_depth"], depth_to_uint16(view.observed_depth))
+            # Noisy depth compresses poorly: level 1 costs half the time of 3 for a tenth more bytes.
+            _write_png(d / files["observed_depth"], depth_to_uint16(view.observed_depth), compression=1)
         if view.observed_instances is not None:
             files["observed_instances"] = f"view_{v}_observed_instances.png"
             _write_png(d / files["observed_instances"], view.observed_instances.astype(np.uint16))

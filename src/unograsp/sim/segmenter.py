@@ -80,7 +80,9 @@ def degrade_instances(name: str, instance_map: np.ndarray, rgb: np.ndarray | Non
     if rgb is not None and np.asarray(rgb).shape[:2] != inst.shape:
         raise ValueError(f"rgb shape {np.asarray(rgb).shape} does not match the instance map {inst.shape}")
     seg = inst.astype(np.int32).copy()
-    covers = {int(i): (int(i),) for i in np.unique(seg) if i != 0}
+    if seg.size and seg.min() < 0:
+        raise ValueError("instance ids must be 0 (background) or positive")
+    covers = {i: (i,) for i in _areas(seg)}
     if name == "ideal":
         return seg, covers
     rngs = [np.random.default_rng([int(seed) & (2**64 - 1), k]) for k in range(5)]
@@ -91,36 +93,42 @@ def degrade_instances(name: str, instance_map: np.ndarray, rgb: np.ndarray | Non
         seg, covers = _split(seg, covers, fresh, rngs[2])
         seg = _bleed(seg, rngs[3])
     seg = ragged(seg, rngs[4])
-    present = set(np.unique(seg).tolist()) - {0}
-    return seg, {s: covers[s] for s in sorted(present)}
+    return seg, {s: covers[s] for s in sorted(_areas(seg))}
+
+
+def _neighbours(seg: np.ndarray) -> np.ndarray:
+    """(4, H, W): each pixel's 4-neighbour ids (the image edge repeats itself)."""
+    h, w = seg.shape
+    padded = np.pad(seg, 1, mode="edge")
+    return np.stack([padded[1 + dy:1 + dy + h, 1 + dx:1 + dx + w] for dy, dx in _SHIFTS])
 
 
 def boundary_neighbour(seg: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """For each pixel, the id of a 4-neighbour that differs from it (a random one); -1 where none does."""
-    h, w = seg.shape
-    padded = np.pad(seg, 1, mode="edge")
-    neigh = [padded[1 + dy:1 + dy + h, 1 + dx:1 + dx + w] for dy, dx in _SHIFTS]
-    start = rng.integers(0, 4, size=seg.shape)
+    neigh = _neighbours(seg)
+    differs = neigh != seg[None]
+    ys, xs = np.nonzero(differs.any(axis=0))
     out = np.full(seg.shape, -1, dtype=np.int64)
-    # Look at the neighbours in a random cyclic order from ``start``; the first that differs wins.
-    for k in range(4):
-        for d in range(4):
-            pick = (start == d) & (out < 0)
-            cand = neigh[(d + k) % 4]
-            take = pick & (cand != seg)
-            out[take] = cand[take]
+    if ys.size == 0:
+        return out
+    # Look at the neighbours in a random cyclic order; the first that differs wins.
+    order = (rng.integers(0, 4, size=ys.size)[None, :] + np.arange(4)[:, None]) % 4
+    first = np.take_along_axis(differs[:, ys, xs], order, axis=0).argmax(axis=0)
+    direction = order[first, np.arange(ys.size)]
+    out[ys, xs] = neigh[direction, ys, xs]
     return out
 
 
 def ragged(seg: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Boundary pixels of objects take a neighbour's id (25 %) or background (25 %)."""
     neighbour = boundary_neighbour(seg, rng)
-    boundary = (neighbour >= 0) & (seg != 0)
-    u = rng.random(seg.shape)
+    ys, xs = np.nonzero((neighbour >= 0) & (seg != 0))
+    u = rng.random(ys.size)
     out = seg.copy()
-    take = boundary & (u < RAGGED_TAKE_NEIGHBOUR_P)
-    out[take] = neighbour[take]
-    out[boundary & (u >= RAGGED_TAKE_NEIGHBOUR_P) & (u < RAGGED_TAKE_NEIGHBOUR_P + RAGGED_BACKGROUND_P)] = 0
+    take = u < RAGGED_TAKE_NEIGHBOUR_P
+    out[ys[take], xs[take]] = neighbour[ys[take], xs[take]]
+    gone = (u >= RAGGED_TAKE_NEIGHBOUR_P) & (u < RAGGED_TAKE_NEIGHBOUR_P + RAGGED_BACKGROUND_P)
+    out[ys[gone], xs[gone]] = 0
     return out
 
 
@@ -140,8 +148,8 @@ def touching_pairs(seg: np.ndarray) -> dict[tuple[int, int], int]:
 
 
 def _areas(seg: np.ndarray) -> dict[int, int]:
-    ids, n = np.unique(seg, return_counts=True)
-    return {int(i): int(c) for i, c in zip(ids, n) if i != 0}
+    n = np.bincount(seg.ravel())
+    return {int(i): int(n[i]) for i in np.flatnonzero(n) if i != 0}
 
 
 def _miss(seg, covers, visible_fraction, rng):
@@ -159,12 +167,14 @@ def _miss(seg, covers, visible_fraction, rng):
 def _merge(seg, covers, rgb, rng):
     if rgb is None:
         return seg, covers
+    import cv2
+
     areas = _areas(seg)
-    colour = rgb.reshape(-1, 3).astype(np.float64)
-    flat = seg.ravel()
-    mean = {}
-    for oid in areas:
-        mean[oid] = colour[flat == oid].mean(axis=0)
+    pairs = touching_pairs(seg)
+    rgb_c = np.ascontiguousarray(rgb, dtype=np.uint8)
+    # Mean colours of the objects that touch another (the only ones a merge can join).
+    mean = {oid: np.array(cv2.mean(rgb_c, mask=(seg == oid).astype(np.uint8))[:3])
+            for oid in sorted({i for pair in pairs for i in pair})}
     parent = {oid: oid for oid in areas}
 
     def root(i: int) -> int:
@@ -172,7 +182,7 @@ def _merge(seg, covers, rgb, rng):
             i = parent[i]
         return i
 
-    for (a, b), contact in sorted(touching_pairs(seg).items()):
+    for (a, b), contact in sorted(pairs.items()):
         u = rng.random()
         if contact < MERGE_MIN_CONTACT_PX or np.linalg.norm(mean[a] - mean[b]) >= MERGE_RGB_DISTANCE:
             continue
@@ -200,17 +210,22 @@ def _merge(seg, covers, rgb, rng):
 def _split(seg, covers, next_id, rng):
     out = seg.copy()
     new_covers = dict(covers)
+    import cv2
+
     for oid, area in sorted(_areas(seg).items()):
         u = rng.random()
         if area < SPLIT_MIN_PX or u >= SPLIT_P:
             continue
-        ys, xs = np.nonzero(seg == oid)
-        pts = np.stack([xs, ys], axis=1).astype(np.float64)
-        centre = pts.mean(axis=0)
-        evals, evecs = np.linalg.eigh(np.cov((pts - centre).T))
+        mask = (seg == oid).astype(np.uint8)
+        mo = cv2.moments(mask, binaryImage=True)
+        mx, my = mo["m10"] / mo["m00"], mo["m01"] / mo["m00"]
+        cov = np.array([[mo["mu20"], mo["mu11"]], [mo["mu11"], mo["mu02"]]]) / mo["m00"]
+        evals, evecs = np.linalg.eigh(cov)
         if evals[1] <= 0 or np.sqrt(max(evals[0], 0.0) / evals[1]) >= THIN_RATIO:
             continue
-        far = (pts - centre) @ evecs[:, 1] > 0
+        ys, xs = np.nonzero(seg == oid)
+        pts = np.stack([xs, ys], axis=1).astype(np.float64)
+        far = (pts - np.array([mx, my])) @ evecs[:, 1] > 0
         out[ys[far], xs[far]] = next_id
         new_covers[next_id] = covers[oid]
         next_id += 1
@@ -218,13 +233,18 @@ def _split(seg, covers, next_id, rng):
 
 
 def _bleed(seg, rng):
-    import cv2
-
+    """Segments drawn to bleed grow by one pixel (4-neighbourhood) over whatever lies next to them."""
+    areas = _areas(seg)
+    bleeds = np.zeros(max(areas, default=0) + 1, dtype=bool)
+    for oid in sorted(areas):
+        bleeds[oid] = rng.random() < BLEED_P
     out = seg.copy()
-    for oid in sorted(_areas(seg)):
-        if rng.random() >= BLEED_P:
-            continue
-        mask = (seg == oid).astype(np.uint8)
-        grown = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))).astype(bool)
-        out[grown & (seg != oid)] = oid
+    if not bleeds.any():
+        return out
+    taken = np.zeros(seg.shape, dtype=bool)
+    # Neighbours in a fixed order; a pixel next to two bleeding segments takes the first.
+    for nb in _neighbours(seg):
+        grow = bleeds[nb] & (nb != seg) & ~taken
+        out[grow] = nb[grow]
+        taken |= grow
     return out

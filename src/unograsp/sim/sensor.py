@@ -108,7 +108,9 @@ SENSORS: dict[str, SensorModel | None] = {"ideal": None, "stereo": STEREO, "stru
 
 def axial_noise_m(model: SensorModel, z_m: np.ndarray, fx: float) -> np.ndarray:
     """The standard deviation of the depth error at depth ``z_m`` (metres), per the model."""
-    z = np.asarray(z_m, dtype=np.float64)
+    z = np.asarray(z_m)
+    if not np.issubdtype(z.dtype, np.floating):
+        z = z.astype(np.float64)
     if model.disparity_noise_px > 0:
         return z * z * model.disparity_noise_px / (fx * model.baseline_m)
     return model.noise_a_m + model.noise_b_m * (z - model.noise_z0_m) ** 2
@@ -140,7 +142,7 @@ def degrade_depth(name: str, depth_m: np.ndarray, rgb: np.ndarray | None, fx: fl
     if rgb is not None and np.asarray(rgb).shape[:2] != depth.shape:
         raise ValueError(f"rgb shape {np.asarray(rgb).shape} does not match depth {depth.shape}")
     valid = np.isfinite(depth) & (depth > 0)
-    z = np.where(valid, depth, 0).astype(np.float64)
+    z = np.where(valid, depth, np.float32(0))  # float32 throughout: the grid is far coarser than its precision
     model = SENSORS[name]
     if model is None:
         return z.astype(np.float32)
@@ -158,8 +160,8 @@ def degrade_depth(name: str, depth_m: np.ndarray, rgb: np.ndarray | None, fx: fl
         noisy = f_b / disp
     if model.depth_step_m > 0:
         noisy = np.rint(noisy / model.depth_step_m) * model.depth_step_m
-    out = np.where(invalid | (noisy <= 0), 0.0, noisy)
-    return out.astype(np.float32)
+    out = np.where(invalid | (noisy <= 0), np.float32(0), noisy)
+    return out.astype(np.float32, copy=False)
 
 
 def shadow_mask(z_m: np.ndarray, valid: np.ndarray, f_b: float) -> np.ndarray:
@@ -177,10 +179,10 @@ def shadow_mask(z_m: np.ndarray, valid: np.ndarray, f_b: float) -> np.ndarray:
         f_b: focal length in pixels times baseline in metres.
     """
     h, w = z_m.shape
-    x = np.arange(w, dtype=np.float64)[None, :]
+    x = np.arange(w, dtype=np.float32)[None, :]
     # Invalid pixels land at +inf so they hide nothing; the running minimum from the right is then
     # the leftmost landing position of everything to the right of each pixel.
-    land = np.where(valid, x - f_b / np.where(valid, z_m, 1.0), np.inf)
+    land = np.where(valid, x - np.float32(f_b) / np.where(valid, z_m, np.float32(1)), np.float32(np.inf))
     right_min = np.minimum.accumulate(land[:, ::-1], axis=1)[:, ::-1]
     nearest_right = np.full_like(land, np.inf)
     nearest_right[:, :-1] = right_min[:, 1:]
@@ -232,26 +234,41 @@ def _surface_holes(rgb: np.ndarray, model: SensorModel, rng: np.random.Generator
         weak |= np.sqrt(np.maximum(var, 0)) < model.texture_std
     if model.hole_fraction > 0 and weak.any():
         # A smooth random field thresholded at its (1 − fraction) quantile: blobs, not salt.
-        field = _correlated_normal(grey.shape, model.hole_blob_px, rng)
-        from scipy.special import ndtri
+        field = _blob_field(grey.shape, model.hole_blob_px, rng)
+        from statistics import NormalDist
 
-        holes |= weak & (field > ndtri(1.0 - model.hole_fraction))
+        holes |= weak & (field > NormalDist().inv_cdf(1.0 - model.hole_fraction))
     return holes
+
+
+def _blob_field(shape: tuple[int, int], blob_px: float, rng: np.random.Generator) -> np.ndarray:
+    """A smooth field of unit variance with blobs about ``blob_px`` wide, drawn on a grid 4x coarser.
+
+    Blobs several pixels wide need no per-pixel draw: a quarter-resolution
+    field, smoothed and scaled up, has the same look at a sixteenth of the cost.
+    """
+    import cv2
+
+    h, w = shape
+    small = (max(1, -(-h // 4)), max(1, -(-w // 4)))
+    coarse = _correlated_normal(small, max(1.0, blob_px / 4.0), rng).astype(np.float32)
+    field = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
+    sd = float(field.std())
+    return field / sd if sd > 0 else field
 
 
 def _correlated_normal(shape: tuple[int, int], corr_px: float, rng: np.random.Generator) -> np.ndarray:
     """Standard normal noise (unit variance per pixel) smoothed over ``corr_px`` pixels."""
     import cv2
 
-    noise = rng.standard_normal(shape).astype(np.float32)
+    noise = rng.standard_normal(shape, dtype=np.float32)
     if corr_px <= 1.0:
-        return noise.astype(np.float64)
+        return noise
     sigma = float(corr_px)
     smooth = cv2.GaussianBlur(noise, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT)
     # The blur's variance gain for unit white noise is 1 / (4π σ²) (continuous limit); rescale
     # by the measured one so the per-pixel σ stays what the model says.
-    gain = _blur_gain(sigma)
-    return (smooth / gain).astype(np.float64)
+    return smooth / np.float32(_blur_gain(sigma))
 
 
 _GAINS: dict[float, float] = {}

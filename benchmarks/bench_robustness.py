@@ -18,7 +18,13 @@ reused when their identity matches (infer's own resume checks)::
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_robustness.py table --bench BENCH --work DIR \\
         [--split test] [--perceptions ideal,stereo,structured_light,ragged,stereo+ragged] \\
-        [--reasoners geometric,learned] [--json OUT]
+        [--reasoners geometric,learned] [--json OUT] [--robot-suite SUITE.json]
+
+With ``--robot-suite`` each perception also runs ``unograsp robot run``
+(paper mode, lift executor, image truth, both reasoners in one run, the
+robot degrading every frame with ``--sensor``/``--segmenter``) and reports
+each reasoner's success: the mean over levels (the paper's Average) and the
+plain share of episodes.
 
 Bad input gives one line on stderr and exit code 2.
 """
@@ -100,25 +106,55 @@ def table(args: argparse.Namespace) -> int:
     rows = []
     for p in perceptions:
         copy = work / f"bench_{p.name.replace('+', '_')}"
-        if not is_current(copy, bench.resolve(), p.name):
+        fresh = not is_current(copy, bench.resolve(), p.name)
+        if fresh:
             print(f"degrading {bench} -> {copy} ({p.name})", flush=True)
             degrade_bench(bench, copy, p)
         for r in reasoners:
             pred = work / f"pred_{p.name.replace('+', '_')}_{r}.jsonl"
+            # Predictions on an earlier copy are of other inputs: a new copy starts them again.
+            again = ["--restart"] if fresh and pred.exists() else []
             code = cli.main(["infer", "--bench", str(copy), "--split", args.split, "--setting", "som",
-                             "--reasoner", r, "--out", str(pred), "--no-progress"])
+                             "--reasoner", r, "--out", str(pred), "--no-progress", *again])
             if code != 0:
                 raise UsageError(f"infer {r} on {copy} failed (exit {code})")
             fig = _score(copy, args.split, pred)
             fig.update(perception=p.name, reasoner=r)
             rows.append(fig)
             print(_line(fig), flush=True)
+    robot_rows = []
+    if args.robot_suite:
+        for p in perceptions:
+            run = work / f"robot_{p.name.replace('+', '_')}"
+            argv = ["robot", "run", "--suite", args.robot_suite, "--mode", "paper", "--executor", "lift",
+                    "--truth", "image", "--out", str(run), "--sensor", p.sensor, "--segmenter", p.segmenter,
+                    "--no-images", "--quiet"]
+            for r in reasoners:
+                argv += ["--reasoner", r]
+            code = cli.main(argv)
+            if code != 0:
+                raise UsageError(f"robot run under {p.name} failed (exit {code})")
+            res = json.loads((run / "results.json").read_text())
+            for r in reasoners:
+                e = res["reasoners"][r]
+                robot_rows.append({"perception": p.name, "reasoner": r, "average": e["Average"]["success"],
+                                   "n": e["Average"]["n"], "step_validity": e.get("step_validity")})
+                print(f"robot {p.name:>24} {r:>10}  Average success {e['Average']['success']}  "
+                      f"n={e['Average']['n']}  step validity {e.get('step_validity')}", flush=True)
     print()
     print(markdown(rows))
+    if robot_rows:
+        print()
+        print("| perception | " + " | ".join(f"{r} paper/lift success (Average)" for r in reasoners) + " |")
+        print("|---|" + "---|" * len(reasoners))
+        for p in perceptions:
+            cells = [next(x for x in robot_rows if x["perception"] == p.name and x["reasoner"] == r) for r in reasoners]
+            print(f"| {p.name} | " + " | ".join(f"{c['average']:.3f} (n={c['n']})" for c in cells) + " |")
     if args.json:
         from unograsp.runs import write_json_atomic
 
-        write_json_atomic(args.json, {"bench": str(bench), "split": args.split, "rows": rows}, sort_keys=True)
+        write_json_atomic(args.json, {"bench": str(bench), "split": args.split, "rows": rows,
+                                      "robot": robot_rows}, sort_keys=True)
     return 0
 
 
@@ -170,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--perceptions", default=DEFAULT_PERCEPTIONS)
     t.add_argument("--reasoners", default="geometric,learned")
     t.add_argument("--json", default=None)
+    t.add_argument("--robot-suite", default=None, help="also run the robot (paper, lift) on this suite per perception")
     args = ap.parse_args(argv)
     try:
         return degrade(args) if args.cmd == "degrade" else table(args)

@@ -28,12 +28,19 @@ DONE_FILE = "degrade_config.json"  # written last: a copy without it is unfinish
 
 
 def degrade_identity(source: Path, perception_name: str) -> dict[str, Any]:
-    """What a degraded copy depends on: the source's files (names and sizes), the perception, the versions."""
+    """What a degraded copy depends on: the source's files (names and sizes), the perception, the versions.
+
+    The models' own source files are hashed too, so a changed model is never mistaken for the one
+    that made a copy (the package version alone does not move with every commit).
+    """
+    from unograsp.runs import file_digest
+    from unograsp.sim import perception, segmenter, sensor
     from unograsp.unobench import layout
     from unograsp.versions import versions
 
     top = sorted(p.name for p in source.iterdir() if p.is_file())
-    return fingerprint(command="degrade", perception=perception_name,
+    models = {Path(m.__file__).name: file_digest(m.__file__) for m in (sensor, segmenter, perception)}
+    return fingerprint(command="degrade", perception=perception_name, models=models,
                        source=listing_digest(source, [*layout.IMAGE_FOLDERS, layout.META]),
                        source_top=top, versions=versions(("unograsp", "numpy", "opencv-python-headless", "scipy")))
 

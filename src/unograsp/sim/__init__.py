@@ -12,6 +12,11 @@ Modules, in the order the data flows:
 - :mod:`.render` renders RGB, depth, the instance map and amodal masks;
 - :mod:`.world` rebuilds a stored scene folder's bin (assets and poses) as a live world.
 
+Beside them, with numpy and OpenCV only (no MuJoCo, so a built benchmark can
+be degraded offline): :mod:`.sensor` (depth sensor models), :mod:`.segmenter`
+(instance segmenter models) and :mod:`.perception` (a choice of both, its
+seeds, and how it degrades a view).
+
 Nothing here is imported by ``import unograsp``; MuJoCo loads only when a
 world is built.
 """

@@ -28,6 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     target = p.add_mutually_exclusive_group(required=True)
     target.add_argument("--query", help='what to grasp, e.g. "grasp the red can" or "object 4"')
     target.add_argument("--target", type=int, help="the target's instance id")
+    p.add_argument("--camera", help="intrinsics JSON: fx, fy, cx, cy, width, height (MetaGraspNet's "
+                   "N_camera_params.json layout)")
     p.add_argument("--names", help='JSON file {"id": "name"} naming the objects (matched against --query); '
                                    "--scene and --bench name them themselves")
     p.add_argument("--reasoner", default="geometric", help="reasoner name (default geometric)")
@@ -118,6 +120,9 @@ def run(args: argparse.Namespace) -> int:
     check_options(args)
     view, flag = _view(args)
     rgb, depth, masks = view.rgb, view.depth, view.masks
+    from unograsp.plan import load_camera
+
+    camera = load_camera(args.camera, masks.shape)
     ids = [int(i) for i in np.unique(masks) if i > 0]
     if not ids:
         raise UsageError(f"{view.where}: no objects (all background)")
@@ -129,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"target {target}: {seen} visible pixel(s) in --masks is too few to judge what lies on it "
                          f"(at least {MIN_TARGET_PIXELS})")
     check_depth(depth, masks, target, flag)
-    plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb, args.ask_below)
+    plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb, args.ask_below,
+                     intrinsics=camera)
     if plan.get("error") or not plan["parse_ok"]:
         # No answer is not "unobstructed": say so, and print no plan a robot could act on.
         why = plan.get("error") or "its output has no parsable answer"

@@ -91,6 +91,50 @@ def inside(root: str | os.PathLike, rel: Any, what: str) -> Path:
     return full
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)  # a hard link is the same file under another name
+    except OSError:
+        return False
+
+
+def check_disjoint(outputs: Iterable[tuple[str, Any]], inputs: Iterable[tuple[str, Any]]) -> None:
+    """Refuse, before any work, an output that would overwrite or sit inside an input (or another output).
+
+    Each entry is ``(flag, path)``; a None path is skipped. Paths are
+    compared resolved (symbolic links followed, hard links by inode). An
+    output overlaps an input when it is the same file or folder, lies inside
+    an input folder (``robot scenarios --out SCENES/scene_000000/scene.json``),
+    or is a folder that holds the input (a report folder that is emptied
+    first would take the predictions in it along). Two outputs overlap the
+    same way (``eval --json`` equal to ``--per-query``).
+
+    Raises:
+        UsageError: one line naming both flags and paths.
+    """
+    ins = [(flag, Path(p), Path(p).resolve()) for flag, p in inputs if p is not None and str(p) != ""]
+    outs = [(flag, Path(p), Path(p).resolve()) for flag, p in outputs if p is not None and str(p) != ""]
+
+    def clash(a: Path, ra: Path, b: Path, rb: Path) -> str | None:
+        if ra == rb or _same_file(a, b):
+            return "is"
+        if rb in ra.parents:
+            return "lies inside"
+        if ra in rb.parents:
+            return "holds"
+        return None
+
+    seen: list[tuple[str, Path, Path]] = []
+    for flag, out, rout in outs:
+        for kind, others in (("input", ins), ("output", seen)):
+            for oflag, other, rother in others:
+                how = clash(out, rout, other, rother)
+                if how:
+                    raise UsageError(f"{flag} {out} {how} {oflag} {other}: an output must stay apart from every "
+                                     f"{kind} (never the same path, inside it or holding it); choose another {flag}")
+        seen.append((flag, out, rout))
+
+
 # ----------------------------------------------------------------- identity
 
 def file_digest(path: str | os.PathLike) -> str:

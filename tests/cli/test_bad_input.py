@@ -38,6 +38,8 @@ class Case:
     stdout_has: str | None = None  # text the output must contain (help cases)
     err_has: str | None = None     # text the error line must contain (it says what is wrong)
     one_line: bool = True          # stderr is exactly one line
+    unchanged: str | None = None   # a file (with {d}) whose bytes must be the same afterwards: an input kept whole
+    fsize: int | None = None       # bytes a file may grow to (RLIMIT_FSIZE): a full disk, without filling one
 
 
 BENCH = ("--bench", "{d}/bench", "--setting", "som", "--no-progress")
@@ -240,6 +242,53 @@ CASES = [
          absent="{d}/bench-nan"),
     Case("build --split inf:1:1", ("build", "--scenes", "{d}/scenes", "--out", "{d}/bench-inf", "--split", "inf:1:1"),
          absent="{d}/bench-inf"),
+    # === issue 24 ===
+    # --- item 1: an output that is an input (or inside one, or holding one) is refused before any work
+    Case("eval --json equal to --pred", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred", "{d}/p-som.jsonl",
+                                         "--json", "{d}/p-som.jsonl"), err_has="--pred", unchanged="{d}/p-som.jsonl"),
+    Case("eval --per-query equal to --gt", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred", "{d}/p-som.jsonl",
+                                            "--per-query", "{d}/bench/test_GT.json"), err_has="--gt",
+         unchanged="{d}/bench/test_GT.json"),
+    # a symbolic link to the predictions is the predictions
+    Case("eval --json a link to --pred", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred", "{d}/p-som.jsonl",
+                                          "--json", "{d}/p-som-link.jsonl"), err_has="--pred",
+         unchanged="{d}/p-som.jsonl"),
+    # two outputs in one file: one would replace the other
+    Case("eval --json equal to --per-query", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred", "{d}/p-som.jsonl",
+                                              "--json", "{d}/same.json", "--per-query", "{d}/same.json"),
+         absent="{d}/same.json"),
+    Case("plan --image equal to --rgb", (*PLAN, "--depth", "{d}/plan/depth.png", "--image", "{d}/plan/rgb.png"),
+         err_has="--rgb", unchanged="{d}/plan/rgb.png"),
+    # a suite written over a scene's metadata, inside --scenes
+    Case("robot scenarios --out a scene.json inside --scenes",
+         ("robot", "scenarios", "--scenes", "{d}/rscenes", "--out", "{d}/rscenes/scene_000000/scene.json",
+          "--no-physics"), err_has="inside --scenes", unchanged="{d}/rscenes/scene_000000/scene.json"),
+    Case("train learned --out the bench's GT", ("train", "learned", "--bench", "{d}/bench",
+                                                "--out", "{d}/bench/test_GT.json"), err_has="--bench",
+         unchanged="{d}/bench/test_GT.json"),
+    Case("infer --out the bench's own records", ("infer", *BENCH, "--out", "{d}/bench/test_som.jsonl"),
+         err_has="inside --bench", unchanged="{d}/bench/test_som.jsonl"),
+    # an earlier report folder is emptied first: predictions kept in it would go with it
+    Case("report --out a folder holding --pred", ("report", "--bench", "{d}/bench", "--pred", "{d}/rep-old/p.jsonl",
+                                                  "--out", "{d}/rep-old"), err_has="holds --pred",
+         unchanged="{d}/rep-old/p.jsonl"),
+    Case("build --out equal to --scenes", ("build", "--scenes", "{d}/scenes", "--out", "{d}/scenes"),
+         err_has="--scenes", unchanged="{d}/scenes/s0/scene.json"),
+    Case("visualize --out inside --scenes", ("visualize", "--scenes", "{d}/rscenes", "--out",
+                                             "{d}/rscenes/scene_000000"), err_has="inside --scenes",
+         unchanged="{d}/rscenes/scene_000000/scene.json"),
+    Case("robot run --out equal to the suite's scenes", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT,
+                                                         "--out", "{d}/rscenes"), err_has="scenes",
+         unchanged="{d}/rscenes/scene_000000/scene.json"),
+    Case("robot run --record equal to --out", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT,
+                                               "--out", "{d}/r-rec-same", "--record", "{d}/r-rec-same"),
+         err_has="--record", absent="{d}/r-rec-same"),
+    Case("generate --out the asset cache", ("generate", "--out", "{d}/g-in-cache", *TINY_GEN),
+         env={"UNOGRASP_CACHE": "{d}/g-in-cache"}, err_has="asset cache", absent="{d}/g-in-cache"),
+    # --- item 3: a full disk while writing a model leaves the earlier model file whole, and says so
+    Case("train learned --out an existing model on a full disk",
+         ("train", "learned", "--bench", "{d}/bench", "--out", "{d}/model-old.json", "--trees", "5", "--quiet"),
+         code=1, fsize=1024, err_has="unchanged", unchanged="{d}/model-old.json"),
     # --- item 11: predictions of the other setting are named, not scored 0
     Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
                                                      "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),
@@ -363,6 +412,12 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     first_map = sorted((d / "bench-img" / "annotations").iterdir())[0]
     np.save(first_map, np.load(first_map)[::2])  # an instance map replaced by another after the run
     (d / "deep.json").write_text("[" * 100_000)
+    (d / "p-som-link.jsonl").symlink_to(d / "p-som.jsonl")
+    from unograsp.reasoners.learned.model import DEFAULT_MODEL
+
+    shutil.copy(DEFAULT_MODEL, d / "model-old.json")
+    (d / "rep-old").mkdir()
+    shutil.copy(d / "p-som.jsonl", d / "rep-old" / "p.jsonl")
     # generated scenes 0-1 (seed 0) for a --start 2 run of another seed
     _cli_ok("generate", "--out", str(d / "g-made"), "--scenes", "2", "--size", "64x64", "--objects", "2-3",
             "--views", "top", "--quiet")
@@ -456,9 +511,16 @@ def run_case(case: Case, d: Path, src: Path = SRC, timeout: float = 120.0) -> di
     env["PYTHONPATH"] = os.pathsep.join(paths)
     argv = [a.format(d=d) for a in case.argv]
     t0 = time.perf_counter()
+
+    def limit() -> None:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_FSIZE, (case.fsize, case.fsize))
+
     try:
         proc = subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True,
-                              env=env, timeout=timeout, cwd=d, start_new_session=True)
+                              env=env, timeout=timeout, cwd=d, start_new_session=True,
+                              preexec_fn=limit if case.fsize else None)
         code, out, err = proc.returncode, proc.stdout, proc.stderr
     except subprocess.TimeoutExpired as exc:
         def text(b):
@@ -475,6 +537,8 @@ def fixtures(tmp_path_factory):
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_bad_input_is_one_line_and_its_exit_code(fixtures, case):
+    kept = Path(case.unchanged.format(d=fixtures)) if case.unchanged else None
+    before = kept.read_bytes() if kept else None
     got = run_case(case, fixtures, timeout=60)
     err = got["stderr"]
     assert "Traceback" not in err, err
@@ -489,6 +553,8 @@ def test_bad_input_is_one_line_and_its_exit_code(fixtures, case):
         assert case.err_has in err, err
     if case.absent:
         assert not Path(case.absent.format(d=fixtures)).exists(), "refused only after it started work"
+    if kept:
+        assert kept.read_bytes() == before, f"{kept} changed: an input was overwritten"
 
 
 def _table(src: Path, d: Path, timeout: float) -> None:

@@ -69,6 +69,18 @@ def check_flags(args: argparse.Namespace) -> None:
         raise UsageError(f"--style {args.style!r}: choose one of {', '.join(STYLES)} or auto")
 
 
+def input_paths(args: argparse.Namespace) -> list[tuple[str, str]]:
+    """The reasoner flags that name files or folders on this machine (for the output-overlap check)."""
+    from pathlib import Path
+
+    found = []
+    for flag, key in (("--model", "model"), ("--icl-bench", "icl_bench")):
+        value = getattr(args, key, None)
+        if value and Path(value).exists():  # --model may be a hub id or an API model name
+            found.append((flag, value))
+    return found
+
+
 def from_args(args: argparse.Namespace, name: str, icl_bench: str | None = None) -> ReasonerSpec:
     """The spec of reasoner ``name`` from the parsed flags (the one place flags become settings).
 

@@ -55,6 +55,9 @@ def config_from_args(args: argparse.Namespace):
     if args.max_paths < 1:
         raise UsageError(f"--max-paths {args.max_paths}: must be 1 or more")
     check_folder(args.scenes, "--scenes")
+    from unograsp.runs import check_disjoint
+
+    check_disjoint([("--out", args.out)], [("--scenes", args.scenes)])
     writable_folder(args.out, "--out", create=False)
     if args.hf_export:  # found missing only after the whole bench was written, otherwise
         require("datasets", "datasets")

@@ -66,10 +66,14 @@ def _setting(args: argparse.Namespace) -> str:
     return "nlp" if "_nlp" in Path(args.pred).name.lower() else "som"
 
 
+def _masks_root(args: argparse.Namespace) -> Path:
+    return Path(args.masks) if args.masks else Path(args.gt).resolve().parent / "annotations"
+
+
 def _masks(args: argparse.Namespace):
     from unograsp.unobench.masks import MaskLoader
 
-    root = Path(args.masks) if args.masks else Path(args.gt).resolve().parent / "annotations"
+    root = _masks_root(args)
     if not root.is_dir():
         how = "--masks" if args.masks else "default --masks (the 'annotations' folder beside the GT file)"
         raise UsageError(f"instance-map folder not found: {root} ({how}); the nlp setting needs it")
@@ -108,11 +112,14 @@ def _run(args: argparse.Namespace) -> int:
     from unograsp.evaluation.evaluate import evaluate
     from unograsp.evaluation.format import print_results
     from unograsp.evaluation.readers import load_gt, load_predictions, load_submission
+    from unograsp.runs import check_disjoint
 
     setting = _setting(args)
     real_crop = args.real_crop or args.dataset_type == "real"
     out = _out_path(args.json, "--json")
     per_query = _out_path(args.per_query, "--per-query")
+    check_disjoint([("--json", out), ("--per-query", per_query)],
+                   [("--pred", args.pred), ("--gt", args.gt), ("--masks", _masks_root(args) if setting == "nlp" else None)])
     gt_rows = load_gt(args.gt)
     loaded = load_submission(args.pred) if args.challenge else load_predictions(args.pred)
     check_setting(loaded.records, setting, args.pred)

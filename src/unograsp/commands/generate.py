@@ -68,6 +68,13 @@ def _validate(args: argparse.Namespace) -> tuple:
         raise UsageError("--inject-fault ...:crash needs --workers 2 or more (it would end this very process)")
     cfg = GenConfig(seed=args.seed, objects=objects, views=views, width=w, height=h, sources=tuple(sources),
                     shadows=not args.no_shadows, faults=faults, robot_ready=args.robot_ready)
+    import os
+    from pathlib import Path
+
+    from unograsp.runs import check_disjoint
+
+    cache = os.environ.get("UNOGRASP_CACHE") or Path.home() / ".cache" / "unograsp"  # as sim.cache.cache_dir
+    check_disjoint([("--out", args.out)], [("the asset cache (UNOGRASP_CACHE)", cache)])
     out = writable_folder(args.out, "--out", create=False)
     from unograsp.sim.cache import check_cache_writable
 

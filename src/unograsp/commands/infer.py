@@ -12,7 +12,7 @@ from typing import Any
 
 from unograsp.commands import _reasoner_flags as reasoner_flags
 from unograsp.errors import UsageError, check_folder, writable_file
-from unograsp.runs import OutputLock
+from unograsp.runs import OutputLock, check_disjoint
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -47,6 +47,10 @@ def check_options(args: argparse.Namespace) -> None:
         if value is not None and value < low:
             raise UsageError(f"{flag} {value}: must be {low} or more")
     reasoner_flags.check_flags(args)
+    out = Path(args.out)
+    check_disjoint([("--out", out), ("--out's configuration file", out.with_name(out.stem + ".config.json")),
+                    ("--cache", None if args.no_cache else args.cache)],
+                   [("--bench", args.bench), *reasoner_flags.input_paths(args)])
     writable_file(args.out, "--out")
     if args.cache and not args.no_cache:
         writable_file(args.cache, "--cache")

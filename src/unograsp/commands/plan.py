@@ -50,6 +50,10 @@ def check_options(args: argparse.Namespace) -> None:
     if not (math.isfinite(args.depth_scale) and args.depth_scale > 0):
         raise UsageError(f"--depth-scale {args.depth_scale}: must be a positive number of metres per PNG unit")
     if args.image:
+        from unograsp.runs import check_disjoint
+
+        check_disjoint([("--image", args.image)], [("--rgb", args.rgb), ("--depth", args.depth), ("--masks", args.masks),
+                                                   ("--names", args.names), ("--model", args.model)])
         writable_file(args.image, "--image")
     if args.target is not None and args.target < 1:
         raise UsageError(f"--target {args.target}: instance ids start at 1 (0 is the background)")

@@ -34,6 +34,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.examples < 0 or args.worst < 0:
         raise UsageError("--examples and --worst must be >= 0")
+    from unograsp.runs import check_disjoint
+
+    check_disjoint([("--out", args.out)], [("--bench", args.bench), *(("--pred", p) for p in args.pred),
+                                           *(("--robot", r) for r in args.robot)])
     try:
         summary = make_report(args.bench, args.pred, args.out, args.split, args.setting, args.examples, args.worst)
         if args.robot:

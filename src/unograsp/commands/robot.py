@@ -17,7 +17,7 @@ from pathlib import Path
 
 from unograsp.commands import _reasoner_flags as reasoner_flags
 from unograsp.errors import UsageError, writable_file, writable_folder
-from unograsp.runs import OutputLock, write_json_atomic
+from unograsp.runs import OutputLock, check_disjoint, write_json_atomic
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -92,6 +92,7 @@ def _scenarios(args: argparse.Namespace) -> int:
         raise UsageError(f"--n {args.n}: must be at least 1")
     if not 0.0 < args.min_overlap < 1.0:
         raise UsageError(f"--min-overlap {args.min_overlap}: must be between 0 and 1")
+    check_disjoint([("--out", args.out)], [("--scenes", args.scenes)])
     out = writable_file(args.out, "--out")
     suite = make_suite(Path(args.scenes), args.n, args.seed, physics=not args.no_physics,
                        min_overlap=args.min_overlap)
@@ -174,6 +175,9 @@ def _run(args: argparse.Namespace) -> int:
     specs = _check_run(args, suite)
     if args.robot == "sim":
         validate_against_scenes(suite, Path(args.suite))
+    check_disjoint([("--out", args.out), ("--record", args.record)],
+                   [("--suite", args.suite), ("the suite's scenes", None if real_bin else suite.get("scenes")),
+                    *reasoner_flags.input_paths(args)])
     out = writable_folder(args.out, "--out")
     with OutputLock(out):  # one writer per run folder
         identity = experiment.identity(

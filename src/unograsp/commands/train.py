@@ -15,6 +15,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
+from pathlib import Path
 
 from unograsp.errors import UsageError
 from unograsp.train import config as cfgmod
@@ -139,6 +141,7 @@ def learned_parser() -> argparse.ArgumentParser:
 def run_learned(argv: list[str]) -> int:
     """Entry of ``unograsp train learned ARGS``: the learned reasoner's own flags (:func:`learned_parser`)."""
     from unograsp.errors import check_folder, writable_file
+    from unograsp.runs import check_disjoint
     from unograsp.train.learned import TrainOptions, train
 
     p = learned_parser()
@@ -151,8 +154,20 @@ def run_learned(argv: list[str]) -> int:
     if args.max_views is not None and args.max_views < 1:
         raise UsageError(f"--max-views {args.max_views}: must be 1 or more")
     check_folder(args.bench, "--bench")
+    check_disjoint([("--out", args.out)], [("--bench", args.bench)])
     writable_file(args.out, "--out")
-    summary = train(TrainOptions(**vars(args)), argv)
+    try:
+        summary = train(TrainOptions(**vars(args)), argv)
+    except OSError as exc:
+        from unograsp.runs import NO_SPACE
+
+        if exc.errno not in NO_SPACE:
+            raise
+        # Training keeps no partial state: say what is true (the old file stands, a rerun trains again).
+        old = "the model file there is unchanged" if Path(args.out).exists() else "no model file was written"
+        sys.stderr.write(f"unograsp train: error: no space to write --out {args.out} ({exc.strerror}); {old}; "
+                         "free some space and rerun the same command to train again\n")
+        return 1
     print(json.dumps({k: summary[k] for k in ("train_pairs", "val_pairs", "calibration", "edge_threshold",
                                               "val_balanced_sr_f1", "val_edges_calibrated")}, default=str))
     return 0

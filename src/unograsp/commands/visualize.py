@@ -34,7 +34,9 @@ def run(args: argparse.Namespace) -> int:
     if not dirs:
         raise UsageError(f"--scenes {root}: no complete scene folders (made by unograsp generate)")
     from unograsp.errors import writable_folder
+    from unograsp.runs import check_disjoint
 
+    check_disjoint([("--out", args.out)], [("--scenes", root)])
     out = writable_folder(args.out, "--out")
     written, problems = save_examples(dirs[:args.n], out, args.object)
     for p in problems:

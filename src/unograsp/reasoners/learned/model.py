@@ -172,7 +172,10 @@ class LearnedModel:
         return {**body, "sha256": _digest(body)}
 
     def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.to_json(), separators=(",", ":")) + "\n", encoding="utf-8")
+        """Write the model file whole or not at all: a full disk leaves the earlier file at ``path`` as it was."""
+        from unograsp.runs import write_text_atomic
+
+        write_text_atomic(path, json.dumps(self.to_json(), separators=(",", ":")) + "\n")
 
 
 def _digest(body: dict[str, Any]) -> str:

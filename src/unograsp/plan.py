@@ -302,12 +302,12 @@ def render_plan(rgb: np.ndarray, masks: np.ndarray, target: int, remove_next: li
 
 def draw_plan(rgb: np.ndarray, masks: np.ndarray, plan: dict[str, Any], out: str) -> None:
     """Write the plan drawn over the image (see :func:`render_plan`) to ``out``."""
-    import cv2
+    from unograsp.runs import write_image_atomic
 
     img = render_plan(rgb, masks, plan["target"]["id"], [o["id"] for o in plan["remove_next"]], plan["paths"])
     try:
-        ok = cv2.imwrite(out, img)
-    except cv2.error:
+        ok = write_image_atomic(out, img)
+    except OSError:
         ok = False
     if not ok:
         raise UsageError(f"--image {out}: could not write (use a .png or .jpg name in a writable folder)")

@@ -340,6 +340,37 @@ def write_json_atomic(path: str | os.PathLike, value: Any, **dump: Any) -> None:
     write_text_atomic(path, json.dumps(value, default=str, **dump) + "\n")
 
 
+def write_image_atomic(path: str | os.PathLike, image: Any, durable: bool = True) -> bool:
+    """Encode ``image`` (OpenCV's BGR order) by the file name's extension and write it atomically.
+
+    Returns False when OpenCV cannot encode it under that extension (the
+    caller names the flag); a failed write raises OSError as any write does.
+    """
+    import cv2
+    import numpy as np
+
+    suffix = Path(path).suffix.lower() or ".png"
+    try:
+        ok, buf = cv2.imencode(suffix, np.ascontiguousarray(image))
+    except cv2.error:
+        ok = False
+    if not ok:
+        return False
+    write_bytes_atomic(path, buf.tobytes(), durable=durable)
+    return True
+
+
+def write_npy_atomic(path: str | os.PathLike, array: Any) -> None:
+    """:func:`write_bytes_atomic` for a ``.npy`` array (no pickles)."""
+    import io
+
+    import numpy as np
+
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(array), allow_pickle=False)
+    write_bytes_atomic(path, buf.getvalue())
+
+
 def png_ok(path: str | os.PathLike) -> bool:
     """Whether a file is a whole PNG: its signature first and its IEND chunk last (a cut-short write fails)."""
     try:

@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from unograsp.runs import write_bytes_atomic, write_text_atomic
+
 FORMAT_VERSION = "unograsp-scene/1"
 DEPTH_SCALE_M = 1e-4  # 0.1 mm per unit: a uint16 PNG then spans 0..6.55 m
 DONE_MARKER = "DONE"
@@ -341,7 +343,7 @@ def encode_png(array: np.ndarray) -> bytes:
 def _write_png(path: Path, array: np.ndarray) -> None:
     data = encode_png(array)
     try:
-        path.write_bytes(data)
+        write_bytes_atomic(path, data, durable=False)  # a killed run leaves no part of an image
     except OSError as exc:
         err = OSError(f"could not write {path}")
         err.errno, err.filename = exc.errno, str(path)  # a full disk stays recognisable as one
@@ -533,8 +535,8 @@ def save_scene(scene: Scene, directory: str | os.PathLike) -> Path:
         "meta": scene.meta,
         "views": views_meta,
     }
-    (d / "scene.json").write_text(json.dumps(meta, indent=1, sort_keys=True, default=_json_default))
-    (d / DONE_MARKER).write_text("")
+    write_text_atomic(d / "scene.json", json.dumps(meta, indent=1, sort_keys=True, default=_json_default))
+    write_text_atomic(d / DONE_MARKER, "")
     return d
 
 

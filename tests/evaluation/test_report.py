@@ -161,9 +161,9 @@ def test_an_earlier_report_is_replaced_not_mixed(runs, tmp_path):
 
 @pytest.mark.parametrize("make_out, needle", [
     # the bench folder itself
-    (lambda b, t: b, "bench folder"),
+    (lambda b, t: b, "is --bench"),
     # a folder holding the bench
-    (lambda b, t: b.parent, "holding the bench"),
+    (lambda b, t: b.parent, "holds --bench"),
     # a non-empty folder that holds no report
     (lambda b, t: _touch_in(t / "busy", "notes.txt"), "not empty"),
     # a file where the folder belongs

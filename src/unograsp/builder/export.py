@@ -84,7 +84,9 @@ def export(bench: str | Path, out: str | Path | None = None) -> Path:
         if parts:
             card += [f"- config_name: {config}", "  data_files:", *parts]
     card += ["---", "", "UNOBench built by unograsp (`unograsp build --hf-export`).", ""]
-    (out / "README.md").write_text("\n".join(card))
+    from unograsp.runs import write_text_atomic
+
+    write_text_atomic(out / "README.md", "\n".join(card))
     return out
 
 

@@ -115,7 +115,10 @@ def run(args: argparse.Namespace) -> int:
                     *[a for p in pred_files for a in ("--pred", str(p))]])
     images = _plan_images(console, bench, args.split, report)
     table = summary_table(results)
-    (report / "summary.md").write_text(
+    from unograsp.runs import write_text_atomic
+
+    write_text_atomic(
+        report / "summary.md",
         f"# unograsp demo\n\n{args.scenes} generated scenes, seed {args.seed}, split `{args.split}`. "
         "SR-F1 in percent per difficulty group.\n\n" + table + "\n\n"
         + "".join(f"![plan]({p.name})\n" for p in images)

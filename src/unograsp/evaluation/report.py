@@ -39,7 +39,7 @@ from unograsp.difficulty import LEVELS as GROUPS
 from unograsp.evaluation.format import NO_RELATIONS
 from unograsp.evaluation.format import pct as _pct
 from unograsp.evaluation.metrics import METRICS as _SHOWN
-from unograsp.runs import write_json_atomic, write_text_atomic
+from unograsp.runs import write_image_atomic, write_json_atomic, write_text_atomic
 
 
 @dataclass
@@ -122,7 +122,6 @@ def pick_examples(per_query: list[dict], n: int) -> list[dict]:
 
 def draw_example(bench, query: dict, out: Path) -> None:
     """GT plan (left) beside the predicted plan (right) over the query's image."""
-    import cv2
     import numpy as np
 
     from unograsp.plan import render_plan
@@ -136,7 +135,7 @@ def draw_example(bench, query: dict, out: Path) -> None:
     right = render_plan(rgb, masks, t, [i for i in pred_tops if i != t], query["paths"] or [],
                         title=f"predicted: {pred_tops}  SR-F1 {100 * query['SR-F1']:.0f}")
     gap = np.full((left.shape[0], 6, 3), 255, dtype=np.uint8)
-    if not cv2.imwrite(str(out), np.hstack([left, gap, right])):
+    if not write_image_atomic(out, np.hstack([left, gap, right]), durable=False):
         raise UsageError(f"--out {out.parent}: could not write {out.name}")
 
 

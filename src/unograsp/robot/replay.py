@@ -34,6 +34,7 @@ import numpy as np
 
 from unograsp.errors import UsageError
 from unograsp.robot.interface import Observation, Outcome
+from unograsp.runs import write_npy_atomic, write_text_atomic
 
 EPISODE_FORMAT = "unograsp-episode/1"
 EXECUTIONS = "executions.jsonl"
@@ -289,9 +290,9 @@ class Recorder:
         (self.folder / "DONE").unlink(missing_ok=True)  # save_scene writes it again, last
         for v, depth in views:
             if depth is not None:
-                np.save(self.folder / v.meta["depth_m"], np.asarray(depth, dtype=np.float32), allow_pickle=False)
+                write_npy_atomic(self.folder / v.meta["depth_m"], np.asarray(depth, dtype=np.float32))
         rows = [{"state": list(s), "object": o, "outcome": out}
                 for (s, o), out in sorted(self.executions.items(), key=lambda kv: (len(kv[0][0]), kv[0]))]
-        (self.folder / EXECUTIONS).write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+        write_text_atomic(self.folder / EXECUTIONS, "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
         save_scene(scene, self.folder)  # its DONE marker last: a folder cut short is not taken for an episode
         return self.folder

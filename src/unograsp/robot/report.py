@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from unograsp.errors import UsageError
-from unograsp.runs import write_text_atomic
+from unograsp.runs import write_image_atomic, write_text_atomic
 
 
 def _strip(frames: list[Path], height: int = 160) -> np.ndarray | None:
@@ -60,8 +60,6 @@ def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
     Raises:
         UsageError: a folder without results.json.
     """
-    import cv2
-
     from unograsp.robot.results import markdown_table, table_rows
 
     parts, md, written = ["<h1>Robot (simulation)</h1>"], [], []
@@ -89,7 +87,7 @@ def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
             if strip is None:
                 continue
             fname = f"run{k}_{sid}_{name}.png".replace(":", "_")
-            cv2.imwrite(str(out / "robot" / fname), strip)
+            write_image_atomic(out / "robot" / fname, strip, durable=False)
             written.append(f"robot/{fname}")
             parts.append(f"<p>{html.escape(sid)} · {html.escape(name)}</p><img src='robot/{html.escape(fname)}'>")
     write_text_atomic(out / "robot" / "robot.md", "\n".join(md))

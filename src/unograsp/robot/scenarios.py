@@ -266,5 +266,7 @@ def write_replay_suite(suite: dict, record_dir: Path) -> Path:
     out = {**{k: v for k, v in suite.items() if k != "scenarios"}, "scenes": str(record_dir.resolve()),
            "recorded_from": suite.get("scenes"), "scenarios": scenarios}
     path = record_dir / "suite.json"
-    path.write_text(json.dumps(out, indent=1) + "\n")
+    from unograsp.runs import write_json_atomic
+
+    write_json_atomic(path, out)
     return path

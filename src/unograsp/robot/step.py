@@ -90,7 +90,9 @@ class StepBench:
             t = time.perf_counter()
             path.parent.mkdir(parents=True, exist_ok=True)
             som = rel.startswith("images_som")
-            path.write_bytes(encode_png(self.image(IMAGE_ID, som=som)))
+            from unograsp.runs import write_bytes_atomic
+
+            write_bytes_atomic(path, encode_png(self.image(IMAGE_ID, som=som)), durable=False)
             self.seconds_written += time.perf_counter() - t  # the loop counts it as observing, not reasoning
         return path
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from unograsp.errors import require
+from unograsp.runs import write_text_atomic
 from unograsp.train import data as datamod
 
 
@@ -66,13 +67,11 @@ def evaluate_model(model, processor, cfg: dict[str, Any]) -> dict[str, Any]:
     out = Path(cfg["output_dir"])
     pred_path = out / f"predictions_{split}_{setting}.jsonl"
     preds = []
-    with pred_path.open("w", encoding="utf-8") as f:
-        for i, (row, text) in enumerate(zip(rows, texts)):
-            text = to_original(text, row["point_scale"])  # original pixels, as every reasoner reports them
-            rec = {"index": i, "image": str(Path(row["image"]).relative_to(bench)), "image_id": row["image_id"],
-                   "query_object": row["query_object"], "human": row["prompt"][1]["content"], "model_output": text}
-            preds.append(rec)
-            f.write(json.dumps(rec) + "\n")
+    for i, (row, text) in enumerate(zip(rows, texts)):
+        text = to_original(text, row["point_scale"])  # original pixels, as every reasoner reports them
+        preds.append({"index": i, "image": str(Path(row["image"]).relative_to(bench)), "image_id": row["image_id"],
+                      "query_object": row["query_object"], "human": row["prompt"][1]["content"], "model_output": text})
+    write_text_atomic(pred_path, "".join(json.dumps(rec) + "\n" for rec in preds))
     gt_rows = UnoBench(bench).gt(split)
     if cfg.get("eval_limit") is not None:
         # A partial run is scored on the queries it asked, so strict coverage stays meaningful.
@@ -85,9 +84,8 @@ def evaluate_model(model, processor, cfg: dict[str, Any]) -> dict[str, Any]:
         # The same files `unograsp eval --json` and `--per-query` write.
         queries = scores.pop("queries")
         stem = out / f"eval_{split}_{setting}_{protocol}"
-        stem.with_suffix(".json").write_text(json.dumps(scores, indent=2), encoding="utf-8")
-        stem.with_name(stem.name + "_per_query.jsonl").write_text(
-            "".join(json.dumps(q) + "\n" for q in queries), encoding="utf-8")
+        write_text_atomic(stem.with_suffix(".json"), json.dumps(scores, indent=2))
+        write_text_atomic(stem.with_name(stem.name + "_per_query.jsonl"), "".join(json.dumps(q) + "\n" for q in queries))
         result[protocol] = scores
     return result
 

@@ -139,8 +139,10 @@ def write_record(mode: str, cfg: dict[str, Any], output_dir: str | Path, argv: l
     out.mkdir(parents=True, exist_ok=True)
     path = out / RECORD_NAME
     record = {"mode": mode, "config": cfg, "versions": versions(), "argv": argv or []}
-    path.write_text(json.dumps(record, indent=2, default=str), encoding="utf-8")
-    (out / f"resolved_{mode}.yaml").write_text(_yaml(cfg), encoding="utf-8")
+    from unograsp.runs import write_text_atomic
+
+    write_text_atomic(path, json.dumps(record, indent=2, default=str))
+    write_text_atomic(out / f"resolved_{mode}.yaml", _yaml(cfg))
     return path
 
 

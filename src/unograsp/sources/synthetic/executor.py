@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterable
 from functools import partial
 from pathlib import Path
 
+from unograsp.runs import write_bytes_atomic
 from unograsp.scene import DONE_MARKER, save_scene
 
 from .generate import SceneGenerationError, SceneGenerator, scene_id
@@ -146,8 +147,8 @@ def _write_files(out: Path, index: int, files: dict[str, bytes]) -> None:
     d.mkdir(parents=True, exist_ok=True)
     (d / DONE_MARKER).unlink(missing_ok=True)
     for name, data in files.items():
-        (d / name).write_bytes(data)
-    (d / DONE_MARKER).write_text("")  # last, as save_scene does
+        write_bytes_atomic(d / name, data, durable=False)
+    write_bytes_atomic(d / DONE_MARKER, b"")  # last, as save_scene does
 
 
 def run_ray(cfg: GenConfig, indices: Iterable[int], out: str | os.PathLike, workers: int,

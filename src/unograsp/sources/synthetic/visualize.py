@@ -79,9 +79,9 @@ def amodal_overlay(view: View, obj_id: int) -> np.ndarray:
 
 
 def _write(path: Path, rgb: np.ndarray) -> None:
-    import cv2
+    from unograsp.runs import write_image_atomic
 
-    if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[:, :, ::-1])):
+    if not write_image_atomic(path, rgb[:, :, ::-1], durable=False):
         raise UsageError(f"--out: could not write {path}")
 
 

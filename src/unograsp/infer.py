@@ -8,7 +8,9 @@ fsynced, so a restart of the same command (even after ``kill -9``) skips
 what is done, drops a torn last line, and never duplicates a record. A
 request its reasoner cannot answer becomes a record with an empty output and
 an ``error`` field, counted in the summary. The resolved configuration and
-package versions go to PRED.config.json beside the predictions. The command
+package versions go to PRED.config.json beside the predictions, and the
+content digest of every per-image file a query read to PRED.digests.jsonl
+(rechecked on resume, so an image rewritten at the same size is found). The command
 is :mod:`unograsp.commands.infer`; :func:`predict` is its run.
 """
 
@@ -24,7 +26,7 @@ from unograsp.progress import progress_bar
 from unograsp.reasoners.base import Request
 from unograsp.reasoners.failures import FailedOutput, RunAborted
 from unograsp.runs import (JsonlLog, check_resume, file_digest, fingerprint, inside, listing_digest, read_identity,
-                           write_json_atomic)
+                           settings_identity, write_json_atomic)
 from unograsp.versions import versions
 
 _VERSIONED = ("unograsp", "numpy", "opencv-python-headless", "torch", "transformers", "qwen-vl-utils",
@@ -65,6 +67,75 @@ def _accept_record(rec: dict) -> dict | None:
 def config_path(out: Path) -> Path:
     return out.with_name(out.name[:-len(".jsonl")] + ".config.json" if out.name.endswith(".jsonl")
                          else out.name + ".config.json")
+
+
+def digests_path(out: Path) -> Path:
+    """PRED.digests.jsonl: the content digest of every per-image file, recorded when a query first used it."""
+    stem = out.name[:-len(".jsonl")] if out.name.endswith(".jsonl") else out.name
+    return out.with_name(stem + ".digests.jsonl")
+
+
+class InputDigests:
+    """The SHA-256 of each per-image file a run used, kept beside its predictions and rechecked on resume.
+
+    The run's identity holds the names and sizes of the per-image files
+    (hashing thousands of images at every start would cost more than many
+    runs); this log holds their content, hashed once when a query first
+    reads them, so a file rewritten at the same size is found on resume.
+    """
+
+    def __init__(self, path: Path, root: Path) -> None:
+        def accept(rec: dict) -> dict | None:
+            ok = isinstance(rec.get("file"), str) and isinstance(rec.get("sha256"), str)
+            return rec if ok else None
+
+        self.root = Path(root)
+        self.log = JsonlLog(path, accept=accept)
+        self.known = {r["file"]: r["sha256"] for r in self.log.records}
+
+    def files(self, record: dict) -> list[str]:
+        """The files (relative to the bench) a query reads: its image and its view's per-image files."""
+        from unograsp.unobench import layout
+
+        images = record.get("image") or []
+        rels = [r for r in (images if isinstance(images, list) else [images]) if isinstance(r, str)]
+        iid = int(record["image_id"])
+        for folder in layout.IMAGE_FOLDERS:
+            rel = layout.image_file(folder, iid)
+            if rel not in rels and (self.root / rel).is_file():
+                rels.append(rel)
+        return rels
+
+    def note(self, record: dict) -> None:
+        """Hash and log the files of ``record`` that no earlier query of this run used."""
+        for rel in self.files(record):
+            if rel not in self.known:
+                self.known[rel] = file_digest(self.root / rel)
+                self.log.append({"file": rel, "sha256": self.known[rel]})
+
+    def check(self, reused: list[dict], where: str) -> None:
+        """Refuse a resume when a file that a reused query read has other content now.
+
+        Files of reused queries from a run that kept no digests are hashed now (trusted from here on).
+
+        Raises:
+            UsageError: naming the first file that changed.
+        """
+        seen: set[str] = set()
+        for record in reused:
+            for rel in self.files(record):
+                if rel in seen:
+                    continue
+                seen.add(rel)
+                if rel not in self.known:
+                    self.note(record)
+                    continue
+                p = self.root / rel
+                now = file_digest(p) if p.is_file() else None
+                if now != self.known[rel]:
+                    raise UsageError(f"{where} was made from other per-image files: {rel} "
+                                     f"{'is gone' if now is None else 'has other content'} since a query used it; "
+                                     "rerun on the same bench, use another --out, or pass --restart")
 
 
 # ----------------------------------------------------------------- requests
@@ -167,9 +238,9 @@ def check_record(rec: dict, path: str, n: int, root: Any = None) -> None:
 
 
 # Reasoner settings that change how answers are fetched, not what they are.
-# (base_url too: a server that comes back at another address serves the same model, which is kept.)
-_NOT_IN_IDENTITY = frozenset({"rpm", "retries", "concurrency", "timeout", "base_delay", "cache_path", "api_key_env",
-                              "base_url"})
+# How fast and how often it asks, not what: a server's address is part of the identity (normalised), since
+# two servers may serve different models under one name.
+_NOT_IN_IDENTITY = frozenset({"rpm", "retries", "concurrency", "timeout", "base_delay", "cache_path", "api_key_env"})
 
 
 def run_identity(bench: str | Path, split: str, setting: str, reasoner: str, settings: dict[str, Any],
@@ -192,7 +263,7 @@ def run_identity(bench: str | Path, split: str, setting: str, reasoner: str, set
     inputs["per-image files"] = listing_digest(root, layout.IMAGE_FOLDERS)
     return fingerprint(command="infer", bench_files=inputs, split=split, setting=setting,
                        reasoner=reasoner, icl=icl, icl_split=icl_split if icl else None,
-                       reasoner_settings={k: v for k, v in settings.items() if k not in _NOT_IN_IDENTITY})
+                       reasoner_settings=settings_identity(settings, _NOT_IN_IDENTITY))
 
 
 def predict(out: Path, bench: Any, records: list[dict], reasoner: Any, settings: dict, identity: dict, *,
@@ -223,6 +294,7 @@ def predict(out: Path, bench: Any, records: list[dict], reasoner: Any, settings:
     cfg_file = config_path(out)
     if restart:
         out.unlink(missing_ok=True)
+        digests_path(out).unlink(missing_ok=True)
     elif out.exists() and out.stat().st_size:
         stored = read_identity(cfg_file)
         if stored is None:
@@ -234,6 +306,8 @@ def predict(out: Path, bench: Any, records: list[dict], reasoner: Any, settings:
     if retry_failed and any("error" in r for r in done.values()):
         done = {i: r for i, r in done.items() if "error" not in r}
         damaged = True
+    digests = InputDigests(digests_path(out), Path(bench.root))
+    digests.check([records[i] for i in sorted(done) if i < len(records)], str(out))
     log = JsonlLog(out)
     if damaged:  # without the damaged lines (and failures being redone); their queries run again
         log.rewrite([done[i] for i in sorted(done)])
@@ -257,11 +331,12 @@ def predict(out: Path, bench: Any, records: list[dict], reasoner: Any, settings:
     last = _LastImage()
     aborted, last_error = None, None
     try:
-        with log, progress_bar(len(records), disable=not progress, label="infer", completed=len(done)) as advance:
+        with log, digests.log, progress_bar(len(records), disable=not progress, label="infer", completed=len(done)) as advance:
             for start in range(0, len(pending), batch_size):
                 chunk = pending[start:start + batch_size]
                 batch = []
                 for i, rec in chunk:
+                    digests.note(rec)  # before the answer is kept: a resume can always recheck it
                     batch.append(build_request(bench, rec, setting, inputs, last))
                 for (i, rec), req, (text, error) in zip(chunk, batch, _answer_batch(reasoner, batch)):
                     record = {"index": i, "image": rec.get("image"), "image_id": int(rec["image_id"]),

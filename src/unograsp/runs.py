@@ -181,6 +181,51 @@ def value_digest(value: Any) -> str:
     return hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()
 
 
+def normal_url(url: Any) -> Any:
+    """A server URL in one spelling: scheme and host in lower case, a default port and trailing slashes dropped.
+
+    Different hosts stay different (``127.0.0.1`` is not ``localhost``: who
+    answers there is another question), so two servers never share a run.
+    """
+    from urllib.parse import urlsplit, urlunsplit
+
+    if not isinstance(url, str):
+        return url
+    try:
+        u = urlsplit(url.strip())
+        port = u.port
+    except ValueError:
+        return url.strip()
+    host = (u.hostname or "").lower()
+    if ":" in host:  # an IPv6 address keeps its brackets
+        host = f"[{host}]"
+    scheme = u.scheme.lower()
+    if port is not None and (scheme, port) not in (("http", 80), ("https", 443)):
+        host = f"{host}:{port}"
+    return urlunsplit((scheme, host, u.path.rstrip("/"), u.query, ""))
+
+
+def settings_identity(settings: dict[str, Any], leave_out: Iterable[str] = ()) -> dict[str, Any]:
+    """The part of a reasoner's settings that its answers depend on, for a run's identity.
+
+    Keys in ``leave_out`` (rates, retries, key names) go; ``base_url`` is
+    normalised (:func:`normal_url`); a ``model`` that is a file on this
+    machine is recorded with its SHA-256, so a model file replaced at the
+    same path is another run.
+    """
+    skip = set(leave_out)
+    out: dict[str, Any] = {}
+    for key, value in sorted(settings.items()):
+        if key in skip:
+            continue
+        if key == "base_url":
+            value = normal_url(value)
+        elif key == "model" and isinstance(value, str) and value and Path(value).is_file():
+            value = {"path": value, "sha256": file_digest(value)}
+        out[key] = value
+    return out
+
+
 def fingerprint(**parts: Any) -> dict[str, Any]:
     """A run's identity: the given parts (JSON values, digests of inputs) and the package version."""
     from unograsp import __version__

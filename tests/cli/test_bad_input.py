@@ -289,6 +289,15 @@ CASES = [
     Case("train learned --out an existing model on a full disk",
          ("train", "learned", "--bench", "{d}/bench", "--out", "{d}/model-old.json", "--trees", "5", "--quiet"),
          code=1, fsize=1024, err_has="unchanged", unchanged="{d}/model-old.json"),
+    # --- item 2: a resume checks the content of what it reuses, not only names and sizes
+    Case("infer resume after an instance map was rewritten at the same size",
+         ("infer", "--bench", "{d}/bench-same", "--setting", "som", "--no-progress", "--out", "{d}/p-same.jsonl"),
+         err_has="has other content", unchanged="{d}/p-same.jsonl"),
+    # the learned model file replaced at the same path: other answers, so another run
+    Case("robot run resume after the --model file was replaced",
+         ("robot", "run", "--suite", "{d}/suites/ok.json", "--reasoner", "learned", "--model", "{d}/model-a.json",
+          "--quiet", "--no-images", "--limit", "1", "--out", "{d}/r-model"), err_has="reasoners",
+         unchanged="{d}/r-model/results.json"),
     # --- item 11: predictions of the other setting are named, not scored 0
     Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
                                                      "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),
@@ -473,6 +482,23 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     _edit_json(suites / "edited.json", suites / "edited.json", lambda s: s["scenarios"][0].update(prompt="grasp it"))
     meta = d / "rs-done-b" / s0["scene"] / "scene.json"
     _edit_json(meta, meta, lambda m: m.update(note="edited after the run"))
+    # a run whose instance map is then rewritten at the same size (names and sizes cannot tell)
+    shutil.copytree(bench, d / "bench-same")
+    assert cli.main(["infer", "--bench", str(d / "bench-same"), "--setting", "som", *quiet,
+                     "--out", str(d / "p-same.jsonl")]) == 0
+    used = json.loads((d / "p-same.jsonl").read_text().splitlines()[0])["image_id"]
+    imap = d / "bench-same" / "annotations" / f"image_{used:06d}.npy"
+    arr = np.load(imap)
+    arr[0, 0] = (arr[0, 0] + 1) % (arr.max() + 1)
+    np.save(imap, arr)
+    # a robot run with a learned model file, which is then replaced by another model at the same path
+    assert cli.main(["train", "learned", "--bench", str(bench), "--out", str(d / "model-a.json"), "--trees", "5",
+                     "--quiet"]) == 0
+    _cli_ok("robot", "run", "--suite", str(suites / "ok.json"), "--reasoner", "learned", "--model",
+            str(d / "model-a.json"), "--quiet", "--no-images", "--limit", "1", "--out", str(d / "r-model"))
+    from unograsp.reasoners.learned.model import DEFAULT_MODEL
+
+    shutil.copy(DEFAULT_MODEL, d / "model-a.json")
     (d / "r-badcfg").mkdir()
     (d / "r-badcfg" / "run_config.json").write_text("{garbage")
     (d / "r-badres").mkdir()

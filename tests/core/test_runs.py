@@ -20,8 +20,8 @@ import pytest
 
 from unograsp import cli
 from unograsp.errors import UsageError
-from unograsp.runs import (JsonlLog, OutputLock, check_resume, differences, fingerprint, inside, png_ok, safe_name,
-                           write_bytes_atomic)
+from unograsp.runs import (JsonlLog, OutputLock, check_disjoint, check_resume, differences, fingerprint, inside,
+                           normal_url, png_ok, safe_name, settings_identity, write_bytes_atomic)
 
 from support import drawn_bench
 
@@ -124,6 +124,63 @@ def test_png_ok_spots_a_cut_short_png(tmp_path, cut, ok):
     data = encode_png(np.zeros((8, 8, 3), np.uint8))
     (tmp_path / "x.png").write_bytes(data if cut is None else data[:cut])
     assert png_ok(tmp_path / "x.png") is ok
+
+
+@pytest.mark.parametrize("a, b, same", [
+    # case and a trailing slash are spelling, not another server
+    ("HTTP://LocalHost:8000/v1/", "http://localhost:8000/v1", True),
+    # the scheme's default port is the same port
+    ("http://example.org:80/v1", "http://example.org/v1", True),
+    ("https://example.org:443", "https://example.org/", True),
+    # another host is another server, even if it is this machine under another name
+    ("http://127.0.0.1:8000/v1", "http://localhost:8000/v1", False),
+    # another port, another path, another scheme
+    ("http://localhost:8000/v1", "http://localhost:8001/v1", False),
+    ("http://localhost:8000/v1", "http://localhost:8000/v2", False),
+    ("http://localhost:8000/v1", "https://localhost:8000/v1", False),
+    # IPv6 literals keep their brackets
+    ("http://[::1]:8000/v1/", "http://[::1]:8000/v1", True),
+])
+def test_normal_url(a, b, same):
+    assert (normal_url(a) == normal_url(b)) is same
+
+
+@pytest.mark.parametrize("out, inp, refused", [
+    # the same file, by name and through a symbolic link
+    ("p.jsonl", "p.jsonl", True),
+    ("link.jsonl", "p.jsonl", True),
+    # a hard link is the same file under another name
+    ("hard.jsonl", "p.jsonl", True),
+    # a file inside an input folder, and a folder holding an input
+    ("bench/new.json", "bench", True),
+    (".", "p.jsonl", True),
+    # a sibling is fine
+    ("q.jsonl", "p.jsonl", False),
+    ("bench2", "bench", False),
+])
+def test_check_disjoint(tmp_path, monkeypatch, out, inp, refused):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "p.jsonl").write_text("{}\n")
+    (tmp_path / "bench").mkdir()
+    (tmp_path / "link.jsonl").symlink_to(tmp_path / "p.jsonl")
+    os.link(tmp_path / "p.jsonl", tmp_path / "hard.jsonl")
+    if refused:
+        with pytest.raises(UsageError, match="--in"):
+            check_disjoint([("--out", out)], [("--in", inp)])
+    else:
+        check_disjoint([("--out", out)], [("--in", inp)])
+
+
+def test_settings_identity_hashes_a_model_file_and_normalises_the_url(tmp_path):
+    model = tmp_path / "m.json"
+    model.write_text("one")
+    a = settings_identity({"model": str(model), "base_url": "http://LOCALHOST/v1/", "rpm": 5}, ["rpm"])
+    model.write_text("two")  # the same path, other content: another identity
+    b = settings_identity({"model": str(model), "base_url": "http://localhost/v1"}, ["rpm"])
+    assert a["base_url"] == b["base_url"] and "rpm" not in a
+    assert a["model"]["path"] == b["model"]["path"] and a["model"]["sha256"] != b["model"]["sha256"]
+    # a model id that is no file stays as given
+    assert settings_identity({"model": "gpt-x"})["model"] == "gpt-x"
 
 
 @pytest.mark.parametrize("old, new, diff", [

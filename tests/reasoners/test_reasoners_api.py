@@ -70,6 +70,23 @@ def test_openai_request_shape_cache_and_retries(bench, tmp_path):
         assert srv.requests[-1][1]["temperature"] == 0.7
 
 
+@pytest.mark.parametrize("spelling, code", [
+    # the same server spelled otherwise (case, a trailing slash) resumes
+    ("HTTP://127.0.0.1:{port}/v1/", 0),
+    # another host name, even for this machine, is another server: refused
+    ("http://localhost:{port}/v1", 2),
+])
+def test_a_resume_against_another_server_is_refused(bench, tmp_path, capsys, spelling, code):
+    with FakeServer(openai_reply(SOM_ANSWER)) as srv:
+        args = ["--setting", "som", "--reasoner", "openai", "--model", "m"]
+        assert _infer(bench, tmp_path / "p.jsonl", *args, "--base-url", srv.url + "/v1", "--limit", "1") == 0
+        port = srv.url.rsplit(":", 1)[1]
+        capsys.readouterr()
+        assert _infer(bench, tmp_path / "p.jsonl", *args, "--base-url", spelling.format(port=port)) == code
+    if code:
+        assert "base_url" in capsys.readouterr().err
+
+
 def test_openai_gives_up_after_retries_and_records_a_failure(bench, tmp_path):
     # a server that keeps failing: each query becomes a counted failure, nothing crashes, and a run
     # where every record failed exits 1 (it answered nothing)

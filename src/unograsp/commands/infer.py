@@ -48,8 +48,10 @@ def check_options(args: argparse.Namespace) -> None:
             raise UsageError(f"{flag} {value}: must be {low} or more")
     reasoner_flags.check_flags(args)
     out = Path(args.out)
-    check_disjoint([("--out", out), ("--out's configuration file", out.with_name(out.stem + ".config.json")),
-                    ("--cache", None if args.no_cache else args.cache)],
+    from unograsp.infer import config_path, digests_path
+
+    check_disjoint([("--out", out), ("--out's configuration file", config_path(out)),
+                    ("--out's digest file", digests_path(out)), ("--cache", None if args.no_cache else args.cache)],
                    [("--bench", args.bench), *reasoner_flags.input_paths(args)])
     writable_file(args.out, "--out")
     if args.cache and not args.no_cache:

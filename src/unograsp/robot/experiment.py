@@ -16,8 +16,8 @@ from pathlib import Path
 
 from unograsp.errors import UsageError
 from unograsp.progress import progress_bar
-from unograsp.runs import (check_resume, file_digest, fingerprint, folder_digest, read_identity, write_json_atomic,
-                           write_text_atomic)
+from unograsp.runs import (check_resume, file_digest, fingerprint, folder_digest, read_identity, settings_identity,
+                           write_json_atomic, write_text_atomic)
 
 
 def print_suite(suite: dict, out: Path, n: int) -> None:
@@ -42,7 +42,7 @@ def _lv(counts: dict) -> str:
 
 
 # Reasoner flags that change how answers are fetched, not what they are.
-_NOT_IN_IDENTITY = ("api_key_env", "rpm", "retries", "base_url")  # the server's address: the model is kept
+_NOT_IN_IDENTITY = ("api_key_env", "rpm", "retries")  # how it asks; the server (base_url) is part of the run
 
 
 def identity(specs: list, suite_path: Path, root: str, scene_names: list[str], *, mode: str, executor: str, arm: str,
@@ -61,8 +61,8 @@ def identity(specs: list, suite_path: Path, root: str, scene_names: list[str], *
         files = sorted(p for p in bench.glob(f"{icl_split}_*") if p.is_file())
         icl = {"split": icl_split, "files": {p.name: file_digest(p) for p in files}}
     return fingerprint(command="robot run", suite=file_digest(suite_path), scenes=scenes,
-                       reasoners=[{"name": s.name, "settings": {k: v for k, v in sorted(s.given.items())
-                                                                if k not in _NOT_IN_IDENTITY}} for s in specs],
+                       reasoners=[{"name": s.name, "settings": settings_identity(s.given, _NOT_IN_IDENTITY)}
+                                  for s in specs],
                        mode=mode, executor=executor, arm=arm, robot=robot, operator=operator,
                        setting=setting, seed=seed, images=images, icl=icl,
                        truth=truth, min_overlap=min_overlap, seeds=seeds, defer_below=defer_below)

@@ -219,10 +219,11 @@ def bench(tmp_path_factory):
     return drawn_bench(tmp_path_factory.mktemp("runsbench"), 6, (3, 5), (80, 100))
 
 
-@pytest.mark.parametrize("kind", ["infer", "folder"])
+# infer on its prediction file; generate on its scene folder (as a second `generate --resume` would); a bare folder
+@pytest.mark.parametrize("kind", ["infer", "generate", "folder"])
 def test_a_second_writer_is_refused_naming_the_holder(bench, tmp_path, capsys, kind):
     out = tmp_path / ("p.jsonl" if kind == "infer" else "run")
-    if kind == "folder":
+    if kind != "infer":
         out.mkdir()
     holder = _holder(out)
     try:
@@ -231,6 +232,12 @@ def test_a_second_writer_is_refused_naming_the_holder(bench, tmp_path, capsys, k
             err = capsys.readouterr().err
             assert code == 2 and f"pid {holder.pid}" in err and len(err.strip().splitlines()) == 1
             assert not out.exists()  # refused before it wrote anything
+        elif kind == "generate":  # in a child: the generator would load GL into this process otherwise
+            proc = subprocess.run([sys.executable, "-m", "unograsp.cli", "generate", "--out", str(out), "--scenes", "1",
+                                   "--size", "64x64", "--objects", "2-3", "--views", "top", "--quiet", "--resume"],
+                                  capture_output=True, text=True, env=dict(os.environ, PYTHONPATH=str(SRC)))
+            assert proc.returncode == 2 and f"pid {holder.pid}" in proc.stderr, proc.stderr
+            assert [p.name for p in out.iterdir()] == [".unograsp.lock"]  # nothing made beside the holder's lock
         else:
             with pytest.raises(UsageError, match=f"pid {holder.pid}"):
                 OutputLock(out).acquire()

@@ -87,10 +87,20 @@ def _validate(args: argparse.Namespace) -> tuple:
 def run(args: argparse.Namespace) -> int:
     from unograsp.sources.synthetic.runner import generate
 
+    from unograsp.runs import OutputLock
+
     cfg, out = _validate(args)
     if args.resume and args.restart:
         raise UsageError("--resume and --restart: choose one")
-    return generate(cfg, out, args.start, args.scenes, workers=args.workers, backend=args.backend,
-                    ray_address=args.ray_address, resume=args.resume, restart=args.restart, quiet=args.quiet,
-                    assets_given=args.assets is not None,
-                    options={k: v for k, v in vars(args).items() if not k.startswith("_")})
+    made = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)  # the lock lives inside: every writer must find the same file
+    try:
+        with OutputLock(out):  # one writer per folder, as infer and robot run: a second --resume is refused
+            return generate(cfg, out, args.start, args.scenes, workers=args.workers, backend=args.backend,
+                            ray_address=args.ray_address, resume=args.resume, restart=args.restart,
+                            quiet=args.quiet, assets_given=args.assets is not None,
+                            options={k: v for k, v in vars(args).items() if not k.startswith("_")})
+    except UsageError:
+        if made and not any(out.iterdir()):
+            out.rmdir()  # a refused run leaves no folder behind
+        raise

@@ -49,6 +49,23 @@ NO_KEYS = {"OPENAI_API_KEY": None, "GEMINI_API_KEY": None, "GOOGLE_API_KEY": Non
 UNREACHABLE = "http://unograsp-test.invalid"  # .invalid never resolves: no request leaves the machine
 
 ROBOT = ("--reasoner", "oracle", "--quiet", "--no-images")
+# Hostile learned-model files, each with its hash recomputed (anyone can): name, what is wrong, text of the error.
+MODEL_CASES = [
+    ("depth-huge", "trees.depth 10**9 (a walk of a billion steps)", "trees.depth"),
+    ("depth-short", "trees.depth 1 for trees 5 deep (answers from inner nodes)", "deep"),
+    ("threshold-nan", "a NaN threshold", "trees.threshold"),
+    ("rate-inf", "rate Infinity", "trees.rate"),
+    ("cal-nan", "a NaN in the edge calibration", "edge_calibration.y"),
+    ("cal-falls", "an answer calibration that falls", "must rise"),
+    ("other-7", "other_probability 7", "other_probability"),
+    ("ask-nan", "ask_below NaN", "ask_below"),
+    ("ask-bool", "ask_below true", "ask_below"),
+    ("feature-999", "a feature index of 999", "trees.feature"),
+    ("feature-neg", "a feature index of -7 (read as feature 0 before)", "trees.feature"),
+    ("cycle", "a tree whose first node is its own child", "child"),
+    ("big", "a 65 MB file (refused before it is read)", "larger than a model file"),
+]
+
 # Broken robot suites (made by make_fixtures from one good suite): file name, what is wrong, text of the error.
 SUITE_CASES = [
     ("target-999", "target 999 is no object", "target 999"),
@@ -298,6 +315,10 @@ CASES = [
          ("robot", "run", "--suite", "{d}/suites/ok.json", "--reasoner", "learned", "--model", "{d}/model-a.json",
           "--quiet", "--no-images", "--limit", "1", "--out", "{d}/r-model"), err_has="reasoners",
          unchanged="{d}/r-model/results.json"),
+    # --- item 4: a model file is data, checked whatever its hash says
+    *[Case(f"plan --reasoner learned --model: {why}", (*PLAN, "--depth", "{d}/plan/depth.png", "--reasoner", "learned",
+                                                       "--model", f"{{d}}/models/{name}.json"), err_has=has)
+      for name, why, has in MODEL_CASES],
     # --- item 11: predictions of the other setting are named, not scored 0
     Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
                                                      "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),
@@ -365,7 +386,42 @@ def make_fixtures(d: Path) -> Path:
     nd.mkdir(parents=True, exist_ok=True)
     (nd / "__init__.py").write_text("raise ImportError('datasets is blocked for this test')\n")
     _issue17_fixtures(d, bench)
+    _hostile_models(d)
     return d
+
+
+def _hostile_models(d: Path) -> None:
+    """One model file per MODEL_CASES row: the shipped model with one value changed and its hash recomputed."""
+    from unograsp.reasoners.learned import model as M
+
+    base = json.loads(M.DEFAULT_MODEL.read_text())
+    folder = d / "models"
+    folder.mkdir()
+
+    def t(m):
+        return m["trees"]
+
+    changes = {
+        "depth-huge": lambda m: t(m).update(depth=10**9),
+        "depth-short": lambda m: t(m).update(depth=1),
+        "threshold-nan": lambda m: t(m)["threshold"][0].__setitem__(0, float("nan")),
+        "rate-inf": lambda m: t(m).update(rate=float("inf")),
+        "cal-nan": lambda m: m["edge_calibration"]["y"].__setitem__(0, float("nan")),
+        "cal-falls": lambda m: m["answer_calibration"].update(y=m["answer_calibration"]["y"][::-1]),
+        "other-7": lambda m: m.update(other_probability=7),
+        "ask-nan": lambda m: m.update(ask_below=float("nan")),
+        "ask-bool": lambda m: m.update(ask_below=True),
+        "feature-999": lambda m: t(m)["feature"][0].__setitem__(0, 999),
+        "feature-neg": lambda m: t(m)["feature"][0].__setitem__(0, -7),
+        "cycle": lambda m: t(m)["left"][0].__setitem__(0, 0),
+    }
+    for name, change in changes.items():
+        m = json.loads(json.dumps(base))
+        change(m)
+        body = {k: v for k, v in m.items() if k != "sha256"}
+        (folder / f"{name}.json").write_text(json.dumps({**body, "sha256": M._digest(body)}))
+    with (folder / "big.json").open("wb") as fh:  # sparse: 65 MB on paper, nothing on disk
+        fh.truncate(65 << 20)
 
 
 def _cli_ok(*argv: str) -> None:

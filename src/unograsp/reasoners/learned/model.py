@@ -7,7 +7,11 @@ numbers) and the decision thresholds, plus how it was made (the training
 command, the data seed, the bench). Loading it runs nothing; prediction is
 numpy over those arrays, so inference needs no scikit-learn. A SHA-256 of
 the canonical JSON of everything but the hash itself is stored and checked on
-load, so a damaged or hand-edited file is refused rather than half-read.
+load, so a damaged file is refused rather than half-read. Anyone can
+recompute that hash, so every value is checked as data too: the file's size
+before it is read, the trees' count, size and depth (no cycles), every number
+finite and in its range, feature indices in range, calibration maps monotone
+with probabilities in [0, 1], thresholds in [0, 1].
 
 The tree arrays are scikit-learn's own (``GradientBoostingClassifier``'s
 ``estimators_[i, 0].tree_``), and a sample goes left when its feature, as
@@ -28,9 +32,43 @@ import numpy as np
 FORMAT = "unograsp-learned-reasoner/1"
 DEFAULT_MODEL = Path(__file__).with_name("default_model.json")
 
+# Bounds of a model file, far above what training makes (200 trees of depth 4 are 0.6 MB), so that a
+# hostile file cannot make loading or prediction take minutes or gigabytes.
+MAX_FILE_BYTES = 64 << 20
+MAX_TREES = 10_000
+MAX_DEPTH = 32
+MAX_CELLS = 4_000_000   # trees x nodes per tree
+MAX_BREAKPOINTS = 100_000
+
 
 class ModelFileError(ValueError):
     """A model file that cannot be used (unreadable, another format, damaged, or features that do not match)."""
+
+
+def _number(value: Any, what: str, low: float = -np.inf, high: float = np.inf) -> float:
+    """``value`` as a finite float in [low, high]; a ModelFileError naming ``what`` otherwise (bools too)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ModelFileError(f"{what} is not a number ({type(value).__name__})")
+    v = float(value)
+    if not np.isfinite(v) or not low <= v <= high:
+        raise ModelFileError(f"{what} {v!r} is not a finite number in [{low}, {high}]")
+    return v
+
+
+def _array(value: Any, what: str, dtype: type, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """A finite numeric array of ``dtype`` from a JSON list; ModelFileError when ragged, non-numeric or not finite."""
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise ModelFileError(f"{what}: not an array of numbers") from None
+    if a.dtype == object or not np.all(np.isfinite(a)):
+        raise ModelFileError(f"{what}: holds a value that is not a finite number")
+    if shape is not None and a.shape != shape:
+        raise ModelFileError(f"{what}: shape {a.shape}, expected {shape}")
+    if dtype is np.int32:
+        if np.any(a != np.round(a)) or np.any(np.abs(a) > 2**31 - 1):
+            raise ModelFileError(f"{what}: holds a value that is not an index")
+    return a.astype(dtype)
 
 
 @dataclass
@@ -69,17 +107,52 @@ class Trees:
                 "value": [[round(float(v), 9) for v in r] for r in self.value]}
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> "Trees":
-        t = cls(float(d["init"]), float(d["rate"]), np.asarray(d["feature"], dtype=np.int32),
-                np.asarray(d["threshold"], dtype=np.float64), np.asarray(d["left"], dtype=np.int32),
-                np.asarray(d["right"], dtype=np.int32), np.asarray(d["value"], dtype=np.float64), int(d["depth"]))
-        shapes = {a.shape for a in (t.feature, t.threshold, t.left, t.right, t.value)}
-        if len(shapes) != 1 or t.feature.ndim != 2:
-            raise ModelFileError("tree arrays of different shapes")
-        n = t.feature.shape[1]
-        for a in (t.left, t.right):
-            if a.size and (a.min() < 0 or a.max() >= n):
-                raise ModelFileError("a tree child index out of range")
+    def from_json(cls, d: dict[str, Any], n_features: int) -> "Trees":
+        """Trees from their JSON, checked as data: sizes bounded, numbers finite, indices in range, no cycles.
+
+        Raises:
+            ModelFileError: naming the first thing out of bounds.
+        """
+        if not isinstance(d, dict):
+            raise ModelFileError("trees: not an object")
+        feature = d.get("feature")
+        if not isinstance(feature, list) or not feature or not isinstance(feature[0], list):
+            raise ModelFileError("trees.feature: not a list of trees")
+        shape = (len(feature), len(feature[0]))
+        if shape[0] > MAX_TREES or shape[0] * shape[1] > MAX_CELLS or shape[1] < 1:
+            raise ModelFileError(f"trees: {shape[0]} trees of {shape[1]} nodes is beyond the bounds "
+                                 f"({MAX_TREES} trees, {MAX_CELLS} nodes in all)")
+        depth = d.get("depth")
+        if isinstance(depth, bool) or not isinstance(depth, int) or not 1 <= depth <= MAX_DEPTH:
+            raise ModelFileError(f"trees.depth {depth!r}: must be a whole number from 1 to {MAX_DEPTH}")
+        t = cls(_number(d.get("init"), "trees.init", -1e6, 1e6), _number(d.get("rate"), "trees.rate", 1e-9, 10.0),
+                _array(feature, "trees.feature", np.int32, shape),
+                _array(d.get("threshold"), "trees.threshold", np.float64, shape),
+                _array(d.get("left"), "trees.left", np.int32, shape), _array(d.get("right"), "trees.right", np.int32, shape),
+                _array(d.get("value"), "trees.value", np.float64, shape), depth)
+        n = shape[1]
+        if t.feature.min() < -1 or t.feature.max() >= n_features:
+            raise ModelFileError(f"trees.feature: an index outside -1 (a leaf) .. {n_features - 1}")
+        nodes = np.arange(n)[None, :]
+        leaf = t.feature == -1
+        # A leaf points to itself; an inner node to later nodes only (scikit-learn numbers children after
+        # their parent), which rules out cycles and bounds the walk.
+        if np.any(leaf & ((t.left != nodes) | (t.right != nodes))):
+            raise ModelFileError("trees: a leaf whose children are not itself")
+        if np.any(~leaf & ((t.left <= nodes) | (t.right <= nodes) | (t.left >= n) | (t.right >= n))):
+            raise ModelFileError("trees: a child index out of range (children come after their parent)")
+        if np.any(np.abs(t.value) > 1e6) or np.any(np.abs(t.threshold) > 1e30):
+            raise ModelFileError("trees: a leaf value or threshold beyond any fitted one")
+        level = np.zeros(shape, dtype=np.int64)
+        rows = np.arange(shape[0])
+        for i in range(n):  # children come later, so one pass in node order gives every node its level
+            inner = ~leaf[:, i]
+            if inner.any():
+                r = rows[inner]
+                level[r, t.left[r, i]] = level[r, i] + 1
+                level[r, t.right[r, i]] = level[r, i] + 1
+        if level.max() > depth:
+            raise ModelFileError(f"trees.depth {depth}: the trees are {int(level.max())} deep")
         return t
 
     @classmethod
@@ -126,13 +199,27 @@ class Calibration:
         return {"kind": self.kind, "a": self.a, "b": self.b, "x": list(self.x), "y": list(self.y)}
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> "Calibration":
-        c = cls(str(d.get("kind", "platt")), float(d.get("a", 1.0)), float(d.get("b", 0.0)),
-                [float(v) for v in d.get("x", [])], [float(v) for v in d.get("y", [])])
-        if c.kind not in ("platt", "isotonic"):
-            raise ModelFileError(f"unknown calibration {c.kind!r}")
-        if c.kind == "isotonic" and (len(c.x) != len(c.y) or not c.x or np.any(np.diff(c.x) < 0)):
-            raise ModelFileError("isotonic breakpoints must be non-empty, paired and ascending")
+    def from_json(cls, d: dict[str, Any], what: str = "calibration") -> "Calibration":
+        """A calibration map from its JSON: numbers finite, isotonic maps monotone with probabilities in [0, 1].
+
+        Raises:
+            ModelFileError: naming ``what`` and the first thing wrong.
+        """
+        if not isinstance(d, dict):
+            raise ModelFileError(f"{what}: not an object")
+        kind = d.get("kind", "platt")
+        if kind not in ("platt", "isotonic"):
+            raise ModelFileError(f"{what}: unknown calibration {kind!r}")
+        xs, ys = d.get("x", []), d.get("y", [])
+        if not isinstance(xs, list) or not isinstance(ys, list) or max(len(xs), len(ys)) > MAX_BREAKPOINTS:
+            raise ModelFileError(f"{what}: breakpoints must be two lists of at most {MAX_BREAKPOINTS} numbers")
+        c = cls(kind, _number(d.get("a", 1.0), f"{what}.a", -1e6, 1e6), _number(d.get("b", 0.0), f"{what}.b", -1e6, 1e6),
+                [_number(v, f"{what}.x", -1e30, 1e30) for v in xs], [_number(v, f"{what}.y", 0.0, 1.0) for v in ys])
+        if c.kind == "isotonic":
+            if len(c.x) != len(c.y) or not c.x:
+                raise ModelFileError(f"{what}: isotonic breakpoints must be non-empty and paired")
+            if np.any(np.diff(c.x) < 0) or np.any(np.diff(c.y) < 0):
+                raise ModelFileError(f"{what}: an isotonic map must rise (x and y both non-decreasing)")
         return c
 
 
@@ -192,7 +279,12 @@ def load_model(path: str | Path | None = None) -> LearnedModel:
 
     p = Path(path) if path else DEFAULT_MODEL
     try:
+        size = p.stat().st_size
+        if size > MAX_FILE_BYTES:  # refused before it is read: a model file is small
+            raise ModelFileError(f"{p}: {size} bytes is larger than a model file can be ({MAX_FILE_BYTES} bytes)")
         d = json.loads(p.read_text(encoding="utf-8"))
+    except ModelFileError:
+        raise
     except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise ModelFileError(f"{p}: cannot read a model ({type(exc).__name__}: {str(exc)[:120]})") from None
     if not isinstance(d, dict) or d.get("format") != FORMAT:
@@ -203,11 +295,16 @@ def load_model(path: str | Path | None = None) -> LearnedModel:
     if list(d.get("features", [])) != list(FEATURES):
         raise ModelFileError(f"{p}: made for other features than this version computes; retrain it")
     try:
-        return LearnedModel(list(d["features"]), Trees.from_json(d["trees"]),
-                            Calibration.from_json(d["edge_calibration"]), Calibration.from_json(d["answer_calibration"]),
-                            float(d["edge_threshold"]), float(d["ask_below"]), float(d.get("other_probability", 0.0)),
-                            dict(d.get("provenance") or {}))
+        provenance = d.get("provenance") or {}
+        if not isinstance(provenance, dict):
+            raise ModelFileError("provenance: not an object")
+        return LearnedModel(list(d["features"]), Trees.from_json(d["trees"], len(FEATURES)),
+                            Calibration.from_json(d["edge_calibration"], "edge_calibration"),
+                            Calibration.from_json(d["answer_calibration"], "answer_calibration"),
+                            _number(d.get("edge_threshold"), "edge_threshold", 0.0, 1.0),
+                            _number(d.get("ask_below"), "ask_below", 0.0, 1.0),
+                            _number(d.get("other_probability", 0.0), "other_probability", 0.0, 1.0), provenance)
+    except ModelFileError as exc:
+        raise ModelFileError(f"{p}: {exc}") from None
     except (KeyError, TypeError, ValueError) as exc:
-        if isinstance(exc, ModelFileError):
-            raise
         raise ModelFileError(f"{p}: malformed model ({type(exc).__name__}: {str(exc)[:120]})") from None

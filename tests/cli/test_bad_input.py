@@ -319,6 +319,10 @@ CASES = [
     *[Case(f"plan --reasoner learned --model: {why}", (*PLAN, "--depth", "{d}/plan/depth.png", "--reasoner", "learned",
                                                        "--model", f"{{d}}/models/{name}.json"), err_has=has)
       for name, why, has in MODEL_CASES],
+    # --- item 6: confidences that are no probabilities are counted and shown, never clipped and scored
+    Case("eval confidences 7.5, -2, NaN, strings; edge keys 1>1, x>y",
+         ("eval", "--gt", "{d}/bench/test_GT.json", "--pred", "{d}/p-conf.jsonl", "--setting", "som"),
+         code=0, one_line=False, stdout_has="not scored: 4 confidences"),
     # --- item 11: predictions of the other setting are named, not scored 0
     Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
                                                      "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),
@@ -555,6 +559,11 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     from unograsp.reasoners.learned.model import DEFAULT_MODEL
 
     shutil.copy(DEFAULT_MODEL, d / "model-a.json")
+    # predictions whose confidences and edge probabilities are not probabilities
+    recs = [json.loads(x) for x in (d / "p-som.jsonl").read_text().splitlines()]
+    for r, c in zip(recs, [7.5, -2, float("nan"), "high", 0.5]):
+        r.update(confidence=c, edge_probs={"1>1": 0.9, "x>y": 0.5, "2>1": 3.0})
+    (d / "p-conf.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
     (d / "r-badcfg").mkdir()
     (d / "r-badcfg" / "run_config.json").write_text("{garbage")
     (d / "r-badres").mkdir()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from unograsp import cli
-from unograsp.evaluation.confidence import brier, confidence_report, coverage_curve, ece, nll
+from unograsp.evaluation.confidence import brier, confidence_report, coverage_curve, ece, format_report, nll
 from unograsp.reasoners.confidence import GraphSampler, ScoredOutput, acyclic_graph, parse_edge_key
 from unograsp.reasoners.learned.features import FEATURES, pair_features
 from unograsp.reasoners.learned.model import ModelFileError, load_model
@@ -159,6 +159,33 @@ def test_confidence_report_judges_edges_where_the_gt_knows():
     assert rep["edges"]["n"] == 2 and rep["edges"]["brier"] == pytest.approx(((0.9 - 1) ** 2 + (0.01 - 1) ** 2) / 2)
     # records without confidences: no report
     assert confidence_report(gt, [{"image_id": 0, "query_object": 1}], per_query) is None
+
+
+_GT1 = [{"image_id": 0, "query_object": 1, "occlusion_paths": [[3, 2, 1]], "top_objects": [3]}]
+_PQ1 = [{"image_id": 0, "query_object": 1, "answer": [3], "SR-F1": 1.0}]
+
+
+@pytest.mark.parametrize("fields, answers, edges, unusable", [
+    # a confidence above 1 or below 0 is not clipped and scored: counted
+    ({"confidence": 7.5}, 0, 0, {"confidence": 1}),
+    ({"confidence": -2}, 0, 0, {"confidence": 1}),
+    # NaN, a string and a bool are no probabilities either
+    ({"confidence": float("nan")}, 0, 0, {"confidence": 1}),
+    ({"confidence": "0.9"}, 0, 0, {"confidence": 1}),
+    ({"confidence": True}, 0, 0, {"confidence": 1}),
+    # an edge probability of 3.0 is counted, the good one beside it scored (and the unlisted GT edge 2>3 at 0.0)
+    ({"confidence": 0.5, "edge_probs": {"1>2": 3.0, "2>3": 0.4}}, 1, 2, {"edge_prob": 1}),
+    # a self-edge, a key that is no pair of ids, an id beyond int32, non-ASCII digits: counted, never edges
+    ({"confidence": 0.5, "edge_probs": {"1>1": 0.9, "x>y": 0.9, "99999999999999999999>1": 0.9, "١>٢": 0.5}},
+     1, 2, {"edge_key": 4}),
+    # edge_prob_other out of range: the record's edges are not scored with it
+    ({"confidence": 0.5, "edge_probs": {"1>2": 0.9}, "edge_prob_other": 7}, 1, 0, {"edge_prob_other": 1}),
+])
+def test_confidence_report_scores_only_probabilities(fields, answers, edges, unusable):
+    rep = confidence_report(_GT1, [{"image_id": 0, "query_object": 1, **fields}], _PQ1)
+    assert (rep.get("answer") or {}).get("n", 0) == answers and (rep.get("edges") or {}).get("n", 0) == edges
+    assert {k: v for k, v in rep["unusable"].items() if v} == unusable
+    assert "not scored" in format_report(rep)
 
 
 # ------------------------------------------------------------------ the model file

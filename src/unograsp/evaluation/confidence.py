@@ -12,6 +12,11 @@ Pure functions over numbers, plus :func:`confidence_report`, which pairs the
   ``edge_prob_other`` (the reasoner's probability for pairs it did not
   consider; 0 when absent); unlisted non-edges are not counted. Each
   (image, B, A) is counted once, however many queries list it.
+
+A value is scored only when it is a probability: a number (not a bool) in
+[0, 1]. Anything else (missing, a string, NaN, 7.5, -2) is never clipped into
+range and scored; it is counted under ``unusable`` and shown, as are edge
+keys that are not ``"B>A"`` of two object ids or that name a self-edge.
 """
 
 from __future__ import annotations
@@ -77,6 +82,28 @@ def coverage_curve(conf: Sequence[float], correct: Sequence[float], quality: Seq
     return out
 
 
+#: The largest object id an edge key may name (ids are int32 in instance maps).
+MAX_ID = 2**31 - 1
+
+
+def probability(value: Any) -> float | None:
+    """``value`` when it is a probability (an int or float, not a bool, finite, in [0, 1]); else None."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    v = float(value)
+    return v if 0.0 <= v <= 1.0 else None  # NaN fails both comparisons
+
+
+def edge_key(key: Any) -> tuple[int, int] | None:
+    """``"B>A"`` of two different object ids in ASCII digits (at most :data:`MAX_ID`) as (B, A); else None."""
+    b, sep, a = str(key).partition(">")
+    b, a = b.strip(), a.strip()
+    if not sep or not (b.isascii() and b.isdigit() and a.isascii() and a.isdigit()):
+        return None
+    pair = int(b), int(a)
+    return pair if pair[0] != pair[1] and max(pair) <= MAX_ID else None
+
+
 def _gt_graph(row: dict) -> tuple[set[int], set[tuple[int, int]]]:
     """The target's graph from its GT paths (top first): its nodes and its ``(b, a)`` edges."""
     nodes: set[int] = {int(row["query_object"])}
@@ -99,13 +126,13 @@ def confidence_report(gt_rows: Sequence[dict], predictions: Iterable[dict],
         per_query: the evaluator's per-query records (``image_id``, ``query_object``, ``answer``, ``SR-F1``);
             when given, correctness and SR-F1 come from the answers the evaluator read, else from none.
     """
-    from unograsp.reasoners.confidence import parse_edge_key
-
     gt = {(int(r["image_id"]), int(r["query_object"])): r for r in gt_rows}
     read = {(int(q["image_id"]), int(q["query_object"])): q for q in (per_query or [])}
     conf, correct, quality = [], [], []
     ep, ey = [], []
     seen_pairs: set[tuple[int, int, int]] = set()
+    bad = {"confidence": 0, "edge_prob": 0, "edge_key": 0, "edge_prob_other": 0}
+    absent = 0  # records without a confidence: missing only where the run gives confidences at all
     for rec in predictions:
         try:
             key = (int(rec["image_id"]), int(rec["query_object"]))
@@ -114,24 +141,36 @@ def confidence_report(gt_rows: Sequence[dict], predictions: Iterable[dict],
         row = gt.get(key)
         if row is None:
             continue
-        c = rec.get("confidence")
+        c = probability(rec.get("confidence"))
         q = read.get(key)
-        if isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) and q is not None:
-            conf.append(min(max(float(c), 0.0), 1.0))
+        if c is None and "confidence" not in rec:
+            absent += 1
+        elif c is None:
+            bad["confidence"] += 1  # not a number, or outside [0, 1]: never clipped into range and scored
+        elif q is not None:
+            conf.append(c)
             answer = {int(v) for v in (q.get("answer") or [])}
             correct.append(float(answer == {int(v) for v in row.get("top_objects") or []}))
             quality.append(float(q.get("SR-F1") or 0.0))
         probs = rec.get("edge_probs")
         if not isinstance(probs, dict):
+            bad["edge_prob"] += "edge_probs" in rec  # present but not an object of probabilities
             continue
         nodes, edges = _gt_graph(row)
-        other = rec.get("edge_prob_other", 0.0)
-        other = min(max(float(other), 0.0), 1.0) if isinstance(other, (int, float)) and math.isfinite(other) else 0.0
+        other = probability(rec.get("edge_prob_other", 0.0))
+        if other is None:
+            # Its unlisted GT edges would be scored at a made-up value: the record's edges are left out.
+            bad["edge_prob_other"] += 1
+            continue
         listed: dict[tuple[int, int], float] = {}
         for k, v in probs.items():
-            pair = parse_edge_key(k)
-            if pair is not None and isinstance(v, (int, float)) and math.isfinite(v):
-                listed[pair] = min(max(float(v), 0.0), 1.0)
+            pair, p = edge_key(k), probability(v)
+            if pair is None:
+                bad["edge_key"] += 1
+            elif p is None:
+                bad["edge_prob"] += 1
+            else:
+                listed[pair] = p
         for pair in set(listed) | edges:
             b, a = pair
             if b not in nodes or (key[0], b, a) in seen_pairs:
@@ -139,9 +178,11 @@ def confidence_report(gt_rows: Sequence[dict], predictions: Iterable[dict],
             seen_pairs.add((key[0], b, a))
             ep.append(listed.get(pair, other))
             ey.append(float(pair in edges))
-    if not conf and not ep:
+    if conf or bad["confidence"]:
+        bad["confidence"] += absent
+    if not conf and not ep and not any(bad.values()):
         return None
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = {"unusable": bad}
     if conf:
         out["answer"] = {**scores(conf, correct), "accuracy": float(np.mean(correct)),
                          "curve": coverage_curve(conf, correct, quality)}
@@ -158,6 +199,12 @@ def format_report(rep: dict[str, Any]) -> str:
         if s:
             lines.append(f"confidence of {'answers' if what == 'answer' else 'edges'}: n {s['n']}, ECE {s['ece']:.4f}, NLL {s['nll']:.4f}, "
                          f"Brier {s['brier']:.4f}" + (f", accuracy {100 * s['accuracy']:.1f}%" if what == "answer" else ""))
+    bad = rep.get("unusable") or {}
+    if any(bad.values()):
+        lines.append(f"not scored: {bad.get('confidence', 0)} confidences and {bad.get('edge_prob', 0)} edge "
+                     "probabilities that are missing, not numbers or outside [0, 1]; "
+                     f"{bad.get('edge_key', 0)} edge keys that are malformed or self-edges; "
+                     f"{bad.get('edge_prob_other', 0)} records whose edge_prob_other is no probability")
     curve = (rep.get("answer") or {}).get("curve")
     if curve:
         lines.append("coverage  answered  min conf  accuracy  SR-F1")

@@ -21,6 +21,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from unograsp.errors import UsageError
 from unograsp.progress import progress_bar
 from unograsp.reasoners.base import Request
@@ -160,6 +162,25 @@ class _LastImage:
         if kind not in self.arrays:
             self.arrays[kind] = load()
         return self.arrays[kind]
+
+
+class _DepthCheck:
+    """:func:`unograsp.scene.depth_problem` once per image: why its depth is unusable, or None."""
+
+    def __init__(self) -> None:
+        self._seen: dict[int, str | None] = {}
+
+    def get(self, bench: Any, req: Request) -> str | None:
+        if req.image_id not in self._seen:
+            from unograsp.scene import depth_problem
+
+            if req.depth is None:
+                self._seen[req.image_id] = None  # no depth in the bench: the reasoner says what it needs
+            else:
+                masks = req.instance_map if req.instance_map is not None else bench.instance_map(req.image_id)
+                shape = np.asarray(req.rgb).shape[:2] if req.rgb is not None else None
+                self._seen[req.image_id] = depth_problem(req.depth, masks, shape)
+        return self._seen[req.image_id]
 
 
 def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str],
@@ -329,16 +350,22 @@ def predict(out: Path, bench: Any, records: list[dict], reasoner: Any, settings:
     failures = sum(1 for r in done.values() if "error" in r)
     written = 0
     last = _LastImage()
+    unusable_depth = _DepthCheck()
     aborted, last_error = None, None
     try:
         with log, digests.log, progress_bar(len(records), disable=not progress, label="infer", completed=len(done)) as advance:
             for start in range(0, len(pending), batch_size):
                 chunk = pending[start:start + batch_size]
-                batch = []
+                batch, problems = [], []
                 for i, rec in chunk:
                     digests.note(rec)  # before the answer is kept: a resume can always recheck it
                     batch.append(build_request(bench, rec, setting, inputs, last))
-                for (i, rec), req, (text, error) in zip(chunk, batch, _answer_batch(reasoner, batch)):
+                    problems.append(unusable_depth.get(bench, batch[-1]) if "depth" in inputs else None)
+                # A view whose depth cannot support an answer is a counted failure, never asked.
+                asked = iter(_answer_batch(reasoner, [r for r, p in zip(batch, problems) if p is None])
+                             if any(p is None for p in problems) else [])
+                answers = [("", f"depth: {p}") if p else next(asked) for p in problems]
+                for (i, rec), req, (text, error) in zip(chunk, batch, answers):
                     record = {"index": i, "image": rec.get("image"), "image_id": int(rec["image_id"]),
                               "query_object": rec.get("query_object"), "human": req.human,
                               "model_output": str(text)}

@@ -354,6 +354,45 @@ def _write_png(path: Path, array: np.ndarray) -> None:
 # declares 20000x20000 (a decompression bomb) would take gigabytes and many seconds to decode.
 MAX_IMAGE_PIXELS = 40_000_000
 
+# Least spread of depth (metres, 1st to 99th percentile) over the objects and the pixels just around
+# them: objects stand above what they rest on, so a map flatter than this (a constant 0.7 m) holds no
+# relief, and every reasoner reading it would call every object free.
+MIN_RELIEF_M = 0.001
+
+
+def depth_problem(depth: Any, masks: Any, shape: tuple[int, int] | None = None) -> str | None:
+    """Why a depth map cannot support an answer about the objects of ``masks``, or None when it can.
+
+    Refused: depth that is not a 2-D map of the masks' shape (and of ``shape``,
+    the RGB image's height and width, when given); no valid depth at all
+    (valid: finite and above 0); no valid depth where the masks show objects;
+    no relief (:data:`MIN_RELIEF_M`) over the objects and the ring of pixels
+    around them. Invalid pixels among valid ones are left to the reasoners.
+    """
+    import cv2
+
+    d, m = np.asarray(depth), np.asarray(masks)
+    want = tuple(shape) if shape is not None else m.shape
+    if d.ndim != 2 or d.shape != m.shape or d.shape != want:
+        return (f"depth of shape {d.shape} does not match the view (masks {m.shape}"
+                + (f", rgb {tuple(shape)}" if shape is not None else "") + ")")
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(d) & (d > 0)
+    if not valid.any():
+        return "no valid depth at all (every pixel is 0, negative or not a number)"
+    objects = m > 0
+    if not objects.any():
+        return None
+    near = cv2.dilate(objects.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+    values = d[near & valid].astype(np.float64)
+    if not (objects & valid).any():
+        return "no valid depth where the masks show objects"
+    lo, hi = np.percentile(values, [1, 99])
+    if hi - lo < MIN_RELIEF_M:
+        return (f"no relief where the masks show objects (depth {lo:.4f} to {hi:.4f} m there): "
+                "a flat map cannot tell what lies on what")
+    return None
+
 
 def image_header_size(path: str | os.PathLike) -> tuple[int, int] | None:
     """(width, height) an image file declares, read from its header without decoding; None if unknown.

@@ -323,6 +323,18 @@ CASES = [
     Case("eval confidences 7.5, -2, NaN, strings; edge keys 1>1, x>y",
          ("eval", "--gt", "{d}/bench/test_GT.json", "--pred", "{d}/p-conf.jsonl", "--setting", "som"),
          code=0, one_line=False, stdout_has="not scored: 4 confidences"),
+    # --- item 7: depth that cannot support an answer: refused by plan and replay, a counted failure in infer
+    Case("plan a constant 0.7 m depth map", (*PLAN, "--depth", "{d}/plan/flat.npy"), err_has="no relief"),
+    # every record fails (exit 1) naming why, none is answered "unobstructed"
+    Case("infer a bench whose depth is constant", ("infer", "--bench", "{d}/bench-flat", "--setting", "som",
+                                                   "--no-progress", "--out", "{d}/p-flat.jsonl"),
+         code=1, one_line=False, err_has="no relief"),
+    Case("robot run --robot replay, a 10x10 depth map in a 240x180 recording",
+         ("robot", "run", "--robot", "replay", "--suite", "{d}/rec-small/suite.json", *ROBOT,
+          "--out", "{d}/r-rec-small"), err_has="does not match", absent="{d}/r-rec-small"),
+    Case("robot run --robot replay, an all-NaN depth map", ("robot", "run", "--robot", "replay", "--suite",
+                                                            "{d}/rec-nan/suite.json", *ROBOT, "--out", "{d}/r-rec-nan"),
+         err_has="no valid depth", absent="{d}/r-rec-nan"),
     # --- item 11: predictions of the other setting are named, not scored 0
     Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
                                                      "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),
@@ -370,6 +382,7 @@ def make_fixtures(d: Path) -> Path:
     speck = np.where(view.instance_map == 1, 0, view.instance_map).astype(np.int32)
     speck[30, 20:23] = 1
     np.save(p / "speck.npy", speck)
+    np.save(p / "flat.npy", np.full(view.depth.shape, 0.7, np.float32))
     # a bench whose SoM records hold a Latin-1 line, and one whose GT has a wrong-typed image_id
     latin = d / "bench-latin1"
     shutil.copytree(bench, latin)
@@ -445,6 +458,8 @@ def _edit_json(src: Path, dst: Path, change) -> None:
 
 def _issue17_fixtures(d: Path, bench: Path) -> None:
     """Inputs of the issue-17 cases: escaping paths and ids, runs to resume wrongly, broken suites."""
+    import cv2
+
     from unograsp import cli
 
     def records_with_image(folder: str, image: str, split: str = "test") -> None:
@@ -564,6 +579,17 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     for r, c in zip(recs, [7.5, -2, float("nan"), "high", 0.5]):
         r.update(confidence=c, edge_probs={"1>1": 0.9, "x>y": 0.5, "2>1": 3.0})
     (d / "p-conf.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    # a bench whose depth maps are all 700 mm, and recordings with a wrong-sized and an all-NaN depth map
+    shutil.copytree(bench, d / "bench-flat")
+    for f in (d / "bench-flat" / "depth").iterdir():
+        cv2.imwrite(str(f), np.full(cv2.imread(str(f), cv2.IMREAD_UNCHANGED).shape, 700, np.uint16))
+    _cli_ok("robot", "run", "--suite", str(suites / "ok.json"), *ROBOT, "--limit", "1", "--out", str(d / "r-rec"),
+            "--record", str(d / "rec"))
+    for name, depth in (("rec-small", np.full((10, 10), 0.7, np.float32)), ("rec-nan", None)):
+        shutil.copytree(d / "rec", d / name)
+        for f in (d / name).glob("*/view_*_depth_m.npy"):
+            np.save(f, depth if depth is not None else np.full(np.load(f).shape, np.nan, np.float32))
+        _edit_json(d / name / "suite.json", d / name / "suite.json", lambda s, n=name: s.update(scenes=str(d / n)))
     (d / "r-badcfg").mkdir()
     (d / "r-badcfg" / "run_config.json").write_text("{garbage")
     (d / "r-badres").mkdir()

@@ -74,6 +74,11 @@ def run(args: argparse.Namespace) -> int:
     if seen < MIN_TARGET_PIXELS:
         raise UsageError(f"target {target}: {seen} visible pixel(s) in --masks is too few to judge what lies on it "
                          f"(at least {MIN_TARGET_PIXELS})")
+    from unograsp.scene import depth_problem
+
+    why = depth_problem(depth, masks, rgb.shape[:2])
+    if why:
+        raise UsageError(f"--depth {args.depth}: {why}; no plan from this depth")
     check_depth(depth, masks, target)
     plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb, args.ask_below)
     if plan.get("error") or not plan["parse_ok"]:

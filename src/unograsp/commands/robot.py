@@ -175,6 +175,12 @@ def _run(args: argparse.Namespace) -> int:
     specs = _check_run(args, suite)
     if args.robot == "sim":
         validate_against_scenes(suite, Path(args.suite))
+    elif args.robot == "replay":  # every recording read once before any work: a bad one is found now
+        from unograsp.robot.replay import load_episode
+        from unograsp.runs import inside
+
+        for s in suite["scenarios"]:
+            load_episode(inside(suite["scenes"], s["scene"], f"--suite {args.suite}: scenario {s['id']}"))
     check_disjoint([("--out", args.out), ("--record", args.record)],
                    [("--suite", args.suite), ("the suite's scenes", None if real_bin else suite.get("scenes")),
                     *reasoner_flags.input_paths(args)])

@@ -73,7 +73,7 @@ def load_episode(folder: str | Path) -> tuple[Any, dict[tuple, Any], dict[tuple,
     Raises:
         UsageError: not a recorded episode (no scene.json or DONE, another format, a state twice, a bad line).
     """
-    from unograsp.scene import SceneFormatError, is_complete, load_scene
+    from unograsp.scene import SceneFormatError, depth_problem, is_complete, load_scene
 
     folder = Path(folder)
     if (folder / "scene.json").is_file() and not is_complete(folder):
@@ -91,6 +91,9 @@ def load_episode(folder: str | Path) -> tuple[Any, dict[tuple, Any], dict[tuple,
         if key in states:
             raise UsageError(f"--robot replay: {folder}: state {list(key)} recorded twice")
         v.depth = _exact_depth(folder, v)
+        why = depth_problem(v.depth, v.instance_map, np.asarray(v.rgb).shape[:2])
+        if why:
+            raise UsageError(f"--robot replay: {folder}: state {list(key)}: {why}")
         states[key] = v
     execs: dict[tuple, dict] = {}
     path = folder / EXECUTIONS

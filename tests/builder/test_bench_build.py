@@ -385,3 +385,39 @@ def test_depth_millimetres(metres, mm):
 
     out = depth_mm(np.array([[metres]], np.float32))
     assert out.dtype == np.uint16 and int(out[0, 0]) == mm
+
+
+# A build stopped half-way says "rerun the same command": that rerun must work, not find a foreign folder.
+# stopped by a full disk (a file size limit: the first instance map does not fit); a part left by an
+# earlier stopped build
+@pytest.mark.parametrize("how", ["full disk", "left part"])
+def test_a_stopped_build_reruns_with_the_same_command(built, tmp_path, how):
+    import os
+    import resource
+    import subprocess
+    import sys
+
+    from unograsp.builder.build import PARTIAL_MARK
+
+    src = Path(__file__).resolve().parents[2] / "src"
+    scenes = built[0].parent / "scenes"
+    argv = [sys.executable, "-m", "unograsp.cli", "build", "--scenes", str(scenes), "--out", str(tmp_path / "b"),
+            "--seed", "3"]
+    env = dict(os.environ, PYTHONPATH=str(src), OMP_NUM_THREADS="1")
+    if how == "full disk":
+        def limit():
+            resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
+
+        first = subprocess.run(argv, capture_output=True, text=True, env=env, preexec_fn=limit)
+        assert first.returncode == 1 and "rerun the same command" in first.stderr, first.stderr
+    else:
+        (tmp_path / "b" / "images").mkdir(parents=True)
+        (tmp_path / "b" / "images" / "image_000000.png").write_bytes(b"\x89PNG half")
+        (tmp_path / "b" / PARTIAL_MARK).write_text("{}\n")
+    assert (tmp_path / "b" / PARTIAL_MARK).is_file() and not (tmp_path / "b" / "build_config.json").exists()
+    again = subprocess.run(argv, capture_output=True, text=True, env=env)
+    assert again.returncode == 0, again.stderr
+    assert (tmp_path / "b" / "build_config.json").is_file() and not (tmp_path / "b" / PARTIAL_MARK).exists()
+    # the same bench as a build that was never stopped
+    for name in ("test_GT.json", "test_som.jsonl", "images/image_000000.png"):
+        assert (tmp_path / "b" / name).read_bytes() == (built[0] / name).read_bytes(), name

@@ -343,6 +343,11 @@ def command_for(cfg: BuildConfig) -> list[str]:
     return cmd
 
 
+#: Marks a folder a build is writing; gone once build_config.json (the mark of a whole build) is there.
+#: A build stopped half-way (a signal, a full disk) leaves it, so the same command can start over.
+PARTIAL_MARK = ".unograsp-build-partial"
+
+
 def _clear_previous(out: Path) -> None:
     """Remove the files an earlier build wrote (and nothing else), so no stale image survives."""
     import shutil
@@ -370,7 +375,7 @@ def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
         raise UsageError(f"--out {out}: exists and is not a folder")
     with OutputLock(out):  # one build per folder: a second one is refused naming this one's pid
         if (out.is_dir() and any(p.name != LOCK_NAME for p in out.iterdir())
-                and not (out / "build_config.json").is_file()):
+                and not (out / "build_config.json").is_file() and not (out / PARTIAL_MARK).is_file()):
             raise UsageError(f"--out {out}: folder is not empty and holds no earlier build; choose another")
         return _build(cfg, console, out)
 
@@ -387,19 +392,21 @@ def _build(cfg: BuildConfig, console, out: Path) -> dict[str, Any]:
     if results and all(r.error is not None for r in results):
         raise UsageError(f"--scenes {cfg.scenes}: no readable scene ({results[0].error})")
     # An earlier build is replaced only now, so a build that fails above leaves it whole.
-    if (out / "build_config.json").is_file():
-        _clear_previous(out)
+    if (out / "build_config.json").is_file() or (out / PARTIAL_MARK).is_file():
+        _clear_previous(out)  # an earlier build, or the part of one that was stopped
     out.mkdir(parents=True, exist_ok=True)
+    write_json(out / PARTIAL_MARK, {"format": BUILD_FORMAT, "command": command_for(cfg)})
     done = assemble(results, cfg, out)
     done["seconds"] = round(time.perf_counter() - t0, 3)
     config = {"format": BUILD_FORMAT, "config": asdict(cfg), "versions": versions(VERSIONED),
               "command": command_for(cfg),
               "summary": done["summary"]}
-    write_json(out / "build_config.json", config)
     if cfg.hf_export:
         from unograsp.builder import export
 
         export.export(out)
+    write_json(out / "build_config.json", config)  # last: a build stopped before it is a partial one
+    (out / PARTIAL_MARK).unlink(missing_ok=True)
     return done
 
 

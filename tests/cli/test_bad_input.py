@@ -335,6 +335,10 @@ CASES = [
     Case("robot run --robot replay, an all-NaN depth map", ("robot", "run", "--robot", "replay", "--suite",
                                                             "{d}/rec-nan/suite.json", *ROBOT, "--out", "{d}/r-rec-nan"),
          err_has="no valid depth", absent="{d}/r-rec-nan"),
+    # --- item 8: a damaged robot run folder is found before the report writes anything (its rerun then works)
+    Case("report --robot corrupt results.json writes no half report",
+         ("report", "--bench", "{d}/bench", "--pred", "{d}/p-som.jsonl", "--out", "{d}/rep-badres2",
+          "--robot", "{d}/r-badres"), err_has="results.json", absent="{d}/rep-badres2"),
     # --- item 11: predictions of the other setting are named, not scored 0
     Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
                                                      "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),

@@ -214,3 +214,20 @@ def _touch_in(folder: Path, name: str) -> Path:
     folder.mkdir()
     _touch(folder / name)
     return folder
+
+
+# What a report stopped half-way leaves, and a report with a robot section: the same command replaces each.
+@pytest.mark.parametrize("left", [
+    # the mark, the folders and one example of a report that never reached report.json
+    {".unograsp-report-partial": "x", "examples/run0_a.png": "x", "outputs/a.txt": "x"},
+    # a whole report and its robot/ section (from --robot)
+    {"report.json": "{}", "index.html": "x", "robot/robot.md": "x"},
+])
+def test_a_stopped_or_robot_report_is_replaced_on_rerun(runs, tmp_path, left):
+    bench, preds = runs
+    out = tmp_path / "rep"
+    for name, text in left.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text(text)
+    assert _report(bench, out, preds[("geometric", "som")]) == 0
+    assert (out / "index.html").read_text() != "x" and not (out / ".unograsp-report-partial").exists()

@@ -38,6 +38,10 @@ def run(args: argparse.Namespace) -> int:
 
     check_disjoint([("--out", args.out)], [("--bench", args.bench), *(("--pred", p) for p in args.pred),
                                            *(("--robot", r) for r in args.robot)])
+    if args.robot:  # before anything is written: a damaged run folder must not leave half a report
+        from unograsp.robot.report import check_runs
+
+        check_runs(args.robot)
     try:
         summary = make_report(args.bench, args.pred, args.out, args.split, args.setting, args.examples, args.worst)
         if args.robot:

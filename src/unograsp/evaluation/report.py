@@ -243,8 +243,10 @@ SHOWN_OUTPUTS = 3  # failures per file whose output the page shows
 
 # -------------------------------------------------------------------- run
 
-_REPORT_FILES = ("report.json", "tables.md", "failures.jsonl", "index.html")
-_REPORT_DIRS = ("examples", "outputs")
+#: Marks a report being written (gone once index.html is): a report stopped half-way is replaced on rerun.
+PARTIAL_MARK = ".unograsp-report-partial"
+_REPORT_FILES = ("report.json", "tables.md", "failures.jsonl", "index.html", PARTIAL_MARK)
+_REPORT_DIRS = ("examples", "outputs", "robot")  # robot/: the section of `report --robot`
 
 
 def prepare_out(out: Path, bench_dir: Path) -> None:
@@ -263,7 +265,7 @@ def prepare_out(out: Path, bench_dir: Path) -> None:
     if out.is_dir():
         entries = {p.name for p in out.iterdir()}
         ours = set(_REPORT_FILES) | set(_REPORT_DIRS)
-        if entries and not (entries <= ours and "report.json" in entries):
+        if entries and not (entries <= ours and ("report.json" in entries or PARTIAL_MARK in entries)):
             raise UsageError(f"--out {out}: folder is not empty and holds no earlier report "
                              f"({len(entries)} entries); choose a new or empty folder")
         for name in _REPORT_FILES:
@@ -276,6 +278,7 @@ def prepare_out(out: Path, bench_dir: Path) -> None:
                         f.unlink()
     (out / "examples").mkdir(parents=True, exist_ok=True)
     (out / "outputs").mkdir(exist_ok=True)
+    write_text_atomic(out / PARTIAL_MARK, "a report is being written here\n")
 
 
 def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path, split: str | None = None,
@@ -328,5 +331,6 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
     write_text_atomic(out / "failures.jsonl", "".join(json.dumps({"pred": str(run.path), **q}) + "\n"
                                                       for k, run in enumerate(runs) for q in failures[f"run{k}"]))
     write_text_atomic(out / "index.html", _html(runs, images, failures))
+    (out / PARTIAL_MARK).unlink(missing_ok=True)
     summary["files"] = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     return summary

@@ -54,6 +54,34 @@ def _episodes_to_show(run_dir: Path, n_first: int) -> list[tuple[str, str]]:
     return list(dict.fromkeys(picks))
 
 
+def _read_results(d: Path) -> dict:
+    """A run folder's results.json, checked enough to draw its table; UsageError when missing or damaged."""
+    from unograsp.robot.results import markdown_table, table_rows
+
+    if not (d / "results.json").is_file():
+        raise UsageError(f"--robot {d}: no results.json (run `unograsp robot run` first)")
+    try:
+        results = json.loads((d / "results.json").read_text(encoding="utf-8"))
+        markdown_table(results)
+        table_rows(results)
+        str(results["mode"]), str(results["executor"])
+    except (ValueError, RecursionError, KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise UsageError(f"--robot {d}: results.json is not a robot run's results ({type(exc).__name__}); "
+                         "rerun `unograsp robot run`") from None
+    return results
+
+
+def check_runs(run_dirs: list[str], n_first: int = 3) -> None:
+    """Read every run folder as :func:`add_section` will, before the report writes anything.
+
+    Raises:
+        UsageError: a folder without results.json, or with damaged results or episodes.
+    """
+    for d in (Path(x) for x in run_dirs):
+        _read_results(d)
+        _episodes_to_show(d, n_first)
+
+
 def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
     """Write out/robot/ (strips, robot.md) and append the section to out/index.html and out/tables.md.
 
@@ -65,16 +93,10 @@ def add_section(out: Path, run_dirs: list[str], n_first: int = 3) -> list[str]:
     parts, md, written = ["<h1>Robot (simulation)</h1>"], [], []
     (out / "robot").mkdir(parents=True, exist_ok=True)
     for k, d in enumerate(Path(x) for x in run_dirs):
-        if not (d / "results.json").is_file():
-            raise UsageError(f"--robot {d}: no results.json (run `unograsp robot run` first)")
-        try:
-            results = json.loads((d / "results.json").read_text(encoding="utf-8"))
-            md.append(markdown_table(results))
-            head, rows = table_rows(results)
-            mode, executor = str(results["mode"]), str(results["executor"])
-        except (ValueError, RecursionError, KeyError, TypeError, AttributeError, IndexError) as exc:
-            raise UsageError(f"--robot {d}: results.json is not a robot run's results ({type(exc).__name__}); "
-                             "rerun `unograsp robot run`") from None
+        results = _read_results(d)
+        md.append(markdown_table(results))
+        head, rows = table_rows(results)
+        mode, executor = str(results["mode"]), str(results["executor"])
         th = "".join(f"<th>{html.escape(str(h))}</th>" for h in head)
         body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
         parts.append(f"<h2>{html.escape(mode)} mode, {html.escape(executor)} "

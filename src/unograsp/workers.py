@@ -14,6 +14,11 @@ each would print its own KeyboardInterrupt traceback, and a pool whose workers d
 workers are started with SIGINT blocked (the signal mask survives fork and
 exec), only the parent handles it, and on any exception the parent
 terminates its workers instead of waiting for their running tasks.
+
+A parent that cannot clean up (``kill -9``, the OOM killer) leaves no worker
+either: each worker asks the kernel for SIGKILL when its parent dies
+(Linux ``PR_SET_PDEATHSIG``; elsewhere a thread watches the parent's pid), and
+the resource tracker ends when the last worker holding its pipe is gone.
 """
 
 from __future__ import annotations
@@ -50,6 +55,42 @@ def sigint_blocked() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _die_with_parent(parent: int) -> None:
+    """Make this worker end when process ``parent`` does: a parent-death signal, or a watching thread."""
+    import sys
+
+    armed = False
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            armed = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if not armed:
+        import time
+
+        def watch() -> None:
+            while os.getppid() == parent:
+                time.sleep(1.0)
+            os._exit(1)
+
+        threading.Thread(target=watch, name="unograsp-parent-watch", daemon=True).start()
+    if os.getppid() != parent:  # it died before the signal was armed
+        os._exit(1)
+
+
+def _start_worker(parent: int, initializer: Any, initargs: tuple) -> None:
+    """The pool's initializer: tie the worker to its parent, then run the caller's own initializer."""
+    _die_with_parent(parent)
+    if initializer is not None:
+        initializer(*initargs)
+
+
 class WorkerPool:
     """A ``ProcessPoolExecutor`` whose workers ignore Ctrl-C and which an exception tears down at once.
 
@@ -67,7 +108,7 @@ class WorkerPool:
         with sigint_blocked():
             resource_tracker.ensure_running()
             self._pool = ProcessPoolExecutor(max_workers=max_workers, mp_context=mp_context,
-                                             initializer=initializer, initargs=initargs)
+                                             initializer=_start_worker, initargs=(os.getpid(), initializer, initargs))
 
     def submit(self, fn, *args, **kwargs):
         # Workers start inside submit (all at once with fork, one by one with spawn).

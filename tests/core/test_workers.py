@@ -106,3 +106,43 @@ def test_backend_flag_and_its_deprecated_alias(capsys, argv, want, warned):
     err = capsys.readouterr().err
     assert ("deprecated" in err) == warned
     assert err.count("\n") == int(warned)  # one line
+
+
+def test_workers_end_when_their_parent_is_killed(tmp_path):
+    # kill -9 of the parent runs no clean-up: the workers must end on their own, not live on under init
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import os, time, multiprocessing as mp\n"
+            "from unograsp.workers import WorkerPool\n"
+            "pool = WorkerPool(2, mp_context=mp.get_context('spawn'))\n"
+            "futures = [pool.submit(time.sleep, 600) for _ in range(2)]\n"
+            "time.sleep(0.5)\n"
+            "while len(getattr(pool._pool, '_processes', {})) < 2: time.sleep(0.1)\n"
+            "print(' '.join(str(p) for p in pool._pool._processes), flush=True)\n"
+            "time.sleep(600)\n")
+    src = Path(__file__).resolve().parents[2] / "src"
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                              env=dict(os.environ, PYTHONPATH=str(src)), start_new_session=True)
+    workers = [int(p) for p in parent.stdout.readline().split()]
+    assert len(workers) == 2
+    time.sleep(1.0)  # the workers have run their initializer (the pool started them with it)
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+
+    def alive(pid: int) -> bool:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                return fh.read().split(")")[-1].split()[0] != "Z"  # a zombie is gone, only not yet reaped
+        except FileNotFoundError:
+            return False
+
+    deadline = time.monotonic() + 10
+    while any(alive(p) for p in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = [p for p in workers if alive(p)]
+    for p in left:  # do not leave them behind when the test fails
+        os.kill(p, signal.SIGKILL)
+    assert not left, f"workers {left} outlived their parent"

@@ -339,6 +339,12 @@ CASES = [
     Case("report --robot corrupt results.json writes no half report",
          ("report", "--bench", "{d}/bench", "--pred", "{d}/p-som.jsonl", "--out", "{d}/rep-badres2",
           "--robot", "{d}/r-badres"), err_has="results.json", absent="{d}/rep-badres2"),
+    # --- item 10: ids index no array: ids from 60001 and near 2**31 plan as the same view with ids 1..3 does
+    *[Case(f"plan --reasoner {r} with ids from {low}", ("plan", "--rgb", "{d}/plan/rgb.png", "--depth",
+                                                         "{d}/plan/depth.png", "--masks", f"{{d}}/plan/masks-{low}.npy",
+                                                         "--target", str(low + 1), "--reasoner", r),
+           code=0, one_line=False, stdout_has=f'"id": {low + 3}')
+      for r in ("geometric", "learned") for low in (60000, 2**31 - 10)],
     # --- item 11: predictions of the other setting are named, not scored 0
     Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
                                                      "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),
@@ -387,6 +393,9 @@ def make_fixtures(d: Path) -> Path:
     speck[30, 20:23] = 1
     np.save(p / "speck.npy", speck)
     np.save(p / "flat.npy", np.full(view.depth.shape, 0.7, np.float32))
+    for low in (60000, 2**31 - 10):
+        np.save(p / f"masks-{low}.npy", np.where(view.instance_map > 0, view.instance_map.astype(np.int64) + low, 0)
+                .astype(np.int32))
     # a bench whose SoM records hold a Latin-1 line, and one whose GT has a wrong-typed image_id
     latin = d / "bench-latin1"
     shutil.copytree(bench, latin)

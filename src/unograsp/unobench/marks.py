@@ -17,6 +17,9 @@ from scipy import ndimage
 Point = tuple[int, int]
 
 
+# Ids from here on are renumbered before ndimage.find_objects, whose list is as long as the largest id.
+_COMPACT_IDS_FROM = 65536
+
 def label_points(instance_map: np.ndarray, ids: list[int] | None = None) -> dict[int, Point]:
     """The distance-transform maximum of each object's visible mask.
 
@@ -52,7 +55,14 @@ def label_points(instance_map: np.ndarray, ids: list[int] | None = None) -> dict
     # Each object is searched only inside its bounding box: a whole-image labelled
     # maximum sorts every pixel and was most of the builder's time per view.
     lab = inst if inst.dtype in (np.int32, np.int64) and int(inst.min()) >= 0 else np.maximum(inst, 0).astype(np.int64)
-    for oid, box in enumerate(ndimage.find_objects(lab), 1):
+    back = None
+    if int(lab.max()) >= _COMPACT_IDS_FROM:  # find_objects lists every id up to the largest: renumber 1..k
+        back, compact = np.unique(lab, return_inverse=True)
+        if back[0] != 0:
+            back, compact = np.concatenate([[0], back]), compact + 1
+        lab = compact.reshape(inst.shape).astype(np.int32)
+    for k, box in enumerate(ndimage.find_objects(lab), 1):
+        oid = k if back is None else int(back[k])
         if box is None or (wanted is not None and oid not in wanted):
             continue
         d = np.where(inst[box] == oid, dist[box], np.float32(-1.0))

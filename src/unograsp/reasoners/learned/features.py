@@ -195,6 +195,22 @@ def _hull_contents(inst, depth, boxes, nodes, n):
     return inside, inside_depth
 
 
+#: From this id on, a view is renumbered 1..k first: the pair arrays are indexed by id (n x n of them).
+COMPACT_IDS_FROM = 1024
+
+
+def _compacted(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int) -> PairFeatures:
+    """:func:`pair_features` on the map renumbered 1..k (order kept), every id of the result mapped back."""
+    uniq, compact = np.unique(inst, return_inverse=True)
+    if uniq[0] != 0:  # no background pixel: 0 stays the background all the same
+        uniq, compact = np.concatenate([[0], uniq]), compact + 1
+    res = pair_features(depth, compact.reshape(inst.shape).astype(np.int32), min_hull_pixels)
+    back = np.asarray(uniq, dtype=np.int64)
+    return PairFeatures([int(back[k]) for k in res.nodes], back[res.pairs].reshape(res.pairs.shape), res.x,
+                        {int(back[k]): v for k, v in res.area.items()}, res.hidden, inst,
+                        {int(back[k]): b for k, b in res.boxes.items()}, res.missed)
+
+
 def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5) -> PairFeatures:
     """Candidates and their features for one view.
 
@@ -206,6 +222,8 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     inst = np.asarray(inst)
     if inst.dtype.kind not in "ui" or (inst.size and inst.min() < 0):
         raise ValueError("instance ids must be integers >= 0 (0 = background)")
+    if inst.size and int(inst.max()) >= COMPACT_IDS_FROM:
+        return _compacted(depth, inst, min_hull_pixels)
     # uint8 when the ids allow: a quarter of the memory traffic of int32 in every full-image pass.
     inst = inst.astype(np.uint8 if inst.size == 0 or inst.max() < 256 else np.int32, copy=False)
     depth = np.asarray(depth, dtype=np.float32)

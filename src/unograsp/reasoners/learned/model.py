@@ -107,8 +107,10 @@ class Trees:
                 "value": [[round(float(v), 9) for v in r] for r in self.value]}
 
     @classmethod
-    def from_json(cls, d: dict[str, Any], n_features: int) -> "Trees":
+    def from_json(cls, d: dict[str, Any], n_features: int | None = None) -> "Trees":
         """Trees from their JSON, checked as data: sizes bounded, numbers finite, indices in range, no cycles.
+
+        ``n_features`` is how many features a row has (default: the code's list).
 
         Raises:
             ModelFileError: naming the first thing out of bounds.
@@ -130,6 +132,10 @@ class Trees:
                 _array(d.get("threshold"), "trees.threshold", np.float64, shape),
                 _array(d.get("left"), "trees.left", np.int32, shape), _array(d.get("right"), "trees.right", np.int32, shape),
                 _array(d.get("value"), "trees.value", np.float64, shape), depth)
+        if n_features is None:
+            from unograsp.reasoners.learned.features import FEATURES
+
+            n_features = len(FEATURES)
         n = shape[1]
         if t.feature.min() < -1 or t.feature.max() >= n_features:
             raise ModelFileError(f"trees.feature: an index outside -1 (a leaf) .. {n_features - 1}")

@@ -85,7 +85,12 @@ def inside(root: str | os.PathLike, rel: Any, what: str) -> Path:
     p = Path(rel)
     if p.is_absolute():
         raise UsageError(f"{what}: {rel!r} is an absolute path; paths in it must stay inside {root}")
-    full = (base / p).resolve()
+    if any(len(part.encode("utf-8", "surrogateescape")) > 255 for part in p.parts):
+        raise UsageError(f"{what}: {rel[:60]!r}... holds a name longer than a file system allows (255 bytes)")
+    try:
+        full = (base / p).resolve()
+    except OSError as exc:  # a loop of links, a path too long for the system
+        raise UsageError(f"{what}: {rel[:60]!r} cannot be resolved ({exc.strerror or exc})") from None
     if full != base and base not in full.parents:
         raise UsageError(f"{what}: {rel!r} leads outside {root}")
     return full
@@ -133,6 +138,35 @@ def check_disjoint(outputs: Iterable[tuple[str, Any]], inputs: Iterable[tuple[st
                     raise UsageError(f"{flag} {out} {how} {oflag} {other}: an output must stay apart from every "
                                      f"{kind} (never the same path, inside it or holding it); choose another {flag}")
         seen.append((flag, out, rout))
+
+
+# ----------------------------------------------------------------- reading JSON
+
+def parse_json(text: str | bytes, what: str, error: type[Exception] = UsageError) -> Any:
+    """``text`` parsed as JSON; anything that is not (not UTF-8, malformed, nested beyond Python's stack)
+    raises ``error`` with one line naming ``what``, never a traceback."""
+    try:
+        return json.loads(text)
+    except UnicodeDecodeError:
+        raise error(f"{what}: not UTF-8 text") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{what}: invalid JSON (line {exc.lineno}: {exc.msg})") from None
+    except RecursionError:
+        raise error(f"{what}: invalid JSON (nested too deeply)") from None
+
+
+def load_json(path: str | os.PathLike, what: str | None = None, error: type[Exception] = UsageError) -> Any:
+    """The JSON value of a file: the one guarded reader (:func:`parse_json`), a file that cannot be read included."""
+    what = what or str(path)
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise error(f"{what}: cannot read ({exc.strerror or exc})") from None
+    try:
+        text = data.decode("utf-8-sig")  # a UTF-8 BOM (some editors write one) is accepted
+    except UnicodeDecodeError:
+        raise error(f"{what}: not UTF-8 text") from None
+    return parse_json(text, what, error)
 
 
 # ----------------------------------------------------------------- identity

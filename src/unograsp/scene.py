@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from unograsp.runs import write_bytes_atomic, write_text_atomic
+from unograsp.runs import load_json, write_bytes_atomic, write_text_atomic
 
 FORMAT_VERSION = "unograsp-scene/1"
 DEPTH_SCALE_M = 1e-4  # 0.1 mm per unit: a uint16 PNG then spans 0..6.55 m
@@ -613,10 +613,7 @@ def _read_scene_json(d: Path) -> dict[str, Any]:
     meta_path = d / "scene.json"
     if not meta_path.is_file():
         raise SceneFormatError(f"{d}: no scene.json (not a native scene folder)")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise SceneFormatError(f"{meta_path}: invalid JSON ({exc})") from None
+    meta = load_json(meta_path, error=SceneFormatError)  # deep nesting, bad bytes: one line, never a traceback
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_VERSION:
         found = meta.get("format") if isinstance(meta, dict) else None
         raise SceneFormatError(f"{meta_path}: unknown format {found!r}")

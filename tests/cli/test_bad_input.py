@@ -345,6 +345,33 @@ CASES = [
                                                          "--target", str(low + 1), "--reasoner", r),
            code=0, one_line=False, stdout_has=f'"id": {low + 3}')
       for r in ("geometric", "learned") for low in (60000, 2**31 - 10)],
+    # --- item 11: what gave tracebacks now gives one line
+    Case("robot scenarios a scene.json of 50,000 nested lists", ("robot", "scenarios", "--scenes", "{d}/rs-deep",
+                                                                  "--out", "{d}/s-deep.json", "--no-physics"),
+         err_has="nested too deeply", absent="{d}/s-deep.json"),
+    Case("robot scenarios junk/scene.json of {}", ("robot", "scenarios", "--scenes", "{d}/rs-junk",
+                                                   "--out", "{d}/s-junk.json", "--no-physics"),
+         err_has="unknown format", absent="{d}/s-junk.json"),
+    Case("robot scenarios a scene file leading outside", ("robot", "scenarios", "--scenes", "{d}/rs-filesup",
+                                                          "--out", "{d}/s-up.json", "--no-physics"),
+         err_has="leads outside", absent="{d}/s-up.json"),
+    # OSError 36 before: a name longer than any file system takes
+    Case("build a 300-character file name in scene.json", ("build", "--scenes", "{d}/scenes-long",
+                                                           "--out", "{d}/b-long"), err_has="longer than"),
+    Case("build --split 1e308:1e308:1e308 (the sum is infinite)",
+         ("build", "--scenes", "{d}/scenes", "--out", "{d}/b-huge-split", "--split", "1e308:1e308:1e308"),
+         absent="{d}/b-huge-split"),
+    Case("train learned --seed -1", ("train", "learned", "--bench", "{d}/bench", "--out", "{d}/m-seed.json",
+                                     "--seed", "-1"), err_has="--seed", absent="{d}/m-seed.json"),
+    Case("infer --set a value of 50,000 nested lists", ("infer", *BENCH, "--out", "{d}/p-set-deep.jsonl",
+                                                        "--set", "min_ratio=" + "[" * 50_000),
+         err_has="nested too deeply", absent="{d}/p-set-deep.jsonl"),
+    Case("infer nlp a name_for_all.json of 50,000 nested objects",
+         ("infer", "--bench", "{d}/bench-deepnames", "--setting", "nlp", "--no-progress",
+          "--out", "{d}/p-deepnames.jsonl"), err_has="nested too deeply"),
+    Case("robot run --robot replay, executions.jsonl of 50,000 nested lists",
+         ("robot", "run", "--robot", "replay", "--suite", "{d}/rec-deep/suite.json", *ROBOT, "--out", "{d}/r-rec-deep"),
+         err_has="not an execution", absent="{d}/r-rec-deep"),
     # --- item 11: predictions of the other setting are named, not scored 0
     Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
                                                      "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),
@@ -603,6 +630,23 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
         for f in (d / name).glob("*/view_*_depth_m.npy"):
             np.save(f, depth if depth is not None else np.full(np.load(f).shape, np.nan, np.float32))
         _edit_json(d / name / "suite.json", d / name / "suite.json", lambda s, n=name: s.update(scenes=str(d / n)))
+    # deep JSON where a reader used to raise RecursionError, a 300-character file name, a junk scene folder
+    shutil.copytree(d / "rscenes", d / "rs-deep")
+    (d / "rs-deep" / "scene_000000" / "scene.json").write_text("[" * 50_000)
+    shutil.copytree(d / "rscenes", d / "rs-junk")
+    (d / "rs-junk" / "junk").mkdir()
+    (d / "rs-junk" / "junk" / "scene.json").write_text("{}")
+    (d / "rs-junk" / "junk" / "DONE").write_text("")
+    shutil.copytree(d / "scenes", d / "scenes-long")
+    first = sorted((d / "scenes-long").iterdir())[0] / "scene.json"
+    _edit_json(first, first, lambda m: m["views"][0]["files"].update(rgb="a" * 300 + ".png"))
+    shutil.copytree(bench, d / "bench-deepnames")
+    (d / "bench-deepnames" / "meta_data" / "name_for_all.json").write_text('{"a": ' * 50_000)
+    shutil.copytree(d / "rec", d / "rec-deep")
+    for f in (d / "rec-deep").glob("*/executions.jsonl"):
+        f.write_text("[" * 50_000 + "\n")
+    _edit_json(d / "rec-deep" / "suite.json", d / "rec-deep" / "suite.json",
+               lambda s: s.update(scenes=str(d / "rec-deep")))
     (d / "r-badcfg").mkdir()
     (d / "r-badcfg" / "run_config.json").write_text("{garbage")
     (d / "r-badres").mkdir()

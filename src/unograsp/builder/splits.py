@@ -21,7 +21,8 @@ def parse_ratio(text: str) -> tuple[float, float, float]:
         raise ValueError(f"split {text!r} is not three numbers like 7:1:2") from None
     import math
 
-    if len(vals) != 3 or not all(math.isfinite(v) and v >= 0 for v in vals) or sum(vals) <= 0:
+    # The sum too: three finite 1e308 add up to infinity, and the split sizes to NaN.
+    if len(vals) != 3 or not all(math.isfinite(v) and v >= 0 for v in vals) or not 0 < sum(vals) < math.inf:
         raise ValueError(f"split {text!r} must be three non-negative numbers with a positive sum, like 7:1:2")
     return vals  # type: ignore[return-value]
 

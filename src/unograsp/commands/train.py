@@ -149,6 +149,8 @@ def run_learned(argv: list[str]) -> int:
     for flag, value in (("--trees", args.trees), ("--depth", args.depth)):
         if value < 1:
             raise UsageError(f"{flag} {value}: must be 1 or more")
+    if not 0 <= args.seed < 2**32:  # scikit-learn's random_state range
+        raise UsageError(f"--seed {args.seed}: must be from 0 to {2**32 - 1}")
     if not (0 < args.rate <= 1):
         raise UsageError(f"--rate {args.rate}: must be in (0, 1]")
     if args.max_views is not None and args.max_views < 1:

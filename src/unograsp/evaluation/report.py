@@ -61,9 +61,11 @@ def _config(pred: Path) -> dict[str, Any]:
     from unograsp.infer import config_path
 
     path = config_path(pred)
+    from unograsp.runs import load_json
+
     try:
-        data = json.loads(path.read_text())
-    except (FileNotFoundError, json.JSONDecodeError, OSError):
+        data = load_json(path)
+    except UsageError:  # no config, or an unreadable one: the flags and the file name decide
         return {}
     return data if isinstance(data, dict) else {}
 

@@ -90,6 +90,8 @@ def parse_set(items: list[str]) -> dict[str, Any]:
             out[key.replace("-", "_")] = json.loads(value)
         except json.JSONDecodeError:
             out[key.replace("-", "_")] = value
+        except RecursionError:
+            raise UsageError(f"--set {key}: the value is JSON nested too deeply") from None
     return out
 
 

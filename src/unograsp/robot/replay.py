@@ -104,8 +104,9 @@ def load_episode(folder: str | Path) -> tuple[Any, dict[tuple, Any], dict[tuple,
             try:
                 row = json.loads(line)
                 execs[(tuple(str(e) for e in row["state"]), int(row["object"]))] = dict(row["outcome"])
-            except (ValueError, KeyError, TypeError) as exc:
-                raise UsageError(f"--robot replay: {path}, line {n}: not an execution ({exc})") from None
+            except (ValueError, KeyError, TypeError, RecursionError) as exc:
+                raise UsageError(f"--robot replay: {path}, line {n}: not an execution "
+                                 f"({type(exc).__name__}: {str(exc)[:80]})") from None
     return scene, states, execs
 
 

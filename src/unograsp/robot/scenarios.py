@@ -68,8 +68,17 @@ def make_suite(scenes: Path, n: int = 30, seed: int = 0, physics: bool = True,
         raise UsageError(f"--scenes {scenes}: no complete scene folders (scene.json + DONE)")
     rng = random.Random(f"robot-suite|{seed}")
     per_level = {lvl: [] for lvl in LEVELS}
+    from unograsp.scene import SceneFormatError
+
     for d in dirs:
-        for row in candidates(d, seed):
+        try:
+            rows = candidates(d, seed)
+        except SceneFormatError as exc:  # a scene that cannot be read is named, never a traceback
+            raise UsageError(f"--scenes {scenes}: {exc}") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise UsageError(f"--scenes {scenes}: {d.name}/scene.json: malformed scene "
+                             f"({type(exc).__name__}: {str(exc)[:80]})") from None
+        for row in rows:
             per_level[row["difficulty"]].append(row)
     if not any(per_level.values()):
         raise UsageError(f"--scenes {scenes}: no Easy, Medium or Hard target in any top view")

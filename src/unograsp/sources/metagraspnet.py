@@ -108,6 +108,8 @@ def _read_json(path: Path):
         return json.loads(path.read_text())
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise SceneFormatError(f"{path}: unreadable JSON ({exc})") from None
+    except RecursionError:
+        raise SceneFormatError(f"{path}: unreadable JSON (nested too deeply)") from None
 
 
 def read_order(scene_dir: Path, view_id: int) -> dict[int, list[int]] | None:

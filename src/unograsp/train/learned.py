@@ -182,8 +182,9 @@ def _provenance(bench_root: Path, argv: list[str], opts: TrainOptions, **extra) 
                             "bench": str(bench_root.resolve()), "seed": opts.seed}
     try:
         build = json.loads((bench_root / "build_config.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         build = {}
+    build = build if isinstance(build, dict) else {}
     conf = build.get("config") if isinstance(build.get("config"), dict) else {}
     prov["build_seed"] = conf.get("seed")
     scenes = conf.get("scenes")
@@ -193,7 +194,7 @@ def _provenance(bench_root: Path, argv: list[str], opts: TrainOptions, **extra) 
             run = json.loads((Path(scenes) / "run_config.json").read_text(encoding="utf-8"))
             gen = run.get("args", run) if isinstance(run, dict) else {}
             data_seed = gen.get("seed")
-        except (OSError, ValueError, AttributeError):
+        except (OSError, ValueError, AttributeError, RecursionError):
             data_seed = None
     prov["data_seed"] = data_seed
     prov["versions"] = versions(("unograsp", "numpy", "scikit-learn"))

@@ -41,6 +41,10 @@ def read_json(path: Path) -> Any:
         raise UnoBenchError(f"missing file {path}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise UnoBenchError(f"{path}: corrupt JSON ({exc})") from None
+    except RecursionError:  # name_for_all.json of 50,000 nested objects
+        raise UnoBenchError(f"{path}: corrupt JSON (nested too deeply)") from None
+    except OSError as exc:
+        raise UnoBenchError(f"{path}: cannot read ({exc.strerror or exc})") from None
 
 
 class UnoBench:

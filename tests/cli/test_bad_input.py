@@ -372,6 +372,13 @@ CASES = [
     Case("robot run --robot replay, executions.jsonl of 50,000 nested lists",
          ("robot", "run", "--robot", "replay", "--suite", "{d}/rec-deep/suite.json", *ROBOT, "--out", "{d}/r-rec-deep"),
          err_has="not an execution", absent="{d}/r-rec-deep"),
+    Case("robot run --record under a file", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT,
+                                             "--out", "{d}/r-rec-file", "--record", "{d}/afile/rec"),
+         err_has="--record", absent="{d}/r-rec-file"),
+    # a recording started on a resume would lack the episodes run before
+    Case("robot run --record added on resume", ("robot", "run", "--suite", "{d}/suites/done.json", *ROBOT,
+                                                "--limit", "1", "--out", "{d}/r-done", "--record", "{d}/rec-late"),
+         err_has="record", absent="{d}/rec-late"),
     # --- item 11: predictions of the other setting are named, not scored 0
     Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
                                                      "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),

@@ -158,6 +158,7 @@ def _check_robot(args: argparse.Namespace) -> None:
         if args.seeds != 1:
             raise UsageError("--record: one seed per recording (an episode folder holds one seed's outcomes); "
                              "drop --seeds")
+        writable_folder(rec, "--record", create=False)  # read-only, under a file: found before any work
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -192,6 +193,8 @@ def _run(args: argparse.Namespace) -> int:
             seed=args.seed, images=not args.no_images, icl_bench=args.icl_bench if args.icl else None,
             icl_split=args.icl_split, truth=args.truth, min_overlap=args.min_overlap, seeds=args.seeds,
             defer_below=args.defer_below)
+        if args.record:  # a recording holds every episode: it cannot start on a resume of a run that kept none
+            identity["record"] = str(Path(args.record).resolve())
         experiment.start(out, identity, restart=args.restart,
                          options={k: v for k, v in vars(args).items() if not k.startswith("_")})
         experiment.run_seeds(out, suite, specs, reasoners=list(args.reasoner), mode=args.mode,

@@ -372,6 +372,9 @@ CASES = [
     Case("robot run --robot replay, executions.jsonl of 50,000 nested lists",
          ("robot", "run", "--robot", "replay", "--suite", "{d}/rec-deep/suite.json", *ROBOT, "--out", "{d}/r-rec-deep"),
          err_has="not an execution", absent="{d}/r-rec-deep"),
+    Case("robot run --robot replay, an outcome's disturbance_max_mm \"abc\"",
+         ("robot", "run", "--robot", "replay", "--suite", "{d}/rec-abc/suite.json", *ROBOT, "--out", "{d}/r-rec-abc"),
+         err_has="disturbance_max_mm", absent="{d}/r-rec-abc"),
     Case("robot run --record under a file", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT,
                                              "--out", "{d}/r-rec-file", "--record", "{d}/afile/rec"),
          err_has="--record", absent="{d}/r-rec-file"),
@@ -654,6 +657,12 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
         f.write_text("[" * 50_000 + "\n")
     _edit_json(d / "rec-deep" / "suite.json", d / "rec-deep" / "suite.json",
                lambda s: s.update(scenes=str(d / "rec-deep")))
+    shutil.copytree(d / "rec", d / "rec-abc")
+    for f in (d / "rec-abc").glob("*/executions.jsonl"):
+        rows = [json.loads(x) for x in f.read_text().splitlines()]
+        rows[0]["outcome"]["disturbance_max_mm"] = "abc"
+        f.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    _edit_json(d / "rec-abc" / "suite.json", d / "rec-abc" / "suite.json", lambda s: s.update(scenes=str(d / "rec-abc")))
     (d / "r-badcfg").mkdir()
     (d / "r-badcfg" / "run_config.json").write_text("{garbage")
     (d / "r-badres").mkdir()

@@ -49,6 +49,27 @@ def _outcome(d: dict) -> Outcome:
     return Outcome(**{k: v for k, v in d.items() if k in names})
 
 
+def _check_outcome(d: dict) -> dict:
+    """A recorded outcome whose fields have their types (a number where a number belongs); ValueError naming one."""
+    import math
+
+    for key in ("disturbance_max_mm", "disturbance_settled_mm", "seconds"):
+        v = d.get(key, 0.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise ValueError(f"{key} {v!r} is not a non-negative number")
+    for key in ("object_id", "attempts"):
+        v = d.get(key, 0)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ValueError(f"{key} {v!r} is not a whole number")
+    if not isinstance(d.get("success"), bool):
+        raise ValueError(f"success {d.get('success')!r} is not true or false")
+    for key in ("removed", "dropped"):
+        v = d.get(key, [])
+        if not isinstance(v, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in v):
+            raise ValueError(f"{key} {v!r} is not a list of object ids")
+    return d
+
+
 def _outcome_dict(out: Outcome) -> dict:
     return {**out.to_dict(), "seconds": round(float(out.seconds), 4)}
 
@@ -103,7 +124,7 @@ def load_episode(folder: str | Path) -> tuple[Any, dict[tuple, Any], dict[tuple,
                 continue
             try:
                 row = json.loads(line)
-                execs[(tuple(str(e) for e in row["state"]), int(row["object"]))] = dict(row["outcome"])
+                execs[(tuple(str(e) for e in row["state"]), int(row["object"]))] = _check_outcome(dict(row["outcome"]))
             except (ValueError, KeyError, TypeError, RecursionError) as exc:
                 raise UsageError(f"--robot replay: {path}, line {n}: not an execution "
                                  f"({type(exc).__name__}: {str(exc)[:80]})") from None

@@ -182,9 +182,10 @@ def _run(args: argparse.Namespace) -> int:
 
         for s in suite["scenarios"]:
             load_episode(inside(suite["scenes"], s["scene"], f"--suite {args.suite}: scenario {s['id']}"))
+    # The scene (or episode) folders the run reads, not their parent: a run folder beside them is fine.
+    read = [] if real_bin else [("the suite's scene", Path(suite["scenes"]) / s) for s in scenes]
     check_disjoint([("--out", args.out), ("--record", args.record)],
-                   [("--suite", args.suite), ("the suite's scenes", None if real_bin else suite.get("scenes")),
-                    *reasoner_flags.input_paths(args)])
+                   [("--suite", args.suite), *read, *reasoner_flags.input_paths(args)])
     out = writable_folder(args.out, "--out")
     with OutputLock(out):  # one writer per run folder
         identity = experiment.identity(

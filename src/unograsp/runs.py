@@ -71,13 +71,32 @@ def safe_name(name: Any, what: str) -> str:
     return name
 
 
+#: Folders whose symbolic links the user trusts (``--follow-links``), os.pathsep-separated; kept in the
+#: environment so that worker processes inherit it.
+FOLLOW_LINKS_ENV = "UNOGRASP_FOLLOW_LINKS"
+
+
+def trust_links(root: str | os.PathLike) -> None:
+    """Trust the symbolic links under ``root`` (``--follow-links``): :func:`inside` then follows them out of it."""
+    old = [p for p in os.environ.get(FOLLOW_LINKS_ENV, "").split(os.pathsep) if p]
+    os.environ[FOLLOW_LINKS_ENV] = os.pathsep.join([*old, str(Path(root).resolve())])
+
+
+def _links_trusted(base: Path) -> bool:
+    for t in os.environ.get(FOLLOW_LINKS_ENV, "").split(os.pathsep):
+        if t and (base == Path(t) or Path(t) in base.parents):
+            return True
+    return False
+
+
 def inside(root: str | os.PathLike, rel: Any, what: str) -> Path:
     """``root / rel`` resolved, when it stays inside ``root``; otherwise a UsageError naming ``what``.
 
     ``rel`` comes from an input file (a bench record's image, a scene's file
     list, a suite's scene): an absolute path, ``..`` or a symbolic link that
     leads out of ``root`` is refused, so no file outside it is read (or sent
-    to a model server).
+    to a model server). A symbolic link is followed out of ``root`` only when
+    the user trusts the links there (:func:`trust_links`, ``--follow-links``).
     """
     if not isinstance(rel, str) or not rel or "\x00" in rel:
         raise UsageError(f"{what}: {rel!r} is not a relative path")
@@ -92,7 +111,14 @@ def inside(root: str | os.PathLike, rel: Any, what: str) -> Path:
     except OSError as exc:  # a loop of links, a path too long for the system
         raise UsageError(f"{what}: {rel[:60]!r} cannot be resolved ({exc.strerror or exc})") from None
     if full != base and base not in full.parents:
-        raise UsageError(f"{what}: {rel!r} leads outside {root}")
+        lexical = Path(os.path.normpath(base / p))
+        if lexical != base and base not in lexical.parents:
+            raise UsageError(f"{what}: {rel!r} leads outside {root}")
+        # Inside by name, outside through a symbolic link: one the user made (an image folder on another
+        # disk), or one that came with a cloned folder and points at a private file. Refused unless trusted.
+        if not _links_trusted(base):
+            raise UsageError(f"{what}: {rel!r} leads outside {root} through a symbolic link; if you made that "
+                             f"link, pass --follow-links to trust the links in {root}")
     return full
 
 

@@ -382,6 +382,18 @@ CASES = [
     Case("robot run --record added on resume", ("robot", "run", "--suite", "{d}/suites/done.json", *ROBOT,
                                                 "--limit", "1", "--out", "{d}/r-done", "--record", "{d}/rec-late"),
          err_has="record", absent="{d}/rec-late"),
+    # --- symbolic links: one leading out of the bench is refused naming the flag that trusts it
+    Case("infer a bench whose images_som is a link to another folder",
+         ("infer", "--bench", "{d}/bench-link", "--setting", "som", "--no-progress", "--out", "{d}/p-link.jsonl"),
+         err_has="--follow-links", absent="{d}/p-link.jsonl"),
+    # the user vouches for the links: it runs
+    Case("infer --follow-links on a bench whose images_som is a link",
+         ("infer", "--bench", "{d}/bench-link", "--setting", "som", "--no-progress", "--follow-links",
+          "--out", "{d}/p-link2.jsonl"), code=0, one_line=False, err_has="5/5 queries"),
+    # trusting links does not let a record's '..' out
+    Case("infer --follow-links, a record image ../../../../etc/passwd",
+         ("infer", "--bench", "{d}/bench-up", "--setting", "som", "--no-progress", "--follow-links",
+          "--out", "{d}/p-up2.jsonl"), err_has="leads outside", absent="{d}/p-up2.jsonl"),
     # --- item 11: predictions of the other setting are named, not scored 0
     Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
                                                      "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),
@@ -663,6 +675,10 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
         rows[0]["outcome"]["disturbance_max_mm"] = "abc"
         f.write_text("".join(json.dumps(r) + "\n" for r in rows))
     _edit_json(d / "rec-abc" / "suite.json", d / "rec-abc" / "suite.json", lambda s: s.update(scenes=str(d / "rec-abc")))
+    shutil.copytree(bench, d / "bench-link")
+    (d / "elsewhere").mkdir()
+    shutil.move(d / "bench-link" / "images_som", d / "elsewhere" / "images_som")
+    (d / "bench-link" / "images_som").symlink_to(d / "elsewhere" / "images_som")
     (d / "r-badcfg").mkdir()
     (d / "r-badcfg" / "run_config.json").write_text("{garbage")
     (d / "r-badres").mkdir()

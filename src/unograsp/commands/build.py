@@ -34,6 +34,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_backend_argument(p, "where the workers run")
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
     p.add_argument("--hf-export", action="store_true", help="also export a Hugging Face datasets copy (Parquet)")
+    from unograsp.commands import _links_flag
+
+    _links_flag.add_argument(p, "--scenes")
 
 
 def config_from_args(args: argparse.Namespace):
@@ -55,7 +58,10 @@ def config_from_args(args: argparse.Namespace):
     if args.max_paths < 1:
         raise UsageError(f"--max-paths {args.max_paths}: must be 1 or more")
     check_folder(args.scenes, "--scenes")
+    from unograsp.commands import _links_flag
     from unograsp.runs import check_disjoint
+
+    _links_flag.apply(args, args.scenes)
 
     check_disjoint([("--out", args.out)], [("--scenes", args.scenes)])
     writable_folder(args.out, "--out", create=False)

@@ -10,6 +10,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from unograsp.commands import _links_flag as links_flag
 from unograsp.commands import _reasoner_flags as reasoner_flags
 from unograsp.errors import UsageError, check_folder, writable_file
 from unograsp.runs import OutputLock, check_disjoint
@@ -30,6 +31,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--restart", action="store_true", help="discard existing predictions instead of resuming")
     p.add_argument("--retry-failed", action="store_true", help="on resume, redo records that failed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    links_flag.add_argument(p, "--bench")
 
 
 def make_reasoner(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:
@@ -65,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
     check_options(args)
     out = Path(args.out)
     check_folder(args.bench, "--bench")
+    links_flag.apply(args, args.bench)
     bench = UnoBench(args.bench)
     records = list(bench.records(args.split, args.setting))  # a missing or non-UTF-8 file: UnoBenchError
     for n, rec in enumerate(records, 1):

@@ -15,6 +15,7 @@ import argparse
 import importlib.util
 from pathlib import Path
 
+from unograsp.commands import _links_flag as links_flag
 from unograsp.commands import _reasoner_flags as reasoner_flags
 from unograsp.errors import UsageError, writable_file, writable_folder
 from unograsp.runs import OutputLock, check_disjoint, write_json_atomic
@@ -29,6 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--seed", type=int, default=0, help="seeds the draw of scenarios (default 0)")
     s.add_argument("--min-overlap", type=float, default=0.01,
                    help="image truth's least amodal overlap, for the image/physics agreement (default 0.01)")
+    links_flag.add_argument(s, "--scenes")
     s.add_argument("--no-physics", action="store_true",
                    help="skip the image/physics agreement (which rebuilds every chosen scene in MuJoCo)")
     r = sub.add_parser("run", help="run the step-wise protocol for one or more reasoners")
@@ -74,6 +76,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--record", metavar="DIR",
                    help="record every scenario as an episode folder under DIR (and DIR/suite.json to replay them)")
     reasoner_flags.add_arguments(r, icl_bench=True)  # the reasoner flags, as for `unograsp infer`
+    links_flag.add_argument(r, "the suite's scenes")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -93,6 +96,7 @@ def _scenarios(args: argparse.Namespace) -> int:
     if not 0.0 < args.min_overlap < 1.0:
         raise UsageError(f"--min-overlap {args.min_overlap}: must be between 0 and 1")
     check_disjoint([("--out", args.out)], [("--scenes", args.scenes)])
+    links_flag.apply(args, args.scenes)
     out = writable_file(args.out, "--out")
     suite = make_suite(Path(args.scenes), args.n, args.seed, physics=not args.no_physics,
                        min_overlap=args.min_overlap)
@@ -170,6 +174,7 @@ def _run(args: argparse.Namespace) -> int:
     # An adapter's scenarios are physical bins: their folders are the adapter's business.
     real_bin = args.robot not in ("sim", "replay")
     suite = load_suite(Path(args.suite), need_scenes=not real_bin)
+    links_flag.apply(args, None if real_bin else suite.get("scenes"))
     scenes = sorted({s["scene"] for s in suite["scenarios"]})  # of the whole suite: --limit keeps the identity
     if args.limit is not None:
         suite["scenarios"] = suite["scenarios"][: args.limit]

@@ -135,6 +135,9 @@ def learned_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-views", type=int, default=None, help="use at most this many views of each split")
     p.add_argument("--note", default=None, help="free text recorded in the model file (e.g. how the scenes were made)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    from unograsp.commands import _links_flag
+
+    _links_flag.add_argument(p, "--bench")
     return p
 
 
@@ -157,6 +160,10 @@ def run_learned(argv: list[str]) -> int:
         raise UsageError(f"--max-views {args.max_views}: must be 1 or more")
     check_folder(args.bench, "--bench")
     check_disjoint([("--out", args.out)], [("--bench", args.bench)])
+    from unograsp.commands import _links_flag
+
+    _links_flag.apply(args, args.bench)
+    vars(args).pop("follow_links")  # not a training option: TrainOptions (and the model) do not depend on it
     writable_file(args.out, "--out")
     try:
         summary = train(TrainOptions(**vars(args)), argv)

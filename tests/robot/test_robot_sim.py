@@ -333,8 +333,8 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, suite, argv, says):
 
 
 @pytest.mark.parametrize("extra, says", [
-    (["--min-overlap", "1.5"], "--min-overlap 1.5: must be between 0 and 1"),  # an overlap beyond the mask
-    (["--min-overlap", "0"], "--min-overlap 0.0: must be between 0 and 1"),    # every touch an edge
+    (["--min-overlap", "1.5"], "--min-overlap 1.5: must be above 0 and below 1"),  # an overlap beyond the mask
+    (["--min-overlap", "0"], "--min-overlap 0.0: must be above 0 and below 1"),    # every touch an edge
     (["--seeds", "0"], "--seeds 0: must be at least 1"),                       # no seed at all
     (["--truth", "physics", "--operator", "human"], "the human operator gives no physics truth"),  # a person
     (["--record", "rec", "--seeds", "2"], "--record: one seed per recording"),  # one episode folder, two seeds

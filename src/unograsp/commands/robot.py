@@ -94,7 +94,7 @@ def _scenarios(args: argparse.Namespace) -> int:
     if args.n < 1:
         raise UsageError(f"--n {args.n}: must be at least 1")
     if not 0.0 < args.min_overlap < 1.0:
-        raise UsageError(f"--min-overlap {args.min_overlap}: must be between 0 and 1")
+        raise UsageError(f"--min-overlap {args.min_overlap}: must be above 0 and below 1 (a share of the object)")
     check_disjoint([("--out", args.out)], [("--scenes", args.scenes)])
     links_flag.apply(args, args.scenes)
     out = writable_file(args.out, "--out")
@@ -117,7 +117,7 @@ def _check_run(args: argparse.Namespace, suite: dict) -> list:
     if args.seeds < 1:
         raise UsageError(f"--seeds {args.seeds}: must be at least 1")
     if not 0.0 < args.min_overlap < 1.0:
-        raise UsageError(f"--min-overlap {args.min_overlap}: must be between 0 and 1")
+        raise UsageError(f"--min-overlap {args.min_overlap}: must be above 0 and below 1 (a share of the object)")
     if args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
     if not 0.0 <= args.defer_below <= 1.0:  # NaN fails too

@@ -77,6 +77,12 @@ def digests_path(out: Path) -> Path:
     return out.with_name(stem + ".digests.jsonl")
 
 
+def _stat(path: Path) -> list[int]:
+    """What changes when a file is rewritten: size, mtime and ctime (ns), inode."""
+    st = path.stat()
+    return [st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino]
+
+
 class InputDigests:
     """The SHA-256 of each per-image file a run used, kept beside its predictions and rechecked on resume.
 
@@ -84,6 +90,9 @@ class InputDigests:
     (hashing thousands of images at every start would cost more than many
     runs); this log holds their content, hashed once when a query first
     reads them, so a file rewritten at the same size is found on resume.
+    With each digest go the file's size, mtime and ctime: a resume rehashes
+    only a file whose stat differs (no tool sets a ctime back, so a file
+    whose ctime is unchanged was not rewritten).
     """
 
     def __init__(self, path: Path, root: Path) -> None:
@@ -94,6 +103,8 @@ class InputDigests:
         self.root = Path(root)
         self.log = JsonlLog(path, accept=accept)
         self.known = {r["file"]: r["sha256"] for r in self.log.records}
+        self.stats = {r["file"]: r.get("stat") for r in self.log.records}
+        self._pending: list[dict] = []
 
     def files(self, record: dict) -> list[str]:
         """The files (relative to the bench) a query reads: its image and its view's per-image files."""
@@ -109,11 +120,17 @@ class InputDigests:
         return rels
 
     def note(self, record: dict) -> None:
-        """Hash and log the files of ``record`` that no earlier query of this run used."""
+        """Hash the files of ``record`` that no earlier query of this run used (logged by :meth:`flush`)."""
         for rel in self.files(record):
             if rel not in self.known:
+                stat = _stat(self.root / rel)
                 self.known[rel] = file_digest(self.root / rel)
-                self.log.append({"file": rel, "sha256": self.known[rel]})
+                self._pending.append({"file": rel, "sha256": self.known[rel], "stat": stat})
+
+    def flush(self) -> None:
+        """Make the digests noted so far durable (one fsync), before the answers that used them are kept."""
+        self.log.extend(self._pending)
+        self._pending = []
 
     def check(self, reused: list[dict], where: str) -> None:
         """Refuse a resume when a file that a reused query read has other content now.
@@ -133,11 +150,14 @@ class InputDigests:
                     self.note(record)
                     continue
                 p = self.root / rel
+                if p.is_file() and self.stats.get(rel) is not None and self.stats[rel] == _stat(p):
+                    continue  # not rewritten since it was hashed
                 now = file_digest(p) if p.is_file() else None
                 if now != self.known[rel]:
                     raise UsageError(f"{where} was made from other per-image files: {rel} "
                                      f"{'is gone' if now is None else 'has other content'} since a query used it; "
                                      "rerun on the same bench, use another --out, or pass --restart")
+        self.flush()
 
 
 # ----------------------------------------------------------------- requests
@@ -361,6 +381,7 @@ def predict(out: Path, bench: Any, records: list[dict], reasoner: Any, settings:
                     digests.note(rec)  # before the answer is kept: a resume can always recheck it
                     batch.append(build_request(bench, rec, setting, inputs, last))
                     problems.append(unusable_depth.get(bench, batch[-1]) if "depth" in inputs else None)
+                digests.flush()
                 # A view whose depth cannot support an answer is a counted failure, never asked.
                 asked = iter(_answer_batch(reasoner, [r for r, p in zip(batch, problems) if p is None])
                              if any(p is None for p in problems) else [])

@@ -548,8 +548,14 @@ class JsonlLog:
 
     def append(self, record: dict) -> None:
         """Write one record and make it durable before returning; a failed write leaves no part of it."""
+        self.extend([record])
+
+    def extend(self, records: Iterable[dict]) -> None:
+        """Write several records with one write and one fsync (all durable on return, or none written)."""
+        data = "".join(self._line(r) for r in records).encode("utf-8", "surrogatepass")
+        if not data:
+            return
         self.open()  # a raw descriptor, not a buffered file: a line that failed to go out must not go out later
-        data = self._line(record).encode("utf-8", "surrogatepass")
         start = os.lseek(self._fh, 0, os.SEEK_END)
         try:
             view = memoryview(data)

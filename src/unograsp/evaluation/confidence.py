@@ -95,13 +95,16 @@ def probability(value: Any) -> float | None:
 
 
 def edge_key(key: Any) -> tuple[int, int] | None:
-    """``"B>A"`` of two different object ids in ASCII digits (at most :data:`MAX_ID`) as (B, A); else None."""
-    b, sep, a = str(key).partition(">")
-    b, a = b.strip(), a.strip()
-    if not sep or not (b.isascii() and b.isdigit() and a.isascii() and a.isdigit()):
-        return None
-    pair = int(b), int(a)
-    return pair if pair[0] != pair[1] and max(pair) <= MAX_ID else None
+    """An edge key as its (obstructed, obstructor) pair when it names two different object ids; else None.
+
+    The notation is :func:`unograsp.reasoners.confidence.parse_edge_key`'s; on top of it, only ASCII
+    digits (``int`` reads other scripts' digits too), no self-edge, and ids up to :data:`MAX_ID`.
+    """
+    from unograsp.reasoners.confidence import parse_edge_key
+
+    text = str(key)
+    pair = parse_edge_key(text) if text.isascii() else None
+    return pair if pair is not None and pair[0] != pair[1] and max(pair) <= MAX_ID else None
 
 
 def _gt_graph(row: dict) -> tuple[set[int], set[tuple[int, int]]]:

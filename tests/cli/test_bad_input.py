@@ -86,6 +86,8 @@ SUITE_CASES = [
     ("scenarios-str", "scenarios a string", "not a robot suite"),
     ("scenarios-ints", "scenarios a list of numbers", "not a robot suite"),
     ("deep", "'[' x 100000", "not a robot suite"),
+    # an asset is a name in the installed index, never a path (a KeyError traceback before)
+    ("asset-unknown", "an object's asset names a path outside", "is not installed here"),
 ]
 
 CASES = [
@@ -601,6 +603,8 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     suite("pose-str", scenes=d / "rs-posestr", scene_change=lambda m: m["objects"][0].update(position="up"))
     suite("files-up", scenes=d / "rs-filesup",
           scene_change=lambda m: m["views"][0]["files"].update(rgb="../../../../etc/passwd"))
+    suite("asset-unknown", scenes=d / "rs-asset",
+          scene_change=lambda m: m["objects"][0].update(asset="household:../../../etc/passwd"))
     suite("not-ready", scenes=d / "rs-notready", scene_change=lambda m: m["meta"]["config"].pop("robot_ready"))
     suite("camera", lambda s, x: x.update(camera="side"))
     suite("scenarios-str", lambda s, x: s.update(scenarios="nope"))

@@ -181,6 +181,11 @@ def _run(args: argparse.Namespace) -> int:
     specs = _check_run(args, suite)
     if args.robot == "sim":
         validate_against_scenes(suite, Path(args.suite))
+        from unograsp.scene import read_scene_info
+        from unograsp.sim.world import plans_from_objects
+
+        for name in scenes:  # every object's asset installed here, before any work
+            plans_from_objects(read_scene_info(Path(suite["scenes"]) / name).objects)
     elif args.robot == "replay":  # every recording read once before any work: a bad one is found now
         from unograsp.robot.replay import load_episode
         from unograsp.runs import inside

@@ -46,14 +46,17 @@ def plans_from_objects(objects: Iterable[SceneObject]) -> list[ObjectPlan]:
     """Object plans from scene.json's objects (ordered by id, as the generator built them).
 
     Raises:
-        KeyError: an asset that is not installed here.
+        UsageError: an asset that is not installed here (an asset is a name in the index, never a path).
     """
+    from unograsp.errors import UsageError
+
     objects = sorted(objects, key=lambda o: o.id)
     index = asset_index(tuple(sorted({o.source for o in objects})))
     plans = []
     for o in objects:
         if o.asset not in index:
-            raise KeyError(f"asset {o.asset!r} of object {o.id} is not installed here")
+            raise UsageError(f"scene object {o.id}: asset {str(o.asset)[:80]!r} is not installed here (install the "
+                             "package that holds it, or use scenes made on this machine)")
         plans.append(ObjectPlan(id=o.id, asset=index[o.asset], colour=o.colour, size=tuple(o.size or ()),
                                 mass=o.mass, quat=o.quaternion))
     return plans

@@ -491,6 +491,20 @@ def png_ok(path: str | os.PathLike) -> bool:
     return head == b"\x89PNG\r\n\x1a\n" and tail[4:8] == b"IEND"
 
 
+def image_whole(path: str | os.PathLike) -> bool:
+    """Whether a PNG is whole and undamaged: :func:`png_ok`, then every chunk's CRC (Pillow's verify, quiet)."""
+    if not png_ok(path):
+        return False
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            im.verify()
+    except Exception:  # noqa: BLE001 - any decoding complaint means the file is damaged
+        return False
+    return True
+
+
 # ----------------------------------------------------------------- the log
 
 def parse_object(line: bytes) -> dict | None:

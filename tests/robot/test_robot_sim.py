@@ -408,3 +408,23 @@ def test_ur5e_reachability(x, y, ok):
         """)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == str(ok)
+
+
+# A missing and a damaged step image (a byte flipped mid-file: signature and end intact) of a finished run
+# are redrawn by the same command; the whole ones are kept as they are, and so are the results.
+def test_a_rerun_redraws_missing_and_damaged_step_images(tmp_path, suite):
+    out = tmp_path / "run"
+    argv = ("robot", "run", "--suite", str(suite), "--reasoner", "oracle", "--limit", "1", "--quiet", "--out", str(out))
+    assert _cli(*argv).returncode == 0
+    frames = sorted((out / "images").rglob("*.png"))
+    assert len(frames) >= 2
+    whole = {f: f.read_bytes() for f in frames}
+    results = (out / "results.json").read_bytes()
+    frames[0].unlink()
+    data = bytearray(whole[frames[1]])
+    data[len(data) // 2] ^= 0xFF
+    frames[1].write_bytes(bytes(data))
+    proc = _cli(*argv)
+    assert proc.returncode == 0, proc.stderr
+    assert {f: f.read_bytes() for f in frames} == whole  # redrawn exactly, the others untouched
+    assert json.loads((out / "results.json").read_bytes()) == json.loads(results)

@@ -369,11 +369,11 @@ class Episode:
             self.log.append(row)
         if self.images is not None:
             from unograsp.robot.draw import save_step_image
-            from unograsp.runs import png_ok
+            from unograsp.runs import image_whole
 
             # No ':' in file names (closed episodes are "closed:NAME" in the log).
             image = self.images / self.sc.id / f"{episode.replace(':', '-')}_{step:02d}_{c.name}.png"
-            if old is None or not png_ok(image):  # a resumed step's image is redrawn when it is not whole
+            if old is None or not image_whole(image):  # a resumed step's image is redrawn unless it is whole
                 save_step_image(image, look.obs, ids, self._chosen(look), self.sc.target,
                                 f"{c.name} step {step}: "
                                 + ("DEFERRED" if deferred else "valid" if reason is None else "INVALID"))

@@ -61,6 +61,14 @@ def needs_rgb(opts: dict) -> bool:
     return False
 
 
+def _images_whole(log: StepLog, folder: Path, name: str) -> bool:
+    """Whether every logged step of reasoner ``name`` has its whole image in ``folder`` (names as the loop's)."""
+    from unograsp.runs import image_whole
+
+    return all(image_whole(folder / f"{episode.replace(':', '-')}_{step:02d}_{reasoner}.png")
+               for episode, step, reasoner in log.rows if reasoner == name)
+
+
 def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
     """Every episode of one scenario; returns rows {scenario, difficulty, reasoner, result}."""
     from unograsp.robot import robots
@@ -75,7 +83,10 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
     rows = []
     try:
         cs = _contestants_cached(opts)
-        todo = [c for c in cs if _episode_key(opts["mode"], c.name) not in log.done]
+        # A finished episode runs again (its steps replayed from the log, nothing asked) when one of its
+        # step images is missing or damaged: that is how a rerun redraws them.
+        todo = [c for c in cs if _episode_key(opts["mode"], c.name) not in log.done
+                or (images is not None and not _images_whole(log, images / sc.id, c.name))]
         if todo:
             t = time.perf_counter()
             ctx = robots.RobotContext(scene_dir, dict(sc_dict), executor=opts["executor"], arm=opts.get("arm", "none"),
@@ -119,7 +130,8 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
                         result = ep.run_closed(c)
                         if recorder is not None:
                             recorder.write()  # after each episode: a killed run keeps the finished ones
-                        log.append({"episode_done": _episode_key("closed", c.name), "result": result.to_dict()})
+                        if _episode_key("closed", c.name) not in log.done:
+                            log.append({"episode_done": _episode_key("closed", c.name), "result": result.to_dict()})
             finally:
                 ep.close()
         for c in cs:

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from unograsp.runs import load_json, write_bytes_atomic, write_text_atomic
+from unograsp.runs import load_json, png_ok, write_bytes_atomic, write_text_atomic
 
 FORMAT_VERSION = "unograsp-scene/1"
 DEPTH_SCALE_M = 1e-4  # 0.1 mm per unit: a uint16 PNG then spans 0..6.55 m
@@ -431,6 +431,8 @@ def _read_png(path: Path, color: bool) -> np.ndarray:
 
     if not path.is_file():
         raise SceneFormatError(f"missing file {path}")
+    if path.suffix.lower() == ".png" and not png_ok(path):  # before libpng, which would print its own line
+        raise SceneFormatError(f"unreadable image {path} (not a whole PNG: cut short or damaged)")
     check_image_size(path, str(path))
     arr = cv2.imread(str(path), cv2.IMREAD_COLOR if color else cv2.IMREAD_UNCHANGED)
     if arr is None:

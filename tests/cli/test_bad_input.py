@@ -377,6 +377,10 @@ CASES = [
     Case("robot run --robot replay, an outcome's disturbance_max_mm \"abc\"",
          ("robot", "run", "--robot", "replay", "--suite", "{d}/rec-abc/suite.json", *ROBOT, "--out", "{d}/r-rec-abc"),
          err_has="disturbance_max_mm", absent="{d}/r-rec-abc"),
+    # one line, not libpng's own line first
+    Case("robot run --robot replay, a recording's RGB cut in half",
+         ("robot", "run", "--robot", "replay", "--suite", "{d}/rec-half/suite.json", *ROBOT, "--out", "{d}/r-rec-half"),
+         err_has="not a whole PNG", absent="{d}/r-rec-half"),
     Case("robot run --record under a file", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT,
                                              "--out", "{d}/r-rec-file", "--record", "{d}/afile/rec"),
          err_has="--record", absent="{d}/r-rec-file"),
@@ -673,6 +677,11 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
         f.write_text("[" * 50_000 + "\n")
     _edit_json(d / "rec-deep" / "suite.json", d / "rec-deep" / "suite.json",
                lambda s: s.update(scenes=str(d / "rec-deep")))
+    shutil.copytree(d / "rec", d / "rec-half")
+    for f in (d / "rec-half").glob("*/view_0_rgb.png"):
+        f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    _edit_json(d / "rec-half" / "suite.json", d / "rec-half" / "suite.json",
+               lambda s: s.update(scenes=str(d / "rec-half")))
     shutil.copytree(d / "rec", d / "rec-abc")
     for f in (d / "rec-abc").glob("*/executions.jsonl"):
         rows = [json.loads(x) for x in f.read_text().splitlines()]

@@ -90,8 +90,10 @@ class LocalServer:
     base URL (``suffix`` appended, e.g. ``/v1``).
     """
 
+    port = 0  # a free one; a subclass may ask for a given port (a server that comes back where it was)
+
     def serve(self, handler: type[BaseHTTPRequestHandler], suffix: str = "") -> None:
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler)
+        self.httpd = ThreadingHTTPServer(("127.0.0.1", self.port), handler)
         self.httpd.daemon_threads = True
         self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}{suffix}"
         threading.Thread(target=self.httpd.serve_forever, daemon=True).start()

@@ -25,8 +25,8 @@ ANSWER = "<think>Object 1 is not occluded.</think>\n<answer>[1]</answer>"
 class ScriptedServer(LocalServer):
     """Answers request k with ``script[k]`` (then ``then``): "drop", "html", "html-as-json" or "ok"."""
 
-    def __init__(self, script, then="ok"):
-        self.script, self.then, self.seen = list(script), then, []
+    def __init__(self, script, then="ok", port=0):
+        self.script, self.then, self.seen, self.port = list(script), then, [], port
         server = self
 
         class Handler(QuietHandler):
@@ -84,12 +84,14 @@ def test_a_server_that_never_answers_stops_the_run(bench, tmp_path, capsys):
 
 
 def test_a_server_that_goes_away_keeps_what_is_done_and_resumes(bench, tmp_path, capsys):
-    # two answers, then the server is gone: two records kept, exit 1; a rerun with the server back does the rest
+    # two answers, then the server is gone: two records kept, exit 1; a rerun with the server back (at its
+    # address: another address is another server, refused) does the rest
     with ScriptedServer(["ok", "ok"], then="drop") as srv:
         assert _infer(bench, tmp_path / "p.jsonl", srv.url) == 1
+        port = srv.httpd.server_address[1]
     recs = _records(tmp_path / "p.jsonl")
     assert [r["index"] for r in recs] == [0, 1] and all(r["model_output"] == ANSWER for r in recs)
-    with ScriptedServer([]) as srv:
+    with ScriptedServer([], port=port) as srv:
         assert _infer(bench, tmp_path / "p.jsonl", srv.url) == 0
         n_total = len(_records(tmp_path / "p.jsonl"))
         assert len(srv.seen) == n_total - 2  # only the missing queries were asked

@@ -250,6 +250,12 @@ def check_paths(cfg: dict[str, Any]) -> None:
     if _looks_like_path(model):
         check_folder(os.path.expanduser(model), "--model_name_or_path")
     check_folder(cfg["bench"], "--bench")
+    from unograsp.runs import check_disjoint
+
+    # Checkpoints and eval files go to output_dir: never into the bench or the model they read.
+    check_disjoint([("--output_dir", cfg["output_dir"])],
+                   [("--bench", cfg["bench"]),
+                    ("--model_name_or_path", os.path.expanduser(model) if _looks_like_path(model) else None)])
     writable_folder(cfg["output_dir"], "--output_dir", create=False)
 
 

@@ -71,13 +71,32 @@ def safe_name(name: Any, what: str) -> str:
     return name
 
 
+#: Folders whose symbolic links the user trusts (``--follow-links``), os.pathsep-separated; kept in the
+#: environment so that worker processes inherit it.
+FOLLOW_LINKS_ENV = "UNOGRASP_FOLLOW_LINKS"
+
+
+def trust_links(root: str | os.PathLike) -> None:
+    """Trust the symbolic links under ``root`` (``--follow-links``): :func:`inside` then follows them out of it."""
+    old = [p for p in os.environ.get(FOLLOW_LINKS_ENV, "").split(os.pathsep) if p]
+    os.environ[FOLLOW_LINKS_ENV] = os.pathsep.join([*old, str(Path(root).resolve())])
+
+
+def _links_trusted(base: Path) -> bool:
+    for t in os.environ.get(FOLLOW_LINKS_ENV, "").split(os.pathsep):
+        if t and (base == Path(t) or Path(t) in base.parents):
+            return True
+    return False
+
+
 def inside(root: str | os.PathLike, rel: Any, what: str) -> Path:
     """``root / rel`` resolved, when it stays inside ``root``; otherwise a UsageError naming ``what``.
 
     ``rel`` comes from an input file (a bench record's image, a scene's file
     list, a suite's scene): an absolute path, ``..`` or a symbolic link that
     leads out of ``root`` is refused, so no file outside it is read (or sent
-    to a model server).
+    to a model server). A symbolic link is followed out of ``root`` only when
+    the user trusts the links there (:func:`trust_links`, ``--follow-links``).
     """
     if not isinstance(rel, str) or not rel or "\x00" in rel:
         raise UsageError(f"{what}: {rel!r} is not a relative path")
@@ -85,10 +104,95 @@ def inside(root: str | os.PathLike, rel: Any, what: str) -> Path:
     p = Path(rel)
     if p.is_absolute():
         raise UsageError(f"{what}: {rel!r} is an absolute path; paths in it must stay inside {root}")
-    full = (base / p).resolve()
+    if any(len(part.encode("utf-8", "surrogateescape")) > 255 for part in p.parts):
+        raise UsageError(f"{what}: {rel[:60]!r}... holds a name longer than a file system allows (255 bytes)")
+    try:
+        full = (base / p).resolve()
+    except OSError as exc:  # a loop of links, a path too long for the system
+        raise UsageError(f"{what}: {rel[:60]!r} cannot be resolved ({exc.strerror or exc})") from None
     if full != base and base not in full.parents:
-        raise UsageError(f"{what}: {rel!r} leads outside {root}")
+        lexical = Path(os.path.normpath(base / p))
+        if lexical != base and base not in lexical.parents:
+            raise UsageError(f"{what}: {rel!r} leads outside {root}")
+        # Inside by name, outside through a symbolic link: one the user made (an image folder on another
+        # disk), or one that came with a cloned folder and points at a private file. Refused unless trusted.
+        if not _links_trusted(base):
+            raise UsageError(f"{what}: {rel!r} leads outside {root} through a symbolic link; if you made that "
+                             f"link, pass --follow-links to trust the links in {root}")
     return full
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)  # a hard link is the same file under another name
+    except OSError:
+        return False
+
+
+def check_disjoint(outputs: Iterable[tuple[str, Any]], inputs: Iterable[tuple[str, Any]]) -> None:
+    """Refuse, before any work, an output that would overwrite or sit inside an input (or another output).
+
+    Each entry is ``(flag, path)``; a None path is skipped. Paths are
+    compared resolved (symbolic links followed, hard links by inode). An
+    output overlaps an input when it is the same file or folder, lies inside
+    an input folder (``robot scenarios --out SCENES/scene_000000/scene.json``),
+    or is a folder that holds the input (a report folder that is emptied
+    first would take the predictions in it along). Two outputs overlap the
+    same way (``eval --json`` equal to ``--per-query``).
+
+    Raises:
+        UsageError: one line naming both flags and paths.
+    """
+    ins = [(flag, Path(p), Path(p).resolve()) for flag, p in inputs if p is not None and str(p) != ""]
+    outs = [(flag, Path(p), Path(p).resolve()) for flag, p in outputs if p is not None and str(p) != ""]
+
+    def clash(a: Path, ra: Path, b: Path, rb: Path) -> str | None:
+        if ra == rb or _same_file(a, b):
+            return "is"
+        if rb in ra.parents:
+            return "lies inside"
+        if ra in rb.parents:
+            return "holds"
+        return None
+
+    seen: list[tuple[str, Path, Path]] = []
+    for flag, out, rout in outs:
+        for kind, others in (("input", ins), ("output", seen)):
+            for oflag, other, rother in others:
+                how = clash(out, rout, other, rother)
+                if how:
+                    raise UsageError(f"{flag} {out} {how} {oflag} {other}: an output must stay apart from every "
+                                     f"{kind} (never the same path, inside it or holding it); choose another {flag}")
+        seen.append((flag, out, rout))
+
+
+# ----------------------------------------------------------------- reading JSON
+
+def parse_json(text: str | bytes, what: str, error: type[Exception] = UsageError) -> Any:
+    """``text`` parsed as JSON; anything that is not (not UTF-8, malformed, nested beyond Python's stack)
+    raises ``error`` with one line naming ``what``, never a traceback."""
+    try:
+        return json.loads(text)
+    except UnicodeDecodeError:
+        raise error(f"{what}: not UTF-8 text") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{what}: invalid JSON (line {exc.lineno}: {exc.msg})") from None
+    except RecursionError:
+        raise error(f"{what}: invalid JSON (nested too deeply)") from None
+
+
+def load_json(path: str | os.PathLike, what: str | None = None, error: type[Exception] = UsageError) -> Any:
+    """The JSON value of a file: the one guarded reader (:func:`parse_json`), a file that cannot be read included."""
+    what = what or str(path)
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise error(f"{what}: cannot read ({exc.strerror or exc})") from None
+    try:
+        text = data.decode("utf-8-sig")  # a UTF-8 BOM (some editors write one) is accepted
+    except UnicodeDecodeError:
+        raise error(f"{what}: not UTF-8 text") from None
+    return parse_json(text, what, error)
 
 
 # ----------------------------------------------------------------- identity
@@ -135,6 +239,51 @@ def value_digest(value: Any) -> str:
     """The SHA-256 of a JSON value in canonical form (sorted keys)."""
     text = json.dumps(value, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()
+
+
+def normal_url(url: Any) -> Any:
+    """A server URL in one spelling: scheme and host in lower case, a default port and trailing slashes dropped.
+
+    Different hosts stay different (``127.0.0.1`` is not ``localhost``: who
+    answers there is another question), so two servers never share a run.
+    """
+    from urllib.parse import urlsplit, urlunsplit
+
+    if not isinstance(url, str):
+        return url
+    try:
+        u = urlsplit(url.strip())
+        port = u.port
+    except ValueError:
+        return url.strip()
+    host = (u.hostname or "").lower()
+    if ":" in host:  # an IPv6 address keeps its brackets
+        host = f"[{host}]"
+    scheme = u.scheme.lower()
+    if port is not None and (scheme, port) not in (("http", 80), ("https", 443)):
+        host = f"{host}:{port}"
+    return urlunsplit((scheme, host, u.path.rstrip("/"), u.query, ""))
+
+
+def settings_identity(settings: dict[str, Any], leave_out: Iterable[str] = ()) -> dict[str, Any]:
+    """The part of a reasoner's settings that its answers depend on, for a run's identity.
+
+    Keys in ``leave_out`` (rates, retries, key names) go; ``base_url`` is
+    normalised (:func:`normal_url`); a ``model`` that is a file on this
+    machine is recorded with its SHA-256, so a model file replaced at the
+    same path is another run.
+    """
+    skip = set(leave_out)
+    out: dict[str, Any] = {}
+    for key, value in sorted(settings.items()):
+        if key in skip:
+            continue
+        if key == "base_url":
+            value = normal_url(value)
+        elif key == "model" and isinstance(value, str) and value and Path(value).is_file():
+            value = {"path": value, "sha256": file_digest(value)}
+        out[key] = value
+    return out
 
 
 def fingerprint(**parts: Any) -> dict[str, Any]:
@@ -328,6 +477,37 @@ def write_json_atomic(path: str | os.PathLike, value: Any, **dump: Any) -> None:
     write_text_atomic(path, json.dumps(value, default=str, **dump) + "\n")
 
 
+def write_image_atomic(path: str | os.PathLike, image: Any, durable: bool = True) -> bool:
+    """Encode ``image`` (OpenCV's BGR order) by the file name's extension and write it atomically.
+
+    Returns False when OpenCV cannot encode it under that extension (the
+    caller names the flag); a failed write raises OSError as any write does.
+    """
+    import cv2
+    import numpy as np
+
+    suffix = Path(path).suffix.lower() or ".png"
+    try:
+        ok, buf = cv2.imencode(suffix, np.ascontiguousarray(image))
+    except cv2.error:
+        ok = False
+    if not ok:
+        return False
+    write_bytes_atomic(path, buf.tobytes(), durable=durable)
+    return True
+
+
+def write_npy_atomic(path: str | os.PathLike, array: Any) -> None:
+    """:func:`write_bytes_atomic` for a ``.npy`` array (no pickles)."""
+    import io
+
+    import numpy as np
+
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(array), allow_pickle=False)
+    write_bytes_atomic(path, buf.getvalue())
+
+
 def png_ok(path: str | os.PathLike) -> bool:
     """Whether a file is a whole PNG: its signature first and its IEND chunk last (a cut-short write fails)."""
     try:
@@ -341,6 +521,20 @@ def png_ok(path: str | os.PathLike) -> bool:
     except OSError:
         return False
     return head == b"\x89PNG\r\n\x1a\n" and tail[4:8] == b"IEND"
+
+
+def image_whole(path: str | os.PathLike) -> bool:
+    """Whether a PNG is whole and undamaged: :func:`png_ok`, then every chunk's CRC (Pillow's verify, quiet)."""
+    if not png_ok(path):
+        return False
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            im.verify()
+    except Exception:  # noqa: BLE001 - any decoding complaint means the file is damaged
+        return False
+    return True
 
 
 # ----------------------------------------------------------------- the log
@@ -400,8 +594,14 @@ class JsonlLog:
 
     def append(self, record: dict) -> None:
         """Write one record and make it durable before returning; a failed write leaves no part of it."""
+        self.extend([record])
+
+    def extend(self, records: Iterable[dict]) -> None:
+        """Write several records with one write and one fsync (all durable on return, or none written)."""
+        data = "".join(self._line(r) for r in records).encode("utf-8", "surrogatepass")
+        if not data:
+            return
         self.open()  # a raw descriptor, not a buffered file: a line that failed to go out must not go out later
-        data = self._line(record).encode("utf-8", "surrogatepass")
         start = os.lseek(self._fh, 0, os.SEEK_END)
         try:
             view = memoryview(data)

@@ -39,6 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from unograsp.runs import load_json, png_ok, write_bytes_atomic, write_text_atomic
+
 FORMAT_VERSION = "unograsp-scene/1"
 DEPTH_SCALE_M = 1e-4  # 0.1 mm per unit: a uint16 PNG then spans 0..6.55 m
 DONE_MARKER = "DONE"
@@ -356,7 +358,7 @@ def encode_png(array: np.ndarray, compression: int = 3) -> bytes:
 def _write_png(path: Path, array: np.ndarray, compression: int = 3) -> None:
     data = encode_png(array, compression)
     try:
-        path.write_bytes(data)
+        write_bytes_atomic(path, data, durable=False)  # a killed run leaves no part of an image
     except OSError as exc:
         err = OSError(f"could not write {path}")
         err.errno, err.filename = exc.errno, str(path)  # a full disk stays recognisable as one
@@ -366,6 +368,45 @@ def _write_png(path: Path, array: np.ndarray, compression: int = 3) -> None:
 # The most pixels an image file may declare before it is decoded (8K UHD is 33 M): a small file that
 # declares 20000x20000 (a decompression bomb) would take gigabytes and many seconds to decode.
 MAX_IMAGE_PIXELS = 40_000_000
+
+# Least spread of depth (metres, 1st to 99th percentile) over the objects and the pixels just around
+# them: objects stand above what they rest on, so a map flatter than this (a constant 0.7 m) holds no
+# relief, and every reasoner reading it would call every object free.
+MIN_RELIEF_M = 0.001
+
+
+def depth_problem(depth: Any, masks: Any, shape: tuple[int, int] | None = None) -> str | None:
+    """Why a depth map cannot support an answer about the objects of ``masks``, or None when it can.
+
+    Refused: depth that is not a 2-D map of the masks' shape (and of ``shape``,
+    the RGB image's height and width, when given); no valid depth at all
+    (valid: finite and above 0); no valid depth where the masks show objects;
+    no relief (:data:`MIN_RELIEF_M`) over the objects and the ring of pixels
+    around them. Invalid pixels among valid ones are left to the reasoners.
+    """
+    import cv2
+
+    d, m = np.asarray(depth), np.asarray(masks)
+    want = tuple(shape) if shape is not None else m.shape
+    if d.ndim != 2 or d.shape != m.shape or d.shape != want:
+        return (f"depth of shape {d.shape} does not match the view (masks {m.shape}"
+                + (f", rgb {tuple(shape)}" if shape is not None else "") + ")")
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(d) & (d > 0)
+    if not valid.any():
+        return "no valid depth at all (every pixel is 0, negative or not a number)"
+    objects = m > 0
+    if not objects.any():
+        return None
+    near = cv2.dilate(objects.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+    values = d[near & valid].astype(np.float64)
+    if not (objects & valid).any():
+        return "no valid depth where the masks show objects"
+    lo, hi = np.percentile(values, [1, 99])
+    if hi - lo < MIN_RELIEF_M:
+        return (f"no relief where the masks show objects (depth {lo:.4f} to {hi:.4f} m there): "
+                "a flat map cannot tell what lies on what")
+    return None
 
 
 def image_header_size(path: str | os.PathLike) -> tuple[int, int] | None:
@@ -405,6 +446,8 @@ def _read_png(path: Path, color: bool) -> np.ndarray:
 
     if not path.is_file():
         raise SceneFormatError(f"missing file {path}")
+    if path.suffix.lower() == ".png" and not png_ok(path):  # before libpng, which would print its own line
+        raise SceneFormatError(f"unreadable image {path} (not a whole PNG: cut short or damaged)")
     check_image_size(path, str(path))
     arr = cv2.imread(str(path), cv2.IMREAD_COLOR if color else cv2.IMREAD_UNCHANGED)
     if arr is None:
@@ -555,8 +598,8 @@ def save_scene(scene: Scene, directory: str | os.PathLike) -> Path:
         "meta": scene.meta,
         "views": views_meta,
     }
-    (d / "scene.json").write_text(json.dumps(meta, indent=1, sort_keys=True, default=_json_default))
-    (d / DONE_MARKER).write_text("")
+    write_text_atomic(d / "scene.json", json.dumps(meta, indent=1, sort_keys=True, default=_json_default))
+    write_text_atomic(d / DONE_MARKER, "")
     return d
 
 
@@ -594,10 +637,7 @@ def _read_scene_json(d: Path) -> dict[str, Any]:
     meta_path = d / "scene.json"
     if not meta_path.is_file():
         raise SceneFormatError(f"{d}: no scene.json (not a native scene folder)")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise SceneFormatError(f"{meta_path}: invalid JSON ({exc})") from None
+    meta = load_json(meta_path, error=SceneFormatError)  # deep nesting, bad bytes: one line, never a traceback
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_VERSION:
         found = meta.get("format") if isinstance(meta, dict) else None
         raise SceneFormatError(f"{meta_path}: unknown format {found!r}")

@@ -38,6 +38,8 @@ class Case:
     stdout_has: str | None = None  # text the output must contain (help cases)
     err_has: str | None = None     # text the error line must contain (it says what is wrong)
     one_line: bool = True          # stderr is exactly one line
+    unchanged: str | None = None   # a file (with {d}) whose bytes must be the same afterwards: an input kept whole
+    fsize: int | None = None       # bytes a file may grow to (RLIMIT_FSIZE): a full disk, without filling one
 
 
 BENCH = ("--bench", "{d}/bench", "--setting", "som", "--no-progress")
@@ -47,6 +49,23 @@ NO_KEYS = {"OPENAI_API_KEY": None, "GEMINI_API_KEY": None, "GOOGLE_API_KEY": Non
 UNREACHABLE = "http://unograsp-test.invalid"  # .invalid never resolves: no request leaves the machine
 
 ROBOT = ("--reasoner", "oracle", "--quiet", "--no-images")
+# Hostile learned-model files, each with its hash recomputed (anyone can): name, what is wrong, text of the error.
+MODEL_CASES = [
+    ("depth-huge", "trees.depth 10**9 (a walk of a billion steps)", "trees.depth"),
+    ("depth-short", "trees.depth 1 for trees 5 deep (answers from inner nodes)", "deep"),
+    ("threshold-nan", "a NaN threshold", "trees.threshold"),
+    ("rate-inf", "rate Infinity", "trees.rate"),
+    ("cal-nan", "a NaN in the edge calibration", "edge_calibration.y"),
+    ("cal-falls", "an answer calibration that falls", "must rise"),
+    ("other-7", "other_probability 7", "other_probability"),
+    ("ask-nan", "ask_below NaN", "ask_below"),
+    ("ask-bool", "ask_below true", "ask_below"),
+    ("feature-999", "a feature index of 999", "trees.feature"),
+    ("feature-neg", "a feature index of -7 (read as feature 0 before)", "trees.feature"),
+    ("cycle", "a tree whose first node is its own child", "child"),
+    ("big", "a 65 MB file (refused before it is read)", "larger than a model file"),
+]
+
 # Broken robot suites (made by make_fixtures from one good suite): file name, what is wrong, text of the error.
 SUITE_CASES = [
     ("target-999", "target 999 is no object", "target 999"),
@@ -67,6 +86,8 @@ SUITE_CASES = [
     ("scenarios-str", "scenarios a string", "not a robot suite"),
     ("scenarios-ints", "scenarios a list of numbers", "not a robot suite"),
     ("deep", "'[' x 100000", "not a robot suite"),
+    # an asset is a name in the installed index, never a path (a KeyError traceback before)
+    ("asset-unknown", "an object's asset names a path outside", "is not installed here"),
 ]
 
 CASES = [
@@ -240,6 +261,148 @@ CASES = [
          absent="{d}/bench-nan"),
     Case("build --split inf:1:1", ("build", "--scenes", "{d}/scenes", "--out", "{d}/bench-inf", "--split", "inf:1:1"),
          absent="{d}/bench-inf"),
+    # === issue 24 ===
+    # --- item 1: an output that is an input (or inside one, or holding one) is refused before any work
+    Case("eval --json equal to --pred", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred", "{d}/p-som.jsonl",
+                                         "--json", "{d}/p-som.jsonl"), err_has="--pred", unchanged="{d}/p-som.jsonl"),
+    Case("eval --per-query equal to --gt", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred", "{d}/p-som.jsonl",
+                                            "--per-query", "{d}/bench/test_GT.json"), err_has="--gt",
+         unchanged="{d}/bench/test_GT.json"),
+    # a symbolic link to the predictions is the predictions
+    Case("eval --json a link to --pred", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred", "{d}/p-som.jsonl",
+                                          "--json", "{d}/p-som-link.jsonl"), err_has="--pred",
+         unchanged="{d}/p-som.jsonl"),
+    # two outputs in one file: one would replace the other
+    Case("eval --json equal to --per-query", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred", "{d}/p-som.jsonl",
+                                              "--json", "{d}/same.json", "--per-query", "{d}/same.json"),
+         absent="{d}/same.json"),
+    Case("plan --image equal to --rgb", (*PLAN, "--depth", "{d}/plan/depth.png", "--image", "{d}/plan/rgb.png"),
+         err_has="--rgb", unchanged="{d}/plan/rgb.png"),
+    # a suite written over a scene's metadata, inside --scenes
+    Case("robot scenarios --out a scene.json inside --scenes",
+         ("robot", "scenarios", "--scenes", "{d}/rscenes", "--out", "{d}/rscenes/scene_000000/scene.json",
+          "--no-physics"), err_has="inside --scenes", unchanged="{d}/rscenes/scene_000000/scene.json"),
+    Case("train sft --output_dir inside the bench", ("train", "sft", "--config", "{d}/min.yaml",
+                                                     "--output_dir", "{d}/bench/run"), err_has="inside --bench",
+         absent="{d}/bench/run"),
+    Case("train learned --out the bench's GT", ("train", "learned", "--bench", "{d}/bench",
+                                                "--out", "{d}/bench/test_GT.json"), err_has="--bench",
+         unchanged="{d}/bench/test_GT.json"),
+    Case("infer --out the bench's own records", ("infer", *BENCH, "--out", "{d}/bench/test_som.jsonl"),
+         err_has="inside --bench", unchanged="{d}/bench/test_som.jsonl"),
+    # an earlier report folder is emptied first: predictions kept in it would go with it
+    Case("report --out a folder holding --pred", ("report", "--bench", "{d}/bench", "--pred", "{d}/rep-old/p.jsonl",
+                                                  "--out", "{d}/rep-old"), err_has="holds --pred",
+         unchanged="{d}/rep-old/p.jsonl"),
+    Case("build --out equal to --scenes", ("build", "--scenes", "{d}/scenes", "--out", "{d}/scenes"),
+         err_has="--scenes", unchanged="{d}/scenes/s0/scene.json"),
+    Case("visualize --out inside --scenes", ("visualize", "--scenes", "{d}/rscenes", "--out",
+                                             "{d}/rscenes/scene_000000"), err_has="inside --scenes",
+         unchanged="{d}/rscenes/scene_000000/scene.json"),
+    Case("robot run --out equal to the suite's scenes", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT,
+                                                         "--out", "{d}/rscenes"), err_has="scenes",
+         unchanged="{d}/rscenes/scene_000000/scene.json"),
+    Case("robot run --record equal to --out", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT,
+                                               "--out", "{d}/r-rec-same", "--record", "{d}/r-rec-same"),
+         err_has="--record", absent="{d}/r-rec-same"),
+    Case("generate --out the asset cache", ("generate", "--out", "{d}/g-in-cache", *TINY_GEN),
+         env={"UNOGRASP_CACHE": "{d}/g-in-cache"}, err_has="asset cache", absent="{d}/g-in-cache"),
+    # --- item 3: a full disk while writing a model leaves the earlier model file whole, and says so
+    Case("train learned --out an existing model on a full disk",
+         ("train", "learned", "--bench", "{d}/bench", "--out", "{d}/model-old.json", "--trees", "5", "--quiet"),
+         code=1, fsize=1024, err_has="unchanged", unchanged="{d}/model-old.json"),
+    # --- item 2: a resume checks the content of what it reuses, not only names and sizes
+    Case("infer resume after an instance map was rewritten at the same size",
+         ("infer", "--bench", "{d}/bench-same", "--setting", "som", "--no-progress", "--out", "{d}/p-same.jsonl"),
+         err_has="has other content", unchanged="{d}/p-same.jsonl"),
+    # the learned model file replaced at the same path: other answers, so another run
+    Case("robot run resume after the --model file was replaced",
+         ("robot", "run", "--suite", "{d}/suites/ok.json", "--reasoner", "learned", "--model", "{d}/model-a.json",
+          "--quiet", "--no-images", "--limit", "1", "--out", "{d}/r-model"), err_has="reasoners",
+         unchanged="{d}/r-model/results.json"),
+    # --- item 4: a model file is data, checked whatever its hash says
+    *[Case(f"plan --reasoner learned --model: {why}", (*PLAN, "--depth", "{d}/plan/depth.png", "--reasoner", "learned",
+                                                       "--model", f"{{d}}/models/{name}.json"), err_has=has)
+      for name, why, has in MODEL_CASES],
+    # --- item 6: confidences that are no probabilities are counted and shown, never clipped and scored
+    Case("eval confidences 7.5, -2, NaN, strings; edge keys 1>1, x>y",
+         ("eval", "--gt", "{d}/bench/test_GT.json", "--pred", "{d}/p-conf.jsonl", "--setting", "som"),
+         code=0, one_line=False, stdout_has="not scored: 4 confidences"),
+    # --- item 7: depth that cannot support an answer: refused by plan and replay, a counted failure in infer
+    Case("plan a constant 0.7 m depth map", (*PLAN, "--depth", "{d}/plan/flat.npy"), err_has="no relief"),
+    # every record fails (exit 1) naming why, none is answered "unobstructed"
+    Case("infer a bench whose depth is constant", ("infer", "--bench", "{d}/bench-flat", "--setting", "som",
+                                                   "--no-progress", "--out", "{d}/p-flat.jsonl"),
+         code=1, one_line=False, err_has="no relief"),
+    Case("robot run --robot replay, a 10x10 depth map in a 240x180 recording",
+         ("robot", "run", "--robot", "replay", "--suite", "{d}/rec-small/suite.json", *ROBOT,
+          "--out", "{d}/r-rec-small"), err_has="does not match", absent="{d}/r-rec-small"),
+    Case("robot run --robot replay, an all-NaN depth map", ("robot", "run", "--robot", "replay", "--suite",
+                                                            "{d}/rec-nan/suite.json", *ROBOT, "--out", "{d}/r-rec-nan"),
+         err_has="no valid depth", absent="{d}/r-rec-nan"),
+    # --- item 8: a damaged robot run folder is found before the report writes anything (its rerun then works)
+    Case("report --robot corrupt results.json writes no half report",
+         ("report", "--bench", "{d}/bench", "--pred", "{d}/p-som.jsonl", "--out", "{d}/rep-badres2",
+          "--robot", "{d}/r-badres"), err_has="results.json", absent="{d}/rep-badres2"),
+    # --- item 10: ids index no array: ids from 60001 and near 2**31 plan as the same view with ids 1..3 does
+    *[Case(f"plan --reasoner {r} with ids from {low}", ("plan", "--rgb", "{d}/plan/rgb.png", "--depth",
+                                                         "{d}/plan/depth.png", "--masks", f"{{d}}/plan/masks-{low}.npy",
+                                                         "--target", str(low + 1), "--reasoner", r),
+           code=0, one_line=False, stdout_has=f'"id": {low + 3}')
+      for r in ("geometric", "learned") for low in (60000, 2**31 - 10)],
+    # --- item 11: what gave tracebacks now gives one line
+    Case("robot scenarios a scene.json of 50,000 nested lists", ("robot", "scenarios", "--scenes", "{d}/rs-deep",
+                                                                  "--out", "{d}/s-deep.json", "--no-physics"),
+         err_has="nested too deeply", absent="{d}/s-deep.json"),
+    Case("robot scenarios junk/scene.json of {}", ("robot", "scenarios", "--scenes", "{d}/rs-junk",
+                                                   "--out", "{d}/s-junk.json", "--no-physics"),
+         err_has="unknown format", absent="{d}/s-junk.json"),
+    Case("robot scenarios a scene file leading outside", ("robot", "scenarios", "--scenes", "{d}/rs-filesup",
+                                                          "--out", "{d}/s-up.json", "--no-physics"),
+         err_has="leads outside", absent="{d}/s-up.json"),
+    # OSError 36 before: a name longer than any file system takes
+    Case("build a 300-character file name in scene.json", ("build", "--scenes", "{d}/scenes-long",
+                                                           "--out", "{d}/b-long"), err_has="longer than"),
+    Case("build --split 1e308:1e308:1e308 (the sum is infinite)",
+         ("build", "--scenes", "{d}/scenes", "--out", "{d}/b-huge-split", "--split", "1e308:1e308:1e308"),
+         absent="{d}/b-huge-split"),
+    Case("train learned --seed -1", ("train", "learned", "--bench", "{d}/bench", "--out", "{d}/m-seed.json",
+                                     "--seed", "-1"), err_has="--seed", absent="{d}/m-seed.json"),
+    Case("infer --set a value of 50,000 nested lists", ("infer", *BENCH, "--out", "{d}/p-set-deep.jsonl",
+                                                        "--set", "min_ratio=" + "[" * 50_000),
+         err_has="nested too deeply", absent="{d}/p-set-deep.jsonl"),
+    Case("infer nlp a name_for_all.json of 50,000 nested objects",
+         ("infer", "--bench", "{d}/bench-deepnames", "--setting", "nlp", "--no-progress",
+          "--out", "{d}/p-deepnames.jsonl"), err_has="nested too deeply"),
+    Case("robot run --robot replay, executions.jsonl of 50,000 nested lists",
+         ("robot", "run", "--robot", "replay", "--suite", "{d}/rec-deep/suite.json", *ROBOT, "--out", "{d}/r-rec-deep"),
+         err_has="not an execution", absent="{d}/r-rec-deep"),
+    Case("robot run --robot replay, an outcome's disturbance_max_mm \"abc\"",
+         ("robot", "run", "--robot", "replay", "--suite", "{d}/rec-abc/suite.json", *ROBOT, "--out", "{d}/r-rec-abc"),
+         err_has="disturbance_max_mm", absent="{d}/r-rec-abc"),
+    # one line, not libpng's own line first
+    Case("robot run --robot replay, a recording's RGB cut in half",
+         ("robot", "run", "--robot", "replay", "--suite", "{d}/rec-half/suite.json", *ROBOT, "--out", "{d}/r-rec-half"),
+         err_has="not a whole PNG", absent="{d}/r-rec-half"),
+    Case("robot run --record under a file", ("robot", "run", "--suite", "{d}/suites/ok.json", *ROBOT,
+                                             "--out", "{d}/r-rec-file", "--record", "{d}/afile/rec"),
+         err_has="--record", absent="{d}/r-rec-file"),
+    # a recording started on a resume would lack the episodes run before
+    Case("robot run --record added on resume", ("robot", "run", "--suite", "{d}/suites/done.json", *ROBOT,
+                                                "--limit", "1", "--out", "{d}/r-done", "--record", "{d}/rec-late"),
+         err_has="record", absent="{d}/rec-late"),
+    # --- symbolic links: one leading out of the bench is refused naming the flag that trusts it
+    Case("infer a bench whose images_som is a link to another folder",
+         ("infer", "--bench", "{d}/bench-link", "--setting", "som", "--no-progress", "--out", "{d}/p-link.jsonl"),
+         err_has="--follow-links", absent="{d}/p-link.jsonl"),
+    # the user vouches for the links: it runs
+    Case("infer --follow-links on a bench whose images_som is a link",
+         ("infer", "--bench", "{d}/bench-link", "--setting", "som", "--no-progress", "--follow-links",
+          "--out", "{d}/p-link2.jsonl"), code=0, one_line=False, err_has="5/5 queries"),
+    # trusting links does not let a record's '..' out
+    Case("infer --follow-links, a record image ../../../../etc/passwd",
+         ("infer", "--bench", "{d}/bench-up", "--setting", "som", "--no-progress", "--follow-links",
+          "--out", "{d}/p-up2.jsonl"), err_has="leads outside", absent="{d}/p-up2.jsonl"),
     # --- item 11: predictions of the other setting are named, not scored 0
     Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
                                                      "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),
@@ -287,6 +450,10 @@ def make_fixtures(d: Path) -> Path:
     speck = np.where(view.instance_map == 1, 0, view.instance_map).astype(np.int32)
     speck[30, 20:23] = 1
     np.save(p / "speck.npy", speck)
+    np.save(p / "flat.npy", np.full(view.depth.shape, 0.7, np.float32))
+    for low in (60000, 2**31 - 10):
+        np.save(p / f"masks-{low}.npy", np.where(view.instance_map > 0, view.instance_map.astype(np.int64) + low, 0)
+                .astype(np.int32))
     # a bench whose SoM records hold a Latin-1 line, and one whose GT has a wrong-typed image_id
     latin = d / "bench-latin1"
     shutil.copytree(bench, latin)
@@ -307,7 +474,42 @@ def make_fixtures(d: Path) -> Path:
     nd.mkdir(parents=True, exist_ok=True)
     (nd / "__init__.py").write_text("raise ImportError('datasets is blocked for this test')\n")
     _issue17_fixtures(d, bench)
+    _hostile_models(d)
     return d
+
+
+def _hostile_models(d: Path) -> None:
+    """One model file per MODEL_CASES row: the shipped model with one value changed and its hash recomputed."""
+    from unograsp.reasoners.learned import model as M
+
+    base = json.loads(M.DEFAULT_MODEL.read_text())
+    folder = d / "models"
+    folder.mkdir()
+
+    def t(m):
+        return m["trees"]
+
+    changes = {
+        "depth-huge": lambda m: t(m).update(depth=10**9),
+        "depth-short": lambda m: t(m).update(depth=1),
+        "threshold-nan": lambda m: t(m)["threshold"][0].__setitem__(0, float("nan")),
+        "rate-inf": lambda m: t(m).update(rate=float("inf")),
+        "cal-nan": lambda m: m["edge_calibration"]["y"].__setitem__(0, float("nan")),
+        "cal-falls": lambda m: m["answer_calibration"].update(y=m["answer_calibration"]["y"][::-1]),
+        "other-7": lambda m: m.update(other_probability=7),
+        "ask-nan": lambda m: m.update(ask_below=float("nan")),
+        "ask-bool": lambda m: m.update(ask_below=True),
+        "feature-999": lambda m: t(m)["feature"][0].__setitem__(0, 999),
+        "feature-neg": lambda m: t(m)["feature"][0].__setitem__(0, -7),
+        "cycle": lambda m: t(m)["left"][0].__setitem__(0, 0),
+    }
+    for name, change in changes.items():
+        m = json.loads(json.dumps(base))
+        change(m)
+        body = {k: v for k, v in m.items() if k != "sha256"}
+        (folder / f"{name}.json").write_text(json.dumps({**body, "sha256": M._digest(body)}))
+    with (folder / "big.json").open("wb") as fh:  # sparse: 65 MB on paper, nothing on disk
+        fh.truncate(65 << 20)
 
 
 def _cli_ok(*argv: str) -> None:
@@ -327,6 +529,8 @@ def _edit_json(src: Path, dst: Path, change) -> None:
 
 def _issue17_fixtures(d: Path, bench: Path) -> None:
     """Inputs of the issue-17 cases: escaping paths and ids, runs to resume wrongly, broken suites."""
+    import cv2
+
     from unograsp import cli
 
     def records_with_image(folder: str, image: str, split: str = "test") -> None:
@@ -363,6 +567,12 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     first_map = sorted((d / "bench-img" / "annotations").iterdir())[0]
     np.save(first_map, np.load(first_map)[::2])  # an instance map replaced by another after the run
     (d / "deep.json").write_text("[" * 100_000)
+    (d / "p-som-link.jsonl").symlink_to(d / "p-som.jsonl")
+    from unograsp.reasoners.learned.model import DEFAULT_MODEL
+
+    shutil.copy(DEFAULT_MODEL, d / "model-old.json")
+    (d / "rep-old").mkdir()
+    shutil.copy(d / "p-som.jsonl", d / "rep-old" / "p.jsonl")
     # generated scenes 0-1 (seed 0) for a --start 2 run of another seed
     _cli_ok("generate", "--out", str(d / "g-made"), "--scenes", "2", "--size", "64x64", "--objects", "2-3",
             "--views", "top", "--quiet")
@@ -400,6 +610,8 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     suite("pose-str", scenes=d / "rs-posestr", scene_change=lambda m: m["objects"][0].update(position="up"))
     suite("files-up", scenes=d / "rs-filesup",
           scene_change=lambda m: m["views"][0]["files"].update(rgb="../../../../etc/passwd"))
+    suite("asset-unknown", scenes=d / "rs-asset",
+          scene_change=lambda m: m["objects"][0].update(asset="household:../../../etc/passwd"))
     suite("not-ready", scenes=d / "rs-notready", scene_change=lambda m: m["meta"]["config"].pop("robot_ready"))
     suite("camera", lambda s, x: x.update(camera="side"))
     suite("scenarios-str", lambda s, x: s.update(scenarios="nope"))
@@ -418,6 +630,71 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     _edit_json(suites / "edited.json", suites / "edited.json", lambda s: s["scenarios"][0].update(prompt="grasp it"))
     meta = d / "rs-done-b" / s0["scene"] / "scene.json"
     _edit_json(meta, meta, lambda m: m.update(note="edited after the run"))
+    # a run whose instance map is then rewritten at the same size (names and sizes cannot tell)
+    shutil.copytree(bench, d / "bench-same")
+    assert cli.main(["infer", "--bench", str(d / "bench-same"), "--setting", "som", *quiet,
+                     "--out", str(d / "p-same.jsonl")]) == 0
+    used = json.loads((d / "p-same.jsonl").read_text().splitlines()[0])["image_id"]
+    imap = d / "bench-same" / "annotations" / f"image_{used:06d}.npy"
+    arr = np.load(imap)
+    arr[0, 0] = (arr[0, 0] + 1) % (arr.max() + 1)
+    np.save(imap, arr)
+    # a robot run with a learned model file, which is then replaced by another model at the same path
+    assert cli.main(["train", "learned", "--bench", str(bench), "--out", str(d / "model-a.json"), "--trees", "5",
+                     "--quiet"]) == 0
+    _cli_ok("robot", "run", "--suite", str(suites / "ok.json"), "--reasoner", "learned", "--model",
+            str(d / "model-a.json"), "--quiet", "--no-images", "--limit", "1", "--out", str(d / "r-model"))
+    from unograsp.reasoners.learned.model import DEFAULT_MODEL
+
+    shutil.copy(DEFAULT_MODEL, d / "model-a.json")
+    # predictions whose confidences and edge probabilities are not probabilities
+    recs = [json.loads(x) for x in (d / "p-som.jsonl").read_text().splitlines()]
+    for r, c in zip(recs, [7.5, -2, float("nan"), "high", 0.5]):
+        r.update(confidence=c, edge_probs={"1>1": 0.9, "x>y": 0.5, "2>1": 3.0})
+    (d / "p-conf.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    # a bench whose depth maps are all 700 mm, and recordings with a wrong-sized and an all-NaN depth map
+    shutil.copytree(bench, d / "bench-flat")
+    for f in (d / "bench-flat" / "depth").iterdir():
+        cv2.imwrite(str(f), np.full(cv2.imread(str(f), cv2.IMREAD_UNCHANGED).shape, 700, np.uint16))
+    _cli_ok("robot", "run", "--suite", str(suites / "ok.json"), *ROBOT, "--limit", "1", "--out", str(d / "r-rec"),
+            "--record", str(d / "rec"))
+    for name, depth in (("rec-small", np.full((10, 10), 0.7, np.float32)), ("rec-nan", None)):
+        shutil.copytree(d / "rec", d / name)
+        for f in (d / name).glob("*/view_*_depth_m.npy"):
+            np.save(f, depth if depth is not None else np.full(np.load(f).shape, np.nan, np.float32))
+        _edit_json(d / name / "suite.json", d / name / "suite.json", lambda s, n=name: s.update(scenes=str(d / n)))
+    # deep JSON where a reader used to raise RecursionError, a 300-character file name, a junk scene folder
+    shutil.copytree(d / "rscenes", d / "rs-deep")
+    (d / "rs-deep" / "scene_000000" / "scene.json").write_text("[" * 50_000)
+    shutil.copytree(d / "rscenes", d / "rs-junk")
+    (d / "rs-junk" / "junk").mkdir()
+    (d / "rs-junk" / "junk" / "scene.json").write_text("{}")
+    (d / "rs-junk" / "junk" / "DONE").write_text("")
+    shutil.copytree(d / "scenes", d / "scenes-long")
+    first = sorted((d / "scenes-long").iterdir())[0] / "scene.json"
+    _edit_json(first, first, lambda m: m["views"][0]["files"].update(rgb="a" * 300 + ".png"))
+    shutil.copytree(bench, d / "bench-deepnames")
+    (d / "bench-deepnames" / "meta_data" / "name_for_all.json").write_text('{"a": ' * 50_000)
+    shutil.copytree(d / "rec", d / "rec-deep")
+    for f in (d / "rec-deep").glob("*/executions.jsonl"):
+        f.write_text("[" * 50_000 + "\n")
+    _edit_json(d / "rec-deep" / "suite.json", d / "rec-deep" / "suite.json",
+               lambda s: s.update(scenes=str(d / "rec-deep")))
+    shutil.copytree(d / "rec", d / "rec-half")
+    for f in (d / "rec-half").glob("*/view_0_rgb.png"):
+        f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    _edit_json(d / "rec-half" / "suite.json", d / "rec-half" / "suite.json",
+               lambda s: s.update(scenes=str(d / "rec-half")))
+    shutil.copytree(d / "rec", d / "rec-abc")
+    for f in (d / "rec-abc").glob("*/executions.jsonl"):
+        rows = [json.loads(x) for x in f.read_text().splitlines()]
+        rows[0]["outcome"]["disturbance_max_mm"] = "abc"
+        f.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    _edit_json(d / "rec-abc" / "suite.json", d / "rec-abc" / "suite.json", lambda s: s.update(scenes=str(d / "rec-abc")))
+    shutil.copytree(bench, d / "bench-link")
+    (d / "elsewhere").mkdir()
+    shutil.move(d / "bench-link" / "images_som", d / "elsewhere" / "images_som")
+    (d / "bench-link" / "images_som").symlink_to(d / "elsewhere" / "images_som")
     (d / "r-badcfg").mkdir()
     (d / "r-badcfg" / "run_config.json").write_text("{garbage")
     (d / "r-badres").mkdir()
@@ -456,9 +733,16 @@ def run_case(case: Case, d: Path, src: Path = SRC, timeout: float = 120.0) -> di
     env["PYTHONPATH"] = os.pathsep.join(paths)
     argv = [a.format(d=d) for a in case.argv]
     t0 = time.perf_counter()
+
+    def limit() -> None:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_FSIZE, (case.fsize, case.fsize))
+
     try:
         proc = subprocess.run([sys.executable, "-m", "unograsp.cli", *argv], capture_output=True, text=True,
-                              env=env, timeout=timeout, cwd=d, start_new_session=True)
+                              env=env, timeout=timeout, cwd=d, start_new_session=True,
+                              preexec_fn=limit if case.fsize else None)
         code, out, err = proc.returncode, proc.stdout, proc.stderr
     except subprocess.TimeoutExpired as exc:
         def text(b):
@@ -475,6 +759,8 @@ def fixtures(tmp_path_factory):
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_bad_input_is_one_line_and_its_exit_code(fixtures, case):
+    kept = Path(case.unchanged.format(d=fixtures)) if case.unchanged else None
+    before = kept.read_bytes() if kept else None
     got = run_case(case, fixtures, timeout=60)
     err = got["stderr"]
     assert "Traceback" not in err, err
@@ -489,6 +775,8 @@ def test_bad_input_is_one_line_and_its_exit_code(fixtures, case):
         assert case.err_has in err, err
     if case.absent:
         assert not Path(case.absent.format(d=fixtures)).exists(), "refused only after it started work"
+    if kept:
+        assert kept.read_bytes() == before, f"{kept} changed: an input was overwritten"
 
 
 def _table(src: Path, d: Path, timeout: float) -> None:

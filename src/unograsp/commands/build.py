@@ -36,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hf-export", action="store_true",
                    help="also export a Hugging Face datasets copy (Parquet, BENCH/hf/NAME-HASH; needs the datasets extra)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from unograsp.commands import _links_flag
+
+    _links_flag.add_argument(p, "--scenes")
 
 
 def config_from_args(args: argparse.Namespace):
@@ -57,6 +60,12 @@ def config_from_args(args: argparse.Namespace):
     if args.max_paths < 1:
         raise UsageError(f"--max-paths {args.max_paths}: must be 1 or more")
     check_folder(args.scenes, "--scenes")
+    from unograsp.commands import _links_flag
+    from unograsp.runs import check_disjoint
+
+    _links_flag.apply(args, args.scenes)
+
+    check_disjoint([("--out", args.out)], [("--scenes", args.scenes)])
     writable_folder(args.out, "--out", create=False)
     if args.hf_export:  # found missing only after the whole bench was written, otherwise
         require("datasets", "datasets")

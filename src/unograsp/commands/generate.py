@@ -80,6 +80,13 @@ def _validate(args: argparse.Namespace) -> tuple:
     cfg = GenConfig(seed=args.seed, objects=objects, views=views, width=w, height=h, sources=tuple(sources),
                     shadows=not args.no_shadows, faults=faults, robot_ready=args.robot_ready,
                     sensor=args.sensor, segmenter=args.segmenter)
+    import os
+    from pathlib import Path
+
+    from unograsp.runs import check_disjoint
+
+    cache = os.environ.get("UNOGRASP_CACHE") or Path.home() / ".cache" / "unograsp"  # as sim.cache.cache_dir
+    check_disjoint([("--out", args.out)], [("the asset cache (UNOGRASP_CACHE)", cache)])
     out = writable_folder(args.out, "--out", create=False)
     from unograsp.sim.cache import check_cache_writable
 
@@ -92,10 +99,20 @@ def _validate(args: argparse.Namespace) -> tuple:
 def run(args: argparse.Namespace) -> int:
     from unograsp.sources.synthetic.runner import generate
 
+    from unograsp.runs import OutputLock
+
     cfg, out = _validate(args)
     if args.resume and args.restart:
         raise UsageError("--resume and --restart: choose one")
-    return generate(cfg, out, args.start, args.scenes, workers=args.workers, backend=args.backend,
-                    ray_address=args.ray_address, resume=args.resume, restart=args.restart, quiet=args.quiet,
-                    assets_given=args.assets is not None,
-                    options={k: v for k, v in vars(args).items() if not k.startswith("_")})
+    made = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)  # the lock lives inside: every writer must find the same file
+    try:
+        with OutputLock(out):  # one writer per folder, as infer and robot run: a second --resume is refused
+            return generate(cfg, out, args.start, args.scenes, workers=args.workers, backend=args.backend,
+                            ray_address=args.ray_address, resume=args.resume, restart=args.restart,
+                            quiet=args.quiet, assets_given=args.assets is not None,
+                            options={k: v for k, v in vars(args).items() if not k.startswith("_")})
+    except UsageError:
+        if made and not any(out.iterdir()):
+            out.rmdir()  # a refused run leaves no folder behind
+        raise

@@ -10,9 +10,10 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from unograsp.commands import _links_flag as links_flag
 from unograsp.commands import _reasoner_flags as reasoner_flags
 from unograsp.errors import UsageError, check_folder, writable_file
-from unograsp.runs import OutputLock
+from unograsp.runs import OutputLock, check_disjoint
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -31,6 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--retry-failed", action="store_true", help="on resume, redo records that failed")
     p.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
                    help="no progress bar (--no-progress: the same, its older name)")
+    links_flag.add_argument(p, "--bench")
 
 
 def make_reasoner(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:
@@ -48,6 +50,12 @@ def check_options(args: argparse.Namespace) -> None:
         if value is not None and value < low:
             raise UsageError(f"{flag} {value}: must be {low} or more")
     reasoner_flags.check_flags(args)
+    out = Path(args.out)
+    from unograsp.infer import config_path, digests_path
+
+    check_disjoint([("--out", out), ("--out's configuration file", config_path(out)),
+                    ("--out's digest file", digests_path(out)), ("--cache", None if args.no_cache else args.cache)],
+                   [("--bench", args.bench), *reasoner_flags.input_paths(args)])
     writable_file(args.out, "--out")
     if args.cache and not args.no_cache:
         writable_file(args.cache, "--cache")
@@ -60,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
     check_options(args)
     out = Path(args.out)
     check_folder(args.bench, "--bench")
+    links_flag.apply(args, args.bench)
     bench = UnoBench(args.bench)
     records = list(bench.records(args.split, args.setting))  # a missing or non-UTF-8 file: UnoBenchError
     for n, rec in enumerate(records, 1):

@@ -61,6 +61,12 @@ def check_options(args: argparse.Namespace) -> None:
     if args.depth_scale is not None and not (math.isfinite(args.depth_scale) and args.depth_scale > 0):
         raise UsageError(f"--depth-scale {args.depth_scale}: must be a positive number of metres per PNG unit")
     if args.image:
+        from unograsp.runs import check_disjoint
+
+        check_disjoint([("--image", args.image)], [("--rgb", args.rgb), ("--depth", args.depth), ("--masks", args.masks),
+                                                   ("--names", args.names), ("--model", args.model),
+                                                   ("--scene", args.scene), ("--bench", args.bench),
+                                                   ("--camera", args.camera)])
         writable_file(args.image, "--image")
     if args.target is not None and args.target < 1:
         raise UsageError(f"--target {args.target}: instance ids start at 1 (0 is the background)")
@@ -133,6 +139,11 @@ def run(args: argparse.Namespace) -> int:
     if seen < MIN_TARGET_PIXELS:
         raise UsageError(f"target {target}: {seen} visible pixel(s) in --masks is too few to judge what lies on it "
                          f"(at least {MIN_TARGET_PIXELS})")
+    from unograsp.scene import depth_problem
+
+    why = depth_problem(depth, masks, rgb.shape[:2])
+    if why:
+        raise UsageError(f"{flag} {args.depth if flag == '--depth' else view.where}: {why}; no plan from this depth")
     check_depth(depth, masks, target, flag)
     plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb, args.ask_below,
                      intrinsics=camera)

@@ -15,9 +15,10 @@ import argparse
 import importlib.util
 from pathlib import Path
 
+from unograsp.commands import _links_flag as links_flag
 from unograsp.commands import _reasoner_flags as reasoner_flags
 from unograsp.errors import UsageError, install_hint, writable_file, writable_folder
-from unograsp.runs import OutputLock, write_json_atomic
+from unograsp.runs import OutputLock, check_disjoint, write_json_atomic
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -29,6 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--seed", type=int, default=0, help="seeds the draw of scenarios (default 0)")
     s.add_argument("--min-overlap", type=float, default=0.01,
                    help="image truth's least amodal overlap, for the image/physics agreement (default 0.01)")
+    links_flag.add_argument(s, "--scenes")
     s.add_argument("--no-physics", action="store_true",
                    help="skip the image/physics agreement (which rebuilds every chosen scene in MuJoCo)")
     r = sub.add_parser("run", help="run the step-wise protocol for one or more reasoners")
@@ -77,6 +79,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "structured_light (the operator's truth stays ideal)")
     r.add_argument("--segmenter", default="ideal", help="instance segmenter model: ideal, ragged, realistic")
     reasoner_flags.add_arguments(r, icl_bench=True)  # the reasoner flags, as for `unograsp infer`
+    links_flag.add_argument(r, "the suite's scenes")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -94,7 +97,9 @@ def _scenarios(args: argparse.Namespace) -> int:
     if args.n < 1:
         raise UsageError(f"--n {args.n}: must be at least 1")
     if not 0.0 < args.min_overlap < 1.0:
-        raise UsageError(f"--min-overlap {args.min_overlap}: must be between 0 and 1")
+        raise UsageError(f"--min-overlap {args.min_overlap}: must be above 0 and below 1 (a share of the object)")
+    check_disjoint([("--out", args.out)], [("--scenes", args.scenes)])
+    links_flag.apply(args, args.scenes)
     out = writable_file(args.out, "--out")
     suite = make_suite(Path(args.scenes), args.n, args.seed, physics=not args.no_physics,
                        min_overlap=args.min_overlap)
@@ -115,7 +120,7 @@ def _check_run(args: argparse.Namespace, suite: dict) -> list:
     if args.seeds < 1:
         raise UsageError(f"--seeds {args.seeds}: must be at least 1")
     if not 0.0 < args.min_overlap < 1.0:
-        raise UsageError(f"--min-overlap {args.min_overlap}: must be between 0 and 1")
+        raise UsageError(f"--min-overlap {args.min_overlap}: must be above 0 and below 1 (a share of the object)")
     if args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
     if not 0.0 <= args.defer_below <= 1.0:  # NaN fails too
@@ -160,6 +165,7 @@ def _check_robot(args: argparse.Namespace) -> None:
         if args.seeds != 1:
             raise UsageError("--record: one seed per recording (an episode folder holds one seed's outcomes); "
                              "drop --seeds")
+        writable_folder(rec, "--record", create=False)  # read-only, under a file: found before any work
 
 
 def _perception(args: argparse.Namespace) -> str:
@@ -180,12 +186,28 @@ def _run(args: argparse.Namespace) -> int:
     # An adapter's scenarios are physical bins: their folders are the adapter's business.
     real_bin = args.robot not in ("sim", "replay")
     suite = load_suite(Path(args.suite), need_scenes=not real_bin)
+    links_flag.apply(args, None if real_bin else suite.get("scenes"))
     scenes = sorted({s["scene"] for s in suite["scenarios"]})  # of the whole suite: --limit keeps the identity
     if args.limit is not None:
         suite["scenarios"] = suite["scenarios"][: args.limit]
     specs = _check_run(args, suite)
     if args.robot == "sim":
         validate_against_scenes(suite, Path(args.suite))
+        from unograsp.scene import read_scene_info
+        from unograsp.sim.world import plans_from_objects
+
+        for name in scenes:  # every object's asset installed here, before any work
+            plans_from_objects(read_scene_info(Path(suite["scenes"]) / name).objects)
+    elif args.robot == "replay":  # every recording read once before any work: a bad one is found now
+        from unograsp.robot.replay import load_episode
+        from unograsp.runs import inside
+
+        for s in suite["scenarios"]:
+            load_episode(inside(suite["scenes"], s["scene"], f"--suite {args.suite}: scenario {s['id']}"))
+    # The scene (or episode) folders the run reads, not their parent: a run folder beside them is fine.
+    read = [] if real_bin else [("the suite's scene", Path(suite["scenes"]) / s) for s in scenes]
+    check_disjoint([("--out", args.out), ("--record", args.record)],
+                   [("--suite", args.suite), *read, *reasoner_flags.input_paths(args)])
     out = writable_folder(args.out, "--out")
     with OutputLock(out):  # one writer per run folder
         identity = experiment.identity(
@@ -194,6 +216,8 @@ def _run(args: argparse.Namespace) -> int:
             seed=args.seed, images=not args.no_images, icl_bench=args.icl_bench if args.icl else None,
             icl_split=args.icl_split, truth=args.truth, min_overlap=args.min_overlap, seeds=args.seeds,
             defer_below=args.defer_below, perception=_perception(args))
+        if args.record:  # a recording holds every episode: it cannot start on a resume of a run that kept none
+            identity["record"] = str(Path(args.record).resolve())
         experiment.start(out, identity, restart=args.restart,
                          options={k: v for k, v in vars(args).items() if not k.startswith("_")})
         experiment.run_seeds(out, suite, specs, reasoners=list(args.reasoner), mode=args.mode,

@@ -44,7 +44,7 @@ from unograsp.evaluation.format import NO_RELATIONS
 from unograsp.evaluation.format import interval
 from unograsp.evaluation.format import pct as _pct
 from unograsp.evaluation.metrics import METRICS as _SHOWN
-from unograsp.runs import write_json_atomic, write_text_atomic
+from unograsp.runs import write_image_atomic, write_json_atomic, write_text_atomic
 
 
 @dataclass
@@ -67,9 +67,11 @@ def _config(pred: Path) -> dict[str, Any]:
     from unograsp.infer import config_path
 
     path = config_path(pred)
+    from unograsp.runs import load_json
+
     try:
-        data = json.loads(path.read_text())
-    except (FileNotFoundError, json.JSONDecodeError, OSError):
+        data = load_json(path)
+    except UsageError:  # no config, or an unreadable one: the flags and the file name decide
         return {}
     return data if isinstance(data, dict) else {}
 
@@ -128,7 +130,6 @@ def pick_examples(per_query: list[dict], n: int) -> list[dict]:
 
 def draw_example(bench, query: dict, out: Path) -> None:
     """GT plan (left) beside the predicted plan (right) over the query's image."""
-    import cv2
     import numpy as np
 
     from unograsp.plan import render_plan
@@ -142,7 +143,7 @@ def draw_example(bench, query: dict, out: Path) -> None:
     right = render_plan(rgb, masks, t, [i for i in pred_tops if i != t], query["paths"] or [],
                         title=f"predicted: {pred_tops}  SR-F1 {100 * query['SR-F1']:.0f}")
     gap = np.full((left.shape[0], 6, 3), 255, dtype=np.uint8)
-    if not cv2.imwrite(str(out), np.hstack([left, gap, right])):
+    if not write_image_atomic(out, np.hstack([left, gap, right]), durable=False):
         raise UsageError(f"--out {out.parent}: could not write {out.name}")
 
 
@@ -303,8 +304,10 @@ def charts_html(charts: list[dict], folder: str) -> str:
 
 # -------------------------------------------------------------------- run
 
-_REPORT_FILES = ("report.json", "tables.md", "failures.jsonl", "index.html")
-_REPORT_DIRS = ("examples", "outputs", "plots", "robot", "scenarios")
+#: Marks a report being written (gone once index.html is): a report stopped half-way is replaced on rerun.
+PARTIAL_MARK = ".unograsp-report-partial"
+_REPORT_FILES = ("report.json", "tables.md", "failures.jsonl", "index.html", PARTIAL_MARK)
+_REPORT_DIRS = ("examples", "outputs", "plots", "robot", "scenarios")  # robot/, scenarios/: `report --robot`
 
 
 def prepare_out(out: Path, bench_dir: Path) -> None:
@@ -323,7 +326,7 @@ def prepare_out(out: Path, bench_dir: Path) -> None:
     if out.is_dir():
         entries = {p.name for p in out.iterdir()}
         ours = set(_REPORT_FILES) | set(_REPORT_DIRS)
-        if entries and not (entries <= ours and "report.json" in entries):
+        if entries and not (entries <= ours and ("report.json" in entries or PARTIAL_MARK in entries)):
             raise UsageError(f"--out {out}: folder is not empty and holds no earlier report "
                              f"({len(entries)} entries); choose a new or empty folder")
         for name in _REPORT_FILES:
@@ -340,6 +343,7 @@ def prepare_out(out: Path, bench_dir: Path) -> None:
                         shutil.rmtree(f)
     (out / "examples").mkdir(parents=True, exist_ok=True)
     (out / "outputs").mkdir(exist_ok=True)
+    write_text_atomic(out / PARTIAL_MARK, "a report is being written here\n")
     (out / "plots").mkdir(exist_ok=True)
 
 
@@ -397,5 +401,6 @@ def make_report(bench_dir: str | Path, preds: list[str | Path], out: str | Path,
     write_text_atomic(out / "failures.jsonl", "".join(json.dumps({"pred": str(run.path), **q}) + "\n"
                                                       for k, run in enumerate(runs) for q in failures[f"run{k}"]))
     write_text_atomic(out / "index.html", _html(runs, images, failures, charts))
+    (out / PARTIAL_MARK).unlink(missing_ok=True)
     summary["files"] = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     return summary

@@ -34,6 +34,7 @@ import numpy as np
 
 from unograsp.errors import UsageError
 from unograsp.robot.interface import Observation, Outcome
+from unograsp.runs import write_npy_atomic, write_text_atomic
 
 EPISODE_FORMAT = "unograsp-episode/1"
 EXECUTIONS = "executions.jsonl"
@@ -46,6 +47,27 @@ class ReplayGap(UsageError):
 def _outcome(d: dict) -> Outcome:
     names = {f.name for f in dataclasses.fields(Outcome)}
     return Outcome(**{k: v for k, v in d.items() if k in names})
+
+
+def _check_outcome(d: dict) -> dict:
+    """A recorded outcome whose fields have their types (a number where a number belongs); ValueError naming one."""
+    import math
+
+    for key in ("disturbance_max_mm", "disturbance_settled_mm", "seconds"):
+        v = d.get(key, 0.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise ValueError(f"{key} {v!r} is not a non-negative number")
+    for key in ("object_id", "attempts"):
+        v = d.get(key, 0)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ValueError(f"{key} {v!r} is not a whole number")
+    if not isinstance(d.get("success"), bool):
+        raise ValueError(f"success {d.get('success')!r} is not true or false")
+    for key in ("removed", "dropped"):
+        v = d.get(key, [])
+        if not isinstance(v, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in v):
+            raise ValueError(f"{key} {v!r} is not a list of object ids")
+    return d
 
 
 def _outcome_dict(out: Outcome) -> dict:
@@ -72,7 +94,7 @@ def load_episode(folder: str | Path) -> tuple[Any, dict[tuple, Any], dict[tuple,
     Raises:
         UsageError: not a recorded episode (no scene.json or DONE, another format, a state twice, a bad line).
     """
-    from unograsp.scene import SceneFormatError, is_complete, load_scene
+    from unograsp.scene import SceneFormatError, depth_problem, is_complete, load_scene
 
     folder = Path(folder)
     if (folder / "scene.json").is_file() and not is_complete(folder):
@@ -90,6 +112,9 @@ def load_episode(folder: str | Path) -> tuple[Any, dict[tuple, Any], dict[tuple,
         if key in states:
             raise UsageError(f"--robot replay: {folder}: state {list(key)} recorded twice")
         v.depth = _exact_depth(folder, v)
+        why = depth_problem(v.depth, v.instance_map, np.asarray(v.rgb).shape[:2])
+        if why:
+            raise UsageError(f"--robot replay: {folder}: state {list(key)}: {why}")
         states[key] = v
     execs: dict[tuple, dict] = {}
     path = folder / EXECUTIONS
@@ -99,9 +124,10 @@ def load_episode(folder: str | Path) -> tuple[Any, dict[tuple, Any], dict[tuple,
                 continue
             try:
                 row = json.loads(line)
-                execs[(tuple(str(e) for e in row["state"]), int(row["object"]))] = dict(row["outcome"])
-            except (ValueError, KeyError, TypeError) as exc:
-                raise UsageError(f"--robot replay: {path}, line {n}: not an execution ({exc})") from None
+                execs[(tuple(str(e) for e in row["state"]), int(row["object"]))] = _check_outcome(dict(row["outcome"]))
+            except (ValueError, KeyError, TypeError, RecursionError) as exc:
+                raise UsageError(f"--robot replay: {path}, line {n}: not an execution "
+                                 f"({type(exc).__name__}: {str(exc)[:80]})") from None
     return scene, states, execs
 
 
@@ -289,9 +315,9 @@ class Recorder:
         (self.folder / "DONE").unlink(missing_ok=True)  # save_scene writes it again, last
         for v, depth in views:
             if depth is not None:
-                np.save(self.folder / v.meta["depth_m"], np.asarray(depth, dtype=np.float32), allow_pickle=False)
+                write_npy_atomic(self.folder / v.meta["depth_m"], np.asarray(depth, dtype=np.float32))
         rows = [{"state": list(s), "object": o, "outcome": out}
                 for (s, o), out in sorted(self.executions.items(), key=lambda kv: (len(kv[0][0]), kv[0]))]
-        (self.folder / EXECUTIONS).write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+        write_text_atomic(self.folder / EXECUTIONS, "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
         save_scene(scene, self.folder)  # its DONE marker last: a folder cut short is not taken for an episode
         return self.folder

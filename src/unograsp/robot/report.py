@@ -16,6 +16,36 @@ from unograsp.errors import UsageError
 from unograsp.runs import write_text_atomic
 
 
+def _read_results(d: Path) -> dict:
+    """A run folder's results.json, checked enough to draw its table; UsageError when missing or damaged."""
+    from unograsp.robot.results import markdown_table, table_rows
+
+    if not (d / "results.json").is_file():
+        raise UsageError(f"--robot {d}: no results.json (run `unograsp robot run` first)")
+    try:
+        results = json.loads((d / "results.json").read_text(encoding="utf-8"))
+        markdown_table(results)
+        table_rows(results)
+        str(results["mode"]), str(results["executor"])
+    except (ValueError, RecursionError, KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise UsageError(f"--robot {d}: results.json is not a robot run's results ({type(exc).__name__}); "
+                         "rerun `unograsp robot run`") from None
+    return results
+
+
+def check_runs(run_dirs: list[str]) -> None:
+    """Read every run folder as :func:`add_section` will, before the report writes anything.
+
+    Raises:
+        UsageError: a folder without results.json, or with damaged results or episodes.
+    """
+    from unograsp.robot import pages
+
+    for d in (Path(x) for x in run_dirs):
+        _read_results(d)
+        pages.episodes(d)
+
+
 def add_section(out: Path, run_dirs: list[str]) -> list[str]:
     """Write out/robot/ (charts, a page per scenario, robot.md) and append the section to out/index.html and
     out/tables.md; returns the files written under out/.
@@ -32,16 +62,10 @@ def add_section(out: Path, run_dirs: list[str]) -> list[str]:
     head = (f"<!doctype html><html><head><meta charset='utf-8'>{CSP}<title>unograsp robot scenario</title>"
             f"<style>{PAGE_CSS}</style></head><body>")
     for k, d in enumerate(Path(x) for x in run_dirs):
-        if not (d / "results.json").is_file():
-            raise UsageError(f"--robot {d}: no results.json (run `unograsp robot run` first)")
-        try:
-            results = json.loads((d / "results.json").read_text(encoding="utf-8"))
-            md.append(markdown_table(results))
-            thead, rows = table_rows(results)
-            mode, executor = str(results["mode"]), str(results["executor"])
-        except (ValueError, RecursionError, KeyError, TypeError, AttributeError, IndexError) as exc:
-            raise UsageError(f"--robot {d}: results.json is not a robot run's results ({type(exc).__name__}); "
-                             "rerun `unograsp robot run`") from None
+        results = _read_results(d)
+        md.append(markdown_table(results))
+        thead, rows = table_rows(results)
+        mode, executor = str(results["mode"]), str(results["executor"])
         eps = pages.episodes(d)
         th = "".join(f"<th>{html.escape(str(h))}</th>" for h in thead)
         body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)

@@ -90,8 +90,17 @@ def make_suite(scenes: Path, n: int = 30, seed: int = 0, physics: bool = True,
     check_robot_ready(dirs, scenes)
     rng = random.Random(f"robot-suite|{seed}")
     per_level = {lvl: [] for lvl in LEVELS}
+    from unograsp.scene import SceneFormatError
+
     for d in dirs:
-        for row in candidates(d, seed):
+        try:
+            rows = candidates(d, seed)
+        except SceneFormatError as exc:  # a scene that cannot be read is named, never a traceback
+            raise UsageError(f"--scenes {scenes}: {exc}") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise UsageError(f"--scenes {scenes}: {d.name}/scene.json: malformed scene "
+                             f"({type(exc).__name__}: {str(exc)[:80]})") from None
+        for row in rows:
             per_level[row["difficulty"]].append(row)
     if not any(per_level.values()):
         raise UsageError(f"--scenes {scenes}: no Easy, Medium or Hard target in any top view")
@@ -288,5 +297,7 @@ def write_replay_suite(suite: dict, record_dir: Path) -> Path:
     out = {**{k: v for k, v in suite.items() if k != "scenarios"}, "scenes": str(record_dir.resolve()),
            "recorded_from": suite.get("scenes"), "scenarios": scenarios}
     path = record_dir / "suite.json"
-    path.write_text(json.dumps(out, indent=1) + "\n")
+    from unograsp.runs import write_json_atomic
+
+    write_json_atomic(path, out)
     return path

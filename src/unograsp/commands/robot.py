@@ -17,6 +17,7 @@ from pathlib import Path
 
 from unograsp.commands import _reasoner_flags as reasoner_flags
 from unograsp.errors import UsageError, writable_file, writable_folder
+from unograsp.robot.truths import TRUTHS
 from unograsp.runs import OutputLock, write_json_atomic
 
 
@@ -46,9 +47,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--seed", type=int, default=0, help="seeds the grasp sampler and question templates")
     r.add_argument("--seeds", type=int, default=1, metavar="K",
                    help="run seeds SEED..SEED+K-1 (each in OUT/seedS/) and give means with 95%% intervals")
-    r.add_argument("--truth", choices=("image", "physics"), default="image",
-                   help="what validates a step: the image graph (the paper's) or the simulator's support graph; "
-                        "both are logged")
+    r.add_argument("--truth", choices=tuple(TRUTHS), default=None,
+                   help="what validates a step: extraction (what the executor itself must clear: each object "
+                        "lifted from a scratch copy of the state; the default with --operator sim), "
+                        "image (the paper's amodal-overlap graph; the default with --operator human) or physics (the "
+                        "simulator's support graph); every truth the robot gives is logged")
     r.add_argument("--min-overlap", type=float, default=0.01,
                    help="image truth: the least amodal overlap that makes an edge (default 0.01, the spec's)")
     r.add_argument("--defer-below", type=float, default=0.0, metavar="P",
@@ -143,9 +146,11 @@ def _check_robot(args: argparse.Namespace) -> None:
     robots.factory(args.robot)  # an unknown name or an adapter that does not load: one line, exit 2
     if args.operator not in OPERATORS:
         raise UsageError(f"unknown operator {args.operator!r}; choose one of {', '.join(OPERATORS)}")
-    if args.truth == "physics" and args.operator != "sim":
-        raise UsageError(f"--truth physics: the {args.operator} operator gives no physics truth (it needs the "
-                         "simulator's support graph); use --operator sim")
+    if args.truth is None:  # the executor's own truth where it can be computed, else the paper's
+        args.truth = "extraction" if args.operator == "sim" else "image"
+    if args.truth in ("physics", "extraction") and args.operator != "sim":
+        raise UsageError(f"--truth {args.truth}: the {args.operator} operator gives no {args.truth} truth (it needs "
+                         f"{TRUTHS[args.truth].needs}); use --operator sim")
     if args.operator == "human" and (args.workers != 1 or args.backend != "local"):
         raise UsageError("--operator human: one person answers at one terminal; use --workers 1 --backend local")
     if args.operator == "human" and "oracle" in args.reasoner:

@@ -103,3 +103,16 @@ class OracleReasoner(BaseReasoner):
 
     def reason(self, requests: list[Request]) -> list[str]:
         return [self._one(r) for r in requests]
+
+
+@register("oracle-image")
+class ImageOracleReasoner(OracleReasoner):
+    """The oracle of the image truth (reads the answer).
+
+    On a benchmark folder it is ``oracle``. In the robot loop (``robot run``)
+    ``oracle`` answers from the truth that validates the run, and this one
+    from the image truth (the paper's GT) whatever validates, for comparison.
+    """
+
+    name = "oracle-image"
+    answers_from = "image"

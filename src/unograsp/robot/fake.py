@@ -12,6 +12,8 @@ from typing import Any
 
 from unograsp.robot.interface import Observation, Outcome
 
+MOVED_MM = 50.0  # how far taking an object out moves each object listed in ``moves``
+
 
 class FakeRobot:
     """Drawn shapes as a bin.
@@ -22,16 +24,24 @@ class FakeRobot:
         fail: ids whose grasp always fails (to test the failure rules).
         no_candidate: ids for which no grasp is found (closed mode then tries the next named object).
         throws: {id: [ids]}: executing id (successfully) throws those out of the bin.
+        moves: {id: [ids]}: taking id out moves those (:data:`MOVED_MM` each, ``Outcome.displaced_mm``): they
+            obstruct it under the extraction truth.
+        refuses_pinned: the loop asks the validating truth before each execution (as for a lift).
     """
+
+    reports_displacement = True
 
     def __init__(self, shapes: Iterable[Mapping[str, Any]], shape_hw: tuple[int, int] = (80, 100),
                  fail: Iterable[int] = (), no_candidate: Iterable[int] = (),
-                 throws: Mapping[int, Iterable[int]] | None = None):
+                 throws: Mapping[int, Iterable[int]] | None = None,
+                 moves: Mapping[int, Iterable[int]] | None = None, refuses_pinned: bool = False):
         self.shapes = [dict(s) for s in shapes]
         self.hw = shape_hw
         self.fail = set(fail)
         self.no_candidate = set(no_candidate)
         self.throws = {int(k): [int(i) for i in v] for k, v in (throws or {}).items()}
+        self.moves = {int(k): [int(i) for i in v] for k, v in (moves or {}).items()}
+        self.refuses_pinned = refuses_pinned
         self._present = {int(s["id"]) for s in self.shapes}
         self.executed: list[int] = []
 
@@ -49,10 +59,20 @@ class FakeRobot:
             return Outcome(False, object_id, reason="no grasp candidate (fake)", attempts=0, stage="no_candidate")
         if object_id in self.fail:
             return Outcome(False, object_id, reason="slipped (fake)", stage="slipped")
+        moved = {i: MOVED_MM for i in self.moves.get(object_id, []) if i in self._present}
         self._present.discard(object_id)
         thrown = [i for i in self.throws.get(object_id, []) if i in self._present]
         self._present -= set(thrown)
-        return Outcome(True, object_id, removed=[object_id, *thrown], dropped=thrown)
+        return Outcome(True, object_id, removed=[object_id, *thrown], dropped=thrown, displaced_mm=moved,
+                       disturbance_max_mm=max(moved.values(), default=0.0))
+
+    def extract(self, object_id: int, observation: Observation, key: tuple = ()) -> Outcome:
+        """The extraction truth's probe: what taking it out would do (the caller restores the bin); not counted
+        in ``executed``."""
+        executed = list(self.executed)
+        out = self.execute(object_id, observation, key)
+        self.executed = executed
+        return out
 
     def save(self) -> frozenset[int]:
         return frozenset(self._present)

@@ -372,11 +372,13 @@ def grasp(world, oid: int, observation, rng, observe=None, hand=None, frames=Non
     world.mujoco.mj_copyData(base, world.model, world.data)
     jaw = _Jaw(world) if hand is None else hand
     worst = [0.0]
+    peak = np.zeros(len(others))  # each other object's largest displacement (mm)
 
     def on_chunk() -> None:
         world.mujoco.mj_step(world.model, base, nstep=5)
         gap = np.linalg.norm(positions_array(world, others) - base.xpos[[world.objs.body[i] for i in others]], axis=1)
         worst[0] = max(worst[0], float(gap.max()) * 1000.0 if len(gap) else 0.0)
+        np.maximum(peak, gap * 1000.0, out=peak)
         if frames is not None:
             frames()  # reads the state between chunks (robot.film), never steps
 
@@ -410,6 +412,9 @@ def grasp(world, oid: int, observation, rng, observe=None, hand=None, frames=Non
     settled = float(gap.max()) * 1000.0 if len(gap) else 0.0
     stage = None if ok else ("no_candidate" if attempts == 0 else
                              "unplannable" if reason in ("unreachable", "arm collides with the bin") else "slipped")
+    from unograsp.robot.lift import DISPLACED_MM
+
+    moved = {i: round(float(mm), 2) for i, mm in zip(others, peak) if mm > DISPLACED_MM}
     return Outcome(ok, oid, removed=([oid] if ok else []) + dragged, disturbance_max_mm=max(worst[0], settled),
                    disturbance_settled_mm=settled, attempts=attempts, reason=None if ok else reason, stage=stage,
-                   dropped=dragged)
+                   dropped=dragged, displaced_mm=moved)

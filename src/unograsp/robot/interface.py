@@ -57,6 +57,9 @@ class Outcome:
         dropped: objects that left the bin without being held (thrown or dragged out), the object itself
             included when a failed grasp threw it out: they are no longer present.
         seconds: wall time of the execution.
+        displaced_mm: {id: mm} the peak displacement of each other object that moved more than 1 mm (against
+            a do-nothing run of the bin), what the maxima above reduce; the extraction truth reads it
+            (:mod:`unograsp.robot.truths`).
     """
 
     success: bool
@@ -69,12 +72,18 @@ class Outcome:
     seconds: float = 0.0
     stage: str | None = None
     dropped: list[int] = field(default_factory=list)
+    displaced_mm: dict[int, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # A logged outcome comes back from JSON with string keys.
+        self.displaced_mm = {int(k): float(v) for k, v in (self.displaced_mm or {}).items()}
 
     def to_dict(self) -> dict[str, Any]:
         return {"success": self.success, "object_id": self.object_id, "removed": list(self.removed),
                 "disturbance_max_mm": round(self.disturbance_max_mm, 3),
                 "disturbance_settled_mm": round(self.disturbance_settled_mm, 3),
-                "attempts": self.attempts, "reason": self.reason, "stage": self.stage, "dropped": list(self.dropped)}
+                "attempts": self.attempts, "reason": self.reason, "stage": self.stage, "dropped": list(self.dropped),
+                "displaced_mm": {str(k): round(v, 2) for k, v in sorted(self.displaced_mm.items())}}
 
 
 @runtime_checkable

@@ -22,6 +22,7 @@ HOLD_SECONDS = 0.3
 SETTLE_SECONDS = 1.5  # at most; settling ends once the bin is at rest
 MIN_SETTLE_SECONDS = 0.3
 CHUNK = 5  # physics steps between mocap updates and displacement samples
+DISPLACED_MM = 1.0  # the least peak displacement an outcome lists per object (below it: creep)
 
 
 def add_lift_rig(spec, mujoco, ids: list[int]) -> None:
@@ -55,8 +56,9 @@ def _speeds_at_rest(world, data, ids: list[int]) -> bool:
 
 
 def _lockstep(world, oid: int, others: list[int], height: float, seconds: float,
-              frames=None) -> tuple[list[float], float]:
-    """The lift and a do-nothing copy of the bin stepped side by side; (largest gap after each chunk, rise).
+              frames=None) -> tuple[np.ndarray, float, float]:
+    """The lift and a do-nothing copy of the bin stepped side by side; (each other's peak gap in mm, rise,
+    the largest gap at the end).
 
     The settling phase ends when the lifted bin is at rest (after ``MIN_SETTLE_SECONDS``), or after
     ``SETTLE_SECONDS``: the copy runs exactly as many steps, so the gap is always measured at equal time.
@@ -79,7 +81,8 @@ def _lockstep(world, oid: int, others: list[int], height: float, seconds: float,
     n_settle = int(round(SETTLE_SECONDS / dt))
     n_min = n_lift + n_hold + int(round(MIN_SETTLE_SECONDS / dt))
     bodies = [world.objs.body[i] for i in others]
-    gaps, risen, removed = [], 0.0, False
+    peak = np.zeros(len(others))
+    last, risen, removed = 0.0, 0.0, False
     for k in range(0, n_lift + n_hold + n_settle, CHUNK):
         if k < n_lift:
             d.mocap_pos[mid] = start + (0.0, 0.0, height * min(1.0, (k + CHUNK) / n_lift))
@@ -97,20 +100,23 @@ def _lockstep(world, oid: int, others: list[int], height: float, seconds: float,
         m.body_gravcomp[body] = g
         if frames is not None:
             frames()  # reads the state between chunks (robot.film), never steps
-        gaps.append(float(np.linalg.norm(d.xpos[bodies] - base.xpos[bodies], axis=1).max()) * 1000.0
-                    if bodies else 0.0)
+        if bodies:
+            gap = np.linalg.norm(d.xpos[bodies] - base.xpos[bodies], axis=1) * 1000.0
+            np.maximum(peak, gap, out=peak)
+            last = float(gap.max())
         if k + CHUNK >= n_min and _speeds_at_rest(world, d, [i for i in others if i in world.present]):
             break
-    return gaps, risen
+    return peak, risen, last
 
 
 def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_SECONDS, frames=None) -> Outcome:
-    """Weld-lift ``oid`` and take it out of the bin; the others' displacement is measured against doing nothing.
+    """Weld-lift ``oid`` its whole path up and take it out of the bin; every other object's displacement is
+    measured against doing nothing (``Outcome.displaced_mm``, peak per object).
 
-    A pinned object does not come up: when others rest on it, or lifting it
-    alone a few cm moves another beyond :data:`unograsp.robot.physical.MOVE_MM`
-    (:mod:`unograsp.robot.physical`), the lift fails ("pinned") and the bin
-    stays as it was (a weld would otherwise pull anything out from under a pile).
+    The lift itself refuses nothing: whether an object may come out (or is
+    "pinned") is the validating truth's answer, asked by the loop before it
+    executes (:func:`unograsp.robot.truths.refusal`); under the extraction
+    truth that answer *is* this lift, run from a scratch copy of the state.
 
     Piles of primitives still creep after settling, so a plain before/after
     difference would blame the lift for motion that happens anyway: a copy
@@ -118,19 +124,12 @@ def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_S
     displacement is its distance from where it would be; settling stops once
     the bin is at rest (0.3 to 1.5 s). ``frames``: called after every chunk (``robot run --animate``).
     """
-    from unograsp.robot.physical import at_state
-
-    rest, prober = at_state(world)
-    on_it = sorted({u for (u, lo) in rest if lo == oid})
-    moved = {} if on_it else prober.moves_with(oid)
-    if on_it or moved:
-        what = (f"{', '.join(map(str, on_it))} rest on it" if on_it
-                else f"lifting it moves {', '.join(f'{a} ({mm:.0f} mm)' for a, mm in sorted(moved.items()))}")
-        return Outcome(False, oid, reason=f"pinned: {what}", stage="pinned")
     others = [i for i in sorted(world.present) if i != oid]
-    gaps, risen = _lockstep(world, oid, others, height, seconds, frames)
+    peak, risen, last = _lockstep(world, oid, others, height, seconds, frames)
     dragged = drop_escaped(world, keep=set())
     ok = risen >= 0.10
-    return Outcome(ok, oid, removed=[oid] + dragged, dropped=dragged, disturbance_max_mm=float(max(gaps, default=0.0)),
-                   disturbance_settled_mm=float(gaps[-1]) if gaps else 0.0,
-                   reason=None if ok else f"rose only {risen * 1000:.0f} mm", stage=None if ok else "slipped")
+    moved = {i: round(float(mm), 2) for i, mm in zip(others, peak) if mm > DISPLACED_MM}
+    return Outcome(ok, oid, removed=[oid] + dragged, dropped=dragged,
+                   disturbance_max_mm=float(peak.max()) if len(peak) else 0.0, disturbance_settled_mm=last,
+                   reason=None if ok else f"rose only {risen * 1000:.0f} mm", stage=None if ok else "slipped",
+                   displaced_mm=moved)

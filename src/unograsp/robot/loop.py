@@ -57,6 +57,9 @@ from unograsp.robot.observe import MIN_EDGE_RATIO, predicted_ids, removal_level,
 # validate: the protocol's rule, kept importable from here (the operators' home avoids an import cycle).
 from unograsp.robot.operators import Bin, SimOperator, resets_itself, validate  # noqa: F401
 from unograsp.robot.step import StepAnswers, StepBench
+from unograsp.robot.truths import TRUTHS
+
+TRUTH_NAMES = tuple(TRUTHS)  # every step row logs each (None: the robot and operator cannot give it)
 
 FAILS_IN_A_ROW = 2  # VGN/GIGA's clutter-removal rule
 EXTRA_STEPS = 3  # closed mode's budget beyond the removals the target needs (failed tries)
@@ -200,14 +203,27 @@ class EpisodeResult:
 
 @dataclass
 class Look:
-    """One observation with both truths and the step's bench folder."""
+    """One observation with its truths (:mod:`unograsp.robot.truths`, computed when asked) and the step's bench."""
 
     obs: Any
-    image: Any
-    physics: Any
+    truths: dict
     folder: Path
     seconds_render: float
     seconds_truth: float
+    validating: str = "image"
+
+    @property
+    def state(self):
+        """The validating truth's :class:`~unograsp.robot.truths.State`."""
+        return self.truths[self.validating]
+
+    def truth(self, target: int, name: str | None = None):
+        """The target's :class:`~unograsp.robot.observe.Truth` under ``name`` (default: the validating truth)."""
+        st = self.truths.get(name or self.validating)
+        return None if st is None else st.of(target)
+
+    def truth_seconds(self) -> float:
+        return sum(st.seconds for st in self.truths.values())
 
 
 class Episode:
@@ -216,27 +232,29 @@ class Episode:
     Args:
         operator: supplies the truths, judges and resets (default: a :class:`~unograsp.robot.operators.SimOperator`
             of ``robot`` with ``min_overlap``).
-        truth: ``image`` (the paper's: amodal overlap of at least ``min_overlap``) or ``physics`` (the
-            simulator's support graph, :mod:`unograsp.robot.physical`) validates the steps; both are logged.
+        truth: the truth that validates the steps, a name of :data:`unograsp.robot.truths.TRUTHS`: ``image``
+            (the paper's: amodal overlap of at least ``min_overlap``), ``physics`` (the simulator's support
+            graph) or ``extraction`` (what the executor must clear); every truth the robot gives is logged.
 
     Raises:
-        UsageError: ``truth`` is neither, or ``physics`` with an operator and robot that give no physics truth.
+        UsageError: an unknown ``truth``, or one that the operator and robot cannot give.
     """
 
     def __init__(self, robot, scenario: Scenario, contestants: list[Contestant], log: StepLog, setting: str = "som",
                  seed: int = 0, style: str = "ratio_only", on_step: Callable[[dict], None] | None = None,
                  images: Path | None = None, operator=None, truth: str = "image",
                  min_overlap: float = MIN_EDGE_RATIO, defer_below: float = 0.0):
-        if truth not in ("image", "physics"):
-            raise UsageError(f"--truth {truth}: choose image or physics")
         if not 0.0 <= defer_below <= 1.0:
             raise UsageError(f"--defer-below {defer_below}: must be between 0 and 1")
         self.defer_below = float(defer_below)
         # The operator (default: the simulator's own) supplies the truths and the resets; the loop drives a Bin.
         self.operator = operator if operator is not None else SimOperator(robot, min_overlap)
-        if truth == "physics" and not getattr(self.operator, "gives_physics", False):
-            raise UsageError(f"--truth physics: the {type(robot).__name__} robot with the {self.operator.name} "
-                             "operator gives no physics truth (it needs the simulator's support graph)")
+        from unograsp.robot import truths
+
+        k = truths.kind(truth)
+        if not k.available(robot, self.operator):
+            raise UsageError(f"--truth {truth}: the {type(robot).__name__} robot with the {self.operator.name} "
+                             f"operator gives no {truth} truth (it needs {k.needs})")
         self.robot, self.sc, self.contestants, self.log = Bin(robot, self.operator), scenario, contestants, log
         # A bin that resets in software shares looks and executions between reasoners (the same state is
         # the same bin); a bin put back by hand cannot be made the same again, so every try there is real.
@@ -251,38 +269,66 @@ class Episode:
         self._n_looks = 0
         self._looks: dict[tuple, Look] = {}  # by the executions that made the state (closed mode shares them)
         self._done: dict[tuple, tuple] = {}  # execution key -> (outcome dict, state after, seconds)
+        self._probes: dict[tuple, tuple] = {}  # the extraction truth's probes, by the execution key they stand for
+        self._refuses = bool(getattr(robot, "refuses_pinned", False)) and self._software
         self.seconds_build = 0.0  # the runner's world building, shared by the episodes run here
 
     def close(self) -> None:
         self._tmp.cleanup()
 
     # ------------------------------------------------------------ one observation, one answer
-    def _look(self, step: int, history: tuple = ()) -> Look:
+    def _look(self, step: int, history: tuple = (), key_of: Callable[[int], tuple] | None = None) -> Look:
+        """The observation of the current state with its truths; ``key_of(oid)``: the key the loop would
+        execute ``oid`` under from this state (the extraction truth's probes use it)."""
+        from unograsp.robot import truths
+
         hit = self._looks.get(history)
         if hit is not None:
-            return Look(hit.obs, hit.image, hit.physics, hit.folder, 0.0, 0.0)  # seen already: costs nothing
+            return Look(hit.obs, hit.truths, hit.folder, 0.0, 0.0, self.truth)  # seen already: costs nothing
         t = time.perf_counter()
         obs = self.robot.observe()
         t_render = time.perf_counter() - t  # rendering (simulation) or the camera and segmenter (real)
-        t = time.perf_counter()
         view = view_of(obs)
-        tr_image, graph = self.operator.look(obs, view, self.sc.target)
-        tr_phys = self.operator.physics(self.sc.target) if hasattr(self.operator, "physics") else None
+        key_of = key_of or (lambda oid: ("look", history, oid))
+        ctx = truths.Context(self.operator, obs, view, self.sc.target,
+                             probe=lambda oid: self._probe(key_of(oid), oid, obs))
+        states = truths.states(ctx, self.robot.robot, self.operator)
+        t = time.perf_counter()
+        for st in states.values():
+            st.of(self.sc.target)  # every truth of the target is logged
+        graph = truths.oracle_graph(states[self.truth], self.sc.target, states["image"].graph,
+                                    sorted(view.objects))
         t_truth = time.perf_counter() - t
         t = time.perf_counter()
         # The builder's one-image benchmark of this view, in memory (a model reasoner's image file alone is
         # written, once per look: reasoners that share the look share the file).
         self._n_looks += 1  # each look its own folder: a look that is not cached never reuses another's image
         folder = StepBench(view, graph, Path(self._tmp.name) / f"look{self._n_looks:03d}", self.sc.id,
-                           self.seed, self.style)
+                           self.seed, self.style, image_graph=states["image"].graph)
         t_render += time.perf_counter() - t  # the request's marks and names: part of observing
-        look = Look(obs, tr_image, tr_phys, folder, t_render, t_truth)
+        look = Look(obs, states, folder, t_render, t_truth + states["image"].seconds, self.truth)
         if self._software:
             self._looks[history] = look
         return look
 
+    def _probe(self, key: tuple, oid: int, obs) -> Outcome:
+        """The extraction of ``oid`` from a scratch copy of the current state (kept by ``key``); the bin is
+        left as it was. A robot whose probe is its execution (the lift) shares it with the real execution."""
+        hit = self._probes.get(key)
+        if hit is not None:
+            return Outcome(**hit[0])
+        robot = self.robot.robot
+        extract = getattr(robot, "extract", None) or robot.execute
+        saved = self.robot.save()
+        t = time.perf_counter()
+        out = extract(oid, obs, key=(self.sc.id, *key))
+        secs = time.perf_counter() - t
+        self._probes[key] = (out.to_dict(), self.robot.save(), secs)
+        self.robot.restore(saved)
+        return out
+
     def _chosen(self, look: Look):
-        return look.physics if self.truth == "physics" else look.image
+        return look.truth(self.sc.target)
 
     def judge(self, ids: list[int], tr, present: list[int], target: int) -> str | None:
         """Why the prediction just asked for is not a valid next removal, by the operator (None when it is)."""
@@ -322,12 +368,16 @@ class Episode:
         """The operator's answer to a deferred step: the correct next removal."""
         return target if tr.free else sorted(tr.tops)[0]
 
-    def _execute(self, key: tuple, oid: int, obs, start=None) -> tuple[Outcome, float, float]:
+    def _execute(self, key: tuple, oid: int, look: Look, start=None) -> tuple[Outcome, float, float]:
         """The execution ``key`` (made once, then shared): (outcome, seconds executing, seconds restoring).
 
         ``start``: the state to restore first (paper mode restores the step's state before every execution).
+        A robot that refuses pinned objects (the lift) first asks the validating truth
+        (:func:`unograsp.robot.truths.refusal`): a refused object is not moved and the bin stays as it was.
         The world is left as the execution left it.
         """
+        from unograsp.robot import truths
+
         hit = self._done.get(key) if self._software else None
         t = time.perf_counter()
         if hit is not None:
@@ -339,9 +389,17 @@ class Episode:
             self._put_back(start)
         t_reset = time.perf_counter() - t
         t = time.perf_counter()
-        outcome = self.robot.execute(oid, obs, key=(self.sc.id, *key))
-        t_exec = time.perf_counter() - t
-        self._moved = True
+        refused = truths.refusal(look.state, oid) if self._refuses else None
+        probe = self._probes.get(key) if getattr(self.robot.robot, "extract_is_execute", False) else None
+        if refused is not None:
+            outcome = Outcome(False, oid, attempts=0, reason=refused, stage="pinned")
+        elif probe is not None:  # the extraction truth's probe was this very execution: its outcome and state
+            outcome = Outcome(**probe[0])
+            self.robot.restore(probe[1])
+        else:
+            outcome = self.robot.execute(oid, look.obs, key=(self.sc.id, *key))
+        t_exec = time.perf_counter() - t if probe is None else probe[2]
+        self._moved = refused is None
         if self._software:
             self._done[key] = (outcome.to_dict(), self.robot.save(), t_exec)
         return outcome, t_exec, t_reset
@@ -358,8 +416,8 @@ class Episode:
         row = {"scenario": self.sc.id, "episode": episode, "step": step, "reasoner": c.name, "output": text,
                "predicted": ids, "valid": reason is None, "invalid_reason": reason, "truth_used": self.truth,
                "truth": truth_dict(self._chosen(look)),
-               "truths": {"image": truth_dict(look.image),
-                          "physics": None if look.physics is None else truth_dict(look.physics)},
+               "truths": {name: None if (tr := look.truth(self.sc.target, name)) is None else truth_dict(tr)
+                          for name in TRUTH_NAMES},
                "executed": outcome is not None, "outcome": outcome.to_dict() if outcome is not None else None,
                "seconds": {k: round(v, 4) for k, v in seconds.items()}, **(extra or {})}
         deferred = bool((extra or {}).get("deferred"))
@@ -403,7 +461,7 @@ class Episode:
         active = list(self.contestants)
         budget = self.sc.num_objects + 1
         for step in range(budget):
-            look = self._look(step, ("paper", step))
+            look = self._look(step, ("paper", step), key_of=lambda oid, step=step: ("paper", step, oid))
             tr = self._chosen(look)
             share = 1.0 / len(active)
             for c in active:
@@ -438,7 +496,7 @@ class Episode:
                         outcome = Outcome(**old["outcome"])
                         self._done[key] = (old["outcome"], saved, 0.0)
                     else:
-                        outcome, t_exec, t_reset = self._execute(key, act[0], look.obs, start=saved)
+                        outcome, t_exec, t_reset = self._execute(key, act[0], look, start=saved)
                 secs = {"reason": t_reason, "execute": t_exec, "reset": t_reset}
                 self._record("paper", step, c, text, ids, reason, look, outcome, secs, old, extra)
                 for k, v in secs.items():
@@ -505,7 +563,8 @@ class Episode:
             if self.sc.target not in self.robot.present():
                 r.fail("dropped", "the target left the bin")
                 break
-            look = self._look(step, ("closed", history))
+            look = self._look(step, ("closed", history),
+                              key_of=lambda oid, h=history, step=step: ("closed", h, step, oid))
             tr = self._chosen(look)
             r.seconds["render"] += look.seconds_render
             r.seconds["truth"] += look.seconds_truth
@@ -535,7 +594,7 @@ class Episode:
             # first named object has no grasp candidate, the next named one is tried.
             for oid in [i for i in named if i in present]:
                 key = ("closed", history, step, oid)
-                outcome, t_exec, t_reset = self._execute(key, oid, look.obs)
+                outcome, t_exec, t_reset = self._execute(key, oid, look)
                 secs["execute"] += t_exec
                 secs["reset"] += t_reset
                 history = (*history, (step, oid))

@@ -90,8 +90,8 @@ def truth(graph, target: int, cut: int = 0) -> Truth:
     return Truth(tuple(q.tops), tuple(q.ancestors), q.k_min, q.k_max, q.difficulty, cyclic=cut > 0)
 
 
-def physics_truth(obstructions: dict[int, dict[int, dict]], target: int) -> Truth:
-    """The target's truth from the simulator's graph (B -> {A: why}, :mod:`unograsp.robot.physical`).
+def physics_graph(obstructions: dict[int, dict[int, dict]]) -> tuple[dict[int, list[int]], int]:
+    """The simulator's graph (B -> {A: why}, :mod:`unograsp.robot.physical`) made acyclic: (B -> [A], edges cut).
 
     A cycle (two objects pressing on each other) is broken at its weakest edge, as for the image graph.
     """
@@ -106,7 +106,13 @@ def physics_truth(obstructions: dict[int, dict[int, dict]], target: int) -> Trut
         b, a = min(keys, key=lambda k: (weight(adj[k[0]][k[1]]), k))
         del adj[b][a]
         cut += 1
-    q = ViewQueries({b: list(w) for b, w in adj.items()}).query(target)
+    return {b: sorted(w) for b, w in adj.items()}, cut
+
+
+def physics_truth(obstructions: dict[int, dict[int, dict]], target: int) -> Truth:
+    """The target's truth from the simulator's graph (B -> {A: why}, :mod:`unograsp.robot.physical`)."""
+    adj, cut = physics_graph(obstructions)
+    q = ViewQueries(adj).query(target)
     return Truth(tuple(q.tops), tuple(q.ancestors), q.k_min, q.k_max, q.difficulty, cyclic=cut > 0)
 
 

@@ -66,8 +66,9 @@ def _exact_depth(folder: Path, view) -> np.ndarray | None:
     return view.depth
 
 
-def load_episode(folder: str | Path) -> tuple[Any, dict[tuple, Any], dict[tuple, dict]]:
-    """(scene, views by state, execution outcomes by (state, object)) of a recorded episode folder.
+def load_episode(folder: str | Path) -> tuple[Any, dict[tuple, Any], dict[tuple, dict], dict[tuple, dict]]:
+    """(scene, views by state, execution outcomes by (state, object), extraction probes by (state, object)) of a
+    recorded episode folder (a probe's line carries ``"probe": true``).
 
     Raises:
         UsageError: not a recorded episode (no scene.json or DONE, another format, a state twice, a bad line).
@@ -92,6 +93,7 @@ def load_episode(folder: str | Path) -> tuple[Any, dict[tuple, Any], dict[tuple,
         v.depth = _exact_depth(folder, v)
         states[key] = v
     execs: dict[tuple, dict] = {}
+    probes: dict[tuple, dict] = {}
     path = folder / EXECUTIONS
     if path.is_file():
         for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
@@ -99,10 +101,11 @@ def load_episode(folder: str | Path) -> tuple[Any, dict[tuple, Any], dict[tuple,
                 continue
             try:
                 row = json.loads(line)
-                execs[(tuple(str(e) for e in row["state"]), int(row["object"]))] = dict(row["outcome"])
-            except (ValueError, KeyError, TypeError) as exc:
+                into = probes if row.get("probe") is True else execs
+                into[(tuple(str(e) for e in row["state"]), int(row["object"]))] = dict(row["outcome"])
+            except (ValueError, KeyError, TypeError, AttributeError) as exc:
                 raise UsageError(f"--robot replay: {path}, line {n}: not an execution ({exc})") from None
-    return scene, states, execs
+    return scene, states, execs, probes
 
 
 class ReplayRobot:
@@ -114,7 +117,11 @@ class ReplayRobot:
 
     def __init__(self, folder: str | Path):
         self.folder = Path(folder)
-        self.scene, self.states, self.executions = load_episode(self.folder)
+        self.scene, self.states, self.executions, self.probes = load_episode(self.folder)
+        # What the recorded robot measured: the extraction truth replays when its probes were recorded.
+        self.reports_displacement = bool(self.scene.meta.get("reports_displacement", False))
+        self.extract_is_execute = bool(self.scene.meta.get("extract_is_execute", False))
+        self.refuses_pinned = bool(self.scene.meta.get("refuses_pinned", False))
         if () not in self.states:
             raise UsageError(f"--robot replay: {self.folder} has no start state (a view with meta.state [])")
         self.history: tuple[str, ...] = ()
@@ -145,6 +152,16 @@ class ReplayRobot:
         self.history = self.history + (f"execute {int(object_id)}",)
         self._present -= {int(i) for i in (*out.removed, *out.dropped)}  # dropped objects left the bin too
         return out
+
+    def extract(self, object_id: int, observation: Observation, key: tuple = ()) -> Outcome:
+        """The recorded extraction probe of ``object_id`` in this state (the execution itself for a lift)."""
+        if self.extract_is_execute:
+            return self.execute(object_id, observation, key)
+        rec = self.probes.get((self.history, int(object_id)))
+        if rec is None:
+            raise ReplayGap(f"--robot replay: {self.folder} holds no extraction probe of object {object_id} after "
+                            f"{list(self.history)}; --truth extraction needs a recording made with it")
+        return _outcome(rec)
 
     @property
     def knows_physics(self) -> bool:
@@ -206,10 +223,11 @@ class Recorder:
         self.views: dict[tuple, Any] = {}
         self.depths: dict[tuple, np.ndarray] = {}
         self.executions: dict[tuple, dict] = {}
+        self.probes: dict[tuple, dict] = {}
         self.words: dict[int, tuple] = {}
         if (self.folder / "DONE").is_file():  # an earlier episode of this scenario (one cut short starts over)
-            scene, states, execs = load_episode(self.folder)
-            self.views, self.executions = dict(states), dict(execs)
+            scene, states, execs, probes = load_episode(self.folder)
+            self.views, self.executions, self.probes = dict(states), dict(execs), dict(probes)
             self.depths = {k: v.depth for k, v in states.items()}
             self.words = {int(r["id"]): (r.get("category"), r.get("colour"), r.get("shape")) for r in scene.objects}
 
@@ -230,6 +248,14 @@ class Recorder:
         out = self.robot.execute(object_id, observation, key=key)
         self.executions.setdefault((self.history, int(object_id)), _outcome_dict(out))
         self.history = self.history + (f"execute {int(object_id)}",)
+        return out
+
+    def extract(self, object_id: int, observation: Observation, key: tuple = ()) -> Outcome:
+        """The recorded robot's extraction probe; recorded as an execution when it is one (the lift)."""
+        if getattr(self.robot, "extract_is_execute", False):
+            return self.execute(object_id, observation, key)
+        out = self.robot.extract(object_id, observation, key)
+        self.probes.setdefault((self.history, int(object_id)), _outcome_dict(out))
         return out
 
     @property
@@ -284,14 +310,19 @@ class Recorder:
         objects = [{"id": i, "category": c, "colour": col, "shape": s}
                    for i, (c, col, s) in sorted(self.words.items())]
         scene = Scene(scene_id=self.folder.name, views=[v for v, _ in views], objects=objects,
-                      meta={**self.meta, "episode": EPISODE_FORMAT})
+                      meta={**self.meta, "episode": EPISODE_FORMAT,
+                            **{k: bool(getattr(self.robot, k, False))
+                               for k in ("reports_displacement", "extract_is_execute", "refuses_pinned")}})
         self.folder.mkdir(parents=True, exist_ok=True)
         (self.folder / "DONE").unlink(missing_ok=True)  # save_scene writes it again, last
         for v, depth in views:
             if depth is not None:
                 np.save(self.folder / v.meta["depth_m"], np.asarray(depth, dtype=np.float32), allow_pickle=False)
-        rows = [{"state": list(s), "object": o, "outcome": out}
-                for (s, o), out in sorted(self.executions.items(), key=lambda kv: (len(kv[0][0]), kv[0]))]
+        order = lambda kv: (len(kv[0][0]), kv[0])  # noqa: E731
+        rows = [{"state": list(s), "object": o, "outcome": out} for (s, o), out in sorted(self.executions.items(),
+                                                                                         key=order)]
+        rows += [{"state": list(s), "object": o, "outcome": out, "probe": True}
+                 for (s, o), out in sorted(self.probes.items(), key=order)]
         (self.folder / EXECUTIONS).write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
         save_scene(scene, self.folder)  # its DONE marker last: a folder cut short is not taken for an episode
         return self.folder

@@ -24,16 +24,20 @@ _WORKER: dict = {}
 def contestants(opts: dict) -> list[Contestant]:
     """The run's reasoners from their specs (:class:`unograsp.reasoners.spec.ReasonerSpec`, as ``infer`` builds them).
 
-    Each is built once; the oracle is given the step's in-memory answers (the operator's graph).
+    Each is built once; the oracle is given the step's in-memory answers (the validating truth's graph;
+    ``oracle-image``: the image truth's).
     """
     from unograsp import reasoners
+    from unograsp.robot.step import StepAnswers
 
     reasoners.available()  # fills the registry (a fresh worker process starts empty)
 
     def make(spec) -> Any:
         return lambda answers: spec.build({"setting": opts["setting"], "answers": answers})
 
-    return [Contestant(spec.name, make(spec)) for spec in opts["specs"]]
+    return [Contestant(spec.name, make(spec),
+                       StepAnswers(getattr(reasoners.factory(spec.name), "answers_from", "truth")))
+            for spec in opts["specs"]]
 
 
 def _contestants_cached(opts: dict) -> list[Contestant]:

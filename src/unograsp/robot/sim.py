@@ -156,6 +156,32 @@ class SimRobot:
             film.save(self.films / safe_name(str(key[0]), "scenario id") / film_name(key))
         return out
 
+    #: Outcomes list each other object's peak displacement: the extraction truth can be computed.
+    reports_displacement = True
+
+    @property
+    def refuses_pinned(self) -> bool:
+        """Whether the loop asks the validating truth before each execution (the lift: a weld would pull
+        anything out from under a pile; a jaw is not refused)."""
+        return self.executor == "lift"
+
+    @property
+    def extract_is_execute(self) -> bool:
+        """Whether :meth:`extract` is the execution itself (the lift executor): a probe's outcome is reused."""
+        return self.executor == "lift"
+
+    def extract(self, object_id: int, observation: Observation, key: tuple = ()) -> Outcome:
+        """The extraction truth's probe (:mod:`unograsp.robot.truths`): the full lift of ``object_id``, as the
+        ``lift`` executor makes it; the caller saves and restores the bin around it."""
+        from unograsp.robot import lift
+
+        if self.executor == "lift":
+            return self.execute(object_id, observation, key)
+        t = time.perf_counter()
+        out = lift.lift(self.world, object_id)
+        out.seconds = time.perf_counter() - t
+        return out
+
     def physics_obstructions(self, target: int | None = None) -> dict[int, dict[int, dict]]:
         """B -> {A: why} from the simulator (:func:`unograsp.robot.physical.obstructions`); the bin is unchanged."""
         from unograsp.robot.physical import obstructions

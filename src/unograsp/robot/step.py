@@ -44,16 +44,20 @@ class StepBench:
 
     Args:
         view: the observed view (its objects name the bin's contents; amodal masks are not needed).
-        graph: the operator's acyclic obstruction graph, or None when the operator knows none (a human).
+        graph: the validating truth's acyclic obstruction graph (what the oracle answers from), or None when
+            the operator knows none (a human).
+        image_graph: the image truth's graph (what ``oracle-image`` answers from); default ``graph``.
         root: where the step's image file goes if a reasoner opens one (not created otherwise).
         scenario_id, seed, style: the scene id, build seed and SoM style the builder would be given.
     """
 
-    def __init__(self, view: View, graph, root: Path, scenario_id: str, seed: int = 0, style: str = "ratio_only"):
+    def __init__(self, view: View, graph, root: Path, scenario_id: str, seed: int = 0, style: str = "ratio_only",
+                 image_graph=None):
         from unograsp.builder import naming
         from unograsp.unobench.marks import label_points
 
         self.view, self.graph, self.root = view, graph, Path(root)
+        self.graphs = {"truth": graph, "image": graph if image_graph is None else image_graph}
         self.seconds_written = 0.0  # writing the image file a model reasoner opens (once per step)
         self.scenario_id, self.seed, self.style = scenario_id, seed, style
         self.points = label_points(view.instance_map, view.object_ids)
@@ -125,25 +129,28 @@ class StepBench:
         return Intrinsics.from_dict(self.view.intrinsics.to_dict()) if self.view.intrinsics is not None else None
 
     # ------------------------------------------------------------ what the oracle reads (Answers)
-    def gt_row(self, image_id: int, query_object: int) -> dict | None:
-        """The spec §4 GT row of the target in the operator's graph (None without a graph or a name)."""
-        if self.graph is None or int(image_id) != IMAGE_ID or int(query_object) not in self._names:
+    def gt_row(self, image_id: int, query_object: int, source: str = "truth") -> dict | None:
+        """The spec §4 GT row of the target in the ``source`` graph (``truth``: the validating one; ``image``)
+        (None without a graph or a name)."""
+        graph = self.graphs[source]
+        if graph is None or int(image_id) != IMAGE_ID or int(query_object) not in self._names:
             return None
         from unograsp.query import ViewQueries
 
         try:
-            q = ViewQueries(self.graph.obstructed_by_map(), max_paths=MAX_PATHS).query(int(query_object))
+            q = ViewQueries(graph.obstructed_by_map(), max_paths=MAX_PATHS).query(int(query_object))
         except ValueError:  # not a node of the graph
             return None
         return json.loads(json.dumps(q.to_gt_row(IMAGE_ID, self.scenario_id, 0)))  # as read back from the file
 
-    def relations(self, image_id: int) -> dict:
-        """The graph's edges as the oracle reads them from the edge table."""
+    def relations(self, image_id: int, source: str = "truth") -> dict:
+        """The ``source`` graph's edges as the oracle reads them from the edge table."""
         from unograsp.obstruction import ObstructionGraph
 
-        if self.graph is None:
+        graph = self.graphs[source]
+        if graph is None:
             return {}
-        return ObstructionGraph.from_edge_rows(json.loads(json.dumps(self.graph.to_rows(self.scenario_id, 0)))).edges
+        return ObstructionGraph.from_edge_rows(json.loads(json.dumps(graph.to_rows(self.scenario_id, 0)))).edges
 
     def request(self, target: int, setting: str, reasoner: Any):
         """The ``infer`` request of the target for ``reasoner`` (None when the builder would have no record)."""
@@ -158,13 +165,19 @@ class StepBench:
 
 
 class StepAnswers:
-    """The oracle's answers for whatever step is current: the loop points it at each :class:`StepBench`."""
+    """The oracle's answers for whatever step is current: the loop points it at each :class:`StepBench`.
 
-    def __init__(self) -> None:
+    Args:
+        source: ``truth`` (the truth that validates the run: the oracle) or ``image`` (the image truth,
+            whatever validates: ``oracle-image``, the paper's GT oracle, for comparison).
+    """
+
+    def __init__(self, source: str = "truth") -> None:
         self.step: StepBench | None = None
+        self.source = source
 
     def gt_row(self, image_id: int, query_object: int) -> dict | None:
-        return None if self.step is None else self.step.gt_row(image_id, query_object)
+        return None if self.step is None else self.step.gt_row(image_id, query_object, self.source)
 
     def relations(self, image_id: int) -> dict:
-        return {} if self.step is None else self.step.relations(image_id)
+        return {} if self.step is None else self.step.relations(image_id, self.source)

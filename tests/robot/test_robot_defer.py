@@ -206,4 +206,4 @@ def test_over_seeds_table_gives_the_deferral_figures_when_p_is_set(p, columns):
     cell = dict(zip(head, table[0]))
     assert ("Average_unaided" in cell) is columns and ("deferred_per_step" in cell) is columns
     if columns:
-        assert cell["Average_unaided"] == "50.0 ± 0.0" and cell["deferred_per_step"] == "25.0 ± 0.0"
+        assert cell["Average_unaided"] == "50.0 [50.0, 50.0]" and cell["deferred_per_step"] == "25.0 [25.0, 25.0]"

@@ -13,7 +13,7 @@ from unograsp import reasoners
 from unograsp.robot.fake import FakeRobot
 from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog, validate
 from unograsp.robot.observe import Truth
-from unograsp.robot.results import aggregate
+from unograsp.robot.results import aggregate, bootstrap_average, mcnemar, wilson
 
 # A on B on the target: 3 (green) covers 2 (blue book), which covers 1 (the red box, the target).
 STACK = [
@@ -202,6 +202,35 @@ def test_closed_mode_target_pulled_out_while_obstructed_is_out_of_order(tmp_path
     assert not r.success and r.failure == "out of order" and r.out_of_order == 1 and r.cleared == 1 / 3
 
 
+@pytest.mark.parametrize("k, n, lo, hi", [
+    (10, 10, 0.7225, 1.0),   # all succeeded: the interval still reaches below 100 %, never above
+    (0, 10, 0.0, 0.2775),    # none: never below 0
+    (5, 10, 0.2366, 0.7634),  # half
+    (1, 1, 0.2065, 1.0),     # one episode: wide
+])
+def test_wilson_interval(k, n, lo, hi):
+    assert wilson(k, n) == [lo, hi]
+
+
+@pytest.mark.parametrize("won, inside", [
+    ([True] * 10, (1.0, 1.0)),                 # every scenario succeeded: [100, 100]
+    ([True, False] * 5, (0.1, 0.9)),           # half: a wide interval inside [0, 1]
+])
+def test_bootstrap_average_stays_inside_0_1(won, inside):
+    lo, hi = bootstrap_average(["Easy"] * len(won), won, [f"s{i}" for i in range(len(won))])
+    assert 0.0 <= lo <= hi <= 1.0 and lo >= inside[0] - 1e-9 and hi <= max(inside[1], lo) + 0.2
+
+
+@pytest.mark.parametrize("a, b, only_a, only_b, p", [
+    ([True] * 6, [False] * 6, 6, 0, 0.0312),        # 6 discordant, all one way: 2 / 2^6
+    ([True, False], [False, True], 1, 1, 1.0),      # balanced: no evidence
+    ([True] * 4, [True] * 4, 0, 0, 1.0),            # no discordant scenario
+])
+def test_mcnemar(a, b, only_a, only_b, p):
+    out = mcnemar(a, b)
+    assert (out["only_first"], out["only_second"], out["p"]) == (only_a, only_b, p)
+
+
 def test_aggregate_by_hand():
     def ep(level, ok, steps, valid, dist, failure=None):
         return {"scenario": "s", "difficulty": "Easy", "reasoner": "r",
@@ -215,9 +244,12 @@ def test_aggregate_by_hand():
     assert r["truth"] == "physics"
     r = r["reasoners"]["r"]
     # Levels are the episodes' own (removals under the truth), the suite's kept apart (all Easy here).
-    assert r["Easy"] == {"n": 2, "success": 0.5} and r["Medium"] == {"n": 0, "success": None}
-    assert r["Average"] == {"n": 3, "success": 0.75}  # mean of the levels that have scenarios: (0.5 + 1) / 2
-    assert r["suite_levels"]["Easy"] == {"n": 3, "success": round(2 / 3, 4)}
+    assert r["Easy"] == {"n": 2, "success": 0.5, "ci95": wilson(1, 2)}
+    assert r["Medium"] == {"n": 0, "success": None, "ci95": None}
+    # Mean of the levels that have scenarios: (0.5 + 1) / 2; all three rows are one scenario "s", so every
+    # bootstrap resample of the scenarios is the same rows: a zero-width interval.
+    assert r["Average"] == {"n": 3, "success": 0.75, "ci95": [0.75, 0.75]}
+    assert r["suite_levels"]["Easy"] == {"n": 3, "success": round(2 / 3, 4), "ci95": wilson(2, 3)}
     assert r["step_validity"] == round(6 / 7, 4) and r["grasp_success"] == 1.0
     assert r["failures"] == {"invalid reasoning": 1}
     assert r["disturbance_mm"]["mean"] == 2.0
@@ -271,9 +303,11 @@ def test_over_seeds_table_survives_the_json_round_trip():
     combined = json.loads(json.dumps(combine_seeds([res(0, 0.6, 0.8), res(1, 0.8, 0.8)]), sort_keys=True))
     head, rows = seed_rows(combined)
     cell = dict(zip(head, rows[0]))
-    assert cell["Average"] == f"70.0 ± {100 * 12.706 * 0.1414214 / 2 ** 0.5:.1f}"
-    assert cell["Medium"] == "50.0 ± 0.0" and cell["Hard"] == "25.0 ± 0.0" and cell["cleared"] == "-"
-    assert cell["step_validity"] == "80.0 ± 0.0" and cell["disturbance_mean_mm"] == "3.0 ± 0.0"
+    # The t interval of two seeds is 70 ± 127: a success never leaves [0, 100], so it is clipped.
+    assert cell["Average"] == "70.0 [0.0, 100.0]"
+    assert combined["reasoners"]["r"]["Average"]["ci95"] == round(12.706 * 0.1414214 / 2 ** 0.5, 4)
+    assert cell["Medium"] == "50.0 [50.0, 50.0]" and cell["Hard"] == "25.0 [25.0, 25.0]" and cell["cleared"] == "-"
+    assert cell["step_validity"] == "80.0 [80.0, 80.0]" and cell["disturbance_mean_mm"] == "3.0 [3.0, 3.0]"
 
 
 @pytest.mark.parametrize("names, opts, expect", [

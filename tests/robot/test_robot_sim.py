@@ -97,22 +97,22 @@ def _stacked(code: str) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def test_a_buried_object_is_pinned_and_a_free_lift_comes_up():
+def test_a_lift_reports_what_it_moves_and_a_free_lift_moves_nothing():
     out = _stacked("""
         res = {}
         for oid in (1, 2, 3):
             w = world()
-            before = w.data.qpos.copy()
             o = lift(w, oid)
-            res[oid] = [o.success, o.stage, o.reason, float(np.abs(w.data.qpos - before).max()), sorted(w.present)]
+            res[oid] = [o.success, {str(k): v for k, v in o.displaced_mm.items()}, sorted(w.present)]
         print(json.dumps(res))
         """)
-    # Box 2 rests on box 1: lifting 1 fails as pinned, and the bin is left exactly as it was.
-    ok, stage, reason, moved, present = out["1"]
-    assert not ok and stage == "pinned" and "2 rest on it" in reason and moved == 0.0 and present == [1, 2, 3]
-    # The top box and the free one come up and leave the bin.
-    assert out["2"][0] and out["2"][4] == [1, 3]
-    assert out["3"][0] and out["3"][4] == [1, 2]
+    # Box 2 rests on box 1: lifting 1 carries it up (far beyond the 10 mm of the extraction truth); the lift
+    # itself refuses nothing (the loop asks the validating truth first).
+    ok, moved, present = out["1"]
+    assert ok and moved["2"] > 100 and "3" not in moved
+    # The top box and the free one come up, leave the bin and move nothing beyond 10 mm.
+    for oid, left in (("2", [1, 3]), ("3", [1, 2])):
+        assert out[oid][0] and out[oid][2] == left and all(mm <= 10 for mm in out[oid][1].values())
 
 
 def test_physics_truth_sees_the_support_and_leaves_the_bin_unchanged():

@@ -24,8 +24,8 @@ class FakeRobot:
         fail: ids whose grasp always fails (to test the failure rules).
         no_candidate: ids for which no grasp is found (closed mode then tries the next named object).
         throws: {id: [ids]}: executing id (successfully) throws those out of the bin.
-        moves: {id: [ids]}: taking id out moves those (:data:`MOVED_MM` each, ``Outcome.displaced_mm``): they
-            obstruct it under the extraction truth.
+        moves: {id: [ids]} or {id: {other: mm}}: taking id out moves those (by :data:`MOVED_MM` each, or by
+            the mm given) and reports it (``Outcome.displaced_mm``): the extraction truth reads it.
         refuses_pinned: the loop asks the validating truth before each execution (as for a lift).
     """
 
@@ -40,7 +40,8 @@ class FakeRobot:
         self.fail = set(fail)
         self.no_candidate = set(no_candidate)
         self.throws = {int(k): [int(i) for i in v] for k, v in (throws or {}).items()}
-        self.moves = {int(k): [int(i) for i in v] for k, v in (moves or {}).items()}
+        self.moves = {int(k): {int(i): float(v[i]) if isinstance(v, Mapping) else MOVED_MM for i in v}
+                      for k, v in (moves or {}).items()}
         self.refuses_pinned = refuses_pinned
         self._present = {int(s["id"]) for s in self.shapes}
         self.executed: list[int] = []
@@ -59,7 +60,7 @@ class FakeRobot:
             return Outcome(False, object_id, reason="no grasp candidate (fake)", attempts=0, stage="no_candidate")
         if object_id in self.fail:
             return Outcome(False, object_id, reason="slipped (fake)", stage="slipped")
-        moved = {i: MOVED_MM for i in self.moves.get(object_id, []) if i in self._present}
+        moved = {i: mm for i, mm in self.moves.get(object_id, {}).items() if i in self._present}
         self._present.discard(object_id)
         thrown = [i for i in self.throws.get(object_id, []) if i in self._present]
         self._present -= set(thrown)

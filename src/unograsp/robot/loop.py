@@ -184,8 +184,10 @@ class EpisodeResult:
     out_of_order: int = 0
     dropped: int = 0
     cleared: float | None = None  # closed mode: share of the target and its first obstructors taken out
+    declutter_rate: float | None = None  # closed mode: objects removed / objects present at the start (VGN's)
     disturbance_mm: list = field(default_factory=list)
     seconds: dict = field(default_factory=lambda: dict.fromkeys(TIMES, 0.0))
+    planning: list = field(default_factory=list)  # each step's reasoning seconds (its planning time)
 
     def fail(self, failure: str, status: str) -> None:
         self.success, self.failure, self.status = False, failure, status
@@ -197,8 +199,10 @@ class EpisodeResult:
                 "confident_steps": self.confident_steps, "grasps": self.grasps, "grasp_successes": self.grasp_successes,
                 "extra_removals": self.extra_removals, "out_of_order": self.out_of_order, "dropped": self.dropped,
                 "cleared": None if self.cleared is None else round(self.cleared, 4),
+                "declutter_rate": None if self.declutter_rate is None else round(self.declutter_rate, 4),
                 "disturbance_mm": [round(x, 3) for x in self.disturbance_mm],
-                "seconds": {k: round(v, 4) for k, v in self.seconds.items()}}
+                "seconds": {**{k: round(v, 4) for k, v in self.seconds.items()},
+                            "planning": [round(x, 4) for x in self.planning]}}
 
 
 @dataclass
@@ -501,6 +505,7 @@ class Episode:
                 self._record("paper", step, c, text, ids, reason, look, outcome, secs, old, extra)
                 for k, v in secs.items():
                     r.seconds[k] += v
+                r.planning.append(t_reason)
                 r.steps += 1
                 r.confident_steps += int(conf is not None)
                 if reason is not None:
@@ -556,6 +561,8 @@ class Episode:
         self._put_back(self._initial)
         r.seconds["reset"] += time.perf_counter() - t
         history: tuple = ()  # the executions (step, object) that made the current state
+        at_start = self.robot.present()
+        unchanged_since = None  # the bin as the last no-candidate try left it (unchanged), if the last was one
         first: set[int] = set()
         needed: set[int] = set()  # every obstructor the target had at some step
         step = 0
@@ -615,6 +622,7 @@ class Episode:
             self._record(episode, step, c, text, ids, reason, look, outcome, secs, old, extra)
             for k, v in secs.items():
                 r.seconds[k] += v
+            r.planning.append(t_reason)
             r.steps += 1
             r.confident_steps += int(conf is not None)
             r.deferrals += int(deferred)
@@ -625,7 +633,12 @@ class Episode:
             else:
                 r.grasps += 1
                 r.grasp_successes += int(outcome.success)
-                r.fails_in_row = 0 if outcome.success else r.fails_in_row + 1
+                # A try that found no grasp and changed nothing, in the bin the last such try left, is the same
+                # failure again: it does not count twice toward FAILS_IN_A_ROW (the step budget still ends it).
+                still = outcome.stage == "no_candidate" and not outcome.attempts
+                if not (still and unchanged_since == present):
+                    r.fails_in_row = 0 if outcome.success else r.fails_in_row + 1
+                unchanged_since = present if still else None
                 r.dropped += len(outcome.dropped)
                 if outcome.attempts or outcome.success:
                     r.disturbance_mm.append(outcome.disturbance_settled_mm)
@@ -650,6 +663,8 @@ class Episode:
                     stage = outcome.stage or "slipped"
                     r.fail(FAILURE_OF_STAGE.get(stage, stage), f"{FAILS_IN_A_ROW} failed grasps in a row")
                 break
-        gone = set(first) - set(self.robot.present())
+        left = set(self.robot.present())
+        gone = set(first) - left
         r.cleared = len(gone) / len(first) if first else None
+        r.declutter_rate = len(set(at_start) - left) / len(at_start) if at_start else None
         return r

@@ -47,18 +47,85 @@ def _unaided(e: dict) -> bool:
     return bool(e["result"]["success"]) and not e["result"].get("deferrals", 0)
 
 
+def wilson(k: int, n: int, z: float = 1.96) -> list[float] | None:
+    """The Wilson score 95 % interval [lo, hi] of a success fraction k / n (inside [0, 1]; None for n = 0)."""
+    if n <= 0:
+        return None
+    p = k / n
+    mid = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return [round(max(0.0, mid - half), 4), round(min(1.0, mid + half), 4)]
+
+
+BOOTSTRAP = 2000  # resamples of the scenarios for the Average's interval (seeded: the same rows, the same bounds)
+
+
+def _macro(levels: np.ndarray, won: np.ndarray, names: list[str]) -> float | None:
+    fr = [float(won[levels == lvl].mean()) for lvl in names if (levels == lvl).any()]
+    return float(np.mean(fr)) if fr else None
+
+
+def bootstrap_average(levels: list[str], won: list[bool], groups: list | None = None) -> list[float] | None:
+    """The 95 % percentile interval of the mean over levels of the level success, resampling the scenarios
+    (``groups``: a scenario's key, so the seeds of one scenario are drawn together), inside [0, 1]."""
+    if not levels:
+        return None
+    lv, wn = np.asarray(levels), np.asarray(won, dtype=float)
+    keys = list(dict.fromkeys(groups if groups is not None else range(len(levels))))
+    index = {k: [i for i, g in enumerate(groups if groups is not None else range(len(levels))) if g == k]
+             for k in keys}
+    names = sorted(set(levels))
+    rng = np.random.default_rng(0)
+    stats = []
+    for _ in range(BOOTSTRAP):
+        pick = [i for k in rng.integers(0, len(keys), len(keys)) for i in index[keys[k]]]
+        m = _macro(lv[pick], wn[pick], names)
+        if m is not None:
+            stats.append(m)
+    lo, hi = np.percentile(stats, [2.5, 97.5])
+    return [round(max(0.0, float(lo)), 4), round(min(1.0, float(hi)), 4)]
+
+
 def _levels(rows: list[dict], level_of, won=_succeeded) -> dict:
     entry, fracs = {}, []
     for lvl in ALL_LEVELS:
         sel = [e for e in rows if level_of(e) == lvl]
-        s = _frac(sum(won(e) for e in sel), len(sel))
+        k = sum(won(e) for e in sel)
+        s = _frac(k, len(sel))
         if lvl == "No-Occ" and not sel:
             continue  # a column only when the truth found free targets
-        entry[lvl] = {"n": len(sel), "success": s}
+        entry[lvl] = {"n": len(sel), "success": s, "ci95": wilson(k, len(sel))}
         if s is not None:
             fracs.append(s)
-    entry["Average"] = {"n": len(rows), "success": round(float(np.mean(fracs)), 4) if fracs else None}
+    entry["Average"] = {"n": len(rows), "success": round(float(np.mean(fracs)), 4) if fracs else None,
+                        "ci95": bootstrap_average([level_of(e) for e in rows], [won(e) for e in rows],
+                                                  [e.get("scenario") for e in rows])}
     return entry
+
+
+def mcnemar(a: list[bool], b: list[bool]) -> dict:
+    """A paired comparison of two reasoners on the same scenarios: the discordant counts and the exact
+    two-sided McNemar p-value (a binomial test on the scenarios where exactly one succeeded)."""
+    only_a = sum(x and not y for x, y in zip(a, b))
+    only_b = sum(y and not x for x, y in zip(a, b))
+    n = only_a + only_b
+    k = min(only_a, only_b)
+    p = min(1.0, 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n) if n else 1.0
+    return {"n": len(a), "both": sum(x and y for x, y in zip(a, b)), "only_first": only_a, "only_second": only_b,
+            "neither": sum(not x and not y for x, y in zip(a, b)), "p": round(p, 4)}
+
+
+def paired(episodes: list[dict]) -> list[dict]:
+    """Every pair of reasoners compared on the scenarios both ran (:func:`mcnemar`), in name order."""
+    names = sorted({e["reasoner"] for e in episodes})
+    won = {(e["reasoner"], e["scenario"]): _succeeded(e) for e in episodes}
+    out = []
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            common = sorted({s for (r, s) in won if r == a} & {s for (r, s) in won if r == b})
+            out.append({"first": a, "second": b,
+                        **mcnemar([won[(a, s)] for s in common], [won[(b, s)] for s in common])})
+    return out
 
 
 def aggregate(episodes: list[dict], mode: str, executor: str, seed: int, n_scenarios: int, **meta) -> dict:
@@ -86,6 +153,8 @@ def aggregate(episodes: list[dict], mode: str, executor: str, seed: int, n_scena
         entry["grasp_success"] = _frac(sum(r["grasp_successes"] for r in res), grasps)
         cleared = [r["cleared"] for r in res if r.get("cleared") is not None]
         entry["cleared"] = round(float(np.mean(cleared)), 4) if cleared else None
+        declutter = [r["declutter_rate"] for r in res if r.get("declutter_rate") is not None]
+        entry["declutter_rate"] = round(float(np.mean(declutter)), 4) if declutter else None
         for k in ("extra_removals", "out_of_order", "dropped"):
             entry[k] = _frac(sum(r.get(k, 0) for r in res), len(rows))
         fails: dict[str, int] = {}
@@ -99,7 +168,12 @@ def aggregate(episodes: list[dict], mode: str, executor: str, seed: int, n_scena
         split = {k: sum(r.get("seconds", {}).get(k, 0.0) for r in res) for k in TIMES}
         entry["seconds_per_step"] = ({k: round(v / steps, 4) for k, v in split.items()}
                                      | {"total": round(sum(split.values()) / steps, 4)}) if steps else None
+        reason = [x for r in res for x in r.get("seconds", {}).get("planning", [])]
+        if entry["seconds_per_step"] is not None and reason:  # the planning time of a step: mean and p90
+            entry["seconds_per_step"]["planning"] = {"mean": round(float(np.mean(reason)), 4),
+                                                     "p90": round(float(np.percentile(reason, 90)), 4)}
         out["reasoners"][name] = entry
+    out["paired"] = paired(episodes)
     return out
 
 
@@ -116,8 +190,9 @@ def _figures(results: dict) -> dict:
     return SEED_FIGURES | DEFER_FIGURES if results.get("defer_below") else SEED_FIGURES
 
 
-def interval(values: list[float]) -> dict:
-    """Mean and the half-width of its two-sided 95 % Student t interval (None for fewer than 2 values)."""
+def interval(values: list[float], bounds: tuple[float, float] | None = None) -> dict:
+    """Mean, the half-width of its two-sided 95 % Student t interval and the interval [lo, hi] clipped to
+    ``bounds`` (None for fewer than 2 values)."""
     v = [float(x) for x in values if x is not None]
     if not v:
         return {"mean": None, "ci95": None, "n": 0}
@@ -125,7 +200,11 @@ def interval(values: list[float]) -> dict:
     if len(v) < 2:
         return {"mean": round(mean, 4), "ci95": None, "n": len(v)}
     t = _T95[len(v) - 2] if len(v) - 1 <= len(_T95) else 1.96
-    return {"mean": round(mean, 4), "ci95": round(t * float(np.std(v, ddof=1)) / math.sqrt(len(v)), 4), "n": len(v)}
+    half = t * float(np.std(v, ddof=1)) / math.sqrt(len(v))
+    lo, hi = mean - half, mean + half
+    if bounds is not None:  # a fraction's interval never leaves [0, 1]
+        lo, hi = max(bounds[0], lo), min(bounds[1], hi)
+    return {"mean": round(mean, 4), "ci95": round(half, 4), "lo": round(lo, 4), "hi": round(hi, 4), "n": len(v)}
 
 
 def combine_seeds(per_seed: list[dict]) -> dict:
@@ -143,7 +222,7 @@ def combine_seeds(per_seed: list[dict]) -> dict:
                 for p in path:
                     x = x.get(p) if isinstance(x, dict) else None
                 vals.append(x)
-            fig[label] = interval(vals)
+            fig[label] = interval(vals, None if label.endswith("_mm") else (0.0, 1.0))
         out["reasoners"][name] = fig
     return out
 
@@ -160,29 +239,58 @@ def _fails(f: dict) -> str:
     return ", ".join(f"{k} {v}" for k, v in f.items()) or "-"
 
 
-def table_rows(results: dict) -> tuple[list[str], list[list[str]]]:
-    """Header and rows of the paper's table plus the extra columns."""
-    levels = [lvl for lvl in ALL_LEVELS if any(lvl in e for e in results["reasoners"].values())]
+def _cell(x: dict | None) -> str:
+    """A level's success: "% [lo-hi] n" (the 95 % interval over scenarios), "-" without episodes."""
+    if not x or x.get("success") is None:
+        return "-"
+    ci = x.get("ci95")
+    return _pct(x["success"]) + (f" [{_pct(ci[0])}-{_pct(ci[1])}]" if ci else "") + f" n{x['n']}"
+
+
+def table_rows(results: dict, by: str | None = None) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the paper's table plus the extra columns; ``by="suite_levels"``: the levels of the
+    suite (the builder's) instead of the removals needed under the validating truth."""
+    def levels_of(e: dict) -> dict:
+        return e.get(by) or {} if by else e
+
+    levels = [lvl for lvl in ALL_LEVELS if any(lvl in levels_of(e) for e in results["reasoners"].values())]
     defer = bool(results.get("defer_below"))  # the deferral columns only where a run could defer
     head = ["reasoner", *levels, "Average", *(("Average unaided", "deferred steps %") if defer else ()),
-            "step valid %", "grasp %", "cleared %", "extra", "out of order",
-            "dropped", "disturb. mean / p90 mm", "s/step (reason)", "failures"]
+            "step valid %", "grasp %", "cleared %", "declutter %", "extra", "out of order",
+            "dropped", "disturb. mean / p90 mm", "s/step (reason; planning p90)", "failures"]
     rows = []
     for name, e in results["reasoners"].items():
         d = e["disturbance_mm"]
         t = e["seconds_per_step"] or {}
+        plan = t.get("planning") or {}
         cells = []
         if defer:
             f = e.get("deferrals") or {}
             cells = [_pct((e.get("unaided") or {}).get("Average", {}).get("success")),
                      f"{_pct(f.get('per_step'))} ({f.get('count', 0)})" if f.get("gives_confidence")
                      else "never (no confidence)"]
-        rows.append([name, *(_pct(e[lvl]["success"]) if lvl in e else "-" for lvl in (*levels, "Average")), *cells,
+        lv = levels_of(e)
+        rows.append([name, *(_cell(lv.get(lvl)) for lvl in (*levels, "Average")), *cells,
                      _pct(e["step_validity"]), _pct(e["grasp_success"]), _pct(e.get("cleared")),
+                     _pct(e.get("declutter_rate")),
                      _num(e["extra_removals"]), _num(e.get("out_of_order")), _num(e.get("dropped")),
                      f"{_num(d['mean'], '{:.1f}')} / {_num(d['p90'], '{:.1f}')}",
-                     f"{_num(t.get('total'))} ({_num(t.get('reason'))})", _fails(e.get("failures", {}))])
+                     f"{_num(t.get('total'))} ({_num(t.get('reason'))}; {_num(plan.get('p90'))})",
+                     _fails(e.get("failures", {}))])
     return head, rows
+
+
+def paired_lines(results: dict) -> list[str]:
+    """The paired comparison of every two reasoners (McNemar) as markdown lines."""
+    pairs = results.get("paired") or []
+    if not pairs:
+        return []
+    lines = ["", "Paired comparison on the same scenarios (exact McNemar test on the scenarios where exactly one "
+             "succeeded)", "", "| first | second | n | both | only first | only second | neither | p |",
+             "|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {p['first']} | {p['second']} | {p['n']} | {p['both']} | {p['only_first']} | {p['only_second']} "
+              f"| {p['neither']} | {p['p']:.3f} |" for p in pairs]
+    return lines
 
 
 def seed_rows(combined: dict) -> tuple[list[str], list[list[str]]]:
@@ -200,7 +308,7 @@ def seed_rows(combined: dict) -> tuple[list[str], list[list[str]]]:
             elif v["ci95"] is None:
                 cells.append(f"{scale * v['mean']:.1f}")
             else:
-                cells.append(f"{scale * v['mean']:.1f} ± {scale * v['ci95']:.1f}")
+                cells.append(f"{scale * v['mean']:.1f} [{scale * v['lo']:.1f}, {scale * v['hi']:.1f}]")
         rows.append([name, *cells])
     return head, rows
 
@@ -215,13 +323,17 @@ def _title(results: dict) -> str:
 
 
 def markdown_table(results: dict) -> str:
-    head, rows = table_rows(results)
-    lines = [_title(results) + "; success % by removals needed", "", "| " + " | ".join(head) + " |",
-             "|" + "---|" * len(head)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    lines = []
+    for by, what in ((None, "by removals needed under the validating truth"), ("suite_levels", "by the suite's levels")):
+        head, rows = table_rows(results, by)
+        lines += [_title(results) + f"; success % {what} (95 % interval over scenarios: Wilson per level, "
+                  "bootstrap for the average; n episodes)", "", "| " + " | ".join(head) + " |",
+                  "|" + "---|" * len(head)]
+        lines += ["| " + " | ".join(r) + " |" for r in rows] + [""]
+    lines += paired_lines(results)
     if "over_seeds" in results:
         head, rows = seed_rows(results["over_seeds"])
-        lines += ["", f"Over seeds {results['over_seeds']['seeds']} (mean ± 95 % interval, %; disturbance mm)", "",
+        lines += ["", f"Over seeds {results['over_seeds']['seeds']} (mean [95 % interval], %; disturbance mm)", "",
                   "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines) + "\n"
@@ -237,4 +349,8 @@ def print_table(results: dict) -> None:
         t.add_column(h, justify="left" if h in ("reasoner", "failures") else "right")
     for r in rows:
         t.add_row(*r)
-    Console(stderr=True, width=200).print(t)
+    console = Console(stderr=True, width=220)
+    console.print(t)
+    for p in results.get("paired") or []:
+        console.print(f"paired: {p['first']} vs {p['second']} on {p['n']} scenarios: only {p['first']} "
+                      f"{p['only_first']}, only {p['second']} {p['only_second']}, McNemar p = {p['p']:.3f}")

@@ -1,7 +1,7 @@
-"""Robot suite tables and timings: oracle and geometric, lift and grasp, paper and closed mode, both truths.
+"""Robot suite tables and timings: oracle and geometric, lift and grasp, paper and closed mode, each truth.
 
     python benchmarks/bench_robot.py [--scenes DIR] [--out DIR] [--n 30] [--workers 2] [--seeds 3]
-                                     [--truths image,physics] [--md OUT.md] [--defer-below P]
+                                     [--truths extraction,image,physics] [--md OUT.md] [--defer-below P]
 
 Makes robot-ready scenes when DIR holds none (60 scenes, seed 1, primitives
 and household, 10-22 objects, top view at 640x480), a suite of --n scenarios
@@ -53,7 +53,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--reasoners", default="oracle,geometric")
     ap.add_argument("--pairs", default="paper:lift,closed:lift,paper:grasp,closed:grasp")
-    ap.add_argument("--truths", default="image,physics")
+    ap.add_argument("--truths", default="extraction,image,physics")
     ap.add_argument("--md", help="write the markdown section here")
     ap.add_argument("--defer-below", default="0", help="robot run --defer-below P for every run (default 0: never)")
     args = ap.parse_args()
@@ -101,7 +101,8 @@ def main() -> None:
                     res = json.loads(line)["result"]
                     steps += res["steps"]
                     for k, v in res["seconds"].items():
-                        split[k] = split.get(k, 0.0) + v
+                        if isinstance(v, (int, float)):  # "planning" is the per-step list
+                            split[k] = split.get(k, 0.0) + v
             per = {k: v / max(1, steps) for k, v in split.items()}
             line = (f"| {mode} / {executor} / {truth} ({len(subs)} seeds) | {wall:.1f} | {cpu:.1f} | {l0} / {l1} | "
                     f"{steps} | {cpu / max(1, steps):.2f} | "

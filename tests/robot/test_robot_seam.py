@@ -512,3 +512,27 @@ def test_every_look_of_a_bin_put_back_by_hand_writes_its_own_image_file(tmp_path
                   operator=op).run_paper()
     assert res["reads"].success and len(seen) == 3
     assert len({p for p, _ in seen}) == 3 and len({h for _, h in seen}) == 3
+
+
+@pytest.mark.parametrize("asked, says", [
+    ({"executor": "lift", "mode": "paper", "truth": "extraction"}, None),  # the recorded run: replays
+    ({"executor": "grasp"}, "recorded with --executor lift; this run asks --executor grasp"),  # another executor
+    ({"mode": "closed"}, "recorded with --mode paper"),                     # another mode
+    ({"truth": "image"}, "recorded with --truth extraction"),               # another truth
+    ({"min_overlap": 0.05}, "recorded with --min-overlap 0.01"),            # other truth options
+    ({"arm": "ur5e"}, None),  # a key the recording did not keep is not checked
+])
+def test_replay_refuses_a_run_that_differs_from_the_recording(tmp_path, asked, says):
+    folder = tmp_path / "episode"
+    rec = Recorder(FakeRobot(STACK), folder, {"scenario": "stack", "executor": "lift", "mode": "paper",
+                                              "truth": "extraction", "min_overlap": 0.01})
+    c = Contestant("oracle", lambda answers: reasoners.make("oracle", {"answers": answers}))
+    Episode(rec, SCENARIO, [c], StepLog(tmp_path / "log.jsonl")).run_paper()
+    rec.write()
+    robot = ReplayRobot(folder)
+    if says is None:
+        robot.check_run(asked)
+        return
+    with pytest.raises(UsageError) as err:
+        robot.check_run(asked)
+    assert says in str(err.value) and "\n" not in str(err.value)

@@ -219,8 +219,13 @@ def _steps(out: Path, reasoner: str | None = None) -> list[dict]:
     return rows
 
 
-@pytest.mark.parametrize("mode, executor", [("paper", "lift"), ("paper", "grasp"), ("closed", "grasp")])
-def test_a_reasoners_results_do_not_depend_on_who_runs_beside_it(tmp_path, suite2, mode, executor):
+@pytest.mark.parametrize("mode, executor, truth", [
+    ("paper", "lift", "image"),        # geometric's answers are valid under the image truth here: it executes
+    ("paper", "grasp", "image"),
+    ("closed", "grasp", "extraction"),  # closed mode executes whatever is named
+    ("closed", "lift", "extraction"),   # the extraction probes are shared with the executions they stand for
+])
+def test_a_reasoners_results_do_not_depend_on_who_runs_beside_it(tmp_path, suite2, mode, executor, truth):
     # Paper mode shares the state, closed mode the world and shared executions: geometric alone, after the
     # oracle, and before it must see and do the same.
     runs = {}
@@ -228,7 +233,8 @@ def test_a_reasoners_results_do_not_depend_on_who_runs_beside_it(tmp_path, suite
                          ("before", ["geometric", "oracle"])):
         out = tmp_path / label
         proc = _cli("robot", "run", "--suite", str(suite2), *[x for n in names for x in ("--reasoner", n)],
-                    "--mode", mode, "--executor", executor, "--out", str(out), "--quiet", "--no-images")
+                    "--mode", mode, "--executor", executor, "--truth", truth, "--out", str(out), "--quiet",
+                    "--no-images")
         assert proc.returncode == 0, proc.stderr
         runs[label] = (_steps(out, "geometric"), _results(out)["reasoners"]["geometric"])
     assert any(r.get("executed") for r in runs["alone"][0]), "geometric executed nothing: the test proves nothing"
@@ -303,9 +309,9 @@ def test_physics_truth_seeds_and_what_results_record(tmp_path, suite2):
     assert (out / "seed0" / "results.json").is_file() and (out / "seed1" / "results.json").is_file()
     rows = _steps(out / "seed0", "oracle")
     steps = [x for x in rows if "step" in x]
-    # Every step logs both truths and validates with the chosen one.
+    # Every step logs all three truths and validates with the chosen one.
     assert steps and all(x["truth_used"] == "physics" and x["truth"] == x["truths"]["physics"] for x in steps)
-    assert all(x["truths"]["image"] is not None for x in steps)
+    assert all(x["truths"]["image"] is not None and x["truths"]["extraction"] is not None for x in steps)
     pictures = list((out / "seed0" / "images").rglob("*.png"))
     assert pictures and not list(out.rglob("*:*"))  # step pictures, and no ':' in any file name
 

@@ -402,7 +402,8 @@ class Episode:
             self.robot.restore(probe[1])
         else:
             outcome = self.robot.execute(oid, look.obs, key=(self.sc.id, *key))
-        t_exec = time.perf_counter() - t if probe is None else probe[2]
+        # A reused probe was paid for as the truth's cost (``truth``): it is not counted twice.
+        t_exec = time.perf_counter() - t if probe is None else 0.0
         self._moved = refused is None
         if self._software:
             self._done[key] = (outcome.to_dict(), self.robot.save(), t_exec)

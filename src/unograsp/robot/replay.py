@@ -153,6 +153,20 @@ class ReplayRobot:
         self._present -= {int(i) for i in (*out.removed, *out.dropped)}  # dropped objects left the bin too
         return out
 
+    def check_run(self, options: dict) -> None:
+        """Refuse a run that differs from the recorded one in what the recording keeps (``options``: executor,
+        arm, mode, truth, min_overlap; a recording made before a key was kept is not checked on it).
+
+        Raises:
+            UsageError: one line naming the first difference.
+        """
+        meta = self.scene.meta
+        for k, v in options.items():
+            if k in meta and meta[k] != v:
+                flag = "--" + k.replace("_", "-")
+                raise UsageError(f"--robot replay: {self.folder} was recorded with {flag} {meta[k]}; this run "
+                                 f"asks {flag} {v} (replay the run that was recorded)")
+
     def extract(self, object_id: int, observation: Observation, key: tuple = ()) -> Outcome:
         """The recorded extraction probe of ``object_id`` in this state (the execution itself for a lift)."""
         if self.extract_is_execute:

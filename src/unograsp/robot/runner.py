@@ -19,6 +19,9 @@ from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
 from unograsp.robot.observe import MIN_EDGE_RATIO
 
 _WORKER: dict = {}
+# What a recording keeps of its run, and a replay must match (robot.replay.ReplayRobot.check_run).
+RECORDED = ("executor", "arm", "mode", "truth", "min_overlap")
+RUN_DEFAULTS = {"executor": "lift", "arm": "none", "mode": "paper", "truth": "image", "min_overlap": MIN_EDGE_RATIO}
 
 
 def contestants(opts: dict) -> list[Contestant]:
@@ -85,6 +88,8 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
             ctx = robots.RobotContext(scene_dir, dict(sc_dict), executor=opts["executor"], arm=opts.get("arm", "none"),
                                       seed=opts["seed"], camera=sc_dict.get("camera", "top"))
             robot = robots.make(opts.get("robot", "sim"), ctx)
+            if callable(getattr(robot, "check_run", None)):  # a recording replays only the run it recorded
+                robot.check_run({k: opts.get(k, RUN_DEFAULTS[k]) for k in RECORDED})
             if opts.get("animate") and hasattr(robot, "films"):  # a simulator: a GIF per execution too
                 robot.films = out_dir / "images"
             if hasattr(robot, "render_rgb"):
@@ -98,8 +103,8 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
                     raise UsageError(f"--record: the {opts.get('robot')} robot cannot reset its bin in software, "
                                      "so its states cannot be named; record a simulator or a replay")
                 robot = recorder = Recorder(robot, Path(opts["record"]) / sc.id,
-                                            {"scenario": sc.id, "executor": opts["executor"], "mode": opts["mode"],
-                                             "seed": opts["seed"]})
+                                            {"scenario": sc.id, "seed": opts["seed"],
+                                             **{k: opts.get(k, RUN_DEFAULTS[k]) for k in RECORDED}})
             # One world per scenario: closed episodes start from its first state, restored exactly.
             ep = Episode(robot, sc, cs if opts["mode"] == "paper" else todo, log, setting=opts["setting"],
                          seed=opts["seed"], images=images, operator=make_operator(opts.get("operator", "sim"), robot,

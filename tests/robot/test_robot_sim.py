@@ -399,6 +399,52 @@ def test_sampler_refuses_a_wide_object_and_the_jaw_lifts_a_5cm_box():
     assert lines["grasp"] == "True 1 [1]"  # first attempt, the cube left the bin in the jaw
 
 
+def test_a_ball_wedged_between_taller_boxes_gets_a_candidate_and_a_try():
+    # Hand-built: a 33 mm ball boxed in by four 6 cm tall boxes (1 mm away on two sides, 12 mm on the others):
+    # no finger footprint is free below the ball's equator. The sampler still proposes the least crowded
+    # lines, and the jaw tries them: a failure here is the grasp's (slipped), never "no candidate".
+    proc = _py("""
+        import numpy as np
+        from unograsp.robot.grasp import add_jaw, candidates, grasp, park_jaw
+        from unograsp.robot.interface import Observation
+        from unograsp.robot.lift import add_lift_rig
+        from unograsp.sim.assets import primitive_assets
+        from unograsp.sim.builder import ObjectPlan
+        from unograsp.sim.layout import BinSpec, CameraSpec
+        from unograsp.sim.render import Renderer
+        from unograsp.sim.world import World
+        a = {x.key: x for x in primitive_assets()}
+        box, ball = a["primitive:box"], a["primitive:sphere"]
+        plans = [ObjectPlan(1, ball, "black", (0.0165,), 0.05), ObjectPlan(2, box, "blue", (0.02, 0.04, 0.03), 0.3),
+                 ObjectPlan(3, box, "green", (0.02, 0.04, 0.03), 0.3), ObjectPlan(4, box, "red", (0.017, 0.02, 0.03), 0.3),
+                 ObjectPlan(5, box, "grey", (0.017, 0.02, 0.03), 0.3)]
+        cams = [CameraSpec("top", (0, 0, 0.8), (0, 0.001, 0), 30.0)]
+        w = World(plans, BinSpec(), cams, 320, 240,
+                  extras=lambda s, m: (add_lift_rig(s, m, [1, 2, 3, 4, 5]), add_jaw(s, m, [1, 2, 3, 4, 5])))
+        w.set_poses({1: ((0, 0, 0.0165), (1, 0, 0, 0)), 2: ((-0.0375, 0, 0.03), (1, 0, 0, 0)),
+                     3: ((0.0375, 0, 0.03), (1, 0, 0, 0)), 4: ((0, 0.0485, 0.03), (1, 0, 0, 0)),
+                     5: ((0, -0.0485, 0.03), (1, 0, 0, 0))})
+        park_jaw(w)
+        w.settle(1.0)
+        with Renderer(320, 240) as r:
+            rv = w.render(r, "top")
+        fx, fy, cx, cy = cams[0].intrinsics(320, 240)
+        obs = Observation(rv.rgb, rv.depth, rv.instance_map, dict(fx=fx, fy=fy, cx=cx, cy=cy, width=320, height=240),
+                          cams[0].pose_opencv())
+        why = {}
+        n = len(candidates(obs, 1, (0.2, 0.15), np.random.default_rng(0), why=why))
+        print("candidates", n, int("crowded fallback" in why))
+        out = grasp(w, 1, obs, np.random.default_rng(0))
+        print("grasp", out.attempts, out.stage)
+        """)
+    assert proc.returncode == 0, proc.stderr
+    lines = dict(line.split(" ", 1) for line in proc.stdout.splitlines())
+    n, crowded = map(int, lines["candidates"].split())
+    assert n > 0 and crowded == 1  # no free line: the crowded ones are proposed
+    attempts, stage = lines["grasp"].split()
+    assert int(attempts) >= 1 and stage in ("None", "slipped")  # tried: held, or a grasp failure
+
+
 @pytest.mark.skipif(importlib.util.find_spec("mink") is None, reason="needs mink (the robot extra)")
 @pytest.mark.parametrize("x, y, ok", [
     (0.0, 0.0, True),     # the bin's centre: reachable, tool down

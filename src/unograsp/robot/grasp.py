@@ -222,7 +222,8 @@ def _band_top(hmap: np.ndarray, origin: np.ndarray, centre: np.ndarray, along: n
     return float(seen.max()) if len(seen) else -np.inf
 
 
-def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Generator, k: int = K) -> list[Candidate]:
+def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Generator, k: int = K,
+               why: dict | None = None) -> list[Candidate]:
     """The best ``k`` top-down grasps of ``oid`` from depth and its visible mask, best first (may be empty).
 
     The fingertips go 20 mm below the object's top, or just below its lowest
@@ -231,8 +232,19 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
     their bulge), but never lower than the tallest neighbour seen in the world
     footprints the fingers sweep: a grasp in tight clutter is shallower, and
     one that cannot reach below the bulge with at least 8 mm of pad on the
-    object, or whose footprint is mostly unseen, is no candidate.
+    object, or whose footprint is mostly unseen, is crowded. Crowded lines
+    are tried only when no line is free (an object wedged between taller
+    ones, a small ball in a pile): the least crowded first (the lowest
+    neighbour in the footprints), the pads at their own depth, pushing their
+    way down; whether it holds is the simulation's answer, not the
+    sampler's. ``why``: counts of each finger line's reason for being no
+    free candidate, filled in when given (benchmarks/bench_grasp_candidates.py).
     """
+    why = {} if why is None else why
+
+    def no(reason: str) -> None:
+        why[reason] = why.get(reason, 0) + 1
+
     import cv2
 
     inst = obs.instance_map
@@ -279,7 +291,8 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
     rest = rest[np.isfinite(rest).all(1)]
     origin = mid_xy - radius
     hmap = _height_map(rest, origin, int(np.ceil(2 * radius / CELL_M)))
-    out = []
+    out: list[Candidate] = []
+    crowded: list[Candidate] = []
     angles = (np.arange(24) + rng.uniform(0, 1)) * np.pi / 24
     for (u0, v0) in dict.fromkeys(centres):
         for th in angles:
@@ -290,6 +303,7 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
             on = inst[vv, uu] == oid
             mid = reach
             if not on[mid]:
+                no("centre off the mask")
                 continue
             lo = mid
             while lo > 0 and (on[lo - 1] or (lo > 1 and on[lo - 2])):
@@ -298,9 +312,11 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
             while hi < len(ts) - 1 and (on[hi + 1] or (hi < len(ts) - 2 and on[hi + 2])):
                 hi += 1
             if lo == 0 or hi == len(ts) - 1:
+                no("longer than the reach")
                 continue  # the object runs past the jaw's reach
             a, b = xyz[vv[lo], uu[lo]], xyz[vv[hi], uu[hi]]
             if np.isnan(a).any() or np.isnan(b).any() or np.linalg.norm((b - a)[:2]) < px_m:
+                no("no depth at the ends")
                 continue
             # The object's profile on the finger line, in world coordinates: s along the line, z up.
             along = (b - a)[:2] / np.linalg.norm((b - a)[:2])
@@ -310,6 +326,7 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
             s_min, s_max = float(sl.min()), float(sl.max())
             width = s_max - s_min + px_m
             if width > MAX_WIDTH_M:
+                no("wider than the stroke")
                 continue
             opening = min(STROKE_M, width + 2 * PRESHAPE_M)
             centre = np.array([*(a[:2] + along * (s_min + s_max) / 2), 0.0])
@@ -320,17 +337,29 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
             # wall seen from above is vertical, a ball's widest part is its equator). The pads must reach
             # below it, or squeezing pushes a round object down and out.
             bulge = float(min(line[sl <= s_min + BULGE_TOL, 2].max(), line[sl >= s_max - BULGE_TOL, 2].max()))
-            z_tip = max(min(want_tip, bulge - 0.005), max(tops) + 0.003)
-            if z_tip > min(z_top - MIN_OVERLAP_M, bulge - 0.002):
-                continue  # no room for the fingers beside the object, below its widest part
             yaw = float(np.arctan2(along[1], along[0]))
             ux, uy = abs(np.cos(yaw)) * reach_out, abs(np.sin(yaw)) * reach_out
             if abs(centre[0]) + ux > bin_half[0] or abs(centre[1]) + uy > bin_half[1]:
+                no("finger on a bin wall")
                 continue  # a finger would land on a bin wall
             off = float(np.hypot(u0 - cx, v0 - cy)) * px_m
+            room = min(z_top - MIN_OVERLAP_M, bulge - 0.002)
+            z_tip = max(min(want_tip, bulge - 0.005), max(tops) + 0.003)
+            if z_tip > room:
+                no("unseen footprint" if not np.isfinite(max(tops)) else "no room below the bulge")
+                z_own = min(want_tip, bulge - 0.005)  # where the pads belong, whatever stands beside
+                if z_own <= room:
+                    # Crowded: a finger would land on (or in the shadow of) a neighbour. Kept, the least
+                    # crowded first, for when no line is free: the fingers then push their way down.
+                    crowded.append(Candidate(float(centre[0]), float(centre[1]), yaw, z_own, width,
+                                             float(min(max(tops), 1.0)) + width + 2.0 * off))
+                continue  # no room for the fingers beside the object, below its widest part
             out.append(Candidate(float(centre[0]), float(centre[1]), yaw, z_tip, width,
                                  # Off-centre lines look narrow because they cut corners: centred ones first.
                                  width + 2.0 * off - 0.5 * (z_top - z_tip) + 1e-4 * float(rng.uniform())))
+    if not out and crowded:
+        why["crowded fallback"] = len(crowded)
+        out = crowded  # a well-visible object wedged between taller ones still gets a try
     out.sort(key=lambda c: c.score)
     return out[:k]
 

@@ -55,20 +55,59 @@ def _speeds_at_rest(world, data, ids: list[int]) -> bool:
                 < cfg.rest_ang)
 
 
+class _Baseline:
+    """The do-nothing run of one state: every present object's position after each chunk, stepped on demand.
+
+    Every lift from the same state (the extraction truth probes each object, then the loop may execute one)
+    compares against the same do-nothing run, so it is stepped once and kept: the numbers are those a copy
+    stepped beside each lift would give (the copy has its own data; objects present at the state keep their
+    weight, whatever the lift has taken out since).
+    """
+
+    def __init__(self, world):
+        self.mujoco, self.model = world.mujoco, world.model
+        self.data = world.mujoco.MjData(world.model)
+        world.mujoco.mj_copyData(self.data, world.model, world.data)  # the warm start too
+        self.ids = sorted(world.present)
+        self.bodies = [world.objs.body[i] for i in self.ids]
+        self.rows: list[np.ndarray] = []
+
+    def at(self, k: int) -> np.ndarray:
+        """Positions (in ``ids`` order) after chunk ``k`` (0-based)."""
+        m = self.model
+        while len(self.rows) <= k:
+            g = m.body_gravcomp[self.bodies].copy()
+            m.body_gravcomp[self.bodies] = 0.0  # the model is shared: a lifted object was weightless after
+            self.mujoco.mj_step(m, self.data, nstep=CHUNK)
+            m.body_gravcomp[self.bodies] = g
+            self.rows.append(self.data.xpos[self.bodies].copy())
+        return self.rows[k]
+
+
+def _baseline(world) -> _Baseline:
+    """The do-nothing run of the world's current state, kept while the state is the last one asked about."""
+    key = (world.state().integration.tobytes(), frozenset(world.present))
+    hit = getattr(world, "_lift_baseline", None)
+    if hit is None or hit[0] != key:
+        hit = (key, _Baseline(world))
+        world._lift_baseline = hit
+    return hit[1]
+
+
 def _lockstep(world, oid: int, others: list[int], height: float, seconds: float,
               frames=None) -> tuple[np.ndarray, float, float]:
-    """The lift and a do-nothing copy of the bin stepped side by side; (each other's peak gap in mm, rise,
-    the largest gap at the end).
+    """The lift against the do-nothing run of the bin (:class:`_Baseline`); (each other's peak gap in mm,
+    rise, the largest gap at the end).
 
     The settling phase ends when the lifted bin is at rest (after ``MIN_SETTLE_SECONDS``), or after
-    ``SETTLE_SECONDS``: the copy runs exactly as many steps, so the gap is always measured at equal time.
+    ``SETTLE_SECONDS``: the gap is always measured at equal time.
     """
     mujoco, m, d = world.mujoco, world.model, world.data
     _, mid = _ids(world)
     eq = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"lift_weld{oid}")
     body = world.objs.body[oid]
-    base = mujoco.MjData(m)
-    mujoco.mj_copyData(base, m, d)  # the warm start too: the copy is the bin as it is
+    base = _baseline(world)
+    cols = [base.ids.index(i) for i in others]
     z0 = float(d.xpos[body][2])
     d.mocap_pos[mid] = d.xpos[body]
     d.mocap_quat[mid] = d.xquat[body]
@@ -93,15 +132,10 @@ def _lockstep(world, oid: int, others: list[int], height: float, seconds: float,
             world.remove(oid)
             removed = True
         mujoco.mj_step(m, d, nstep=CHUNK)
-        # The model is shared: the copy's object is still in the bin, with its weight.
-        g = m.body_gravcomp[body]
-        m.body_gravcomp[body] = 0.0
-        mujoco.mj_step(m, base, nstep=CHUNK)
-        m.body_gravcomp[body] = g
         if frames is not None:
             frames()  # reads the state between chunks (robot.film), never steps
         if bodies:
-            gap = np.linalg.norm(d.xpos[bodies] - base.xpos[bodies], axis=1) * 1000.0
+            gap = np.linalg.norm(d.xpos[bodies] - base.at(k // CHUNK)[cols], axis=1) * 1000.0
             np.maximum(peak, gap, out=peak)
             last = float(gap.max())
         if k + CHUNK >= n_min and _speeds_at_rest(world, d, [i for i in others if i in world.present]):

@@ -167,13 +167,14 @@ class HandBin:
 
 
 @pytest.mark.parametrize("robot, answers, says, valid", [
-    # The bin resets itself (a simulator or a replay): the person gives each state's top objects and judges;
-    # three steps: tops 3 then 2 then free, every prediction judged valid.
-    ("software", ["3", "y", "2", "y", "", "y"], "put its bin back itself", 3),
+    # The bin resets itself (a simulator or a replay): the person gives what lies on the target and which of
+    # it can go now, and judges; three steps: 2 and 3 on it (3 first), then 2, then free (the target named:
+    # valid without asking), every prediction judged valid.
+    ("software", ["2 3", "3", "y", "2", "2", "y", ""], "put its bin back itself", 3),
     # A bin without software resets: the person also puts it back and takes the right object out by hand.
-    ("hands", ["3", "y", "", "", "2", "y", "", "", "", "y", ""], "Put the bin back", 3),
+    ("hands", ["2 3", "3", "y", "", "", "2", "2", "y", "", "", "", ""], "Put the bin back", 3),
     # The person judges the first prediction invalid: the oracle is out at step 0.
-    ("software", ["3", "n"], None, 0),
+    ("software", ["2 3", "3", "n"], None, 0),
 ])
 def test_a_scripted_human_operator_runs_paper_mode(tmp_path, robot, answers, says, valid):
     bin_ = FakeRobot(STACK) if robot == "software" else HandBin()
@@ -188,7 +189,7 @@ def test_a_scripted_human_operator_runs_paper_mode(tmp_path, robot, answers, say
     if valid == 0:
         assert "judged invalid by the operator" in r.status
     rows = _rows(tmp_path / "log.jsonl")
-    assert [row["truth"]["tops"] for row in rows] == [[3], [2], []][:len(rows)]
+    assert [row["truth"]["tops"] for row in rows] == [[3], [2], [1]][:len(rows)]  # free: the target itself
 
 
 def test_the_person_is_not_asked_about_mechanical_faults_and_input_ending_is_one_usage_error(tmp_path):
@@ -200,20 +201,26 @@ def test_the_person_is_not_asked_about_mechanical_faults_and_input_ending_is_one
         op.judge([3], None, [1, 2, 3, 4], 1)
 
 
-@pytest.mark.parametrize("typed, tops", [
-    (["3"], (3,)),                  # one top object
-    (["3, 4"], (3, 4)),             # commas or spaces between ids
-    ([""], ()),                     # an empty line: the target is free
-    (["9", "1", "x", "3"], (3,)),   # not in the bin, the target itself, not a number: asked again each time
+@pytest.mark.parametrize("typed, tops, on, asked", [
+    (["2 3", "3"], (3,), (2, 3), 2),              # two on the target, one of them can go now
+    (["3, 2", "3 2"], (2, 3), (2, 3), 2),         # commas or spaces between ids
+    ([""], (1,), (), 1),                          # an empty line: the target is free, no second question
+    (["9", "1", "x", "2 3", "4", "", "3"], (3,), (2, 3), 7),  # not in the bin, the target, not a number, then
+                                                  # not among those on it, and none at all: asked again each time
 ])
-def test_the_person_names_the_top_objects(typed, tops):
+def test_the_person_names_what_lies_on_the_target_and_what_can_go(tmp_path, typed, tops, on, asked):
     robot = FakeRobot(STACK)
     out = io.StringIO()
-    op = HumanOperator(robot, stdin=io.StringIO("".join(t + "\n" for t in typed)), stdout=out)
+    op = HumanOperator(robot, stdin=io.StringIO("".join(t + "\n" for t in typed)), stdout=out,
+                       pictures=tmp_path / "pictures")
     obs = robot.observe()
     tr, graph = op.look(obs, view_of(obs), target=1)
-    assert tr.tops == tops and tr.free is (not tops) and graph is None
-    assert out.getvalue().count("may be removed next") == len(typed)
+    assert tr.tops == tops and tr.ancestors == on and tr.free is (not on) and graph is None
+    text = out.getvalue()
+    assert text.count("lie on or over the target") + text.count("can be removed now") == asked
+    # The labelled picture of the state was written before the questions and its path printed.
+    picture = tmp_path / "pictures" / "state_001.png"
+    assert picture.is_file() and text.index(str(picture)) < text.index("lie on or over")
 
 
 # ------------------------------------------------------------------ record, then replay with no simulator
@@ -313,9 +320,10 @@ def test_robot_run_replays_with_a_human_at_the_terminal(tmp_path):
     suite = _suite(tmp_path, folder.parent)
     proc = _cli("robot", "run", "--suite", str(suite), "--robot", "replay", "--operator", "human",
                 "--reasoner", "geometric", "--out", str(tmp_path / "out"), "--no-images",
-                stdin="3\ny\n2\ny\n\ny\n")
+                stdin="2 3\n3\ny\n2\n2\ny\n\n")
     assert proc.returncode == 0, proc.stderr
-    assert "may be removed next" in proc.stderr and "a valid next removal" in proc.stderr
+    assert "lie on or over the target" in proc.stderr and "a valid next removal" in proc.stderr
+    assert list((tmp_path / "out" / "operator" / "stack").glob("state_*.png"))  # the pictures shown first
     res = json.loads((tmp_path / "out" / "results.json").read_text())["reasoners"]["geometric"]
     assert res["Average"]["success"] == 1.0 and res["step_validity"] == 1.0
 
@@ -483,7 +491,7 @@ def test_a_bin_put_back_by_hand_shares_no_execution(tmp_path):
         real = inner.execute
         inner.execute = lambda oid, obs, key=(), _real=real: made.append(oid) or _real(oid, obs)
         out = io.StringIO()
-        op = HumanOperator(robot, stdin=io.StringIO("3\ny\ny\n\n\n\n" * 3), stdout=out)
+        op = HumanOperator(robot, stdin=io.StringIO("2 3\n3\ny\ny\n\n\n\n" * 3), stdout=out)
         cs = [scripted(3), Contestant("again", scripted(3).make)]
         Episode(robot, SCENARIO, cs, StepLog(tmp_path / f"{kind}.jsonl"), operator=op).run_paper()
         counts[kind] = (made, out.getvalue().count("Put the bin back"))
@@ -506,7 +514,7 @@ def test_every_look_of_a_bin_put_back_by_hand_writes_its_own_image_file(tmp_path
             return [f"<answer>[{left.pop(0)}]</answer>"]
 
     bin_ = HandBin()
-    person = Person(["3", "y", "", "", "2", "y", "", "", "", "y", ""], bin_)
+    person = Person(["2 3", "3", "y", "", "", "2", "2", "y", "", "", "", ""], bin_)
     op = HumanOperator(bin_, stdin=person, stdout=person.out)
     res = Episode(bin_, SCENARIO, [Contestant("reads", lambda a: ReadsFile())], StepLog(tmp_path / "log.jsonl"),
                   operator=op).run_paper()

@@ -447,7 +447,9 @@ class Episode:
 
     def _start(self, r: EpisodeResult, tr) -> None:
         r.removals_needed = len(tr.ancestors)
-        r.level = removal_level(len(tr.ancestors))
+        # A person's answer names what lies on the target, not how deep the chain goes: the level stays the
+        # suite's (a person is not asked about it).
+        r.level = self.sc.difficulty if self.operator.asks_person else removal_level(len(tr.ancestors))
 
     def _remove(self, oid: int) -> tuple[float, float]:
         """The operator takes ``oid`` out and the rest settles: (seconds removing, seconds settling)."""

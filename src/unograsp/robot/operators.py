@@ -11,10 +11,12 @@ Two are built in (``robot run --operator``):
   simulator's saved state; a replayed recording's state). It needs a robot
   whose observations carry amodal masks.
 * ``human`` (:class:`HumanOperator`): the paper's human in the loop. At each
-  observation the person types the objects that may be removed next (those
-  lying on the target; nothing when the target is free); each prediction
-  that names objects in the bin is judged by them (valid or not); and they
-  say when they have put the bin back or taken an object out by hand. A
+  observation the person is shown the labelled picture (its path is
+  printed, with every mark's name), then types the objects that lie on or
+  over the target (nothing when it is free) and which of those can be
+  removed now; each prediction those answers do not decide is judged by
+  them (valid or not); and they say when they have put the bin back or
+  taken an object out by hand. A
   robot that can reset its bin in software (``sim``, ``replay``) does it
   itself and the person is only told. A person gives no physics truth.
 
@@ -25,6 +27,7 @@ executing to the robot and the rest to the operator.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 from typing import Any, TextIO
 
 from unograsp.errors import UsageError
@@ -135,14 +138,19 @@ class HumanOperator:
     Args:
         robot: the robot (its software resets are used when it has them).
         stdin, stdout: where answers are read and questions written (default the terminal; tests pass pipes).
+        pictures: where the labelled picture of each state is written before its questions (default a
+            temporary folder); its path is printed.
     """
 
     name = "human"
     asks_person = True
     gives_physics = False  # the person's answer is the truth; a run validates by it
 
-    def __init__(self, robot, stdin: TextIO | None = None, stdout: TextIO | None = None):
+    def __init__(self, robot, stdin: TextIO | None = None, stdout: TextIO | None = None,
+                 pictures: Path | None = None):
         self.robot = robot
+        self.pictures = None if pictures is None else Path(pictures)  # the labelled picture of each state
+        self._n = 0
         self.stdin, self.stdout = stdin or sys.stdin, stdout or sys.stderr
         self.software = resets_itself(robot)
         self._seen: list[int] = []
@@ -185,27 +193,63 @@ class HumanOperator:
             self._say("  (answer y or n)")
 
     # ------------------------------------------------------------ the operator
+    def _picture(self, view, target: int) -> Path:
+        """The state as the person should see it before answering: the SoM marks and each object's name."""
+        from unograsp.builder import naming
+        from unograsp.builder.som import draw_marks
+        from unograsp.runs import write_bytes_atomic
+        from unograsp.scene import encode_png
+        from unograsp.unobench.marks import label_points
+
+        if self.pictures is None:
+            import tempfile
+
+            self._tmp = tempfile.TemporaryDirectory(prefix="unograsp-operator-")
+            self.pictures = Path(self._tmp.name)
+        self._n += 1
+        path = self.pictures / f"state_{self._n:03d}.png"
+        points = label_points(view.instance_map, view.object_ids)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(path, encode_png(draw_marks(view.rgb, points)))
+        words = {i: (o.category, o.colour, o.shape) for i, o in view.objects.items()}
+        names = naming.assign_names(words, points)
+        self._say(f"The bin now: {path} (target {target}); "
+                  + ", ".join(f"{i} {names[i]}" for i in sorted(names)))
+        return path
+
     def look(self, obs, view, target: int) -> tuple[Truth, Any]:
-        """Asks which objects may be removed next; the person's answer is the step's truth (no graph)."""
+        """Shows the labelled picture, then asks which objects lie on or over the target and which of them can
+        be removed now; the person's answers are the step's truth (no graph)."""
         self._seen = sorted(int(i) for i in view.objects)
         present = set(self.present()) - {target}
+        self._picture(view, target)
         words = " ".join(w for w in obs.words.get(target, ()) if w)
         what = f"object {target}" + (f", the {words}" if words else "")
-        tops = self._ids(f"Which objects lie on the target ({what}) and may be removed next? "
-                         "(ids; empty line: the target is free)", present)  # re-asked until every id is one
-        k = 1 if tops else 0
-        # What a person sees is the top layer: it stands for everything the target depends on.
-        return Truth(tuple(tops), tuple(tops), k, k, "unknown"), None
+        on = self._ids(f"Which objects lie on or over the target ({what})? (ids; empty line: none, the target "
+                       "is free)", present)  # re-asked until every id is one
+        if not on:
+            return Truth((target,), (), 0, 0, "unknown"), None  # free: the target is the one top
+        while True:
+            tops = self._ids(f"Which of {on} can be removed now (nothing lies on them)? (ids)", set(on))
+            if tops:
+                break
+            self._say(f"  (at least one of {on}: something on the target can always be taken first)")
+        # Every object the person named stands for what the target depends on; the level stays the suite's.
+        return Truth(tuple(tops), tuple(on), 1, len(on), "unknown"), None
 
     def physics(self, target: int) -> None:
         """No physics truth: the person's is the one truth."""
         return None
 
     def judge(self, ids: list[int], tr: Truth, present: list[int], target: int, who: str = "") -> str | None:
-        """The mechanical faults are found without asking; anything else the person judges."""
+        """The mechanical faults are found without asking, and so is anything the person's answers of this
+        state already decide (the target named, or the target free: the step's questions are over); the
+        person judges the rest."""
         reason = mechanical_fault(ids, present)
         if reason is not None:
             return reason  # nothing named, the bin, or objects not in the bin: no judgement needed
+        if tr is not None and (tr.free or target in ids):
+            return validate(ids, tr, present, target)  # decided by what the person said of the target
         # Blind: the person is not told which reasoner answered (``who`` is there for other operators).
         if self._yes(f"The prediction names object(s) {ids} for target {target}: a valid next removal?"):
             return None
@@ -237,8 +281,9 @@ class HumanOperator:
 
 
 def make_operator(name: str, robot, stdin: TextIO | None = None, stdout: TextIO | None = None,
-                  min_overlap: float = MIN_EDGE_RATIO):
-    """The operator named on the command line (``min_overlap``: the sim operator's image truth).
+                  min_overlap: float = MIN_EDGE_RATIO, pictures: Path | None = None):
+    """The operator named on the command line (``min_overlap``: the sim operator's image truth; ``pictures``:
+    where a person's labelled pictures go).
 
     Raises:
         UsageError: an unknown name, or a robot the operator cannot work with.
@@ -246,7 +291,7 @@ def make_operator(name: str, robot, stdin: TextIO | None = None, stdout: TextIO 
     if name == "sim":
         return SimOperator(robot, min_overlap)
     if name == "human":
-        return HumanOperator(robot, stdin, stdout)
+        return HumanOperator(robot, stdin, stdout, pictures=pictures)
     raise UsageError(f"unknown operator {name!r}; choose one of {', '.join(OPERATORS)}")
 
 

@@ -105,11 +105,13 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
                 robot = recorder = Recorder(robot, Path(opts["record"]) / sc.id,
                                             {"scenario": sc.id, "seed": opts["seed"],
                                              **{k: opts.get(k, RUN_DEFAULTS[k]) for k in RECORDED}})
+            pictures = out_dir / "operator" / safe_name(sc.id, "scenario id")  # a person's labelled states
             # One world per scenario: closed episodes start from its first state, restored exactly.
             ep = Episode(robot, sc, cs if opts["mode"] == "paper" else todo, log, setting=opts["setting"],
                          seed=opts["seed"], images=images, operator=make_operator(opts.get("operator", "sim"), robot,
                                                                                   min_overlap=opts.get(
-                                                                                      "min_overlap", MIN_EDGE_RATIO)),
+                                                                                      "min_overlap", MIN_EDGE_RATIO),
+                                                                                  pictures=pictures),
                          truth=opts.get("truth", "image"), defer_below=opts.get("defer_below", 0.0))
             ep.seconds_build = time.perf_counter() - t
             try:

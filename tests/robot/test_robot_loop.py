@@ -180,6 +180,22 @@ def test_closed_mode_tries_the_next_named_object_when_the_first_has_no_grasp(tmp
     assert rows[0]["out_of_order"] is True and r.out_of_order == 1
 
 
+@pytest.mark.parametrize("no_candidate, steps, failure, fails_in_row", [
+    # 3 (the one top) never has a grasp: each try finds none in the same bin, so they count once toward
+    # "2 in a row"; every step was valid, so the spent budget is the grasp stage's failure.
+    ([3], 6, "no grasp candidate", 1),
+    # Nothing fails: the oracle's removals and then the target.
+    ([], 3, None, 0),
+])
+def test_an_unchanged_no_candidate_try_counts_once_and_the_budget_names_the_grasp(tmp_path, no_candidate, steps,
+                                                                                 failure, fails_in_row):
+    c = oracle()
+    r = Episode(FakeRobot(STACK, no_candidate=no_candidate), SCENARIO, [c],
+                StepLog(tmp_path / "log.jsonl")).run_closed(c)
+    assert (r.steps, r.failure, r.fails_in_row) == (steps, failure, fails_in_row)
+    assert r.valid_steps == r.steps
+
+
 def test_closed_mode_budget_is_the_obstructors_plus_target_plus_three(tmp_path):
     # The target needs 2 removals (3, then 2): 2 + 1 + 3 = 6 steps, however many extra objects get removed.
     c = scripted("s", [f"<answer>[{i}]</answer>" for i in range(4, 10)] + ["<answer>[3]</answer>"])

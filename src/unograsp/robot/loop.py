@@ -566,6 +566,7 @@ class Episode:
         history: tuple = ()  # the executions (step, object) that made the current state
         at_start = self.robot.present()
         unchanged_since = None  # the bin as the last no-candidate try left it (unchanged), if the last was one
+        last_stage = None  # what failed in the last failed execution
         first: set[int] = set()
         needed: set[int] = set()  # every obstructor the target had at some step
         step = 0
@@ -583,8 +584,10 @@ class Episode:
                 first = set(tr.ancestors) | {self.sc.target}
             needed |= set(tr.ancestors)
             if step >= len(needed) + 1 + EXTRA_STEPS:
-                r.fail("step budget", f"step budget exhausted ({len(needed)} obstructors + target + "
-                                      f"{EXTRA_STEPS} failed tries)")
+                why = f"step budget exhausted ({len(needed)} obstructors + target + {EXTRA_STEPS} failed tries)"
+                # Every step valid: the budget went to failed grasps, so the failure is the grasp stage's.
+                grasp_only = last_stage is not None and r.valid_steps + r.deferrals == r.steps
+                r.fail(FAILURE_OF_STAGE.get(last_stage, last_stage) if grasp_only else "step budget", why)
                 break
             text, t_reason, old, conf = self._ask(c, episode, step, look.folder, look.obs)
             r.seconds["render"] += self.seconds_image
@@ -642,6 +645,8 @@ class Episode:
                 if not (still and unchanged_since == present):
                     r.fails_in_row = 0 if outcome.success else r.fails_in_row + 1
                 unchanged_since = present if still else None
+                if not outcome.success:
+                    last_stage = outcome.stage or "slipped"
                 r.dropped += len(outcome.dropped)
                 if outcome.attempts or outcome.success:
                     r.disturbance_mm.append(outcome.disturbance_settled_mm)

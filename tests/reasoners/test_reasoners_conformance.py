@@ -52,6 +52,8 @@ ROWS = {
     "learned": (lambda tpf, url: {"samples": 32, "style": "ratio_point", "cache_size": 8}, None, True, True),
     # reads the GT: its bench comes from the context
     "oracle": (lambda tpf, url: {"style": "ratio_point"}, None, True, True),
+    # the image truth's oracle (the robot's comparison); on a bench the same GT as the oracle
+    "oracle-image": (lambda tpf, url: {"style": "ratio_point"}, None, True, True),
     # the tiny offline Qwen2.5-VL: random text, so only that it answers
     "qwen": (lambda tpf, url: {"model": _tiny_qwen(tpf), "max_new_tokens": 4, "device": "cpu",
                                "dtype": "float32", "seed": 3}, None, False, HAS_HF),

@@ -167,8 +167,9 @@ class SimRobot:
 
     @property
     def extract_is_execute(self) -> bool:
-        """Whether :meth:`extract` is the execution itself (the lift executor): a probe's outcome is reused."""
-        return self.executor == "lift"
+        """Whether :meth:`extract` is the execution itself (the lift executor): a probe's outcome is reused.
+        Not while filming (``--animate``): a probe is never filmed, so the execution is made again, exactly."""
+        return self.executor == "lift" and self.films is None
 
     def extract(self, object_id: int, observation: Observation, key: tuple = ()) -> Outcome:
         """The extraction truth's probe (:mod:`unograsp.robot.truths`): the full lift of ``object_id``, as the
@@ -176,7 +177,11 @@ class SimRobot:
         from unograsp.robot import lift
 
         if self.executor == "lift":
-            return self.execute(object_id, observation, key)
+            films, self.films = self.films, None  # a probe is not an execution to film
+            try:
+                return self.execute(object_id, observation, key)
+            finally:
+                self.films = films
         t = time.perf_counter()
         out = lift.lift(self.world, object_id)
         out.seconds = time.perf_counter() - t

@@ -97,22 +97,22 @@ def _stacked(code: str) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def test_a_buried_object_is_pinned_and_a_free_lift_comes_up():
+def test_a_lift_reports_what_it_moves_and_a_free_lift_moves_nothing():
     out = _stacked("""
         res = {}
         for oid in (1, 2, 3):
             w = world()
-            before = w.data.qpos.copy()
             o = lift(w, oid)
-            res[oid] = [o.success, o.stage, o.reason, float(np.abs(w.data.qpos - before).max()), sorted(w.present)]
+            res[oid] = [o.success, {str(k): v for k, v in o.displaced_mm.items()}, sorted(w.present)]
         print(json.dumps(res))
         """)
-    # Box 2 rests on box 1: lifting 1 fails as pinned, and the bin is left exactly as it was.
-    ok, stage, reason, moved, present = out["1"]
-    assert not ok and stage == "pinned" and "2 rest on it" in reason and moved == 0.0 and present == [1, 2, 3]
-    # The top box and the free one come up and leave the bin.
-    assert out["2"][0] and out["2"][4] == [1, 3]
-    assert out["3"][0] and out["3"][4] == [1, 2]
+    # Box 2 rests on box 1: lifting 1 carries it up (far beyond the 10 mm of the extraction truth); the lift
+    # itself refuses nothing (the loop asks the validating truth first).
+    ok, moved, present = out["1"]
+    assert ok and moved["2"] > 100 and "3" not in moved
+    # The top box and the free one come up, leave the bin and move nothing beyond 10 mm.
+    for oid, left in (("2", [1, 3]), ("3", [1, 2])):
+        assert out[oid][0] and out[oid][2] == left and all(mm <= 10 for mm in out[oid][1].values())
 
 
 def test_physics_truth_sees_the_support_and_leaves_the_bin_unchanged():
@@ -219,8 +219,13 @@ def _steps(out: Path, reasoner: str | None = None) -> list[dict]:
     return rows
 
 
-@pytest.mark.parametrize("mode, executor", [("paper", "lift"), ("paper", "grasp"), ("closed", "grasp")])
-def test_a_reasoners_results_do_not_depend_on_who_runs_beside_it(tmp_path, suite2, mode, executor):
+@pytest.mark.parametrize("mode, executor, truth", [
+    ("paper", "lift", "image"),        # geometric's answers are valid under the image truth here: it executes
+    ("paper", "grasp", "image"),
+    ("closed", "grasp", "extraction"),  # closed mode executes whatever is named
+    ("closed", "lift", "extraction"),   # the extraction probes are shared with the executions they stand for
+])
+def test_a_reasoners_results_do_not_depend_on_who_runs_beside_it(tmp_path, suite2, mode, executor, truth):
     # Paper mode shares the state, closed mode the world and shared executions: geometric alone, after the
     # oracle, and before it must see and do the same.
     runs = {}
@@ -228,7 +233,8 @@ def test_a_reasoners_results_do_not_depend_on_who_runs_beside_it(tmp_path, suite
                          ("before", ["geometric", "oracle"])):
         out = tmp_path / label
         proc = _cli("robot", "run", "--suite", str(suite2), *[x for n in names for x in ("--reasoner", n)],
-                    "--mode", mode, "--executor", executor, "--out", str(out), "--quiet", "--no-images")
+                    "--mode", mode, "--executor", executor, "--truth", truth, "--out", str(out), "--quiet",
+                    "--no-images")
         assert proc.returncode == 0, proc.stderr
         runs[label] = (_steps(out, "geometric"), _results(out)["reasoners"]["geometric"])
     assert any(r.get("executed") for r in runs["alone"][0]), "geometric executed nothing: the test proves nothing"
@@ -303,9 +309,9 @@ def test_physics_truth_seeds_and_what_results_record(tmp_path, suite2):
     assert (out / "seed0" / "results.json").is_file() and (out / "seed1" / "results.json").is_file()
     rows = _steps(out / "seed0", "oracle")
     steps = [x for x in rows if "step" in x]
-    # Every step logs both truths and validates with the chosen one.
+    # Every step logs all three truths and validates with the chosen one.
     assert steps and all(x["truth_used"] == "physics" and x["truth"] == x["truths"]["physics"] for x in steps)
-    assert all(x["truths"]["image"] is not None for x in steps)
+    assert all(x["truths"]["image"] is not None and x["truths"]["extraction"] is not None for x in steps)
     pictures = list((out / "seed0" / "images").rglob("*.png"))
     assert pictures and not list(out.rglob("*:*"))  # step pictures, and no ':' in any file name
 
@@ -391,6 +397,52 @@ def test_sampler_refuses_a_wide_object_and_the_jaw_lifts_a_5cm_box():
     n_cube, n_slab = map(int, lines["candidates"].split())
     assert n_cube > 0 and n_slab == 0
     assert lines["grasp"] == "True 1 [1]"  # first attempt, the cube left the bin in the jaw
+
+
+def test_a_ball_wedged_between_taller_boxes_gets_a_candidate_and_a_try():
+    # Hand-built: a 33 mm ball boxed in by four 6 cm tall boxes (1 mm away on two sides, 12 mm on the others):
+    # no finger footprint is free below the ball's equator. The sampler still proposes the least crowded
+    # lines, and the jaw tries them: a failure here is the grasp's (slipped), never "no candidate".
+    proc = _py("""
+        import numpy as np
+        from unograsp.robot.grasp import add_jaw, candidates, grasp, park_jaw
+        from unograsp.robot.interface import Observation
+        from unograsp.robot.lift import add_lift_rig
+        from unograsp.sim.assets import primitive_assets
+        from unograsp.sim.builder import ObjectPlan
+        from unograsp.sim.layout import BinSpec, CameraSpec
+        from unograsp.sim.render import Renderer
+        from unograsp.sim.world import World
+        a = {x.key: x for x in primitive_assets()}
+        box, ball = a["primitive:box"], a["primitive:sphere"]
+        plans = [ObjectPlan(1, ball, "black", (0.0165,), 0.05), ObjectPlan(2, box, "blue", (0.02, 0.04, 0.03), 0.3),
+                 ObjectPlan(3, box, "green", (0.02, 0.04, 0.03), 0.3), ObjectPlan(4, box, "red", (0.017, 0.02, 0.03), 0.3),
+                 ObjectPlan(5, box, "grey", (0.017, 0.02, 0.03), 0.3)]
+        cams = [CameraSpec("top", (0, 0, 0.8), (0, 0.001, 0), 30.0)]
+        w = World(plans, BinSpec(), cams, 320, 240,
+                  extras=lambda s, m: (add_lift_rig(s, m, [1, 2, 3, 4, 5]), add_jaw(s, m, [1, 2, 3, 4, 5])))
+        w.set_poses({1: ((0, 0, 0.0165), (1, 0, 0, 0)), 2: ((-0.0375, 0, 0.03), (1, 0, 0, 0)),
+                     3: ((0.0375, 0, 0.03), (1, 0, 0, 0)), 4: ((0, 0.0485, 0.03), (1, 0, 0, 0)),
+                     5: ((0, -0.0485, 0.03), (1, 0, 0, 0))})
+        park_jaw(w)
+        w.settle(1.0)
+        with Renderer(320, 240) as r:
+            rv = w.render(r, "top")
+        fx, fy, cx, cy = cams[0].intrinsics(320, 240)
+        obs = Observation(rv.rgb, rv.depth, rv.instance_map, dict(fx=fx, fy=fy, cx=cx, cy=cy, width=320, height=240),
+                          cams[0].pose_opencv())
+        why = {}
+        n = len(candidates(obs, 1, (0.2, 0.15), np.random.default_rng(0), why=why))
+        print("candidates", n, int("crowded fallback" in why))
+        out = grasp(w, 1, obs, np.random.default_rng(0))
+        print("grasp", out.attempts, out.stage)
+        """)
+    assert proc.returncode == 0, proc.stderr
+    lines = dict(line.split(" ", 1) for line in proc.stdout.splitlines())
+    n, crowded = map(int, lines["candidates"].split())
+    assert n > 0 and crowded == 1  # no free line: the crowded ones are proposed
+    attempts, stage = lines["grasp"].split()
+    assert int(attempts) >= 1 and stage in ("None", "slipped")  # tried: held, or a grasp failure
 
 
 @pytest.mark.skipif(importlib.util.find_spec("mink") is None, reason="needs mink (the robot extra)")

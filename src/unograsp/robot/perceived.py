@@ -148,8 +148,11 @@ def object_ids(ids: list[int], obs: Observation) -> list[int]:
 
 
 def step_bench(obs: Observation, graph: Any, root: Path, scenario_id: str, seed: int = 0,
-               style: str = "ratio_only") -> Any:
+               style: str = "ratio_only", image_graph: Any = None) -> Any:
     """The step's in-memory benchmark, built from what the reasoner may see (:func:`reasoner_view`).
+
+    ``graph`` is the validating truth's graph, ``image_graph`` the image truth's (what ``oracle-image``
+    answers from).
 
     Under a perception model its requests name the target's segment
     (:func:`target_segment`); the operator's graph stays in object ids.
@@ -161,4 +164,4 @@ def step_bench(obs: Observation, graph: Any, root: Path, scenario_id: str, seed:
             return super().request(target_segment(obs, int(target)), setting, reasoner)
 
     cls = _Perceived if getattr(obs, "segments", None) else StepBench
-    return cls(reasoner_view(obs), graph, root, scenario_id, seed, style)
+    return cls(reasoner_view(obs), graph, root, scenario_id, seed, style, image_graph=image_graph)

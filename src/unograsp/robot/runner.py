@@ -19,21 +19,28 @@ from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
 from unograsp.robot.observe import MIN_EDGE_RATIO
 
 _WORKER: dict = {}
+# What a recording keeps of its run, and a replay must match (robot.replay.ReplayRobot.check_run).
+RECORDED = ("executor", "arm", "mode", "truth", "min_overlap")
+RUN_DEFAULTS = {"executor": "lift", "arm": "none", "mode": "paper", "truth": "image", "min_overlap": MIN_EDGE_RATIO}
 
 
 def contestants(opts: dict) -> list[Contestant]:
     """The run's reasoners from their specs (:class:`unograsp.reasoners.spec.ReasonerSpec`, as ``infer`` builds them).
 
-    Each is built once; the oracle is given the step's in-memory answers (the operator's graph).
+    Each is built once; the oracle is given the step's in-memory answers (the validating truth's graph;
+    ``oracle-image``: the image truth's).
     """
     from unograsp import reasoners
+    from unograsp.robot.step import StepAnswers
 
     reasoners.available()  # fills the registry (a fresh worker process starts empty)
 
     def make(spec) -> Any:
         return lambda answers: spec.build({"setting": opts["setting"], "answers": answers})
 
-    return [Contestant(spec.name, make(spec)) for spec in opts["specs"]]
+    return [Contestant(spec.name, make(spec),
+                       StepAnswers(getattr(reasoners.factory(spec.name), "answers_from", "truth")))
+            for spec in opts["specs"]]
 
 
 def _contestants_cached(opts: dict) -> list[Contestant]:
@@ -96,6 +103,8 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
                 from unograsp.robot.perceived import wrap
 
                 robot = wrap(robot, opts["perception"], sc.id)
+            if callable(getattr(robot, "check_run", None)):  # a recording replays only the run it recorded
+                robot.check_run({k: opts.get(k, RUN_DEFAULTS[k]) for k in RECORDED})
             if opts.get("animate") and hasattr(robot, "films"):  # a simulator: a GIF per execution too
                 robot.films = out_dir / "images"
             if hasattr(robot, "render_rgb"):
@@ -109,13 +118,15 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
                     raise UsageError(f"--record: the {opts.get('robot')} robot cannot reset its bin in software, "
                                      "so its states cannot be named; record a simulator or a replay")
                 robot = recorder = Recorder(robot, Path(opts["record"]) / sc.id,
-                                            {"scenario": sc.id, "executor": opts["executor"], "mode": opts["mode"],
-                                             "seed": opts["seed"]})
+                                            {"scenario": sc.id, "seed": opts["seed"],
+                                             **{k: opts.get(k, RUN_DEFAULTS[k]) for k in RECORDED}})
+            pictures = out_dir / "operator" / safe_name(sc.id, "scenario id")  # a person's labelled states
             # One world per scenario: closed episodes start from its first state, restored exactly.
             ep = Episode(robot, sc, cs if opts["mode"] == "paper" else todo, log, setting=opts["setting"],
                          seed=opts["seed"], images=images, operator=make_operator(opts.get("operator", "sim"), robot,
                                                                                   min_overlap=opts.get(
-                                                                                      "min_overlap", MIN_EDGE_RATIO)),
+                                                                                      "min_overlap", MIN_EDGE_RATIO),
+                                                                                  pictures=pictures),
                          truth=opts.get("truth", "image"), defer_below=opts.get("defer_below", 0.0))
             ep.seconds_build = time.perf_counter() - t
             try:

@@ -131,12 +131,19 @@ class ImageAnalysis:
 
 
 def _crossings(inst: np.ndarray, depth: np.ndarray, step: int):
-    """All pixel pairs ``step`` apart in the four directions that join two different objects.
+    """All pixel pairs ``step`` apart in the four directions that join two different objects, with depth.
+
+    The depth of each end is read at the nearest valid pixel of its own object walking away from the
+    boundary (:func:`~unograsp.reasoners.boundary_depth.side_depths`); a crossing without valid depth on
+    both sides is left out: missing depth is no evidence either way.
 
     Returns (first labels, second labels, depth second - depth first, flat index of first, flat
     index of second), concatenated over directions.
     """
+    from unograsp.reasoners.boundary_depth import side_depths
+
     h, w = inst.shape
+    flat_d, flat_l = depth.ravel(), inst.ravel()
     parts = []
     for dy, dx in _DIRECTIONS:
         oy, ox = dy * step, dx * step
@@ -150,7 +157,8 @@ def _crossings(inst: np.ndarray, depth: np.ndarray, step: int):
             continue
         y1, x1 = ys + fy0, xs + fx0
         y2, x2 = y1 + oy, x1 + ox
-        da, db = depth[y1, x1], depth[y2, x2]
+        da, _ = side_depths(flat_d, flat_l, y1 * w + x1, y1, x1, -dy, -dx, (h, w))
+        db, _ = side_depths(flat_d, flat_l, y2 * w + x2, y2, x2, dy, dx, (h, w))
         ok = (da > 0) & (db > 0)
         y1, x1, y2, x2 = y1[ok], x1[ok], y2[ok], x2[ok]
         parts.append((inst[y1, x1].astype(np.int64), inst[y2, x2].astype(np.int64), (db - da)[ok],
@@ -236,9 +244,9 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
         raise ValueError("instance ids must be >= 0 (0 = background)")
     if inst.size and int(inst.max()) >= COMPACT_IDS_FROM:
         return _analyze_compacted(depth, inst, params, with_points)
-    depth = np.asarray(depth, dtype=np.float32)
-    if not np.isfinite(depth).all():
-        depth = np.where(np.isfinite(depth), depth, 0).astype(np.float32)
+    from unograsp.reasoners.boundary_depth import clean_depth
+
+    depth = clean_depth(depth)  # NaN, inf and negative values are missing, like 0
     counts = np.bincount(inst.ravel())
     nodes = [int(i) for i in np.nonzero(counts)[0] if i > 0]
     result = ImageAnalysis(nodes=nodes, instance_map=inst if with_points else None)

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from unograsp.reasoners.boundary_depth import clean_depth, side_depths
 from unograsp.reasoners.geometric import object_boxes
 
 #: Crossing step (pixels) and the gaps (metres) at which "A is nearer" is counted.
@@ -70,13 +71,17 @@ class PairFeatures:
 
 
 def _crossings(lab: np.ndarray, depth: np.ndarray, step: int, directions) -> tuple[np.ndarray, ...]:
-    """Pixel pairs ``step`` apart that join two different objects, both with valid depth.
+    """Pixel pairs ``step`` apart that join two different objects, with the depth on each side.
 
-    Returns (first labels, second labels, depth second - depth first, flat index of first, of second).
+    Every crossing of the masks is returned, whatever the depth says; the depth of each end is read
+    from the nearest valid pixel of its own object walking away from the boundary
+    (:func:`~unograsp.reasoners.boundary_depth.side_depths`), and is 0 where none was found.
+
+    Returns (first labels, second labels, depth first, depth second, flat index of first, of second).
     ``lab`` is the instance map as uint8 (a quarter of the memory traffic of int32).
     """
     h, w = lab.shape
-    flat_d = depth.ravel()
+    flat_d, flat_l = depth.ravel(), lab.ravel()
     parts = []
     for dy, dx in directions:
         oy, ox = dy * step, dx * step
@@ -89,15 +94,16 @@ def _crossings(lab: np.ndarray, depth: np.ndarray, step: int, directions) -> tup
         ys, xs = np.nonzero(m)
         if not len(ys):
             continue
-        i1 = ys * w + (xs + fx0)
+        xs = xs + fx0
+        i1 = ys * w + xs
         i2 = i1 + (oy * w + ox)
-        d1, d2 = flat_d[i1], flat_d[i2]
-        ok = (d1 > 0) & (d2 > 0)
-        i1, i2 = i1[ok], i2[ok]
-        parts.append((lab.ravel()[i1].astype(np.int64), lab.ravel()[i2].astype(np.int64), (d2 - d1)[ok], i1, i2))
+        d1, _ = side_depths(flat_d, flat_l, i1, ys, xs, -dy, -dx, (h, w))
+        d2, _ = side_depths(flat_d, flat_l, i2, ys + oy, xs + ox, dy, dx, (h, w))
+        parts.append((flat_l[i1].astype(np.int64), flat_l[i2].astype(np.int64), d1, d2, i1, i2))
     if not parts:
         e = np.zeros(0, dtype=np.int64)
-        return e, e, np.zeros(0, dtype=np.float32), e, e
+        z = np.zeros(0, dtype=np.float32)
+        return e, e, z, z, e, e
     return tuple(np.concatenate(p) for p in zip(*parts))
 
 
@@ -208,9 +214,7 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
         raise ValueError("instance ids must be integers >= 0 (0 = background)")
     # uint8 when the ids allow: a quarter of the memory traffic of int32 in every full-image pass.
     inst = inst.astype(np.uint8 if inst.size == 0 or inst.max() < 256 else np.int32, copy=False)
-    depth = np.asarray(depth, dtype=np.float32)
-    if not np.isfinite(depth).all():
-        depth = np.where(np.isfinite(depth), depth, 0).astype(np.float32)
+    depth = clean_depth(depth)
     counts = np.bincount(inst.ravel())
     nodes = [int(i) for i in np.nonzero(counts)[0] if i > 0]
     area = {k: int(counts[k]) for k in nodes}
@@ -221,33 +225,42 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     n = len(counts)
     boxes = object_boxes(inst)
     lab = inst
-    la, lb, diff, ia, ib = _crossings(lab, depth, STEP, _DIRECTIONS)
+    # Every mask crossing counts for what the masks say (contact, candidates, window fills); only those
+    # with valid depth on both sides count for what depth says (the shares, quantiles and sides below).
+    la, lb, d1, d2, ia, ib = _crossings(lab, depth, STEP, _DIRECTIONS)
+    ok = (d1 > 0) & (d2 > 0)
+    diff = (d2 - d1)[ok]
     # Each crossing says something about (b=lb, a=la) with gap diff (a nearer when > 0), and the reverse.
-    code = np.concatenate([lb * n + la, la * n + lb])
+    code_all = np.concatenate([lb * n + la, la * n + lb])
+    code = np.concatenate([lb[ok] * n + la[ok], la[ok] * n + lb[ok]])
     gap = np.concatenate([diff, -diff]).astype(np.float64)
     st = _group_stats(code, gap, n * n)
-    flat = depth.ravel()
+    mask_count = np.bincount(code_all, minlength=n * n)
     # Depth on each side of the shared boundary, to compare with each object's median (a raised or sunk rim).
-    a_side = np.bincount(code, weights=np.concatenate([flat[ia], flat[ib]]).astype(np.float64), minlength=n * n)
-    b_side = np.bincount(code, weights=np.concatenate([flat[ib], flat[ia]]).astype(np.float64), minlength=n * n)
+    a_side = np.bincount(code, weights=np.concatenate([d1[ok], d2[ok]]).astype(np.float64), minlength=n * n)
+    b_side = np.bincount(code, weights=np.concatenate([d2[ok], d1[ok]]).astype(np.float64), minlength=n * n)
     # The same at a wider step: how depth bends on each side a few pixels from the boundary.
-    la6, lb6, diff6, ia6, ib6 = _crossings(lab, depth, FAR_STEP, _DIRECTIONS)
-    code6 = np.concatenate([lb6 * n + la6, la6 * n + lb6])
+    la6, lb6, e1, e2, _, _ = _crossings(lab, depth, FAR_STEP, _DIRECTIONS)
+    ok6 = (e1 > 0) & (e2 > 0)
+    code6_all = np.concatenate([lb6 * n + la6, la6 * n + lb6])
+    code6 = np.concatenate([lb6[ok6] * n + la6[ok6], la6[ok6] * n + lb6[ok6]])
+    diff6 = (e2 - e1)[ok6]
     gap6 = np.concatenate([diff6, -diff6])
     count6 = np.bincount(code6, minlength=n * n)
+    mask_count6 = np.bincount(code6_all, minlength=n * n)
     near6 = np.bincount(code6[gap6 >= 0.004], minlength=n * n)
     far6 = np.bincount(code6[gap6 <= -0.004], minlength=n * n)
-    a_side6 = np.bincount(code6, weights=np.concatenate([flat[ia6], flat[ib6]]).astype(np.float64), minlength=n * n)
-    b_side6 = np.bincount(code6, weights=np.concatenate([flat[ib6], flat[ia6]]).astype(np.float64), minlength=n * n)
+    a_side6 = np.bincount(code6, weights=np.concatenate([e1[ok6], e2[ok6]]).astype(np.float64), minlength=n * n)
+    b_side6 = np.bincount(code6, weights=np.concatenate([e2[ok6], e1[ok6]]).astype(np.float64), minlength=n * n)
     inside, inside_depth = _hull_contents(inst, depth, boxes, nodes, n)
-    fills = []  # per radius: summed own share on A's side and on B's side of each code's crossings
+    fills = []  # per radius: mean own share on A's side and on B's side of each code's mask crossings
     for r in FILL_RADII:
         own = _own_fill(inst, boxes, r).ravel()
-        fills.append((np.bincount(code, weights=np.concatenate([own[ia], own[ib]]).astype(np.float64), minlength=n * n),
-                      np.bincount(code, weights=np.concatenate([own[ib], own[ia]]).astype(np.float64), minlength=n * n)))
+        fills.append((np.bincount(code_all, weights=np.concatenate([own[ia], own[ib]]).astype(np.float64), minlength=n * n),
+                      np.bincount(code_all, weights=np.concatenate([own[ib], own[ia]]).astype(np.float64), minlength=n * n)))
 
-    touching = st["count"].reshape(n, n)
-    cand = (touching > 0) | (count6.reshape(n, n) > 0)
+    touching = mask_count.reshape(n, n)
+    cand = (touching > 0) | (mask_count6.reshape(n, n) > 0)
     for b in nodes:
         hits = np.nonzero(inside[b] >= min_hull_pixels)[0]
         cand[b, hits] = True
@@ -265,8 +278,10 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     cy = {k: (boxes[k][1] + boxes[k][3]) / 2 for k in nodes}
     cx = {k: (boxes[k][0] + boxes[k][2]) / 2 for k in nodes}
 
-    t = st["count"][codes].astype(np.float64)
+    t = st["count"][codes].astype(np.float64)  # crossings with valid depth on both sides
     safe_t = np.maximum(t, 1)
+    tm = mask_count[codes].astype(np.float64)  # every crossing of the two masks
+    safe_tm = np.maximum(tm, 1)
     near = {g: st[f"near_{g}"][codes] / safe_t for g in GAPS}
     far4, far10 = st["far_0.004"][codes] / safe_t, st["far_0.01"][codes] / safe_t
     n4, f4 = st["near_0.004"][codes], st["far_0.004"][codes]
@@ -279,31 +294,36 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     med_a = np.array([depths[a][0] for a in as_.tolist()])
     top_b = np.array([depths[b][1] for b in bs.tolist()])
     top_a = np.array([depths[a][1] for a in as_.tolist()])
+    # An object without any valid depth has no distance: its depth comparisons say nothing (0), not "far".
+    seen_b, seen_a = med_b > 0, med_a > 0
+    seen = seen_b & seen_a
     hull_d = np.array([inside_depth.get((b, a), np.nan) for b, a in zip(bs.tolist(), as_.tolist())])
     has_hull = np.isfinite(hull_d)
+    has_hull &= seen_b
     hull_gap = np.where(has_hull, np.clip(med_b - np.nan_to_num(hull_d), -_CLIP, _CLIP), 0.0)
     cdist = np.array([np.hypot(cy[b] - cy[a], cx[b] - cx[a]) for b, a in zip(bs.tolist(), as_.tolist())])
-    boundary = t / 4
+    boundary = tm / 4
     a_rise = np.where(t > 0, np.clip(med_a - a_side[codes] / safe_t, -_CLIP, _CLIP), 0.0)
     t6 = count6[codes].astype(np.float64)
+    tm6 = mask_count6[codes].astype(np.float64)
     both = (t > 0) & (t6 > 0)
     bend_a = np.where(both, np.clip(a_side6[codes] / np.maximum(t6, 1) - a_side[codes] / safe_t, -_CLIP, _CLIP), 0.0)
     bend_b = np.where(both, np.clip(b_side6[codes] / np.maximum(t6, 1) - b_side[codes] / safe_t, -_CLIP, _CLIP), 0.0)
     b_rise = np.where(t > 0, np.clip(med_b - b_side[codes] / safe_t, -_CLIP, _CLIP), 0.0)
     hidden = np.maximum(a_in_b, 2.0 * boundary * near[0.004])
-    fill = [np.where(t > 0, side[codes] / safe_t, 0.5) for pair in fills for side in pair]  # a3, b3, a8, b8
+    fill = [np.where(tm > 0, side[codes] / safe_tm, 0.5) for pair in fills for side in pair]  # a3, b3, a8, b8
     cols = [
         np.log1p(boundary), near[0.002], near[0.004], near[0.01], near[0.02], far4, far10, consistency,
         st["p25"][codes], st["p50"][codes], st["p75"][codes], st["sum"][codes] / safe_t,
         a_in_b / area_b, np.log1p(a_in_b), b_in_a / area_a, np.log1p(b_in_a), hull_gap, has_hull.astype(float),
         np.log(area_a), np.log(area_b), np.log(area_a / area_b),
-        np.clip(med_b - med_a, -_CLIP, _CLIP), np.clip(top_b - top_a, -_CLIP, _CLIP),
-        np.clip(floor - top_a, -1, 1), np.clip(floor - top_b, -1, 1),
-        t / np.maximum(contacts[bs], 1), t / np.maximum(contacts[as_], 1), boundary / np.sqrt(area_b),
+        np.where(seen, np.clip(med_b - med_a, -_CLIP, _CLIP), 0.0), np.where(seen, np.clip(top_b - top_a, -_CLIP, _CLIP), 0.0),
+        np.where(seen_a, np.clip(floor - top_a, -1, 1), 0.0), np.where(seen_b, np.clip(floor - top_b, -1, 1), 0.0),
+        tm / np.maximum(contacts[bs], 1), tm / np.maximum(contacts[as_], 1), boundary / np.sqrt(area_b),
         neighbours[bs].astype(float), neighbours[as_].astype(float),
         cdist / np.sqrt(area_b + area_a), hidden / (area_b + hidden),
         a_rise, b_rise,
-        np.log1p(t6 / 4), near6[codes] / np.maximum(t6, 1), far6[codes] / np.maximum(t6, 1), bend_a, bend_b,
+        np.log1p(tm6 / 4), near6[codes] / np.maximum(t6, 1), far6[codes] / np.maximum(t6, 1), bend_a, bend_b,
         *fill, fill[1] - fill[0], fill[3] - fill[2],
     ]
     x = np.stack(cols, axis=1).astype(np.float32)

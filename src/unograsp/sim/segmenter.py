@@ -1,0 +1,230 @@
+"""Instance segmenter models: what a learned segmenter returns for a rendered instance map.
+
+The renderer's instance map is exact. A segmentation model's is not: its
+boundaries are ragged and bleed into neighbours, touching objects of similar
+colour come out as one segment, long thin objects break in two, and small or
+mostly hidden objects are missed. The models here turn an ideal visible
+instance map into such an observation and say which true objects each
+segment covers, so an answer given in segment ids can be judged in object
+ids (spec §8).
+
+Models (``SEGMENTERS``):
+
+- ``ideal``: the map unchanged.
+- ``ragged``: each boundary pixel (one with a 4-neighbour of another id,
+  background included) takes a neighbour's id with probability 0.25 and
+  becomes background with probability 0.25.
+- ``realistic``: in this order, misses (an object under ``SMALL_PX`` visible
+  pixels or under ``HIDDEN_FRACTION`` visible becomes background with
+  probability ``MISS_P``), merges (two objects that touch in the map, with mean
+  colours closer than ``MERGE_RGB_DISTANCE``, become one with probability
+  ``MERGE_P``: the larger one's id), splits (an object thinner than
+  ``THIN_RATIO`` along its main axis is cut in two across it with probability
+  ``SPLIT_P``: the far half takes a fresh id above every object id), bleeding
+  (with probability ``BLEED_P`` an object's segment grows by one pixel over its
+  neighbours and the background), then the ``ragged`` boundary.
+
+The returned mapping has one entry per segment id in the degraded map: the
+true object ids it covers (a merged segment lists both, a split part lists
+its object). Every model is a pure function of its inputs and ``seed``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+RAGGED_TAKE_NEIGHBOUR_P = 0.25
+RAGGED_BACKGROUND_P = 0.25
+SMALL_PX = 150           # visible pixels; about a 12x12 px patch, under what a segmenter proposes
+HIDDEN_FRACTION = 0.2    # visible share of the amodal mask under which an object is "mostly hidden"
+MISS_P = 0.5
+MERGE_RGB_DISTANCE = 40.0  # Euclidean distance of mean RGB (0..255)
+MERGE_P = 0.5
+MERGE_MIN_CONTACT_PX = 5   # boundary pixels two segments must share to count as touching
+THIN_RATIO = 0.25          # minor / major axis of the visible mask
+SPLIT_MIN_PX = 200         # a split needs two halves a segmenter could propose
+SPLIT_P = 0.5
+BLEED_P = 0.3
+
+SEGMENTERS = ("ideal", "ragged", "realistic")
+
+_SHIFTS = ((0, 1), (0, -1), (1, 0), (-1, 0))
+
+
+def degrade_instances(name: str, instance_map: np.ndarray, rgb: np.ndarray | None, depth_m: np.ndarray | None,
+                      seed: int, visible_fraction: dict[int, float] | None = None,
+                      ) -> tuple[np.ndarray, dict[int, tuple[int, ...]]]:
+    """The instance map segmenter ``name`` would return for the ideal ``instance_map``.
+
+    Args:
+        name: one of ``SEGMENTERS``.
+        instance_map: (H, W) int visible object ids, 0 = background.
+        rgb: (H, W, 3) uint8 colour (merges join objects of similar colour); None: no merges.
+        depth_m: (H, W) metres; unused by the current models, kept so a model may read it.
+        seed: the random seed (see :func:`unograsp.sim.perception.perception_seed`).
+        visible_fraction: {object id: visible share of its amodal mask}; None judges
+            "mostly hidden" unknown (only small objects are missed).
+
+    Returns:
+        (the degraded (H, W) int32 map, {segment id: the true object ids it covers}).
+
+    Raises:
+        ValueError: an unknown segmenter name or mismatched shapes.
+    """
+    del depth_m
+    if name not in SEGMENTERS:
+        raise ValueError(f"unknown segmenter {name!r} (known: {', '.join(SEGMENTERS)})")
+    inst = np.asarray(instance_map)
+    if inst.ndim != 2:
+        raise ValueError(f"instance map must be (H, W), got shape {inst.shape}")
+    if rgb is not None and np.asarray(rgb).shape[:2] != inst.shape:
+        raise ValueError(f"rgb shape {np.asarray(rgb).shape} does not match the instance map {inst.shape}")
+    seg = inst.astype(np.int32).copy()
+    covers = {int(i): (int(i),) for i in np.unique(seg) if i != 0}
+    if name == "ideal":
+        return seg, covers
+    rngs = [np.random.default_rng([int(seed) & (2**64 - 1), k]) for k in range(5)]
+    if name == "realistic":
+        fresh = max([*covers, *(visible_fraction or {})], default=0) + 1  # above every object id
+        seg, covers = _miss(seg, covers, visible_fraction, rngs[0])
+        seg, covers = _merge(seg, covers, rgb, rngs[1])
+        seg, covers = _split(seg, covers, fresh, rngs[2])
+        seg = _bleed(seg, rngs[3])
+    seg = ragged(seg, rngs[4])
+    present = set(np.unique(seg).tolist()) - {0}
+    return seg, {s: covers[s] for s in sorted(present)}
+
+
+def boundary_neighbour(seg: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """For each pixel, the id of a 4-neighbour that differs from it (a random one); -1 where none does."""
+    h, w = seg.shape
+    padded = np.pad(seg, 1, mode="edge")
+    neigh = [padded[1 + dy:1 + dy + h, 1 + dx:1 + dx + w] for dy, dx in _SHIFTS]
+    start = rng.integers(0, 4, size=seg.shape)
+    out = np.full(seg.shape, -1, dtype=np.int64)
+    # Look at the neighbours in a random cyclic order from ``start``; the first that differs wins.
+    for k in range(4):
+        for d in range(4):
+            pick = (start == d) & (out < 0)
+            cand = neigh[(d + k) % 4]
+            take = pick & (cand != seg)
+            out[take] = cand[take]
+    return out
+
+
+def ragged(seg: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Boundary pixels of objects take a neighbour's id (25 %) or background (25 %)."""
+    neighbour = boundary_neighbour(seg, rng)
+    boundary = (neighbour >= 0) & (seg != 0)
+    u = rng.random(seg.shape)
+    out = seg.copy()
+    take = boundary & (u < RAGGED_TAKE_NEIGHBOUR_P)
+    out[take] = neighbour[take]
+    out[boundary & (u >= RAGGED_TAKE_NEIGHBOUR_P) & (u < RAGGED_TAKE_NEIGHBOUR_P + RAGGED_BACKGROUND_P)] = 0
+    return out
+
+
+def touching_pairs(seg: np.ndarray) -> dict[tuple[int, int], int]:
+    """{(a, b) with a < b: the number of 4-adjacent pixel pairs between objects a and b} (background left out)."""
+    counts: dict[tuple[int, int], int] = {}
+    for a, b in ((seg[:, 1:], seg[:, :-1]), (seg[1:, :], seg[:-1, :])):
+        m = (a != b) & (a != 0) & (b != 0)
+        lo, hi = np.minimum(a[m], b[m]).astype(np.int64), np.maximum(a[m], b[m]).astype(np.int64)
+        if lo.size == 0:
+            continue
+        keys, n = np.unique(lo * (1 << 32) + hi, return_counts=True)
+        for key, c in zip(keys.tolist(), n.tolist()):
+            pair = (key >> 32, key & 0xFFFFFFFF)
+            counts[pair] = counts.get(pair, 0) + c
+    return counts
+
+
+def _areas(seg: np.ndarray) -> dict[int, int]:
+    ids, n = np.unique(seg, return_counts=True)
+    return {int(i): int(c) for i, c in zip(ids, n) if i != 0}
+
+
+def _miss(seg, covers, visible_fraction, rng):
+    areas = _areas(seg)
+    out = seg.copy()
+    for oid in sorted(areas):
+        u = rng.random()  # drawn for every object so one object's fate does not shift another's
+        small = areas[oid] < SMALL_PX
+        hidden = visible_fraction is not None and visible_fraction.get(oid, 1.0) < HIDDEN_FRACTION
+        if (small or hidden) and u < MISS_P:
+            out[out == oid] = 0
+    return out, covers
+
+
+def _merge(seg, covers, rgb, rng):
+    if rgb is None:
+        return seg, covers
+    areas = _areas(seg)
+    colour = rgb.reshape(-1, 3).astype(np.float64)
+    flat = seg.ravel()
+    mean = {}
+    for oid in areas:
+        mean[oid] = colour[flat == oid].mean(axis=0)
+    parent = {oid: oid for oid in areas}
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for (a, b), contact in sorted(touching_pairs(seg).items()):
+        u = rng.random()
+        if contact < MERGE_MIN_CONTACT_PX or np.linalg.norm(mean[a] - mean[b]) >= MERGE_RGB_DISTANCE:
+            continue
+        if u < MERGE_P:
+            ra, rb = root(a), root(b)
+            if ra != rb:
+                parent[rb] = ra
+    groups: dict[int, list[int]] = {}
+    for oid in areas:
+        groups.setdefault(root(oid), []).append(oid)
+    out = seg.copy()
+    new_covers = dict(covers)
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        # The merged segment keeps the id of its largest object (ties: the lower id).
+        keep = max(members, key=lambda i: (areas[i], -i))
+        for m in members:
+            out[seg == m] = keep
+            new_covers.pop(m, None)
+        new_covers[keep] = tuple(sorted(i for m in members for i in covers[m]))
+    return out, new_covers
+
+
+def _split(seg, covers, next_id, rng):
+    out = seg.copy()
+    new_covers = dict(covers)
+    for oid, area in sorted(_areas(seg).items()):
+        u = rng.random()
+        if area < SPLIT_MIN_PX or u >= SPLIT_P:
+            continue
+        ys, xs = np.nonzero(seg == oid)
+        pts = np.stack([xs, ys], axis=1).astype(np.float64)
+        centre = pts.mean(axis=0)
+        evals, evecs = np.linalg.eigh(np.cov((pts - centre).T))
+        if evals[1] <= 0 or np.sqrt(max(evals[0], 0.0) / evals[1]) >= THIN_RATIO:
+            continue
+        far = (pts - centre) @ evecs[:, 1] > 0
+        out[ys[far], xs[far]] = next_id
+        new_covers[next_id] = covers[oid]
+        next_id += 1
+    return out, new_covers
+
+
+def _bleed(seg, rng):
+    import cv2
+
+    out = seg.copy()
+    for oid in sorted(_areas(seg)):
+        if rng.random() >= BLEED_P:
+            continue
+        mask = (seg == oid).astype(np.uint8)
+        grown = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))).astype(bool)
+        out[grown & (seg != oid)] = oid
+    return out

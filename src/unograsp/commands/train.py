@@ -131,9 +131,29 @@ def learned_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth", type=int, default=4, help="tree depth (default 4)")
     p.add_argument("--rate", type=float, default=0.1, help="learning rate (default 0.1)")
     p.add_argument("--max-views", type=int, default=None, help="use at most this many views of each split")
+    p.add_argument("--perception", default="ideal",
+                   help="comma-separated perception models each view is seen through, one copy each, in train "
+                        "and val (e.g. ideal,stereo+ragged,structured_light; default ideal)")
     p.add_argument("--note", default=None, help="free text recorded in the model file (e.g. how the scenes were made)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
+
+
+def parse_perceptions(text: str) -> tuple[str, ...]:
+    """``--perception``: the distinct perception names of a comma-separated list, in order (UsageError if bad)."""
+    from unograsp.sim.perception import parse_perception
+
+    names: list[str] = []
+    for part in (t.strip() for t in str(text).split(",")):
+        if not part:
+            raise UsageError(f"--perception {text!r}: an empty name in the list")
+        try:
+            name = parse_perception(part).name
+        except ValueError as exc:
+            raise UsageError(f"--perception: {exc}") from None
+        if name not in names:
+            names.append(name)
+    return tuple(names)
 
 
 def run_learned(argv: list[str]) -> int:
@@ -150,6 +170,7 @@ def run_learned(argv: list[str]) -> int:
         raise UsageError(f"--rate {args.rate}: must be in (0, 1]")
     if args.max_views is not None and args.max_views < 1:
         raise UsageError(f"--max-views {args.max_views}: must be 1 or more")
+    args.perception = parse_perceptions(args.perception)
     check_folder(args.bench, "--bench")
     writable_file(args.out, "--out")
     summary = train(TrainOptions(**vars(args)), argv)

@@ -17,9 +17,12 @@ from __future__ import annotations
 import numpy as np
 
 #: Pixels a crossing end walks away from the boundary to find valid depth of its own object. The
-#: occlusion shadow of a stereo camera at bin distances is a few pixels wide; further than this the
-#: pixel found describes another part of the object, not the boundary.
-REACH = 4
+#: occlusion shadow of a stereo pair is f·b·(1/z_near − 1/z_far) wide: with f ≈ 600 px and a 12 cm
+#: baseline at 0.8 m, 6 px behind a 5 cm step and 10 px behind an 8 cm one. Measured on a generated
+#: bench under the stereo model with ragged masks (geometric Balanced SR-F1): 4 px 81.9, 10 px 85.0,
+#: 16 px 85.2, while the learned reasoner moved by under half a point; further out the pixel found
+#: describes another part of the object, not the boundary.
+REACH = 10
 
 
 def clean_depth(depth: np.ndarray) -> np.ndarray:
@@ -32,8 +35,12 @@ def clean_depth(depth: np.ndarray) -> np.ndarray:
 
 
 def side_depths(flat_d: np.ndarray, flat_lab: np.ndarray, idx: np.ndarray, ys: np.ndarray, xs: np.ndarray,
-                dy: int, dx: int, shape: tuple[int, int], reach: int = REACH) -> tuple[np.ndarray, np.ndarray]:
-    """Depth at crossing ends, or at the first valid pixel of the same object up to ``reach`` px further.
+                dy: int, dx: int, shape: tuple[int, int], reach: int | None = None, average: int = 1) -> np.ndarray:
+    """Depth at crossing ends: the mean of the first ``average`` valid pixels of the same object walking away.
+
+    The walk starts at the end itself and goes at most ``reach`` pixels further, and stops where it
+    leaves the end's object, so a missing pixel is replaced by its object's nearest valid depth and
+    never by another object's.
 
     Args:
         flat_d: the cleaned depth, raveled (0 = missing).
@@ -41,17 +48,20 @@ def side_depths(flat_d: np.ndarray, flat_lab: np.ndarray, idx: np.ndarray, ys: n
         idx, ys, xs: flat index, row and column of each crossing end.
         dy, dx: the direction that leads away from the boundary, one pixel per step.
         shape: the image's (height, width).
-        reach: the most pixels walked.
+        reach: the most pixels walked beyond the end (None: :data:`REACH`).
+        average: valid pixels averaged (1: the nearest one only; more damps a noisy sensor's depth).
 
     Returns:
-        (depth per end, 0 where no valid pixel of its object was found; flat index of the pixel read).
+        Depth per end, 0 where no valid pixel of its object was found.
     """
     h, w = shape
-    d = flat_d[idx].copy()
-    at = idx.copy()
-    todo = np.nonzero(d <= 0)[0]
-    if not len(todo):
-        return d, at
+    reach = REACH if reach is None else reach
+    d = flat_d[idx].astype(np.float32)
+    if average <= 1 and (d > 0).all():
+        return d
+    total = np.where(d > 0, d, 0).astype(np.float64)
+    count = (d > 0).astype(np.int32)
+    todo = np.nonzero(count < average)[0]
     lab = flat_lab[idx[todo]]
     for k in range(1, reach + 1):
         if not len(todo):
@@ -62,7 +72,8 @@ def side_depths(flat_d: np.ndarray, flat_lab: np.ndarray, idx: np.ndarray, ys: n
         same = inside & (flat_lab[j] == lab)
         val = np.where(same, flat_d[j], 0)
         found = val > 0
-        d[todo[found]], at[todo[found]] = val[found], j[found]
-        keep = same & ~found  # stop where the walk leaves the object
+        total[todo[found]] += val[found]
+        count[todo[found]] += 1
+        keep = same & (count[todo] < average)  # stop where the walk leaves the object, or has enough
         todo, lab = todo[keep], lab[keep]
-    return d, at
+    return np.where(count > 0, total / np.maximum(count, 1), 0).astype(np.float32)

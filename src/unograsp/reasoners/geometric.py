@@ -64,6 +64,8 @@ class GeometricParams:
         hull_min_pixels: ... and at least this many pixels ...
         hull_min_gap: ... with A's median depth there nearer than B's median
             visible depth by this many metres makes ``B -> A``.
+        side_average: valid pixels of its own object averaged for the depth of each crossing end
+            (walking away from the boundary; damps a real sensor's noise, 1 reads the nearest only).
     """
 
     step: int = 2
@@ -77,6 +79,7 @@ class GeometricParams:
     hull_min_frac: float = 0.05
     hull_min_pixels: int = 30
     hull_min_gap: float = 0.01
+    side_average: int = 1
 
 
 @dataclass
@@ -130,7 +133,7 @@ class ImageAnalysis:
         return {k: sorted(v) for k, v in out.items()}
 
 
-def _crossings(inst: np.ndarray, depth: np.ndarray, step: int):
+def _crossings(inst: np.ndarray, depth: np.ndarray, step: int, average: int = 1):
     """All pixel pairs ``step`` apart in the four directions that join two different objects, with depth.
 
     The depth of each end is read at the nearest valid pixel of its own object walking away from the
@@ -157,8 +160,8 @@ def _crossings(inst: np.ndarray, depth: np.ndarray, step: int):
             continue
         y1, x1 = ys + fy0, xs + fx0
         y2, x2 = y1 + oy, x1 + ox
-        da, _ = side_depths(flat_d, flat_l, y1 * w + x1, y1, x1, -dy, -dx, (h, w))
-        db, _ = side_depths(flat_d, flat_l, y2 * w + x2, y2, x2, dy, dx, (h, w))
+        da = side_depths(flat_d, flat_l, y1 * w + x1, y1, x1, -dy, -dx, (h, w), average=average)
+        db = side_depths(flat_d, flat_l, y2 * w + x2, y2, x2, dy, dx, (h, w), average=average)
         ok = (da > 0) & (db > 0)
         y1, x1, y2, x2 = y1[ok], x1[ok], y2[ok], x2[ok]
         parts.append((inst[y1, x1].astype(np.int64), inst[y2, x2].astype(np.int64), (db - da)[ok],
@@ -254,7 +257,7 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
     if len(nodes) < 2:
         return result
     n = len(counts)
-    la, lb, diff, ia, ib = _crossings(inst, depth, params.step)
+    la, lb, diff, ia, ib = _crossings(inst, depth, params.step, params.side_average)
     lo, hi = np.minimum(la, lb), np.maximum(la, lb)
     total = np.bincount(lo * n + hi, minlength=n * n)
     strong = np.abs(diff) >= params.min_gap

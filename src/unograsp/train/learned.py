@@ -12,6 +12,12 @@
 4. Answer calibration: per val query the share of sampled graphs agreeing with
    the answer, mapped by isotonic regression to how often such answers were right.
 
+With ``--perception ideal,stereo+ragged,...`` every train and val view is
+seen once through each listed perception model (depth and instance map
+degraded offline, :class:`~unograsp.unobench.perceived.PerceivedBench`;
+labels from the bench's edge table mapped onto the segments), so steps 1-4
+learn and calibrate on the mix.
+
 The model file records the command, the bench, the seeds of the scenes it was
 built from, the sizes and the val figures (:mod:`unograsp.reasoners.learned.model`).
 """
@@ -46,6 +52,7 @@ class TrainOptions:
         train_split, val_split: the split the trees are fitted on, and the one for calibration and thresholds.
         trees, depth, rate: boosting rounds, tree depth and learning rate.
         max_views: use at most this many views of each split (None: all).
+        perception: perception model names; every view is used once through each.
         note: free text recorded in the model file.
         quiet: no progress lines.
     """
@@ -59,6 +66,7 @@ class TrainOptions:
     depth: int = 4
     rate: float = 0.1
     max_views: int | None = None
+    perception: tuple[str, ...] = ("ideal",)
     note: str | None = None
     quiet: bool = False
 
@@ -69,20 +77,28 @@ def split_views(bench: Any, split: str) -> tuple[list[int], list[dict]]:
     return sorted({int(r["image_id"]) for r in rows}), rows
 
 
-def view_data(bench: Any, image_ids: list[int]) -> list[tuple[int, Any, np.ndarray]]:
-    """Per view (image id, its pair features, 0/1 labels: the pair is an edge of the bench's table).
+def view_data(bench: Any, image_ids: list[int], perception: str = "ideal") -> list[tuple[Any, Any, np.ndarray]]:
+    """Per view (key, its pair features, 0/1 labels: the pair is an edge of the bench's table).
 
-    Each features object also gets ``missed``: the view's edges between visible objects that are no candidate.
+    The key is the image id, or ``(perception, image id)`` when the view is seen through a perception
+    model other than ``ideal`` (the bench's edges mapped onto its segments,
+    :func:`~unograsp.unobench.perceived.segment_edges`). Each features object also gets ``missed``: the
+    view's edges between visible objects that are no candidate.
     """
     from unograsp.reasoners.learned.features import pair_features
+    from unograsp.unobench.perceived import PerceivedBench, segment_edges
 
+    seen = bench if perception == "ideal" else PerceivedBench(bench, perception, cache=1)
     out = []
     for i in image_ids:
-        depth = bench.depth(i)
+        depth = seen.depth(i)
         if depth is None:
             raise UsageError(f"image {i} of the bench has no depth; the learned reasoner needs depth")
-        feats = pair_features(depth, bench.instance_map(i))
+        feats = pair_features(depth, seen.instance_map(i))
         edges = {(int(r["obj2"]), int(r["obj1"])) for r in bench.edges(i)}
+        if seen is not bench:
+            edges = segment_edges(edges, seen.segments(i))
+            i = (perception, i)
         y = np.array([(int(b), int(a)) in edges for b, a in feats.pairs.tolist()], dtype=np.int8)
         visible = set(feats.nodes)
         feats.missed = len({e for e in edges if e[0] in visible and e[1] in visible} - set(map(tuple, feats.pairs.tolist())))
@@ -148,12 +164,13 @@ def _answers(views, probs_of, rows, threshold: float):
     out = []
     for i, feats, _ in views:
         probs = probs_of[i]
+        image = i[1] if isinstance(i, tuple) else i  # (perception, image id) for a degraded copy
         kept = acyclic_graph(probs, threshold)
         by: dict[int, list[int]] = {n: [] for n in feats.nodes}
         for b, a in kept:
             by[b].append(a)
         sampler = GraphSampler(feats.nodes, probs)
-        for r in by_image.get(i, []):
+        for r in by_image.get(image, []):
             t = int(r["query_object"])
             by.setdefault(t, [])
             tops = list(target_query(by, t, max_paths=1).tops)
@@ -235,9 +252,11 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
     if opts.max_views:
         tr_ids, va_ids = tr_ids[: opts.max_views], va_ids[: opts.max_views]
         va_rows = [r for r in va_rows if int(r["image_id"]) in set(va_ids)]
-    tr, va = view_data(bench, tr_ids), view_data(bench, va_ids)
+    tr = [v for p in opts.perception for v in view_data(bench, tr_ids, p)]
+    va = [v for p in opts.perception for v in view_data(bench, va_ids, p)]
     x, y = _stack(tr)
-    say(f"{len(tr)} train views, {len(x)} pairs ({int(y.sum())} edges); {len(va)} val views")
+    say(f"{len(tr)} train views, {len(x)} pairs ({int(y.sum())} edges); {len(va)} val views"
+        f" (perception {', '.join(opts.perception)})")
     if len(set(y.tolist())) < 2:
         raise UsageError(f"--bench {root}: the {opts.train_split} split needs pairs with and without edges")
     gb = GradientBoostingClassifier(n_estimators=opts.trees, max_depth=opts.depth, learning_rate=opts.rate,
@@ -247,7 +266,9 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
     say(f"fitted {opts.trees} trees of depth {opts.depth}")
 
     xv, yv = _stack(va)
-    view_of_row = np.concatenate([np.full(len(f.x), k) for k, (_, f, _) in enumerate(va)]) if va else np.zeros(0)
+    # Halves by image id: the copies of one image under several perceptions stay on one side.
+    view_of_row = (np.concatenate([np.full(len(f.x), i[1] if isinstance(i, tuple) else i) for i, f, _ in va])
+                   if va else np.zeros(0))
     raw_v = trees.raw(xv)
     before = scores(np.clip(1 / (1 + np.exp(-raw_v)), 0, 1), yv) if len(yv) else None
     if len(yv):
@@ -290,7 +311,7 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
         "threshold_grid": {str(k): round(v, 4) for k, v in grid.items()}, "edge_threshold": threshold,
         "val_balanced_sr_f1": best,
         "val_answers": scores(answer_cal(agree), right) if len(ans) else None,
-        "trees": opts.trees, "depth": opts.depth, "rate": opts.rate,
+        "trees": opts.trees, "depth": opts.depth, "rate": opts.rate, "perception": list(opts.perception),
     }
     model.provenance = _provenance(root, argv, opts, **summary, seconds=round(time.perf_counter() - t0, 1))
     model.save(opts.out)

@@ -97,8 +97,8 @@ def _crossings(lab: np.ndarray, depth: np.ndarray, step: int, directions) -> tup
         xs = xs + fx0
         i1 = ys * w + xs
         i2 = i1 + (oy * w + ox)
-        d1, _ = side_depths(flat_d, flat_l, i1, ys, xs, -dy, -dx, (h, w))
-        d2, _ = side_depths(flat_d, flat_l, i2, ys + oy, xs + ox, dy, dx, (h, w))
+        d1 = side_depths(flat_d, flat_l, i1, ys, xs, -dy, -dx, (h, w))
+        d2 = side_depths(flat_d, flat_l, i2, ys + oy, xs + ox, dy, dx, (h, w))
         parts.append((flat_l[i1].astype(np.int64), flat_l[i2].astype(np.int64), d1, d2, i1, i2))
     if not parts:
         e = np.zeros(0, dtype=np.int64)

@@ -30,8 +30,8 @@ import numpy as np
 
 from unograsp.errors import UsageError, check_file
 
-# Share of the target's visible pixels (and of the ring of neighbour pixels around it) that need
-# valid depth: below it the depth cannot say what lies on the target, so no plan is given.
+# Share of the target's visible pixels (and of the ring of neighbour pixels around it) with valid
+# depth under which the plan warns that the depth there is mostly invalid (and would rather ask).
 MIN_VALID_DEPTH = 0.5
 # Depth beyond this many metres over the target is a wrong --depth-scale, not a bin on a table.
 MAX_PLAUSIBLE_DEPTH = 50.0
@@ -162,34 +162,73 @@ def resolve_target(query: str | None, target: int | None, names: dict[int, str],
     return target
 
 
-def check_depth(depth: np.ndarray, masks: np.ndarray, target: int, depth_flag: str = "--depth") -> None:
-    """Refuse depth that cannot support an answer about ``target``.
+def depth_coverage(depth: np.ndarray, masks: np.ndarray, target: int) -> dict[str, Any]:
+    """How much of the target and of the neighbour ring around it (7x7 dilation, other objects) has valid depth.
 
-    Which object lies on the target is read from depth over the target and
-    over the neighbour pixels around it; with too little valid depth there
-    (all NaN, zeros, a wrong scale) every neighbour looks unobstructing and
-    the plan would say "grasp it now" with nothing behind it.
-
-    Raises:
-        UsageError: under :data:`MIN_VALID_DEPTH` valid pixels over the target
-            or its neighbour ring, or an implausible depth over the target.
+    Returns:
+        ``{"target_pixels", "target_share", "ring_pixels", "ring_share"}``; a share is None where there
+        are no pixels (no neighbours touch the target).
     """
     import cv2
 
     on_target = masks == target
-    valid = depth > 0
-    n_target = int(on_target.sum())
-    share = float(valid[on_target].mean()) if n_target else 0.0
-    if share < MIN_VALID_DEPTH:
-        raise UsageError(f"{depth_flag}: only {100 * share:.0f}% of target {target}'s {n_target} pixels have valid "
-                         f"depth (need {100 * MIN_VALID_DEPTH:.0f}%); no plan from this depth")
+    valid = np.isfinite(depth) & (depth > 0)
     ring = cv2.dilate(on_target.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool) & ~on_target & (masks > 0)
-    if ring.any():
-        ring_share = float(valid[ring].mean())
-        if ring_share < MIN_VALID_DEPTH:
-            raise UsageError(f"{depth_flag}: only {100 * ring_share:.0f}% of the neighbour pixels around target "
-                             f"{target} have valid depth (need {100 * MIN_VALID_DEPTH:.0f}%); no plan from this depth")
-    median = float(np.median(depth[on_target & valid]))
+    n_target, n_ring = int(on_target.sum()), int(ring.sum())
+    return {"target_pixels": n_target, "target_share": float(valid[on_target].mean()) if n_target else None,
+            "ring_pixels": n_ring, "ring_share": float(valid[ring].mean()) if n_ring else None}
+
+
+def depth_warning(coverage: dict[str, Any], target: int) -> str | None:
+    """One line saying the depth around ``target`` is mostly invalid (under :data:`MIN_VALID_DEPTH`), else None.
+
+    A real camera loses depth at edges and on dark or shiny surfaces; the reasoners then read the
+    valid pixels near each boundary, and an answer resting on a few of them is given, but never as a
+    confident one.
+    """
+    parts = [f"{100 * share:.0f}% of {what}" for what, share in
+             ((f"target {target}'s pixels", coverage["target_share"]), ("the neighbour pixels", coverage["ring_share"]))
+             if share is not None and share < MIN_VALID_DEPTH]
+    if not parts:
+        return None
+    return (f"the depth around target {target} is mostly invalid (valid: {' and '.join(parts)}); "
+            "the answer rests on the few valid pixels, so it would rather ask")
+
+
+def temper_for_depth(plan: dict[str, Any], warning: str | None) -> dict[str, Any]:
+    """The plan with ``depth_warning`` set and, when warned, ``would_rather_ask`` true: no confident answer
+    from missing depth."""
+    if warning:
+        plan["depth_warning"] = warning
+        if "confidence" in plan:
+            plan["would_rather_ask"] = True
+    return plan
+
+
+def check_depth(depth: np.ndarray, masks: np.ndarray, target: int, depth_flag: str = "--depth") -> None:
+    """Refuse depth that cannot support an answer about ``target``.
+
+    Which object lies on the target is read from depth over the target and
+    over the neighbour pixels around it; with no valid depth at all there
+    (all NaN, zeros) every neighbour looks unobstructing and the plan would
+    say "grasp it now" with nothing behind it. Depth that is only partly
+    missing, as a real camera's is at edges, is no reason to refuse
+    (:func:`depth_warning` says so instead); a wrong scale is.
+
+    Raises:
+        UsageError: no valid pixel over the target or over its neighbour ring, or an implausible depth
+            over the target.
+    """
+    cov = depth_coverage(depth, masks, target)
+    n_target, share = cov["target_pixels"], cov["target_share"] or 0.0
+    if share <= 0:
+        raise UsageError(f"{depth_flag}: none of target {target}'s {n_target} pixels has valid depth; "
+                         "no plan from this depth")
+    if cov["ring_share"] is not None and cov["ring_share"] <= 0:
+        raise UsageError(f"{depth_flag}: none of the {cov['ring_pixels']} neighbour pixels around target "
+                         f"{target} has valid depth; no plan from this depth")
+    on_target = masks == target
+    median = float(np.median(depth[on_target & np.isfinite(depth) & (depth > 0)]))
     if median > MAX_PLAUSIBLE_DEPTH:
         raise UsageError(f"{depth_flag}: the target lies {median:.0f} m away; check --depth-scale "
                          "(metres per PNG unit, 0.001 for millimetres)")

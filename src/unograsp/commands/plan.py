@@ -56,8 +56,8 @@ def check_options(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from unograsp.plan import (MIN_TARGET_PIXELS, check_depth, draw_plan, load_inputs, load_names, make_plan,
-                               resolve_target)
+    from unograsp.plan import (MIN_TARGET_PIXELS, check_depth, depth_coverage, depth_warning, draw_plan,
+                               load_inputs, load_names, make_plan, resolve_target, temper_for_depth)
 
     check_options(args)
     rgb, depth, masks = load_inputs(args.rgb, args.depth, args.masks, args.depth_scale)
@@ -71,7 +71,11 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"target {target}: {seen} visible pixel(s) in --masks is too few to judge what lies on it "
                          f"(at least {MIN_TARGET_PIXELS})")
     check_depth(depth, masks, target)
+    warning = depth_warning(depth_coverage(depth, masks, target), target)
     plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb, args.ask_below)
+    if warning:
+        sys.stderr.write(f"unograsp plan: warning: {warning}\n")
+    plan = temper_for_depth(plan, warning)
     if plan.get("error") or not plan["parse_ok"]:
         # No answer is not "unobstructed": say so, and print no plan a robot could act on.
         why = plan.get("error") or "its output has no parsable answer"

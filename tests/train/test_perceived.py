@@ -1,0 +1,93 @@
+"""A built bench seen through perception models offline, and the learned reasoner trained on the mix."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+
+from unograsp import cli
+from unograsp.reasoners.learned.model import load_model
+from unograsp.unobench import UnoBench
+from unograsp.unobench.perceived import PerceivedBench, segment_edges
+
+from support import drawn_bench, run_cli
+
+needs_sklearn = pytest.mark.skipif(importlib.util.find_spec("sklearn") is None,
+                                   reason="scikit-learn (the learned extra) is not installed")
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return drawn_bench(tmp_path_factory.mktemp("perceived"), 24, (4, 8), (120, 160))
+
+
+def test_ideal_is_the_bench_as_built(tiny):
+    bench = UnoBench(tiny)
+    seen = PerceivedBench(bench, "ideal")
+    for i in bench.image_ids[:5]:
+        np.testing.assert_array_equal(seen.depth(i), bench.depth(i))
+        np.testing.assert_array_equal(seen.instance_map(i), bench.instance_map(i))
+
+
+def test_a_degraded_copy_is_repeatable_and_leaves_the_labels_alone(tiny):
+    bench = UnoBench(tiny)
+    one, two = PerceivedBench(bench, "stereo+ragged"), PerceivedBench(UnoBench(tiny), "stereo+ragged")
+    changed = 0
+    for i in bench.image_ids[:6]:
+        np.testing.assert_array_equal(one.depth(i), two.depth(i))  # another process, the same bytes
+        np.testing.assert_array_equal(one.instance_map(i), two.instance_map(i))
+        changed += int((one.depth(i) != bench.depth(i)).any()) + int((one.instance_map(i) != bench.instance_map(i)).any())
+        assert one.edges(i) == bench.edges(i)  # the labels are the bench's
+        assert all(ids == (s,) for s, ids in one.segments(i).items())  # ragged keeps every id
+    assert changed >= 6
+    assert one.gt("test") == bench.gt("test")
+
+
+# (object edges (obstructed, obstructor), segment -> objects it covers, expected segment edges)
+SEGMENT_EDGES = [
+    # identity: the same edges
+    ({(1, 2)}, {1: (1,), 2: (2,)}, {(1, 2)}),
+    # 3 merged into 2: 2's segment inherits the edge of 3 onto 1
+    ({(1, 3)}, {1: (1,), 2: (2, 3)}, {(1, 2)}),
+    # an edge inside a merged segment disappears (a segment does not obstruct itself)
+    ({(2, 3)}, {2: (2, 3)}, set()),
+    # 1 split into 1 and 9: both parts are obstructed by 2
+    ({(1, 2)}, {1: (1,), 9: (1,), 2: (2,)}, {(1, 2), (9, 2)}),
+    # a missed object (no segment covers 2): its edges are gone
+    ({(1, 2)}, {1: (1,)}, set()),
+]
+
+
+@pytest.mark.parametrize("edges,covers,expected", SEGMENT_EDGES)
+def test_segment_edges(edges, covers, expected):
+    assert segment_edges(edges, covers) == expected
+
+
+@needs_sklearn
+def test_training_on_a_mix_sees_each_view_once_per_perception(tiny, tmp_path):
+    base, mixed = tmp_path / "ideal.json", tmp_path / "mix.json"
+    assert cli.main(["train", "learned", "--bench", str(tiny), "--out", str(base), "--trees", "10", "--quiet"]) == 0
+    assert cli.main(["train", "learned", "--bench", str(tiny), "--out", str(mixed), "--trees", "10", "--quiet",
+                     "--perception", "ideal, stereo+ragged,structured_light,ideal"]) == 0
+    p0, p1 = load_model(base).provenance, load_model(mixed).provenance
+    assert p1["perception"] == ["ideal", "stereo+ragged", "structured_light"]  # duplicates dropped, order kept
+    assert p1["train_views"] == 3 * p0["train_views"] and p1["val_views"] == 3 * p0["val_views"]
+    assert p1["val_queries"] == 3 * p0["val_queries"]
+    assert json.loads(base.read_text())["trees"] != json.loads(mixed.read_text())["trees"]
+
+
+@pytest.mark.parametrize("value", [
+    # not a model
+    "ideal,fisheye",
+    # two sensors in one perception
+    "stereo+structured_light",
+    # an empty entry
+    "ideal,,stereo",
+])
+def test_bad_perception_is_one_line_exit_2(tiny, tmp_path, value):
+    proc = run_cli("train", "learned", "--bench", str(tiny), "--out", str(tmp_path / "m.json"), "--perception", value)
+    assert proc.returncode == 2, proc.stderr
+    assert "--perception" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

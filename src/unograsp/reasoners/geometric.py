@@ -65,7 +65,8 @@ class GeometricParams:
         hull_min_gap: ... with A's median depth there nearer than B's median
             visible depth by this many metres makes ``B -> A``.
         side_average: valid pixels of its own object averaged for the depth of each crossing end
-            (walking away from the boundary; damps a real sensor's noise, 1 reads the nearest only).
+            (walking away from the boundary; 1 reads the nearest only). Averaging 3 was measured
+            under the stereo model and gave nothing (its noise is not what costs the votes).
     """
 
     step: int = 2

@@ -77,4 +77,3 @@ def side_depths(flat_d: np.ndarray, flat_lab: np.ndarray, idx: np.ndarray, ys: n
         keep = same & (count[todo] < average)  # stop where the walk leaves the object, or has enough
         todo, lab = todo[keep], lab[keep]
     return np.where(count > 0, total / np.maximum(count, 1), 0).astype(np.float32)
-

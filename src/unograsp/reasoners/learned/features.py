@@ -13,6 +13,11 @@ side of the boundary (an occluder's outline is convex there), the sizes and heig
 each one's outline the other takes. All of them are ratios or logs, so
 they carry over between image sizes and camera heights. docs/LEARNED.md
 says which were measured to help.
+
+Depth a camera could not measure (0, NaN, inf) is missing, never a distance:
+the mask features count every crossing of two masks, the depth features only
+those with valid depth on both sides, read at the nearest valid pixel of
+each end's own object (:mod:`unograsp.reasoners.boundary_depth`).
 """
 
 from __future__ import annotations

@@ -39,6 +39,8 @@ def test_a_degraded_copy_is_repeatable_and_leaves_the_labels_alone(tiny):
     for i in bench.image_ids[:6]:
         np.testing.assert_array_equal(one.depth(i), two.depth(i))  # another process, the same bytes
         np.testing.assert_array_equal(one.instance_map(i), two.instance_map(i))
+        # the requests infer builds read the observation: the degraded arrays, not the bench's ideal ones
+        assert one.observed_depth(i) is one.depth(i) and one.observed_instance_map(i) is one.instance_map(i)
         changed += int((one.depth(i) != bench.depth(i)).any()) + int((one.instance_map(i) != bench.instance_map(i)).any())
         assert one.edges(i) == bench.edges(i)  # the labels are the bench's
         assert all(ids == (s,) for s, ids in one.segments(i).items())  # ragged keeps every id

@@ -87,6 +87,10 @@ class PerceivedBench:
         """The observed (segmented) instance map: segment ids, 0 background."""
         return self._arrays(image_id)[1]
 
+    # What the reasoners' requests read (unograsp.infer asks a bench for its observation first).
+    observed_depth = depth
+    observed_instance_map = instance_map
+
     def segments(self, image_id: int) -> dict[int, tuple[int, ...]]:
         """Per segment id of :meth:`instance_map`, the true object ids it covers (a merged one keeps its larger)."""
         return self._arrays(image_id)[2]

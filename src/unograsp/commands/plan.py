@@ -120,7 +120,8 @@ def _first_view(scene: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from unograsp.plan import MIN_TARGET_PIXELS, check_depth, load_names, make_plan, resolve_target
+    from unograsp.plan import (MIN_TARGET_PIXELS, check_depth, depth_coverage, depth_warning, load_names,
+                               make_plan, resolve_target, temper_for_depth)
     from unograsp.plan_inputs import check_depth_units, draw_with_title
 
     check_options(args)
@@ -145,8 +146,12 @@ def run(args: argparse.Namespace) -> int:
     if why:
         raise UsageError(f"{flag} {args.depth if flag == '--depth' else view.where}: {why}; no plan from this depth")
     check_depth(depth, masks, target, flag)
+    warning = depth_warning(depth_coverage(depth, masks, target), target)
     plan = make_plan(rgb, depth, masks, target, names, args.reasoner, args.model, args.rgb, args.ask_below,
                      intrinsics=camera)
+    if warning:
+        sys.stderr.write(f"unograsp plan: warning: {warning}\n")
+    plan = temper_for_depth(plan, warning)
     if plan.get("error") or not plan["parse_ok"]:
         # No answer is not "unobstructed": say so, and print no plan a robot could act on.
         why = plan.get("error") or "its output has no parsable answer"

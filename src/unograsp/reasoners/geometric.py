@@ -64,6 +64,9 @@ class GeometricParams:
         hull_min_pixels: ... and at least this many pixels ...
         hull_min_gap: ... with A's median depth there nearer than B's median
             visible depth by this many metres makes ``B -> A``.
+        side_average: valid pixels of its own object averaged for the depth of each crossing end
+            (walking away from the boundary; 1 reads the nearest only). Averaging 3 was measured
+            under the stereo model and gave nothing (its noise is not what costs the votes).
     """
 
     step: int = 2
@@ -77,6 +80,7 @@ class GeometricParams:
     hull_min_frac: float = 0.05
     hull_min_pixels: int = 30
     hull_min_gap: float = 0.01
+    side_average: int = 1
 
 
 @dataclass
@@ -130,13 +134,20 @@ class ImageAnalysis:
         return {k: sorted(v) for k, v in out.items()}
 
 
-def _crossings(inst: np.ndarray, depth: np.ndarray, step: int):
-    """All pixel pairs ``step`` apart in the four directions that join two different objects.
+def _crossings(inst: np.ndarray, depth: np.ndarray, step: int, average: int = 1):
+    """All pixel pairs ``step`` apart in the four directions that join two different objects, with depth.
+
+    The depth of each end is read at the nearest valid pixel of its own object walking away from the
+    boundary (:func:`~unograsp.reasoners.boundary_depth.side_depths`); a crossing without valid depth on
+    both sides is left out: missing depth is no evidence either way.
 
     Returns (first labels, second labels, depth second - depth first, flat index of first, flat
     index of second), concatenated over directions.
     """
+    from unograsp.reasoners.boundary_depth import side_depths
+
     h, w = inst.shape
+    flat_d, flat_l = depth.ravel(), inst.ravel()
     parts = []
     for dy, dx in _DIRECTIONS:
         oy, ox = dy * step, dx * step
@@ -150,7 +161,8 @@ def _crossings(inst: np.ndarray, depth: np.ndarray, step: int):
             continue
         y1, x1 = ys + fy0, xs + fx0
         y2, x2 = y1 + oy, x1 + ox
-        da, db = depth[y1, x1], depth[y2, x2]
+        da = side_depths(flat_d, flat_l, y1 * w + x1, y1, x1, -dy, -dx, (h, w), average=average)
+        db = side_depths(flat_d, flat_l, y2 * w + x2, y2, x2, dy, dx, (h, w), average=average)
         ok = (da > 0) & (db > 0)
         y1, x1, y2, x2 = y1[ok], x1[ok], y2[ok], x2[ok]
         parts.append((inst[y1, x1].astype(np.int64), inst[y2, x2].astype(np.int64), (db - da)[ok],
@@ -236,9 +248,9 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
         raise ValueError("instance ids must be >= 0 (0 = background)")
     if inst.size and int(inst.max()) >= COMPACT_IDS_FROM:
         return _analyze_compacted(depth, inst, params, with_points)
-    depth = np.asarray(depth, dtype=np.float32)
-    if not np.isfinite(depth).all():
-        depth = np.where(np.isfinite(depth), depth, 0).astype(np.float32)
+    from unograsp.reasoners.boundary_depth import clean_depth
+
+    depth = clean_depth(depth)  # NaN, inf and negative values are missing, like 0
     counts = np.bincount(inst.ravel())
     nodes = [int(i) for i in np.nonzero(counts)[0] if i > 0]
     result = ImageAnalysis(nodes=nodes, instance_map=inst if with_points else None)
@@ -246,7 +258,7 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
     if len(nodes) < 2:
         return result
     n = len(counts)
-    la, lb, diff, ia, ib = _crossings(inst, depth, params.step)
+    la, lb, diff, ia, ib = _crossings(inst, depth, params.step, params.side_average)
     lo, hi = np.minimum(la, lb), np.maximum(la, lb)
     total = np.bincount(lo * n + hi, minlength=n * n)
     strong = np.abs(diff) >= params.min_gap

@@ -12,6 +12,34 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 
+# The robot tests' drawn bin: 3 (green) covers 2 (blue book), which covers 1 (the red box, the target).
+STACK = [
+    {"id": 1, "box": (20, 20, 70, 60), "depth": 0.9, "colour": "red", "category": "box"},
+    {"id": 2, "box": (35, 10, 85, 50), "depth": 0.8, "colour": "blue", "category": "book"},
+    {"id": 3, "box": (60, 30, 95, 75), "depth": 0.7, "colour": "green", "category": "box"},
+]
+
+
+def stack_scenario():
+    """The scenario of :data:`STACK`: grasp the red box, Medium, 2 removals."""
+    from unograsp.robot.loop import Scenario
+
+    return Scenario("stack", "none", 1, "grasp the red box", "Medium", 2, 2, 3)
+
+
+class Fixed:
+    """A reasoner that always says the same text."""
+
+    name = "fixed"
+    inputs = frozenset()
+
+    def __init__(self, text):
+        self.text = text
+
+    def reason(self, requests):
+        return [self.text] * len(requests)
+
+
 def shared_data_dir() -> Path:
     """The MetaGraspNet annotation files: $UNOGRASP_SHARED_DATA, else shared/ beside the checkout."""
     override = os.environ.get("UNOGRASP_SHARED_DATA")

@@ -9,32 +9,15 @@ import json
 
 import pytest
 
+from support import STACK, Fixed, stack_scenario
 from unograsp import reasoners
 from unograsp.robot.fake import FakeRobot
-from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog, validate
+from unograsp.robot.loop import Contestant, Episode, StepLog, validate
 from unograsp.robot.observe import Truth
 from unograsp.robot.results import aggregate, bootstrap_average, mcnemar, wilson
 
 # A on B on the target: 3 (green) covers 2 (blue book), which covers 1 (the red box, the target).
-STACK = [
-    {"id": 1, "box": (20, 20, 70, 60), "depth": 0.9, "colour": "red", "category": "box"},
-    {"id": 2, "box": (35, 10, 85, 50), "depth": 0.8, "colour": "blue", "category": "book"},
-    {"id": 3, "box": (60, 30, 95, 75), "depth": 0.7, "colour": "green", "category": "box"},
-]
-SCENARIO = Scenario("stack", "none", 1, "grasp the red box", "Medium", 2, 2, 3)
-
-
-class Fixed:
-    """A reasoner that always says the same text."""
-
-    name = "fixed"
-    inputs = frozenset()
-
-    def __init__(self, text):
-        self.text = text
-
-    def reason(self, requests):
-        return [self.text] * len(requests)
+SCENARIO = stack_scenario()
 
 
 class Broken:

@@ -9,19 +9,15 @@ object ids correctly, and a whole episode runs under a perception model.
 import numpy as np
 import pytest
 
+from support import STACK, stack_scenario
 from unograsp import reasoners
 from unograsp.robot.fake import FakeRobot
 from unograsp.robot.interface import Observation
-from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
+from unograsp.robot.loop import Contestant, Episode, StepLog
 from unograsp.robot.perceived import (PerceivedObservation, PerceivedRobot, object_ids, step_bench,
                                       target_segment, wrap)
 
-STACK = [
-    {"id": 1, "box": (20, 20, 70, 60), "depth": 0.9, "colour": "red", "category": "box"},
-    {"id": 2, "box": (35, 10, 85, 50), "depth": 0.8, "colour": "blue", "category": "book"},
-    {"id": 3, "box": (60, 30, 95, 75), "depth": 0.7, "colour": "green", "category": "box"},
-]
-SCENARIO = Scenario("stack", "none", 1, "grasp the red box", "Medium", 2, 2, 3)
+SCENARIO = stack_scenario()
 
 
 class Reads:

@@ -13,20 +13,15 @@ import textwrap
 
 import pytest
 
-from support import gl_problem
+from support import STACK, Fixed, gl_problem, stack_scenario
 from unograsp import reasoners
 from unograsp.robot import truths
 from unograsp.robot.fake import FakeRobot
-from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
+from unograsp.robot.loop import Contestant, Episode, StepLog
 from unograsp.robot.step import StepAnswers
 
 # In the image 3 covers 2 and 1, and 2 covers 1 (the target): image tops [3].
-STACK = [
-    {"id": 1, "box": (20, 20, 70, 60), "depth": 0.9, "colour": "red", "category": "box"},
-    {"id": 2, "box": (35, 10, 85, 50), "depth": 0.8, "colour": "blue", "category": "book"},
-    {"id": 3, "box": (60, 30, 95, 75), "depth": 0.7, "colour": "green", "category": "box"},
-]
-SCENARIO = Scenario("stack", "none", 1, "grasp the red box", "Medium", 2, 2, 3)
+SCENARIO = stack_scenario()
 # Taking 1 out moves 2 (it rests on 1); 3 only hides a corner of both and moves nothing: extraction tops [2].
 MOVES = {1: {2: 40.0}}
 # 2 and 3 wedge each other: each one's extraction moves the other (3's the least, 20 mm).
@@ -36,17 +31,6 @@ MUTUAL = {1: {2: 40.0}, 2: {3: 30.0}, 3: {2: 20.0}}
 def oracle(name="oracle"):
     answers = StepAnswers(getattr(reasoners.factory(name), "answers_from", "truth"))
     return Contestant(name, lambda a: reasoners.make(name, {"answers": a}), answers)
-
-
-class Fixed:
-    name = "fixed"
-    inputs = frozenset()
-
-    def __init__(self, text):
-        self.text = text
-
-    def reason(self, requests):
-        return [self.text] * len(requests)
 
 
 def fixed(name, ids):

@@ -55,7 +55,7 @@ MODEL_CASES = [
     ("depth-short", "trees.depth 1 for trees 5 deep (answers from inner nodes)", "deep"),
     ("threshold-nan", "a NaN threshold", "trees.threshold"),
     ("rate-inf", "rate Infinity", "trees.rate"),
-    ("cal-nan", "a NaN in the edge calibration", "edge_calibration.y"),
+    ("cal-nan", "a NaN in the edge calibration", "edge_calibration."),
     ("cal-falls", "an answer calibration that falls", "must rise"),
     ("other-7", "other_probability 7", "other_probability"),
     ("ask-nan", "ask_below NaN", "ask_below"),
@@ -494,7 +494,9 @@ def _hostile_models(d: Path) -> None:
         "depth-short": lambda m: t(m).update(depth=1),
         "threshold-nan": lambda m: t(m)["threshold"][0].__setitem__(0, float("nan")),
         "rate-inf": lambda m: t(m).update(rate=float("inf")),
-        "cal-nan": lambda m: m["edge_calibration"]["y"].__setitem__(0, float("nan")),
+        # a NaN where the calibration keeps its numbers: a breakpoint (isotonic) or the slope (platt)
+        "cal-nan": lambda m: (m["edge_calibration"]["y"].__setitem__(0, float("nan"))
+                              if m["edge_calibration"].get("y") else m["edge_calibration"].update(a=float("nan"))),
         "cal-falls": lambda m: m["answer_calibration"].update(y=m["answer_calibration"]["y"][::-1]),
         "other-7": lambda m: m.update(other_probability=7),
         "ask-nan": lambda m: m.update(ask_below=float("nan")),

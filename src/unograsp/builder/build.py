@@ -356,7 +356,7 @@ def command_for(cfg: BuildConfig) -> list[str]:
     return cmd
 
 
-#: Marks a folder a build is writing; gone once build_config.json (the mark of a whole build) is there.
+#: Marks a folder a build is writing; removed last, after build_config.json and the export are written.
 #: A build stopped half-way (a signal, a full disk) leaves it, so the same command can start over.
 PARTIAL_MARK = ".unograsp-build-partial"
 
@@ -414,12 +414,11 @@ def _build(cfg: BuildConfig, console, out: Path) -> dict[str, Any]:
     config = {"format": BUILD_FORMAT, "config": asdict(cfg), "versions": versions(VERSIONED),
               "command": command_for(cfg),
               "summary": done["summary"]}
+    write_json(out / "build_config.json", config)  # before the export, which reads it (the scenes' folder)
     if cfg.hf_export:
         from unograsp.builder import export
 
-        write_json(out / "build_config.json", config)  # the export reads it (the scenes' folder)
         done["hf_export"] = str(export.export(out))
-    write_json(out / "build_config.json", config)
     (out / PARTIAL_MARK).unlink(missing_ok=True)  # last: a build stopped before this is a partial one
     return done
 

@@ -119,10 +119,6 @@ def _gt_graph(row: dict) -> tuple[set[int], set[tuple[int, int]]]:
     return nodes, edges
 
 
-def _confidence(rec: dict) -> float | None:
-    return probability(rec.get("confidence"))  # outside [0, 1] is counted as unusable, never clipped and scored
-
-
 def answer_confidences(gt_rows: Sequence[dict], predictions: Iterable[dict],
                        per_query: Sequence[dict]) -> tuple[list[float], list[float], list[float]]:
     """``(confidences, correct, SR-F1)`` of the scored records that carry a confidence, in record order.
@@ -137,7 +133,7 @@ def answer_confidences(gt_rows: Sequence[dict], predictions: Iterable[dict],
             key = (int(rec["image_id"]), int(rec["query_object"]))
         except (KeyError, TypeError, ValueError):
             continue
-        row, q, c = gt.get(key), read.get(key), _confidence(rec) if isinstance(rec, dict) else None
+        row, q, c = gt.get(key), read.get(key), probability(rec.get("confidence")) if isinstance(rec, dict) else None
         if row is None or q is None or c is None:
             continue
         conf.append(c)

@@ -403,6 +403,19 @@ CASES = [
     Case("infer --follow-links, a record image ../../../../etc/passwd",
          ("infer", "--bench", "{d}/bench-up", "--setting", "som", "--no-progress", "--follow-links",
           "--out", "{d}/p-up2.jsonl"), err_has="leads outside", absent="{d}/p-up2.jsonl"),
+    # visualize reads the scene's files through scene.json: a scene with a link out is skipped, counted (exit 1)
+    # and named with the flag that trusts it
+    Case("visualize scenes whose rgb file is a link", ("visualize", "--scenes", "{d}/g-link", "--out", "{d}/v-link"),
+         code=1, one_line=False, err_has="--follow-links"),
+    Case("visualize --follow-links on scenes whose rgb file is a link",
+         ("visualize", "--scenes", "{d}/g-link", "--out", "{d}/v-link2", "--n", "1", "--follow-links"),
+         code=0, one_line=False),
+    # a config that cannot be read is named as unreadable, not as missing
+    Case("report --pred whose config is not JSON", ("report", "--bench", "{d}/bench", "--pred", "{d}/pcfg/preds.jsonl",
+                                                    "--out", "{d}/rep-cfg"), err_has="preds.config.json unreadable"),
+    Case("report --pred with no config and no setting in its name",
+         ("report", "--bench", "{d}/bench", "--pred", "{d}/pcfg-none/preds.jsonl", "--out", "{d}/rep-cfg2"),
+         err_has="no preds.config.json"),
     # --- item 11: predictions of the other setting are named, not scored 0
     Case("eval SoM predictions with --setting nlp", ("eval", "--gt", "{d}/bench/test_GT.json", "--pred",
                                                      "{d}/p-som.jsonl", "--setting", "nlp"), err_has="--setting som"),
@@ -578,6 +591,11 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     # generated scenes 0-1 (seed 0) for a --start 2 run of another seed
     _cli_ok("generate", "--out", str(d / "g-made"), "--scenes", "2", "--size", "64x64", "--objects", "2-3",
             "--views", "top", "--quiet")
+    shutil.copytree(d / "g-made", d / "g-link")
+    rgb = sorted((d / "g-link").glob("scene_*/*rgb*.png"))[0]  # one view's colour image, moved out and linked
+    (d / "elsewhere-rgb").mkdir()
+    shutil.move(rgb, d / "elsewhere-rgb" / rgb.name)
+    rgb.symlink_to(d / "elsewhere-rgb" / rgb.name)
     # robot scenes, a good suite, and suites that are wrong in one way each
     _cli_ok("generate", "--out", str(d / "rscenes"), "--scenes", "2", "--seed", "2", "--robot-ready", "--assets",
             "primitives", "--size", "240x180", "--objects", "8-10", "--views", "top", "--quiet")
@@ -697,6 +715,11 @@ def _issue17_fixtures(d: Path, bench: Path) -> None:
     (d / "elsewhere").mkdir()
     shutil.move(d / "bench-link" / "images_som", d / "elsewhere" / "images_som")
     (d / "bench-link" / "images_som").symlink_to(d / "elsewhere" / "images_som")
+    for folder, config in (("pcfg", "{not json"), ("pcfg-none", None)):
+        (d / folder).mkdir()
+        shutil.copy(d / "p-som.jsonl", d / folder / "preds.jsonl")  # no "_som" in the name: the config must tell
+        if config is not None:
+            (d / folder / "preds.config.json").write_text(config)
     (d / "r-badcfg").mkdir()
     (d / "r-badcfg" / "run_config.json").write_text("{garbage")
     (d / "r-badres").mkdir()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from unograsp.commands import _links_flag as links_flag
 from unograsp.errors import UsageError
 
 
@@ -18,6 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n", type=int, default=3, help="how many scenes to show, the first by name (default 3)")
     p.add_argument("--object", type=int, default=None,
                    help="object id for the amodal image (default: the most hidden object that still shows)")
+    links_flag.add_argument(p, "--scenes")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -26,6 +28,7 @@ def run(args: argparse.Namespace) -> int:
     from unograsp.sources.synthetic.visualize import save_examples
 
     root = check_folder(args.scenes, "--scenes")
+    links_flag.apply(args, root)
     if args.n < 1:
         raise UsageError(f"--n {args.n}: must be at least 1")
     dirs = iter_scene_dirs(root)

@@ -63,29 +63,31 @@ class Run:
 
 # ----------------------------------------------------------------- inputs
 
-def _config(pred: Path) -> dict[str, Any]:
+def _config(pred: Path) -> tuple[dict[str, Any], str]:
+    """PRED.config.json as a dict, and what to say of it when it cannot tell the setting."""
     from unograsp.infer import config_path
-
-    path = config_path(pred)
     from unograsp.runs import load_json
 
+    path = config_path(pred)
+    if not path.exists():
+        return {}, f"no {path.name}"
     try:
-        data = load_json(path)
-    except UsageError:  # no config, or an unreadable one: the flags and the file name decide
-        return {}
-    return data if isinstance(data, dict) else {}
+        data = load_json(path, f"{path.name} unreadable")
+    except UsageError as e:  # an unreadable config: the flags and the file name decide, and the error says why
+        return {}, str(e)
+    return (data, f"{path.name} names no setting") if isinstance(data, dict) else ({}, f"{path.name} is not an object")
 
 
 def describe(pred: Path, setting: str | None, split: str | None) -> Run:
     """Label, setting and split of a prediction file: flags first, then its config, then its name."""
     if not pred.is_file():
         raise UsageError(f"--pred {pred}: no such file")
-    cfg = _config(pred)
+    cfg, why = _config(pred)
     ident = cfg.get("identity", {}) if isinstance(cfg.get("identity"), dict) else {}
     name = pred.name.lower()
     setting = setting or ident.get("setting") or ("nlp" if "_nlp" in name else "som" if "_som" in name else None)
     if setting not in ("som", "nlp"):
-        raise UsageError(f"--pred {pred}: cannot tell its setting (no PRED.config.json); pass --setting som|nlp")
+        raise UsageError(f"--pred {pred}: cannot tell its setting ({why}); pass --setting som|nlp")
     label = str(ident.get("reasoner") or pred.stem)
     if ident.get("model"):
         label += f" ({Path(str(ident['model'])).name})"

@@ -1,8 +1,9 @@
 """One colour scheme for every drawn plan (``plan --image``, report examples, robot step images), and its legend.
 
 The same thing has the same colour everywhere: the target yellow, the
-objects to remove green, the arrows ("lies on") blue, a predicted object a
-red cross. Every outline is drawn over a wider dark band, so it stays
+objects to remove green, the arrows blue (each points from an object to
+the one over it: for "A over B" the arrow runs from B to A), a predicted
+object a red cross. Every outline is drawn over a wider dark band, so it stays
 visible on an object of its own colour; every image carries a legend strip
 that names the colours it uses.
 """
@@ -18,7 +19,7 @@ ARROW = (30, 150, 255)
 PREDICTED = (230, 30, 30)
 HALO = (0, 0, 0)
 
-LEGEND = {"target": TARGET, "remove next": REMOVE, "lies on (arrow)": ARROW, "predicted": PREDICTED}
+LEGEND = {"target": TARGET, "remove next": REMOVE, "arrow: to the object over": ARROW, "predicted": PREDICTED}
 
 
 def colour(rgb: tuple[int, int, int], bgr: bool) -> tuple[int, int, int]:

@@ -371,7 +371,7 @@ def render_plan(rgb: np.ndarray, masks: np.ndarray, target: int, remove_next: li
         cv2.rectangle(img, (0, 0), (img.shape[1], 18 * scale), (0, 0, 0), -1)
         cv2.putText(img, title, (4, 13 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale, (255, 255, 255),
                     scale, cv2.LINE_AA)
-    return drawing.with_legend(img, ["target", "remove next", "lies on (arrow)"], bgr=True, scale=scale)
+    return drawing.with_legend(img, ["target", "remove next", "arrow: to the object over"], bgr=True, scale=scale)
 
 
 def draw_plan(rgb: np.ndarray, masks: np.ndarray, plan: dict[str, Any], out: str) -> None:

@@ -52,6 +52,7 @@ class BuildConfig:
     backend: str = "local"
     workers: int = 1
     hf_export: bool = False
+    truth: str = "image"  # what labels the GT: "image" (the masks) or "extraction" (builder/extraction.py)
 
 
 @dataclass
@@ -70,6 +71,8 @@ class ViewResult:
     error: str | None = None  # set on the one result of a unit that could not be read
     cycle: list[int] | None = None  # one cycle of the view's graph, when it has one
     perception: dict | None = None  # {"perception": name[, "segments": {...}]} of an observed view
+    agreement: Counter | None = None  # --truth extraction: the view's image/extraction agreement counts
+    extraction: dict | None = None  # --truth extraction, on a scene's first view: its mutual set, probes, seconds
 
 
 def encode_files(view: View, points: dict[int, tuple[int, int]]) -> dict[str, bytes]:
@@ -90,7 +93,7 @@ def encode_files(view: View, points: dict[int, tuple[int, int]]) -> dict[str, by
 
 
 def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str | None = None,
-                 view_id: int | None = None) -> ViewResult:
+                 view_id: int | None = None, truth=None) -> ViewResult:
     """Graph, filters, names and queries of one view.
 
     Args:
@@ -98,6 +101,8 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
             (MetaGraspNet order files), which then has no names or files.
         cfg: the build configuration.
         graph: a given graph (order files) instead of one computed from the masks.
+        truth: the scene's :class:`~unograsp.builder.extraction.SceneTruth` (``--truth extraction``): the
+            view is labelled by its extraction graph, and its agreement with the image graph is counted.
     """
     sid = view.scene_id if view is not None else scene_id
     vid = view.view_id if view is not None else view_id
@@ -106,6 +111,14 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
         full = compute_graph(view, min_edge_ratio=0.0)
         graph = full.filtered(cfg.min_edge_ratio)
         res.counts["edges_dropped"] = len(full.edges) - len(graph.edges)
+    image_graph = graph
+    if truth is not None:  # the labels come from the extraction graph; the image's filters are not its own
+        import numpy as np
+
+        from unograsp.builder.extraction import label_graph
+
+        res.counts.pop("edges_dropped", None)  # no light edge is dropped from it
+        graph, probed = label_graph(image_graph, set(np.unique(view.instance_map).tolist()) - {0}, truth)
     res.counts["edges_kept"] = len(graph.edges)
     res.cycle = graph.find_cycle()
     if res.cycle is not None:
@@ -146,6 +159,10 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
         q = view_queries.query(t)
         res.counts["queries_capped"] += int(q.capped)
         res.queries.append(q)
+    if truth is not None:
+        from unograsp.builder.extraction import agreement
+
+        res.agreement = agreement(image_graph, graph, probed, res.queries)
     if view is not None and cfg.images:
         res.files = encode_files(view, points)
     return res
@@ -176,8 +193,15 @@ def _load_units(cfg: BuildConfig) -> list[tuple[str, Any]]:
             raise UsageError(f"--scenes {root}: no complete native scene folders (scene.json + DONE)")
         for d in dirs:
             _check_scene_files(d)
+        if cfg.truth == "extraction":
+            from unograsp.builder.extraction import check_scenes
+
+            check_scenes(dirs, root)
         return [("native", str(d)) for d in dirs]
     if cfg.source == "metagraspnet":
+        if cfg.truth != "image":
+            raise UsageError(f"--truth {cfg.truth}: MetaGraspNet scenes cannot be rebuilt in the simulator; "
+                             f"the extraction truth needs native scenes made with `generate --robot-ready`")
         from unograsp.sources import metagraspnet
 
         try:
@@ -213,7 +237,15 @@ def _run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
         from unograsp.scene import load_scene
 
         scene = load_scene(arg, with_rgb=cfg.images)
-        return [process_view(v, cfg) for v in scene.views]
+        if cfg.truth != "extraction":
+            return [process_view(v, cfg) for v in scene.views]
+        from unograsp.builder.extraction import SceneTruth
+
+        truth = SceneTruth(arg)  # one state for all the scene's views: each object is probed once
+        out = [process_view(v, cfg, truth=truth) for v in scene.views]
+        if out:
+            out[0].extraction = {"mutual": truth.mutual, "probes": truth.probes, "seconds": truth.seconds}
+        return out
     from unograsp.sources import metagraspnet
 
     mv = metagraspnet.load_view(arg[0], arg[1])
@@ -329,6 +361,9 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
     writer.meta(layout.MAPPING_FILE, {"mapping": mapping})
     writer.meta(layout.CAMERAS_FILE, cameras)
     writer.meta(layout.SPLITS_FILE, {s: split_of[s] for s in layout.SPLITS})
+    truth = _truth_block(results, cfg) if cfg.truth != "image" else None
+    if truth is not None:  # only an extraction bench has the file; an image bench stays as it was
+        writer.meta(TRUTH_FILE, truth)
     if perceived:  # only benches built from observed views have the file (infer's identity reads it)
         writer.meta(layout.PERCEPTION_FILE, {"perception": sorted({p["perception"] for p in perceived.values()}),
                                              "images": perceived})
@@ -340,7 +375,30 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
     # Flagged by name, so a dropped view can be looked at (kept ones too, with --keep-cycles).
     result["cyclic_views"] = [{"scene_id": r.scene_id, "view_id": r.view_id, "cycle": [int(n) for n in r.cycle]}
                               for r in sorted(results, key=lambda r: (r.scene_id, r.view_id)) if r.cycle is not None]
-    return {"summary": result, "stats": all_stats}
+    done = {"summary": result, "stats": all_stats}
+    if truth is not None:
+        result["truth_agreement"] = truth["agreement"]
+        done["probe_seconds"] = sum(r.extraction["seconds"] for r in results if r.extraction is not None)
+    return done
+
+
+#: meta_data file of an extraction bench: which truth labels it, how, and its agreement with the image truth.
+TRUTH_FILE = "truth.json"
+
+
+def _truth_block(results: list[ViewResult], cfg: BuildConfig) -> dict[str, Any]:
+    """meta_data/truth.json of a bench not labelled by the image truth (every view read, kept or not)."""
+    from unograsp.builder import extraction
+    from unograsp.robot.truths import MOVE_MM
+
+    counts: Counter = Counter()
+    for r in results:
+        counts.update(r.agreement or {})
+    firsts = sorted((r for r in results if r.extraction is not None), key=lambda r: r.scene_id)
+    mutual = [{"scene_id": r.scene_id, "objects": [int(i) for i in r.extraction["mutual"]]}
+              for r in firsts if r.extraction["mutual"]]
+    return {"truth": cfg.truth, "executor": extraction.EXECUTOR, "move_mm": MOVE_MM,
+            "agreement": extraction.summarize(counts, mutual, sum(r.extraction["probes"] for r in firsts))}
 
 
 def command_for(cfg: BuildConfig) -> list[str]:
@@ -351,6 +409,8 @@ def command_for(cfg: BuildConfig) -> list[str]:
            "--max-paths", str(cfg.max_paths), "--backend", cfg.backend, "--workers", str(cfg.workers)]
     if cfg.no_occ_test is not None:
         cmd += ["--no-occ-test", str(cfg.no_occ_test)]
+    if cfg.truth != "image":  # named only when not the default, so an image build's files stay as they were
+        cmd += ["--truth", cfg.truth]
     cmd += [flag for flag, on in (("--keep-cycles", cfg.keep_cycles), ("--no-images", not cfg.images),
                                   ("--hf-export", cfg.hf_export)) if on]
     return cmd
@@ -390,7 +450,28 @@ def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
         if (out.is_dir() and any(p.name != LOCK_NAME for p in out.iterdir())
                 and not (out / "build_config.json").is_file() and not (out / PARTIAL_MARK).is_file()):
             raise UsageError(f"--out {out}: folder is not empty and holds no earlier build; choose another")
+        earlier = _earlier_truth(out)
+        if earlier is not None and earlier != cfg.truth:
+            raise UsageError(f"--truth {cfg.truth}: --out {out} holds a build labelled by the {earlier} truth; "
+                             f"build into another folder, or rerun with --truth {earlier}")
         return _build(cfg, console, out)
+
+
+def _earlier_truth(out: Path) -> str | None:
+    """The truth of the build (whole or stopped) in ``out``, or None when there is none or it cannot be read."""
+    import json
+
+    for name, key in (("build_config.json", "config"), (PARTIAL_MARK, None)):
+        p = out / name
+        if not p.is_file():
+            continue
+        try:
+            d = json.loads(p.read_text(encoding="utf-8"))
+            d = d[key] if key else d
+            return str(d.get("truth", "image"))  # builds from before the choice are image builds
+        except (OSError, ValueError, TypeError, KeyError, AttributeError):
+            return None
+    return None
 
 
 def _build(cfg: BuildConfig, console, out: Path) -> dict[str, Any]:
@@ -408,10 +489,17 @@ def _build(cfg: BuildConfig, console, out: Path) -> dict[str, Any]:
     if (out / "build_config.json").is_file() or (out / PARTIAL_MARK).is_file():
         _clear_previous(out)  # an earlier build, or the part of one that was stopped
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / PARTIAL_MARK, {"format": BUILD_FORMAT, "command": command_for(cfg)})
+    mark = {"format": BUILD_FORMAT, "command": command_for(cfg)}
+    settings = asdict(cfg)
+    if cfg.truth == "image":  # the default is left unnamed, so an image build's files stay as they were
+        del settings["truth"]
+    else:
+        mark["truth"] = cfg.truth
+    write_json(out / PARTIAL_MARK, mark)
     done = assemble(results, cfg, out)
     done["seconds"] = round(time.perf_counter() - t0, 3)
-    config = {"format": BUILD_FORMAT, "config": asdict(cfg), "versions": versions(VERSIONED),
+    config = {"format": BUILD_FORMAT, "config": settings,
+              "versions": versions(VERSIONED + (("mujoco",) if cfg.truth != "image" else ())),
               "command": command_for(cfg),
               "summary": done["summary"]}
     write_json(out / "build_config.json", config)  # before the export, which reads it (the scenes' folder)
@@ -434,6 +522,10 @@ def print_summary(done: dict[str, Any], cfg: BuildConfig, console) -> None:
     if s["unreadable"]:
         console.print(f"[bold red]skipped {len(s['unreadable'])} unreadable unit(s)[/], listed in build_config.json; "
                       f"first: {s['unreadable'][0]}")
+    if "truth_agreement" in s:
+        from unograsp.builder.extraction import describe
+
+        console.print(describe(s["truth_agreement"], done.get("probe_seconds", 0.0)), soft_wrap=True, markup=False)
     stats.print_table(done["stats"], console)
     console.print(f"wrote {cfg.out}", soft_wrap=True)
     if done.get("hf_export"):

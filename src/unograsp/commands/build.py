@@ -30,6 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="skip targets whose visible fraction is below this (default 0.05)")
     p.add_argument("--keep-cycles", action="store_true", help="keep cyclic views (their cyclic targets are skipped)")
     p.add_argument("--max-paths", type=int, default=10_000, help="cap on enumerated paths per query")
+    p.add_argument("--truth", default="image", choices=("image", "extraction"),
+                   help="what labels the GT: image (the paper's: amodal overlap, default) or extraction (what the "
+                        "lift executor must clear, probed in the simulator; robot-ready scenes only)")
     p.add_argument("--no-images", action="store_true", help="write text files only (graphs, records, GT)")
     add_backend_argument(p, "where the workers run")
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
@@ -69,6 +72,8 @@ def config_from_args(args: argparse.Namespace):
     writable_folder(args.out, "--out", create=False)
     if args.hf_export:  # found missing only after the whole bench was written, otherwise
         require("datasets", "datasets")
+    if args.truth == "extraction":  # found missing only in the first worker, otherwise
+        require("mujoco", "sim")
     backend = backend_of(args)
     if backend == "ray":
         require("ray", "ray")
@@ -76,7 +81,7 @@ def config_from_args(args: argparse.Namespace):
                        split=ratio, no_occ_test=args.no_occ_test, min_edge_ratio=args.min_edge_ratio,
                        min_visible=args.min_visible, keep_cycles=args.keep_cycles, max_paths=args.max_paths,
                        images=not args.no_images, backend=backend, workers=args.workers,
-                       hf_export=args.hf_export)
+                       hf_export=args.hf_export, truth=args.truth)
 
 
 def run(args: argparse.Namespace) -> int:

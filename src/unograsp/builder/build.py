@@ -101,7 +101,7 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
             (MetaGraspNet order files), which then has no names or files.
         cfg: the build configuration.
         graph: a given graph (order files) instead of one computed from the masks.
-        truth: the scene's :class:`~unograsp.builder.extraction.SceneTruth` (``--truth extraction``): the
+        truth: the scene's :class:`~unograsp.robot.labels.SceneTruth` (``--truth extraction``): the
             view is labelled by its extraction graph, and its agreement with the image graph is counted.
     """
     sid = view.scene_id if view is not None else scene_id
@@ -215,14 +215,15 @@ def _load_units(cfg: BuildConfig) -> list[tuple[str, Any]]:
     raise UsageError(f"--source {cfg.source!r}: expected native or metagraspnet")
 
 
-def run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
+def run_unit(unit: tuple[str, Any], cfg: BuildConfig, scene_truth=None) -> list[ViewResult]:
     """Process one work unit (a native scene, or one MetaGraspNet view).
 
     An unreadable unit gives one result with `error` set, so a broken file costs
-    its own views only and is counted and reported, not a whole build.
+    its own views only and is counted and reported, not a whole build. ``scene_truth``: the extraction
+    truth's class (``--truth extraction``; see :func:`build`).
     """
     try:
-        return _run_unit(unit, cfg)
+        return _run_unit(unit, cfg, scene_truth)
     except SceneFormatError as exc:
         kind, arg = unit
         where = arg if kind == "native" else f"{arg[0]} view {arg[1]}"
@@ -231,7 +232,7 @@ def run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
         return [ViewResult(name, -1, kept=False, error=msg)]
 
 
-def _run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
+def _run_unit(unit: tuple[str, Any], cfg: BuildConfig, scene_truth=None) -> list[ViewResult]:
     kind, arg = unit
     if kind == "native":
         from unograsp.scene import load_scene
@@ -239,12 +240,11 @@ def _run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
         scene = load_scene(arg, with_rgb=cfg.images)
         if cfg.truth != "extraction":
             return [process_view(v, cfg) for v in scene.views]
-        from unograsp.builder.extraction import SceneTruth
-
-        truth = SceneTruth(arg)  # one state for all the scene's views: each object is probed once
+        truth = scene_truth(arg)  # one state for all the scene's views: each object is probed once
         out = [process_view(v, cfg, truth=truth) for v in scene.views]
         if out:
-            out[0].extraction = {"mutual": truth.mutual, "probes": truth.probes, "seconds": truth.seconds}
+            out[0].extraction = {"mutual": truth.mutual, "probes": truth.probes, "seconds": truth.seconds,
+                                 "executor": truth.executor, "move_mm": truth.move_mm}
         return out
     from unograsp.sources import metagraspnet
 
@@ -256,7 +256,7 @@ def _run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
     return [process_view(mv.view, cfg, graph=graph, scene_id=mv.scene_id, view_id=mv.view_id)]
 
 
-def _run_all(units, cfg: BuildConfig, progress) -> list[ViewResult]:
+def _run_all(units, cfg: BuildConfig, progress, scene_truth=None) -> list[ViewResult]:
     """Every unit's results, in unit order whatever order the workers finish in (so the build's bytes are)."""
     from unograsp.workers import run_units
 
@@ -266,13 +266,13 @@ def _run_all(units, cfg: BuildConfig, progress) -> list[ViewResult]:
         out[numbered[0]] = results
         progress()
 
-    run_units(partial(_run_numbered, cfg=cfg), enumerate(units), backend=cfg.backend, workers=cfg.workers,
+    run_units(partial(_run_numbered, cfg=cfg, scene_truth=scene_truth), enumerate(units), backend=cfg.backend, workers=cfg.workers,
               on_result=collect, on_crash=_crashed)
     return [r for results in out for r in results]
 
 
-def _run_numbered(numbered: tuple[int, tuple[str, Any]], cfg: BuildConfig) -> list[ViewResult]:
-    return run_unit(numbered[1], cfg)
+def _run_numbered(numbered: tuple[int, tuple[str, Any]], cfg: BuildConfig, scene_truth=None) -> list[ViewResult]:
+    return run_unit(numbered[1], cfg, scene_truth)
 
 
 def _crashed(numbered: tuple[int, tuple[str, Any]]) -> list[ViewResult]:
@@ -389,7 +389,6 @@ TRUTH_FILE = "truth.json"
 def _truth_block(results: list[ViewResult], cfg: BuildConfig) -> dict[str, Any]:
     """meta_data/truth.json of a bench not labelled by the image truth (every view read, kept or not)."""
     from unograsp.builder import extraction
-    from unograsp.robot.truths import MOVE_MM
 
     counts: Counter = Counter()
     for r in results:
@@ -397,7 +396,8 @@ def _truth_block(results: list[ViewResult], cfg: BuildConfig) -> dict[str, Any]:
     firsts = sorted((r for r in results if r.extraction is not None), key=lambda r: r.scene_id)
     mutual = [{"scene_id": r.scene_id, "objects": [int(i) for i in r.extraction["mutual"]]}
               for r in firsts if r.extraction["mutual"]]
-    return {"truth": cfg.truth, "executor": extraction.EXECUTOR, "move_mm": MOVE_MM,
+    how = next((r.extraction for r in firsts), {})
+    return {"truth": cfg.truth, "executor": how.get("executor"), "move_mm": how.get("move_mm"),
             "agreement": extraction.summarize(counts, mutual, sum(r.extraction["probes"] for r in firsts))}
 
 
@@ -433,12 +433,21 @@ def _clear_previous(out: Path) -> None:
             p.unlink()
 
 
-def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
-    """Build a benchmark; returns {'summary', 'stats', 'seconds'}.
+def build(cfg: BuildConfig, console=None, scene_truth=None) -> dict[str, Any]:
+    """Build a benchmark; returns {'summary', 'stats', 'seconds'} (and 'probe_seconds' under the extraction truth).
+
+    Args:
+        scene_truth: with ``cfg.truth == "extraction"``, the class that gives a scene folder's extraction
+            truth, :class:`unograsp.robot.labels.SceneTruth` (passed in: the builder imports nothing of the
+            robot, which reads the builder's rules).
 
     Raises:
-        UsageError: bad scenes folder, style or output folder.
+        UsageError: bad scenes folder, style, truth or output folder.
     """
+    if cfg.truth not in ("image", "extraction"):
+        raise UsageError(f"--truth {cfg.truth!r}: expected image or extraction")
+    if cfg.truth == "extraction" and scene_truth is None:
+        raise ValueError("build(cfg) with truth 'extraction' needs scene_truth=unograsp.robot.labels.SceneTruth")
     if cfg.style not in STYLES:
         raise UsageError(f"--style {cfg.style!r}: expected one of {', '.join(STYLES)}")
     from unograsp.runs import LOCK_NAME, OutputLock
@@ -454,7 +463,7 @@ def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
         if earlier is not None and earlier != cfg.truth:
             raise UsageError(f"--truth {cfg.truth}: --out {out} holds a build labelled by the {earlier} truth; "
                              f"build into another folder, or rerun with --truth {earlier}")
-        return _build(cfg, console, out)
+        return _build(cfg, console, out, scene_truth)
 
 
 def _earlier_truth(out: Path) -> str | None:
@@ -474,7 +483,7 @@ def _earlier_truth(out: Path) -> str | None:
     return None
 
 
-def _build(cfg: BuildConfig, console, out: Path) -> dict[str, Any]:
+def _build(cfg: BuildConfig, console, out: Path, scene_truth=None) -> dict[str, Any]:
     units = _load_units(cfg)
     t0 = time.perf_counter()
     from unograsp.progress import progress_bar
@@ -482,7 +491,7 @@ def _build(cfg: BuildConfig, console, out: Path) -> dict[str, Any]:
     # A bar on a terminal, a line every few scenes in a log file.
     with progress_bar(len(units), disable=console is None, label="building",
                       stream=getattr(console, "file", None)) as advance:
-        results = _run_all(units, cfg, advance)
+        results = _run_all(units, cfg, advance, scene_truth)
     if results and all(r.error is not None for r in results):
         raise UsageError(f"--scenes {cfg.scenes}: no readable scene ({results[0].error})")
     # An earlier build is replaced only now, so a build that fails above leaves it whole.

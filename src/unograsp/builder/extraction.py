@@ -2,11 +2,13 @@
 
 The image truth (the paper's, the default) labels a view from its amodal
 masks. The extraction truth labels it from what the ``lift`` executor must
-clear: the scene's stored state is rebuilt in the simulator
-(:class:`~unograsp.robot.sim.SimRobot`), and each object is extracted from a
-scratch copy of it by :class:`unograsp.robot.truths.ExtractionState`, the
-very truth ``robot run --truth extraction`` validates its steps by (one
-function: a bench target's level is the robot's first-step level).
+clear: the scene's stored state is rebuilt in the simulator, and each
+object is extracted from a scratch copy of it by the very truth ``robot run
+--truth extraction`` validates its steps by (one function: a bench target's
+level is the robot's first-step level). That is
+:class:`unograsp.robot.labels.SceneTruth`, which ``build``'s command hands
+to :func:`unograsp.builder.build.build` (the builder imports nothing of the
+robot, which reads the builder's own rules).
 
 Which objects are probed: every object visible in the view (so the edge
 table, which ``train learned`` reads as pair labels, is whole for every
@@ -31,7 +33,6 @@ the bench's queries whose level differs under the image truth.
 
 from __future__ import annotations
 
-import time
 from collections import Counter
 from pathlib import Path
 
@@ -39,8 +40,6 @@ from unograsp.errors import UsageError
 from unograsp.obstruction import Edge, ObstructionGraph
 
 TRUTHS = ("image", "extraction")
-#: What labels a bench under the extraction truth (written to build_config.json and meta_data/truth.json).
-EXECUTOR = "lift"
 
 
 def check_scenes(dirs: list[Path], root: Path) -> None:
@@ -65,59 +64,14 @@ def check_scenes(dirs: list[Path], root: Path) -> None:
                          f"rebuilds each scene in the simulator, use --truth image for these")
 
 
-class SceneTruth:
-    """The extraction truth of one scene's stored state, probed when asked and kept for all its views.
-
-    Args:
-        scene_dir: a robot-ready native scene folder.
-
-    Attributes:
-        probes: extractions made so far. seconds: the time they took (building the world included).
-    """
-
-    def __init__(self, scene_dir: str | Path):
-        from unograsp.robot import truths
-        from unograsp.robot.sim import SimRobot
-
-        t = time.perf_counter()
-        self.robot = SimRobot(scene_dir, executor=EXECUTOR)
-        self.present = set(self.robot.present())
-        self.state = truths.ExtractionState(truths.Context(operator=None, obs=None, view=None, target=0,
-                                                           probe=self._probe))
-        self.probes = 0
-        self.seconds = time.perf_counter() - t
-
-    def _probe(self, oid: int):
-        """Extract ``oid`` as the lift executor would and put the bin back exactly (the truth's probe)."""
-        saved = self.robot.save()
-        self.probes += 1
-        try:
-            return self.robot.extract(oid, None, key=("build", oid))
-        finally:
-            self.robot.restore(saved)
-
-    def adjacency(self, oid: int) -> dict[int, list[int]]:
-        """Object -> its direct obstructors, over ``oid`` and everything above it (acyclic)."""
-        t = time.perf_counter()
-        try:
-            return self.state.adjacency(int(oid))
-        finally:
-            self.seconds += time.perf_counter() - t
-
-    @property
-    def mutual(self) -> list[int]:
-        """The objects the mutual-obstruction rule made removable, in the order it chose them."""
-        return list(self.state.mutual)
-
-
-def label_graph(image: ObstructionGraph, visible: set[int], truth: SceneTruth) -> tuple[ObstructionGraph, set[int]]:
+def label_graph(image: ObstructionGraph, visible: set[int], truth) -> tuple[ObstructionGraph, set[int]]:
     """The view's extraction graph (every visible object's extraction, then upward) and the objects it probed
     (those whose obstructors it lists; the others are not known).
 
     Args:
         image: the view's image graph at ``min_edge_ratio`` (its nodes, visible fractions, ratios and points).
         visible: the objects with a visible pixel in the view (the label points').
-        truth: the scene's extraction truth.
+        truth: the scene's extraction truth (:class:`unograsp.robot.labels.SceneTruth`).
     """
     adj: dict[int, list[int]] = {}
     for oid in sorted(visible):

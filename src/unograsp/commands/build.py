@@ -91,5 +91,9 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     console = Console(stderr=True)
-    build.print_summary(build.build(cfg, console=None if args.quiet else console), cfg, console)
+    scene_truth = None
+    if cfg.truth == "extraction":
+        from unograsp.robot.labels import SceneTruth as scene_truth
+    build.print_summary(build.build(cfg, console=None if args.quiet else console, scene_truth=scene_truth),
+                        cfg, console)
     return 0

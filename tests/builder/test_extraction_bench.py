@@ -115,14 +115,18 @@ def test_agreement_is_printed_written_and_matches_the_image_graph(benches):
                 json.loads((bench / "meta_data" / "obs_information.json").read_text())}
 
     image_edges, ext_edges = edges(img), edges(ext)
-    image_summary = json.loads((img / "build_config.json").read_text())["summary"]
+    image_config = json.loads((img / "build_config.json").read_text())
+    image_summary = image_config["summary"]
     assert image_summary["views_out"] == config["summary"]["views_out"], "these scenes have no image cycle"
     assert a["edges_confirmed"] == len(image_edges & ext_edges)
     assert a["edges_confirmed"] + a["extraction_edges_image_misses"] == len(ext_edges)
     # The pictures are the image bench's: only the labels differ.
     for folder in ("images", "images_som", "annotations", "depth"):
-        assert sorted(p.name for p in (ext / folder).iterdir()) == sorted(p.name for p in (img / folder).iterdir())
-    assert not (img / "meta_data" / "truth.json").exists() and "truth" not in json.loads((img / "build_config.json").read_text())["config"]
+        files = sorted(p.name for p in (img / folder).iterdir())
+        assert files and sorted(p.name for p in (ext / folder).iterdir()) == files
+        assert all((ext / folder / f).read_bytes() == (img / folder / f).read_bytes() for f in files)
+    # the image bench (the default) names no truth: its files are those of a build before the choice
+    assert not (img / "meta_data" / "truth.json").exists() and "truth" not in image_config["config"]
 
 
 def test_eval_infer_and_train_learned_run_on_it(benches, tmp_path):

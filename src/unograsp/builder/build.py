@@ -266,8 +266,8 @@ def _run_all(units, cfg: BuildConfig, progress, scene_truth=None) -> list[ViewRe
         out[numbered[0]] = results
         progress()
 
-    run_units(partial(_run_numbered, cfg=cfg, scene_truth=scene_truth), enumerate(units), backend=cfg.backend, workers=cfg.workers,
-              on_result=collect, on_crash=_crashed)
+    run_units(partial(_run_numbered, cfg=cfg, scene_truth=scene_truth), enumerate(units), backend=cfg.backend,
+              workers=cfg.workers, on_result=collect, on_crash=_crashed)
     return [r for results in out for r in results]
 
 
@@ -361,8 +361,11 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
     writer.meta(layout.MAPPING_FILE, {"mapping": mapping})
     writer.meta(layout.CAMERAS_FILE, cameras)
     writer.meta(layout.SPLITS_FILE, {s: split_of[s] for s in layout.SPLITS})
-    truth = _truth_block(results, cfg) if cfg.truth != "image" else None
-    if truth is not None:  # only an extraction bench has the file; an image bench stays as it was
+    truth = None
+    if cfg.truth != "image":  # only an extraction bench has the file; an image bench stays as it was
+        from unograsp.builder.extraction import TRUTH_FILE, truth_block
+
+        truth = truth_block([(r.scene_id, r.agreement, r.extraction) for r in results], cfg.truth)
         writer.meta(TRUTH_FILE, truth)
     if perceived:  # only benches built from observed views have the file (infer's identity reads it)
         writer.meta(layout.PERCEPTION_FILE, {"perception": sorted({p["perception"] for p in perceived.values()}),
@@ -380,25 +383,6 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
         result["truth_agreement"] = truth["agreement"]
         done["probe_seconds"] = sum(r.extraction["seconds"] for r in results if r.extraction is not None)
     return done
-
-
-#: meta_data file of an extraction bench: which truth labels it, how, and its agreement with the image truth.
-TRUTH_FILE = "truth.json"
-
-
-def _truth_block(results: list[ViewResult], cfg: BuildConfig) -> dict[str, Any]:
-    """meta_data/truth.json of a bench not labelled by the image truth (every view read, kept or not)."""
-    from unograsp.builder import extraction
-
-    counts: Counter = Counter()
-    for r in results:
-        counts.update(r.agreement or {})
-    firsts = sorted((r for r in results if r.extraction is not None), key=lambda r: r.scene_id)
-    mutual = [{"scene_id": r.scene_id, "objects": [int(i) for i in r.extraction["mutual"]]}
-              for r in firsts if r.extraction["mutual"]]
-    how = next((r.extraction for r in firsts), {})
-    return {"truth": cfg.truth, "executor": how.get("executor"), "move_mm": how.get("move_mm"),
-            "agreement": extraction.summarize(counts, mutual, sum(r.extraction["probes"] for r in firsts))}
 
 
 def command_for(cfg: BuildConfig) -> list[str]:
@@ -444,8 +428,10 @@ def build(cfg: BuildConfig, console=None, scene_truth=None) -> dict[str, Any]:
     Raises:
         UsageError: bad scenes folder, style, truth or output folder.
     """
-    if cfg.truth not in ("image", "extraction"):
-        raise UsageError(f"--truth {cfg.truth!r}: expected image or extraction")
+    from unograsp.builder.extraction import TRUTHS
+
+    if cfg.truth not in TRUTHS:
+        raise UsageError(f"--truth {cfg.truth!r}: expected one of {', '.join(TRUTHS)}")
     if cfg.truth == "extraction" and scene_truth is None:
         raise ValueError("build(cfg) with truth 'extraction' needs scene_truth=unograsp.robot.labels.SceneTruth")
     if cfg.style not in STYLES:
@@ -459,28 +445,13 @@ def build(cfg: BuildConfig, console=None, scene_truth=None) -> dict[str, Any]:
         if (out.is_dir() and any(p.name != LOCK_NAME for p in out.iterdir())
                 and not (out / "build_config.json").is_file() and not (out / PARTIAL_MARK).is_file()):
             raise UsageError(f"--out {out}: folder is not empty and holds no earlier build; choose another")
-        earlier = _earlier_truth(out)
+        from unograsp.builder.extraction import earlier_truth
+
+        earlier = earlier_truth([(out / "build_config.json", "config"), (out / PARTIAL_MARK, None)])
         if earlier is not None and earlier != cfg.truth:
             raise UsageError(f"--truth {cfg.truth}: --out {out} holds a build labelled by the {earlier} truth; "
                              f"build into another folder, or rerun with --truth {earlier}")
         return _build(cfg, console, out, scene_truth)
-
-
-def _earlier_truth(out: Path) -> str | None:
-    """The truth of the build (whole or stopped) in ``out``, or None when there is none or it cannot be read."""
-    import json
-
-    for name, key in (("build_config.json", "config"), (PARTIAL_MARK, None)):
-        p = out / name
-        if not p.is_file():
-            continue
-        try:
-            d = json.loads(p.read_text(encoding="utf-8"))
-            d = d[key] if key else d
-            return str(d.get("truth", "image"))  # builds from before the choice are image builds
-        except (OSError, ValueError, TypeError, KeyError, AttributeError):
-            return None
-    return None
 
 
 def _build(cfg: BuildConfig, console, out: Path, scene_truth=None) -> dict[str, Any]:

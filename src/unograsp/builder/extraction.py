@@ -40,6 +40,8 @@ from unograsp.errors import UsageError
 from unograsp.obstruction import Edge, ObstructionGraph
 
 TRUTHS = ("image", "extraction")
+#: meta_data file of an extraction bench: which truth labels it, how, and its agreement with the image truth.
+TRUTH_FILE = "truth.json"
 
 
 def check_scenes(dirs: list[Path], root: Path) -> None:
@@ -129,6 +131,36 @@ def summarize(counts: Counter, mutual: list[dict], probes: int) -> dict:
     out["mutual_obstruction"] = mutual
     out["probes"] = int(probes)
     return out
+
+
+def truth_block(views: list[tuple[str, Counter | None, dict | None]], truth: str) -> dict:
+    """meta_data/truth.json: ``views`` holds (scene id, the view's agreement counts, the scene's probe record on
+    its first view or None) for every view read, kept or not."""
+    counts: Counter = Counter()
+    for _, c, _ in views:
+        counts.update(c or {})
+    firsts = sorted(((sid, x) for sid, _, x in views if x is not None), key=lambda v: v[0])
+    mutual = [{"scene_id": sid, "objects": [int(i) for i in x["mutual"]]} for sid, x in firsts if x["mutual"]]
+    how = firsts[0][1] if firsts else {}
+    return {"truth": truth, "executor": how.get("executor"), "move_mm": how.get("move_mm"),
+            "agreement": summarize(counts, mutual, sum(x["probes"] for _, x in firsts))}
+
+
+def earlier_truth(marks: list[tuple[Path, str | None]]) -> str | None:
+    """The truth of an earlier build, from the first of its files that exists (``(path, key of its settings)``:
+    build_config.json, then a stopped build's mark); None when there is none or it cannot be read."""
+    import json
+
+    for path, key in marks:
+        if not path.is_file():
+            continue
+        try:
+            d = json.loads(path.read_text(encoding="utf-8"))
+            d = d[key] if key else d
+            return str(d.get("truth", "image"))  # builds from before the choice are image builds
+        except (OSError, ValueError, TypeError, KeyError, AttributeError):
+            return None
+    return None
 
 
 def describe(a: dict, seconds: float) -> str:

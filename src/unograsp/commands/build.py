@@ -30,7 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="skip targets whose visible fraction is below this (default 0.05)")
     p.add_argument("--keep-cycles", action="store_true", help="keep cyclic views (their cyclic targets are skipped)")
     p.add_argument("--max-paths", type=int, default=10_000, help="cap on enumerated paths per query")
-    p.add_argument("--truth", default="image", choices=("image", "extraction"),
+    from unograsp.builder.extraction import TRUTHS
+
+    p.add_argument("--truth", default="image", choices=TRUTHS,
                    help="what labels the GT: image (the paper's: amodal overlap, default) or extraction (what the "
                         "lift executor must clear, probed in the simulator; robot-ready scenes only)")
     p.add_argument("--no-images", action="store_true", help="write text files only (graphs, records, GT)")

@@ -174,6 +174,8 @@ def _not_ready(scenes, tmp_path):
     "other_truth",
     # an extraction bench rebuilt under the image truth (the default): refused the same way
     "other_truth_back",
+    # a stopped extraction build (its partial mark only) restarted under the image truth
+    "stopped_other_truth",
     # MetaGraspNet scenes cannot be rebuilt in a simulator
     "metagraspnet",
 ])
@@ -192,6 +194,14 @@ def test_refusals_are_one_line_and_exit_2(benches, tmp_path, case):
         out = tmp_path / "b"
         shutil.copytree(ext, out)
         before = (out / "test_GT.json").read_bytes()
+        argv, expect = ["--scenes", str(scenes), "--out", str(out)], "the extraction truth"
+    elif case == "stopped_other_truth":
+        from unograsp.builder.build import PARTIAL_MARK
+
+        out = tmp_path / "b"
+        out.mkdir()
+        (out / PARTIAL_MARK).write_text(json.dumps({"format": "unograsp-bench/1", "command": [],
+                                                    "truth": "extraction"}))
         argv, expect = ["--scenes", str(scenes), "--out", str(out)], "the extraction truth"
     else:
         argv, expect = ["--scenes", str(scenes), "--out", str(tmp_path / "b"), "--source", "metagraspnet",

@@ -5,7 +5,9 @@ spec §1 (light edges dropped, cyclic views dropped, too-hidden targets
 skipped), label points, names, target queries and the encoded image files.
 Then (in the main process): scene-level splits, image ids, VQA records of
 every setting and style, GT, metadata, statistics and the build config.
-Every filter is counted in the build summary.
+Every filter is counted in the build summary. With ``truth="extraction"``
+the labels come from each robot-ready scene's extraction graph instead of
+the masks (:mod:`unograsp.builder.extraction`).
 """
 
 from __future__ import annotations

@@ -3,6 +3,8 @@
 The build itself is :func:`unograsp.builder.build.build`.
 
 Example: unograsp build --scenes scenes/ --out bench/ --seed 0 --style ratio_only
+Labelled by what the robot's lift must clear (robot-ready scenes):
+         unograsp build --scenes robot-scenes/ --out bench/ --truth extraction --workers 2
 """
 
 from __future__ import annotations

@@ -5,7 +5,9 @@ spec §1 (light edges dropped, cyclic views dropped, too-hidden targets
 skipped), label points, names, target queries and the encoded image files.
 Then (in the main process): scene-level splits, image ids, VQA records of
 every setting and style, GT, metadata, statistics and the build config.
-Every filter is counted in the build summary.
+Every filter is counted in the build summary. With ``truth="extraction"``
+the labels come from each robot-ready scene's extraction graph instead of
+the masks (:mod:`unograsp.builder.extraction`).
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ class BuildConfig:
     backend: str = "local"
     workers: int = 1
     hf_export: bool = False
+    truth: str = "image"  # what labels the GT: "image" (the masks) or "extraction" (builder/extraction.py)
 
 
 @dataclass
@@ -70,6 +73,8 @@ class ViewResult:
     error: str | None = None  # set on the one result of a unit that could not be read
     cycle: list[int] | None = None  # one cycle of the view's graph, when it has one
     perception: dict | None = None  # {"perception": name[, "segments": {...}]} of an observed view
+    agreement: Counter | None = None  # --truth extraction: the view's image/extraction agreement counts
+    extraction: dict | None = None  # --truth extraction, on a scene's first view: its mutual set, probes, seconds
 
 
 def encode_files(view: View, points: dict[int, tuple[int, int]]) -> dict[str, bytes]:
@@ -90,7 +95,7 @@ def encode_files(view: View, points: dict[int, tuple[int, int]]) -> dict[str, by
 
 
 def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str | None = None,
-                 view_id: int | None = None) -> ViewResult:
+                 view_id: int | None = None, truth=None) -> ViewResult:
     """Graph, filters, names and queries of one view.
 
     Args:
@@ -98,6 +103,8 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
             (MetaGraspNet order files), which then has no names or files.
         cfg: the build configuration.
         graph: a given graph (order files) instead of one computed from the masks.
+        truth: the scene's :class:`~unograsp.robot.labels.SceneTruth` (``--truth extraction``): the
+            view is labelled by its extraction graph, and its agreement with the image graph is counted.
     """
     sid = view.scene_id if view is not None else scene_id
     vid = view.view_id if view is not None else view_id
@@ -106,6 +113,14 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
         full = compute_graph(view, min_edge_ratio=0.0)
         graph = full.filtered(cfg.min_edge_ratio)
         res.counts["edges_dropped"] = len(full.edges) - len(graph.edges)
+    image_graph = graph
+    if truth is not None:  # the labels come from the extraction graph; the image's filters are not its own
+        import numpy as np
+
+        from unograsp.builder.extraction import label_graph
+
+        res.counts.pop("edges_dropped", None)  # no light edge is dropped from it
+        graph, probed = label_graph(image_graph, set(np.unique(view.instance_map).tolist()) - {0}, truth)
     res.counts["edges_kept"] = len(graph.edges)
     res.cycle = graph.find_cycle()
     if res.cycle is not None:
@@ -146,6 +161,10 @@ def process_view(view: View | None, cfg: BuildConfig, graph=None, scene_id: str 
         q = view_queries.query(t)
         res.counts["queries_capped"] += int(q.capped)
         res.queries.append(q)
+    if truth is not None:
+        from unograsp.builder.extraction import agreement
+
+        res.agreement = agreement(image_graph, graph, probed, res.queries)
     if view is not None and cfg.images:
         res.files = encode_files(view, points)
     return res
@@ -176,8 +195,15 @@ def _load_units(cfg: BuildConfig) -> list[tuple[str, Any]]:
             raise UsageError(f"--scenes {root}: no complete native scene folders (scene.json + DONE)")
         for d in dirs:
             _check_scene_files(d)
+        if cfg.truth == "extraction":
+            from unograsp.builder.extraction import check_scenes
+
+            check_scenes(dirs, root)
         return [("native", str(d)) for d in dirs]
     if cfg.source == "metagraspnet":
+        if cfg.truth != "image":
+            raise UsageError(f"--truth {cfg.truth}: MetaGraspNet scenes cannot be rebuilt in the simulator; "
+                             f"the extraction truth needs native scenes made with `generate --robot-ready`")
         from unograsp.sources import metagraspnet
 
         try:
@@ -191,14 +217,15 @@ def _load_units(cfg: BuildConfig) -> list[tuple[str, Any]]:
     raise UsageError(f"--source {cfg.source!r}: expected native or metagraspnet")
 
 
-def run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
+def run_unit(unit: tuple[str, Any], cfg: BuildConfig, scene_truth=None) -> list[ViewResult]:
     """Process one work unit (a native scene, or one MetaGraspNet view).
 
     An unreadable unit gives one result with `error` set, so a broken file costs
-    its own views only and is counted and reported, not a whole build.
+    its own views only and is counted and reported, not a whole build. ``scene_truth``: the extraction
+    truth's class (``--truth extraction``; see :func:`build`).
     """
     try:
-        return _run_unit(unit, cfg)
+        return _run_unit(unit, cfg, scene_truth)
     except SceneFormatError as exc:
         kind, arg = unit
         where = arg if kind == "native" else f"{arg[0]} view {arg[1]}"
@@ -207,13 +234,20 @@ def run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
         return [ViewResult(name, -1, kept=False, error=msg)]
 
 
-def _run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
+def _run_unit(unit: tuple[str, Any], cfg: BuildConfig, scene_truth=None) -> list[ViewResult]:
     kind, arg = unit
     if kind == "native":
         from unograsp.scene import load_scene
 
         scene = load_scene(arg, with_rgb=cfg.images)
-        return [process_view(v, cfg) for v in scene.views]
+        if cfg.truth != "extraction":
+            return [process_view(v, cfg) for v in scene.views]
+        truth = scene_truth(arg)  # one state for all the scene's views: each object is probed once
+        out = [process_view(v, cfg, truth=truth) for v in scene.views]
+        if out:
+            out[0].extraction = {"mutual": truth.mutual, "probes": truth.probes, "seconds": truth.seconds,
+                                 "executor": truth.executor, "move_mm": truth.move_mm}
+        return out
     from unograsp.sources import metagraspnet
 
     mv = metagraspnet.load_view(arg[0], arg[1])
@@ -224,7 +258,7 @@ def _run_unit(unit: tuple[str, Any], cfg: BuildConfig) -> list[ViewResult]:
     return [process_view(mv.view, cfg, graph=graph, scene_id=mv.scene_id, view_id=mv.view_id)]
 
 
-def _run_all(units, cfg: BuildConfig, progress) -> list[ViewResult]:
+def _run_all(units, cfg: BuildConfig, progress, scene_truth=None) -> list[ViewResult]:
     """Every unit's results, in unit order whatever order the workers finish in (so the build's bytes are)."""
     from unograsp.workers import run_units
 
@@ -234,13 +268,13 @@ def _run_all(units, cfg: BuildConfig, progress) -> list[ViewResult]:
         out[numbered[0]] = results
         progress()
 
-    run_units(partial(_run_numbered, cfg=cfg), enumerate(units), backend=cfg.backend, workers=cfg.workers,
-              on_result=collect, on_crash=_crashed)
+    run_units(partial(_run_numbered, cfg=cfg, scene_truth=scene_truth), enumerate(units), backend=cfg.backend,
+              workers=cfg.workers, on_result=collect, on_crash=_crashed)
     return [r for results in out for r in results]
 
 
-def _run_numbered(numbered: tuple[int, tuple[str, Any]], cfg: BuildConfig) -> list[ViewResult]:
-    return run_unit(numbered[1], cfg)
+def _run_numbered(numbered: tuple[int, tuple[str, Any]], cfg: BuildConfig, scene_truth=None) -> list[ViewResult]:
+    return run_unit(numbered[1], cfg, scene_truth)
 
 
 def _crashed(numbered: tuple[int, tuple[str, Any]]) -> list[ViewResult]:
@@ -329,6 +363,12 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
     writer.meta(layout.MAPPING_FILE, {"mapping": mapping})
     writer.meta(layout.CAMERAS_FILE, cameras)
     writer.meta(layout.SPLITS_FILE, {s: split_of[s] for s in layout.SPLITS})
+    truth = None
+    if cfg.truth != "image":  # only an extraction bench has the file; an image bench stays as it was
+        from unograsp.builder.extraction import TRUTH_FILE, truth_block
+
+        truth = truth_block([(r.scene_id, r.agreement, r.extraction) for r in results], cfg.truth)
+        writer.meta(TRUTH_FILE, truth)
     if perceived:  # only benches built from observed views have the file (infer's identity reads it)
         writer.meta(layout.PERCEPTION_FILE, {"perception": sorted({p["perception"] for p in perceived.values()}),
                                              "images": perceived})
@@ -340,7 +380,11 @@ def assemble(results: list[ViewResult], cfg: BuildConfig, out: Path) -> dict[str
     # Flagged by name, so a dropped view can be looked at (kept ones too, with --keep-cycles).
     result["cyclic_views"] = [{"scene_id": r.scene_id, "view_id": r.view_id, "cycle": [int(n) for n in r.cycle]}
                               for r in sorted(results, key=lambda r: (r.scene_id, r.view_id)) if r.cycle is not None]
-    return {"summary": result, "stats": all_stats}
+    done = {"summary": result, "stats": all_stats}
+    if truth is not None:
+        result["truth_agreement"] = truth["agreement"]
+        done["probe_seconds"] = sum(r.extraction["seconds"] for r in results if r.extraction is not None)
+    return done
 
 
 def command_for(cfg: BuildConfig) -> list[str]:
@@ -351,6 +395,8 @@ def command_for(cfg: BuildConfig) -> list[str]:
            "--max-paths", str(cfg.max_paths), "--backend", cfg.backend, "--workers", str(cfg.workers)]
     if cfg.no_occ_test is not None:
         cmd += ["--no-occ-test", str(cfg.no_occ_test)]
+    if cfg.truth != "image":  # named only when not the default, so an image build's files stay as they were
+        cmd += ["--truth", cfg.truth]
     cmd += [flag for flag, on in (("--keep-cycles", cfg.keep_cycles), ("--no-images", not cfg.images),
                                   ("--hf-export", cfg.hf_export)) if on]
     return cmd
@@ -373,12 +419,23 @@ def _clear_previous(out: Path) -> None:
             p.unlink()
 
 
-def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
-    """Build a benchmark; returns {'summary', 'stats', 'seconds'}.
+def build(cfg: BuildConfig, console=None, scene_truth=None) -> dict[str, Any]:
+    """Build a benchmark; returns {'summary', 'stats', 'seconds'} (and 'probe_seconds' under the extraction truth).
+
+    Args:
+        scene_truth: with ``cfg.truth == "extraction"``, the class that gives a scene folder's extraction
+            truth, :class:`unograsp.robot.labels.SceneTruth` (passed in: the builder imports nothing of the
+            robot, which reads the builder's rules).
 
     Raises:
-        UsageError: bad scenes folder, style or output folder.
+        UsageError: bad scenes folder, style, truth or output folder.
     """
+    from unograsp.builder.extraction import TRUTHS
+
+    if cfg.truth not in TRUTHS:
+        raise UsageError(f"--truth {cfg.truth!r}: expected one of {', '.join(TRUTHS)}")
+    if cfg.truth == "extraction" and scene_truth is None:
+        raise ValueError("build(cfg) with truth 'extraction' needs scene_truth=unograsp.robot.labels.SceneTruth")
     if cfg.style not in STYLES:
         raise UsageError(f"--style {cfg.style!r}: expected one of {', '.join(STYLES)}")
     from unograsp.runs import LOCK_NAME, OutputLock
@@ -390,10 +447,16 @@ def build(cfg: BuildConfig, console=None) -> dict[str, Any]:
         if (out.is_dir() and any(p.name != LOCK_NAME for p in out.iterdir())
                 and not (out / "build_config.json").is_file() and not (out / PARTIAL_MARK).is_file()):
             raise UsageError(f"--out {out}: folder is not empty and holds no earlier build; choose another")
-        return _build(cfg, console, out)
+        from unograsp.builder.extraction import earlier_truth
+
+        earlier = earlier_truth([(out / "build_config.json", "config"), (out / PARTIAL_MARK, None)])
+        if earlier is not None and earlier != cfg.truth:
+            raise UsageError(f"--truth {cfg.truth}: --out {out} holds a build labelled by the {earlier} truth; "
+                             f"build into another folder, or rerun with --truth {earlier}")
+        return _build(cfg, console, out, scene_truth)
 
 
-def _build(cfg: BuildConfig, console, out: Path) -> dict[str, Any]:
+def _build(cfg: BuildConfig, console, out: Path, scene_truth=None) -> dict[str, Any]:
     units = _load_units(cfg)
     t0 = time.perf_counter()
     from unograsp.progress import progress_bar
@@ -401,17 +464,24 @@ def _build(cfg: BuildConfig, console, out: Path) -> dict[str, Any]:
     # A bar on a terminal, a line every few scenes in a log file.
     with progress_bar(len(units), disable=console is None, label="building",
                       stream=getattr(console, "file", None)) as advance:
-        results = _run_all(units, cfg, advance)
+        results = _run_all(units, cfg, advance, scene_truth)
     if results and all(r.error is not None for r in results):
         raise UsageError(f"--scenes {cfg.scenes}: no readable scene ({results[0].error})")
     # An earlier build is replaced only now, so a build that fails above leaves it whole.
     if (out / "build_config.json").is_file() or (out / PARTIAL_MARK).is_file():
         _clear_previous(out)  # an earlier build, or the part of one that was stopped
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / PARTIAL_MARK, {"format": BUILD_FORMAT, "command": command_for(cfg)})
+    mark = {"format": BUILD_FORMAT, "command": command_for(cfg)}
+    settings = asdict(cfg)
+    if cfg.truth == "image":  # the default is left unnamed, so an image build's files stay as they were
+        del settings["truth"]
+    else:
+        mark["truth"] = cfg.truth
+    write_json(out / PARTIAL_MARK, mark)
     done = assemble(results, cfg, out)
     done["seconds"] = round(time.perf_counter() - t0, 3)
-    config = {"format": BUILD_FORMAT, "config": asdict(cfg), "versions": versions(VERSIONED),
+    config = {"format": BUILD_FORMAT, "config": settings,
+              "versions": versions(VERSIONED + (("mujoco",) if cfg.truth != "image" else ())),
               "command": command_for(cfg),
               "summary": done["summary"]}
     write_json(out / "build_config.json", config)  # before the export, which reads it (the scenes' folder)
@@ -434,6 +504,10 @@ def print_summary(done: dict[str, Any], cfg: BuildConfig, console) -> None:
     if s["unreadable"]:
         console.print(f"[bold red]skipped {len(s['unreadable'])} unreadable unit(s)[/], listed in build_config.json; "
                       f"first: {s['unreadable'][0]}")
+    if "truth_agreement" in s:
+        from unograsp.builder.extraction import describe
+
+        console.print(describe(s["truth_agreement"], done.get("probe_seconds", 0.0)), soft_wrap=True, markup=False)
     stats.print_table(done["stats"], console)
     console.print(f"wrote {cfg.out}", soft_wrap=True)
     if done.get("hf_export"):

@@ -3,6 +3,8 @@
 The build itself is :func:`unograsp.builder.build.build`.
 
 Example: unograsp build --scenes scenes/ --out bench/ --seed 0 --style ratio_only
+Labelled by what the robot's lift must clear (robot-ready scenes):
+         unograsp build --scenes robot-scenes/ --out bench/ --truth extraction --workers 2
 """
 
 from __future__ import annotations
@@ -30,6 +32,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="skip targets whose visible fraction is below this (default 0.05)")
     p.add_argument("--keep-cycles", action="store_true", help="keep cyclic views (their cyclic targets are skipped)")
     p.add_argument("--max-paths", type=int, default=10_000, help="cap on enumerated paths per query")
+    from unograsp.builder.extraction import TRUTHS
+
+    p.add_argument("--truth", default="image", choices=TRUTHS,
+                   help="what labels the GT: image (the paper's: amodal overlap, default) or extraction (what the "
+                        "lift executor must clear, probed in the simulator; robot-ready scenes only)")
     p.add_argument("--no-images", action="store_true", help="write text files only (graphs, records, GT)")
     add_backend_argument(p, "where the workers run")
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
@@ -69,6 +76,8 @@ def config_from_args(args: argparse.Namespace):
     writable_folder(args.out, "--out", create=False)
     if args.hf_export:  # found missing only after the whole bench was written, otherwise
         require("datasets", "datasets")
+    if args.truth == "extraction":  # found missing only in the first worker, otherwise
+        require("mujoco", "sim")
     backend = backend_of(args)
     if backend == "ray":
         require("ray", "ray")
@@ -76,7 +85,7 @@ def config_from_args(args: argparse.Namespace):
                        split=ratio, no_occ_test=args.no_occ_test, min_edge_ratio=args.min_edge_ratio,
                        min_visible=args.min_visible, keep_cycles=args.keep_cycles, max_paths=args.max_paths,
                        images=not args.no_images, backend=backend, workers=args.workers,
-                       hf_export=args.hf_export)
+                       hf_export=args.hf_export, truth=args.truth)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -86,5 +95,9 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     console = Console(stderr=True)
-    build.print_summary(build.build(cfg, console=None if args.quiet else console), cfg, console)
+    scene_truth = None
+    if cfg.truth == "extraction":
+        from unograsp.robot.labels import SceneTruth as scene_truth
+    build.print_summary(build.build(cfg, console=None if args.quiet else console, scene_truth=scene_truth),
+                        cfg, console)
     return 0

@@ -207,6 +207,39 @@ def test_ragged_changes_only_boundary_pixels(name, changed_lo, changed_hi):
     assert is_identity(mapping)
 
 
+@pytest.mark.parametrize("name", [
+    "ideal",       # ids renumbered, pixels untouched
+    "realistic",   # after merges, splits, misses and bleeding: the mapping says what each new id stands for
+])
+def test_relabelled_ids_are_fresh_and_map_back_to_the_same_segmentation(name):
+    view = _touching_view(((200, 40, 40),) * 3)  # 1 and 2 may merge
+    fractions = {1: 1.0, 2: 1.0, 3: 1.0}
+    for seed in range(20):
+        plain, pmap = S.degrade_instances(name, view.instance_map, view.rgb, view.depth, seed, fractions)
+        seg, mapping = S.degrade_instances(name, view.instance_map, view.rgb, view.depth, seed, fractions,
+                                           relabel=True)
+        assert set(mapping) == set(np.unique(seg).tolist()) - {0}
+        assert min(mapping) > 3                                  # no segment id is any object's id
+        # The same pixels, each segment standing for the object its unrelabelled segment stands for.
+        back = np.zeros_like(seg)
+        for s, ids in mapping.items():
+            back[seg == s] = S.stands_for(s, mapping)
+        plain_back = np.zeros_like(plain)
+        for s in pmap:
+            plain_back[plain == s] = S.stands_for(s, pmap)
+        assert np.array_equal(back, plain_back)
+        assert sorted(sorted(ids) for ids in mapping.values()) == sorted(sorted(ids) for ids in pmap.values())
+
+
+def test_relabelled_ids_change_with_the_seed_and_repeat_with_it():
+    view = _touching_view(((200, 40, 40), (40, 200, 40), (40, 40, 200)))
+    draws = [S.degrade_instances("realistic", view.instance_map, view.rgb, view.depth, seed, relabel=True)[1]
+             for seed in (5, 5, 6, 7)]
+    assert draws[0] == draws[1]                                   # the same frame key: the same ids
+    own = [{S.stands_for(s, m): s for s in m} for m in draws]
+    assert len({tuple(sorted(o.items())) for o in own}) > 1       # other keys: other ids for the same objects
+
+
 # ------------------------------------------------------------------ repeatability and the spec
 
 def test_same_seed_same_bytes_and_seeds_from_keys():

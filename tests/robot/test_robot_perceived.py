@@ -108,3 +108,55 @@ def test_an_episode_runs_under_a_perception_model(tmp_path, perception):
     # The oracle answers from the operator's graph in object ids: still right under degraded perception.
     assert res["oracle"].success
     assert reader.seen and all((r.depth == 0).any() or perception.startswith("ideal") for r in reader.seen)
+
+
+class PointsAt:
+    """A reasoner that answers, at its k-th request, the segment under the k-th pixel (x, y) of its own frame."""
+
+    name = "points"
+    inputs = frozenset({"instance_map"})
+
+    def __init__(self, points):
+        self.points, self.seen = points, []
+
+    def reason(self, requests):
+        out = []
+        for r in requests:
+            x, y = self.points[min(len(self.seen), len(self.points) - 1)]
+            self.seen.append(r)
+            out.append(f"<answer>[{int(r.instance_map[y, x])}]</answer>")
+        return out
+
+
+def test_ids_change_between_steps_and_answers_in_each_steps_ids_are_judged_right(tmp_path):
+    # The realistic segmenter numbers every frame afresh. Pixels inside 3 (the top at step 0), inside 2 (the
+    # top once 3 is out) and inside the target 1 (free at the last step), away from every boundary.
+    robot = PerceivedRobot(FakeRobot(STACK), "realistic", key="stack")
+    reader = PointsAt([(88, 68), (45, 15), (25, 55)])
+    oracle = Contestant("oracle", lambda answers: reasoners.make("oracle", {"answers": answers}))
+    ep = Episode(robot, SCENARIO, [Contestant("points", lambda answers: reader), oracle],
+                 StepLog(tmp_path / "log.jsonl"))
+    res = ep.run_paper()
+    assert res["points"].success and res["points"].valid_steps == 3
+    assert res["oracle"].success  # the oracle's answers come in the step's segment ids too
+    target_ids = [int(r.instance_map[55, 25]) for r in reader.seen]
+    assert all(int(i) > 3 for r in reader.seen for i in np.unique(r.instance_map) if i)  # no object's id
+    assert len(set(target_ids)) > 1                              # the target's id changed between steps
+    assert [r.query_object for r in reader.seen] == target_ids   # each question names the target's segment
+    rows = [row for row in ep.log.rows.values() if row["reasoner"] == "points"]
+    assert sorted(row["predicted"] for row in rows) == [[1], [2], [3]]  # judged in object ids
+
+
+@pytest.mark.parametrize("segments,inst,expect,named", [
+    ({7: (2,), 9: (1, 3)}, [[7, 9, 0]], [[2, 1, 0]], {2, 1}),   # relabelled: each segment as the object it stands for
+    ({1: (1,), 5: (1,)}, [[1, 5]], [[1, 1]], {1}),             # a split part joins its object
+    ({1: (1,), 2: (2,)}, [[1, 2]], [[1, 2]], {1, 2}),          # identity: the frame itself
+])
+def test_the_executor_reads_the_frame_in_object_ids(segments, inst, expect, named):
+    from unograsp.robot.perceived import in_object_ids
+
+    obs = PerceivedObservation(rgb=None, depth=None, instance_map=np.asarray(inst), intrinsics={},
+                               segments=segments, words={s: ("box", None, None) for s in segments})
+    out = in_object_ids(obs)
+    assert np.array_equal(out.instance_map, expect)
+    assert set(out.words) == named  # the words too are the objects'

@@ -12,11 +12,12 @@ from unograsp import drawing  # the one colour scheme of drawn plans (imports nu
 
 def step_image(obs, predicted: list[int], tr, target: int, title: str) -> np.ndarray:
     """RGB image: true tops outlined green, the target outlined yellow, predicted objects marked red."""
+    from unograsp.robot.perceived import in_object_ids
     from unograsp.unobench.marks import label_points
 
     # In unograsp.drawing's scheme, with its legend; outlines over a dark band, the crosses too.
     img = np.ascontiguousarray(obs.rgb, dtype=np.uint8).copy()
-    inst = obs.instance_map
+    inst = in_object_ids(obs).instance_map  # the ids drawn are objects' (a segmenter's own ids mapped back)
     for ids, rgb in ((tr.tops, drawing.REMOVE), ((target,), drawing.TARGET)):
         for i in ids:
             drawing.outline(img, inst == i, rgb, 2, bgr=False)

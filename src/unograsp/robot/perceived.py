@@ -12,6 +12,12 @@ The reasoner's request is built only from the observation
 that holds the target object (:func:`target_segment`), and the segment ids
 of its answer are mapped back to object ids (:func:`object_ids`) before the
 operator judges it.
+
+Segmenters of :data:`unograsp.sim.segmenter.RELABELLED` (``realistic``)
+number the segments afresh at every frame, as a model does: the ids of one
+step say nothing about the next. The frame's mapping (``segments``) is what
+the operator keeps: the truth, the judging and the executor work in object
+ids, and the oracle answers in the step's segment ids like any reasoner.
 """
 
 from __future__ import annotations
@@ -24,7 +30,9 @@ from typing import Any
 import numpy as np
 
 from unograsp.robot.interface import Observation
+from unograsp.robot.step import IMAGE_ID, StepBench
 from unograsp.scene import Intrinsics, ObjectInstance, View
+from unograsp.sim.segmenter import stands_for
 
 
 @dataclass
@@ -71,17 +79,28 @@ class PerceivedRobot:
     def observe(self) -> PerceivedObservation:
         """The wrapped robot's frame, as the modelled camera and segmenter give it."""
         from unograsp.sim.perception import degrade_view, perception_seed
+        from unograsp.sim.segmenter import RELABELLED
 
         obs = self.robot.observe()
         ideal = View(scene_id=self.key, view_id=0, instance_map=np.asarray(obs.instance_map), rgb=obs.rgb,
                      depth=obs.depth, intrinsics=Intrinsics.from_dict(obs.intrinsics),
                      objects=obs.view.objects if obs.view is not None else {})
         seed = perception_seed(self.key, frame_digest(obs))
-        seen, mapping = degrade_view(ideal, self.perception, seed)
-        words = {s: obs.words[_own(s, mapping)] for s in mapping if _own(s, mapping) in obs.words}
+        seen, mapping = degrade_view(ideal, self.perception, seed,
+                                     relabel=self.perception.segmenter in RELABELLED)
+        words = {s: obs.words[stands_for(s, mapping)] for s in mapping if stands_for(s, mapping) in obs.words}
         return PerceivedObservation(rgb=obs.rgb, depth=seen.depth, instance_map=seen.instance_map,
                                     intrinsics=dict(obs.intrinsics), camera_pose=obs.camera_pose, words=words,
                                     view=obs.view, segments=mapping, perception=self.perception.name)
+
+    def execute(self, object_id: int, observation: Observation, key: tuple = ()) -> Any:
+        """The wrapped robot's execution of an object, its grasp sampler reading the frame in object ids."""
+        return self.robot.execute(object_id, in_object_ids(observation), key=key)
+
+    def extract(self, object_id: int, observation: Observation, key: tuple = ()) -> Any:
+        """The wrapped robot's extraction probe (its execution when it has none), in object ids."""
+        extract = getattr(self.robot, "extract", None) or self.robot.execute
+        return extract(object_id, in_object_ids(observation), key=key)
 
 
 def frame_digest(obs: Observation) -> str:
@@ -102,10 +121,21 @@ def wrap(robot: Any, perception: str, key: str) -> Any:
     return robot if p.is_ideal else PerceivedRobot(robot, p, key)
 
 
-def _own(segment: int, mapping: dict[int, tuple[int, ...]]) -> int:
-    """The object a segment stands for: its own id when it covers that object, else its one object."""
-    ids = mapping.get(segment, (segment,))
-    return segment if segment in ids else ids[0]
+def in_object_ids(obs: Observation) -> Observation:
+    """The frame with each segment's pixels under the id of the object it stands for (what an executor
+    handed an object id reads: the segmenter's mask of that object); a frame without a mapping as it is."""
+    import dataclasses
+
+    segments = getattr(obs, "segments", None)
+    if not segments or all(stands_for(s, segments) == s for s in segments):
+        return obs
+    seg = np.asarray(obs.instance_map)
+    lut = np.zeros(max(segments) + 1, dtype=np.int64)
+    for s in segments:
+        lut[s] = stands_for(s, segments)
+    inst = np.where((seg > 0) & (seg < lut.size), lut[np.clip(seg, 0, lut.size - 1)], 0).astype(np.int32)
+    words = {stands_for(s, segments): w for s, w in obs.words.items() if s in segments}
+    return dataclasses.replace(obs, instance_map=inst, words=words)
 
 
 def reasoner_view(obs: Observation, scene_id: str = "robot", view_id: int = 0) -> View:
@@ -124,19 +154,21 @@ def reasoner_view(obs: Observation, scene_id: str = "robot", view_id: int = 0) -
 
 
 def target_segment(obs: Observation, target: int) -> int:
-    """The segment a user points at for ``target``: its own id, else the largest segment that covers it.
+    """The segment a user points at for ``target``: its own segment, else the largest that covers it.
 
-    A missed target has no segment: ``target`` itself is returned (it has no
+    Segments that stand for the target (its own, its split parts, a relabelled
+    one) come before a merged segment that stands for another object. A
+    missed target has no segment: ``target`` itself is returned (it has no
     mark, so the step has no request, as for a target out of view).
     """
     segments = getattr(obs, "segments", None)
-    if not segments or target in segments:
+    if not segments or (target in segments and stands_for(target, segments) == target):
         return target
     holders = [s for s, ids in segments.items() if target in ids]
     if not holders:
         return target
     areas = {s: int(np.count_nonzero(np.asarray(obs.instance_map) == s)) for s in holders}
-    return max(holders, key=lambda s: (areas[s], -s))
+    return max(holders, key=lambda s: (stands_for(s, segments) == target, areas[s], -s))
 
 
 def object_ids(ids: list[int], obs: Observation) -> list[int]:
@@ -144,7 +176,7 @@ def object_ids(ids: list[int], obs: Observation) -> list[int]:
     segments = getattr(obs, "segments", None)
     if not segments:
         return list(ids)
-    return list(dict.fromkeys(_own(int(i), segments) if int(i) in segments else int(i) for i in ids))
+    return list(dict.fromkeys(stands_for(int(i), segments) if int(i) in segments else int(i) for i in ids))
 
 
 def step_bench(obs: Observation, graph: Any, root: Path, scenario_id: str, seed: int = 0,
@@ -157,11 +189,55 @@ def step_bench(obs: Observation, graph: Any, root: Path, scenario_id: str, seed:
     Under a perception model its requests name the target's segment
     (:func:`target_segment`); the operator's graph stays in object ids.
     """
-    from unograsp.robot.step import StepBench
+    if not getattr(obs, "segments", None):
+        return StepBench(reasoner_view(obs), graph, root, scenario_id, seed, style, image_graph=image_graph)
+    return PerceivedStep(obs, graph, root, scenario_id, seed, style, image_graph=image_graph)
 
-    class _Perceived(StepBench):
-        def request(self, target: int, setting: str, reasoner: Any):
-            return super().request(target_segment(obs, int(target)), setting, reasoner)
 
-    cls = _Perceived if getattr(obs, "segments", None) else StepBench
-    return cls(reasoner_view(obs), graph, root, scenario_id, seed, style, image_graph=image_graph)
+class PerceivedStep(StepBench):
+    """A step under a perception model: the question names the target's segment (:func:`target_segment`),
+    and what the oracle reads (the operator's GT row and edges, in object ids) comes in the step's segment
+    ids, as any reasoner answers; the loop maps every answer back (:func:`object_ids`).
+
+    Args:
+        obs: the degraded observation (its ``segments`` mapping); the rest as :class:`StepBench`.
+    """
+
+    def __init__(self, obs: Observation, graph, root: Path, scenario_id: str, seed: int = 0,
+                 style: str = "ratio_only", image_graph=None):
+        super().__init__(reasoner_view(obs), graph, root, scenario_id, seed, style, image_graph=image_graph)
+        self.obs = obs
+        self.asked: dict[int, int] = {}  # segment named in a question -> the object the operator asked about
+
+    def request(self, target: int, setting: str, reasoner: Any):
+        seg = target_segment(self.obs, int(target))
+        self.asked[seg] = int(target)
+        return super().request(seg, setting, reasoner)
+
+    def gt_row(self, image_id: int, query_object: int, source: str = "truth") -> dict | None:
+        if int(image_id) != IMAGE_ID or int(query_object) not in self._names:
+            return None
+        segments = self.obs.segments
+        target = self.asked.get(int(query_object))
+        if target is None:  # asked directly (not through request): the object the segment stands for
+            target = stands_for(int(query_object), segments) if int(query_object) in segments else int(query_object)
+        row = self.row_of(target, source)
+        if row is None:
+            return None
+        row["query_object"] = int(query_object)
+        row["occlusion_paths"] = [self._segments(p) for p in row["occlusion_paths"]]
+        row["top_objects"] = self._segments(row["top_objects"])
+        row["depends_on"] = self._segments(row["depends_on"])
+        return row
+
+    def relations(self, image_id: int, source: str = "truth") -> dict:
+        out: dict = {}
+        for (b, a), edge in super().relations(image_id, source).items():
+            sb, sa = target_segment(self.obs, int(b)), target_segment(self.obs, int(a))
+            if sb != sa:  # two objects of one merged segment: no edge between segments
+                out.setdefault((sb, sa), edge)
+        return out
+
+    def _segments(self, ids) -> list[int]:
+        """Object ids as the segments a user points at (each once, in order)."""
+        return list(dict.fromkeys(target_segment(self.obs, int(i)) for i in ids))

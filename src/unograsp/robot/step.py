@@ -134,13 +134,20 @@ class StepBench:
     def gt_row(self, image_id: int, query_object: int, source: str = "truth") -> dict | None:
         """The spec §4 GT row of the target in the ``source`` graph (``truth``: the validating one; ``image``)
         (None without a graph or a name)."""
+        if int(image_id) != IMAGE_ID or int(query_object) not in self._names:
+            return None
+        return self.row_of(int(query_object), source)
+
+    def row_of(self, target: int, source: str = "truth") -> dict | None:
+        """The GT row of object ``target`` in the ``source`` graph, whether it has a name or not (None: no graph
+        or no such node)."""
         graph = self.graphs[source]
-        if graph is None or int(image_id) != IMAGE_ID or int(query_object) not in self._names:
+        if graph is None:
             return None
         from unograsp.query import ViewQueries
 
         try:
-            q = ViewQueries(graph.obstructed_by_map(), max_paths=MAX_PATHS).query(int(query_object))
+            q = ViewQueries(graph.obstructed_by_map(), max_paths=MAX_PATHS).query(int(target))
         except ValueError:  # not a node of the graph
             return None
         return json.loads(json.dumps(q.to_gt_row(IMAGE_ID, self.scenario_id, 0)))  # as read back from the file

@@ -89,7 +89,7 @@ def perception_seed(*keys: object) -> int:
     return int.from_bytes(hashlib.sha256(text.encode("utf-8")).digest()[:8], "big")
 
 
-def degrade_view(view, perception: Perception, seed: int):
+def degrade_view(view, perception: Perception, seed: int, relabel: bool = False):
     """The view as ``perception`` observes it, and the segment -> object ids mapping.
 
     The returned view is a copy whose ``depth`` and ``instance_map`` are the
@@ -102,6 +102,7 @@ def degrade_view(view, perception: Perception, seed: int):
         view: a :class:`unograsp.scene.View`.
         perception: the models to apply.
         seed: e.g. ``perception_seed(scene_id, view_id)``.
+        relabel: the segments get the segmenter's own ids (:func:`unograsp.sim.segmenter.degrade_instances`).
 
     Returns:
         (view, {segment id: true object ids}) with the identity mapping for an ideal segmenter.
@@ -117,7 +118,7 @@ def degrade_view(view, perception: Perception, seed: int):
     if view.objects:
         visible = {oid: view.visible_fraction(oid) for oid in view.objects}
     seg, mapping = degrade_instances(perception.segmenter, view.instance_map, view.rgb, view.depth,
-                                     perception_seed(seed, "segmenter"), visible)
+                                     perception_seed(seed, "segmenter"), visible, relabel=relabel)
     meta = dict(view.meta)
     if not perception.is_ideal:
         meta["perception"] = perception.name

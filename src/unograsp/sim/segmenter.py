@@ -27,6 +27,14 @@ Models (``SEGMENTERS``):
 The returned mapping has one entry per segment id in the degraded map: the
 true object ids it covers (a merged segment lists both, a split part lists
 its object). Every model is a pure function of its inputs and ``seed``.
+
+``relabel=True`` gives the segments ids of the segmenter's own, as a model
+run on each new frame does: every segment gets a fresh id above every object
+id (distinct ids drawn from ``seed`` out of ``RELABEL_SPAN`` times as many), so an id says nothing about which
+object it is and a new frame (another seed) numbers the same objects
+differently. The robot relabels the ``realistic`` segmenter's frames
+(:data:`RELABELLED`). The mapping then lists first the object a segment
+stands for (:func:`stands_for`).
 """
 
 from __future__ import annotations
@@ -47,12 +55,16 @@ SPLIT_P = 0.5
 BLEED_P = 0.3
 
 SEGMENTERS = ("ideal", "ragged", "realistic")
+# Segmenters whose ids the robot draws afresh at every frame (a model's instance ids carry no identity from one
+# frame to the next); ``ragged`` keeps the object ids so that its boundary effect is measured alone.
+RELABELLED = ("realistic",)
+RELABEL_SPAN = 4  # relabelled ids are drawn from 4x as many ids as there are segments: frames rarely agree
 
 _SHIFTS = ((0, 1), (0, -1), (1, 0), (-1, 0))
 
 
 def degrade_instances(name: str, instance_map: np.ndarray, rgb: np.ndarray | None, depth_m: np.ndarray | None,
-                      seed: int, visible_fraction: dict[int, float] | None = None,
+                      seed: int, visible_fraction: dict[int, float] | None = None, relabel: bool = False,
                       ) -> tuple[np.ndarray, dict[int, tuple[int, ...]]]:
     """The instance map segmenter ``name`` would return for the ideal ``instance_map``.
 
@@ -64,6 +76,8 @@ def degrade_instances(name: str, instance_map: np.ndarray, rgb: np.ndarray | Non
         seed: the random seed (see :func:`unograsp.sim.perception.perception_seed`).
         visible_fraction: {object id: visible share of its amodal mask}; None judges
             "mostly hidden" unknown (only small objects are missed).
+        relabel: give the segments fresh ids above every object id, in an order drawn from ``seed``
+            (the object each stands for first in the mapping).
 
     Returns:
         (the degraded (H, W) int32 map, {segment id: the true object ids it covers}).
@@ -83,17 +97,47 @@ def degrade_instances(name: str, instance_map: np.ndarray, rgb: np.ndarray | Non
     if seg.size and seg.min() < 0:
         raise ValueError("instance ids must be 0 (background) or positive")
     covers = {i: (i,) for i in _areas(seg)}
+    top = max([*covers, *(visible_fraction or {})], default=0)  # the largest object id known
     if name == "ideal":
-        return seg, covers
+        return _relabelled(seg, covers, top, seed) if relabel else (seg, covers)
     rngs = [np.random.default_rng([int(seed) & (2**64 - 1), k]) for k in range(5)]
     if name == "realistic":
-        fresh = max([*covers, *(visible_fraction or {})], default=0) + 1  # above every object id
+        fresh = top + 1  # above every object id
         seg, covers = _miss(seg, covers, visible_fraction, rngs[0])
         seg, covers = _merge(seg, covers, rgb, rngs[1])
         seg, covers = _split(seg, covers, fresh, rngs[2])
         seg = _bleed(seg, rngs[3])
     seg = ragged(seg, rngs[4])
-    return seg, {s: covers[s] for s in sorted(_areas(seg))}
+    covers = {s: covers[s] for s in sorted(_areas(seg))}
+    return _relabelled(seg, covers, top, seed) if relabel else (seg, covers)
+
+
+def stands_for(segment: int, mapping: dict[int, tuple[int, ...]]) -> int:
+    """The object a segment stands for: its own id when it covers that object, else the first it lists.
+
+    An unrelabelled merge keeps its largest object's id; a split part and a
+    relabelled segment (whose id is no object's) list that object first.
+    Raises KeyError for an id that is no segment of ``mapping``.
+    """
+    ids = mapping[segment]
+    return segment if segment in ids else ids[0]
+
+
+def _relabelled(seg: np.ndarray, covers: dict[int, tuple[int, ...]], top: int, seed: int,
+                ) -> tuple[np.ndarray, dict[int, tuple[int, ...]]]:
+    """The segments renumbered with distinct ids drawn from top+1 .. top+RELABEL_SPAN·n (seeded), the object
+    each stands for first."""
+    old = sorted(covers)
+    span = max(RELABEL_SPAN * len(old), 1)
+    fresh = top + 1 + np.random.default_rng([int(seed) & (2**64 - 1), 5]).choice(span, size=len(old), replace=False)
+    lut = np.zeros(max(old, default=0) + 1, dtype=np.int64)
+    out: dict[int, tuple[int, ...]] = {}
+    for s, new in zip(old, fresh.tolist()):
+        lut[s] = new
+        own = stands_for(s, covers)
+        out[int(new)] = (own, *sorted(i for i in covers[s] if i != own))
+    relabelled = np.where(seg > 0, lut[np.minimum(seg, lut.size - 1)], 0).astype(np.int32)
+    return relabelled, dict(sorted(out.items()))
 
 
 def _neighbours(seg: np.ndarray) -> np.ndarray:

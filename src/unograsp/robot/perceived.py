@@ -32,7 +32,8 @@ import numpy as np
 from unograsp.robot.interface import Observation
 from unograsp.robot.step import IMAGE_ID, StepBench
 from unograsp.scene import Intrinsics, ObjectInstance, View
-from unograsp.sim.segmenter import stands_for
+from unograsp.sim import segmenter
+from unograsp.sim.segmenter import segment_of, stands_for
 
 
 @dataclass
@@ -162,21 +163,17 @@ def target_segment(obs: Observation, target: int) -> int:
     mark, so the step has no request, as for a target out of view).
     """
     segments = getattr(obs, "segments", None)
-    if not segments or (target in segments and stands_for(target, segments) == target):
-        return target
+    if not segments:
+        return int(target)
+    seg = np.asarray(obs.instance_map)
     holders = [s for s, ids in segments.items() if target in ids]
-    if not holders:
-        return target
-    areas = {s: int(np.count_nonzero(np.asarray(obs.instance_map) == s)) for s in holders}
-    return max(holders, key=lambda s: (stands_for(s, segments) == target, areas[s], -s))
+    return segment_of(target, segments, {s: int(np.count_nonzero(seg == s)) for s in holders})
 
 
 def object_ids(ids: list[int], obs: Observation) -> list[int]:
-    """An answer's segment ids as object ids (a split part as its object; 0 and unknown ids stay)."""
-    segments = getattr(obs, "segments", None)
-    if not segments:
-        return list(ids)
-    return list(dict.fromkeys(stands_for(int(i), segments) if int(i) in segments else int(i) for i in ids))
+    """An answer's segment ids as object ids (:func:`unograsp.sim.segmenter.object_ids`, the rule a bench's
+    evaluation uses too)."""
+    return segmenter.object_ids(ids, getattr(obs, "segments", None))
 
 
 def step_bench(obs: Observation, graph: Any, root: Path, scenario_id: str, seed: int = 0,

@@ -123,6 +123,34 @@ def stands_for(segment: int, mapping: dict[int, tuple[int, ...]]) -> int:
     return segment if segment in ids else ids[0]
 
 
+def object_ids(ids, mapping: dict[int, tuple[int, ...]] | None) -> list[int]:
+    """An answer's segment ids as object ids, each once (a split part as its object, a merged segment as the
+    object it stands for; 0 and ids that are no segment stay as named). No mapping: ``ids`` as they are.
+
+    The one rule by which an answer in a segmenter's ids is judged, in the robot and on a bench.
+    """
+    if not mapping:
+        return [int(i) for i in ids]
+    return list(dict.fromkeys(stands_for(int(i), mapping) if int(i) in mapping else int(i) for i in ids))
+
+
+def segment_of(target: int, mapping: dict[int, tuple[int, ...]] | None, areas: dict[int, int] | None = None) -> int:
+    """The segment a user points at for object ``target``: its own, else the largest that covers it.
+
+    Segments that stand for the target (its own, its split parts, a relabelled
+    one) come before a merged segment that stands for another object; among
+    those, the one of the most pixels (``areas``; without it, the lowest id).
+    A missed target has no segment: ``target`` itself is returned.
+    """
+    if not mapping or (target in mapping and stands_for(target, mapping) == target):
+        return int(target)
+    holders = [s for s, ids in mapping.items() if target in ids]
+    if not holders:
+        return int(target)
+    areas = areas or {}
+    return max(holders, key=lambda s: (stands_for(s, mapping) == target, areas.get(s, 0), -s))
+
+
 def _relabelled(seg: np.ndarray, covers: dict[int, tuple[int, ...]], top: int, seed: int,
                 ) -> tuple[np.ndarray, dict[int, tuple[int, ...]]]:
     """The segments renumbered with distinct ids drawn from top+1 .. top+RELABEL_SPAN·n (seeded), the object

@@ -188,6 +188,31 @@ def _observed(bench: Any, kind: str, image_id: int) -> Any:
     """What the camera and segmenter observed (a bench with observed_* folders), else the ideal file."""
     reader = getattr(bench, f"observed_{kind}", None) or getattr(bench, kind)
     return reader(image_id)
+
+
+def _target_segment(bench: Any, image_id: int, target_text: str, instance_map: Any) -> str:
+    """``object N`` as the segment a user points at when the segmenter's map has no segment of its own for N
+    (merged into another; :func:`unograsp.sim.segmenter.segment_of`, the robot's rule), else as it is.
+
+    The question names the mark drawn from the labels; a reasoner that reads the segmenter's map is asked
+    about the segment under it, and eval maps its answer back (:func:`unograsp.sim.segmenter.object_ids`).
+    """
+    segments = getattr(bench, "segments", None)
+    mapping = segments(image_id) if callable(segments) else None
+    if not mapping:
+        return target_text
+    from unograsp.reasoners.questions import som_target_id
+    from unograsp.sim.segmenter import segment_of
+
+    target = som_target_id(target_text)
+    if target is None:
+        return target_text
+    seg = np.asarray(instance_map)
+    holders = [s for s, ids in mapping.items() if target in ids]
+    asked = segment_of(target, mapping, {s: int(np.count_nonzero(seg == s)) for s in holders})
+    return target_text if asked == target else f"object {asked}"
+
+
 class _DepthCheck:
     """:func:`unograsp.scene.depth_problem` once per image: why its depth is unusable, or None."""
 
@@ -237,6 +262,8 @@ def build_request(bench: Any, record: dict, setting: str, inputs: frozenset[str]
         req.depth = last.get(image_id, "depth", lambda: _observed(bench, "depth", image_id))
     if "instance_map" in inputs:
         req.instance_map = last.get(image_id, "instance_map", lambda: _observed(bench, "instance_map", image_id))
+        if setting == "som":
+            req.target_text = _target_segment(bench, image_id, req.target_text, req.instance_map)
     if "intrinsics" in inputs:
         req.intrinsics = bench.camera(image_id)
     if "names" in inputs:

@@ -3,6 +3,10 @@
 Prints one table per protocol (per difficulty: n, SR-P, SR-R, SR-F1, OP, OR,
 F1_rel, MP_NED as percentages; Balanced SR-F1; coverage; parse failures) and
 what could not be used (broken lines, unknown ids, duplicates, missing masks).
+A SoM answer on a bench whose reasoners read a segmenter's map
+(``meta_data/perception.json`` beside the GT file names segments that are not
+their own object: merges, split parts) is mapped back to object ids first,
+as the robot does (:func:`unograsp.sim.segmenter.object_ids`).
 ``--json OUT`` writes the schema of docs/INTERFACES.md with fractions in [0, 1]; with
 ``--protocol both`` the official object is written with the strict one under
 its extra key ``"strict"``. ``--per-query OUT.jsonl`` writes one record per
@@ -109,6 +113,24 @@ def run(args: argparse.Namespace) -> int:
             gc.enable()
 
 
+def _segments(args: argparse.Namespace):
+    """``image_id -> {segment: object ids}`` of the bench beside the GT file, or None where it names none."""
+    from unograsp.unobench import layout
+
+    root = Path(args.gt).resolve().parent
+    if not (root / layout.META / layout.PERCEPTION_FILE).is_file():
+        return None
+    from unograsp.unobench.reader import UnoBench, UnoBenchError
+
+    try:
+        bench = UnoBench(root)
+        known = {int(k): bench.segments(int(k)) for k in bench.perception.get("images", {}) if str(k).isdigit()}
+    except (UnoBenchError, ValueError, OSError, AttributeError) as exc:  # a damaged perception.json
+        raise UsageError(f"{root / layout.META / layout.PERCEPTION_FILE}: unreadable segments ({exc})") from None
+    known = {k: v for k, v in known.items() if v}
+    return known.get if known else None
+
+
 def _run(args: argparse.Namespace) -> int:
     from unograsp.evaluation.checks import check_setting, nothing_scored
     from unograsp.evaluation.evaluate import evaluate
@@ -126,6 +148,7 @@ def _run(args: argparse.Namespace) -> int:
     loaded = load_submission(args.pred) if args.challenge else load_predictions(args.pred)
     check_setting(loaded.records, setting, args.pred)
     loader = _masks(args) if setting == "nlp" else None
+    segments = _segments(args) if setting == "som" else None
     names = ("official", "strict") if args.protocol == "both" else (args.protocol,)
     # Records with confidences (unograsp.reasoners.confidence) get their calibration scored too.
     scored = not args.challenge and any(isinstance(r, dict) and ("confidence" in r or "edge_probs" in r)
@@ -133,7 +156,7 @@ def _run(args: argparse.Namespace) -> int:
     results = [
         evaluate(gt_rows, loaded.records, setting, name, instance_map_loader=loader, real_crop=real_crop,
                  challenge=args.challenge, malformed_lines=loaded.malformed,
-                 per_query=per_query is not None or (scored and k == 0))
+                 per_query=per_query is not None or (scored and k == 0), segments=segments)
         for k, name in enumerate(names)
     ]
     why = nothing_scored(results, loaded.records, args.pred, args.gt, args.challenge)

@@ -233,6 +233,7 @@ def evaluate(
     challenge: bool = False,
     malformed_lines: int = 0,
     per_query: bool = True,
+    segments: Callable[[int], Any] | None = None,
 ) -> dict[str, Any]:
     """Score predictions against GT rows.
 
@@ -250,6 +251,10 @@ def evaluate(
         malformed_lines: lines the reader could not parse, reported as they are.
         per_query: build the per-query records (False: ``queries`` is left empty,
             for callers that only want the aggregates).
+        segments: ``image_id -> {segment id: object ids} or None`` of a bench whose reasoners read a
+            segmenter's map (``UnoBench.segments``): SoM ids are segments, mapped back to object ids
+            (:func:`unograsp.sim.segmenter.object_ids`, the robot's rule) before scoring. NLP points are
+            read on the GT's masks and need no mapping.
 
     Returns:
         The ``--json`` schema of docs/INTERFACES.md plus the counters named in the module
@@ -265,14 +270,14 @@ def evaluate(
     gc.disable()
     try:
         return _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
-                         malformed_lines, per_query)
+                         malformed_lines, per_query, segments)
     finally:
         if was_enabled:
             gc.enable()
 
 
 def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real_crop, challenge,
-              malformed_lines, per_query) -> dict[str, Any]:
+              malformed_lines, per_query, segments=None) -> dict[str, Any]:
     proto = PROTOCOLS[protocol] if isinstance(protocol, str) else protocol
     if setting not in ("som", "nlp"):
         raise ValueError(f"setting must be 'som' or 'nlp', got {setting!r}")
@@ -341,6 +346,8 @@ def _evaluate(gt_rows, predictions, setting, protocol, instance_map_loader, real
                 map_image, imap = gt.image_id, instance_map_loader(gt.image_id)
             mask_failures += imap is None
         p = _parse(records[chosen[qi]], gt.target, setting, proto, imap, offset, challenge, read_on)
+        if segments is not None and not nlp:
+            p = _in_objects(p, gt.target, segments(gt.image_id))
         parse_failures += p.error is not None
         points += p.points
         hits += p.hits
@@ -433,6 +440,19 @@ class _ReaderOfMap:
         if imap is not self.map:
             self.map, self.reader = imap, traces.nlp_reader(imap, self.offset, self.protocol)
         return self.reader
+
+
+def _in_objects(p: _Parsed, target: int, mapping) -> _Parsed:
+    """A SoM answer and its paths in segment ids as object ids (the question's own segment as the target)."""
+    if not mapping:
+        return p
+    from unograsp.sim.segmenter import object_ids, segment_of
+
+    asked = segment_of(target, mapping)
+    paths = p.paths
+    if paths is not None:
+        paths = [object_ids([target if i == asked else i for i in path], mapping) for path in paths]
+    return p._replace(answer=object_ids(p.answer, mapping), paths=paths)
 
 
 def _parse(rec, target: int, setting, proto: Protocol, imap, offset, challenge, read_on) -> _Parsed:

@@ -84,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
                 seen = PerceivedBench(bench, perception, cache=1)
                 reqs, records = requests_for(seen, args.split, "som")
                 preds = run_reasoner(make(), reqs, records)
-                res = evaluate(bench.gt(args.split), preds, "som", "official", instance_map_loader=bench.instance_map)
+                res = evaluate(bench.gt(args.split), preds, "som", "official", instance_map_loader=bench.instance_map,
+                               segments=seen.segments)  # segment ids judged as object ids (unograsp eval's rule)
                 queries += res["queries"]
                 reqs_all += reqs
             fig = bootstrap(queries)

@@ -87,7 +87,10 @@ def _score(bench: Path, split: str, pred: Path) -> dict:
 
     gt = load_gt(str(bench / layout.gt_name(split)))
     loaded = load_predictions(str(pred))
-    res = evaluate(gt, loaded.records, "som", "official", per_query=True)
+    from unograsp.unobench.reader import UnoBench
+
+    # Answers in a segmenter's ids are judged in object ids, as `unograsp eval` and the robot judge them.
+    res = evaluate(gt, loaded.records, "som", "official", per_query=True, segments=UnoBench(bench).segments)
     out = bootstrap(res["queries"])
     out["balanced_official"] = res["balanced_sr_f1"]  # the evaluator's own figure (equals ``balanced``)
     return out

@@ -14,7 +14,7 @@ from unograsp import reasoners
 from unograsp.robot.fake import FakeRobot
 from unograsp.robot.interface import Observation
 from unograsp.robot.loop import Contestant, Episode, StepLog
-from unograsp.robot.perceived import (PerceivedObservation, PerceivedRobot, object_ids, step_bench,
+from unograsp.robot.perceived import (PerceivedObservation, PerceivedRobot, frame_key, object_ids, step_bench,
                                       target_segment, wrap)
 
 SCENARIO = stack_scenario()
@@ -160,3 +160,12 @@ def test_the_executor_reads_the_frame_in_object_ids(segments, inst, expect, name
     out = in_object_ids(obs)
     assert np.array_equal(out.instance_map, expect)
     assert set(out.words) == named  # the words too are the objects'
+
+
+def test_each_run_seed_draws_its_own_observation_of_a_state():
+    keys = [frame_key("stack", seed) for seed in (0, 1, 2)]
+    assert keys[0] == "stack" and len(set(keys)) == 3  # seed 0: the scenario id alone
+    frames = [PerceivedRobot(FakeRobot(STACK), "stereo+ragged", key=k).observe() for k in keys]
+    assert len({f.depth.tobytes() for f in frames}) == 3
+    again = PerceivedRobot(FakeRobot(STACK), "stereo+ragged", key=keys[1]).observe()
+    assert again.depth.tobytes() == frames[1].depth.tobytes()  # the same seed: the same observation

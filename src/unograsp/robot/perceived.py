@@ -114,6 +114,17 @@ def frame_digest(obs: Observation) -> str:
     return h.hexdigest()
 
 
+def frame_key(scenario_id: str, seed: int = 0) -> str:
+    """What names a run's frames: the scenario id, and the run's seed when it is not 0.
+
+    So ``robot run --seeds K`` draws K observations of each bin state (the
+    perception's own noise enters the interval), while every reasoner of one
+    run, and a resumed run, sees the same one. Seed 0 keys by the scenario id
+    alone, as runs did before the seed was part of the key.
+    """
+    return str(scenario_id) if int(seed) == 0 else f"{scenario_id}#seed{int(seed)}"
+
+
 def wrap(robot: Any, perception: str, key: str) -> Any:
     """``robot`` itself under ideal perception, else a :class:`PerceivedRobot`."""
     from unograsp.sim.perception import parse_perception

@@ -100,9 +100,9 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
                                       seed=opts["seed"], camera=sc_dict.get("camera", "top"))
             robot = robots.make(opts.get("robot", "sim"), ctx)
             if opts.get("perception", "ideal") != "ideal":  # every observation through the models (robot.perceived)
-                from unograsp.robot.perceived import wrap
+                from unograsp.robot.perceived import frame_key, wrap
 
-                robot = wrap(robot, opts["perception"], sc.id)
+                robot = wrap(robot, opts["perception"], frame_key(sc.id, opts["seed"]))
             if callable(getattr(robot, "check_run", None)):  # a recording replays only the run it recorded
                 robot.check_run({k: opts.get(k, RUN_DEFAULTS[k]) for k in RECORDED})
             if opts.get("animate") and hasattr(robot, "films"):  # a simulator: a GIF per execution too

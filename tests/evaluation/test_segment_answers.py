@@ -94,3 +94,22 @@ def test_a_segmenters_own_ids_change_nothing_in_infer_and_eval(benches, tmp_path
         objects = {int(k) for row in json.loads((ideal / f"{split}_GT.json").read_text()) for k in
                    [row["query_object"]]}
         assert shown and min(shown) > max(objects)
+
+
+@pytest.mark.parametrize("content", [
+    "{not json",                                                        # not JSON at all
+    json.dumps({"images": {"0": {"segments": {"x": [1]}}}}),            # a segment id that is no integer
+    json.dumps({"images": {"0": {"segments": {"3": "one"}}}}),          # object ids that are no list
+])
+def test_a_damaged_perception_file_beside_the_gt_is_one_line_and_exit_2(benches, tmp_path, capsys, content):
+    _, relabelled = benches
+    bench = tmp_path / "bench"
+    shutil.copytree(relabelled, bench)
+    (bench / "meta_data" / "perception.json").write_text(content)
+    pred = tmp_path / "p.jsonl"
+    pred.write_text(json.dumps({"image_id": 0, "query_object": 1, "model_output": "<answer>[2]</answer>"}) + "\n")
+    split = "train" if (bench / "train_GT.json").read_text().strip() not in ("", "[]") else "test"
+    capsys.readouterr()
+    assert cli.main(["eval", "--pred", str(pred), "--gt", str(bench / f"{split}_GT.json"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "perception.json" in err[0]

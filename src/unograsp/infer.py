@@ -202,14 +202,12 @@ def _target_segment(bench: Any, image_id: int, target_text: str, instance_map: A
     if not mapping:
         return target_text
     from unograsp.reasoners.questions import som_target_id
-    from unograsp.sim.segmenter import segment_of, stands_for
+    from unograsp.sim.segmenter import segment_of
 
     target = som_target_id(target_text)
-    if target is None or (target in mapping and stands_for(target, mapping) == target):
-        return target_text  # its own segment: nothing to count
-    seg = np.asarray(instance_map)
-    holders = [s for s, ids in mapping.items() if target in ids]
-    asked = segment_of(target, mapping, {s: int(np.count_nonzero(seg == s)) for s in holders})
+    if target is None:
+        return target_text
+    asked = segment_of(target, mapping, instance_map)  # pixels are counted only for a target merged away
     return target_text if asked == target else f"object {asked}"
 
 

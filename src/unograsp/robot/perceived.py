@@ -173,12 +173,7 @@ def target_segment(obs: Observation, target: int) -> int:
     missed target has no segment: ``target`` itself is returned (it has no
     mark, so the step has no request, as for a target out of view).
     """
-    segments = getattr(obs, "segments", None)
-    if not segments:
-        return int(target)
-    seg = np.asarray(obs.instance_map)
-    holders = [s for s, ids in segments.items() if target in ids]
-    return segment_of(target, segments, {s: int(np.count_nonzero(seg == s)) for s in holders})
+    return segment_of(target, getattr(obs, "segments", None), obs.instance_map)
 
 
 def object_ids(ids: list[int], obs: Observation) -> list[int]:

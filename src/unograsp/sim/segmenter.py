@@ -134,21 +134,22 @@ def object_ids(ids, mapping: dict[int, tuple[int, ...]] | None) -> list[int]:
     return list(dict.fromkeys(stands_for(int(i), mapping) if int(i) in mapping else int(i) for i in ids))
 
 
-def segment_of(target: int, mapping: dict[int, tuple[int, ...]] | None, areas: dict[int, int] | None = None) -> int:
+def segment_of(target: int, mapping: dict[int, tuple[int, ...]] | None, instance_map: np.ndarray | None = None) -> int:
     """The segment a user points at for object ``target``: its own, else the largest that covers it.
 
     Segments that stand for the target (its own, its split parts, a relabelled
     one) come before a merged segment that stands for another object; among
-    those, the one of the most pixels (``areas``; without it, the lowest id).
-    A missed target has no segment: ``target`` itself is returned.
+    those, the one of the most pixels in ``instance_map`` (without it, the
+    lowest id). A missed target has no segment: ``target`` itself is returned.
     """
     if not mapping or (target in mapping and stands_for(target, mapping) == target):
         return int(target)
     holders = [s for s, ids in mapping.items() if target in ids]
     if not holders:
         return int(target)
-    areas = areas or {}
-    return max(holders, key=lambda s: (stands_for(s, mapping) == target, areas.get(s, 0), -s))
+    seg = None if instance_map is None else np.asarray(instance_map)
+    areas = {s: 0 if seg is None else int(np.count_nonzero(seg == s)) for s in holders}
+    return max(holders, key=lambda s: (stands_for(s, mapping) == target, areas[s], -s))
 
 
 def _relabelled(seg: np.ndarray, covers: dict[int, tuple[int, ...]], top: int, seed: int,

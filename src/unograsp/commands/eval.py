@@ -32,7 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pred", required=True, metavar="PRED.jsonl",
                         help="predictions JSONL ({index, image, image_id, query_object, human, model_output} a line), "
                              "or with --challenge a submission (JSONL or JSON list of {test_index, output})")
-    parser.add_argument("--gt", required=True, metavar="GT.json", help="ground truth: the {split}_GT.json array of GT rows")
+    parser.add_argument("--gt", required=True, metavar="GT.json", help="ground truth: the {split}_GT.json array of GT rows; where the bench beside it "
+                             "has meta_data/perception.json, SoM answers in segment ids (merges, split parts) are "
+                             "mapped back to object ids first")
     parser.add_argument("--setting", choices=("som", "nlp"), default=None,
                         help="som (object ids) or nlp (names and points read through the instance maps); "
                              "default: nlp when the prediction file name contains '_nlp', else som")

@@ -74,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=3, help="run seeds of the degraded runs (0..K-1)")
     p.add_argument("--reasoner", action="append", default=None, help="default: geometric and learned")
     p.add_argument("--within", type=float, default=5.0, help="the target: points of ideal success")
+    p.add_argument("--limit", type=int, default=None, help="only the first N scenarios (a quick check)")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
     try:
@@ -89,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
             argv_run = ["robot", "run", "--suite", args.suite, "--mode", "paper", "--executor", "lift", "--truth",
                         args.truth, "--sensor", per.sensor, "--segmenter", per.segmenter, "--out", str(out),
                         "--no-images", "--quiet"] + (["--seeds", str(seeds)] if seeds > 1 else [])
+            if args.limit:
+                argv_run += ["--limit", str(args.limit)]
             for r in reasoners:
                 argv_run += ["--reasoner", r]
             code = cli.main(argv_run)

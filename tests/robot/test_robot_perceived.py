@@ -91,6 +91,7 @@ def test_answers_map_back_to_object_ids(segments, answer, expect):
     ({4: (2, 4), 1: (1,)}, 2, 4),          # merged into 4: the user points at 4
     ({5: (1,), 6: (1,), 2: (2,)}, 1, 5),   # split and its own id lost to both parts: the larger part (5)
     ({2: (2,)}, 1, 1),                     # missed: no segment, the id itself (no mark, no request)
+    ({4: (2, 1), 6: (1,)}, 1, 6),          # its own (relabelled) segment before a larger merged one of 2
 ])
 def test_the_target_is_its_segment(segments, target, expect):
     inst = np.array([[5, 5, 5, 6, 2, 4, 4]])

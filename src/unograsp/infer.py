@@ -190,6 +190,10 @@ def _observed(bench: Any, kind: str, image_id: int) -> Any:
     return reader(image_id)
 
 
+#: The version of :func:`_target_segment`'s rule, part of a degraded bench's run identity.
+TARGET_SEGMENT_RULE = "target segment/1"
+
+
 def _target_segment(bench: Any, image_id: int, target_text: str, instance_map: Any) -> str:
     """``object N`` as the segment a user points at when the segmenter's map has no segment of its own for N
     (merged into another; :func:`unograsp.sim.segmenter.segment_of`, the robot's rule), else as it is.
@@ -332,11 +336,15 @@ def run_identity(bench: str | Path, split: str, setting: str, reasoner: str, set
             inputs[name] = file_digest(root / name)
     # The per-image files are too many to hash at every start: their names and sizes stand for them.
     inputs["per-image files"] = listing_digest(root, layout.IMAGE_FOLDERS)
+    observed: dict[str, Any] = {}
     if any((root / f).is_dir() for f in layout.OBSERVED_FOLDERS):  # absent from ideal benches' identity
         inputs["observed files"] = listing_digest(root, layout.OBSERVED_FOLDERS)
+        # How a question is put to a reasoner that reads the segmenter's map (a target merged away is asked
+        # about the segment over it): predictions made before that rule must not be resumed into one file.
+        observed["segment_questions"] = TARGET_SEGMENT_RULE
     return fingerprint(command="infer", bench_files=inputs, split=split, setting=setting,
                        reasoner=reasoner, icl=icl, icl_split=icl_split if icl else None,
-                       reasoner_settings=settings_identity(settings, _NOT_IN_IDENTITY))
+                       reasoner_settings=settings_identity(settings, _NOT_IN_IDENTITY), **observed)
 
 
 def predict(out: Path, bench: Any, records: list[dict], reasoner: Any, settings: dict, identity: dict, *,

@@ -14,6 +14,7 @@ import pytest
 
 from unograsp.builder.build import BuildConfig, build
 from unograsp.errors import UsageError
+from unograsp import infer
 from unograsp.infer import build_request, run_identity
 from unograsp.scene import load_scene, save_scene
 from unograsp.sim.perception import parse_perception, view_seed, with_observation
@@ -90,6 +91,9 @@ def test_infer_requests_carry_the_observation_and_its_identity_differs(benches):
     a = run_identity(ideal_bench, "train", "som", "geometric", {})
     b = run_identity(bench, "train", "som", "geometric", {})
     assert a != b and "observed files" in b["bench_files"] and "observed files" not in a["bench_files"]
+    # how a merged-away target is asked is part of a degraded bench's identity (an older file is not resumed
+    # into a newer run), and an ideal bench's identity has no such key (its old files still resume)
+    assert b["segment_questions"] == infer.TARGET_SEGMENT_RULE and "segment_questions" not in a
 
 
 @pytest.mark.parametrize("perception,folders", [

@@ -223,7 +223,11 @@ class HumanOperator:
         self._seen = sorted(int(i) for i in view.objects)
         present = set(self.present()) - {target}
         self._picture(view, target)
-        words = " ".join(w for w in obs.words.get(target, ()) if w)
+        # The target's words from the operator's own view (object ids): a relabelling segmenter keys the
+        # observation's words by its segments, which the person does not see.
+        o = view.objects.get(target)
+        words = " ".join(w for w in ((o.category, o.colour, o.shape) if o is not None else obs.words.get(target, ()))
+                         if w)
         what = f"object {target}" + (f", the {words}" if words else "")
         on = self._ids(f"Which objects lie on or over the target ({what})? (ids; empty line: none, the target "
                        "is free)", present)  # re-asked until every id is one

@@ -67,6 +67,14 @@ class GeometricParams:
         side_average: valid pixels of its own object averaged for the depth of each crossing end
             (walking away from the boundary; 1 reads the nearest only). Averaging 3 was measured
             under the stereo model and gave nothing (its noise is not what costs the votes).
+        shadow_side: where a nearer object's occlusion shadow lies (``left``, ``right``; ``none``
+            reads no shadows): a crossing end without depth in the other end's shadow votes
+            "the other end is nearer" (:func:`~unograsp.reasoners.geometric_seen.shadow_votes`).
+            Depth with no missing pixel gives the same analysis whatever this is.
+        boundary_from_masks: measure a pair's boundary (the hidden-area floor and the edge's strength)
+            by the crossings the masks give, not by those with valid decided depth.
+        relabel: give each boundary pixel its 3x3 neighbourhood's majority id before reading
+            crossings (:func:`~unograsp.reasoners.geometric_seen.majority_relabel`).
     """
 
     step: int = 2
@@ -81,6 +89,9 @@ class GeometricParams:
     hull_min_pixels: int = 30
     hull_min_gap: float = 0.01
     side_average: int = 1
+    shadow_side: str = "left"
+    boundary_from_masks: bool = False
+    relabel: bool = False
 
 
 @dataclass
@@ -134,21 +145,27 @@ class ImageAnalysis:
         return {k: sorted(v) for k, v in out.items()}
 
 
-def _crossings(inst: np.ndarray, depth: np.ndarray, step: int, average: int = 1):
+def _crossings(inst: np.ndarray, depth: np.ndarray, step: int, average: int = 1, shadow_side: str = "none",
+               shadow_gap: float = 0.0):
     """All pixel pairs ``step`` apart in the four directions that join two different objects, with depth.
 
     The depth of each end is read at the nearest valid pixel of its own object walking away from the
-    boundary (:func:`~unograsp.reasoners.boundary_depth.side_depths`); a crossing without valid depth on
-    both sides is left out: missing depth is no evidence either way.
+    boundary (:func:`~unograsp.reasoners.boundary_depth.side_depths`). An end without any lies, when
+    ``shadow_side`` says where shadows fall, either in the other end's occlusion shadow (then it is read
+    ``shadow_gap`` metres behind the other end: the shadow says who is in front, not by how much) or
+    nowhere telling, and a crossing without depth on both sides is left out: missing depth is no
+    evidence either way.
 
     Returns (first labels, second labels, depth second - depth first, flat index of first, flat
-    index of second), concatenated over directions.
+    index of second, labels of every crossing as ``(first, second)`` before depth was read),
+    concatenated over directions.
     """
     from unograsp.reasoners.boundary_depth import side_depths
+    from unograsp.reasoners.geometric_seen import shadow_depths
 
     h, w = inst.shape
     flat_d, flat_l = depth.ravel(), inst.ravel()
-    parts = []
+    parts, raw = [], []
     for dy, dx in _DIRECTIONS:
         oy, ox = dy * step, dx * step
         # Window of first pixels whose partner (y + oy, x + ox) is inside the image.
@@ -161,16 +178,22 @@ def _crossings(inst: np.ndarray, depth: np.ndarray, step: int, average: int = 1)
             continue
         y1, x1 = ys + fy0, xs + fx0
         y2, x2 = y1 + oy, x1 + ox
+        l1, l2 = inst[y1, x1].astype(np.int64), inst[y2, x2].astype(np.int64)
+        raw.append((l1, l2))
         da = side_depths(flat_d, flat_l, y1 * w + x1, y1, x1, -dy, -dx, (h, w), average=average)
         db = side_depths(flat_d, flat_l, y2 * w + x2, y2, x2, dy, dx, (h, w), average=average)
+        if shadow_side != "none":  # an end without depth nearby may have it beyond the other's shadow
+            k = np.nonzero((da <= 0) & (db > 0))[0]
+            da[k] = shadow_depths(flat_d, flat_l, y1[k], x1[k], l1[k], l2[k], db[k], (h, w), shadow_side, shadow_gap)
+            k = np.nonzero((db <= 0) & (da > 0))[0]
+            db[k] = shadow_depths(flat_d, flat_l, y2[k], x2[k], l2[k], l1[k], da[k], (h, w), shadow_side, shadow_gap)
         ok = (da > 0) & (db > 0)
-        y1, x1, y2, x2 = y1[ok], x1[ok], y2[ok], x2[ok]
-        parts.append((inst[y1, x1].astype(np.int64), inst[y2, x2].astype(np.int64), (db - da)[ok],
-                      y1 * w + x1, y2 * w + x2))
+        parts.append((l1[ok], l2[ok], (db - da)[ok], (y1 * w + x1)[ok], (y2 * w + x2)[ok]))
+    e = np.zeros(0, dtype=np.int64)
     if not parts:
-        e = np.zeros(0, dtype=np.int64)
-        return e, e, np.zeros(0, dtype=np.float32), e, e
-    return tuple(np.concatenate(p) for p in zip(*parts))
+        return e, e, np.zeros(0, dtype=np.float32), e, e, (e, e)
+    raw_l = (np.concatenate([r[0] for r in raw]), np.concatenate([r[1] for r in raw]))
+    return (*(np.concatenate(p) for p in zip(*parts)), raw_l)
 
 
 def object_boxes(inst: np.ndarray) -> dict[int, tuple[int, int, int, int]]:
@@ -246,11 +269,19 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
     inst = np.ascontiguousarray(inst, dtype=np.int32)  # find_objects and bincount want native ints
     if inst.size and inst.min() < 0:
         raise ValueError("instance ids must be >= 0 (0 = background)")
+    from unograsp.reasoners.geometric_seen import SHADOW_SIDES
+
+    if params.shadow_side not in SHADOW_SIDES:
+        raise ValueError(f"shadow_side must be one of {', '.join(SHADOW_SIDES)}, got {params.shadow_side!r}")
     if inst.size and int(inst.max()) >= COMPACT_IDS_FROM:
         return _analyze_compacted(depth, inst, params, with_points)
     from unograsp.reasoners.boundary_depth import clean_depth
 
     depth = clean_depth(depth)  # NaN, inf and negative values are missing, like 0
+    if params.relabel:
+        from unograsp.reasoners.geometric_seen import majority_relabel
+
+        inst = majority_relabel(inst)
     counts = np.bincount(inst.ravel())
     nodes = [int(i) for i in np.nonzero(counts)[0] if i > 0]
     result = ImageAnalysis(nodes=nodes, instance_map=inst if with_points else None)
@@ -258,9 +289,12 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
     if len(nodes) < 2:
         return result
     n = len(counts)
-    la, lb, diff, ia, ib = _crossings(inst, depth, params.step, params.side_average)
+    la, lb, diff, ia, ib, (ra, rb) = _crossings(inst, depth, params.step, params.side_average, params.shadow_side,
+                                                params.min_gap)
     lo, hi = np.minimum(la, lb), np.maximum(la, lb)
     total = np.bincount(lo * n + hi, minlength=n * n)
+    # The boundary a pair shares, in crossings: those the masks give, or those with decided depth.
+    seen = np.bincount(np.minimum(ra, rb) * n + np.maximum(ra, rb), minlength=n * n) if params.boundary_from_masks else None
     strong = np.abs(diff) >= params.min_gap
     near = np.where(diff > 0, la, lb)[strong]
     far = np.where(diff > 0, lb, la)[strong]
@@ -291,7 +325,10 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
         hidden = _hull_overlap(inst, hull(b), a, boxes[b])
         if hidden.shape[1] < params.min_hull_pixels:
             continue
-        boundary_len = v_ab / len(_DIRECTIONS)
+        if seen is None:
+            boundary_len = v_ab / len(_DIRECTIONS)
+        else:
+            boundary_len = consistency * seen[min(a, b) * n + max(a, b)] / len(_DIRECTIONS)
         hidden_area = max(hidden.shape[1], params.boundary_band * boundary_len)
         lo_i, hi_i = np.searchsorted(sorted_code, [c, c + 1])
         idx = near_idx[order[lo_i:hi_i]]

@@ -1,0 +1,138 @@
+"""What the geometric reasoner does about a real camera's missing depth and a segmenter's ragged masks.
+
+Three kinds of evidence survive where the boundary depth itself does not:
+
+- **The occlusion shadow.** A stereo pair (or a projector beside the
+  camera) cannot see the surface just beside a nearer object, on the side
+  away from the second camera: those pixels come back without depth, in a
+  band as wide as the disparity step. The band is wider than any walk to
+  valid pixels can cross behind a tall object (30 px behind an 18 cm step
+  at 0.7 m with a 12 cm baseline), so the far object has no depth near the
+  boundary at all. But the band itself says who is in front: a run of
+  missing depth that ends, on the camera's shadow side, at valid pixels of
+  the other object is that object's shadow. :func:`shadow_votes` turns such
+  crossings into votes "the other object is nearer".
+- **The boundary's length, from the masks.** The hidden area of an edge is
+  floored by the length of the shared boundary; counting it in crossings
+  with valid, decided depth makes it shrink wherever depth is missing or a
+  ragged mask puts one object's depth under the other's id, and a thin but
+  real edge falls under the hidden-ratio floor. :func:`pair_counts` counts
+  the crossings the masks give, whatever the depth says.
+- **Ragged ids.** A segmenter's boundary pixels take a neighbour's id or
+  the background's. :func:`majority_relabel` gives every boundary pixel the
+  id most of its 3x3 neighbourhood has, so a stray pixel reads its own
+  object's depth again.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Pixels a shadow search runs along the row: the widest band the models give at bin distances
+#: (f·b ≈ 72 px·m; a 25 cm object standing on the floor at 0.7 m casts about 45 px).
+SHADOW_REACH = 48
+
+#: Which side of a nearer object its shadow lies on, and so which way to look for that object:
+#: the second camera (or projector) to the right (+x) of the reference one puts the shadow on the
+#: left (the ZED 2, RealSense D4xx and the models in :mod:`unograsp.sim.sensor` all do).
+SHADOW_SIDES = {"left": 1, "right": -1, "none": 0}
+
+
+def shadow_depths(flat_d: np.ndarray, flat_lab: np.ndarray, ys: np.ndarray, xs: np.ndarray, own: np.ndarray,
+                  other: np.ndarray, other_depth: np.ndarray, shape: tuple[int, int], side: str, gap: float,
+                  reach: int = SHADOW_REACH) -> np.ndarray:
+    """Depth for crossing ends without any nearby, where they lie in the other end's occlusion shadow.
+
+    An end is in the other object's shadow when its row, followed towards where the casting object
+    would be (right of a shadow on the ``left``) across pixels without depth, first meets depth on the
+    other object, and followed the other way across pixels without depth meets the surface the
+    shadow fell on: its own object's depth, which is then the end's, or another surface at least
+    ``gap`` behind the other end, which then stands for it (what is in a shadow lies behind the
+    object casting it). A hole on a dark or shiny object wider than ``reach`` is not closed that
+    way, and one in front of the other end is not a shadow: neither gives a depth.
+
+    Args:
+        flat_d: the cleaned depth, raveled (0 = missing).
+        flat_lab: the instance map, raveled.
+        ys, xs: row and column of each end without depth.
+        own, other: the end's object id and the other end's, per end.
+        other_depth: the other end's depth, per end.
+        shape: the image's (height, width).
+        side: a key of :data:`SHADOW_SIDES` (``none``: no end is in a shadow).
+        gap: metres a surface other than the end's own must lie behind the other end.
+        reach: the most pixels followed each way.
+
+    Returns:
+        Depth per end, 0 where the end is not in a shadow.
+    """
+    step = SHADOW_SIDES[side]
+    out = np.zeros(len(ys), dtype=np.float32)
+    if step == 0 or not len(ys):
+        return out
+    _, cast = _first_depth(flat_d, flat_lab, ys, xs, step, shape, reach)
+    j = np.nonzero(cast == other)[0]
+    if len(j):
+        depth, lab = _first_depth(flat_d, flat_lab, ys[j], xs[j], -step, shape, reach)
+        behind = (lab == own[j]) | ((lab >= 0) & (depth >= other_depth[j] + np.float32(gap)))
+        out[j] = np.where(behind, depth, 0)
+    return out
+
+
+def _first_depth(flat_d, flat_lab, ys, xs, step, shape, reach):
+    """Along each row from (ys, xs), ``step`` a pixel at a time: the first depth and its pixel's id (0, -1: none)."""
+    h, w = shape
+    depth = np.zeros(len(ys), dtype=np.float32)
+    label = np.full(len(ys), -1, dtype=np.int64)
+    todo = np.arange(len(ys))
+    for k in range(1, reach + 1):
+        x = xs[todo] + k * step
+        inside = (x >= 0) & (x < w)
+        j = ys[todo] * w + np.clip(x, 0, w - 1)
+        valid = inside & (flat_d[j] > 0)
+        depth[todo[valid]] = flat_d[j][valid]
+        label[todo[valid]] = flat_lab[j][valid]
+        todo = todo[inside & ~valid]
+        if not len(todo):
+            break
+    return depth, label
+
+
+def pair_counts(inst: np.ndarray, step: int, directions, n: int) -> np.ndarray:
+    """Crossings per unordered pair ``lo * n + hi`` that the masks alone give (depth not read)."""
+    h, w = inst.shape
+    total = np.zeros(n * n, dtype=np.int64)
+    for dy, dx in directions:
+        oy, ox = dy * step, dx * step
+        fx0, fx1 = (0, w - ox) if ox >= 0 else (-ox, w)
+        a = inst[0:h - oy, fx0:fx1]
+        b = inst[oy:h, fx0 + ox:fx1 + ox]
+        sel = (a != b) & (a > 0) & (b > 0)
+        la, lb = a[sel].astype(np.int64), b[sel].astype(np.int64)
+        total += np.bincount(np.minimum(la, lb) * n + np.maximum(la, lb), minlength=n * n)
+    return total
+
+
+def majority_relabel(inst: np.ndarray) -> np.ndarray:
+    """The map with each boundary pixel given the id most common in its 3x3 neighbourhood (its own on a tie).
+
+    A pixel is on a boundary when a 4-neighbour has another id. Only boundary pixels change, so
+    the inside of every segment is untouched and a segment is never moved by more than one pixel.
+    """
+    h, w = inst.shape
+    pad = np.pad(inst, 1, mode="edge")
+    shifted = [pad[1 + dy:1 + dy + h, 1 + dx:1 + dx + w] for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+    edge = np.zeros(inst.shape, dtype=bool)
+    for k in (1, 3, 5, 7):  # the 4-neighbours in the 3x3 order
+        edge |= shifted[k] != inst
+    ys, xs = np.nonzero(edge)
+    if not len(ys):
+        return inst
+    nb = np.stack([s[ys, xs] for s in shifted], axis=1)  # (N, 9), the centre is column 4
+    votes = (nb[:, :, None] == nb[:, None, :]).sum(axis=2)  # per entry: how many of the 9 share its id
+    own = votes[:, 4]
+    best = votes.argmax(axis=1)
+    new = np.where(votes[np.arange(len(ys)), best] > own, nb[np.arange(len(ys)), best], nb[:, 4])
+    out = inst.copy()
+    out[ys, xs] = new
+    return out
+

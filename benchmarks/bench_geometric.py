@@ -62,8 +62,10 @@ def requests_for(bench, split: str, setting: str, limit: int | None = None):
     if key not in _REQUESTS:
         memo = _Memo(bench)
         records = bench.records(split, setting)[:limit]
-        _REQUESTS[key] = ([build_request(memo, r, setting, GeometricReasoner.inputs) for r in records], records)
-    return _REQUESTS[key]
+        # The bench is kept with its requests: while it lives no other object can take its id() (a
+        # freed PerceivedBench of another perception would otherwise hit this entry).
+        _REQUESTS[key] = ([build_request(memo, r, setting, GeometricReasoner.inputs) for r in records], records, bench)
+    return _REQUESTS[key][:2]
 
 
 def quality(bench, split: str, params: dict, limit: int | None = None, settings=("som", "nlp")) -> dict:

@@ -82,7 +82,7 @@ class GeometricParams:
     min_votes: int = 4
     min_consistency: float = 0.5
     min_share: float = 0.3
-    min_ratio: float = 0.007
+    min_ratio: float = 0.008
     boundary_band: float = 2.0
     min_hull_pixels: int = 5
     hull_min_frac: float = 0.05
@@ -90,7 +90,7 @@ class GeometricParams:
     hull_min_gap: float = 0.01
     side_average: int = 1
     shadow_side: str = "left"
-    boundary_from_masks: bool = False
+    boundary_from_masks: bool = True
     relabel: bool = False
 
 

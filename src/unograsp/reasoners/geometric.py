@@ -17,9 +17,16 @@ bound: the hull sees only part of what is hidden). Weak relations are
 dropped, cycles are broken at their weakest edge, and the target's graph is
 written with :mod:`unograsp.traces`, the writer the data uses.
 
+Missing depth (a real camera's 0, NaN or inf) is never a distance: each
+crossing end reads its own object's nearest valid pixel, and an end in the
+other object's occlusion shadow the depth beyond the shadow
+(:mod:`unograsp.reasoners.geometric_seen`).
+
 Thresholds were tuned on the train split of a generated bench with
-``benchmarks/bench_geometric.py --tune``; quality and latency figures are in
-``benchmarks/RESULTS.md`` (its "Reasoners" appendix).
+``benchmarks/bench_geometric.py --tune`` (``min_ratio`` again, with the
+boundary read from the masks, on two development benches under ideal and
+stereo + ragged perception); quality and latency figures are in
+``benchmarks/RESULTS.md``.
 """
 
 from __future__ import annotations
@@ -67,14 +74,15 @@ class GeometricParams:
         side_average: valid pixels of its own object averaged for the depth of each crossing end
             (walking away from the boundary; 1 reads the nearest only). Averaging 3 was measured
             under the stereo model and gave nothing (its noise is not what costs the votes).
-        shadow_side: where a nearer object's occlusion shadow lies (``left``, ``right``; ``none``
-            reads no shadows): a crossing end without depth in the other end's shadow votes
-            "the other end is nearer" (:func:`~unograsp.reasoners.geometric_seen.shadow_votes`).
-            Depth with no missing pixel gives the same analysis whatever this is.
-        boundary_from_masks: measure a pair's boundary (the hidden-area floor and the edge's strength)
-            by the crossings the masks give, not by those with valid decided depth.
-        relabel: give each boundary pixel its 3x3 neighbourhood's majority id before reading
-            crossings (:func:`~unograsp.reasoners.geometric_seen.majority_relabel`).
+        shadow_side: where a nearer object's occlusion shadow lies (``left``, as the stereo and
+            structured-light cameras modelled here and the usual ones put it; ``right``; ``none``
+            reads no shadows): a crossing end without depth in the other end's shadow reads the
+            depth beyond it (:func:`~unograsp.reasoners.geometric_seen.shadow_depths`). Depth with
+            no missing pixel gives the same analysis whatever this is.
+        boundary_from_masks: measure a pair's shared boundary (the hidden-area floor and the edge's
+            strength) by the crossings the masks give, not only by those whose depth decided a vote:
+            missing depth and a ragged segmenter's ties shorten the latter and drop thin real edges
+            under ``min_ratio``. With it, ``min_ratio`` 0.008 was best on the development benches.
     """
 
     step: int = 2
@@ -91,7 +99,6 @@ class GeometricParams:
     side_average: int = 1
     shadow_side: str = "left"
     boundary_from_masks: bool = True
-    relabel: bool = False
 
 
 @dataclass
@@ -150,11 +157,11 @@ def _crossings(inst: np.ndarray, depth: np.ndarray, step: int, average: int = 1,
     """All pixel pairs ``step`` apart in the four directions that join two different objects, with depth.
 
     The depth of each end is read at the nearest valid pixel of its own object walking away from the
-    boundary (:func:`~unograsp.reasoners.boundary_depth.side_depths`). An end without any lies, when
-    ``shadow_side`` says where shadows fall, either in the other end's occlusion shadow (then it is read
-    ``shadow_gap`` metres behind the other end: the shadow says who is in front, not by how much) or
-    nowhere telling, and a crossing without depth on both sides is left out: missing depth is no
-    evidence either way.
+    boundary (:func:`~unograsp.reasoners.boundary_depth.side_depths`). An end without any is read, when
+    ``shadow_side`` says where shadows fall, beyond the other end's occlusion shadow if it lies in one
+    (:func:`~unograsp.reasoners.geometric_seen.shadow_depths`, with ``shadow_gap`` the least depth a
+    surface other than its own must lie behind the other end). A crossing without depth on both sides
+    is left out: missing depth is no evidence either way.
 
     Returns (first labels, second labels, depth second - depth first, flat index of first, flat
     index of second, labels of every crossing as ``(first, second)`` before depth was read),
@@ -278,10 +285,6 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
     from unograsp.reasoners.boundary_depth import clean_depth
 
     depth = clean_depth(depth)  # NaN, inf and negative values are missing, like 0
-    if params.relabel:
-        from unograsp.reasoners.geometric_seen import majority_relabel
-
-        inst = majority_relabel(inst)
     counts = np.bincount(inst.ravel())
     nodes = [int(i) for i in np.nonzero(counts)[0] if i > 0]
     result = ImageAnalysis(nodes=nodes, instance_map=inst if with_points else None)

@@ -1,27 +1,20 @@
-"""What the geometric reasoner does about a real camera's missing depth and a segmenter's ragged masks.
+"""The geometric reasoner's reading of a real camera's occlusion shadow.
 
-Three kinds of evidence survive where the boundary depth itself does not:
+A stereo pair (or a projector beside the camera) cannot see the surface
+just beside a nearer object, on the side away from the second camera: those
+pixels come back without depth, in a band as wide as the disparity step
+``f·b·(1/z_near − 1/z_far)``. Behind a tall object the band is wider than
+any walk to valid pixels of the far object may go (about 33 px behind an
+18 cm step at 0.7 m with a 12 cm baseline), so the far object has no depth
+near the boundary at all, and the boundary gives no vote. But the band
+itself says who is in front: missing depth bounded, on the camera's shadow
+side, by the other object's depth and, on the other side, by a surface
+behind it is that object's shadow. :func:`shadow_depths` reads the far
+end's depth beyond the band.
 
-- **The occlusion shadow.** A stereo pair (or a projector beside the
-  camera) cannot see the surface just beside a nearer object, on the side
-  away from the second camera: those pixels come back without depth, in a
-  band as wide as the disparity step. The band is wider than any walk to
-  valid pixels can cross behind a tall object (30 px behind an 18 cm step
-  at 0.7 m with a 12 cm baseline), so the far object has no depth near the
-  boundary at all. But the band itself says who is in front: a run of
-  missing depth that ends, on the camera's shadow side, at valid pixels of
-  the other object is that object's shadow. :func:`shadow_votes` turns such
-  crossings into votes "the other object is nearer".
-- **The boundary's length, from the masks.** The hidden area of an edge is
-  floored by the length of the shared boundary; counting it in crossings
-  with valid, decided depth makes it shrink wherever depth is missing or a
-  ragged mask puts one object's depth under the other's id, and a thin but
-  real edge falls under the hidden-ratio floor. :func:`pair_counts` counts
-  the crossings the masks give, whatever the depth says.
-- **Ragged ids.** A segmenter's boundary pixels take a neighbour's id or
-  the background's. :func:`majority_relabel` gives every boundary pixel the
-  id most of its 3x3 neighbourhood has, so a stray pixel reads its own
-  object's depth again.
+Only missing pixels are read here: on depth without any (a renderer's) the
+geometric reasoner gives the same analysis with or without it. The learned
+reasoner's features do not use it.
 """
 
 from __future__ import annotations
@@ -95,44 +88,3 @@ def _first_depth(flat_d, flat_lab, ys, xs, step, shape, reach):
         if not len(todo):
             break
     return depth, label
-
-
-def pair_counts(inst: np.ndarray, step: int, directions, n: int) -> np.ndarray:
-    """Crossings per unordered pair ``lo * n + hi`` that the masks alone give (depth not read)."""
-    h, w = inst.shape
-    total = np.zeros(n * n, dtype=np.int64)
-    for dy, dx in directions:
-        oy, ox = dy * step, dx * step
-        fx0, fx1 = (0, w - ox) if ox >= 0 else (-ox, w)
-        a = inst[0:h - oy, fx0:fx1]
-        b = inst[oy:h, fx0 + ox:fx1 + ox]
-        sel = (a != b) & (a > 0) & (b > 0)
-        la, lb = a[sel].astype(np.int64), b[sel].astype(np.int64)
-        total += np.bincount(np.minimum(la, lb) * n + np.maximum(la, lb), minlength=n * n)
-    return total
-
-
-def majority_relabel(inst: np.ndarray) -> np.ndarray:
-    """The map with each boundary pixel given the id most common in its 3x3 neighbourhood (its own on a tie).
-
-    A pixel is on a boundary when a 4-neighbour has another id. Only boundary pixels change, so
-    the inside of every segment is untouched and a segment is never moved by more than one pixel.
-    """
-    h, w = inst.shape
-    pad = np.pad(inst, 1, mode="edge")
-    shifted = [pad[1 + dy:1 + dy + h, 1 + dx:1 + dx + w] for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
-    edge = np.zeros(inst.shape, dtype=bool)
-    for k in (1, 3, 5, 7):  # the 4-neighbours in the 3x3 order
-        edge |= shifted[k] != inst
-    ys, xs = np.nonzero(edge)
-    if not len(ys):
-        return inst
-    nb = np.stack([s[ys, xs] for s in shifted], axis=1)  # (N, 9), the centre is column 4
-    votes = (nb[:, :, None] == nb[:, None, :]).sum(axis=2)  # per entry: how many of the 9 share its id
-    own = votes[:, 4]
-    best = votes.argmax(axis=1)
-    new = np.where(votes[np.arange(len(ys)), best] > own, nb[np.arange(len(ys)), best], nb[:, 4])
-    out = inst.copy()
-    out[ys, xs] = new
-    return out
-

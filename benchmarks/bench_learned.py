@@ -49,18 +49,19 @@ def latency(make, reqs, n: int) -> dict:
     first = {}
     for r in reqs:
         first.setdefault(r.image_id, r)
-    fresh = []
+    fresh, cpu = [], []
     for req in list(first.values())[:n]:
         reasoner = make()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         reasoner.reason([req])
         fresh.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)  # what a loaded machine cannot inflate as much as wall time
     reasoner = make()
     t0 = time.perf_counter()
     for req in reqs:
         reasoner.reason([req])
     amortised = (time.perf_counter() - t0) / max(len(reqs), 1)
-    return {"n_fresh": len(fresh), "median_ms": 1e3 * statistics.median(fresh),
+    return {"n_fresh": len(fresh), "median_ms": 1e3 * statistics.median(fresh), "cpu_median_ms": 1e3 * statistics.median(cpu),
             "p90_ms": 1e3 * sorted(fresh)[int(0.9 * (len(fresh) - 1))], "amortised_ms": 1e3 * amortised,
             "sizes": sorted({r.instance_map.shape for r in reqs})}
 

@@ -4,7 +4,8 @@ Each bench's depth and instance maps are degraded offline
 (:class:`unograsp.unobench.perceived.PerceivedBench`, the labels stay the
 bench's), the SoM requests `unograsp infer` builds are answered in process,
 and the official protocol scores them. Queries of all ``--bench`` folders are
-pooled; the interval resamples queries (1,000 draws, seeded). Latency: per
+pooled (and, with more than one, each bench is shown too); the interval resamples queries (1,000 draws,
+seeded). Latency: per
 fresh view (new reasoner, one query), one core, on views degraded beforehand
 (the camera's work is not the reasoner's).
 
@@ -79,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
                 return LearnedReasoner(model=model, cache_size=8)
 
             t0 = time.perf_counter()
-            queries, reqs_all = [], []
+            queries, reqs_all, per_bench = [], [], {}
             for bench in benches:
                 seen = PerceivedBench(bench, perception, cache=1)
                 reqs, records = requests_for(seen, args.split, "som")
@@ -87,15 +88,24 @@ def main(argv: list[str] | None = None) -> int:
                 res = evaluate(bench.gt(args.split), preds, "som", "official", instance_map_loader=bench.instance_map)
                 queries += res["queries"]
                 reqs_all += reqs
+                if len(benches) > 1:
+                    per_bench[str(bench.root)] = bootstrap(res["queries"])
             fig = bootstrap(queries)
+            if per_bench:
+                fig["per_bench"] = per_bench
             if args.latency:
                 fig["latency"] = latency(make, reqs_all, args.latency)
             out["figures"][f"{perception}|{spec}"] = fig
-            lat = f"  fresh median {fig['latency']['median_ms']:.1f} ms" if args.latency else ""
+            lat = (f"  fresh median {fig['latency']['median_ms']:.1f} ms (CPU {fig['latency']['cpu_median_ms']:.1f} ms)"
+                   if args.latency else "")
             print(f"{perception:<18}{spec:<34} Balanced {100 * fig['balanced']:.1f} "
                   f"[{100 * fig['balanced_ci'][0]:.1f}, {100 * fig['balanced_ci'][1]:.1f}]  Hard {100 * fig['hard']:.1f} "
                   f"[{100 * fig['hard_ci'][0]:.1f}, {100 * fig['hard_ci'][1]:.1f}]  n {fig['n']} (Hard {fig['n_hard']})"
                   f"{lat}  ({time.perf_counter() - t0:.0f} s)", flush=True)
+            for root, f in fig.get("per_bench", {}).items():
+                print(f"    {root}: Balanced {100 * f['balanced']:.1f} [{100 * f['balanced_ci'][0]:.1f}, "
+                      f"{100 * f['balanced_ci'][1]:.1f}]  Hard {100 * f['hard']:.1f} [{100 * f['hard_ci'][0]:.1f}, "
+                      f"{100 * f['hard_ci'][1]:.1f}]  n {f['n']} (Hard {f['n_hard']})", flush=True)
     if args.json:
         write_json_atomic(args.json, out)
     return 0

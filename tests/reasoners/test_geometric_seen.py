@@ -109,3 +109,11 @@ def test_an_unknown_shadow_side_is_refused():
     view, d = _shadowed(12)
     with pytest.raises(ValueError, match="shadow_side"):
         analyze(d, view.instance_map, GeometricParams(shadow_side="up"))
+
+
+def test_the_reasoner_refuses_an_unknown_shadow_side_at_start():
+    from unograsp.reasoners.geometric import GeometricReasoner
+
+    with pytest.raises(ValueError, match="shadow_side"):
+        GeometricReasoner(shadow_side="up")
+    assert GeometricReasoner(shadow_side="none").params.shadow_side == "none"

@@ -453,6 +453,11 @@ class GeometricReasoner(BaseReasoner):
 
     def __init__(self, **settings: Any) -> None:
         self.params = self.configure(settings)  # the settings are the analysis thresholds too
+        from unograsp.reasoners.geometric_seen import SHADOW_SIDES
+
+        if self.params.shadow_side not in SHADOW_SIDES:
+            raise ValueError(f"geometric: shadow_side must be one of {', '.join(SHADOW_SIDES)}, "
+                             f"got {self.params.shadow_side!r}")
         self._cache = ViewCache(self.config.cache_size)
 
     def analysis(self, req: Request) -> ImageAnalysis:

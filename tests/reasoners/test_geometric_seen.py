@@ -7,7 +7,7 @@ import pytest
 
 from unograsp.reasoners.boundary_depth import REACH
 from unograsp.reasoners.geometric import GeometricParams, analyze
-from unograsp.reasoners.geometric_seen import shadow_depths
+from unograsp.reasoners.geometric_seen import RowDepth, shadow_depths
 from unograsp.testing.drawn import Shape, random_scene, view_from_shapes
 
 # (labels along a row, depth along it (0 = missing), end column, own id, other id, other end's depth,
@@ -35,8 +35,8 @@ ROWS = [
 @pytest.mark.parametrize("labels,depth,x,own,other,other_depth,side,expected", ROWS)
 def test_shadow_depths_along_a_row(labels, depth, x, own, other, other_depth, side, expected):
     lab, d = np.array([labels], dtype=np.int32), np.array([depth], dtype=np.float32)
-    got = shadow_depths(d.ravel(), lab.ravel(), np.array([0]), np.array([x]), np.array([own]), np.array([other]),
-                        np.array([other_depth], dtype=np.float32), lab.shape, side, 0.004)
+    got = shadow_depths(RowDepth(d), d.ravel(), lab.ravel(), np.array([0]), np.array([x]), np.array([own]), np.array([other]),
+                        np.array([other_depth], dtype=np.float32), side, 0.004)
     assert got[0] == pytest.approx(expected)
 
 

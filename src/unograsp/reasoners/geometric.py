@@ -168,11 +168,12 @@ def _crossings(inst: np.ndarray, depth: np.ndarray, step: int, average: int = 1,
     concatenated over directions.
     """
     from unograsp.reasoners.boundary_depth import side_depths
-    from unograsp.reasoners.geometric_seen import shadow_depths
+    from unograsp.reasoners.geometric_seen import RowDepth, shadow_depths
 
     h, w = inst.shape
     flat_d, flat_l = depth.ravel(), inst.ravel()
     parts, raw = [], []
+    rows = None  # built on the first end that needs it: depth without holes never pays for it
     for dy, dx in _DIRECTIONS:
         oy, ox = dy * step, dx * step
         # Window of first pixels whose partner (y + oy, x + ox) is inside the image.
@@ -191,9 +192,13 @@ def _crossings(inst: np.ndarray, depth: np.ndarray, step: int, average: int = 1,
         db = side_depths(flat_d, flat_l, y2 * w + x2, y2, x2, dy, dx, (h, w), average=average)
         if shadow_side != "none":  # an end without depth nearby may have it beyond the other's shadow
             k = np.nonzero((da <= 0) & (db > 0))[0]
-            da[k] = shadow_depths(flat_d, flat_l, y1[k], x1[k], l1[k], l2[k], db[k], (h, w), shadow_side, shadow_gap)
+            if len(k):
+                rows = rows or RowDepth(depth)
+                da[k] = shadow_depths(rows, flat_d, flat_l, y1[k], x1[k], l1[k], l2[k], db[k], shadow_side, shadow_gap)
             k = np.nonzero((db <= 0) & (da > 0))[0]
-            db[k] = shadow_depths(flat_d, flat_l, y2[k], x2[k], l2[k], l1[k], da[k], (h, w), shadow_side, shadow_gap)
+            if len(k):
+                rows = rows or RowDepth(depth)
+                db[k] = shadow_depths(rows, flat_d, flat_l, y2[k], x2[k], l2[k], l1[k], da[k], shadow_side, shadow_gap)
         ok = (da > 0) & (db > 0)
         parts.append((l1[ok], l2[ok], (db - da)[ok], (y1 * w + x1)[ok], (y2 * w + x2)[ok]))
     e = np.zeros(0, dtype=np.int64)

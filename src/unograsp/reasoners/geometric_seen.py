@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 #: Pixels a shadow search runs along the row: the widest band the models give at bin distances
-#: (f·b ≈ 72 px·m; a 25 cm object standing on the floor at 0.7 m casts about 45 px).
+#: (f·b ≈ 72 px·m: a 20 cm step in front of a surface at 0.7 m casts about 41 px).
 SHADOW_REACH = 48
 
 #: Which side of a nearer object its shadow lies on, and so which way to look for that object:
@@ -31,8 +31,39 @@ SHADOW_REACH = 48
 SHADOW_SIDES = {"left": 1, "right": -1, "none": 0}
 
 
-def shadow_depths(flat_d: np.ndarray, flat_lab: np.ndarray, ys: np.ndarray, xs: np.ndarray, own: np.ndarray,
-                  other: np.ndarray, other_depth: np.ndarray, shape: tuple[int, int], side: str, gap: float,
+class RowDepth:
+    """Per pixel, the column of the nearest pixel with depth left and right of it in its row.
+
+    Built once per image (two running extrema over the rows) so that following many rows across
+    missing depth costs one lookup per end, not a step per pixel.
+
+    Args:
+        depth: (H, W) cleaned depth (0 = missing).
+    """
+
+    def __init__(self, depth: np.ndarray) -> None:
+        h, w = depth.shape
+        valid = depth > 0
+        x = np.arange(w, dtype=np.int32)
+        ahead = np.minimum.accumulate(np.where(valid, x, w).astype(np.int32)[:, ::-1], axis=1)[:, ::-1]
+        behind = np.maximum.accumulate(np.where(valid, x, -1).astype(np.int32), axis=1)
+        self.right = np.full((h, w), w, dtype=np.int32)  # first column > x with depth (w: none)
+        self.right[:, :-1] = ahead[:, 1:]
+        self.left = np.full((h, w), -1, dtype=np.int32)  # last column < x with depth (-1: none)
+        self.left[:, 1:] = behind[:, :-1]
+        self.width = w
+
+    def first(self, ys: np.ndarray, xs: np.ndarray, step: int, reach: int) -> tuple[np.ndarray, np.ndarray]:
+        """The column of the first pixel with depth from (ys, xs) going ``step`` (+1 right, -1 left),
+        and whether it is within ``reach`` pixels."""
+        col = self.right[ys, xs] if step > 0 else self.left[ys, xs]
+        found = (col - xs) * step <= reach
+        found &= (col < self.width) if step > 0 else (col >= 0)
+        return col, found
+
+
+def shadow_depths(rows: RowDepth, flat_d: np.ndarray, flat_lab: np.ndarray, ys: np.ndarray, xs: np.ndarray,
+                  own: np.ndarray, other: np.ndarray, other_depth: np.ndarray, side: str, gap: float,
                   reach: int = SHADOW_REACH) -> np.ndarray:
     """Depth for crossing ends without any nearby, where they lie in the other end's occlusion shadow.
 
@@ -45,12 +76,12 @@ def shadow_depths(flat_d: np.ndarray, flat_lab: np.ndarray, ys: np.ndarray, xs: 
     way, and one in front of the other end is not a shadow: neither gives a depth.
 
     Args:
+        rows: the image's :class:`RowDepth`.
         flat_d: the cleaned depth, raveled (0 = missing).
         flat_lab: the instance map, raveled.
         ys, xs: row and column of each end without depth.
         own, other: the end's object id and the other end's, per end.
         other_depth: the other end's depth, per end.
-        shape: the image's (height, width).
         side: a key of :data:`SHADOW_SIDES` (``none``: no end is in a shadow).
         gap: metres a surface other than the end's own must lie behind the other end.
         reach: the most pixels followed each way.
@@ -62,29 +93,15 @@ def shadow_depths(flat_d: np.ndarray, flat_lab: np.ndarray, ys: np.ndarray, xs: 
     out = np.zeros(len(ys), dtype=np.float32)
     if step == 0 or not len(ys):
         return out
-    _, cast = _first_depth(flat_d, flat_lab, ys, xs, step, shape, reach)
-    j = np.nonzero(cast == other)[0]
+    w = rows.width
+    col, found = rows.first(ys, xs, step, reach)
+    j = np.nonzero(found)[0]
+    j = j[flat_lab[ys[j] * w + col[j]] == other[j]]
     if len(j):
-        depth, lab = _first_depth(flat_d, flat_lab, ys[j], xs[j], -step, shape, reach)
-        behind = (lab == own[j]) | ((lab >= 0) & (depth >= other_depth[j] + np.float32(gap)))
-        out[j] = np.where(behind, depth, 0)
+        col, found = rows.first(ys[j], xs[j], -step, reach)
+        k = j[found]
+        at = ys[k] * w + col[found]
+        depth, lab = flat_d[at], flat_lab[at]
+        behind = (lab == own[k]) | (depth >= other_depth[k] + np.float32(gap))
+        out[k] = np.where(behind, depth, 0)
     return out
-
-
-def _first_depth(flat_d, flat_lab, ys, xs, step, shape, reach):
-    """Along each row from (ys, xs), ``step`` a pixel at a time: the first depth and its pixel's id (0, -1: none)."""
-    h, w = shape
-    depth = np.zeros(len(ys), dtype=np.float32)
-    label = np.full(len(ys), -1, dtype=np.int64)
-    todo = np.arange(len(ys))
-    for k in range(1, reach + 1):
-        x = xs[todo] + k * step
-        inside = (x >= 0) & (x < w)
-        j = ys[todo] * w + np.clip(x, 0, w - 1)
-        valid = inside & (flat_d[j] > 0)
-        depth[todo[valid]] = flat_d[j][valid]
-        label[todo[valid]] = flat_lab[j][valid]
-        todo = todo[inside & ~valid]
-        if not len(todo):
-            break
-    return depth, label

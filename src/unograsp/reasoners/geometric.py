@@ -191,14 +191,14 @@ def _crossings(inst: np.ndarray, depth: np.ndarray, step: int, average: int = 1,
         da = side_depths(flat_d, flat_l, y1 * w + x1, y1, x1, -dy, -dx, (h, w), average=average)
         db = side_depths(flat_d, flat_l, y2 * w + x2, y2, x2, dy, dx, (h, w), average=average)
         if shadow_side != "none":  # an end without depth nearby may have it beyond the other's shadow
-            k = np.nonzero((da <= 0) & (db > 0))[0]
-            if len(k):
+            k1, k2 = np.nonzero((da <= 0) & (db > 0))[0], np.nonzero((db <= 0) & (da > 0))[0]
+            if len(k1) or len(k2):
                 rows = rows or RowDepth(depth)
-                da[k] = shadow_depths(rows, flat_d, flat_l, y1[k], x1[k], l1[k], l2[k], db[k], shadow_side, shadow_gap)
-            k = np.nonzero((db <= 0) & (da > 0))[0]
-            if len(k):
-                rows = rows or RowDepth(depth)
-                db[k] = shadow_depths(rows, flat_d, flat_l, y2[k], x2[k], l2[k], l1[k], da[k], shadow_side, shadow_gap)
+                got = shadow_depths(rows, flat_d, flat_l, np.concatenate([y1[k1], y2[k2]]),
+                                    np.concatenate([x1[k1], x2[k2]]), np.concatenate([l1[k1], l2[k2]]),
+                                    np.concatenate([l2[k1], l1[k2]]), np.concatenate([db[k1], da[k2]]),
+                                    shadow_side, shadow_gap)
+                da[k1], db[k2] = got[:len(k1)], got[len(k1):]
         ok = (da > 0) & (db > 0)
         parts.append((l1[ok], l2[ok], (db - da)[ok], (y1 * w + x1)[ok], (y2 * w + x2)[ok]))
     e = np.zeros(0, dtype=np.int64)

@@ -32,34 +32,31 @@ SHADOW_SIDES = {"left": 1, "right": -1, "none": 0}
 
 
 class RowDepth:
-    """Per pixel, the column of the nearest pixel with depth left and right of it in its row.
+    """The pixels with depth of one image, to find the nearest one left or right of a pixel in its row.
 
-    Built once per image (two running extrema over the rows) so that following many rows across
-    missing depth costs one lookup per end, not a step per pixel.
+    Their flat indices, sorted, are found once per image; following many rows across missing depth
+    is then one binary search per end, not a step per pixel.
 
     Args:
         depth: (H, W) cleaned depth (0 = missing).
     """
 
     def __init__(self, depth: np.ndarray) -> None:
-        h, w = depth.shape
-        valid = depth > 0
-        x = np.arange(w, dtype=np.int32)
-        ahead = np.minimum.accumulate(np.where(valid, x, w).astype(np.int32)[:, ::-1], axis=1)[:, ::-1]
-        behind = np.maximum.accumulate(np.where(valid, x, -1).astype(np.int32), axis=1)
-        self.right = np.full((h, w), w, dtype=np.int32)  # first column > x with depth (w: none)
-        self.right[:, :-1] = ahead[:, 1:]
-        self.left = np.full((h, w), -1, dtype=np.int32)  # last column < x with depth (-1: none)
-        self.left[:, 1:] = behind[:, :-1]
-        self.width = w
+        self.valid = np.flatnonzero(depth.ravel() > 0)
+        self.width = depth.shape[1]
 
     def first(self, ys: np.ndarray, xs: np.ndarray, step: int, reach: int) -> tuple[np.ndarray, np.ndarray]:
-        """The column of the first pixel with depth from (ys, xs) going ``step`` (+1 right, -1 left),
-        and whether it is within ``reach`` pixels."""
-        col = self.right[ys, xs] if step > 0 else self.left[ys, xs]
-        found = (col - xs) * step <= reach
-        found &= (col < self.width) if step > 0 else (col >= 0)
-        return col, found
+        """The flat index of the first pixel with depth from (ys, xs) going ``step`` (+1 right, -1 left)
+        along the row, and whether there is one within ``reach`` pixels."""
+        at = ys.astype(np.int64) * self.width + xs
+        n = len(self.valid)
+        if n == 0:
+            return at, np.zeros(len(at), dtype=bool)
+        pos = np.searchsorted(self.valid, at, side="right") if step > 0 else np.searchsorted(self.valid, at) - 1
+        ok = (pos < n) & (pos >= 0)
+        hit = self.valid[np.clip(pos, 0, n - 1)]
+        ok &= (hit // self.width == ys) & ((hit - at) * step <= reach)
+        return hit, ok
 
 
 def shadow_depths(rows: RowDepth, flat_d: np.ndarray, flat_lab: np.ndarray, ys: np.ndarray, xs: np.ndarray,
@@ -93,15 +90,13 @@ def shadow_depths(rows: RowDepth, flat_d: np.ndarray, flat_lab: np.ndarray, ys: 
     out = np.zeros(len(ys), dtype=np.float32)
     if step == 0 or not len(ys):
         return out
-    w = rows.width
-    col, found = rows.first(ys, xs, step, reach)
+    hit, found = rows.first(ys, xs, step, reach)
     j = np.nonzero(found)[0]
-    j = j[flat_lab[ys[j] * w + col[j]] == other[j]]
+    j = j[flat_lab[hit[j]] == other[j]]
     if len(j):
-        col, found = rows.first(ys[j], xs[j], -step, reach)
+        at, found = rows.first(ys[j], xs[j], -step, reach)
         k = j[found]
-        at = ys[k] * w + col[found]
-        depth, lab = flat_d[at], flat_lab[at]
+        depth, lab = flat_d[at[found]], flat_lab[at[found]]
         behind = (lab == own[k]) | (depth >= other_depth[k] + np.float32(gap))
         out[k] = np.where(behind, depth, 0)
     return out

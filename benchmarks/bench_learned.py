@@ -61,7 +61,8 @@ def latency(make, reqs, n: int) -> dict:
     for req in reqs:
         reasoner.reason([req])
     amortised = (time.perf_counter() - t0) / max(len(reqs), 1)
-    return {"n_fresh": len(fresh), "median_ms": 1e3 * statistics.median(fresh), "cpu_median_ms": 1e3 * statistics.median(cpu),
+    return {"n_fresh": len(fresh), "median_ms": 1e3 * statistics.median(fresh),
+            "cpu_median_ms": 1e3 * statistics.median(cpu),
             "p90_ms": 1e3 * sorted(fresh)[int(0.9 * (len(fresh) - 1))], "amortised_ms": 1e3 * amortised,
             "sizes": sorted({r.instance_map.shape for r in reqs})}
 

@@ -35,8 +35,8 @@ ROWS = [
 @pytest.mark.parametrize("labels,depth,x,own,other,other_depth,side,expected", ROWS)
 def test_shadow_depths_along_a_row(labels, depth, x, own, other, other_depth, side, expected):
     lab, d = np.array([labels], dtype=np.int32), np.array([depth], dtype=np.float32)
-    got = shadow_depths(RowDepth(d), d.ravel(), lab.ravel(), np.array([0]), np.array([x]), np.array([own]), np.array([other]),
-                        np.array([other_depth], dtype=np.float32), side, 0.004)
+    got = shadow_depths(RowDepth(d), d.ravel(), lab.ravel(), np.array([0]), np.array([x]), np.array([own]),
+                        np.array([other]), np.array([other_depth], dtype=np.float32), side, 0.004)
     assert got[0] == pytest.approx(expected)
 
 

@@ -302,7 +302,9 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
     lo, hi = np.minimum(la, lb), np.maximum(la, lb)
     total = np.bincount(lo * n + hi, minlength=n * n)
     # The boundary a pair shares, in crossings: those the masks give, or those with decided depth.
-    seen = np.bincount(np.minimum(ra, rb) * n + np.maximum(ra, rb), minlength=n * n) if params.boundary_from_masks else None
+    seen = None
+    if params.boundary_from_masks:
+        seen = np.bincount(np.minimum(ra, rb) * n + np.maximum(ra, rb), minlength=n * n)
     strong = np.abs(diff) >= params.min_gap
     near = np.where(diff > 0, la, lb)[strong]
     far = np.where(diff > 0, lb, la)[strong]

@@ -17,9 +17,16 @@ bound: the hull sees only part of what is hidden). Weak relations are
 dropped, cycles are broken at their weakest edge, and the target's graph is
 written with :mod:`unograsp.traces`, the writer the data uses.
 
+Missing depth (a real camera's 0, NaN or inf) is never a distance: each
+crossing end reads its own object's nearest valid pixel, and an end in the
+other object's occlusion shadow the depth beyond the shadow
+(:mod:`unograsp.reasoners.geometric_seen`).
+
 Thresholds were tuned on the train split of a generated bench with
-``benchmarks/bench_geometric.py --tune``; quality and latency figures are in
-``benchmarks/RESULTS.md`` (its "Reasoners" appendix).
+``benchmarks/bench_geometric.py --tune`` (``min_ratio`` again, with the
+boundary read from the masks, on two development benches under ideal and
+stereo + ragged perception); quality and latency figures are in
+``benchmarks/RESULTS.md``.
 """
 
 from __future__ import annotations
@@ -67,6 +74,15 @@ class GeometricParams:
         side_average: valid pixels of its own object averaged for the depth of each crossing end
             (walking away from the boundary; 1 reads the nearest only). Averaging 3 was measured
             under the stereo model and gave nothing (its noise is not what costs the votes).
+        shadow_side: where a nearer object's occlusion shadow lies (``left``, as the stereo and
+            structured-light cameras modelled here and the usual ones put it; ``right``; ``none``
+            reads no shadows): a crossing end without depth in the other end's shadow reads the
+            depth beyond it (:func:`~unograsp.reasoners.geometric_seen.shadow_depths`). Depth with
+            no missing pixel gives the same analysis whatever this is.
+        boundary_from_masks: measure a pair's shared boundary (the hidden-area floor and the edge's
+            strength) by the crossings the masks give, not only by those whose depth decided a vote:
+            missing depth and a ragged segmenter's ties shorten the latter and drop thin real edges
+            under ``min_ratio``. With it, ``min_ratio`` 0.008 was best on the development benches.
     """
 
     step: int = 2
@@ -74,13 +90,15 @@ class GeometricParams:
     min_votes: int = 4
     min_consistency: float = 0.5
     min_share: float = 0.3
-    min_ratio: float = 0.007
+    min_ratio: float = 0.008
     boundary_band: float = 2.0
     min_hull_pixels: int = 5
     hull_min_frac: float = 0.05
     hull_min_pixels: int = 30
     hull_min_gap: float = 0.01
     side_average: int = 1
+    shadow_side: str = "left"
+    boundary_from_masks: bool = True
 
 
 @dataclass
@@ -134,21 +152,28 @@ class ImageAnalysis:
         return {k: sorted(v) for k, v in out.items()}
 
 
-def _crossings(inst: np.ndarray, depth: np.ndarray, step: int, average: int = 1):
+def _crossings(inst: np.ndarray, depth: np.ndarray, step: int, average: int = 1, shadow_side: str = "none",
+               shadow_gap: float = 0.0):
     """All pixel pairs ``step`` apart in the four directions that join two different objects, with depth.
 
     The depth of each end is read at the nearest valid pixel of its own object walking away from the
-    boundary (:func:`~unograsp.reasoners.boundary_depth.side_depths`); a crossing without valid depth on
-    both sides is left out: missing depth is no evidence either way.
+    boundary (:func:`~unograsp.reasoners.boundary_depth.side_depths`). An end without any is read, when
+    ``shadow_side`` says where shadows fall, beyond the other end's occlusion shadow if it lies in one
+    (:func:`~unograsp.reasoners.geometric_seen.shadow_depths`, with ``shadow_gap`` the least depth a
+    surface other than its own must lie behind the other end). A crossing without depth on both sides
+    is left out: missing depth is no evidence either way.
 
     Returns (first labels, second labels, depth second - depth first, flat index of first, flat
-    index of second), concatenated over directions.
+    index of second, labels of every crossing as ``(first, second)`` before depth was read),
+    concatenated over directions.
     """
     from unograsp.reasoners.boundary_depth import side_depths
+    from unograsp.reasoners.geometric_seen import RowDepth, shadow_depths
 
     h, w = inst.shape
     flat_d, flat_l = depth.ravel(), inst.ravel()
-    parts = []
+    parts, raw = [], []
+    rows = None  # built on the first end that needs it: depth without holes never pays for it
     for dy, dx in _DIRECTIONS:
         oy, ox = dy * step, dx * step
         # Window of first pixels whose partner (y + oy, x + ox) is inside the image.
@@ -161,16 +186,26 @@ def _crossings(inst: np.ndarray, depth: np.ndarray, step: int, average: int = 1)
             continue
         y1, x1 = ys + fy0, xs + fx0
         y2, x2 = y1 + oy, x1 + ox
+        l1, l2 = inst[y1, x1].astype(np.int64), inst[y2, x2].astype(np.int64)
+        raw.append((l1, l2))
         da = side_depths(flat_d, flat_l, y1 * w + x1, y1, x1, -dy, -dx, (h, w), average=average)
         db = side_depths(flat_d, flat_l, y2 * w + x2, y2, x2, dy, dx, (h, w), average=average)
+        if shadow_side != "none":  # an end without depth nearby may have it beyond the other's shadow
+            k1, k2 = np.nonzero((da <= 0) & (db > 0))[0], np.nonzero((db <= 0) & (da > 0))[0]
+            if len(k1) or len(k2):
+                rows = rows or RowDepth(depth)
+                got = shadow_depths(rows, flat_d, flat_l, np.concatenate([y1[k1], y2[k2]]),
+                                    np.concatenate([x1[k1], x2[k2]]), np.concatenate([l1[k1], l2[k2]]),
+                                    np.concatenate([l2[k1], l1[k2]]), np.concatenate([db[k1], da[k2]]),
+                                    shadow_side, shadow_gap)
+                da[k1], db[k2] = got[:len(k1)], got[len(k1):]
         ok = (da > 0) & (db > 0)
-        y1, x1, y2, x2 = y1[ok], x1[ok], y2[ok], x2[ok]
-        parts.append((inst[y1, x1].astype(np.int64), inst[y2, x2].astype(np.int64), (db - da)[ok],
-                      y1 * w + x1, y2 * w + x2))
+        parts.append((l1[ok], l2[ok], (db - da)[ok], (y1 * w + x1)[ok], (y2 * w + x2)[ok]))
+    e = np.zeros(0, dtype=np.int64)
     if not parts:
-        e = np.zeros(0, dtype=np.int64)
-        return e, e, np.zeros(0, dtype=np.float32), e, e
-    return tuple(np.concatenate(p) for p in zip(*parts))
+        return e, e, np.zeros(0, dtype=np.float32), e, e, (e, e)
+    raw_l = (np.concatenate([r[0] for r in raw]), np.concatenate([r[1] for r in raw]))
+    return (*(np.concatenate(p) for p in zip(*parts)), raw_l)
 
 
 def object_boxes(inst: np.ndarray) -> dict[int, tuple[int, int, int, int]]:
@@ -246,6 +281,10 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
     inst = np.ascontiguousarray(inst, dtype=np.int32)  # find_objects and bincount want native ints
     if inst.size and inst.min() < 0:
         raise ValueError("instance ids must be >= 0 (0 = background)")
+    from unograsp.reasoners.geometric_seen import SHADOW_SIDES
+
+    if params.shadow_side not in SHADOW_SIDES:
+        raise ValueError(f"shadow_side must be one of {', '.join(SHADOW_SIDES)}, got {params.shadow_side!r}")
     if inst.size and int(inst.max()) >= COMPACT_IDS_FROM:
         return _analyze_compacted(depth, inst, params, with_points)
     from unograsp.reasoners.boundary_depth import clean_depth
@@ -258,9 +297,14 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
     if len(nodes) < 2:
         return result
     n = len(counts)
-    la, lb, diff, ia, ib = _crossings(inst, depth, params.step, params.side_average)
+    la, lb, diff, ia, ib, (ra, rb) = _crossings(inst, depth, params.step, params.side_average, params.shadow_side,
+                                                params.min_gap)
     lo, hi = np.minimum(la, lb), np.maximum(la, lb)
     total = np.bincount(lo * n + hi, minlength=n * n)
+    # The boundary a pair shares, in crossings: those the masks give, or those with decided depth.
+    seen = None
+    if params.boundary_from_masks:
+        seen = np.bincount(np.minimum(ra, rb) * n + np.maximum(ra, rb), minlength=n * n)
     strong = np.abs(diff) >= params.min_gap
     near = np.where(diff > 0, la, lb)[strong]
     far = np.where(diff > 0, lb, la)[strong]
@@ -291,7 +335,10 @@ def analyze(depth: np.ndarray, inst: np.ndarray, params: GeometricParams = Geome
         hidden = _hull_overlap(inst, hull(b), a, boxes[b])
         if hidden.shape[1] < params.min_hull_pixels:
             continue
-        boundary_len = v_ab / len(_DIRECTIONS)
+        if seen is None:
+            boundary_len = v_ab / len(_DIRECTIONS)
+        else:
+            boundary_len = consistency * seen[min(a, b) * n + max(a, b)] / len(_DIRECTIONS)
         hidden_area = max(hidden.shape[1], params.boundary_band * boundary_len)
         lo_i, hi_i = np.searchsorted(sorted_code, [c, c + 1])
         idx = near_idx[order[lo_i:hi_i]]
@@ -413,6 +460,11 @@ class GeometricReasoner(BaseReasoner):
 
     def __init__(self, **settings: Any) -> None:
         self.params = self.configure(settings)  # the settings are the analysis thresholds too
+        from unograsp.reasoners.geometric_seen import SHADOW_SIDES
+
+        if self.params.shadow_side not in SHADOW_SIDES:
+            raise ValueError(f"geometric: shadow_side must be one of {', '.join(SHADOW_SIDES)}, "
+                             f"got {self.params.shadow_side!r}")
         self._cache = ViewCache(self.config.cache_size)
 
     def analysis(self, req: Request) -> ImageAnalysis:

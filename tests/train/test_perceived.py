@@ -93,3 +93,36 @@ def test_bad_perception_is_one_line_exit_2(tiny, tmp_path, value):
     proc = run_cli("train", "learned", "--bench", str(tiny), "--out", str(tmp_path / "m.json"), "--perception", value)
     assert proc.returncode == 2, proc.stderr
     assert "--perception" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+# One perception seen two ways: in memory (PerceivedBench, what training and bench_perception.py read) and as an
+# offline copy read back (degrade_bench, what `infer` on a degraded copy reads). Same bytes, or the same
+# perception would train and test on other noise.
+ONE_DEGRADER = [
+    # a sensor alone: noise, shadow and holes; the copy stores whole millimetres, so must the memory
+    "stereo",
+    # the other sensor: whole millimetres already, but the float read back must match bit for bit
+    "structured_light",
+    # a segmenter alone: depth is the bench's own, the map is degraded
+    "ragged",
+    # the training mix's degraded member
+    "stereo+ragged",
+    # merges and splits: segment -> object mappings must agree too
+    "structured_light+realistic",
+]
+
+
+@pytest.mark.parametrize("perception", ONE_DEGRADER)
+def test_the_offline_copy_and_perceived_bench_give_the_same_bytes(tiny, tmp_path, perception):
+    from unograsp.unobench.perceive import degrade_bench
+
+    bench = UnoBench(tiny)
+    degrade_bench(tiny, tmp_path / "copy", perception)
+    copy, seen = UnoBench(tmp_path / "copy"), PerceivedBench(bench, perception)
+    for i in bench.image_ids[:6]:
+        a, b = copy.observed_depth(i), seen.depth(i)
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), i
+        a, b = copy.observed_instance_map(i), seen.instance_map(i)
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), i
+        stored = copy.segments(i)  # None where every segment is its own object
+        assert (stored or {int(k): (int(k),) for k in np.unique(a) if k}) == seen.segments(i), i

@@ -5,10 +5,12 @@ segmenter model (:mod:`unograsp.sim.perception`) observe of each image:
 ``observed_depth/`` and ``observed_annotations/`` plus
 ``meta_data/perception.json``. The ideal ``annotations/`` and ``depth/``,
 the GT and the records are copied unchanged, so labels stay ideal and
-``unograsp infer`` feeds the reasoners the observation. Each image is
-degraded with the seed of its scene and view id
-(:func:`unograsp.sim.perception.view_seed`), the seed ``generate
---sensor/--segmenter`` uses, so a copy is the same on every machine.
+``unograsp infer`` feeds the reasoners the observation. Each image goes
+through :func:`unograsp.unobench.perceived.observe_image`, the step
+:class:`~unograsp.unobench.perceived.PerceivedBench` takes in memory (the seed
+of its scene and view, :func:`unograsp.sim.perception.view_seed`, the seed
+``generate --sensor/--segmenter`` uses), so a copy read back holds the bytes
+``PerceivedBench`` gives, on every machine.
 
 Differences from generating with the models: the bench stores depth in whole
 millimetres and holds no amodal masks, so "mostly hidden" objects are not
@@ -35,11 +37,11 @@ def degrade_identity(source: Path, perception_name: str) -> dict[str, Any]:
     """
     from unograsp.runs import file_digest
     from unograsp.sim import perception, segmenter, sensor
-    from unograsp.unobench import layout
+    from unograsp.unobench import layout, perceived
     from unograsp.versions import versions
 
     top = sorted(p.name for p in source.iterdir() if p.is_file())
-    models = {Path(m.__file__).name: file_digest(m.__file__) for m in (sensor, segmenter, perception)}
+    models = {Path(m.__file__).name: file_digest(m.__file__) for m in (sensor, segmenter, perception, perceived)}
     return fingerprint(command="degrade", perception=perception_name, models=models,
                        source=listing_digest(source, [*layout.IMAGE_FOLDERS, layout.META]),
                        source_top=top, versions=versions(("unograsp", "numpy", "opencv-python-headless", "scipy")))
@@ -67,15 +69,12 @@ def degrade_bench(source: str | os.PathLike, out: str | os.PathLike, perception:
         UsageError: a bad folder (not a benchmark, out inside source or the other way round,
             out not empty and not an earlier copy).
     """
-    import numpy as np
-
-    from unograsp.scene import View
-    from unograsp.sim.perception import (Perception, degrade_view, is_identity, parse_perception,
-                                         segments_to_json, view_seed)
+    from unograsp.scene import encode_png
+    from unograsp.sim.perception import Perception, is_identity, parse_perception, segments_to_json
     from unograsp.unobench import layout
+    from unograsp.unobench.perceived import observe_image
     from unograsp.unobench.reader import UnoBench
     from unograsp.unobench.writer import depth_mm, encode_instance_map
-    from unograsp.scene import encode_png
 
     if not isinstance(perception, Perception):
         try:
@@ -108,26 +107,22 @@ def degrade_bench(source: str | os.PathLike, out: str | os.PathLike, perception:
         (dst / layout.OBSERVED_DEPTH).mkdir(parents=True, exist_ok=True)
     images: dict[str, dict[str, Any]] = {}
     invalid, pixels, moved = 0, 0, 0
-    for iid, (scene_id, view_id) in sorted(bench.mapping.items()):
+    for iid in sorted(bench.mapping):
         if perception.is_ideal:
             break
-        rgb = bench.image(iid)
-        intr = bench.camera(iid)
-        view = View(scene_id=scene_id, view_id=int(view_id), instance_map=np.asarray(bench.instance_map(iid)),
-                    rgb=rgb, depth=bench.depth(iid), intrinsics=intr)
-        seen, mapping = degrade_view(view, perception, view_seed(scene_id, view_id))
+        seen_depth, seen_map, mapping = observe_image(bench, iid, perception)
         row: dict[str, Any] = {"perception": perception.name}
         if perception.segmenter != "ideal":
-            data = encode_instance_map(seen.instance_map)
+            data = encode_instance_map(seen_map)
             write_bytes_atomic(layout.image_path(dst, layout.OBSERVED_ANNOTATIONS, iid), data, durable=False)
             if not is_identity(mapping):
                 row["segments"] = segments_to_json(mapping)
                 moved += 1
-        if perception.sensor != "ideal" and seen.depth is not None:
-            data = encode_png(depth_mm(seen.depth))
+        if perception.sensor != "ideal" and seen_depth is not None:
+            data = encode_png(depth_mm(seen_depth))
             write_bytes_atomic(layout.image_path(dst, layout.OBSERVED_DEPTH, iid), data, durable=False)
-            invalid += int((seen.depth == 0).sum())
-            pixels += int(seen.depth.size)
+            invalid += int((seen_depth == 0).sum())
+            pixels += int(seen_depth.size)
         images[str(iid)] = row
         if progress is not None:
             progress()

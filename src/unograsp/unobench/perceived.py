@@ -1,17 +1,23 @@
 """A built benchmark seen through a sensor and a segmenter model, offline.
 
-:class:`PerceivedBench` reads a benchmark folder and returns, for each image,
-the depth and visible instance map a perception model
-(:mod:`unograsp.sim.perception`) would have observed, while everything the
-labels rest on (the GT rows, the edge tables, names, cameras) stays as
-built. The learned reasoner is trained on such copies
-(``unograsp train learned --perception ideal,stereo+ragged,...``), and the
-robustness figures of ``benchmarks/`` are measured on them.
+:func:`observe_image` is the one per-image step: it degrades one image of a
+built benchmark under a perception (:func:`unograsp.sim.perception.degrade_view`
+with the seed of the image's scene and view,
+:func:`unograsp.sim.perception.view_seed`, the rule ``generate
+--sensor/--segmenter`` uses too) and returns the depth as a bench stores it
+(whole millimetres). Both ways of seeing a bench through a perception call
+it, so they give the same bytes:
 
-Seeds are those of :func:`unograsp.sim.perception.degrade_view` for the
-image's scene and view, so a copy is the same on every machine and in every
-process. A segment of a merging or splitting segmenter is mapped back to
-the true object ids it covers (:meth:`PerceivedBench.segments`).
+* :class:`PerceivedBench` degrades in memory, image by image; the learned
+  reasoner is trained on it (``unograsp train learned --perception
+  ideal,stereo+ragged,...``) and ``benchmarks/bench_perception.py`` measures
+  on it;
+* :func:`unograsp.unobench.perceive.degrade_bench` writes a degraded copy
+  (``benchmarks/bench_robustness.py degrade``) that ``unograsp infer`` reads.
+
+Everything the labels rest on (the GT rows, the edge tables, names, cameras)
+stays as built. A segment of a merging or splitting segmenter is mapped back
+to the true object ids it covers (:meth:`PerceivedBench.segments`).
 """
 
 from __future__ import annotations
@@ -43,37 +49,17 @@ class PerceivedBench:
         return getattr(self._bench, name)  # GT, records, names, cameras, images: as built
 
     def seed(self, image_id: int) -> int:
-        """The image's perception seed: its scene and view (what ``degrade_view`` is given there)."""
-        from unograsp.sim.perception import perception_seed
+        """The image's perception seed: :func:`unograsp.sim.perception.view_seed` of its scene and view."""
+        from unograsp.sim.perception import view_seed
 
         scene, view = self._bench.mapping[int(image_id)]
-        return perception_seed(scene, view)
+        return view_seed(scene, view)
 
     def _arrays(self, image_id: int):
         i = int(image_id)
         if i in self._memo:
             return self._memo[i]
-        from unograsp.sim.perception import perception_seed
-        from unograsp.sim.segmenter import degrade_instances
-        from unograsp.sim.sensor import degrade_depth
-
-        depth = self._bench.depth(i)
-        inst = np.asarray(self._bench.instance_map(i))
-        p = self.perception
-        if p.is_ideal:
-            out = (depth, inst, {int(k): (int(k),) for k in np.unique(inst) if k != 0})
-        else:
-            seed = self.seed(i)
-            rgb = self._bench.image(i)
-            seen = depth
-            if p.sensor != "ideal" and depth is not None:
-                cam = self._bench.camera(i)
-                if cam is None:
-                    raise ValueError(f"image {i}: the {p.sensor} sensor model needs the camera's intrinsics")
-                seen = degrade_depth(p.sensor, depth, rgb, cam.fx, cam.fy, cam.cx, cam.cy,
-                                     perception_seed(seed, "sensor"))
-            seg, covers = degrade_instances(p.segmenter, inst, rgb, depth, perception_seed(seed, "segmenter"))
-            out = (seen, seg, covers)
+        out = observe_image(self._bench, i, self.perception)
         if len(self._memo) >= self._cache:
             self._memo.pop(next(iter(self._memo)))
         self._memo[i] = out
@@ -94,6 +80,50 @@ class PerceivedBench:
     def segments(self, image_id: int) -> dict[int, tuple[int, ...]]:
         """Per segment id of :meth:`instance_map`, the true object ids it covers (a merged one keeps its larger)."""
         return self._arrays(image_id)[2]
+
+
+def observe_image(bench: Any, image_id: int, perception: Any):
+    """One image of a built bench as ``perception`` observes it: (depth, instance map, segment -> object ids).
+
+    The view is rebuilt from the bench (ideal depth and instance map, RGB,
+    intrinsics; no amodal masks, so the segmenter's "mostly hidden" misses
+    cannot apply) and degraded by :func:`unograsp.sim.perception.degrade_view`
+    with :func:`unograsp.sim.perception.view_seed` of its scene and view. The
+    depth comes back as the bench stores it, in whole millimetres read as
+    metres (:func:`unograsp.unobench.reader.depth_from_mm`), so an in-memory
+    observation and a degraded copy read back are the same bytes.
+
+    Args:
+        bench: a :class:`~unograsp.unobench.UnoBench` (its ideal files are read).
+        image_id: the image.
+        perception: a :class:`~unograsp.sim.perception.Perception`.
+
+    Returns:
+        (depth in metres with 0 invalid, or None when the bench has no depth; the segmented instance
+        map; {segment id: object ids it covers}, the identity for an ideal segmenter).
+
+    Raises:
+        ValueError: a sensor model on an image without intrinsics.
+    """
+    from unograsp.scene import View
+    from unograsp.sim.perception import degrade_view, view_seed
+    from unograsp.unobench.reader import depth_from_mm
+    from unograsp.unobench.writer import depth_mm
+
+    i = int(image_id)
+    depth = bench.depth(i)
+    inst = np.asarray(bench.instance_map(i))
+    if perception.is_ideal:
+        return depth, inst, {int(k): (int(k),) for k in np.unique(inst) if k != 0}
+    scene_id, view_id = bench.mapping[i]
+    intr = bench.camera(i) if perception.sensor != "ideal" else None
+    if perception.sensor != "ideal" and depth is not None and intr is None:
+        raise ValueError(f"image {i}: the {perception.sensor} sensor model needs the camera's intrinsics")
+    view = View(scene_id=scene_id, view_id=int(view_id), instance_map=inst, rgb=bench.image(i), depth=depth,
+                intrinsics=intr)
+    seen, covers = degrade_view(view, perception, view_seed(scene_id, view_id))
+    seen_depth = None if seen.depth is None else depth_from_mm(depth_mm(seen.depth))
+    return seen_depth, seen.instance_map, covers
 
 
 def segment_edges(edges: set[tuple[int, int]], covers: dict[int, tuple[int, ...]]) -> set[tuple[int, int]]:

@@ -47,6 +47,11 @@ def read_json(path: Path) -> Any:
         raise UnoBenchError(f"{path}: cannot read ({exc.strerror or exc})") from None
 
 
+def depth_from_mm(mm: np.ndarray) -> np.ndarray:
+    """uint16 millimetres (the depth/ PNGs) -> float32 metres, 0 staying 0: what a bench's depth reads as."""
+    return mm.astype(np.float32) / np.float32(1000.0)
+
+
 class UnoBench:
     """A UnoBench folder.
 
@@ -222,7 +227,7 @@ class UnoBench:
         mm = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if mm is None or mm.dtype != np.uint16 or mm.ndim != 2:
             raise UnoBenchError(f"{path}: corrupt depth image (expected uint16 millimetres)")
-        return mm.astype(np.float32) / np.float32(1000.0)
+        return depth_from_mm(mm)
 
     def observed_depth(self, image_id: int) -> np.ndarray | None:
         """The depth a reasoner sees: observed_depth/ where the bench has that folder, else :meth:`depth`."""
@@ -237,7 +242,7 @@ class UnoBench:
         mm = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if mm is None or mm.dtype != np.uint16 or mm.ndim != 2:
             raise UnoBenchError(f"{path}: corrupt depth image (expected uint16 millimetres)")
-        return mm.astype(np.float32) / np.float32(1000.0)
+        return depth_from_mm(mm)
 
     def observed_instance_map(self, image_id: int) -> np.ndarray:
         """The instance map a reasoner sees: observed_annotations/ where present, else :meth:`instance_map`.

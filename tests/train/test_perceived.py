@@ -81,6 +81,45 @@ def test_training_on_a_mix_sees_each_view_once_per_perception(tiny, tmp_path):
     assert json.loads(base.read_text())["trees"] != json.loads(mixed.read_text())["trees"]
 
 
+@needs_sklearn
+def test_training_one_perception_per_view_sees_each_view_once(tiny, tmp_path):
+    base, mixed = tmp_path / "ideal.json", tmp_path / "per_view.json"
+    assert cli.main(["train", "learned", "--bench", str(tiny), "--out", str(base), "--trees", "10", "--quiet"]) == 0
+    assert cli.main(["train", "learned", "--bench", str(tiny), "--out", str(mixed), "--trees", "10", "--quiet",
+                     "--perception", "ideal,stereo+ragged,structured_light", "--perception-per-view"]) == 0
+    p0, p1 = load_model(base).provenance, load_model(mixed).provenance
+    assert p1["perception_per_view"] is True and p0["perception_per_view"] is False
+    assert p1["train_views"] == p0["train_views"] and p1["val_views"] == p0["val_views"]  # one copy, not three
+    counts = p1["views_per_perception"]
+    assert sum(counts.values()) == p1["train_views"] + p1["val_views"]
+    assert all(counts[p] > 0 for p in ("ideal", "stereo+ragged", "structured_light")), counts
+    assert json.loads(base.read_text())["trees"] != json.loads(mixed.read_text())["trees"]
+
+
+class _Mapped:
+    """A bench as far as the per-view draw reads one: image id -> (scene id, view id)."""
+
+    def __init__(self, n: int) -> None:
+        self.mapping = {i: (f"scene_{i // 2:06d}", i % 2) for i in range(n)}
+
+
+def test_the_per_view_draw_is_the_views_own_and_even():
+    from unograsp.train.learned import perception_of_view
+
+    mix = ("ideal", "stereo+ragged", "structured_light")
+    bench = _Mapped(3000)
+    drawn = [perception_of_view(bench, i, mix) for i in range(3000)]
+    # Only the scene and view decide: the same image under another id draws the same.
+    moved = _Mapped(0)
+    moved.mapping = {7: bench.mapping[123]}
+    assert perception_of_view(moved, 7, mix) == drawn[123]
+    # Even over the mix: each third within 5 standard deviations (sd about 26 here).
+    for p in mix:
+        assert abs(drawn.count(p) - 1000) < 130, (p, drawn.count(p))
+    # A one-model mix is that model for every view.
+    assert {perception_of_view(bench, i, ("stereo",)) for i in range(50)} == {"stereo"}
+
+
 @pytest.mark.parametrize("value", [
     # not a model
     "ideal,fisheye",

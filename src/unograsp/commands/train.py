@@ -136,6 +136,9 @@ def learned_parser() -> argparse.ArgumentParser:
     p.add_argument("--perception", default="ideal",
                    help="comma-separated perception models each view is seen through, one copy each, in train "
                         "and val (e.g. ideal,stereo+ragged,structured_light; default ideal)")
+    p.add_argument("--perception-per-view", action="store_true",
+                   help="see each view once, through one of the --perception models drawn by the view's seed "
+                        "(its scene and view), instead of once through each: the fit costs what one model's does")
     p.add_argument("--note", default=None, help="free text recorded in the model file (e.g. how the scenes were made)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     from unograsp.commands import _links_flag

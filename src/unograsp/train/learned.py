@@ -16,7 +16,10 @@ With ``--perception ideal,stereo+ragged,...`` every train and val view is
 seen once through each listed perception model (depth and instance map
 degraded offline, :class:`~unograsp.unobench.perceived.PerceivedBench`;
 labels from the bench's edge table mapped onto the segments), so steps 1-4
-learn and calibrate on the mix.
+learn and calibrate on the mix. With ``--perception-per-view`` as well, each
+view is seen once, through the one listed model its seed draws
+(:func:`perception_of_view`): the same mix in expectation, at the cost of a
+single copy.
 
 The model file records the command, the bench, the seeds of the scenes it was
 built from, the sizes and the val figures (:mod:`unograsp.reasoners.learned.model`).
@@ -53,6 +56,7 @@ class TrainOptions:
         trees, depth, rate: boosting rounds, tree depth and learning rate.
         max_views: use at most this many views of each split (None: all).
         perception: perception model names; every view is used once through each.
+        perception_per_view: use every view once, through the one of ``perception`` its seed draws.
         note: free text recorded in the model file.
         quiet: no progress lines.
     """
@@ -67,6 +71,7 @@ class TrainOptions:
     rate: float = 0.1
     max_views: int | None = None
     perception: tuple[str, ...] = ("ideal",)
+    perception_per_view: bool = False
     note: str | None = None
     quiet: bool = False
 
@@ -75,6 +80,29 @@ def split_views(bench: Any, split: str) -> tuple[list[int], list[dict]]:
     """The image ids with queries in ``split`` (ascending) and the split's GT rows."""
     rows = bench.gt(split)
     return sorted({int(r["image_id"]) for r in rows}), rows
+
+
+def perception_of_view(bench: Any, image_id: int, perceptions: tuple[str, ...]) -> str:
+    """The one of ``perceptions`` an image is seen through under ``--perception-per-view``.
+
+    Drawn from the image's scene and view (:func:`unograsp.sim.perception.view_seed`, salted so the draw
+    is independent of the noise the perception then adds): the same on every machine and in every run,
+    whatever else the bench holds.
+    """
+    from unograsp.sim.perception import perception_seed, view_seed
+
+    scene, view = bench.mapping[int(image_id)]
+    return perceptions[perception_seed(view_seed(scene, view), "training perception") % len(perceptions)]
+
+
+def mixed_views(bench: Any, image_ids: list[int], perceptions: tuple[str, ...], per_view: bool) -> list:
+    """:func:`view_data` of every image through each perception, or through the one it draws (``per_view``)."""
+    if not per_view:
+        return [v for p in perceptions for v in view_data(bench, image_ids, p)]
+    drawn = {p: [] for p in perceptions}
+    for i in image_ids:
+        drawn[perception_of_view(bench, i, perceptions)].append(i)
+    return [v for p in perceptions for v in view_data(bench, drawn[p], p)]
 
 
 def view_data(bench: Any, image_ids: list[int], perception: str = "ideal") -> list[tuple[Any, Any, np.ndarray]]:
@@ -253,8 +281,8 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
     if opts.max_views:
         tr_ids, va_ids = tr_ids[: opts.max_views], va_ids[: opts.max_views]
         va_rows = [r for r in va_rows if int(r["image_id"]) in set(va_ids)]
-    tr = [v for p in opts.perception for v in view_data(bench, tr_ids, p)]
-    va = [v for p in opts.perception for v in view_data(bench, va_ids, p)]
+    tr = mixed_views(bench, tr_ids, opts.perception, opts.perception_per_view)
+    va = mixed_views(bench, va_ids, opts.perception, opts.perception_per_view)
     x, y = _stack(tr)
     say(f"{len(tr)} train views, {len(x)} pairs ({int(y.sum())} edges); {len(va)} val views"
         f" (perception {', '.join(opts.perception)})")
@@ -318,6 +346,9 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
         "val_balanced_sr_f1": best, "calibrated": calibrated,
         "val_answers": scores(answer_cal(agree), right) if len(ans) else None,
         "trees": opts.trees, "depth": opts.depth, "rate": opts.rate, "perception": list(opts.perception),
+        "perception_per_view": opts.perception_per_view,
+        "views_per_perception": {p: sum(1 for i, _, _ in tr + va if (i[0] if isinstance(i, tuple) else "ideal") == p)
+                                 for p in opts.perception},
     }
     model.provenance = _provenance(root, argv, opts, **summary, seconds=round(time.perf_counter() - t0, 1))
     model.save(opts.out)

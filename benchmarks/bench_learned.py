@@ -5,8 +5,9 @@ infer` builds, in process), official and strict Balanced SR-F1 and Hard
 SR-F1. Calibration: ECE, NLL and Brier of the answer confidences and edge
 probabilities, and the coverage/accuracy curve
 (:mod:`unograsp.evaluation.confidence`, what `unograsp eval` prints).
-Latency: per query on one core with an empty cache (a fresh 640x480 view
-analysed, what a robot pays per new frame) and amortised over the split.
+Latency: per fresh 640x480 view on one core, wall and CPU time, of a reasoner
+built once (what a robot pays per new frame; the method is in
+:func:`latency`'s docstring), and amortised over the queries of those views.
 
 Usage::
 
@@ -41,28 +42,63 @@ def run_reasoner(reasoner, reqs, records) -> list[dict]:
     return preds
 
 
-def latency(make, reqs, n: int) -> dict:
-    """Fresh (new reasoner, one query per image) and amortised per-query milliseconds."""
+def latency(make, reqs, n: int, warm: int = 2) -> dict:
+    """Milliseconds per fresh view, wall and CPU, of one reasoner built once, as a robot builds it.
+
+    Method: the requests are grouped by image, in order. One reasoner is made
+    (its model loaded) before any timing. The first ``warm`` images are
+    answered untimed (one-off costs of a first call: lazy imports, the
+    allocator's first pages). Then each of the next ``n`` images has its first
+    query timed alone: a new 640x480 depth and instance map the reasoner has
+    never seen, so its analysis is computed (the view cache is keyed by
+    content, and no two images share it), and the answer is formatted. Wall
+    time is ``time.perf_counter``; CPU time is ``time.process_time`` (the
+    figure to read on a loaded machine; ``OMP_NUM_THREADS=1`` and one OpenCV
+    thread keep it one core's). The requests carry arrays already in memory,
+    as a camera hands them over: reading files and degrading the view (the
+    camera's work) are outside the timing. Amortised: the same reasoner on
+    every query of the timed images, views analysed once, per query.
+
+    Args:
+        make: builds the reasoner (called once).
+        reqs: requests, e.g. :func:`bench_geometric.requests_for`'s.
+        n: images timed.
+        warm: images answered untimed first.
+
+    Returns:
+        {"n_fresh", "median_ms", "p90_ms", "cpu_median_ms", "cpu_p90_ms", "amortised_ms", "sizes"}.
+    """
     import cv2
 
     cv2.setNumThreads(1)
-    first = {}
+    by_image: dict = {}
     for r in reqs:
-        first.setdefault(r.image_id, r)
-    fresh = []
-    for req in list(first.values())[:n]:
-        reasoner = make()
-        t0 = time.perf_counter()
-        reasoner.reason([req])
-        fresh.append(time.perf_counter() - t0)
+        by_image.setdefault(r.image_id, []).append(r)
+    groups = list(by_image.values())
+    reasoner = make()
+    for group in groups[:warm]:
+        reasoner.reason(group[:1])
+    timed = groups[warm:warm + n]
+    wall, cpu = [], []
+    for group in timed:
+        w0, c0 = time.perf_counter(), time.process_time()
+        reasoner.reason(group[:1])
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - w0)
+    rest = [r for group in timed for r in group]
     reasoner = make()
     t0 = time.perf_counter()
-    for req in reqs:
+    for req in rest:
         reasoner.reason([req])
-    amortised = (time.perf_counter() - t0) / max(len(reqs), 1)
-    return {"n_fresh": len(fresh), "median_ms": 1e3 * statistics.median(fresh),
-            "p90_ms": 1e3 * sorted(fresh)[int(0.9 * (len(fresh) - 1))], "amortised_ms": 1e3 * amortised,
-            "sizes": sorted({r.instance_map.shape for r in reqs})}
+    amortised = (time.perf_counter() - t0) / max(len(rest), 1)
+
+    def p90(xs):
+        return 1e3 * sorted(xs)[int(0.9 * (len(xs) - 1))] if xs else float("nan")
+
+    return {"n_fresh": len(wall), "median_ms": 1e3 * statistics.median(wall) if wall else float("nan"),
+            "p90_ms": p90(wall), "cpu_median_ms": 1e3 * statistics.median(cpu) if cpu else float("nan"),
+            "cpu_p90_ms": p90(cpu), "amortised_ms": 1e3 * amortised,
+            "sizes": sorted({r.instance_map.shape for r in rest})}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -115,8 +151,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.latency:
             reqs, _ = requests_for(bench, args.split, "som")
             out[name]["latency"] = lat = latency(make, reqs, args.latency)
-            print(f"    latency: median {lat['median_ms']:.1f} ms, p90 {lat['p90_ms']:.1f} ms (fresh, n "
-                  f"{lat['n_fresh']}, {lat['sizes']}), amortised {lat['amortised_ms']:.2f} ms", flush=True)
+            print(f"    latency: median {lat['median_ms']:.1f} ms, p90 {lat['p90_ms']:.1f} ms wall; median "
+                  f"{lat['cpu_median_ms']:.1f} ms, p90 {lat['cpu_p90_ms']:.1f} ms CPU (fresh, n {lat['n_fresh']}, "
+                  f"{lat['sizes']}), amortised {lat['amortised_ms']:.2f} ms", flush=True)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=1, default=str)

@@ -1,18 +1,27 @@
-"""The CPU reasoners under perception models: Balanced and Hard SR-F1 with 95 % bootstrap intervals over queries.
+"""The CPU reasoners under perception models, in memory: SR-F1 with 95 % intervals, and latency per fresh view.
 
-Each bench's depth and instance maps are degraded offline
-(:class:`unograsp.unobench.perceived.PerceivedBench`, the labels stay the
-bench's), the SoM requests `unograsp infer` builds are answered in process,
-and the official protocol scores them. Queries of all ``--bench`` folders are
-pooled; the interval resamples queries (1,000 draws, seeded). Latency: per
-fresh view (new reasoner, one query), one core, on views degraded beforehand
-(the camera's work is not the reasoner's).
+Quality: each bench is seen through each perception in memory
+(:class:`unograsp.unobench.perceived.PerceivedBench`; the one per-image step
+:func:`unograsp.unobench.perceived.observe_image`, which
+``bench_robustness.py degrade`` writes to disk too, so both scripts score the
+same bytes). The SoM requests ``unograsp infer`` builds are answered in
+process and the official protocol scores them. Each reasoner and perception
+gets Balanced and Hard SR-F1 pooled over every ``--bench`` and on each bench
+alone, with the interval of ``bench_robustness.bootstrap`` (images
+resampled, their queries together, 1,000 seeded draws; an image is its bench
+and its id).
 
-Usage::
+Latency (``--latency N``): ``bench_learned.latency`` on the views of the
+first bench under each perception: one reasoner built once, as a robot
+builds it, then N images it never saw, each one query timed alone (wall
+``perf_counter`` and CPU ``process_time``; the view was degraded beforehand,
+which is the camera's work). Run it on one core::
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_perception.py --bench B1 --bench B2 \\
+    OMP_NUM_THREADS=1 taskset -c 0 .venv/bin/python benchmarks/bench_perception.py --bench B1 --bench B2 \\
         --perception ideal,stereo,structured_light,ragged,stereo+ragged --reasoner geometric \\
         --reasoner learned --reasoner learned=MODEL.json [--latency 60] [--json OUT]
+
+Bad input gives one line on stderr and exit code 2.
 """
 
 from __future__ import annotations
@@ -24,39 +33,44 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
+
+def make_reasoner(spec: str):
+    """``geometric``, ``learned`` (the shipped model) or ``learned=MODEL.json``, built once."""
+    from unograsp.reasoners.geometric import GeometricReasoner
+    from unograsp.reasoners.learned import LearnedReasoner
+
+    name, _, model = spec.partition("=")
+    if name == "geometric" and not model:
+        return GeometricReasoner(cache_size=8)
+    if name == "learned":
+        return LearnedReasoner(model=model, cache_size=8)
+    raise ValueError(f"--reasoner {spec!r}: geometric, learned or learned=MODEL.json")
 
 
-def bootstrap(queries: list[dict], draws: int = 1000, seed: int = 0) -> dict:
-    """Balanced and Hard SR-F1 of per-query records, with 95 % percentile intervals over resampled queries."""
-    import numpy as np
+def per_query(bench, perception: str, spec: str, split: str) -> tuple[list[dict], list]:
+    """The official protocol's per-query records of one reasoner on one bench seen through ``perception``."""
+    from bench_geometric import requests_for
+    from bench_learned import run_reasoner
 
-    g = np.array([q["group"] for q in queries])
-    f = np.array([q["SR-F1"] for q in queries], float)
+    from unograsp.evaluation.evaluate import evaluate
+    from unograsp.unobench.perceived import PerceivedBench
 
-    def stat(idx):
-        per = [f[idx][g[idx] == k].mean() if (g[idx] == k).any() else 0.0 for k in GROUPS]
-        return float(np.mean(per)), per[3]
-
-    point = stat(np.arange(len(f)))
-    rng = np.random.default_rng(seed)
-    boots = np.array([stat(rng.integers(0, len(f), len(f))) for _ in range(draws)])
-    lo, hi = np.percentile(boots, [2.5, 97.5], axis=0)
-    return {"balanced": point[0], "balanced_ci": [float(lo[0]), float(hi[0])], "hard": point[1],
-            "hard_ci": [float(lo[1]), float(hi[1])], "n": int(len(f)), "n_hard": int((g == "Hard").sum())}
+    seen = PerceivedBench(bench, perception, cache=1)
+    reqs, records = requests_for(seen, split, "som")
+    preds = run_reasoner(make_reasoner(spec), reqs, records)
+    res = evaluate(bench.gt(split), preds, "som", "official", instance_map_loader=bench.instance_map)
+    return res["queries"], reqs
 
 
 def main(argv: list[str] | None = None) -> int:
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from bench_geometric import requests_for
-    from bench_learned import latency, run_reasoner
+    from bench_learned import latency
+    from bench_robustness import _line, bootstrap, markdown
 
-    from unograsp.evaluation.evaluate import evaluate
-    from unograsp.reasoners.geometric import GeometricReasoner
-    from unograsp.reasoners.learned import LearnedReasoner
     from unograsp.runs import write_json_atomic
+    from unograsp.sim.perception import parse_perception
     from unograsp.unobench import UnoBench
-    from unograsp.unobench.perceived import PerceivedBench
+    from unograsp.unobench.layout import UnoBenchError
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--bench", action="append", required=True, help="built bench (repeat: queries are pooled)")
@@ -67,37 +81,50 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--latency", type=int, default=0, help="fresh views timed per reasoner and perception (0: none)")
     p.add_argument("--json", default=None, help="write every figure here")
     args = p.parse_args(argv)
-    benches = [UnoBench(b) for b in args.bench]
-    out: dict = {"benches": [str(b.root) for b in benches], "split": args.split, "figures": {}}
-    for perception in args.perception.split(","):
-        for spec in args.reasoner or ["geometric", "learned"]:
-            name, _, model = spec.partition("=")
-
-            def make(name=name, model=model):
-                if name == "geometric":
-                    return GeometricReasoner(cache_size=8)
-                return LearnedReasoner(model=model, cache_size=8)
-
-            t0 = time.perf_counter()
-            queries, reqs_all = [], []
-            for bench in benches:
-                seen = PerceivedBench(bench, perception, cache=1)
-                reqs, records = requests_for(seen, args.split, "som")
-                preds = run_reasoner(make(), reqs, records)
-                res = evaluate(bench.gt(args.split), preds, "som", "official", instance_map_loader=bench.instance_map)
-                queries += res["queries"]
-                reqs_all += reqs
-            fig = bootstrap(queries)
+    specs = args.reasoner or ["geometric", "learned"]
+    try:
+        perceptions = [parse_perception(x).name for x in args.perception.split(",")]
+        benches = [UnoBench(b) for b in args.bench]
+        for spec in specs:
+            make_reasoner(spec)
+    except (ValueError, UnoBenchError, OSError) as exc:
+        print(f"bench_perception: {exc}", file=sys.stderr)
+        return 2
+    out: dict = {"benches": [str(b.root) for b in benches], "split": args.split, "rows": [], "each": []}
+    for perception in perceptions:
+        for spec in specs:
+            t0 = time.process_time()
+            pooled, first_reqs = [], None
+            for k, bench in enumerate(benches):
+                queries, reqs = per_query(bench, perception, spec, args.split)
+                first_reqs = reqs if first_reqs is None else first_reqs
+                if len(benches) > 1:
+                    one = bootstrap(queries)
+                    one.update(perception=perception, reasoner=spec, bench=str(bench.root))
+                    out["each"].append(one)
+                    print("  " + _line(one) + f"  {bench.root.name}", flush=True)
+                pooled += [dict(q, image_id=(k, q["image_id"])) for q in queries]  # ids are per bench
+            fig = bootstrap(pooled)
+            fig.update(perception=perception, reasoner=spec)
+            lat = ""
             if args.latency:
-                fig["latency"] = latency(make, reqs_all, args.latency)
-            out["figures"][f"{perception}|{spec}"] = fig
-            lat = f"  fresh median {fig['latency']['median_ms']:.1f} ms" if args.latency else ""
-            print(f"{perception:<18}{spec:<34} Balanced {100 * fig['balanced']:.1f} "
-                  f"[{100 * fig['balanced_ci'][0]:.1f}, {100 * fig['balanced_ci'][1]:.1f}]  Hard {100 * fig['hard']:.1f} "
-                  f"[{100 * fig['hard_ci'][0]:.1f}, {100 * fig['hard_ci'][1]:.1f}]  n {fig['n']} (Hard {fig['n_hard']})"
-                  f"{lat}  ({time.perf_counter() - t0:.0f} s)", flush=True)
+                fig["latency"] = t = latency(lambda: make_reasoner(spec), first_reqs, args.latency)
+                lat = (f"  fresh median {t['median_ms']:.1f} ms wall, {t['cpu_median_ms']:.1f} ms CPU "
+                       f"(p90 {t['p90_ms']:.1f} / {t['cpu_p90_ms']:.1f}, n {t['n_fresh']})")
+            out["rows"].append(fig)
+            print(_line(fig) + lat + f"  ({time.process_time() - t0:.0f} CPU s)", flush=True)
+    print()
+    print(markdown(out["rows"]))
+    if args.latency:
+        print()
+        print("| perception | reasoner | fresh view median wall (p90) | median CPU (p90) | n |")
+        print("|---|---|---|---|---|")
+        for f in out["rows"]:
+            t = f["latency"]
+            print(f"| {f['perception']} | {f['reasoner']} | {t['median_ms']:.1f} ms ({t['p90_ms']:.1f}) | "
+                  f"{t['cpu_median_ms']:.1f} ms ({t['cpu_p90_ms']:.1f}) | {t['n_fresh']} |")
     if args.json:
-        write_json_atomic(args.json, out)
+        write_json_atomic(args.json, out, sort_keys=True)
     return 0
 
 

@@ -165,3 +165,24 @@ def test_the_offline_copy_and_perceived_bench_give_the_same_bytes(tiny, tmp_path
         assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), i
         stored = copy.segments(i)  # None where every segment is its own object
         assert (stored or {int(k): (int(k),) for k in np.unique(a) if k}) == seen.segments(i), i
+
+
+def test_the_two_bench_scripts_score_the_same_observation(tiny, tmp_path, monkeypatch):
+    """bench_perception.py (in memory) and bench_robustness.py table (a copy, then `infer`) give the same figures."""
+    from pathlib import Path
+
+    bench_dir = str(Path(__file__).resolve().parents[2] / "benchmarks")
+    monkeypatch.syspath_prepend(bench_dir)
+    import bench_perception
+    import bench_robustness
+
+    out_mem, out_copy = tmp_path / "mem.json", tmp_path / "copy.json"
+    assert bench_perception.main(["--bench", str(tiny), "--split", "train", "--perception", "stereo+ragged",
+                                  "--reasoner", "geometric", "--json", str(out_mem)]) == 0
+    assert bench_robustness.main(["table", "--bench", str(tiny), "--work", str(tmp_path / "work"), "--split", "train",
+                                  "--perceptions", "stereo+ragged", "--reasoners", "geometric",
+                                  "--json", str(out_copy)]) == 0
+    mem, copy = json.loads(out_mem.read_text())["rows"][0], json.loads(out_copy.read_text())["rows"][0]
+    assert mem["n"] == copy["n"] > 20
+    for key in ("balanced", "balanced_ci", "hard", "images"):
+        assert mem[key] == copy[key], key

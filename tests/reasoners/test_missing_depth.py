@@ -155,6 +155,38 @@ def test_side_depths_average_damps_noise():
     assert one[0] == pytest.approx(0.80) and three[0] == pytest.approx(0.82)
 
 
+def _walk_one(d, lab, y, x, dy, dx, reach):
+    """The rule spelt out pixel by pixel: the end itself if valid, else the first valid pixel of its object."""
+    h, w = lab.shape
+    if d[y, x] > 0:
+        return d[y, x]
+    for k in range(1, reach + 1):
+        yy, xx = y + k * dy, x + k * dx
+        if not (0 <= yy < h and 0 <= xx < w) or lab[yy, xx] != lab[y, x]:
+            return 0.0
+        if d[yy, xx] > 0:
+            return d[yy, xx]
+    return 0.0
+
+
+# (direction dy, dx; reach): every direction the reasoners walk, near and far reach, reach 0
+DIRECTIONS = [(0, 1, 10), (0, -1, 10), (1, 0, 10), (-1, 0, 10), (1, 1, 10), (-1, -1, 3), (1, -1, 10), (-1, 1, 1),
+              (0, 1, 0)]
+
+
+@pytest.mark.parametrize("dy,dx,reach", DIRECTIONS)
+def test_side_depths_matches_the_pixel_by_pixel_walk(dy, dx, reach):
+    # Blocky labels (walks leave objects), 60 % holes (walks go far), ends on every edge of the image.
+    rng = np.random.default_rng([dy + 1, dx + 1, reach])
+    lab = np.kron(rng.integers(1, 4, (6, 8)), np.ones((5, 5), np.int64)).astype(np.uint8)
+    d = np.where(rng.random(lab.shape) < 0.6, 0.0, rng.uniform(0.5, 1.0, lab.shape)).astype(np.float32)
+    ys, xs = np.nonzero(np.ones(lab.shape, bool))
+    got = side_depths(d.ravel(), lab.ravel(), ys * lab.shape[1] + xs, ys, xs, dy, dx, lab.shape, reach=reach)
+    want = np.array([_walk_one(d, lab, y, x, dy, dx, reach) for y, x in zip(ys, xs)], np.float32)
+    assert got.dtype == np.float32 and got.tobytes() == want.tobytes()
+    assert 0 < (got > 0).mean() < 1  # some ends found depth by walking, some found none
+
+
 # (raw value, cleaned)
 CLEAN = [(0.8, 0.8), (0.0, 0.0), (np.nan, 0.0), (np.inf, 0.0), (-np.inf, 0.0), (-0.5, 0.0)]
 

@@ -59,6 +59,8 @@ def side_depths(flat_d: np.ndarray, flat_lab: np.ndarray, idx: np.ndarray, ys: n
     d = flat_d[idx].astype(np.float32)
     if average <= 1 and (d > 0).all():
         return d
+    if average <= 1:
+        return _nearest_valid(d, flat_d, flat_lab, idx, ys, xs, dy, dx, shape, reach)
     total = np.where(d > 0, d, 0).astype(np.float64)
     count = (d > 0).astype(np.int32)
     todo = np.nonzero(count < average)[0]
@@ -77,3 +79,38 @@ def side_depths(flat_d: np.ndarray, flat_lab: np.ndarray, idx: np.ndarray, ys: n
         keep = same & (count[todo] < average)  # stop where the walk leaves the object, or has enough
         todo, lab = todo[keep], lab[keep]
     return np.where(count > 0, total / np.maximum(count, 1), 0).astype(np.float32)
+
+
+def _nearest_valid(d: np.ndarray, flat_d: np.ndarray, flat_lab: np.ndarray, idx: np.ndarray, ys: np.ndarray,
+                   xs: np.ndarray, dy: int, dx: int, shape: tuple[int, int], reach: int) -> np.ndarray:
+    """:func:`side_depths` with ``average`` 1: every missing end's whole walk in one pass.
+
+    The same answer as walking step by step (the first valid pixel before the walk leaves the end's
+    object), from one ``(ends, reach)`` grid of the pixels walked instead of ``reach`` rounds of a
+    dozen small array operations each: a stereo view has thousands of missing ends per direction,
+    and the rounds' fixed costs were most of its time.
+    """
+    h, w = shape
+    out = d.copy()
+    todo = np.nonzero(d <= 0)[0]
+    if not len(todo) or reach < 1:
+        return out
+    # Steps each end may take before the image's edge (only the edges the direction walks towards).
+    room = np.full(len(todo), reach, np.int64)
+    if dy:
+        room = np.minimum(room, (h - 1 - ys[todo]) if dy > 0 else ys[todo])
+    if dx:
+        room = np.minimum(room, (w - 1 - xs[todo]) if dx > 0 else xs[todo])
+    k = np.arange(1, reach + 1, dtype=np.int64)
+    inside = k <= room[:, None]
+    j = idx[todo].astype(np.int64)[:, None] + k * (dy * w + dx)
+    j = np.where(inside, j, 0)
+    same = flat_lab[j] == flat_lab[idx[todo]][:, None]
+    same &= inside
+    same = np.logical_and.accumulate(same, axis=1)  # the walk stops where it first leaves the object
+    val = flat_d[j]
+    found = (val > 0) & same
+    first = found.argmax(axis=1)
+    rows = np.nonzero(found[np.arange(len(todo)), first])[0]
+    out[todo[rows]] = val[rows, first[rows]].astype(np.float32)
+    return out

@@ -67,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     from bench_learned import latency
     from bench_robustness import _line, bootstrap, markdown
 
+    from unograsp.errors import UsageError
     from unograsp.runs import write_json_atomic
     from unograsp.sim.perception import parse_perception
     from unograsp.unobench import UnoBench
@@ -85,9 +86,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         perceptions = [parse_perception(x).name for x in args.perception.split(",")]
         benches = [UnoBench(b) for b in args.bench]
+        for bench in benches:
+            if args.split not in bench.splits:
+                raise ValueError(f"--bench {bench.root}: no {args.split} split (it has {', '.join(bench.splits) or 'none'})")
         for spec in specs:
             make_reasoner(spec)
-    except (ValueError, UnoBenchError, OSError) as exc:
+    except (ValueError, UsageError, UnoBenchError, OSError) as exc:
         print(f"bench_perception: {exc}", file=sys.stderr)
         return 2
     out: dict = {"benches": [str(b.root) for b in benches], "split": args.split, "rows": [], "each": []}

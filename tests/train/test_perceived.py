@@ -81,6 +81,45 @@ def test_training_on_a_mix_sees_each_view_once_per_perception(tiny, tmp_path):
     assert json.loads(base.read_text())["trees"] != json.loads(mixed.read_text())["trees"]
 
 
+@needs_sklearn
+def test_training_one_perception_per_view_sees_each_view_once(tiny, tmp_path):
+    base, mixed = tmp_path / "ideal.json", tmp_path / "per_view.json"
+    assert cli.main(["train", "learned", "--bench", str(tiny), "--out", str(base), "--trees", "10", "--quiet"]) == 0
+    assert cli.main(["train", "learned", "--bench", str(tiny), "--out", str(mixed), "--trees", "10", "--quiet",
+                     "--perception", "ideal,stereo+ragged,structured_light", "--perception-per-view"]) == 0
+    p0, p1 = load_model(base).provenance, load_model(mixed).provenance
+    assert p1["perception_per_view"] is True and p0["perception_per_view"] is False
+    assert p1["train_views"] == p0["train_views"] and p1["val_views"] == p0["val_views"]  # one copy, not three
+    counts = p1["views_per_perception"]
+    assert sum(counts.values()) == p1["train_views"] + p1["val_views"]
+    assert all(counts[p] > 0 for p in ("ideal", "stereo+ragged", "structured_light")), counts
+    assert json.loads(base.read_text())["trees"] != json.loads(mixed.read_text())["trees"]
+
+
+class _Mapped:
+    """A bench as far as the per-view draw reads one: image id -> (scene id, view id)."""
+
+    def __init__(self, n: int) -> None:
+        self.mapping = {i: (f"scene_{i // 2:06d}", i % 2) for i in range(n)}
+
+
+def test_the_per_view_draw_is_the_views_own_and_even():
+    from unograsp.train.learned import perception_of_view
+
+    mix = ("ideal", "stereo+ragged", "structured_light")
+    bench = _Mapped(3000)
+    drawn = [perception_of_view(bench, i, mix) for i in range(3000)]
+    # Only the scene and view decide: the same image under another id draws the same.
+    moved = _Mapped(0)
+    moved.mapping = {7: bench.mapping[123]}
+    assert perception_of_view(moved, 7, mix) == drawn[123]
+    # Even over the mix: each third within 5 standard deviations (sd about 26 here).
+    for p in mix:
+        assert abs(drawn.count(p) - 1000) < 130, (p, drawn.count(p))
+    # A one-model mix is that model for every view.
+    assert {perception_of_view(bench, i, ("stereo",)) for i in range(50)} == {"stereo"}
+
+
 @pytest.mark.parametrize("value", [
     # not a model
     "ideal,fisheye",
@@ -93,3 +132,57 @@ def test_bad_perception_is_one_line_exit_2(tiny, tmp_path, value):
     proc = run_cli("train", "learned", "--bench", str(tiny), "--out", str(tmp_path / "m.json"), "--perception", value)
     assert proc.returncode == 2, proc.stderr
     assert "--perception" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+# One perception seen two ways: in memory (PerceivedBench, what training and bench_perception.py read) and as an
+# offline copy read back (degrade_bench, what `infer` on a degraded copy reads). Same bytes, or the same
+# perception would train and test on other noise.
+ONE_DEGRADER = [
+    # a sensor alone: noise, shadow and holes; the copy stores whole millimetres, so must the memory
+    "stereo",
+    # the other sensor: whole millimetres already, but the float read back must match bit for bit
+    "structured_light",
+    # a segmenter alone: depth is the bench's own, the map is degraded
+    "ragged",
+    # the training mix's degraded member
+    "stereo+ragged",
+    # merges and splits: segment -> object mappings must agree too
+    "structured_light+realistic",
+]
+
+
+@pytest.mark.parametrize("perception", ONE_DEGRADER)
+def test_the_offline_copy_and_perceived_bench_give_the_same_bytes(tiny, tmp_path, perception):
+    from unograsp.unobench.perceive import degrade_bench
+
+    bench = UnoBench(tiny)
+    degrade_bench(tiny, tmp_path / "copy", perception)
+    copy, seen = UnoBench(tmp_path / "copy"), PerceivedBench(bench, perception)
+    for i in bench.image_ids[:6]:
+        a, b = copy.observed_depth(i), seen.depth(i)
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), i
+        a, b = copy.observed_instance_map(i), seen.instance_map(i)
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), i
+        stored = copy.segments(i)  # None where every segment is its own object
+        assert (stored or {int(k): (int(k),) for k in np.unique(a) if k}) == seen.segments(i), i
+
+
+def test_the_two_bench_scripts_score_the_same_observation(tiny, tmp_path, monkeypatch):
+    """bench_perception.py (in memory) and bench_robustness.py table (a copy, then `infer`) give the same figures."""
+    from pathlib import Path
+
+    bench_dir = str(Path(__file__).resolve().parents[2] / "benchmarks")
+    monkeypatch.syspath_prepend(bench_dir)
+    import bench_perception
+    import bench_robustness
+
+    out_mem, out_copy = tmp_path / "mem.json", tmp_path / "copy.json"
+    assert bench_perception.main(["--bench", str(tiny), "--split", "train", "--perception", "stereo+ragged",
+                                  "--reasoner", "geometric", "--json", str(out_mem)]) == 0
+    assert bench_robustness.main(["table", "--bench", str(tiny), "--work", str(tmp_path / "work"), "--split", "train",
+                                  "--perceptions", "stereo+ragged", "--reasoners", "geometric",
+                                  "--json", str(out_copy)]) == 0
+    mem, copy = json.loads(out_mem.read_text())["rows"][0], json.loads(out_copy.read_text())["rows"][0]
+    assert mem["n"] == copy["n"] > 20
+    for key in ("balanced", "balanced_ci", "hard", "images"):
+        assert mem[key] == copy[key], key

@@ -319,6 +319,7 @@ def test_over_seeds_table_survives_the_json_round_trip():
 ])
 def test_the_simulator_skips_the_rgb_frame_only_when_nothing_reads_it(names, opts, expect):
     from unograsp.reasoners.spec import ReasonerSpec
+    from unograsp.robot.options import RunOptions
     from unograsp.robot.runner import needs_rgb
 
-    assert needs_rgb({**opts, "specs": [ReasonerSpec(n) for n in names]}) is expect
+    assert needs_rgb(RunOptions(**opts, specs=[ReasonerSpec(n) for n in names])) is expect

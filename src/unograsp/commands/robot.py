@@ -12,12 +12,14 @@ per-step images under OUT/images/. The run's folder, identity and seeds are
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.util
 from pathlib import Path
 
 from unograsp.commands import _links_flag as links_flag
 from unograsp.commands import _reasoner_flags as reasoner_flags
 from unograsp.errors import UsageError, install_hint, writable_file, writable_folder
+from unograsp.robot.options import ARMS, BACKENDS, EXECUTORS, MODES, SETTINGS, RunOptions, check_min_overlap
 from unograsp.robot.truths import TRUTHS
 from unograsp.runs import OutputLock, check_disjoint, write_json_atomic
 
@@ -29,40 +31,43 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--out", required=True, help="suite JSON to write")
     s.add_argument("--n", type=int, default=30, help="scenarios, split evenly over Easy/Medium/Hard (default 30)")
     s.add_argument("--seed", type=int, default=0, help="seeds the draw of scenarios (default 0)")
-    s.add_argument("--min-overlap", type=float, default=0.01,
-                   help="image truth's least amodal overlap, for the image/physics agreement (default 0.01)")
+    s.add_argument("--min-overlap", type=float, default=RunOptions.min_overlap,
+                   help="image truth's least amodal overlap, for the image/physics agreement "
+                        f"(default {RunOptions.min_overlap})")
     links_flag.add_argument(s, "--scenes")
     s.add_argument("--no-physics", action="store_true",
                    help="skip the image/physics agreement (which rebuilds every chosen scene in MuJoCo)")
     r = sub.add_parser("run", help="run the step-wise protocol for one or more reasoners")
     r.add_argument("--suite", required=True, help="suite JSON from `unograsp robot scenarios`")
     r.add_argument("--reasoner", action="append", required=True, help="an `infer` reasoner; repeatable")
-    r.add_argument("--mode", choices=("paper", "closed"), default="paper",
+    r.add_argument("--mode", choices=MODES, default=RunOptions.mode,
                    help="paper: the bin is put back after every try; closed: no reset (default paper)")
-    r.add_argument("--executor", choices=("lift", "grasp"), default="lift",
+    r.add_argument("--executor", choices=EXECUTORS, default=RunOptions.executor,
                    help="lift: the object is welded and raised 25 cm (no grasp can fail); grasp: a parallel jaw grasps "
                         "and lifts it (default lift)")
-    r.add_argument("--arm", choices=("none", "ur5e"), default="none",
+    r.add_argument("--arm", choices=ARMS, default=RunOptions.arm,
                    help="grasp executor: the floating jaw (none) or the jaw on a UR5e (needs mink, the robot extra)")
     r.add_argument("--out", required=True, help="output folder")
-    r.add_argument("--setting", choices=("som", "nlp"), default="som", help="SoM ids or NLP names (default som)")
-    r.add_argument("--seed", type=int, default=0, help="seeds the grasp sampler and question templates")
-    r.add_argument("--seeds", type=int, default=1, metavar="K",
+    r.add_argument("--setting", choices=SETTINGS, default=RunOptions.setting,
+                   help="SoM ids or NLP names (default som)")
+    r.add_argument("--seed", type=int, default=RunOptions.seed, help="seeds the grasp sampler and question templates")
+    r.add_argument("--seeds", type=int, default=RunOptions.seeds, metavar="K",
                    help="run seeds SEED..SEED+K-1 (each in OUT/seedS/) and give means with 95%% intervals")
-    r.add_argument("--truth", choices=tuple(TRUTHS), default=None,
+    r.add_argument("--truth", choices=tuple(TRUTHS), default=RunOptions.truth,
                    help="what validates a step: extraction (what the executor itself must clear: each object "
                         "lifted from a scratch copy of the state; the default with --operator sim), "
                         "image (the paper's amodal-overlap graph; the default with --operator human) or physics (the "
                         "simulator's support graph); every truth the robot gives is logged")
-    r.add_argument("--min-overlap", type=float, default=0.01,
-                   help="image truth: the least amodal overlap that makes an edge (default 0.01, the spec's)")
-    r.add_argument("--defer-below", type=float, default=0.0, metavar="P",
+    r.add_argument("--min-overlap", type=float, default=RunOptions.min_overlap,
+                   help=f"image truth: the least amodal overlap that makes an edge (default {RunOptions.min_overlap}, "
+                        "the spec's)")
+    r.add_argument("--defer-below", type=float, default=RunOptions.defer_below, metavar="P",
                    help="a reasoner whose answer confidence is below P defers the step to the operator, who "
                         "answers it; counted apart from invalid steps. Reasoners that give no confidence never "
                         "defer (default 0: never; docs/ROBOT.md)")
     r.add_argument("--limit", type=int, help="only the first N scenarios")
-    r.add_argument("--workers", type=int, default=1, help="worker processes (or Ray CPUs)")
-    r.add_argument("--backend", choices=("local", "ray"), default="local", help="where scenarios run")
+    r.add_argument("--workers", type=int, default=RunOptions.workers, help="worker processes (or Ray CPUs)")
+    r.add_argument("--backend", choices=BACKENDS, default=RunOptions.backend, help="where scenarios run")
     r.add_argument("--no-images", action="store_true", help="no per-step images")
     r.add_argument("--animate", action="store_true",
                    help="GIFs (needs imageio): one per scenario of its step images, and one per executed removal, "
@@ -71,10 +76,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--restart", action="store_true",
                    help="discard the steps and results already in --out instead of resuming them")
-    r.add_argument("--robot", default="sim",
+    r.add_argument("--robot", default=RunOptions.robot,
                    help="the robot: sim (MuJoCo), replay (a recorded episode per scenario), or an installed "
                         "adapter (entry point group unograsp.robots; docs/ROBOT.md)")
-    r.add_argument("--operator", default="sim",
+    r.add_argument("--operator", default=RunOptions.operator,
                    help="who supplies the truth and the resets: sim (from the amodal masks) or human (at the terminal)")
     r.add_argument("--record", metavar="DIR",
                    help="record every scenario as an episode folder under DIR (and DIR/suite.json to replay them)")
@@ -99,8 +104,7 @@ def _scenarios(args: argparse.Namespace) -> int:
 
     if args.n < 1:
         raise UsageError(f"--n {args.n}: must be at least 1")
-    if not 0.0 < args.min_overlap < 1.0:
-        raise UsageError(f"--min-overlap {args.min_overlap}: must be above 0 and below 1 (a share of the object)")
+    check_min_overlap(args.min_overlap)
     check_disjoint([("--out", args.out)], [("--scenes", args.scenes)])
     links_flag.apply(args, args.scenes)
     out = writable_file(args.out, "--out")
@@ -111,7 +115,8 @@ def _scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_run(args: argparse.Namespace, suite: dict) -> list:
+def _options(args: argparse.Namespace, suite: dict) -> RunOptions:
+    """The run's options from the flags, checked before any work (each check once, in :class:`RunOptions`)."""
     from unograsp import reasoners
 
     known = reasoners.available()
@@ -120,33 +125,29 @@ def _check_run(args: argparse.Namespace, suite: dict) -> list:
             raise UsageError(f"unknown reasoner {name!r}; choose one of {', '.join(known)}")
     if len(set(args.reasoner)) != len(args.reasoner):
         raise UsageError("--reasoner: each reasoner once")
-    if args.seeds < 1:
-        raise UsageError(f"--seeds {args.seeds}: must be at least 1")
-    if not 0.0 < args.min_overlap < 1.0:
-        raise UsageError(f"--min-overlap {args.min_overlap}: must be above 0 and below 1 (a share of the object)")
-    if args.workers < 1:
-        raise UsageError(f"--workers {args.workers}: must be at least 1")
-    if not 0.0 <= args.defer_below <= 1.0:  # NaN fails too
-        raise UsageError(f"--defer-below {args.defer_below}: must be between 0 and 1")
+    options = RunOptions(mode=args.mode, executor=args.executor, arm=args.arm, truth=args.truth,
+                         min_overlap=args.min_overlap, setting=args.setting, seed=args.seed, seeds=args.seeds,
+                         defer_below=args.defer_below, robot=args.robot, operator=args.operator,
+                         perception=_perception(args), images=not args.no_images, animate=args.animate,
+                         record=str(Path(args.record).resolve()) if args.record else None,
+                         workers=args.workers, backend=args.backend, quiet=args.quiet)
     if args.icl and not args.icl_bench:
         raise UsageError("--icl needs --icl-bench (a benchmark whose train split gives the examples)")
     reasoner_flags.check_flags(args)
     specs = [reasoner_flags.from_args(args, name, icl_bench=args.icl_bench) for name in args.reasoner]
-    _check_robot(args)
+    _check_robot(args, options)
     if not suite["scenarios"]:
         raise UsageError(f"--suite {args.suite}: holds no scenarios")
     if args.arm != "none":
-        if args.executor != "grasp":
-            raise UsageError(f"--arm {args.arm} needs --executor grasp")
         from unograsp.robot.arm import require_mink
 
         require_mink()
     if args.animate and importlib.util.find_spec("imageio") is None:
         raise UsageError("--animate needs imageio; install the robot extra: " + install_hint("robot"))
-    return specs
+    return dataclasses.replace(options, specs=tuple(specs))
 
 
-def _check_robot(args: argparse.Namespace) -> None:
+def _check_robot(args: argparse.Namespace, options: RunOptions) -> None:
     """The robot, the operator and what they need, checked before any work."""
     from unograsp.robot import robots
     from unograsp.robot.operators import OPERATORS
@@ -154,11 +155,9 @@ def _check_robot(args: argparse.Namespace) -> None:
     robots.factory(args.robot)  # an unknown name or an adapter that does not load: one line, exit 2
     if args.operator not in OPERATORS:
         raise UsageError(f"unknown operator {args.operator!r}; choose one of {', '.join(OPERATORS)}")
-    if args.truth is None:  # the executor's own truth where it can be computed, else the paper's
-        args.truth = "extraction" if args.operator == "sim" else "image"
-    if args.truth in ("physics", "extraction") and args.operator != "sim":
-        raise UsageError(f"--truth {args.truth}: the {args.operator} operator gives no {args.truth} truth (it needs "
-                         f"{TRUTHS[args.truth].needs}); use --operator sim")
+    if options.truth in ("physics", "extraction") and args.operator != "sim":
+        raise UsageError(f"--truth {options.truth}: the {args.operator} operator gives no {options.truth} truth (it "
+                         f"needs {TRUTHS[options.truth].needs}); use --operator sim")
     if args.operator == "human" and (args.workers != 1 or args.backend != "local"):
         raise UsageError("--operator human: one person answers at one terminal; use --workers 1 --backend local")
     if args.operator == "human" and "oracle" in args.reasoner:
@@ -195,7 +194,7 @@ def _run(args: argparse.Namespace) -> int:
     scenes = sorted({s["scene"] for s in suite["scenarios"]})  # of the whole suite: --limit keeps the identity
     if args.limit is not None:
         suite["scenarios"] = suite["scenarios"][: args.limit]
-    specs = _check_run(args, suite)
+    options = _options(args, suite)
     if args.robot == "sim":
         validate_against_scenes(suite, Path(args.suite))
         from unograsp.scene import read_scene_info
@@ -215,20 +214,8 @@ def _run(args: argparse.Namespace) -> int:
                    [("--suite", args.suite), *read, *reasoner_flags.input_paths(args)])
     out = writable_folder(args.out, "--out")
     with OutputLock(out):  # one writer per run folder
-        identity = experiment.identity(
-            specs, Path(args.suite), suite["scenes"], [] if real_bin else scenes, mode=args.mode,
-            executor=args.executor, arm=args.arm, robot=args.robot, operator=args.operator, setting=args.setting,
-            seed=args.seed, images=not args.no_images, icl_bench=args.icl_bench if args.icl else None,
-            icl_split=args.icl_split, truth=args.truth, min_overlap=args.min_overlap, seeds=args.seeds,
-            defer_below=args.defer_below, perception=_perception(args))
-        if args.record:  # a recording holds every episode: it cannot start on a resume of a run that kept none
-            identity["record"] = str(Path(args.record).resolve())
+        identity = experiment.identity(options, Path(args.suite), suite["scenes"], [] if real_bin else scenes)
         experiment.start(out, identity, restart=args.restart,
                          options={k: v for k, v in vars(args).items() if not k.startswith("_")})
-        experiment.run_seeds(out, suite, specs, reasoners=list(args.reasoner), mode=args.mode,
-                             executor=args.executor, arm=args.arm, truth=args.truth, min_overlap=args.min_overlap,
-                             setting=args.setting, seed=args.seed, seeds=args.seeds, images=not args.no_images,
-                             animate=args.animate, workers=args.workers, backend=args.backend, robot=args.robot,
-                             operator=args.operator, defer_below=args.defer_below, record=args.record,
-                             quiet=args.quiet, perception=_perception(args))
+        experiment.run_seeds(out, suite, options)
         return 0

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from unograsp.errors import UsageError
 from unograsp.progress import progress_bar
+from unograsp.robot.options import RunOptions
 from unograsp.runs import (check_resume, file_digest, fingerprint, folder_digest, read_identity, settings_identity,
                            write_json_atomic, write_text_atomic)
 
@@ -45,29 +46,23 @@ def _lv(counts: dict) -> str:
 _NOT_IN_IDENTITY = ("api_key_env", "rpm", "retries")  # how it asks; the server (base_url) is part of the run
 
 
-def identity(specs: list, suite_path: Path, root: str, scene_names: list[str], *, mode: str, executor: str, arm: str,
-             robot: str, operator: str, setting: str, seed: int, images: bool, icl_bench: str | None,
-             icl_split: str, truth: str, min_overlap: float, seeds: int, defer_below: float,
-             perception: str = "ideal") -> dict:
+def identity(options: RunOptions, suite_path: Path, root: str, scene_names: list[str]) -> dict:
     """What this run's results depend on: the suite's and its scenes' content, the options, the reasoners.
 
-    ``--limit``, ``--workers`` and ``--backend`` are left out: a scenario's
-    result does not depend on them, so a longer run may continue a shorter one.
-    ``icl_bench`` is the bench of the ICL examples (None: no ICL).
+    The options' part is :meth:`RunOptions.identity_parts`; the ICL examples
+    (the reasoners' ``--icl-bench`` and split) enter by the content of their files.
     """
     scenes = {name: folder_digest(Path(root) / name) for name in scene_names}
     icl = None
-    if icl_bench is not None:
-        bench = Path(icl_bench)
-        files = sorted(p for p in bench.glob(f"{icl_split}_*") if p.is_file())
-        icl = {"split": icl_split, "files": {p.name: file_digest(p) for p in files}}
+    source = next((s.icl for s in options.specs if s.icl is not None), None)
+    if source is not None:
+        bench = Path(source.bench)
+        files = sorted(p for p in bench.glob(f"{source.split}_*") if p.is_file())
+        icl = {"split": source.split, "files": {p.name: file_digest(p) for p in files}}
     return fingerprint(command="robot run", suite=file_digest(suite_path), scenes=scenes,
                        reasoners=[{"name": s.name, "settings": settings_identity(s.given, _NOT_IN_IDENTITY)}
-                                  for s in specs],
-                       mode=mode, executor=executor, arm=arm, robot=robot, operator=operator,
-                       setting=setting, seed=seed, images=images, icl=icl,
-                       truth=truth, min_overlap=min_overlap, seeds=seeds, defer_below=defer_below,
-                       **({} if perception == "ideal" else {"perception": perception}))
+                                  for s in options.specs],
+                       icl=icl, **options.identity_parts())
 
 
 def start(out: Path, identity: dict, restart: bool = False, options: dict | None = None) -> None:
@@ -96,10 +91,7 @@ def start(out: Path, identity: dict, restart: bool = False, options: dict | None
                             "args": dict(sorted((options or {}).items()))})
 
 
-def run_seeds(out: Path, suite: dict, specs: list, *, reasoners: list[str], mode: str, executor: str, arm: str,
-              truth: str, min_overlap: float, setting: str, seed: int, seeds: int, images: bool, animate: bool,
-              workers: int, backend: str, robot: str, operator: str, defer_below: float, record: str | None,
-              quiet: bool = False, perception: str = "ideal") -> dict:
+def run_seeds(out: Path, suite: dict, options: RunOptions) -> dict:
     """Play the suite for every seed ``seed .. seed + seeds - 1``, write the results and print the table.
 
     The caller holds OUT's :class:`~unograsp.runs.OutputLock` and has called
@@ -109,21 +101,11 @@ def run_seeds(out: Path, suite: dict, specs: list, *, reasoners: list[str], mode
     from unograsp.robot.results import aggregate, combine_seeds, print_table
     from unograsp.robot.runner import run_all
 
-    if robot == "sim":
+    if options.robot == "sim":
         from unograsp.sim.gl import check_gl
 
         check_gl()
-    opts = {"reasoners": list(reasoners), "mode": mode, "executor": executor, "arm": arm,
-            "out": str(out), "truth": truth, "min_overlap": min_overlap,
-            "setting": setting, "seed": seed, "images": images, "animate": animate,
-            "workers": workers, "backend": backend, "specs": specs, "robot": robot,
-            "operator": operator, "defer_below": defer_below,
-            "record": str(Path(record).resolve()) if record else None, "perception": perception}
-    meta = {"robot": robot, "operator": operator, "arm": arm, "truth": truth,
-            "min_overlap": min_overlap, "setting": setting, "defer_below": defer_below}
-    if perception != "ideal":
-        meta["perception"] = perception
-    seed_list = [seed + k for k in range(seeds)]
+    seed_list = [options.seed + k for k in range(options.seeds)]
     order = {s["id"]: k for k, s in enumerate(suite["scenarios"])}
     t0 = time.perf_counter()
     per_seed = []
@@ -132,29 +114,29 @@ def run_seeds(out: Path, suite: dict, specs: list, *, reasoners: list[str], mode
         rows: list[dict] = []
         label = "robot" if len(seed_list) == 1 else f"robot seed {seed}"
         # A person answering at the terminal gets no progress bar between the questions.
-        with progress_bar(len(suite["scenarios"]), disable=quiet or operator == "human",
+        with progress_bar(len(suite["scenarios"]), disable=options.quiet or options.operator == "human",
                           label=label) as advance:
             def on_rows(r: list[dict]) -> None:
                 rows.extend(r)
                 ok = sum(x["result"]["success"] for x in r)
                 advance(note=f"{r[0]['scenario'] if r else ''}: {ok}/{len(r)} succeeded")
 
-            run_all(suite, opts | {"seed": seed, "out": str(sub)}, on_rows)
+            run_all(suite, options.with_seed(seed), sub, on_rows)
         rows.sort(key=lambda r: (order[r["scenario"]], r["reasoner"]))
-        results = aggregate(rows, mode, executor, seed, len(suite["scenarios"]), **meta)
+        results = aggregate(rows, options.mode, options.executor, seed, len(suite["scenarios"]), **options.meta())
         write(sub, results, rows)
         per_seed.append(results)
     results = per_seed[0]
     if len(seed_list) > 1:
         results = dict(results, over_seeds=combine_seeds(per_seed), per_seed=[f"seed{s}" for s in seed_list])
         write(out, results, None)
-    if record:
+    if options.record:
         from unograsp.robot.scenarios import write_replay_suite
 
         print(f"recorded {len(suite['scenarios'])} episode(s): replay with --robot replay --suite "
-              f"{write_replay_suite(suite, Path(record))}", file=sys.stderr)
+              f"{write_replay_suite(suite, Path(options.record))}", file=sys.stderr)
     print_table(results)
-    print(f"{len(suite['scenarios'])} scenarios, {len(reasoners)} reasoner(s), {len(seed_list)} seed(s), "
+    print(f"{len(suite['scenarios'])} scenarios, {len(options.specs)} reasoner(s), {len(seed_list)} seed(s), "
           f"{time.perf_counter() - t0:.1f} s -> {out / 'results.json'}", file=sys.stderr)
     return results
 

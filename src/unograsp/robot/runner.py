@@ -16,15 +16,12 @@ from typing import Any
 
 from unograsp.errors import UsageError
 from unograsp.robot.loop import Contestant, Episode, Scenario, StepLog
-from unograsp.robot.observe import MIN_EDGE_RATIO
+from unograsp.robot.options import RunOptions
 
 _WORKER: dict = {}
-# What a recording keeps of its run, and a replay must match (robot.replay.ReplayRobot.check_run).
-RECORDED = ("executor", "arm", "mode", "truth", "min_overlap")
-RUN_DEFAULTS = {"executor": "lift", "arm": "none", "mode": "paper", "truth": "image", "min_overlap": MIN_EDGE_RATIO}
 
 
-def contestants(opts: dict) -> list[Contestant]:
+def contestants(opts: RunOptions) -> list[Contestant]:
     """The run's reasoners from their specs (:class:`unograsp.reasoners.spec.ReasonerSpec`, as ``infer`` builds them).
 
     Each is built once; the oracle is given the step's in-memory answers (the validating truth's graph;
@@ -36,21 +33,21 @@ def contestants(opts: dict) -> list[Contestant]:
     reasoners.available()  # fills the registry (a fresh worker process starts empty)
 
     def make(spec) -> Any:
-        return lambda answers: spec.build({"setting": opts["setting"], "answers": answers})
+        return lambda answers: spec.build({"setting": opts.setting, "answers": answers})
 
     return [Contestant(spec.name, make(spec),
                        StepAnswers(getattr(reasoners.factory(spec.name), "answers_from", "truth")))
-            for spec in opts["specs"]]
+            for spec in opts.specs]
 
 
-def _contestants_cached(opts: dict) -> list[Contestant]:
-    key = repr(sorted((k, repr(v)) for k, v in opts.items()))
+def _contestants_cached(opts: RunOptions) -> list[Contestant]:
+    key = opts.worker_key()
     if _WORKER.get("key") != key:
         _WORKER["key"], _WORKER["contestants"] = key, contestants(opts)
     return _WORKER["contestants"]
 
 
-def needs_rgb(opts: dict) -> bool:
+def needs_rgb(opts: RunOptions) -> bool:
     """Whether anything in the run reads an observation's RGB frame (a simulator may skip rendering it).
 
     Step images, animations and recordings do, and so does any reasoner that takes ``rgb`` or opens its
@@ -58,10 +55,10 @@ def needs_rgb(opts: dict) -> bool:
     """
     from unograsp import reasoners
 
-    if opts.get("images", True) or opts.get("animate") or opts.get("record"):
+    if opts.images or opts.animate or opts.record:
         return True
     reasoners.available()
-    for spec in opts["specs"]:
+    for spec in opts.specs:
         f = reasoners.factory(spec.name)
         if "rgb" in getattr(f, "inputs", {"rgb"}) or getattr(f, "reads_image_file", True):
             return True
@@ -76,61 +73,57 @@ def _images_whole(log: StepLog, folder: Path, name: str) -> bool:
                for episode, step, reasoner in log.rows if reasoner == name)
 
 
-def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
-    """Every episode of one scenario; returns rows {scenario, difficulty, reasoner, result}."""
+def run_scenario(sc_dict: dict, scenes_root: str, opts: RunOptions, out: str) -> list[dict]:
+    """Every episode of one scenario, logged under ``out``; returns rows {scenario, difficulty, reasoner, result}."""
     from unograsp.robot import robots
     from unograsp.robot.operators import make_operator
     from unograsp.runs import safe_name
 
     sc = Scenario.from_dict(sc_dict)
-    out_dir = Path(opts["out"])
+    out_dir = Path(out)
     log = StepLog(out_dir / "steps" / f"{safe_name(sc.id, 'scenario id')}.jsonl")  # an id never leaves OUT
-    images = out_dir / "images" if opts.get("images", True) else None
+    images = out_dir / "images" if opts.images else None
     scene_dir = Path(scenes_root) / sc.scene
     rows = []
     try:
         cs = _contestants_cached(opts)
         # A finished episode runs again (its steps replayed from the log, nothing asked) when one of its
         # step images is missing or damaged: that is how a rerun redraws them.
-        todo = [c for c in cs if _episode_key(opts["mode"], c.name) not in log.done
+        todo = [c for c in cs if _episode_key(opts.mode, c.name) not in log.done
                 or (images is not None and not _images_whole(log, images / sc.id, c.name))]
         if todo:
             t = time.perf_counter()
-            ctx = robots.RobotContext(scene_dir, dict(sc_dict), executor=opts["executor"], arm=opts.get("arm", "none"),
-                                      seed=opts["seed"], camera=sc_dict.get("camera", "top"))
-            robot = robots.make(opts.get("robot", "sim"), ctx)
-            if opts.get("perception", "ideal") != "ideal":  # every observation through the models (robot.perceived)
+            ctx = robots.RobotContext(scene_dir, dict(sc_dict), executor=opts.executor, arm=opts.arm,
+                                      seed=opts.seed, camera=sc_dict.get("camera", "top"))
+            robot = robots.make(opts.robot, ctx)
+            if opts.perception != "ideal":  # every observation through the models (robot.perceived)
                 from unograsp.robot.perceived import wrap
 
-                robot = wrap(robot, opts["perception"], sc.id)
+                robot = wrap(robot, opts.perception, sc.id)
             if callable(getattr(robot, "check_run", None)):  # a recording replays only the run it recorded
-                robot.check_run({k: opts.get(k, RUN_DEFAULTS[k]) for k in RECORDED})
-            if opts.get("animate") and hasattr(robot, "films"):  # a simulator: a GIF per execution too
+                robot.check_run(opts.recorded())
+            if opts.animate and hasattr(robot, "films"):  # a simulator: a GIF per execution too
                 robot.films = out_dir / "images"
             if hasattr(robot, "render_rgb"):
                 robot.render_rgb = needs_rgb(opts)
             recorder = None
-            if opts.get("record"):
+            if opts.record:
                 from unograsp.robot.operators import resets_itself
                 from unograsp.robot.replay import Recorder
 
                 if not resets_itself(robot):
-                    raise UsageError(f"--record: the {opts.get('robot')} robot cannot reset its bin in software, "
+                    raise UsageError(f"--record: the {opts.robot} robot cannot reset its bin in software, "
                                      "so its states cannot be named; record a simulator or a replay")
-                robot = recorder = Recorder(robot, Path(opts["record"]) / sc.id,
-                                            {"scenario": sc.id, "seed": opts["seed"],
-                                             **{k: opts.get(k, RUN_DEFAULTS[k]) for k in RECORDED}})
+                robot = recorder = Recorder(robot, Path(opts.record) / sc.id,
+                                            {"scenario": sc.id, "seed": opts.seed, **opts.recorded()})
             pictures = out_dir / "operator" / safe_name(sc.id, "scenario id")  # a person's labelled states
             # One world per scenario: closed episodes start from its first state, restored exactly.
-            ep = Episode(robot, sc, cs if opts["mode"] == "paper" else todo, log, setting=opts["setting"],
-                         seed=opts["seed"], images=images, operator=make_operator(opts.get("operator", "sim"), robot,
-                                                                                  min_overlap=opts.get(
-                                                                                      "min_overlap", MIN_EDGE_RATIO),
-                                                                                  pictures=pictures),
-                         truth=opts.get("truth", "image"), defer_below=opts.get("defer_below", 0.0))
+            ep = Episode(robot, sc, cs if opts.mode == "paper" else todo, log, opts, images=images,
+                         operator=make_operator(opts.operator, robot, min_overlap=opts.min_overlap,
+                                                pictures=pictures))
             ep.seconds_build = time.perf_counter() - t
             try:
-                if opts["mode"] == "paper":
+                if opts.mode == "paper":
                     # Paper mode shares one state among all reasoners: a partly done episode reruns them all
                     # (logged steps are replayed, not asked again).
                     res = ep.run_paper()
@@ -150,12 +143,12 @@ def run_scenario(sc_dict: dict, scenes_root: str, opts: dict) -> list[dict]:
             finally:
                 ep.close()
         for c in cs:
-            row = log.done[_episode_key(opts["mode"], c.name)]
+            row = log.done[_episode_key(opts.mode, c.name)]
             rows.append({"scenario": sc.id, "difficulty": sc.difficulty, "reasoner": c.name, "result": row["result"],
                          "worker_peak_rss_mb": _peak_rss_mb()})
     finally:
         log.close()
-    if opts.get("animate"):
+    if opts.animate:
         _animate(images, sc.id)
     return rows
 
@@ -206,8 +199,8 @@ def _expected_cost(sc: dict) -> tuple:
         sc.get("difficulty"), 0))
 
 
-def run_all(suite: dict, opts: dict, on_rows) -> None:
-    """Run every scenario (``opts['workers']`` processes, or Ray); ``on_rows`` gets each scenario's rows.
+def run_all(suite: dict, opts: RunOptions, out: str | Path, on_rows) -> None:
+    """Run every scenario into ``out`` (``opts.workers`` processes, or Ray); ``on_rows`` gets each scenario's rows.
 
     Through :func:`unograsp.workers.run_units`, the one runner of generate, build
     and robot run: in this process with one worker, else a pool of spawned
@@ -218,11 +211,10 @@ def run_all(suite: dict, opts: dict, on_rows) -> None:
 
     from unograsp.workers import run_units
 
-    workers = int(opts.get("workers", 1))
+    workers = opts.workers
     scenarios = suite["scenarios"]
     if workers > 1:  # longest first: a long scenario started last would leave the other workers idle at the end
         scenarios = sorted(scenarios, key=_expected_cost, reverse=True)  # results do not depend on the order
-    run_units(partial(run_scenario, scenes_root=suite["scenes"], opts=opts), scenarios,
-              backend=opts.get("backend") or "local", workers=workers,
-              ray_address=opts.get("ray_address"), on_result=lambda _scenario, rows: on_rows(rows),
+    run_units(partial(run_scenario, scenes_root=suite["scenes"], opts=opts, out=str(out)), scenarios,
+              backend=opts.backend, workers=workers, on_result=lambda _scenario, rows: on_rows(rows),
               initializer=_init_worker, cleanup=_close_worker)

@@ -42,6 +42,9 @@ class Observation:
     view: Any = None
 
 
+STILL = ("pinned", "no_candidate", "unplannable")  # the stages of an execution in which the hand never moved
+
+
 @dataclass
 class Outcome:
     """What one execution did.
@@ -77,6 +80,12 @@ class Outcome:
     def __post_init__(self) -> None:
         # A logged outcome comes back from JSON with string keys.
         self.displaced_mm = {int(k): float(v) for k, v in (self.displaced_mm or {}).items()}
+
+    @property
+    def hand_moved(self) -> bool:
+        """Whether the hand (or the lift) moved at all: not for a refused lift (``pinned``), a grasp with no
+        candidate, or one the arm could not plan (the disturbance is averaged over the others alone)."""
+        return self.success or (self.attempts > 0 and self.stage not in STILL)
 
     def to_dict(self) -> dict[str, Any]:
         return {"success": self.success, "object_id": self.object_id, "removed": list(self.removed),

@@ -45,6 +45,7 @@ to the same results.
 
 from __future__ import annotations
 
+import dataclasses
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -53,10 +54,11 @@ from typing import Any, Callable
 
 from unograsp.errors import UsageError
 from unograsp.robot.interface import Outcome
-from unograsp.robot.observe import MIN_EDGE_RATIO, predicted_ids, removal_level, truth_dict, view_of
+from unograsp.robot.observe import predicted_ids, removal_level, truth_dict, view_of
 from unograsp.robot.perceived import object_ids, step_bench
 # validate: the protocol's rule, kept importable from here (the operators' home avoids an import cycle).
 from unograsp.robot.operators import Bin, SimOperator, resets_itself, validate  # noqa: F401
+from unograsp.robot.options import RunOptions
 from unograsp.robot.step import StepAnswers, StepBench
 from unograsp.robot.truths import TRUTHS
 
@@ -235,25 +237,27 @@ class Episode:
     """Runs one scenario in one mode for a set of contestants, logging every step.
 
     Args:
+        options: the run's (:class:`~unograsp.robot.options.RunOptions`: setting, seed, truth, min_overlap,
+            defer_below); default: the paper's image truth. ``fields``: any of its fields, over ``options``.
+            ``truth`` names the one that validates the steps (:data:`unograsp.robot.truths.TRUTHS`); every
+            truth the robot gives is logged.
         operator: supplies the truths, judges and resets (default: a :class:`~unograsp.robot.operators.SimOperator`
-            of ``robot`` with ``min_overlap``).
-        truth: the truth that validates the steps, a name of :data:`unograsp.robot.truths.TRUTHS`: ``image``
-            (the paper's: amodal overlap of at least ``min_overlap``), ``physics`` (the simulator's support
-            graph) or ``extraction`` (what the executor must clear); every truth the robot gives is logged.
+            of ``robot`` with the options' ``min_overlap``).
 
     Raises:
-        UsageError: an unknown ``truth``, or one that the operator and robot cannot give.
+        UsageError: an option out of range, an unknown ``truth``, or one that the operator and robot cannot give.
     """
 
-    def __init__(self, robot, scenario: Scenario, contestants: list[Contestant], log: StepLog, setting: str = "som",
-                 seed: int = 0, style: str = "ratio_only", on_step: Callable[[dict], None] | None = None,
-                 images: Path | None = None, operator=None, truth: str = "image",
-                 min_overlap: float = MIN_EDGE_RATIO, defer_below: float = 0.0):
-        if not 0.0 <= defer_below <= 1.0:
-            raise UsageError(f"--defer-below {defer_below}: must be between 0 and 1")
-        self.defer_below = float(defer_below)
+    def __init__(self, robot, scenario: Scenario, contestants: list[Contestant], log: StepLog,
+                 options: RunOptions | None = None, *, style: str = "ratio_only",
+                 on_step: Callable[[dict], None] | None = None, images: Path | None = None, operator=None,
+                 **fields):
+        opts = options if options is not None else RunOptions(truth="image")
+        self.options = opts = dataclasses.replace(opts, **fields) if fields else opts  # checked again
+        self.defer_below, self.truth, self.min_overlap = opts.defer_below, opts.truth, opts.min_overlap
+        truth = opts.truth
         # The operator (default: the simulator's own) supplies the truths and the resets; the loop drives a Bin.
-        self.operator = operator if operator is not None else SimOperator(robot, min_overlap)
+        self.operator = operator if operator is not None else SimOperator(robot, opts.min_overlap)
         from unograsp.robot import truths
 
         k = truths.kind(truth)
@@ -265,8 +269,7 @@ class Episode:
         # the same bin); a bin put back by hand cannot be made the same again, so every try there is real.
         self._software = resets_itself(robot)
         self._moved = False  # whether the bin changed since it was last put back (a person is asked only then)
-        self.setting, self.seed, self.style = setting, seed, style
-        self.truth, self.min_overlap = truth, min_overlap
+        self.setting, self.seed, self.style = opts.setting, opts.seed, style
         self.on_step = on_step or (lambda row: None)
         self.images = images
         self._tmp = tempfile.TemporaryDirectory(prefix="unograsp-robot-")
@@ -525,7 +528,7 @@ class Episode:
                 r.grasps += 1
                 r.grasp_successes += int(outcome.success)
                 r.dropped += len(outcome.dropped)
-                if outcome.attempts or outcome.success:
+                if outcome.hand_moved:  # a refused lift or a grasp that found nothing disturbed nothing
                     r.disturbance_mm.append(outcome.disturbance_settled_mm)
                 # A failed grasp of an obstructor is physical, not reasoning: it is counted (grasp success)
                 # and the operator's removal goes on; only the target's grasp decides the episode.
@@ -650,7 +653,7 @@ class Episode:
                 if not outcome.success:
                     last_stage = outcome.stage or "slipped"
                 r.dropped += len(outcome.dropped)
-                if outcome.attempts or outcome.success:
+                if outcome.hand_moved:  # a refused lift or a grasp that found nothing disturbed nothing
                     r.disturbance_mm.append(outcome.disturbance_settled_mm)
                 oid = outcome.object_id
                 if outcome.success and oid != self.sc.target and oid not in tr.ancestors:

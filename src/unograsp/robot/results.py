@@ -6,8 +6,9 @@ each episode, :func:`unograsp.robot.observe.removal_level`); the suite's own
 (the builder's) levels are kept beside them as ``suite_levels``. Beside the
 levels: per-step validity, grasp success rate, percent cleared (closed
 mode), extra and out-of-order removals and drops per episode, disturbance
-of the other objects (mean and p90, mm, over executions that moved
-something), what failed each failed episode (``failures``), and the time
+of the other objects (mean and p90, mm, and their count ``n``, over the
+executions in which the hand moved: :attr:`Outcome.hand_moved`; a refused
+lift or a grasp that found no candidate is not averaged in as 0), what failed each failed episode (``failures``), and the time
 per step split into build, render, truth, reason (the planning time),
 execute, reset and settle. With ``--defer-below`` (``defer_below`` in
 results.json): each reasoner's deferrals (count, share of its steps,
@@ -164,7 +165,7 @@ def aggregate(episodes: list[dict], mode: str, executor: str, seed: int, n_scena
                 fails[key] = fails.get(key, 0) + 1
         entry["failures"] = dict(sorted(fails.items()))
         entry["disturbance_mm"] = {"mean": round(float(np.mean(dist)), 3) if dist else None,
-                                   "p90": round(float(np.percentile(dist, 90)), 3) if dist else None}
+                                   "p90": round(float(np.percentile(dist, 90)), 3) if dist else None, "n": len(dist)}
         split = {k: sum(r.get("seconds", {}).get(k, 0.0) for r in res) for k in TIMES}
         entry["seconds_per_step"] = ({k: round(v / steps, 4) for k, v in split.items()}
                                      | {"total": round(sum(split.values()) / steps, 4)}) if steps else None
@@ -257,7 +258,7 @@ def table_rows(results: dict, by: str | None = None) -> tuple[list[str], list[li
     defer = bool(results.get("defer_below"))  # the deferral columns only where a run could defer
     head = ["reasoner", *levels, "Average", *(("Average unaided", "deferred steps %") if defer else ()),
             "step valid %", "grasp %", "cleared %", "declutter %", "extra", "out of order",
-            "dropped", "disturb. mean / p90 mm", "s/step (reason; planning p90)", "failures"]
+            "dropped", "disturb. mean / p90 mm (n)", "s/step (reason; planning p90)", "failures"]
     rows = []
     for name, e in results["reasoners"].items():
         d = e["disturbance_mm"]
@@ -274,7 +275,8 @@ def table_rows(results: dict, by: str | None = None) -> tuple[list[str], list[li
                      _pct(e["step_validity"]), _pct(e["grasp_success"]), _pct(e.get("cleared")),
                      _pct(e.get("declutter_rate")),
                      _num(e["extra_removals"]), _num(e.get("out_of_order")), _num(e.get("dropped")),
-                     f"{_num(d['mean'], '{:.1f}')} / {_num(d['p90'], '{:.1f}')}",
+                     f"{_num(d['mean'], '{:.1f}')} / {_num(d['p90'], '{:.1f}')}"
+                     + (f" ({d['n']})" if "n" in d else ""),
                      f"{_num(t.get('total'))} ({_num(t.get('reason'))}; {_num(plan.get('p90'))})",
                      _fails(e.get("failures", {}))])
     return head, rows
@@ -322,6 +324,11 @@ def _title(results: dict) -> str:
             + (f" ({extra})" if extra else ""))
 
 
+DISTURBANCE_NOTE = ("Disturbance: the largest displacement of any other object after settling (mm), over the n "
+                     "executions in which the hand moved; a refused (pinned) lift, a grasp with no candidate and one "
+                     "the arm could not plan moved nothing and are not counted.")
+
+
 def markdown_table(results: dict) -> str:
     lines = []
     for by, what in ((None, "by removals needed under the validating truth"), ("suite_levels", "by the suite's levels")):
@@ -330,6 +337,7 @@ def markdown_table(results: dict) -> str:
                   "bootstrap for the average; n episodes)", "", "| " + " | ".join(head) + " |",
                   "|" + "---|" * len(head)]
         lines += ["| " + " | ".join(r) + " |" for r in rows] + [""]
+    lines += [DISTURBANCE_NOTE]
     lines += paired_lines(results)
     if "over_seeds" in results:
         head, rows = seed_rows(results["over_seeds"])
@@ -351,6 +359,7 @@ def print_table(results: dict) -> None:
         t.add_row(*r)
     console = Console(stderr=True, width=220)
     console.print(t)
+    console.print(DISTURBANCE_NOTE)
     for p in results.get("paired") or []:
         console.print(f"paired: {p['first']} vs {p['second']} on {p['n']} scenarios: only {p['first']} "
                       f"{p['only_first']}, only {p['second']} {p['only_second']}, McNemar p = {p['p']:.3f}")

@@ -17,6 +17,7 @@ from support import STACK, Fixed, gl_problem, stack_scenario
 from unograsp import reasoners
 from unograsp.robot import truths
 from unograsp.robot.fake import FakeRobot
+from unograsp.robot.interface import Outcome
 from unograsp.robot.loop import Contestant, Episode, StepLog
 from unograsp.robot.step import StepAnswers
 
@@ -79,6 +80,35 @@ def test_the_mutual_rule_does_not_depend_on_who_asks_first(order):
 
 def _rows(path):
     return [json.loads(x) for x in path.read_text().splitlines() if "episode_done" not in x]
+
+
+@pytest.mark.parametrize("outcome, moved", [
+    (Outcome(False, 1, attempts=0, stage="pinned"), False),        # a refused lift: the weld never switched on
+    (Outcome(False, 1, attempts=0, stage="no_candidate"), False),  # no grasp found: the jaw stayed parked
+    (Outcome(False, 1, attempts=1, stage="unplannable"), False),   # the arm found no path: it never left
+    (Outcome(False, 1, attempts=2, stage="slipped"), True),        # tried and dropped: the jaw moved
+    (Outcome(False, 1, stage="slipped", reason="rose only 20 mm"), True),  # a lift that rose too little
+    (Outcome(True, 1, disturbance_settled_mm=0.0), True),          # out cleanly: a real 0 mm counts
+])
+def test_what_counts_as_a_hand_that_moved(outcome, moved):
+    assert outcome.hand_moved is moved
+
+
+def test_disturbance_is_averaged_over_the_executions_that_moved_the_hand(tmp_path):
+    # The reasoner names the pinned target first (refused: nothing moves), then 2 and the target: two lifts
+    # moved the hand, and only they enter the disturbance.
+    answers = iter(["<answer>[1]</answer>", "<answer>[2]</answer>", "<answer>[1]</answer>"])
+
+    class Scripted(Fixed):
+        def reason(self, requests):
+            return [next(answers)]
+
+    robot = FakeRobot(STACK, moves=MOVES, refuses_pinned=True)
+    c = Contestant("me", lambda a: Scripted(""))
+    r = Episode(robot, SCENARIO, [c], StepLog(tmp_path / "log.jsonl"), truth="extraction").run_closed(c)
+    rows = _rows(tmp_path / "log.jsonl")
+    assert [x["outcome"]["stage"] for x in rows] == ["pinned", None, None]
+    assert r.grasps == 3 and len(r.disturbance_mm) == 2
 
 
 @pytest.mark.parametrize("moves, truth", [
@@ -201,3 +231,64 @@ def test_the_three_judged_cases_come_out_as_judged():
     assert out["lean"]["rest"] > 0.2 and out["lean"]["physics"] == [2] and out["lean"]["extraction"] == []
     # The bridging capsule touches nothing of the target (physics: free) but blocks its lift: an obstructor.
     assert out["overhang"]["physics"] == [] and out["overhang"]["extraction"] == [4]
+
+
+# A 3 cm cube boxed in by four light 6 cm balls, 2 mm away: the lift alone touches none of them, but no finger
+# line of the jaw is free (every footprint lies on a ball, higher than the cube's top), so the jaw's fingers
+# come down on the two balls across its closing line and push them away.
+JAW = """
+    import json, math
+    import numpy as np
+    from unograsp.robot import truths
+    from unograsp.robot.grasp import add_jaw, candidates, extraction, park_jaw
+    from unograsp.robot.interface import Observation
+    from unograsp.robot.lift import add_lift_rig, lift
+    from unograsp.sim.assets import primitive_assets
+    from unograsp.sim.builder import ObjectPlan
+    from unograsp.sim.layout import BinSpec, CameraSpec
+    from unograsp.sim.render import Renderer
+    from unograsp.sim.world import World
+    a = {x.key: x for x in primitive_assets()}
+    plans = [ObjectPlan(1, a["primitive:box"], "red", (0.015, 0.015, 0.015), 0.1)]
+    poses = {1: ((0, 0, 0.015), (1, 0, 0, 0))}
+    for k in range(4):
+        th = k * math.pi / 2
+        plans.append(ObjectPlan(2 + k, a["primitive:sphere"], "blue", (0.03,), 0.02))
+        poses[2 + k] = ((0.047 * math.cos(th), 0.047 * math.sin(th), 0.03), (1, 0, 0, 0))
+    cams = [CameraSpec("top", (0, 0, 0.8), (0, 0.001, 0), 30.0)]
+    w = World(plans, BinSpec(), cams, 320, 240,
+              extras=lambda s, m: (add_lift_rig(s, m, list(poses)), add_jaw(s, m, list(poses))))
+    w.set_poses(poses)
+    park_jaw(w)
+    w.settle(1.0)
+    with Renderer(320, 240) as r:
+        rv = w.render(r, "top")
+    fx, fy, cx, cy = cams[0].intrinsics(320, 240)
+    obs = Observation(rv.rgb, rv.depth, rv.instance_map, dict(fx=fx, fy=fy, cx=cx, cy=cy, width=320, height=240),
+                      cams[0].pose_opencv())
+    why = {}
+    candidates(obs, 1, (w.bin_spec.half_x, w.bin_spec.half_y), np.random.default_rng(0), why=why)
+    out = {"crowded": "crowded fallback" in why}
+    for name, extract in (("lift", lambda oid: lift(w, oid)),
+                          ("jaw", lambda oid: extraction(w, oid, obs, np.random.default_rng(0)))):
+        def probe(oid):
+            saved = w.state()
+            o = extract(oid)
+            w.restore(saved)
+            return o
+
+        out[name] = sorted(truths.ExtractionState(truths.Context(None, obs, None, 1, probe)).of(1).ancestors)
+    print(json.dumps(out))
+"""
+
+
+@pytest.mark.skipif(gl_problem() is not None, reason=f"needs MuJoCo ({gl_problem()})")
+def test_the_grasp_probe_counts_what_the_jaws_fingers_hit():
+    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(JAW)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["crowded"]  # no free finger line: the fingers must land on the balls
+    assert out["lift"] == []  # straight up, the cube touches no ball: free for the lift
+    # The jaw's approach and closing push the two balls across its closing line: they obstruct the grasp.
+    assert len(out["jaw"]) == 2 and set(out["jaw"]) <= {2, 3, 4, 5} and sum(out["jaw"]) in (6, 8)
+

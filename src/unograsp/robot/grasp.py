@@ -365,15 +365,21 @@ def candidates(obs, oid: int, bin_half: tuple[float, float], rng: np.random.Gene
 
 
 # ------------------------------------------------------------------ execution
-def _attempt(world, jaw: _Jaw, oid: int, c: Candidate, on_chunk) -> tuple[bool, str | None]:
-    body = world.objs.body[oid]
-    z0 = float(world.data.xpos[body][2])
+def _approach_and_close(jaw: _Jaw, c: Candidate, on_chunk) -> None:
+    """The jaw comes down from 10 cm above candidate ``c``, opened to the object's width plus the pre-shape,
+    and closes (a grasp's first half; the extraction truth's probe makes the same motion)."""
     opening = min(STROKE_M, c.width + 2 * PRESHAPE_M)
     base_z = c.z_tip + FINGER_L
     jaw.place((c.x, c.y, base_z + 0.10), c.yaw, opening)
     jaw.move(-0.10, 0.4, on_chunk=on_chunk)
     jaw.move(0.0, 0.1, on_chunk=on_chunk)  # the welded base catches up with its target
     jaw.move(0.0, 0.5, ctrl=STROKE_M / 2, on_chunk=on_chunk)
+
+
+def _attempt(world, jaw: _Jaw, oid: int, c: Candidate, on_chunk) -> tuple[bool, str | None]:
+    body = world.objs.body[oid]
+    z0 = float(world.data.xpos[body][2])
+    _approach_and_close(jaw, c, on_chunk)
     jaw.move(0.20, 0.8, on_chunk=on_chunk)
     jaw.move(0.0, 0.3, on_chunk=on_chunk)
     risen = float(world.data.xpos[body][2]) - z0
@@ -447,3 +453,41 @@ def grasp(world, oid: int, observation, rng, observe=None, hand=None, frames=Non
     return Outcome(ok, oid, removed=([oid] if ok else []) + dragged, disturbance_max_mm=max(worst[0], settled),
                    disturbance_settled_mm=settled, attempts=attempts, reason=None if ok else reason, stage=stage,
                    dropped=dragged, displaced_mm=moved)
+
+
+def extraction(world, oid: int, observation, rng: np.random.Generator) -> Outcome:
+    """The extraction truth's probe under the grasp executor (spec §7.2): the jaw's approach, closing and lift.
+
+    The jaw comes down from above on the executor's own first candidate (the
+    same sampler on the same observation, ``rng`` seeded as the execution's
+    first attempt) and closes as a grasp would; then the object rises its
+    whole lift path with the jaw around it, welded to the lift rig, so that
+    no grip can fail (whether the jaw holds is the grasp stage's question,
+    not the truth's). Every other object's peak displacement is measured
+    against the do-nothing run of the bin over the approach, the closing,
+    the lift and the settling (``Outcome.displaced_mm``): a neighbour that a
+    finger lands on or pushes aside is moved, as is one lying over the
+    object. No candidate: the lift alone (the jaw cannot come down, which is
+    a failure of the grasp stage, not an obstruction).
+    """
+    from unograsp.robot import lift
+
+    cands = candidates(observation, oid, (world.bin_spec.half_x, world.bin_spec.half_y), rng)
+    if not cands:
+        return lift.lift(world, oid)
+    others = [i for i in sorted(world.present) if i != oid]
+    base = lift._baseline(world)  # the do-nothing run every probe of this state shares
+    cols = [base.ids.index(i) for i in others]
+    bodies = [world.objs.body[i] for i in others]
+    peak = np.zeros(len(others))
+    chunks = [0]
+
+    def on_chunk() -> None:  # one jaw chunk is lift.CHUNK physics steps, as the do-nothing run's rows
+        if bodies:
+            gap = np.linalg.norm(world.data.xpos[bodies] - base.at(chunks[0])[cols], axis=1) * 1000.0
+            np.maximum(peak, gap, out=peak)
+        chunks[0] += 1
+
+    jaw = _Jaw(world)
+    _approach_and_close(jaw, cands[0], on_chunk)
+    return lift.lift(world, oid, hand=jaw, before=(chunks[0], peak))

@@ -95,12 +95,15 @@ def _baseline(world) -> _Baseline:
 
 
 def _lockstep(world, oid: int, others: list[int], height: float, seconds: float,
-              frames=None) -> tuple[np.ndarray, float, float]:
+              frames=None, hand=None, before: tuple[int, np.ndarray] | None = None) -> tuple[np.ndarray, float, float]:
     """The lift against the do-nothing run of the bin (:class:`_Baseline`); (each other's peak gap in mm,
     rise, the largest gap at the end).
 
     The settling phase ends when the lifted bin is at rest (after ``MIN_SETTLE_SECONDS``), or after
-    ``SETTLE_SECONDS``: the gap is always measured at equal time.
+    ``SETTLE_SECONDS``: the gap is always measured at equal time. ``hand``: a jaw already closed on ``oid``
+    (the grasp executor's extraction, :func:`unograsp.robot.grasp.extraction`): it rises with the object and
+    is parked when the object is taken out. ``before``: (chunks stepped since the state, each other's peak
+    gap so far) when something moved before the lift (the jaw's approach and closing).
     """
     mujoco, m, d = world.mujoco, world.model, world.data
     _, mid = _ids(world)
@@ -108,34 +111,40 @@ def _lockstep(world, oid: int, others: list[int], height: float, seconds: float,
     body = world.objs.body[oid]
     base = _baseline(world)
     cols = [base.ids.index(i) for i in others]
+    k0, peak = before if before is not None else (0, np.zeros(len(others)))
     z0 = float(d.xpos[body][2])
     d.mocap_pos[mid] = d.xpos[body]
     d.mocap_quat[mid] = d.xquat[body]
     m.eq_data[eq, :11] = _WELD_DATA
     d.eq_active[eq] = 1
     start = d.mocap_pos[mid].copy()
+    hand_start = None if hand is None else d.mocap_pos[hand.mid].copy()
     dt = m.opt.timestep
     n_lift = max(1, int(round(seconds / dt)))
     n_hold = int(round(HOLD_SECONDS / dt))
     n_settle = int(round(SETTLE_SECONDS / dt))
     n_min = n_lift + n_hold + int(round(MIN_SETTLE_SECONDS / dt))
     bodies = [world.objs.body[i] for i in others]
-    peak = np.zeros(len(others))
     last, risen, removed = 0.0, 0.0, False
     for k in range(0, n_lift + n_hold + n_settle, CHUNK):
         if k < n_lift:
-            d.mocap_pos[mid] = start + (0.0, 0.0, height * min(1.0, (k + CHUNK) / n_lift))
+            up = (0.0, 0.0, height * min(1.0, (k + CHUNK) / n_lift))
+            d.mocap_pos[mid] = start + up
+            if hand is not None:
+                d.mocap_pos[hand.mid] = hand_start + up
         if n_lift + n_hold <= k and not removed:  # done holding: take it out of the bin
             risen = float(d.xpos[body][2]) - z0
             d.eq_active[eq] = 0
             d.mocap_pos[mid] = (0.0, 0.0, 3.0)
+            if hand is not None:
+                hand.park()
             world.remove(oid)
             removed = True
         mujoco.mj_step(m, d, nstep=CHUNK)
         if frames is not None:
             frames()  # reads the state between chunks (robot.film), never steps
         if bodies:
-            gap = np.linalg.norm(d.xpos[bodies] - base.at(k // CHUNK)[cols], axis=1) * 1000.0
+            gap = np.linalg.norm(d.xpos[bodies] - base.at(k0 + k // CHUNK)[cols], axis=1) * 1000.0
             np.maximum(peak, gap, out=peak)
             last = float(gap.max())
         if k + CHUNK >= n_min and _speeds_at_rest(world, d, [i for i in others if i in world.present]):
@@ -143,7 +152,8 @@ def _lockstep(world, oid: int, others: list[int], height: float, seconds: float,
     return peak, risen, last
 
 
-def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_SECONDS, frames=None) -> Outcome:
+def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_SECONDS, frames=None,
+         hand=None, before: tuple[int, np.ndarray] | None = None) -> Outcome:
     """Weld-lift ``oid`` its whole path up and take it out of the bin; every other object's displacement is
     measured against doing nothing (``Outcome.displaced_mm``, peak per object).
 
@@ -157,9 +167,11 @@ def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_S
     of the bin runs beside the lift without the weld, and each object's
     displacement is its distance from where it would be; settling stops once
     the bin is at rest (0.3 to 1.5 s). ``frames``: called after every chunk (``robot run --animate``).
+    ``hand`` and ``before``: a jaw closed on the object that rises with it, and what moved before
+    (:func:`_lockstep`; the grasp executor's extraction).
     """
     others = [i for i in sorted(world.present) if i != oid]
-    peak, risen, last = _lockstep(world, oid, others, height, seconds, frames)
+    peak, risen, last = _lockstep(world, oid, others, height, seconds, frames, hand, before)
     dragged = drop_escaped(world, keep=set())
     ok = risen >= 0.10
     moved = {i: round(float(mm), 2) for i, mm in zip(others, peak) if mm > DISPLACED_MM}

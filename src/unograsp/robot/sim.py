@@ -18,7 +18,6 @@ from unograsp.robot.interface import Observation, Outcome
 from unograsp.scene import Intrinsics, ObjectInstance, View
 
 _RENDERERS: dict[tuple, object] = {}  # one GL context per process and image size
-STILL = ("pinned", "no_candidate", "unplannable")  # outcomes of a hand that never moved: no film (--animate)
 
 
 def renderer_for(width: int, height: int, shadows: bool):
@@ -140,21 +139,21 @@ class SimRobot:
         if self.executor == "lift":
             out = lift.lift(self.world, object_id, frames=film)
         else:
-            words = [_seed_word(self.seed), *(_seed_word(k) for k in (key or ("", object_id)))]
-
-            def rng(attempt: int) -> np.random.Generator:
-                return np.random.default_rng(np.random.SeedSequence([*words, attempt]))
-
             # Re-planning reads depth and the visible instances only: no amodal masks to render for it.
-            out = grasp.grasp(self.world, object_id, observation, rng, observe=lambda: self.observe(amodal=False),
-                              hand=self.hand, frames=film)
+            out = grasp.grasp(self.world, object_id, observation, self._rng(key, object_id),
+                              observe=lambda: self.observe(amodal=False), hand=self.hand, frames=film)
         out.seconds = time.perf_counter() - t
-        if film is not None and out.stage not in STILL:
+        if film is not None and out.hand_moved:  # a hand that never moved: no film
             from unograsp.robot.film import film_name
             from unograsp.runs import safe_name
 
             film.save(self.films / safe_name(str(key[0]), "scenario id") / film_name(key))
         return out
+
+    def _rng(self, key: tuple, object_id: int):
+        """attempt -> the grasp sampler's generator, seeded from (robot seed, the execution's ``key``, attempt)."""
+        words = [_seed_word(self.seed), *(_seed_word(k) for k in (key or ("", object_id)))]
+        return lambda attempt: np.random.default_rng(np.random.SeedSequence([*words, attempt]))
 
     #: Outcomes list each other object's peak displacement: the extraction truth can be computed.
     reports_displacement = True
@@ -172,9 +171,11 @@ class SimRobot:
         return self.executor == "lift" and self.films is None
 
     def extract(self, object_id: int, observation: Observation, key: tuple = ()) -> Outcome:
-        """The extraction truth's probe (:mod:`unograsp.robot.truths`): the full lift of ``object_id``, as the
-        ``lift`` executor makes it; the caller saves and restores the bin around it."""
-        from unograsp.robot import lift
+        """The extraction truth's probe (:mod:`unograsp.robot.truths`) of ``object_id`` as the executor would
+        take it out: the ``lift`` executor's own full lift; under ``grasp``, the floating jaw's approach from
+        above on the execution's first candidate, its closing and the lift (:func:`unograsp.robot.grasp.extraction`;
+        the jaw on an arm: the lift alone). The caller saves and restores the bin around it."""
+        from unograsp.robot import grasp, lift
 
         if self.executor == "lift":
             films, self.films = self.films, None  # a probe is not an execution to film
@@ -183,7 +184,12 @@ class SimRobot:
             finally:
                 self.films = films
         t = time.perf_counter()
-        out = lift.lift(self.world, object_id)
+        if object_id not in self.world.present:
+            return Outcome(False, object_id, reason="not in the bin", attempts=0, stage="no_candidate")
+        if self.hand is None:
+            out = grasp.extraction(self.world, object_id, observation, self._rng(key, object_id)(0))
+        else:
+            out = lift.lift(self.world, object_id)
         out.seconds = time.perf_counter() - t
         return out
 

@@ -189,7 +189,8 @@ class EpisodeResult:
     cleared: float | None = None  # closed mode: share of the target and its first obstructors taken out
     declutter_rate: float | None = None  # closed mode: objects removed / objects present at the start (VGN's)
     disturbance_mm: list = field(default_factory=list)
-    seconds: dict = field(default_factory=lambda: dict.fromkeys(TIMES, 0.0))
+    # Wall seconds by stage (TIMES), and the truths' CPU seconds in this process (truth_cpu: their cost apart).
+    seconds: dict = field(default_factory=lambda: dict.fromkeys((*TIMES, "truth_cpu"), 0.0))
     planning: list = field(default_factory=list)  # each step's reasoning seconds (its planning time)
 
     def fail(self, failure: str, status: str) -> None:
@@ -218,6 +219,7 @@ class Look:
     seconds_render: float
     seconds_truth: float
     validating: str = "image"
+    cpu_truth: float = 0.0  # this process's CPU seconds for the truths (the wall time is ``seconds_truth``)
 
     @property
     def state(self):
@@ -292,7 +294,7 @@ class Episode:
 
         hit = self._looks.get(history)
         if hit is not None:
-            return Look(hit.obs, hit.truths, hit.folder, 0.0, 0.0, self.truth)  # seen already: costs nothing
+            return Look(hit.obs, hit.truths, hit.folder, 0.0, 0.0, self.truth, 0.0)  # seen already: costs nothing
         t = time.perf_counter()
         obs = self.robot.observe()
         t_render = time.perf_counter() - t  # rendering (simulation) or the camera and segmenter (real)
@@ -301,12 +303,12 @@ class Episode:
         ctx = truths.Context(self.operator, obs, view, self.sc.target,
                              probe=lambda oid: self._probe(key_of(oid), oid, obs))
         states = truths.states(ctx, self.robot.robot, self.operator)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         for st in states.values():
             st.of(self.sc.target)  # every truth of the target is logged
         graph = truths.oracle_graph(states[self.truth], self.sc.target, states["image"].graph,
                                     sorted(view.objects))
-        t_truth = time.perf_counter() - t
+        t_truth, c_truth = time.perf_counter() - t, time.process_time() - c
         t = time.perf_counter()
         # The builder's one-image benchmark of this view, in memory (a model reasoner's image file alone is
         # written, once per look: reasoners that share the look share the file).
@@ -315,7 +317,8 @@ class Episode:
         folder = step_bench(obs, graph, Path(self._tmp.name) / f"look{self._n_looks:03d}", self.sc.id,
                             self.seed, self.style, image_graph=states["image"].graph)
         t_render += time.perf_counter() - t  # the request's marks and names: part of observing
-        look = Look(obs, states, folder, t_render, t_truth + states["image"].seconds, self.truth)
+        look = Look(obs, states, folder, t_render, t_truth + states["image"].seconds, self.truth,
+                    c_truth + states["image"].cpu_seconds)
         if self._software:
             self._looks[history] = look
         return look
@@ -479,6 +482,7 @@ class Episode:
             for c in active:
                 res[c.name].seconds["render"] += look.seconds_render * share
                 res[c.name].seconds["truth"] += look.seconds_truth * share
+                res[c.name].seconds["truth_cpu"] += look.cpu_truth * share
                 if step == 0:
                     self._start(res[c.name], tr)
             saved = self.robot.save()
@@ -584,6 +588,7 @@ class Episode:
             tr = self._chosen(look)
             r.seconds["render"] += look.seconds_render
             r.seconds["truth"] += look.seconds_truth
+            r.seconds["truth_cpu"] += look.cpu_truth
             if step == 0:
                 self._start(r, tr)
                 first = set(tr.ancestors) | {self.sc.target}

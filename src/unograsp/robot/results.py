@@ -10,7 +10,8 @@ of the other objects (mean and p90, mm, and their count ``n``, over the
 executions in which the hand moved: :attr:`Outcome.hand_moved`; a refused
 lift or a grasp that found no candidate is not averaged in as 0), what failed each failed episode (``failures``), and the time
 per step split into build, render, truth, reason (the planning time),
-execute, reset and settle. With ``--defer-below`` (``defer_below`` in
+execute, reset and settle (wall), and ``truth_cpu``: the truths' CPU
+seconds per step (their probes included), the truth's cost apart. With ``--defer-below`` (``defer_below`` in
 results.json): each reasoner's deferrals (count, share of its steps,
 episodes with one) and, beside the success with the operator's help
 (the level figures), ``unaided``: the same levels with every episode that
@@ -169,6 +170,9 @@ def aggregate(episodes: list[dict], mode: str, executor: str, seed: int, n_scena
         split = {k: sum(r.get("seconds", {}).get(k, 0.0) for r in res) for k in TIMES}
         entry["seconds_per_step"] = ({k: round(v / steps, 4) for k, v in split.items()}
                                      | {"total": round(sum(split.values()) / steps, 4)}) if steps else None
+        truth_cpu = [r.get("seconds", {}).get("truth_cpu") for r in res]
+        if entry["seconds_per_step"] is not None and all(x is not None for x in truth_cpu):
+            entry["seconds_per_step"]["truth_cpu"] = round(sum(truth_cpu) / steps, 4)  # CPU, apart from the wall
         reason = [x for r in res for x in r.get("seconds", {}).get("planning", [])]
         if entry["seconds_per_step"] is not None and reason:  # the planning time of a step: mean and p90
             entry["seconds_per_step"]["planning"] = {"mean": round(float(np.mean(reason)), 4),

@@ -63,21 +63,24 @@ class Context:
 
 
 class State:
-    """One truth of one state: ``of(oid)`` for any object, kept once computed; ``seconds`` spent so far."""
+    """One truth of one state: ``of(oid)`` for any object, kept once computed; ``seconds`` (wall) and
+    ``cpu_seconds`` (this process's CPU) spent so far."""
 
     name = ""
 
     def __init__(self, ctx: Context):
         self.ctx = ctx
         self.seconds = 0.0
+        self.cpu_seconds = 0.0
         self._of: dict[int, Truth | None] = {}
 
     def of(self, oid: int) -> Truth | None:
         """The object's truth in this state (None when this truth cannot say, e.g. a person's for others)."""
         if oid not in self._of:
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             self._of[oid] = self._compute(int(oid))
             self.seconds += time.perf_counter() - t
+            self.cpu_seconds += time.process_time() - c
         return self._of[oid]
 
     def adjacency(self, target: int) -> dict[int, list[int]] | None:
@@ -93,11 +96,12 @@ class ImageState(State):
 
     def __init__(self, ctx: Context):
         super().__init__(ctx)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         tr, self.graph = ctx.operator.look(ctx.obs, ctx.view, ctx.target)
         self._cut = int(tr.cyclic)
         self._of[ctx.target] = tr
         self.seconds += time.perf_counter() - t
+        self.cpu_seconds += time.process_time() - c
 
     def _compute(self, oid: int) -> Truth | None:
         if self.graph is None or oid not in self.graph.nodes:

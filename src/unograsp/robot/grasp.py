@@ -490,4 +490,4 @@ def extraction(world, oid: int, observation, rng: np.random.Generator) -> Outcom
 
     jaw = _Jaw(world)
     _approach_and_close(jaw, cands[0], on_chunk)
-    return lift.lift(world, oid, hand=jaw, before=(chunks[0], peak))
+    return lift.lift(world, oid, hand=jaw, before=(base, chunks[0], peak))

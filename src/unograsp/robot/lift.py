@@ -95,23 +95,23 @@ def _baseline(world) -> _Baseline:
 
 
 def _lockstep(world, oid: int, others: list[int], height: float, seconds: float,
-              frames=None, hand=None, before: tuple[int, np.ndarray] | None = None) -> tuple[np.ndarray, float, float]:
+              frames=None, hand=None, before: tuple | None = None) -> tuple[np.ndarray, float, float]:
     """The lift against the do-nothing run of the bin (:class:`_Baseline`); (each other's peak gap in mm,
     rise, the largest gap at the end).
 
     The settling phase ends when the lifted bin is at rest (after ``MIN_SETTLE_SECONDS``), or after
     ``SETTLE_SECONDS``: the gap is always measured at equal time. ``hand``: a jaw already closed on ``oid``
     (the grasp executor's extraction, :func:`unograsp.robot.grasp.extraction`): it rises with the object and
-    is parked when the object is taken out. ``before``: (chunks stepped since the state, each other's peak
-    gap so far) when something moved before the lift (the jaw's approach and closing).
+    is parked when the object is taken out. ``before``: (the do-nothing run of the state before anything
+    moved, chunks stepped since, each other's peak gap so far) when something moved before the lift (the
+    jaw's approach and closing): the lift goes on against the same run, not one of the moved state.
     """
     mujoco, m, d = world.mujoco, world.model, world.data
     _, mid = _ids(world)
     eq = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"lift_weld{oid}")
     body = world.objs.body[oid]
-    base = _baseline(world)
+    base, k0, peak = before if before is not None else (_baseline(world), 0, np.zeros(len(others)))
     cols = [base.ids.index(i) for i in others]
-    k0, peak = before if before is not None else (0, np.zeros(len(others)))
     z0 = float(d.xpos[body][2])
     d.mocap_pos[mid] = d.xpos[body]
     d.mocap_quat[mid] = d.xquat[body]
@@ -153,7 +153,7 @@ def _lockstep(world, oid: int, others: list[int], height: float, seconds: float,
 
 
 def lift(world, oid: int, height: float = LIFT_HEIGHT_M, seconds: float = LIFT_SECONDS, frames=None,
-         hand=None, before: tuple[int, np.ndarray] | None = None) -> Outcome:
+         hand=None, before: tuple | None = None) -> Outcome:
     """Weld-lift ``oid`` its whole path up and take it out of the bin; every other object's displacement is
     measured against doing nothing (``Outcome.displaced_mm``, peak per object).
 

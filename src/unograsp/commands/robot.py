@@ -216,6 +216,7 @@ def _run(args: argparse.Namespace) -> int:
     with OutputLock(out):  # one writer per run folder
         identity = experiment.identity(options, Path(args.suite), suite["scenes"], [] if real_bin else scenes)
         experiment.start(out, identity, restart=args.restart,
-                         options={k: v for k, v in vars(args).items() if not k.startswith("_")})
+                         options={**{k: v for k, v in vars(args).items() if not k.startswith("_")},
+                                  "truth": options.truth})  # the truth as resolved (--truth left open)
         experiment.run_seeds(out, suite, options)
         return 0

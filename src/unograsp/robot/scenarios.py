@@ -74,8 +74,11 @@ def check_robot_ready(dirs: list[Path], scenes: Path) -> None:
 
 
 def make_suite(scenes: Path, n: int = 30, seed: int = 0, physics: bool = True,
-               min_overlap: float = 0.01) -> dict:
+               min_overlap: float | None = None) -> dict:
     """The suite: about n/3 scenarios per level (fewer when the scenes hold fewer), drawn with the seed.
+
+    ``min_overlap``: the image truth's least overlap for the image/physics agreement (None: the spec's,
+    :data:`unograsp.robot.observe.MIN_EDGE_RATIO`).
 
     Raises:
         UsageError: no scene folders, or no Easy/Medium/Hard target in any of them.
@@ -125,7 +128,9 @@ def make_suite(scenes: Path, n: int = 30, seed: int = 0, physics: bool = True,
     suite = {"format": SUITE_FORMAT, "seed": seed, "scenes": str(scenes.resolve()), "requested": n,
              "counts": counts, "distinct_models": len(models), "scenarios": chosen}
     if physics and chosen:
-        suite["agreement"] = agreement(scenes, chosen, min_overlap)
+        from unograsp.robot.observe import MIN_EDGE_RATIO
+
+        suite["agreement"] = agreement(scenes, chosen, MIN_EDGE_RATIO if min_overlap is None else min_overlap)
     return suite
 
 

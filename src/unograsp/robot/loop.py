@@ -45,6 +45,7 @@ to the same results.
 
 from __future__ import annotations
 
+import dataclasses
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -53,10 +54,11 @@ from typing import Any, Callable
 
 from unograsp.errors import UsageError
 from unograsp.robot.interface import Outcome
-from unograsp.robot.observe import MIN_EDGE_RATIO, predicted_ids, removal_level, truth_dict, view_of
+from unograsp.robot.observe import predicted_ids, removal_level, truth_dict, view_of
 from unograsp.robot.perceived import object_ids, step_bench
 # validate: the protocol's rule, kept importable from here (the operators' home avoids an import cycle).
 from unograsp.robot.operators import Bin, SimOperator, resets_itself, validate  # noqa: F401
+from unograsp.robot.options import RunOptions
 from unograsp.robot.step import StepAnswers, StepBench
 from unograsp.robot.truths import TRUTHS
 
@@ -187,7 +189,8 @@ class EpisodeResult:
     cleared: float | None = None  # closed mode: share of the target and its first obstructors taken out
     declutter_rate: float | None = None  # closed mode: objects removed / objects present at the start (VGN's)
     disturbance_mm: list = field(default_factory=list)
-    seconds: dict = field(default_factory=lambda: dict.fromkeys(TIMES, 0.0))
+    # Wall seconds by stage (TIMES), and the truths' CPU seconds in this process (truth_cpu: their cost apart).
+    seconds: dict = field(default_factory=lambda: dict.fromkeys((*TIMES, "truth_cpu"), 0.0))
     planning: list = field(default_factory=list)  # each step's reasoning seconds (its planning time)
 
     def fail(self, failure: str, status: str) -> None:
@@ -216,6 +219,7 @@ class Look:
     seconds_render: float
     seconds_truth: float
     validating: str = "image"
+    cpu_truth: float = 0.0  # this process's CPU seconds for the truths (the wall time is ``seconds_truth``)
 
     @property
     def state(self):
@@ -235,25 +239,27 @@ class Episode:
     """Runs one scenario in one mode for a set of contestants, logging every step.
 
     Args:
+        options: the run's (:class:`~unograsp.robot.options.RunOptions`: setting, seed, truth, min_overlap,
+            defer_below); default: the paper's image truth. ``fields``: any of its fields, over ``options``.
+            ``truth`` names the one that validates the steps (:data:`unograsp.robot.truths.TRUTHS`); every
+            truth the robot gives is logged.
         operator: supplies the truths, judges and resets (default: a :class:`~unograsp.robot.operators.SimOperator`
-            of ``robot`` with ``min_overlap``).
-        truth: the truth that validates the steps, a name of :data:`unograsp.robot.truths.TRUTHS`: ``image``
-            (the paper's: amodal overlap of at least ``min_overlap``), ``physics`` (the simulator's support
-            graph) or ``extraction`` (what the executor must clear); every truth the robot gives is logged.
+            of ``robot`` with the options' ``min_overlap``).
 
     Raises:
-        UsageError: an unknown ``truth``, or one that the operator and robot cannot give.
+        UsageError: an option out of range, an unknown ``truth``, or one that the operator and robot cannot give.
     """
 
-    def __init__(self, robot, scenario: Scenario, contestants: list[Contestant], log: StepLog, setting: str = "som",
-                 seed: int = 0, style: str = "ratio_only", on_step: Callable[[dict], None] | None = None,
-                 images: Path | None = None, operator=None, truth: str = "image",
-                 min_overlap: float = MIN_EDGE_RATIO, defer_below: float = 0.0):
-        if not 0.0 <= defer_below <= 1.0:
-            raise UsageError(f"--defer-below {defer_below}: must be between 0 and 1")
-        self.defer_below = float(defer_below)
+    def __init__(self, robot, scenario: Scenario, contestants: list[Contestant], log: StepLog,
+                 options: RunOptions | None = None, *, style: str = "ratio_only",
+                 on_step: Callable[[dict], None] | None = None, images: Path | None = None, operator=None,
+                 **fields):
+        opts = options if options is not None else RunOptions(truth="image")
+        self.options = opts = dataclasses.replace(opts, **fields) if fields else opts  # checked again
+        self.defer_below, self.truth, self.min_overlap = opts.defer_below, opts.truth, opts.min_overlap
+        truth = opts.truth
         # The operator (default: the simulator's own) supplies the truths and the resets; the loop drives a Bin.
-        self.operator = operator if operator is not None else SimOperator(robot, min_overlap)
+        self.operator = operator if operator is not None else SimOperator(robot, opts.min_overlap)
         from unograsp.robot import truths
 
         k = truths.kind(truth)
@@ -265,8 +271,7 @@ class Episode:
         # the same bin); a bin put back by hand cannot be made the same again, so every try there is real.
         self._software = resets_itself(robot)
         self._moved = False  # whether the bin changed since it was last put back (a person is asked only then)
-        self.setting, self.seed, self.style = setting, seed, style
-        self.truth, self.min_overlap = truth, min_overlap
+        self.setting, self.seed, self.style = opts.setting, opts.seed, style
         self.on_step = on_step or (lambda row: None)
         self.images = images
         self._tmp = tempfile.TemporaryDirectory(prefix="unograsp-robot-")
@@ -289,7 +294,7 @@ class Episode:
 
         hit = self._looks.get(history)
         if hit is not None:
-            return Look(hit.obs, hit.truths, hit.folder, 0.0, 0.0, self.truth)  # seen already: costs nothing
+            return Look(hit.obs, hit.truths, hit.folder, 0.0, 0.0, self.truth, 0.0)  # seen already: costs nothing
         t = time.perf_counter()
         obs = self.robot.observe()
         t_render = time.perf_counter() - t  # rendering (simulation) or the camera and segmenter (real)
@@ -298,12 +303,12 @@ class Episode:
         ctx = truths.Context(self.operator, obs, view, self.sc.target,
                              probe=lambda oid: self._probe(key_of(oid), oid, obs))
         states = truths.states(ctx, self.robot.robot, self.operator)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         for st in states.values():
             st.of(self.sc.target)  # every truth of the target is logged
         graph = truths.oracle_graph(states[self.truth], self.sc.target, states["image"].graph,
                                     sorted(view.objects))
-        t_truth = time.perf_counter() - t
+        t_truth, c_truth = time.perf_counter() - t, time.process_time() - c
         t = time.perf_counter()
         # The builder's one-image benchmark of this view, in memory (a model reasoner's image file alone is
         # written, once per look: reasoners that share the look share the file).
@@ -312,7 +317,8 @@ class Episode:
         folder = step_bench(obs, graph, Path(self._tmp.name) / f"look{self._n_looks:03d}", self.sc.id,
                             self.seed, self.style, image_graph=states["image"].graph)
         t_render += time.perf_counter() - t  # the request's marks and names: part of observing
-        look = Look(obs, states, folder, t_render, t_truth + states["image"].seconds, self.truth)
+        look = Look(obs, states, folder, t_render, t_truth + states["image"].seconds, self.truth,
+                    c_truth + states["image"].cpu_seconds)
         if self._software:
             self._looks[history] = look
         return look
@@ -476,6 +482,7 @@ class Episode:
             for c in active:
                 res[c.name].seconds["render"] += look.seconds_render * share
                 res[c.name].seconds["truth"] += look.seconds_truth * share
+                res[c.name].seconds["truth_cpu"] += look.cpu_truth * share
                 if step == 0:
                     self._start(res[c.name], tr)
             saved = self.robot.save()
@@ -525,7 +532,7 @@ class Episode:
                 r.grasps += 1
                 r.grasp_successes += int(outcome.success)
                 r.dropped += len(outcome.dropped)
-                if outcome.attempts or outcome.success:
+                if outcome.hand_moved:  # a refused lift or a grasp that found nothing disturbed nothing
                     r.disturbance_mm.append(outcome.disturbance_settled_mm)
                 # A failed grasp of an obstructor is physical, not reasoning: it is counted (grasp success)
                 # and the operator's removal goes on; only the target's grasp decides the episode.
@@ -581,6 +588,7 @@ class Episode:
             tr = self._chosen(look)
             r.seconds["render"] += look.seconds_render
             r.seconds["truth"] += look.seconds_truth
+            r.seconds["truth_cpu"] += look.cpu_truth
             if step == 0:
                 self._start(r, tr)
                 first = set(tr.ancestors) | {self.sc.target}
@@ -650,7 +658,7 @@ class Episode:
                 if not outcome.success:
                     last_stage = outcome.stage or "slipped"
                 r.dropped += len(outcome.dropped)
-                if outcome.attempts or outcome.success:
+                if outcome.hand_moved:  # a refused lift or a grasp that found nothing disturbed nothing
                     r.disturbance_mm.append(outcome.disturbance_settled_mm)
                 oid = outcome.object_id
                 if outcome.success and oid != self.sc.target and oid not in tr.ancestors:

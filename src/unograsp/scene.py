@@ -310,6 +310,30 @@ class SceneInfo:
         return self.meta.get("config")
 
 
+def not_robot_ready(dirs: list[Path], skip_malformed: bool = False) -> list[str]:
+    """The names of the scene folders in ``dirs`` not made with ``generate --robot-ready`` (the simulator
+    rebuilds only those as a robot bin).
+
+    Args:
+        skip_malformed: leave a folder whose scene.json cannot be read out (its own load reports it) instead
+            of raising.
+
+    Raises:
+        SceneFormatError: a scene.json that cannot be read, unless ``skip_malformed``.
+    """
+    out = []
+    for d in dirs:
+        try:
+            config = read_scene_info(d).config or {}
+        except SceneFormatError:
+            if skip_malformed:
+                continue
+            raise
+        if not (isinstance(config, dict) and config.get("robot_ready")):
+            out.append(Path(d).name)
+    return out
+
+
 def read_scene_info(directory: str | os.PathLike) -> SceneInfo:
     """Read a scene folder's scene.json: its objects as :class:`SceneObject`, its views and meta.
 

@@ -50,16 +50,10 @@ def check_scenes(dirs: list[Path], root: Path) -> None:
     Raises:
         UsageError: naming how many are not, and the first one.
     """
-    from unograsp.scene import SceneFormatError, read_scene_info
+    from unograsp.scene import not_robot_ready
 
-    not_ready = []
-    for d in dirs:
-        try:
-            config = read_scene_info(d).config or {}
-        except SceneFormatError:
-            continue  # malformed: the scene's own load reports it, counted like any unreadable scene
-        if not (isinstance(config, dict) and config.get("robot_ready")):
-            not_ready.append(d.name)
+    # a malformed scene is left to its own load, which counts it like any unreadable scene
+    not_ready = not_robot_ready(dirs, skip_malformed=True)
     if not_ready:
         raise UsageError(f"--truth extraction: {len(not_ready)} of {len(dirs)} scenes in --scenes {root} were not "
                          f"made with `generate --robot-ready` (first: {not_ready[0]}); the extraction truth "

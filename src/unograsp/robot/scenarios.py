@@ -58,16 +58,12 @@ def check_robot_ready(dirs: list[Path], scenes: Path) -> None:
     Raises:
         UsageError: naming how many are not, and the first one.
     """
-    from unograsp.scene import SceneFormatError, read_scene_info
+    from unograsp.scene import SceneFormatError, not_robot_ready
 
-    not_ready = []
-    for d in dirs:
-        try:
-            config = read_scene_info(d).config or {}
-        except SceneFormatError as exc:
-            raise UsageError(f"--scenes {scenes}: {exc}") from None
-        if not (isinstance(config, dict) and config.get("robot_ready")):
-            not_ready.append(d.name)
+    try:
+        not_ready = not_robot_ready(dirs)
+    except SceneFormatError as exc:
+        raise UsageError(f"--scenes {scenes}: {exc}") from None
     if not_ready:
         raise UsageError(f"--scenes {scenes}: {len(not_ready)} of {len(dirs)} scenes were not made with "
                          f"`generate --robot-ready` (first: {not_ready[0]}); `robot run` needs graspable scenes")

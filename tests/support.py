@@ -86,6 +86,31 @@ def run_cli(*argv: str, env: dict | None = None, timeout: float = 300) -> subpro
                           timeout=timeout, env=env)
 
 
+def run_script(code: str, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``python -c CODE ARGS`` (dedented) in a child process that can ``import support`` too."""
+    import textwrap
+
+    path = os.pathsep.join(p for p in (str(Path(__file__).resolve().parent), os.environ.get("PYTHONPATH")) if p)
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code), *args], capture_output=True, text=True,
+                          timeout=timeout, env={**os.environ, "PYTHONPATH": path})
+
+
+def settled_observation(world, camera, width: int, height: int):
+    """A hand-built world's robot observation: the jaw parked, one second settled, ``camera`` rendered
+    (for scripts run by :func:`run_script`: rendering never enters the pytest process)."""
+    from unograsp.robot.grasp import park_jaw
+    from unograsp.robot.interface import Observation
+    from unograsp.sim.render import Renderer
+
+    park_jaw(world)
+    world.settle(1.0)
+    with Renderer(width, height) as r:
+        rv = world.render(r, camera.name)
+    fx, fy, cx, cy = camera.intrinsics(width, height)
+    return Observation(rv.rgb, rv.depth, rv.instance_map, dict(fx=fx, fy=fy, cx=cx, cy=cy, width=width, height=height),
+                       camera.pose_opencv())
+
+
 def robot_scenes(root: Path, n: int = 6, seed: int = 2, objects: str = "8-12", size: str = "320x240") -> Path:
     """Generate ``n`` robot-ready primitive scenes (top view) under root/scenes in a child process."""
     proc = run_cli("generate", "--out", str(root / "scenes"), "--scenes", str(n), "--seed", str(seed), "--robot-ready",

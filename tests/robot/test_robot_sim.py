@@ -17,14 +17,13 @@ from pathlib import Path
 
 import pytest
 
-from support import gl_problem, robot_scenes, robot_suite, run_cli
+from support import gl_problem, robot_scenes, robot_suite, run_cli, run_script
 
 pytestmark = pytest.mark.skipif(gl_problem() is not None, reason=f"needs MuJoCo and a headless GL ({gl_problem()})")
 
 
 def _py(code: str, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", textwrap.dedent(code), *args], capture_output=True, text=True,
-                          timeout=300)
+    return run_script(code, *args)
 
 
 _cli = run_cli
@@ -366,13 +365,12 @@ def test_sampler_refuses_a_wide_object_and_the_jaw_lifts_a_5cm_box():
     # Hand-built: a 5 cm cube, a 12 x 12 cm slab (wider than the 85 mm stroke every way), a can.
     proc = _py("""
         import numpy as np
-        from unograsp.robot.grasp import add_jaw, candidates, grasp, park_jaw
-        from unograsp.robot.interface import Observation
+        from support import settled_observation
+        from unograsp.robot.grasp import add_jaw, candidates, grasp
         from unograsp.robot.lift import add_lift_rig
         from unograsp.sim.assets import primitive_assets
         from unograsp.sim.builder import ObjectPlan
         from unograsp.sim.layout import BinSpec, CameraSpec
-        from unograsp.sim.render import Renderer
         from unograsp.sim.world import World
         box = next(a for a in primitive_assets() if a.key == "primitive:box")
         plans = [ObjectPlan(1, box, "red", (0.025, 0.025, 0.025), 0.2), ObjectPlan(2, box, "blue", (0.06, 0.06, 0.02), 0.3)]
@@ -380,13 +378,7 @@ def test_sampler_refuses_a_wide_object_and_the_jaw_lifts_a_5cm_box():
         w = World(plans, BinSpec(), cams, 320, 240,
                   extras=lambda s, m: (add_lift_rig(s, m, [1, 2]), add_jaw(s, m, [1, 2])))
         w.set_poses({1: ((-0.1, 0.0, 0.025), (1, 0, 0, 0)), 2: ((0.08, 0.0, 0.02), (1, 0, 0, 0))})
-        park_jaw(w)
-        w.settle(1.0)
-        with Renderer(320, 240) as r:
-            rv = w.render(r, "top")
-        fx, fy, cx, cy = cams[0].intrinsics(320, 240)
-        obs = Observation(rv.rgb, rv.depth, rv.instance_map, dict(fx=fx, fy=fy, cx=cx, cy=cy, width=320, height=240),
-                          cams[0].pose_opencv())
+        obs = settled_observation(w, cams[0], 320, 240)
         rng = np.random.default_rng(0)
         print("candidates", len(candidates(obs, 1, (0.2, 0.15), rng)), len(candidates(obs, 2, (0.2, 0.15), rng)))
         out = grasp(w, 1, obs, rng)
@@ -405,13 +397,12 @@ def test_a_ball_wedged_between_taller_boxes_gets_a_candidate_and_a_try():
     # lines, and the jaw tries them: a failure here is the grasp's (slipped), never "no candidate".
     proc = _py("""
         import numpy as np
-        from unograsp.robot.grasp import add_jaw, candidates, grasp, park_jaw
-        from unograsp.robot.interface import Observation
+        from support import settled_observation
+        from unograsp.robot.grasp import add_jaw, candidates, grasp
         from unograsp.robot.lift import add_lift_rig
         from unograsp.sim.assets import primitive_assets
         from unograsp.sim.builder import ObjectPlan
         from unograsp.sim.layout import BinSpec, CameraSpec
-        from unograsp.sim.render import Renderer
         from unograsp.sim.world import World
         a = {x.key: x for x in primitive_assets()}
         box, ball = a["primitive:box"], a["primitive:sphere"]
@@ -424,13 +415,7 @@ def test_a_ball_wedged_between_taller_boxes_gets_a_candidate_and_a_try():
         w.set_poses({1: ((0, 0, 0.0165), (1, 0, 0, 0)), 2: ((-0.0375, 0, 0.03), (1, 0, 0, 0)),
                      3: ((0.0375, 0, 0.03), (1, 0, 0, 0)), 4: ((0, 0.0485, 0.03), (1, 0, 0, 0)),
                      5: ((0, -0.0485, 0.03), (1, 0, 0, 0))})
-        park_jaw(w)
-        w.settle(1.0)
-        with Renderer(320, 240) as r:
-            rv = w.render(r, "top")
-        fx, fy, cx, cy = cams[0].intrinsics(320, 240)
-        obs = Observation(rv.rgb, rv.depth, rv.instance_map, dict(fx=fx, fy=fy, cx=cx, cy=cy, width=320, height=240),
-                          cams[0].pose_opencv())
+        obs = settled_observation(w, cams[0], 320, 240)
         why = {}
         n = len(candidates(obs, 1, (0.2, 0.15), np.random.default_rng(0), why=why))
         print("candidates", n, int("crowded fallback" in why))

@@ -7,13 +7,10 @@ truths get wrong (run in a child process, as every simulator test).
 """
 
 import json
-import subprocess
-import sys
-import textwrap
 
 import pytest
 
-from support import STACK, Fixed, gl_problem, stack_scenario
+from support import STACK, Fixed, gl_problem, run_script, stack_scenario
 from unograsp import reasoners
 from unograsp.robot import truths
 from unograsp.robot.fake import FakeRobot
@@ -221,8 +218,7 @@ BUILT = """
 
 @pytest.mark.skipif(gl_problem() is not None, reason=f"needs MuJoCo ({gl_problem()})")
 def test_the_three_judged_cases_come_out_as_judged():
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(BUILT)], capture_output=True, text=True,
-                          timeout=300)
+    proc = run_script(BUILT)
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert out["ball"]["extraction"] == []  # the ball on the floor is free
@@ -240,13 +236,12 @@ JAW = """
     import json, math
     import numpy as np
     from unograsp.robot import truths
-    from unograsp.robot.grasp import add_jaw, candidates, extraction, park_jaw
-    from unograsp.robot.interface import Observation
+    from support import settled_observation
+    from unograsp.robot.grasp import add_jaw, candidates, extraction
     from unograsp.robot.lift import add_lift_rig, lift
     from unograsp.sim.assets import primitive_assets
     from unograsp.sim.builder import ObjectPlan
     from unograsp.sim.layout import BinSpec, CameraSpec
-    from unograsp.sim.render import Renderer
     from unograsp.sim.world import World
     a = {x.key: x for x in primitive_assets()}
     plans = [ObjectPlan(1, a["primitive:box"], "red", (0.015, 0.015, 0.015), 0.1)]
@@ -259,13 +254,7 @@ JAW = """
     w = World(plans, BinSpec(), cams, 320, 240,
               extras=lambda s, m: (add_lift_rig(s, m, list(poses)), add_jaw(s, m, list(poses))))
     w.set_poses(poses)
-    park_jaw(w)
-    w.settle(1.0)
-    with Renderer(320, 240) as r:
-        rv = w.render(r, "top")
-    fx, fy, cx, cy = cams[0].intrinsics(320, 240)
-    obs = Observation(rv.rgb, rv.depth, rv.instance_map, dict(fx=fx, fy=fy, cx=cx, cy=cy, width=320, height=240),
-                      cams[0].pose_opencv())
+    obs = settled_observation(w, cams[0], 320, 240)
     why = {}
     candidates(obs, 1, (w.bin_spec.half_x, w.bin_spec.half_y), np.random.default_rng(0), why=why)
     out = {"crowded": "crowded fallback" in why}
@@ -284,7 +273,7 @@ JAW = """
 
 @pytest.mark.skipif(gl_problem() is not None, reason=f"needs MuJoCo ({gl_problem()})")
 def test_the_grasp_probe_counts_what_the_jaws_fingers_hit():
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(JAW)], capture_output=True, text=True, timeout=300)
+    proc = run_script(JAW)
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert out["crowded"]  # no free finger line: the fingers must land on the balls

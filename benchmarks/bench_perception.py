@@ -21,6 +21,13 @@ which is the camera's work). Run it on one core::
         --perception ideal,stereo,structured_light,ragged,stereo+ragged --reasoner geometric \\
         --reasoner learned --reasoner learned=MODEL.json [--latency 60] [--json OUT]
 
+Two models that cannot run in one process (e.g. of two feature sets, from two checkouts) are compared
+on the same queries from their ``--json`` files: the paired difference of Balanced and Hard SR-F1 (B
+minus A) per perception and reasoner, with a 95 % interval from one bootstrap over images applied to
+both::
+
+    python benchmarks/bench_perception.py compare A.json B.json [--reasoner-a learned --reasoner-b learned]
+
 Bad input gives one line on stderr and exit code 2.
 """
 
@@ -63,8 +70,80 @@ def per_query(bench, perception: str, spec: str, split: str) -> tuple[list[dict]
     return res["queries"], reqs
 
 
+def paired_difference(a: list, b: list, draws: int = 1000, seed: int = 0) -> dict:
+    """B minus A, Balanced and Hard SR-F1, on the queries both scored, resampling images (seeded)."""
+    import numpy as np
+
+    from bench_robustness import GROUPS
+
+    key = lambda q: (q[0], q[1], q[2])  # noqa: E731
+    fa, fb = {}, {}
+    for rows, into in ((a, fa), (b, fb)):
+        for q in rows:
+            into.setdefault(key(q), []).append(q[3])
+    images = sorted({(k[0], k[1]) for k in fa} & {(k[0], k[1]) for k in fb})
+    index = {iid: i for i, iid in enumerate(images)}
+    g_of = {g: i for i, g in enumerate(GROUPS)}
+    sums = np.zeros((2, len(images), 4))
+    counts = np.zeros((len(images), 4))
+    for k in fa:
+        if (k[0], k[1]) in index and k[2] in g_of and len(fa[k]) == len(fb.get(k, [])):
+            sums[0, index[(k[0], k[1])], g_of[k[2]]] += sum(fa[k])
+            sums[1, index[(k[0], k[1])], g_of[k[2]]] += sum(fb[k])
+            counts[index[(k[0], k[1])], g_of[k[2]]] += len(fa[k])
+
+    def figures(w: np.ndarray) -> tuple[float, float]:
+        c = w @ counts
+        m = [np.divide(w @ sums[j], c, out=np.zeros(4), where=c > 0) for j in (0, 1)]
+        return float(m[1].mean() - m[0].mean()), float(m[1][3] - m[0][3]) if c[3] > 0 else float("nan")
+
+    bal, hard = figures(np.ones(len(images)))
+    rng = np.random.default_rng(seed)
+    got = [figures(np.bincount(rng.integers(0, len(images), len(images)), minlength=len(images)).astype(float))
+           for _ in range(draws)]
+    ci = lambda xs: [float(np.nanpercentile(xs, 2.5)), float(np.nanpercentile(xs, 97.5))]  # noqa: E731
+    return {"balanced": bal, "balanced_ci": ci([g[0] for g in got]), "hard": hard, "hard_ci": ci([g[1] for g in got]),
+            "n": int(counts.sum()), "images": len(images)}
+
+
+def compare(argv: list[str]) -> int:
+    """``compare A.json B.json``: paired differences of matching rows of two ``--json`` files."""
+    import json
+
+    p = argparse.ArgumentParser(prog="bench_perception.py compare", description="B minus A, paired over images")
+    p.add_argument("a")
+    p.add_argument("b")
+    p.add_argument("--reasoner-a", default=None, help="the row of A to compare (default: each reasoner of A)")
+    p.add_argument("--reasoner-b", default=None, help="the row of B it is compared with (default: the same name)")
+    args = p.parse_args(argv)
+    try:
+        runs = [json.loads(open(f, encoding="utf-8").read()) for f in (args.a, args.b)]
+        if runs[0]["benches"] != runs[1]["benches"] or runs[0]["split"] != runs[1]["split"]:
+            raise ValueError("the two files score different benches or splits")
+        rows = [{(r["perception"], r["reasoner"]): r for r in run["rows"]} for run in runs]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        print(f"bench_perception: {exc}", file=sys.stderr)
+        return 2
+    print("| perception | A | B | Balanced B - A [95 %] | Hard B - A [95 %] | n |")
+    print("|---|---|---|---|---|---|")
+    for (perception, ra), row_a in rows[0].items():
+        if args.reasoner_a and ra != args.reasoner_a:
+            continue
+        row_b = rows[1].get((perception, args.reasoner_b or ra))
+        if row_b is None or "queries" not in row_a or "queries" not in row_b:
+            continue
+        d = paired_difference(row_a["queries"], row_b["queries"])
+        print(f"| {perception} | {ra} | {row_b['reasoner']} | {100 * d['balanced']:+.1f} "
+              f"[{100 * d['balanced_ci'][0]:+.1f}, {100 * d['balanced_ci'][1]:+.1f}] | {100 * d['hard']:+.1f} "
+              f"[{100 * d['hard_ci'][0]:+.1f}, {100 * d['hard_ci'][1]:+.1f}] | {d['n']} |")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["compare"]:
+        return compare(argv[1:])
     from bench_learned import latency
     from bench_robustness import _line, bootstrap, markdown
 
@@ -111,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
                 pooled += [dict(q, image_id=(k, q["image_id"])) for q in queries]  # ids are per bench
             fig = bootstrap(pooled)
             fig.update(perception=perception, reasoner=spec)
+            # Per query (bench, image, group, SR-F1): what `compare` pairs with another run.
+            fig["queries"] = [[q["image_id"][0], q["image_id"][1], q["group"], q["SR-F1"]] for q in pooled]
             lat = ""
             if args.latency:
                 fig["latency"] = t = latency(lambda: make_reasoner(spec), first_reqs, args.latency)

@@ -11,8 +11,13 @@ is its mean over the seeds), and whether the difference lies within
 ``--within`` points. Runs are kept under ``--work`` and resumed by the robot
 command's own checks::
 
-    python benchmarks/bench_robot_perception.py --suite SUITE.json --work DIR --truth image \\
-        --perception stereo+ragged --seeds 3 [--reasoner geometric --reasoner learned] [--json OUT]
+    python benchmarks/bench_robot_perception.py --suite SUITE.json [--suite SUITE2.json ...] --work DIR \\
+        --truth image --perception stereo+ragged --seeds 3 [--reasoner geometric --reasoner learned] \\
+        [--model MODEL.json] [--json OUT]
+
+With several suites the figures pool their scenarios (the bootstrap draws scenarios of every suite);
+each suite's own figure is printed first. ``--model`` hands a learned model file to every reasoner
+(so name only ``learned`` then).
 
 Bad input gives one line on stderr and exit code 2.
 """
@@ -67,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     from unograsp.sim.perception import parse_perception
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--suite", required=True)
+    p.add_argument("--suite", action="append", required=True, help="scenario suite (repeat: scenarios pooled)")
     p.add_argument("--work", required=True, help="folder for the runs (resumed when they match)")
     p.add_argument("--truth", default="image", choices=("image", "extraction", "physics"))
     p.add_argument("--perception", default="stereo+ragged")
@@ -75,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--reasoner", action="append", default=None, help="default: geometric and learned")
     p.add_argument("--within", type=float, default=5.0, help="the target: points of ideal success")
     p.add_argument("--limit", type=int, default=None, help="only the first N scenarios (a quick check)")
+    p.add_argument("--model", default=None, help="learned model file handed to the reasoners (default: shipped)")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
     try:
@@ -84,25 +90,49 @@ def main(argv: list[str] | None = None) -> int:
         reasoners = args.reasoner or ["geometric", "learned"]
         work = Path(args.work)
         runs = {"ideal": (parse_perception("ideal"), 1), "degraded": (perception, args.seeds)}
-        got = {}
-        for key, (per, seeds) in runs.items():
-            out = work / f"{args.truth}_{per.name.replace('+', '_')}"
-            argv_run = ["robot", "run", "--suite", args.suite, "--mode", "paper", "--executor", "lift", "--truth",
-                        args.truth, "--sensor", per.sensor, "--segmenter", per.segmenter, "--out", str(out),
-                        "--no-images", "--quiet"] + (["--seeds", str(seeds)] if seeds > 1 else [])
-            if args.limit:
-                argv_run += ["--limit", str(args.limit)]
-            for r in reasoners:
-                argv_run += ["--reasoner", r]
-            code = cli.main(argv_run)
-            if code != 0:
-                raise UsageError(f"robot run under {per.name} failed (exit {code})")
-            got[key] = episodes(out)
+        got = {"ideal": {}, "degraded": {}}
+        for k, suite in enumerate(args.suite):
+            # One folder per suite (the first keeps the layout of a single-suite work folder).
+            base = work if k == 0 else work / f"suite{k}"
+            for key, (per, seeds) in runs.items():
+                out = base / f"{args.truth}_{per.name.replace('+', '_')}"
+                argv_run = ["robot", "run", "--suite", suite, "--mode", "paper", "--executor", "lift", "--truth",
+                            args.truth, "--sensor", per.sensor, "--segmenter", per.segmenter, "--out", str(out),
+                            "--no-images", "--quiet"] + (["--seeds", str(seeds)] if seeds > 1 else [])
+                if args.limit:
+                    argv_run += ["--limit", str(args.limit)]
+                if args.model:
+                    argv_run += ["--model", args.model]
+                for r in reasoners:
+                    argv_run += ["--reasoner", r]
+                code = cli.main(argv_run)
+                if code != 0:
+                    raise UsageError(f"robot run of {suite} under {per.name} failed (exit {code})")
+                got[key].update({(seed, f"{k}:{sc}", name): ok for (seed, sc, name), ok in episodes(out).items()})
     except (UsageError, ValueError) as exc:
         print(f"bench_robot_perception: {exc}", file=sys.stderr)
         return 2
-    rows = {}
     print(f"paper/lift, {args.truth} truth, ideal vs {perception.name} ({args.seeds} seeds), success % of episodes")
+    per_suite = {}
+    if len(args.suite) > 1:
+        for k, suite in enumerate(args.suite):
+            part = {key: {i: ok for i, ok in v.items() if i[1].startswith(f"{k}:")} for key, v in got.items()}
+            per_suite[suite] = _table(part, reasoners, args.within, perception.name, f"suite {suite}")
+    rows = _table(got, reasoners, args.within, perception.name, "pooled" if len(args.suite) > 1 else None)
+    if args.json:
+        from unograsp.runs import write_json_atomic
+
+        write_json_atomic(args.json, {"suite": args.suite, "truth": args.truth, "perception": perception.name,
+                                      "seeds": args.seeds, "model": args.model, "reasoners": rows,
+                                      "per_suite": per_suite}, sort_keys=True)
+    return 0
+
+
+def _table(got: dict, reasoners: list[str], within: float, perception: str, title: str | None) -> dict:
+    """Per reasoner the paired figures of ``got`` ({"ideal"|"degraded": {(seed, scenario, reasoner): ok}}), printed."""
+    if title:
+        print(title)
+    rows = {}
     for r in reasoners:
         ideal = {sc: ok for (_, sc, name), ok in got["ideal"].items() if name == r}
         degraded: dict[str, list[bool]] = {}
@@ -110,19 +140,14 @@ def main(argv: list[str] | None = None) -> int:
             if name == r:
                 degraded.setdefault(sc, []).append(ok)
         fig = paired(ideal, degraded)
-        fig["within_target"] = (abs(fig["diff"]) <= args.within, fig["diff_ci"][0] >= -args.within)
+        fig["within_target"] = (abs(fig["diff"]) <= within, fig["diff_ci"][0] >= -within)
         rows[r] = fig
         print(f"{r:>10}  ideal {fig['ideal']:.1f} {[round(x * 100, 1) for x in fig['ideal_ci']]} n={fig['n']}  "
-              f"{perception.name} {fig['degraded']:.1f} {[round(x * 100, 1) for x in fig['degraded_ci']]} "
+              f"{perception} {fig['degraded']:.1f} {[round(x * 100, 1) for x in fig['degraded_ci']]} "
               f"n={fig['degraded_episodes']}  diff {fig['diff']:+.1f} [{fig['diff_ci'][0]:+.1f}, "
-              f"{fig['diff_ci'][1]:+.1f}]  within {args.within:g}: point {fig['within_target'][0]}, "
+              f"{fig['diff_ci'][1]:+.1f}]  within {within:g}: point {fig['within_target'][0]}, "
               f"beyond the interval {fig['within_target'][1]}")
-    if args.json:
-        from unograsp.runs import write_json_atomic
-
-        write_json_atomic(args.json, {"suite": args.suite, "truth": args.truth, "perception": perception.name,
-                                      "seeds": args.seeds, "reasoners": rows}, sort_keys=True)
-    return 0
+    return rows
 
 
 if __name__ == "__main__":

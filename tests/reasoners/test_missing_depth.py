@@ -194,3 +194,30 @@ CLEAN = [(0.8, 0.8), (0.0, 0.0), (np.nan, 0.0), (np.inf, 0.0), (-np.inf, 0.0), (
 @pytest.mark.parametrize("raw,cleaned", CLEAN)
 def test_clean_depth_makes_every_invalid_value_zero(raw, cleaned):
     assert clean_depth(np.array([[raw]], np.float64))[0, 0] == pytest.approx(cleaned)
+
+
+def _row(f, b: int, a: int) -> dict[str, float]:
+    k = [tuple(p) for p in f.pairs.tolist()].index((b, a))
+    return dict(zip(FEATURES, f.x[k].tolist()))
+
+
+def test_where_depth_is_lost_is_read_per_side():
+    view = stack_two()  # box 2 lies over box 1
+    ideal = _row(pair_features(view.depth, view.instance_map), 1, 2)
+    assert ideal["valid_share"] == 1 and ideal["a_invalid_share"] == ideal["b_invalid_share"] == 0
+    assert ideal["view_invalid_share"] == 0
+    shadowed = pair_features(_shadow(view.depth, view.instance_map, 2, 6), view.instance_map)
+    under, over = _row(shadowed, 1, 2), _row(shadowed, 2, 1)
+    # The shadow lies on the lower box beside the upper one: lost on B's side of "1 under 2", A's side of the reverse.
+    assert under["b_invalid_share"] > 0.2 and under["a_invalid_share"] == 0
+    assert over["a_invalid_share"] == under["b_invalid_share"] and over["b_invalid_share"] == 0
+    assert 0 < under["valid_share"] < 1 and 0 < under["view_invalid_share"] < 1
+
+
+def test_ragged_masks_read_as_ragged():
+    from unograsp.sim.segmenter import ragged
+
+    view = stack_two()
+    clean = _row(pair_features(view.depth, view.instance_map), 1, 2)["view_raggedness"]
+    frayed = ragged(view.instance_map.astype(np.int32), np.random.default_rng(0))
+    assert _row(pair_features(view.depth, frayed), 1, 2)["view_raggedness"] > 1.3 * clean > 0

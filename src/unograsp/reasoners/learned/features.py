@@ -9,8 +9,9 @@ taken as "no edge". The features describe the depth step across the shared
 boundary (vote shares at several gaps, gap quantiles, the same 6 px out and
 how depth bends on each side), how much of A lies inside B's hull and how
 near it is there, how much of a small window each object fills on its
-side of the boundary (an occluder's outline is convex there), the sizes and heights of both objects and how much of
-each one's outline the other takes. All of them are ratios or logs, so
+side of the boundary (an occluder's outline is convex there), the sizes and heights of both objects, how much of
+each one's outline the other takes, and how the view was seen (where depth is missing at the pair's boundary,
+on which side, and how much of the view's depth is missing and how ragged its masks are). All of them are ratios or logs, so
 they carry over between image sizes and camera heights. docs/LEARNED.md
 says which were measured to help.
 
@@ -47,6 +48,7 @@ FEATURES = (
     "centroid_distance", "est_ratio", "a_edge_rise", "b_edge_rise",
     "log_far_crossings", "far_near_4mm", "far_far_4mm", "bend_a", "bend_b",
     "a_fill_3px", "b_fill_3px", "a_fill_8px", "b_fill_8px", "fill_3px_b_minus_a", "fill_8px_b_minus_a",
+    "valid_share", "a_invalid_share", "b_invalid_share", "view_invalid_share", "view_raggedness",
 )
 #: Half-widths (pixels) of the windows in which each boundary pixel's own object share is measured.
 FILL_RADII = (3, 8)
@@ -206,6 +208,21 @@ def _hull_contents(inst, depth, boxes, nodes, n):
     return inside, inside_depth
 
 
+def _view_quality(inst: np.ndarray, depth: np.ndarray, area: dict[int, int]) -> tuple[float, float]:
+    """How the whole view was seen: the share of object pixels without depth, and how ragged the masks are.
+
+    The second is label changes between neighbouring pixels over the objects' summed sqrt(area) (about 4
+    for clean convex masks, higher where a segmenter frays the boundaries). Both let the trees tell a
+    clean rendered view from a real camera's and a segmenter's, so one model serves both.
+    """
+    fg = inst > 0
+    n_fg = int(np.count_nonzero(fg))
+    lost = float(np.count_nonzero(depth[fg] <= 0) / n_fg) if n_fg else 0.0
+    changes = np.count_nonzero(inst[:, 1:] != inst[:, :-1]) + np.count_nonzero(inst[1:] != inst[:-1])
+    scale = float(sum(np.sqrt(v) for v in area.values()))
+    return lost, float(changes / scale) if scale else 0.0
+
+
 #: From this id on, a view is renumbered 1..k first: the pair arrays are indexed by id (n x n of them).
 COMPACT_IDS_FROM = 1024
 
@@ -253,6 +270,10 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     la, lb, d1, d2, ia, ib = _crossings(lab, depth, STEP, _DIRECTIONS)
     ok = (d1 > 0) & (d2 > 0)
     diff = (d2 - d1)[ok]
+    # Where the camera lost depth right at the boundary, per side: a stereo pair's occlusion shadow falls
+    # on the farther surface beside the nearer one's edge, so a missing band on B's side says A is nearer.
+    lost1 = (depth.ravel()[ia] <= 0).astype(np.float64)
+    lost2 = (depth.ravel()[ib] <= 0).astype(np.float64)
     # Each crossing says something about (b=lb, a=la) with gap diff (a nearer when > 0), and the reverse.
     code_all = np.concatenate([lb * n + la, la * n + lb])
     code = np.concatenate([lb[ok] * n + la[ok], la[ok] * n + lb[ok]])
@@ -281,6 +302,10 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
         own = _own_fill(inst, boxes, r).ravel()
         fills.append((np.bincount(code_all, weights=np.concatenate([own[ia], own[ib]]).astype(np.float64), minlength=n * n),
                       np.bincount(code_all, weights=np.concatenate([own[ib], own[ia]]).astype(np.float64), minlength=n * n)))
+
+    a_lost = np.bincount(code_all, weights=np.concatenate([lost1, lost2]), minlength=n * n)
+    b_lost = np.bincount(code_all, weights=np.concatenate([lost2, lost1]), minlength=n * n)
+    view_lost, view_ragged = _view_quality(inst, depth, area)
 
     touching = mask_count.reshape(n, n)
     cand = (touching > 0) | (mask_count6.reshape(n, n) > 0)
@@ -348,6 +373,8 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
         a_rise, b_rise,
         np.log1p(tm6 / 4), near6[codes] / np.maximum(t6, 1), far6[codes] / np.maximum(t6, 1), bend_a, bend_b,
         *fill, fill[1] - fill[0], fill[3] - fill[2],
+        np.where(tm > 0, t / safe_tm, 0.0), a_lost[codes] / safe_tm, b_lost[codes] / safe_tm,
+        np.full(len(codes), view_lost), np.full(len(codes), view_ragged),
     ]
     x = np.stack(cols, axis=1).astype(np.float32)
     pairs = np.stack([bs, as_], axis=1).astype(np.int64)

@@ -186,3 +186,28 @@ def test_the_two_bench_scripts_score_the_same_observation(tiny, tmp_path, monkey
     assert mem["n"] == copy["n"] > 20
     for key in ("balanced", "balanced_ci", "hard", "images"):
         assert mem[key] == copy[key], key
+
+
+def test_compare_pairs_two_runs_on_their_queries(tiny, tmp_path, monkeypatch, capsys):
+    """bench_perception.py compare: B minus A on the same queries, zero against itself."""
+    from pathlib import Path
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import bench_perception
+
+    a = tmp_path / "a.json"
+    assert bench_perception.main(["--bench", str(tiny), "--split", "train", "--perception", "ideal,ragged",
+                                  "--reasoner", "geometric", "--json", str(a)]) == 0
+    rows = json.loads(a.read_text())["rows"]
+    ideal, frayed = rows[0]["queries"], rows[1]["queries"]
+    assert len(ideal) == rows[0]["n"] > 20
+    same = bench_perception.paired_difference(ideal, ideal)
+    assert same["balanced"] == 0 and same["balanced_ci"] == [0, 0]
+    d = bench_perception.paired_difference(ideal, frayed)
+    assert d["balanced"] == pytest.approx(rows[1]["balanced"] - rows[0]["balanced"])
+    assert d["balanced_ci"][0] <= d["balanced"] <= d["balanced_ci"][1]
+    capsys.readouterr()
+    assert bench_perception.main(["compare", str(a), str(a)]) == 0
+    out = capsys.readouterr().out
+    assert "| ideal | geometric | geometric | +0.0 [+0.0, +0.0]" in out
+    assert bench_perception.main(["compare", str(a), str(tmp_path / "missing.json")]) == 2

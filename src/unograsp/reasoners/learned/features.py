@@ -98,10 +98,11 @@ def _crossings(lab: np.ndarray, depth: np.ndarray, step: int, directions) -> tup
         m = a != b
         m &= a > 0
         m &= b > 0
-        ys, xs = np.nonzero(m)
-        if not len(ys):
+        flat = np.flatnonzero(m)  # one index array: about twice as fast as 2-D nonzero on a full image
+        if not len(flat):
             continue
-        xs = xs + fx0
+        ys, xs = np.divmod(flat, m.shape[1])
+        xs += fx0
         i1 = ys * w + xs
         i2 = i1 + (oy * w + ox)
         d1 = side_depths(flat_d, flat_l, i1, ys, xs, -dy, -dx, (h, w))

@@ -71,39 +71,30 @@ def per_query(bench, perception: str, spec: str, split: str) -> tuple[list[dict]
 
 
 def paired_difference(a: list, b: list, draws: int = 1000, seed: int = 0) -> dict:
-    """B minus A, Balanced and Hard SR-F1, on the queries both scored, resampling images (seeded)."""
+    """B minus A, Balanced and Hard SR-F1, on the queries both scored, resampling images (seeded).
+
+    ``a`` and ``b`` are the ``queries`` of two ``--json`` rows ([bench, image, group, SR-F1] each). Only
+    images both scored count, and in them only the groups with as many queries on both sides; one draw of
+    images weights both, as :func:`bench_robustness.bootstrap` draws them.
+    """
     import numpy as np
 
-    from bench_robustness import GROUPS
+    from bench_robustness import group_figures, image_draws, image_group_sums, percentile_ci
 
-    key = lambda q: (q[0], q[1], q[2])  # noqa: E731
-    fa, fb = {}, {}
-    for rows, into in ((a, fa), (b, fb)):
-        for q in rows:
-            into.setdefault(key(q), []).append(q[3])
-    images = sorted({(k[0], k[1]) for k in fa} & {(k[0], k[1]) for k in fb})
-    index = {iid: i for i, iid in enumerate(images)}
-    g_of = {g: i for i, g in enumerate(GROUPS)}
-    sums = np.zeros((2, len(images), 4))
-    counts = np.zeros((len(images), 4))
-    for k in fa:
-        if (k[0], k[1]) in index and k[2] in g_of and len(fa[k]) == len(fb.get(k, [])):
-            sums[0, index[(k[0], k[1])], g_of[k[2]]] += sum(fa[k])
-            sums[1, index[(k[0], k[1])], g_of[k[2]]] += sum(fb[k])
-            counts[index[(k[0], k[1])], g_of[k[2]]] += len(fa[k])
+    runs = [[{"image_id": (q[0], q[1]), "group": q[2], "SR-F1": q[3]} for q in rows] for rows in (a, b)]
+    images = sorted({q["image_id"] for q in runs[0]} & {q["image_id"] for q in runs[1]})
+    (sa, ca), (sb, cb) = (image_group_sums(r, images) for r in runs)
+    same = ca == cb  # a cell where the two runs scored different queries is left out
+    sa, sb, counts = sa * same, sb * same, ca * same
 
     def figures(w: np.ndarray) -> tuple[float, float]:
-        c = w @ counts
-        m = [np.divide(w @ sums[j], c, out=np.zeros(4), where=c > 0) for j in (0, 1)]
-        return float(m[1].mean() - m[0].mean()), float(m[1][3] - m[0][3]) if c[3] > 0 else float("nan")
+        (bal_a, hard_a), (bal_b, hard_b) = group_figures(w, sa, counts), group_figures(w, sb, counts)
+        return bal_b - bal_a, hard_b - hard_a
 
     bal, hard = figures(np.ones(len(images)))
-    rng = np.random.default_rng(seed)
-    got = [figures(np.bincount(rng.integers(0, len(images), len(images)), minlength=len(images)).astype(float))
-           for _ in range(draws)]
-    ci = lambda xs: [float(np.nanpercentile(xs, 2.5)), float(np.nanpercentile(xs, 97.5))]  # noqa: E731
-    return {"balanced": bal, "balanced_ci": ci([g[0] for g in got]), "hard": hard, "hard_ci": ci([g[1] for g in got]),
-            "n": int(counts.sum()), "images": len(images)}
+    got = [figures(w) for w in image_draws(len(images), draws, seed)]
+    return {"balanced": bal, "balanced_ci": percentile_ci([g[0] for g in got]), "hard": hard,
+            "hard_ci": percentile_ci([g[1] for g in got]), "n": int(counts.sum()), "images": len(images)}
 
 
 def compare(argv: list[str]) -> int:

@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
                 code = cli.main(argv_run)
                 if code != 0:
                     raise UsageError(f"robot run of {suite} under {per.name} failed (exit {code})")
-                got[key].update({(seed, f"{k}:{sc}", name): ok for (seed, sc, name), ok in episodes(out).items()})
+                got[key].update({(seed, (k, sc), name): ok for (seed, sc, name), ok in episodes(out).items()})
     except (UsageError, ValueError) as exc:
         print(f"bench_robot_perception: {exc}", file=sys.stderr)
         return 2
@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     per_suite = {}
     if len(args.suite) > 1:
         for k, suite in enumerate(args.suite):
-            part = {key: {i: ok for i, ok in v.items() if i[1].startswith(f"{k}:")} for key, v in got.items()}
+            part = {key: {i: ok for i, ok in v.items() if i[1][0] == k} for key, v in got.items()}
             per_suite[suite] = _table(part, reasoners, args.within, perception.name, f"suite {suite}")
     rows = _table(got, reasoners, args.within, perception.name, "pooled" if len(args.suite) > 1 else None)
     if args.json:

@@ -43,6 +43,46 @@ DEFAULT_PERCEPTIONS = "ideal,stereo,structured_light,ragged,stereo+ragged"
 GROUPS = ("No-Occ", "Easy", "Medium", "Hard")
 
 
+def image_group_sums(per_query: list[dict], images: list) -> tuple:
+    """Per image (in the order of ``images``) and group: the sum of SR-F1 and the count of its queries."""
+    import numpy as np
+
+    index = {iid: k for k, iid in enumerate(images)}
+    g_of = {g: k for k, g in enumerate(GROUPS)}
+    sums = np.zeros((len(images), 4))
+    counts = np.zeros((len(images), 4))
+    for q in per_query:
+        if q["group"] in g_of and q["image_id"] in index:
+            sums[index[q["image_id"]], g_of[q["group"]]] += q["SR-F1"]
+            counts[index[q["image_id"]], g_of[q["group"]]] += 1
+    return sums, counts
+
+
+def group_figures(weights, sums, counts) -> tuple[float, float]:
+    """Balanced and Hard SR-F1 of images weighted by ``weights`` (an empty group counts 0; Hard NaN)."""
+    import numpy as np
+
+    s, c = weights @ sums, weights @ counts
+    means = np.divide(s, c, out=np.zeros(4), where=c > 0)
+    return float(means.mean()), float(means[3]) if c[3] > 0 else float("nan")
+
+
+def image_draws(n_images: int, draws: int, seed: int):
+    """The weights of ``draws`` bootstrap resamples of ``n_images`` images (how often each is drawn), seeded."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    for _ in range(draws):
+        yield np.bincount(rng.integers(0, n_images, n_images), minlength=n_images).astype(float)
+
+
+def percentile_ci(xs) -> list[float]:
+    """The 95 % percentile interval of bootstrap draws (NaN draws left out)."""
+    import numpy as np
+
+    return [float(np.nanpercentile(xs, 2.5)), float(np.nanpercentile(xs, 97.5))]
+
+
 def bootstrap(per_query: list[dict], draws: int = 1000, seed: int = 0) -> dict:
     """Balanced and Hard SR-F1 with 95 % percentile intervals, resampling images (their queries stay together).
 
@@ -52,32 +92,12 @@ def bootstrap(per_query: list[dict], draws: int = 1000, seed: int = 0) -> dict:
     import numpy as np
 
     images = sorted({q["image_id"] for q in per_query})
-    index = {iid: k for k, iid in enumerate(images)}
-    g_of = {g: k for k, g in enumerate(GROUPS)}
-    # Per image: the sum of SR-F1 and the count of queries in each group.
-    sums = np.zeros((len(images), 4))
-    counts = np.zeros((len(images), 4))
-    for q in per_query:
-        if q["group"] in g_of:
-            sums[index[q["image_id"]], g_of[q["group"]]] += q["SR-F1"]
-            counts[index[q["image_id"]], g_of[q["group"]]] += 1
-
-    def figures(weights: np.ndarray) -> tuple[float, float]:
-        s, c = weights @ sums, weights @ counts
-        means = np.divide(s, c, out=np.zeros(4), where=c > 0)
-        return float(means.mean()), float(means[3]) if c[3] > 0 else float("nan")
-
-    balanced, hard = figures(np.ones(len(images)))
-    rng = np.random.default_rng(seed)
-    draws_b, draws_h = [], []
-    for _ in range(draws):
-        w = np.bincount(rng.integers(0, len(images), len(images)), minlength=len(images)).astype(float)
-        b, h = figures(w)
-        draws_b.append(b)
-        draws_h.append(h)
-    ci = lambda xs: [float(np.nanpercentile(xs, 2.5)), float(np.nanpercentile(xs, 97.5))]  # noqa: E731
-    return {"balanced": balanced, "balanced_ci": ci(draws_b), "hard": hard, "hard_ci": ci(draws_h),
-            "n": int(counts.sum()), "n_hard": int(counts[:, 3].sum()), "images": len(images)}
+    sums, counts = image_group_sums(per_query, images)
+    balanced, hard = group_figures(np.ones(len(images)), sums, counts)
+    got = [group_figures(w, sums, counts) for w in image_draws(len(images), draws, seed)]
+    return {"balanced": balanced, "balanced_ci": percentile_ci([g[0] for g in got]), "hard": hard,
+            "hard_ci": percentile_ci([g[1] for g in got]), "n": int(counts.sum()), "n_hard": int(counts[:, 3].sum()),
+            "images": len(images)}
 
 
 def _score(bench: Path, split: str, pred: Path) -> dict:

@@ -15,7 +15,7 @@ from unograsp.reasoners.learned.features import FEATURES, pair_features
 from unograsp.reasoners.learned.model import ModelFileError, load_model
 from unograsp.testing.drawn import Shape, stack_two, view_from_shapes
 
-from support import drawn_bench, run_cli
+from support import drawn_bench, gl_ok, robot_scenes, run_cli
 
 HAS_SKLEARN = importlib.util.find_spec("sklearn") is not None
 needs_sklearn = pytest.mark.skipif(not HAS_SKLEARN, reason="scikit-learn (the learned extra) is not installed")
@@ -307,6 +307,51 @@ def test_train_infer_eval_cli(tiny, tmp_path):
     assert "confidence of answers" in proc.stdout and "coverage" in proc.stdout
     rep = json.loads((tmp_path / "e.json").read_text())["confidence"]
     assert rep["answer"]["n"] == len(recs) and len(rep["answer"]["curve"]) == 10
+
+
+@needs_sklearn
+def test_pooled_benches_train_on_the_views_of_both(tiny, noisy, tmp_path):
+    """Two --bench folders: every view of each is used once (image ids collide across benches, keys do not)."""
+    def trained(*benches):
+        out = tmp_path / f"m{len(list(tmp_path.iterdir()))}.json"
+        argv = ["train", "learned", "--out", str(out), "--trees", "5", "--quiet"]
+        for b in benches:
+            argv += ["--bench", str(b)]
+        assert cli.main(argv) == 0
+        return load_model(out)
+
+    a, b, both = trained(tiny), trained(noisy), trained(tiny, noisy)
+    pa, pb, pab = a.provenance, b.provenance, both.provenance
+    for k in ("train_views", "train_pairs", "train_edges", "val_views", "val_pairs", "val_queries"):
+        assert pab[k] == pa[k] + pb[k], k
+    assert pab["views_per_bench"] == [pa["train_views"] + pa["val_views"], pb["train_views"] + pb["val_views"]]
+    assert [e["bench"] for e in pab["benches"]] == [pa["bench"], pb["bench"]] and pab["bench"] == pa["bench"]
+    assert "benches" not in pa and both.to_json()["trees"] != a.to_json()["trees"]
+
+
+def test_the_same_bench_twice_is_refused(tiny, tmp_path):
+    proc = run_cli("train", "learned", "--bench", str(tiny), "--bench", str(tiny) + "/", "--out", str(tmp_path / "m.json"))
+    assert proc.returncode == 2 and "twice" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+@needs_sklearn
+@pytest.mark.skipif(not gl_ok(), reason="MuJoCo cannot render headless here")
+def test_a_model_records_its_scenes_seed_from_a_bench_built_with_a_relative_scenes_folder(tiny, tmp_path,
+                                                                                           monkeypatch):
+    """The build reads how its scenes were made, so training elsewhere still knows their seed (the drawn
+    bench beside it has no generated scenes: its seed stays unknown)."""
+    robot_scenes(tmp_path / "data", n=4, seed=7, objects="4-6", size="160x120")
+    monkeypatch.chdir(tmp_path / "data")
+    assert cli.main(["build", "--scenes", "scenes", "--out", "bench", "--split", "1:1:0", "--quiet"]) == 0
+    made = json.loads((tmp_path / "data" / "bench" / "build_config.json").read_text())["scenes_generation"]
+    assert made["seed"] == 7 and made["robot_ready"] is True and made["scenes"] == 4
+    monkeypatch.chdir(tmp_path)  # where "scenes" means nothing
+    assert cli.main(["train", "learned", "--bench", "data/bench", "--bench", str(tiny), "--out", "m.json",
+                     "--trees", "3", "--quiet"]) == 0
+    prov = load_model(tmp_path / "m.json").provenance
+    robot, drawn = prov["benches"]
+    assert prov["data_seed"] == robot["data_seed"] == 7 and robot["scenes_generation"]["robot_ready"] is True
+    assert drawn["data_seed"] is None and "scenes_generation" not in drawn
 
 
 @pytest.mark.parametrize("argv,needle", [

@@ -12,6 +12,7 @@ the masks (:mod:`unograsp.builder.extraction`).
 
 from __future__ import annotations
 
+import json
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
@@ -456,6 +457,23 @@ def build(cfg: BuildConfig, console=None, scene_truth=None) -> dict[str, Any]:
         return _build(cfg, console, out, scene_truth)
 
 
+# What a bench's users (a trained model's provenance) need to know of its scenes, read when the bench is built:
+# the recorded folder may be relative to a directory nobody knows later.
+_GENERATION_KEYS = ("seed", "scenes", "start", "robot_ready", "sensor", "segmenter", "objects", "views")
+
+
+def scenes_generation(scenes: str | Path) -> dict[str, Any] | None:
+    """How ``unograsp generate`` made ``scenes`` (from its run_config.json), or None where it does not say."""
+    try:
+        run = json.loads((Path(scenes) / "run_config.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    gen = run.get("args") if isinstance(run, dict) else None
+    if not isinstance(gen, dict):
+        return None
+    return {k: gen[k] for k in _GENERATION_KEYS if k in gen and isinstance(gen[k], (int, str, bool, type(None)))}
+
+
 def _build(cfg: BuildConfig, console, out: Path, scene_truth=None) -> dict[str, Any]:
     units = _load_units(cfg)
     t0 = time.perf_counter()
@@ -484,6 +502,9 @@ def _build(cfg: BuildConfig, console, out: Path, scene_truth=None) -> dict[str, 
               "versions": versions(VERSIONED + (("mujoco",) if cfg.truth != "image" else ())),
               "command": command_for(cfg),
               "summary": done["summary"]}
+    made = scenes_generation(cfg.scenes) if cfg.source == "native" else None
+    if made:
+        config["scenes_generation"] = made
     write_json(out / "build_config.json", config)  # before the export, which reads it (the scenes' folder)
     if cfg.hf_export:
         from unograsp.builder import export

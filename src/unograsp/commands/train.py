@@ -124,7 +124,9 @@ def learned_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="unograsp train learned",
                 description="Train the learned reasoner's model on a bench (train split fits, "
                             "val calibrates and sets the threshold).")
-    p.add_argument("--bench", required=True, help="benchmark folder built by unograsp build")
+    p.add_argument("--bench", required=True, action="append",
+                   help="benchmark folder built by unograsp build; repeat it to pool several (e.g. default and "
+                        "robot-ready scenes): each one's train split fits, each one's val split calibrates")
     p.add_argument("--out", required=True, help="model file to write (JSON)")
     p.add_argument("--seed", type=int, default=0, help="seed of the tree fitting and the graph draws (default 0)")
     p.add_argument("--train-split", default="train", help="split the trees are fitted on (default train)")
@@ -182,11 +184,13 @@ def run_learned(argv: list[str]) -> int:
     if args.max_views is not None and args.max_views < 1:
         raise UsageError(f"--max-views {args.max_views}: must be 1 or more")
     args.perception = parse_perceptions(args.perception)
-    check_folder(args.bench, "--bench")
-    check_disjoint([("--out", args.out)], [("--bench", args.bench)])
+    for bench in args.bench:
+        check_folder(bench, "--bench")
+    check_disjoint([("--out", args.out)], [("--bench", b) for b in args.bench])
     from unograsp.commands import _links_flag
 
-    _links_flag.apply(args, args.bench)
+    _links_flag.apply(args, *args.bench)
+    args.bench = tuple(args.bench)
     vars(args).pop("follow_links")  # not a training option: TrainOptions (and the model) do not depend on it
     writable_file(args.out, "--out")
     try:

@@ -21,8 +21,12 @@ view is seen once, through the one listed model its seed draws
 (:func:`perception_of_view`): the same mix in expectation, at the cost of a
 single copy.
 
-The model file records the command, the bench, the seeds of the scenes it was
-built from, the sizes and the val figures (:mod:`unograsp.reasoners.learned.model`).
+Several ``--bench`` folders (say default scenes and robot-ready ones) are
+pooled: each one's train split is fitted on and each one's val split
+calibrates, every view keyed by its bench so image ids never collide.
+
+The model file records the command, the benches, the seeds of the scenes they
+were built from, the sizes and the val figures (:mod:`unograsp.reasoners.learned.model`).
 """
 
 from __future__ import annotations
@@ -49,7 +53,8 @@ class TrainOptions:
     """What one training of the learned reasoner is given (the flags of ``unograsp train learned``).
 
     Attributes:
-        bench: benchmark folder built by ``unograsp build``.
+        bench: benchmark folder(s) built by ``unograsp build``; several are pooled (their train splits
+            fit, their val splits calibrate).
         out: model file to write (JSON).
         seed: seed of the tree fitting and the graph draws.
         train_split, val_split: the split the trees are fitted on, and the one for calibration and thresholds.
@@ -61,7 +66,7 @@ class TrainOptions:
         quiet: no progress lines.
     """
 
-    bench: str
+    bench: str | tuple[str, ...]
     out: str
     seed: int = 0
     train_split: str = "train"
@@ -74,6 +79,11 @@ class TrainOptions:
     perception_per_view: bool = False
     note: str | None = None
     quiet: bool = False
+
+    @property
+    def benches(self) -> tuple[str, ...]:
+        """The bench folders, in the order given."""
+        return (self.bench,) if isinstance(self.bench, str) else tuple(self.bench)
 
 
 def split_views(bench: Any, split: str) -> tuple[list[int], list[dict]]:
@@ -181,24 +191,30 @@ def choose_calibration(raw: np.ndarray, y: np.ndarray, view_of_row: np.ndarray) 
     return fit_calibration(raw, y, kind), held
 
 
-def _answers(views, probs_of, rows, threshold: float):
-    """Per GT row of the given views: (answer tops, GT tops, group, graph sampler's agreement)."""
+def _image_key(key) -> tuple[int, int]:
+    """(bench index, image id) of a pooled view's key: ``(bench index, image id)`` or, for a degraded
+    copy, ``(bench index, (perception, image id))``."""
+    k, i = key
+    return k, (i[1] if isinstance(i, tuple) else i)
+
+
+def _answers(views, probs_of, rows_of: dict[tuple[int, int], list[dict]], threshold: float):
+    """Per GT row of the given pooled views: (answer tops, GT tops, group, graph sampler's agreement).
+
+    ``rows_of`` holds each image's GT rows under its (bench index, image id).
+    """
     from unograsp.query import target_query
     from unograsp.reasoners.confidence import GraphSampler, acyclic_graph
 
-    by_image: dict[int, list[dict]] = {}
-    for r in rows:
-        by_image.setdefault(int(r["image_id"]), []).append(r)
     out = []
     for i, feats, _ in views:
         probs = probs_of[i]
-        image = i[1] if isinstance(i, tuple) else i  # (perception, image id) for a degraded copy
         kept = acyclic_graph(probs, threshold)
         by: dict[int, list[int]] = {n: [] for n in feats.nodes}
         for b, a in kept:
             by[b].append(a)
         sampler = GraphSampler(feats.nodes, probs)
-        for r in by_image.get(image, []):
+        for r in rows_of.get(_image_key(i), []):
             t = int(r["query_object"])
             by.setdefault(t, [])
             tops = list(target_query(by, t, max_paths=1).tops)
@@ -219,29 +235,42 @@ def balanced_sr_f1(answers) -> float:
     return float(np.mean([np.mean(v) if v else 0.0 for v in per.values()]))
 
 
-def _provenance(bench_root: Path, argv: list[str], opts: TrainOptions, **extra) -> dict[str, Any]:
-    """The training command, the bench, and the seeds of the scenes the bench was built from."""
-    from unograsp.versions import versions
-
-    prov: dict[str, Any] = {"command": shlex.join(["unograsp", "train", "learned", *argv]),
-                            "bench": str(bench_root.resolve()), "seed": opts.seed}
+def _bench_provenance(bench_root: Path) -> dict[str, Any]:
+    """A bench's folder, its build seed and how its scenes were made (seed of the scenes, robot-ready...)."""
     try:
         build = json.loads((bench_root / "build_config.json").read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError):
         build = {}
     build = build if isinstance(build, dict) else {}
     conf = build.get("config") if isinstance(build.get("config"), dict) else {}
-    prov["build_seed"] = conf.get("seed")
-    scenes = conf.get("scenes")
-    data_seed = None
-    if isinstance(scenes, str):
-        try:  # unograsp generate records its arguments there
-            run = json.loads((Path(scenes) / "run_config.json").read_text(encoding="utf-8"))
-            gen = run.get("args", run) if isinstance(run, dict) else {}
-            data_seed = gen.get("seed")
-        except (OSError, ValueError, AttributeError, RecursionError):
-            data_seed = None
-    prov["data_seed"] = data_seed
+    made = build.get("scenes_generation")  # recorded by builds since it was added
+    if not isinstance(made, dict) and isinstance(conf.get("scenes"), str):
+        from unograsp.builder.build import scenes_generation
+
+        # an older build: its scenes folder as recorded (relative ones only resolve from where it ran)
+        made = scenes_generation(conf["scenes"])
+    made = made if isinstance(made, dict) else {}
+    out = {"bench": str(bench_root.resolve()), "build_seed": conf.get("seed"), "data_seed": made.get("seed")}
+    if made:
+        out["scenes_generation"] = made
+    return out
+
+
+def _provenance(bench_roots: list[Path], argv: list[str], opts: TrainOptions, **extra) -> dict[str, Any]:
+    """The training command, the benches, and the seeds of the scenes each bench was built from.
+
+    ``bench``, ``build_seed`` and ``data_seed`` are the first bench's (as one-bench models have always
+    recorded them); ``benches`` lists every bench's when several were pooled.
+    """
+    from unograsp.versions import versions
+
+    each = [_bench_provenance(r) for r in bench_roots]
+    prov: dict[str, Any] = {"command": shlex.join(["unograsp", "train", "learned", *argv]), "seed": opts.seed,
+                            **{k: v for k, v in each[0].items() if k != "scenes_generation"}}
+    if len(each) > 1:
+        prov["benches"] = each
+    elif "scenes_generation" in each[0]:
+        prov["scenes_generation"] = each[0]["scenes_generation"]
     prov["versions"] = versions(("unograsp", "numpy", "scikit-learn"))
     if opts.note:
         prov["note"] = opts.note
@@ -266,28 +295,37 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
     from unograsp.unobench import UnoBench
 
     t0 = time.perf_counter()
-    root = Path(opts.bench)
-    bench = UnoBench(root)
-    for s in (opts.train_split, opts.val_split):
-        if s not in bench.splits:
-            raise UsageError(f"--bench {root}: no {s} split (it has {', '.join(bench.splits) or 'none'})")
+    roots = [Path(b) for b in opts.benches]
+    if not roots:
+        raise UsageError("--bench: give at least one benchmark folder")
+    if len({r.resolve() for r in roots}) < len(roots):
+        raise UsageError("--bench: the same folder is given twice (its views would count double)")
+    benches = [UnoBench(r) for r in roots]
+    for root, bench in zip(roots, benches):
+        for s in (opts.train_split, opts.val_split):
+            if s not in bench.splits:
+                raise UsageError(f"--bench {root}: no {s} split (it has {', '.join(bench.splits) or 'none'})")
 
     def say(msg: str) -> None:
         if not opts.quiet:
             sys.stderr.write(f"train learned: {msg} ({time.perf_counter() - t0:.1f} s)\n")
 
-    tr_ids, _ = split_views(bench, opts.train_split)
-    va_ids, va_rows = split_views(bench, opts.val_split)
-    if opts.max_views:
-        tr_ids, va_ids = tr_ids[: opts.max_views], va_ids[: opts.max_views]
-        va_rows = [r for r in va_rows if int(r["image_id"]) in set(va_ids)]
-    tr = mixed_views(bench, tr_ids, opts.perception, opts.perception_per_view)
-    va = mixed_views(bench, va_ids, opts.perception, opts.perception_per_view)
+    tr, va, rows_of = [], [], {}
+    for k, bench in enumerate(benches):
+        tr_ids, _ = split_views(bench, opts.train_split)
+        va_ids, va_rows = split_views(bench, opts.val_split)
+        if opts.max_views:
+            tr_ids, va_ids = tr_ids[: opts.max_views], va_ids[: opts.max_views]
+        for r in va_rows:
+            rows_of.setdefault((k, int(r["image_id"])), []).append(r)
+        tr += [((k, i), f, y) for i, f, y in mixed_views(bench, tr_ids, opts.perception, opts.perception_per_view)]
+        va += [((k, i), f, y) for i, f, y in mixed_views(bench, va_ids, opts.perception, opts.perception_per_view)]
     x, y = _stack(tr)
     say(f"{len(tr)} train views, {len(x)} pairs ({int(y.sum())} edges); {len(va)} val views"
-        f" (perception {', '.join(opts.perception)})")
+        f" (perception {', '.join(opts.perception)}{f'; {len(roots)} benches' if len(roots) > 1 else ''})")
     if len(set(y.tolist())) < 2:
-        raise UsageError(f"--bench {root}: the {opts.train_split} split needs pairs with and without edges")
+        where = roots[0] if len(roots) == 1 else ", ".join(map(str, roots))
+        raise UsageError(f"--bench {where}: the {opts.train_split} split needs pairs with and without edges")
     gb = GradientBoostingClassifier(n_estimators=opts.trees, max_depth=opts.depth, learning_rate=opts.rate,
                                     subsample=0.8, min_samples_leaf=5, random_state=opts.seed)
     gb.fit(x, y)
@@ -301,7 +339,7 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
                          f"{int(yv.sum()) if len(yv) else 0} edges: nothing to calibrate on, so the model's "
                          "probabilities are uncalibrated (recorded as calibrated: false in its provenance)\n")
     # Halves by image id: the copies of one image under several perceptions stay on one side.
-    view_of_row = (np.concatenate([np.full(len(f.x), i[1] if isinstance(i, tuple) else i) for i, f, _ in va])
+    view_of_row = (np.concatenate([np.full(len(f.x), _image_key(i)[1]) for i, f, _ in va])
                    if va else np.zeros(0))
     raw_v = trees.raw(xv)
     before = scores(np.clip(1 / (1 + np.exp(-raw_v)), 0, 1), yv) if len(yv) else None
@@ -316,12 +354,12 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
         k = len(f.x)
         probs_of[i] = {(int(b), int(a)): float(p) for (b, a), p in zip(f.pairs.tolist(), pv[row:row + k])}
         row += k
-    grid = {t: balanced_sr_f1(_answers(va, probs_of, va_rows, t)) for t in THRESHOLDS}
+    grid = {t: balanced_sr_f1(_answers(va, probs_of, rows_of, t)) for t in THRESHOLDS}
     best = max(grid.values()) if grid else 0.0
     threshold = min((t for t in grid if grid[t] >= best - 1e-12), key=lambda t: (abs(t - 0.5), t), default=0.5)
     say(f"calibration {edge_cal.kind} (held-out NLL {held}); threshold {threshold} (val Balanced SR-F1 {best:.4f})")
 
-    ans = _answers(va, probs_of, va_rows, threshold)
+    ans = _answers(va, probs_of, rows_of, threshold)
     agree = np.array([a[3] for a in ans])
     right = np.array([float(set(a[0]) == set(a[1])) for a in ans])
     if len(ans) and len(set(right.tolist())) == 2:
@@ -347,10 +385,13 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
         "val_answers": scores(answer_cal(agree), right) if len(ans) else None,
         "trees": opts.trees, "depth": opts.depth, "rate": opts.rate, "perception": list(opts.perception),
         "perception_per_view": opts.perception_per_view,
-        "views_per_perception": {p: sum(1 for i, _, _ in tr + va if (i[0] if isinstance(i, tuple) else "ideal") == p)
+        "views_per_perception": {p: sum(1 for (_, i), _, _ in tr + va
+                                        if (i[0] if isinstance(i, tuple) else "ideal") == p)
                                  for p in opts.perception},
     }
-    model.provenance = _provenance(root, argv, opts, **summary, seconds=round(time.perf_counter() - t0, 1))
+    if len(benches) > 1:
+        summary["views_per_bench"] = [sum(1 for (b, _), _, _ in tr + va if b == k) for k in range(len(benches))]
+    model.provenance = _provenance(roots, argv, opts, **summary, seconds=round(time.perf_counter() - t0, 1))
     model.save(opts.out)
     say(f"wrote {opts.out}")
     return summary

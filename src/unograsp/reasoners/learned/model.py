@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -84,21 +85,29 @@ class Trees:
     value: np.ndarray      # (T, N) float64
     depth: int
 
+    @cached_property
+    def _flat(self) -> tuple[np.ndarray, ...]:
+        """The node arrays flattened, with each tree's first flat index: one 1-D gather a level is about
+        twice as fast as indexing (T, N) arrays by (tree, node) pairs."""
+        t, n = self.feature.shape
+        return (np.arange(t, dtype=np.intp) * n, np.maximum(self.feature, 0).ravel().astype(np.intp),
+                self.threshold.ravel(), self.left.ravel().astype(np.intp), self.right.ravel().astype(np.intp),
+                self.value.ravel())
+
     def raw(self, x: np.ndarray) -> np.ndarray:
         """Log-odds of each row of ``x`` (k x features)."""
         x = np.asarray(x, dtype=np.float32).astype(np.float64)  # scikit-learn fits trees on float32 values
-        k, t = len(x), len(self.feature)
+        k = len(x)
         if k == 0:
             return np.zeros(0)
-        node = np.zeros((k, t), dtype=np.int64)
-        trees = np.arange(t)[None, :]
-        rows = np.arange(k)[:, None]
+        base, feature, threshold, left, right, value = self._flat
+        row = (np.arange(k, dtype=np.intp) * x.shape[1])[:, None]
+        xs = x.ravel()
+        at = np.repeat(base[None, :], k, axis=0)  # (k, T): each row's flat node in each tree
         for _ in range(self.depth):
-            f = self.feature[trees, node]
-            xv = x[rows, np.maximum(f, 0)]
-            go_left = xv <= self.threshold[trees, node]
-            node = np.where(go_left, self.left[trees, node], self.right[trees, node])
-        return self.init + self.rate * self.value[trees, node].sum(axis=1)
+            go_left = xs[row + feature[at]] <= threshold[at]
+            at = base + np.where(go_left, left[at], right[at])
+        return self.init + self.rate * value[at].sum(axis=1)
 
     def to_json(self) -> dict[str, Any]:
         return {"init": self.init, "rate": self.rate, "depth": self.depth,

@@ -266,11 +266,10 @@ def _provenance(bench_roots: list[Path], argv: list[str], opts: TrainOptions, **
 
     each = [_bench_provenance(r) for r in bench_roots]
     prov: dict[str, Any] = {"command": shlex.join(["unograsp", "train", "learned", *argv]), "seed": opts.seed,
-                            **{k: v for k, v in each[0].items() if k != "scenes_generation"}}
-    if len(each) > 1:
+                            **each[0]}
+    if len(each) > 1:  # how each bench's scenes were made is said in its own entry
+        prov.pop("scenes_generation", None)
         prov["benches"] = each
-    elif "scenes_generation" in each[0]:
-        prov["scenes_generation"] = each[0]["scenes_generation"]
     prov["versions"] = versions(("unograsp", "numpy", "scikit-learn"))
     if opts.note:
         prov["note"] = opts.note
@@ -285,6 +284,11 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
         opts: what to train on and how.
         argv: the command's arguments, recorded in the model file's provenance.
     """
+    roots = [Path(b) for b in opts.benches]  # checked first: a wrong flag is named whatever is installed
+    if not roots:
+        raise UsageError("--bench: give at least one benchmark folder")
+    if len({r.resolve() for r in roots}) < len(roots):
+        raise UsageError("--bench: the same folder is given twice (its views would count double)")
     try:
         from sklearn.ensemble import GradientBoostingClassifier
     except ImportError:
@@ -295,11 +299,6 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
     from unograsp.unobench import UnoBench
 
     t0 = time.perf_counter()
-    roots = [Path(b) for b in opts.benches]
-    if not roots:
-        raise UsageError("--bench: give at least one benchmark folder")
-    if len({r.resolve() for r in roots}) < len(roots):
-        raise UsageError("--bench: the same folder is given twice (its views would count double)")
     benches = [UnoBench(r) for r in roots]
     for root, bench in zip(roots, benches):
         for s in (opts.train_split, opts.val_split):

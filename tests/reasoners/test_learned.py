@@ -237,6 +237,26 @@ def test_exported_trees_predict_as_sklearn():
     np.testing.assert_allclose(again.raw(x), gb.decision_function(x), rtol=0, atol=1e-6)
 
 
+@needs_sklearn
+def test_exported_hist_trees_predict_as_sklearn():
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    from unograsp.reasoners.learned.model import Trees
+
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(3000, 6)).astype(np.float32)
+    x[:, 2] = np.round(x[:, 2])  # few distinct values: samples that sit exactly on a threshold
+    y = (x[:, 0] + 0.5 * x[:, 1] ** 2 + x[:, 2] + rng.normal(scale=0.5, size=len(x)) > 0.3).astype(int)
+    gb = HistGradientBoostingClassifier(max_iter=25, max_depth=4, max_leaf_nodes=None, early_stopping=False,
+                                        random_state=0).fit(x, y)
+    trees = Trees.from_json(json.loads(json.dumps(Trees.from_sklearn(gb).to_json())), x.shape[1])
+    assert trees.depth == 4 and trees.rate == 1.0
+    fresh = rng.normal(size=(2000, 6)).astype(np.float32)
+    fresh[:, 2] = np.round(fresh[:, 2])
+    for rows in (x, fresh):
+        np.testing.assert_allclose(trees.raw(rows), gb.decision_function(rows), rtol=0, atol=1e-6)
+
+
 # ------------------------------------------------------------------ training on a tiny bench
 
 @pytest.fixture(scope="module")
@@ -263,7 +283,8 @@ def noisy(tmp_path_factory):
 
 
 @needs_sklearn
-def test_tiny_model_beats_a_constant_and_calibration_helps(noisy, tmp_path):
+@pytest.mark.parametrize("booster", ["exact", "hist"])
+def test_tiny_model_beats_a_constant_and_calibration_helps(noisy, tmp_path, booster):
     from unograsp.evaluation.confidence import scores
     from unograsp.train import learned
     from unograsp.unobench import UnoBench
@@ -271,8 +292,9 @@ def test_tiny_model_beats_a_constant_and_calibration_helps(noisy, tmp_path):
     out = tmp_path / "m.json"
     # few, deep, fast-learning trees: sharp raw scores whose probabilities need the calibration
     assert cli.main(["train", "learned", "--bench", str(noisy), "--out", str(out), "--trees", "30", "--depth", "4",
-                     "--rate", "0.8", "--quiet"]) == 0
+                     "--rate", "0.8", "--booster", booster, "--quiet"]) == 0
     model = load_model(out)
+    assert model.provenance["booster"] == booster
     bench = UnoBench(noisy)
     ids, _ = learned.split_views(bench, "test")
     x, y = learned._stack(learned.view_data(bench, ids))
@@ -287,7 +309,7 @@ def test_tiny_model_beats_a_constant_and_calibration_helps(noisy, tmp_path):
     # the same command gives the same model
     again = tmp_path / "again.json"
     assert cli.main(["train", "learned", "--bench", str(noisy), "--out", str(again), "--trees", "30", "--depth", "4",
-                     "--rate", "0.8", "--quiet"]) == 0
+                     "--rate", "0.8", "--booster", booster, "--quiet"]) == 0
     assert json.loads(out.read_text())["trees"] == json.loads(again.read_text())["trees"]
 
 
@@ -362,6 +384,7 @@ def test_a_model_records_its_scenes_seed_from_a_bench_built_with_a_relative_scen
     # a required option missing, and one that does not exist
     (["train", "learned", "--bench", "."], "--out"),
     (["train", "learned", "--bench", ".", "--out", "m.json", "--bogus", "1"], "--bogus"),
+    (["train", "learned", "--bench", ".", "--out", "m.json", "--booster", "xgboost"], "--booster"),
 ])
 def test_train_bad_input_is_one_line_exit_2(argv, needle, tmp_path):
     proc = run_cli(*argv)

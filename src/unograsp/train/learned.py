@@ -2,8 +2,12 @@
 
 1. Fit: every candidate pair of the train split's views (features from depth
    and the visible map, :mod:`unograsp.reasoners.learned.features`), labelled
-   by the bench's edge table, trains scikit-learn's
-   ``GradientBoostingClassifier`` (seeded; subsampled rows make the seed matter).
+   by the bench's edge table, trains scikit-learn's boosted trees (seeded):
+   ``--booster exact`` is ``GradientBoostingClassifier`` (exact splits, 80 %
+   of the rows a round, one core), ``--booster hist`` is
+   ``HistGradientBoostingClassifier`` (splits on 255 bins a feature, all rows
+   a round, every core: about 30 times faster on 300,000 pairs). Both export
+   to the same tree arrays.
 2. Calibrate edges on the val split: Platt scaling and isotonic regression of
    the raw score, each fitted on one half of val's views and scored (NLL) on
    the other, both ways; the better one is refitted on all of val.
@@ -43,6 +47,7 @@ import numpy as np
 
 from unograsp.errors import UsageError, install_hint
 
+BOOSTERS = ("exact", "hist")
 THRESHOLDS = tuple(round(0.2 + 0.05 * i, 2) for i in range(13))
 _P_CLIP = (1e-4, 1 - 1e-4)  # calibrated probabilities never claim certainty
 _ANSWER_CLIP = (0.005, 0.995)
@@ -59,6 +64,7 @@ class TrainOptions:
         seed: seed of the tree fitting and the graph draws.
         train_split, val_split: the split the trees are fitted on, and the one for calibration and thresholds.
         trees, depth, rate: boosting rounds, tree depth and learning rate.
+        booster: ``exact`` (``GradientBoostingClassifier``) or ``hist`` (``HistGradientBoostingClassifier``).
         max_views: use at most this many views of each split (None: all).
         perception: perception model names; every view is used once through each.
         perception_per_view: use every view once, through the one of ``perception`` its seed draws.
@@ -74,6 +80,7 @@ class TrainOptions:
     trees: int = 200
     depth: int = 4
     rate: float = 0.1
+    booster: str = "exact"
     max_views: int | None = None
     perception: tuple[str, ...] = ("ideal",)
     perception_per_view: bool = False
@@ -289,8 +296,10 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
         raise UsageError("--bench: give at least one benchmark folder")
     if len({r.resolve() for r in roots}) < len(roots):
         raise UsageError("--bench: the same folder is given twice (its views would count double)")
+    if opts.booster not in BOOSTERS:
+        raise UsageError(f"--booster {opts.booster!r}: choose {' or '.join(BOOSTERS)}")
     try:
-        from sklearn.ensemble import GradientBoostingClassifier
+        from sklearn.ensemble import GradientBoostingClassifier, HistGradientBoostingClassifier
     except ImportError:
         raise UsageError("training the learned reasoner needs scikit-learn: " + install_hint("learned")) from None
     from unograsp.evaluation.confidence import scores
@@ -325,11 +334,18 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
     if len(set(y.tolist())) < 2:
         where = roots[0] if len(roots) == 1 else ", ".join(map(str, roots))
         raise UsageError(f"--bench {where}: the {opts.train_split} split needs pairs with and without edges")
-    gb = GradientBoostingClassifier(n_estimators=opts.trees, max_depth=opts.depth, learning_rate=opts.rate,
-                                    subsample=0.8, min_samples_leaf=5, random_state=opts.seed)
+    if opts.booster == "hist":
+        # Depth-wise like the exact booster (no leaf cap), every round on all rows, no early stopping (which
+        # would hold out rows by a random split): the fit depends on the seed and the data alone.
+        gb = HistGradientBoostingClassifier(max_iter=opts.trees, max_depth=opts.depth, max_leaf_nodes=None,
+                                            learning_rate=opts.rate, min_samples_leaf=5, early_stopping=False,
+                                            random_state=opts.seed)
+    else:
+        gb = GradientBoostingClassifier(n_estimators=opts.trees, max_depth=opts.depth, learning_rate=opts.rate,
+                                        subsample=0.8, min_samples_leaf=5, random_state=opts.seed)
     gb.fit(x, y)
     trees = Trees.from_sklearn(gb)
-    say(f"fitted {opts.trees} trees of depth {opts.depth}")
+    say(f"fitted {opts.trees} trees of depth {opts.depth} ({opts.booster})")
 
     xv, yv = _stack(va)
     calibrated = bool(len(yv)) and len(set(yv.tolist())) == 2
@@ -382,7 +398,7 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
         "threshold_grid": {str(k): round(v, 4) for k, v in grid.items()}, "edge_threshold": threshold,
         "val_balanced_sr_f1": best, "calibrated": calibrated,
         "val_answers": scores(answer_cal(agree), right) if len(ans) else None,
-        "trees": opts.trees, "depth": opts.depth, "rate": opts.rate, "perception": list(opts.perception),
+        "trees": opts.trees, "depth": opts.depth, "rate": opts.rate, "booster": opts.booster, "perception": list(opts.perception),
         "perception_per_view": opts.perception_per_view,
         "views_per_perception": {p: sum(1 for (_, i), _, _ in tr + va
                                         if (i[0] if isinstance(i, tuple) else "ideal") == p)

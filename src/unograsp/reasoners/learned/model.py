@@ -14,7 +14,8 @@ finite and in its range, feature indices in range, calibration maps monotone
 with probabilities in [0, 1], thresholds in [0, 1].
 
 The tree arrays are scikit-learn's own (``GradientBoostingClassifier``'s
-``estimators_[i, 0].tree_``), and a sample goes left when its feature, as
+``estimators_[i, 0].tree_``, or ``HistGradientBoostingClassifier``'s
+predictor nodes), and a sample goes left when its feature, as
 rounded to float32, is ``<=`` the threshold, exactly as scikit-learn decides; the test
 suite checks the two agree.
 """
@@ -172,7 +173,9 @@ class Trees:
 
     @classmethod
     def from_sklearn(cls, gb: Any) -> "Trees":
-        """From a fitted binary ``GradientBoostingClassifier`` (log-loss)."""
+        """From a fitted binary ``GradientBoostingClassifier`` or ``HistGradientBoostingClassifier`` (log-loss)."""
+        if hasattr(gb, "_predictors"):
+            return cls._from_hist(gb)
         trees = [e[0].tree_ for e in gb.estimators_]
         n = max(t.node_count for t in trees)
         T = len(trees)
@@ -192,6 +195,36 @@ class Trees:
         init = float(gb._raw_predict_init(np.zeros((1, gb.n_features_in_)))[0, 0])
         return cls(init, float(gb.learning_rate), feature, threshold, left, right, value,
                    int(max(t.max_depth for t in trees)))
+
+    @classmethod
+    def _from_hist(cls, gb: Any) -> "Trees":
+        """From a fitted binary ``HistGradientBoostingClassifier``: its predictors' node arrays.
+
+        Its nodes are numbered depth first (children after their parent), a sample goes left when its value
+        is ``<=`` the node's real-valued threshold, and its leaf values already carry the learning rate (so
+        the rate here is 1). Features are never missing (NaN) here, so the missing-value branch is not kept;
+        categorical splits are not used by training.
+        """
+        nodes = [p[0].nodes for p in gb._predictors]
+        if any(bool(nd["is_categorical"].any()) for nd in nodes):
+            raise ValueError("categorical splits cannot be exported")
+        n = max(len(nd) for nd in nodes)
+        T = len(nodes)
+        feature = np.full((T, n), -1, np.int32)
+        threshold = np.zeros((T, n))
+        left = np.tile(np.arange(n, dtype=np.int32), (T, 1))
+        right = left.copy()
+        value = np.zeros((T, n))
+        for i, nd in enumerate(nodes):
+            m = len(nd)
+            leaf = nd["is_leaf"].astype(bool)
+            feature[i, :m] = np.where(leaf, -1, nd["feature_idx"])
+            threshold[i, :m] = np.where(leaf, 0.0, nd["num_threshold"])
+            left[i, :m] = np.where(leaf, np.arange(m), nd["left"])
+            right[i, :m] = np.where(leaf, np.arange(m), nd["right"])
+            value[i, :m] = np.where(leaf, nd["value"], 0.0)
+        init = float(np.ravel(gb._baseline_prediction)[0])
+        return cls(init, 1.0, feature, threshold, left, right, value, int(max(nd["depth"].max() for nd in nodes)))
 
 
 @dataclass

@@ -257,6 +257,31 @@ def test_exported_hist_trees_predict_as_sklearn():
         np.testing.assert_allclose(trees.raw(rows), gb.decision_function(rows), rtol=0, atol=1e-6)
 
 
+@needs_sklearn
+def test_an_export_that_scores_otherwise_is_refused():
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    from unograsp.errors import UsageError
+    from unograsp.train.learned import exported
+
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(500, 3)).astype(np.float32)
+    y = (x[:, 0] > 0).astype(int)
+    gb = HistGradientBoostingClassifier(max_iter=5, max_depth=3, early_stopping=False).fit(x, y)
+    np.testing.assert_allclose(exported(gb, x).raw(x), gb.decision_function(x), rtol=0, atol=1e-6)
+
+    class Drifted(HistGradientBoostingClassifier):  # a scikit-learn whose private trees mean something else
+        def decision_function(self, rows):
+            return super().decision_function(rows) + 0.01
+
+    drifted = Drifted(max_iter=5, max_depth=3, early_stopping=False).fit(x, y)
+    with pytest.raises(UsageError, match="--booster exact"):
+        exported(drifted, x)
+    del drifted._predictors
+    with pytest.raises(UsageError, match="cannot export"):
+        exported(drifted, x)
+
+
 # ------------------------------------------------------------------ training on a tiny bench
 
 @pytest.fixture(scope="module")

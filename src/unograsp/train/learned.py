@@ -161,6 +161,31 @@ def _stack(views) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(xs), np.concatenate(ys)
 
 
+def exported(gb: Any, x: np.ndarray, rows: int = 4096):
+    """The fitted booster's trees as the model file holds them, checked against scikit-learn's own scores.
+
+    The histogram booster's trees sit in attributes scikit-learn does not document, so every export is
+    checked on up to ``rows`` of the training rows: a scikit-learn that keeps them otherwise is refused
+    with one line instead of writing a model that scores differently.
+    """
+    from unograsp.reasoners.learned.model import Trees
+
+    try:
+        trees = Trees.from_sklearn(gb)
+    except (AttributeError, KeyError, IndexError, TypeError, ValueError) as exc:
+        trees, why = None, f"{type(exc).__name__}: {exc}"
+    if trees is not None:
+        sample = x[np.linspace(0, len(x) - 1, min(rows, len(x))).astype(np.int64)]
+        err = float(np.max(np.abs(trees.raw(sample) - gb.decision_function(sample)))) if len(sample) else 0.0
+        if err <= 1e-6:
+            return trees
+        why = f"exported trees differ from its scores by {err:.3g}"
+    import sklearn
+
+    raise UsageError(f"cannot export the {type(gb).__name__} of scikit-learn {sklearn.__version__} ({why}); "
+                     "train with --booster exact") from None
+
+
 def fit_calibration(raw: np.ndarray, y: np.ndarray, kind: str):
     """A :class:`Calibration` of ``kind`` fitted on raw scores and outcomes."""
     from sklearn.isotonic import IsotonicRegression
@@ -304,7 +329,7 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
         raise UsageError("training the learned reasoner needs scikit-learn: " + install_hint("learned")) from None
     from unograsp.evaluation.confidence import scores
     from unograsp.reasoners.learned.features import FEATURES
-    from unograsp.reasoners.learned.model import Calibration, LearnedModel, Trees
+    from unograsp.reasoners.learned.model import Calibration, LearnedModel
     from unograsp.unobench import UnoBench
 
     t0 = time.perf_counter()
@@ -336,15 +361,17 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
         raise UsageError(f"--bench {where}: the {opts.train_split} split needs pairs with and without edges")
     if opts.booster == "hist":
         # Depth-wise like the exact booster (no leaf cap), every round on all rows, no early stopping (which
-        # would hold out rows by a random split): the fit depends on the seed and the data alone.
+        # would hold out rows by a random split): the fit depends on the seed and the data alone. Without the
+        # exact booster's row subsampling, leaves of 5 pure rows got raw scores past +-700 (val NLL 0.099 on
+        # the shipped model's benches); an L2 penalty and 20-row leaves keep them sane (0.0905, exact 0.0931).
         gb = HistGradientBoostingClassifier(max_iter=opts.trees, max_depth=opts.depth, max_leaf_nodes=None,
-                                            learning_rate=opts.rate, min_samples_leaf=5, early_stopping=False,
-                                            random_state=opts.seed)
+                                            learning_rate=opts.rate, min_samples_leaf=20, l2_regularization=1.0,
+                                            early_stopping=False, random_state=opts.seed)
     else:
         gb = GradientBoostingClassifier(n_estimators=opts.trees, max_depth=opts.depth, learning_rate=opts.rate,
                                         subsample=0.8, min_samples_leaf=5, random_state=opts.seed)
     gb.fit(x, y)
-    trees = Trees.from_sklearn(gb)
+    trees = exported(gb, x)
     say(f"fitted {opts.trees} trees of depth {opts.depth} ({opts.booster})")
 
     xv, yv = _stack(va)

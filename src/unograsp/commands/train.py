@@ -134,10 +134,10 @@ def learned_parser() -> argparse.ArgumentParser:
     p.add_argument("--trees", type=int, default=200, help="boosting rounds (default 200)")
     p.add_argument("--depth", type=int, default=4, help="tree depth (default 4)")
     p.add_argument("--rate", type=float, default=0.1, help="learning rate (default 0.1)")
-    p.add_argument("--booster", choices=("exact", "hist"), default="exact",
-                   help="exact: scikit-learn's GradientBoostingClassifier (80 %% of the rows a round, one core); "
-                        "hist: HistGradientBoostingClassifier (255 bins a feature, every core, about 30 times "
-                        "faster on large benches). Default exact")
+    p.add_argument("--booster", choices=("hist", "exact"), default="hist",
+                   help="hist: scikit-learn's HistGradientBoostingClassifier (255 bins a feature, every core; "
+                        "default); exact: GradientBoostingClassifier (exact splits, 80 %% of the rows a round, "
+                        "one core, about 30 times slower on a large bench)")
     p.add_argument("--max-views", type=int, default=None, help="use at most this many views of each split")
     p.add_argument("--perception", default="ideal",
                    help="comma-separated perception models each view is seen through, one copy each, in train "

@@ -3,11 +3,11 @@
 1. Fit: every candidate pair of the train split's views (features from depth
    and the visible map, :mod:`unograsp.reasoners.learned.features`), labelled
    by the bench's edge table, trains scikit-learn's boosted trees (seeded):
-   ``--booster exact`` is ``GradientBoostingClassifier`` (exact splits, 80 %
-   of the rows a round, one core), ``--booster hist`` is
-   ``HistGradientBoostingClassifier`` (splits on 255 bins a feature, all rows
-   a round, every core: about 30 times faster on 300,000 pairs). Both export
-   to the same tree arrays.
+   ``--booster hist`` (the default) is ``HistGradientBoostingClassifier``
+   (splits on 255 bins a feature, all rows a round, every core: about 30
+   times faster on 300,000 pairs, with a lower val NLL), ``--booster exact``
+   is ``GradientBoostingClassifier`` (exact splits, 80 % of the rows a round,
+   one core). Both export to the same tree arrays (:func:`exported`).
 2. Calibrate edges on the val split: Platt scaling and isotonic regression of
    the raw score, each fitted on one half of val's views and scored (NLL) on
    the other, both ways; the better one is refitted on all of val.
@@ -47,7 +47,7 @@ import numpy as np
 
 from unograsp.errors import UsageError, install_hint
 
-BOOSTERS = ("exact", "hist")
+BOOSTERS = ("hist", "exact")
 THRESHOLDS = tuple(round(0.2 + 0.05 * i, 2) for i in range(13))
 _P_CLIP = (1e-4, 1 - 1e-4)  # calibrated probabilities never claim certainty
 _ANSWER_CLIP = (0.005, 0.995)
@@ -64,7 +64,7 @@ class TrainOptions:
         seed: seed of the tree fitting and the graph draws.
         train_split, val_split: the split the trees are fitted on, and the one for calibration and thresholds.
         trees, depth, rate: boosting rounds, tree depth and learning rate.
-        booster: ``exact`` (``GradientBoostingClassifier``) or ``hist`` (``HistGradientBoostingClassifier``).
+        booster: ``hist`` (``HistGradientBoostingClassifier``) or ``exact`` (``GradientBoostingClassifier``).
         max_views: use at most this many views of each split (None: all).
         perception: perception model names; every view is used once through each.
         perception_per_view: use every view once, through the one of ``perception`` its seed draws.
@@ -80,7 +80,7 @@ class TrainOptions:
     trees: int = 200
     depth: int = 4
     rate: float = 0.1
-    booster: str = "exact"
+    booster: str = "hist"
     max_views: int | None = None
     perception: tuple[str, ...] = ("ideal",)
     perception_per_view: bool = False

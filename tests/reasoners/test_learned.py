@@ -258,6 +258,19 @@ def test_exported_hist_trees_predict_as_sklearn():
 
 
 @needs_sklearn
+def test_trees_without_a_split_export_and_load():
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    from unograsp.reasoners.learned.model import Trees
+
+    x = np.zeros((30, 3), np.float32)  # nothing to split on: every tree is one leaf
+    y = np.array([0, 1] * 15)
+    gb = HistGradientBoostingClassifier(max_iter=3, min_samples_leaf=20, early_stopping=False).fit(x, y)
+    trees = Trees.from_json(json.loads(json.dumps(Trees.from_sklearn(gb).to_json())), 3)
+    np.testing.assert_allclose(trees.raw(x), gb.decision_function(x), rtol=0, atol=1e-6)
+
+
+@needs_sklearn
 def test_an_export_that_scores_otherwise_is_refused():
     from sklearn.ensemble import HistGradientBoostingClassifier
 

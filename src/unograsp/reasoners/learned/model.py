@@ -194,7 +194,7 @@ class Trees:
             value[i, :m] = t.value[:, 0, 0]
         init = float(gb._raw_predict_init(np.zeros((1, gb.n_features_in_)))[0, 0])
         return cls(init, float(gb.learning_rate), feature, threshold, left, right, value,
-                   int(max(t.max_depth for t in trees)))
+                   max(1, int(max(t.max_depth for t in trees))))
 
     @classmethod
     def _from_hist(cls, gb: Any) -> "Trees":
@@ -224,7 +224,9 @@ class Trees:
             right[i, :m] = np.where(leaf, np.arange(m), nd["right"])
             value[i, :m] = np.where(leaf, nd["value"], 0.0)
         init = float(np.ravel(gb._baseline_prediction)[0])
-        return cls(init, 1.0, feature, threshold, left, right, value, int(max(nd["depth"].max() for nd in nodes)))
+        # A bench too small for one split gives single-leaf trees: depth 1 still walks them (leaves loop).
+        depth = max(1, int(max(nd["depth"].max() for nd in nodes)))
+        return cls(init, 1.0, feature, threshold, left, right, value, depth)
 
 
 @dataclass

@@ -363,7 +363,7 @@ def train(opts: TrainOptions, argv: list[str]) -> dict[str, Any]:
         # Depth-wise like the exact booster (no leaf cap), every round on all rows, no early stopping (which
         # would hold out rows by a random split): the fit depends on the seed and the data alone. Without the
         # exact booster's row subsampling, leaves of 5 pure rows got raw scores past +-700 (val NLL 0.099 on
-        # the shipped model's benches); an L2 penalty and 20-row leaves keep them sane (0.0905, exact 0.0931).
+        # the benches of the model shipped before); an L2 penalty and 20-row leaves keep them sane (0.0905, exact 0.0931).
         gb = HistGradientBoostingClassifier(max_iter=opts.trees, max_depth=opts.depth, max_leaf_nodes=None,
                                             learning_rate=opts.rate, min_samples_leaf=20, l2_regularization=1.0,
                                             early_stopping=False, random_state=opts.seed)

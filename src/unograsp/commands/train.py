@@ -134,7 +134,9 @@ def learned_parser() -> argparse.ArgumentParser:
     p.add_argument("--trees", type=int, default=200, help="boosting rounds (default 200)")
     p.add_argument("--depth", type=int, default=4, help="tree depth (default 4)")
     p.add_argument("--rate", type=float, default=0.1, help="learning rate (default 0.1)")
-    p.add_argument("--booster", choices=("hist", "exact"), default="hist",
+    from unograsp.train.learned import BOOSTERS
+
+    p.add_argument("--booster", choices=BOOSTERS, default=BOOSTERS[0],
                    help="hist: scikit-learn's HistGradientBoostingClassifier (255 bins a feature, every core; "
                         "default); exact: GradientBoostingClassifier (exact splits, 80 %% of the rows a round, "
                         "one core, about 30 times slower on a large bench)")

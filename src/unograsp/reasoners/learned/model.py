@@ -177,24 +177,11 @@ class Trees:
         if hasattr(gb, "_predictors"):
             return cls._from_hist(gb)
         trees = [e[0].tree_ for e in gb.estimators_]
-        n = max(t.node_count for t in trees)
-        T = len(trees)
-        feature = np.full((T, n), -1, np.int32)
-        threshold = np.zeros((T, n))
-        left = np.tile(np.arange(n, dtype=np.int32), (T, 1))
-        right = left.copy()
-        value = np.zeros((T, n))
-        for i, t in enumerate(trees):
-            m = t.node_count
-            leaf = t.children_left == -1
-            feature[i, :m] = np.where(leaf, -1, t.feature)
-            threshold[i, :m] = t.threshold
-            left[i, :m] = np.where(leaf, np.arange(m), t.children_left)
-            right[i, :m] = np.where(leaf, np.arange(m), t.children_right)
-            value[i, :m] = t.value[:, 0, 0]
         init = float(gb._raw_predict_init(np.zeros((1, gb.n_features_in_)))[0, 0])
-        return cls(init, float(gb.learning_rate), feature, threshold, left, right, value,
-                   max(1, int(max(t.max_depth for t in trees))))
+        return cls._padded(init, float(gb.learning_rate),
+                           [(t.children_left == -1, t.feature, t.threshold, t.children_left, t.children_right,
+                             t.value[:, 0, 0]) for t in trees],
+                           int(max(t.max_depth for t in trees)))
 
     @classmethod
     def _from_hist(cls, gb: Any) -> "Trees":
@@ -208,26 +195,36 @@ class Trees:
         nodes = [p[0].nodes for p in gb._predictors]
         if any(bool(nd["is_categorical"].any()) for nd in nodes):
             raise ValueError("categorical splits cannot be exported")
-        n = max(len(nd) for nd in nodes)
-        T = len(nodes)
+        per_tree = []
+        for nd in nodes:
+            leaf = nd["is_leaf"].astype(bool)
+            per_tree.append((leaf, nd["feature_idx"], np.where(leaf, 0.0, nd["num_threshold"]), nd["left"],
+                             nd["right"], np.where(leaf, nd["value"], 0.0)))
+        init = float(np.ravel(gb._baseline_prediction)[0])
+        return cls._padded(init, 1.0, per_tree, int(max(nd["depth"].max() for nd in nodes)))
+
+    @classmethod
+    def _padded(cls, init: float, rate: float, per_tree: list[tuple], depth: int) -> "Trees":
+        """Trees from each tree's node arrays (leaf mask, feature, threshold, left, right, value), padded to
+        one node count: leaves and padding get feature -1 and point to themselves.
+
+        A bench too small for one split gives single-leaf trees (depth 0): depth 1 still walks them.
+        """
+        n = max(len(tree[0]) for tree in per_tree)
+        T = len(per_tree)
         feature = np.full((T, n), -1, np.int32)
         threshold = np.zeros((T, n))
         left = np.tile(np.arange(n, dtype=np.int32), (T, 1))
         right = left.copy()
         value = np.zeros((T, n))
-        for i, nd in enumerate(nodes):
-            m = len(nd)
-            leaf = nd["is_leaf"].astype(bool)
-            feature[i, :m] = np.where(leaf, -1, nd["feature_idx"])
-            threshold[i, :m] = np.where(leaf, 0.0, nd["num_threshold"])
-            left[i, :m] = np.where(leaf, np.arange(m), nd["left"])
-            right[i, :m] = np.where(leaf, np.arange(m), nd["right"])
-            value[i, :m] = np.where(leaf, nd["value"], 0.0)
-        init = float(np.ravel(gb._baseline_prediction)[0])
-        # A bench too small for one split gives single-leaf trees: depth 1 still walks them (leaves loop).
-        depth = max(1, int(max(nd["depth"].max() for nd in nodes)))
-        return cls(init, 1.0, feature, threshold, left, right, value, depth)
-
+        for i, (leaf, feat, thr, lo, hi, val) in enumerate(per_tree):
+            m = len(leaf)
+            feature[i, :m] = np.where(leaf, -1, feat)
+            threshold[i, :m] = thr
+            left[i, :m] = np.where(leaf, np.arange(m), lo)
+            right[i, :m] = np.where(leaf, np.arange(m), hi)
+            value[i, :m] = val
+        return cls(init, rate, feature, threshold, left, right, value, max(1, depth))
 
 @dataclass
 class Calibration:

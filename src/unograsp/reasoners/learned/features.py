@@ -38,6 +38,8 @@ FAR_STEP = 6
 _DIRECTIONS = ((0, 1), (1, 0), (1, 1), (1, -1))
 GAPS = (0.002, 0.004, 0.01, 0.02)
 _CLIP = 0.1  # metres: a gap beyond this is "far behind", whatever the distance
+#: Metres: valid depths on both sides of a crossing closer than this leave no room for an occlusion shadow.
+SHADOW_MIN_STEP = 0.004
 
 FEATURES = (
     "log_crossings", "near_2mm", "near_4mm", "near_10mm", "near_20mm", "far_4mm", "far_10mm", "consistency",
@@ -273,8 +275,11 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     diff = (d2 - d1)[ok]
     # Where the camera lost depth right at the boundary, per side: a stereo pair's occlusion shadow falls
     # on the farther surface beside the nearer one's edge, so a missing band on B's side says A is nearer.
-    lost1 = (depth.ravel()[ia] <= 0).astype(np.float64)
-    lost2 = (depth.ravel()[ib] <= 0).astype(np.float64)
+    # A shadow needs a step: where the nearest valid depth on both sides agrees, the loss is a dark seam
+    # or a hole, not a shadow, and is not counted (else two boxes of one height get an edge).
+    shadow_possible = ~ok | (np.abs(d2 - d1) >= SHADOW_MIN_STEP)
+    lost1 = ((depth.ravel()[ia] <= 0) & shadow_possible).astype(np.float64)
+    lost2 = ((depth.ravel()[ib] <= 0) & shadow_possible).astype(np.float64)
     # Each crossing says something about (b=lb, a=la) with gap diff (a nearer when > 0), and the reverse.
     code_all = np.concatenate([lb * n + la, la * n + lb])
     code = np.concatenate([lb[ok] * n + la[ok], la[ok] * n + lb[ok]])

@@ -110,6 +110,18 @@ def test_a_missing_pixel_never_makes_an_object_in_front(reasoner, kind, value):
     assert analyze(d, view.instance_map).relations == {}
 
 
+def test_lost_depth_counts_as_a_shadow_only_beside_a_step():
+    share = FEATURES.index("b_shadow_share")
+    # a 6 px band lost on the lower box beside the upper one: a stereo shadow, counted on B's side
+    view = stack_two()
+    f = pair_features(_shadow(view.depth, view.instance_map, 2, 6), view.instance_map)
+    lower_under_upper = f.pairs.tolist().index([1, 2])
+    assert f.x[lower_under_upper, share] > 0.5
+    # the same band between two boxes of one height: the valid depth either side agrees, no shadow
+    f = pair_features(_shadow(BESIDE.depth, BESIDE.instance_map, 2, 3), BESIDE.instance_map)
+    assert f.x[f.pairs.tolist().index([1, 2]), share] < 0.1
+
+
 def test_an_object_without_any_valid_depth_has_no_depth_gap():
     view = stack_two()
     d = np.where(view.instance_map == 2, 0, view.depth).astype(np.float32)  # the upper box gives no depth at all
@@ -204,13 +216,13 @@ def _row(f, b: int, a: int) -> dict[str, float]:
 def test_where_depth_is_lost_is_read_per_side():
     view = stack_two()  # box 2 lies over box 1
     ideal = _row(pair_features(view.depth, view.instance_map), 1, 2)
-    assert ideal["valid_share"] == 1 and ideal["a_invalid_share"] == ideal["b_invalid_share"] == 0
+    assert ideal["valid_share"] == 1 and ideal["a_shadow_share"] == ideal["b_shadow_share"] == 0
     assert ideal["view_invalid_share"] == 0
     shadowed = pair_features(_shadow(view.depth, view.instance_map, 2, 6), view.instance_map)
     under, over = _row(shadowed, 1, 2), _row(shadowed, 2, 1)
     # The shadow lies on the lower box beside the upper one: lost on B's side of "1 under 2", A's side of the reverse.
-    assert under["b_invalid_share"] > 0.2 and under["a_invalid_share"] == 0
-    assert over["a_invalid_share"] == under["b_invalid_share"] and over["b_invalid_share"] == 0
+    assert under["b_shadow_share"] > 0.2 and under["a_shadow_share"] == 0
+    assert over["a_shadow_share"] == under["b_shadow_share"] and over["b_shadow_share"] == 0
     assert 0 < under["valid_share"] < 1 and 0 < under["view_invalid_share"] < 1
 
 

@@ -50,7 +50,7 @@ FEATURES = (
     "centroid_distance", "est_ratio", "a_edge_rise", "b_edge_rise",
     "log_far_crossings", "far_near_4mm", "far_far_4mm", "bend_a", "bend_b",
     "a_fill_3px", "b_fill_3px", "a_fill_8px", "b_fill_8px", "fill_3px_b_minus_a", "fill_8px_b_minus_a",
-    "valid_share", "a_invalid_share", "b_invalid_share", "view_invalid_share", "view_raggedness",
+    "valid_share", "a_shadow_share", "b_shadow_share", "view_invalid_share", "view_raggedness",
 )
 #: Half-widths (pixels) of the windows in which each boundary pixel's own object share is measured.
 FILL_RADII = (3, 8)

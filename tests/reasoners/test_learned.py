@@ -69,6 +69,17 @@ def test_fill_features_tell_a_wrapped_outline(shapes, wraps):
         assert a_fill == pytest.approx(0.5, abs=0.06) and b_fill == pytest.approx(0.5, abs=0.06)
 
 
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 19, 20, 21, 40, 41, 1000, 2001])
+def test_object_depths_order_statistics_equal_numpys(n):
+    from unograsp.reasoners.learned.features import _median_and_p5
+
+    rng = np.random.default_rng(n)
+    arrays = [(0.3 + rng.random(n)).astype(np.float32), np.round(0.8 + rng.random(n) / 10, 3).astype(np.float32),
+              np.full(n, 0.75, np.float32)]
+    for d in arrays:
+        assert _median_and_p5(d) == (float(np.median(d)), float(np.percentile(d, 5)))
+
+
 def test_features_refuse_negative_ids():
     with pytest.raises(ValueError, match=">= 0"):
         pair_features(np.ones((4, 4), np.float32), -np.ones((4, 4), np.int32))

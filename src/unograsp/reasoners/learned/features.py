@@ -156,6 +156,25 @@ def _own_fill(inst: np.ndarray, boxes: dict, r: int) -> np.ndarray:
     return out
 
 
+def _median_and_p5(d: np.ndarray) -> tuple[float, float]:
+    """``np.median(d)`` and ``np.percentile(d, 5)`` (linear) of float32 values, from one sort.
+
+    The same numbers to the last bit (numpy's two calls cost a tenth of a millisecond per object in
+    overhead; ``tests/reasoners/test_learned.py`` compares them on random and real arrays).
+    """
+    s = np.sort(d)
+    n = len(s)
+    m = n // 2
+    median = s[m] if n % 2 else (s[m - 1] + s[m]) / np.float32(2)
+    v = (n - 1) * 0.05
+    lo = int(v)
+    g = v - lo
+    a, b = s[lo], s[min(lo + 1, n - 1)]
+    step = np.float32(b - a)
+    p5 = b - step * (1 - g) if g >= 0.5 else a + step * g  # numpy's own interpolation, both branches
+    return float(median), float(p5)
+
+
 def _object_depths(inst: np.ndarray, depth: np.ndarray, boxes: dict) -> dict[int, tuple[float, float]]:
     """Per id the median and 5th-percentile (nearest part) of its valid depth (every other row and column)."""
     out = {}
@@ -165,7 +184,7 @@ def _object_depths(inst: np.ndarray, depth: np.ndarray, boxes: dict) -> dict[int
         if not d.size:  # a sliver the half grid misses
             d = depth[y0:y1, x0:x1][(inst[y0:y1, x0:x1] == k)]
             d = d[d > 0]
-        out[k] = (float(np.median(d)), float(np.percentile(d, 5))) if d.size else (0.0, 0.0)
+        out[k] = _median_and_p5(d) if d.size else (0.0, 0.0)
     return out
 
 

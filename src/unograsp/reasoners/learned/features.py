@@ -291,12 +291,13 @@ def pair_features(depth: np.ndarray, inst: np.ndarray, min_hull_pixels: int = 5)
     # with valid depth on both sides count for what depth says (the shares, quantiles and sides below).
     la, lb, d1, d2, ia, ib = _crossings(lab, depth, STEP, _DIRECTIONS)
     ok = (d1 > 0) & (d2 > 0)
-    diff = (d2 - d1)[ok]
+    step_all = d2 - d1
+    diff = step_all[ok]
     # Where the camera lost depth right at the boundary, per side: a stereo pair's occlusion shadow falls
     # on the farther surface beside the nearer one's edge, so a missing band on B's side says A is nearer.
     # A shadow needs a step: where the nearest valid depth on both sides agrees, the loss is a dark seam
     # or a hole, not a shadow, and is not counted (else two boxes of one height get an edge).
-    shadow_possible = ~ok | (np.abs(d2 - d1) >= SHADOW_MIN_STEP)
+    shadow_possible = ~ok | (np.abs(step_all) >= SHADOW_MIN_STEP)
     lost1 = ((depth.ravel()[ia] <= 0) & shadow_possible).astype(np.float64)
     lost2 = ((depth.ravel()[ib] <= 0) & shadow_possible).astype(np.float64)
     # Each crossing says something about (b=lb, a=la) with gap diff (a nearer when > 0), and the reverse.

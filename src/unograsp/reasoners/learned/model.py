@@ -226,6 +226,7 @@ class Trees:
             value[i, :m] = val
         return cls(init, rate, feature, threshold, left, right, value, max(1, depth))
 
+
 @dataclass
 class Calibration:
     """Raw log-odds -> probability: ``platt`` (sigmoid of a * raw + b) or ``isotonic`` (breakpoints, interpolated)."""

@@ -111,15 +111,13 @@ def test_a_missing_pixel_never_makes_an_object_in_front(reasoner, kind, value):
 
 
 def test_lost_depth_counts_as_a_shadow_only_beside_a_step():
-    share = FEATURES.index("b_shadow_share")
     # a 6 px band lost on the lower box beside the upper one: a stereo shadow, counted on B's side
     view = stack_two()
     f = pair_features(_shadow(view.depth, view.instance_map, 2, 6), view.instance_map)
-    lower_under_upper = f.pairs.tolist().index([1, 2])
-    assert f.x[lower_under_upper, share] > 0.5
+    assert _row(f, 1, 2)["b_shadow_share"] > 0.5
     # the same band between two boxes of one height: the valid depth either side agrees, no shadow
     f = pair_features(_shadow(BESIDE.depth, BESIDE.instance_map, 2, 3), BESIDE.instance_map)
-    assert f.x[f.pairs.tolist().index([1, 2]), share] < 0.1
+    assert _row(f, 1, 2)["b_shadow_share"] < 0.1
 
 
 def test_an_object_without_any_valid_depth_has_no_depth_gap():
